@@ -1,0 +1,131 @@
+"""What every message shares: the base classes, vector types, encoding, and key descriptors.
+
+JSON on the wire (UTF-8, `application/json`), so that any Zenoh client in any language can talk to
+velkin; msgspec checks types and shapes while it decodes, and rejects NaN and infinities (JSON has
+neither).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Annotated, Any, Generic, TypeVar
+
+import msgspec
+
+#: No request may be larger than this.
+MAX_REQUEST_BYTES = 1 << 20
+
+Vector3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+Vector4 = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
+Matrix4 = Annotated[list[Vector4], msgspec.Meta(min_length=4, max_length=4)]
+#: One configuration [q1, q2, q3] or a batch [[q1, q2, q3], ...]; the shape is checked on decode.
+Vectors3 = Annotated[
+    list[float | Vector3],
+    msgspec.Meta(
+        min_length=1,
+        description="one vector [a, b, c], or a batch of them [[a, b, c], ...]",
+    ),
+]
+PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0)]
+
+
+def array_schema(*shape: int) -> dict[str, Any]:
+    """JSON Schema of a nested array of numbers with a fixed shape, e.g. (6, 3)."""
+    schema: dict[str, Any] = {"type": "number"}
+    for size in reversed(shape):
+        schema = {"type": "array", "items": schema, "minItems": size, "maxItems": size}
+    return schema
+
+
+def batchable(item: dict[str, Any], description: str) -> msgspec.Meta:
+    """Schema of a reply field that holds one item, or a list of N items for a batch request."""
+    return msgspec.Meta(
+        description=description,
+        extra_json_schema={"anyOf": [item, {"type": "array", "items": item}]},
+    )
+
+
+class Message(msgspec.Struct, kw_only=True):
+    """Base of every message that crosses the wire."""
+
+
+class Request(Message, kw_only=True, forbid_unknown_fields=True):
+    """Base of every request: an unknown field (a typo) is an error, never silently ignored."""
+
+
+class ErrorReply(Message, kw_only=True):
+    """The body of every error reply."""
+
+    error: str
+
+
+M = TypeVar("M", bound=Message)
+Q = TypeVar("Q", bound=Request)
+R = TypeVar("R", bound=Message)
+
+
+def check_vectors3(name: str, value: list[float | list[float]] | None) -> None:
+    """Raise ValueError unless value is None, one vector of 3 or a non-empty list of them."""
+    if value is None:
+        return
+    flat = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    nested = all(isinstance(v, list) for v in value)
+    if not ((flat and len(value) == 3) or (nested and value)):
+        raise ValueError(f"`{name}` must be [a, b, c] or a list of such triples")
+
+
+def check_finite(name: str, value: float) -> None:
+    """Raise ValueError on NaN or infinity (msgspec already rejects them in JSON text)."""
+    if not math.isfinite(value):
+        raise ValueError(f"`{name}` must be finite, got {value}")
+
+
+def encode(message: Message) -> bytes:
+    """JSON bytes of a message."""
+    return msgspec.json.encode(message)
+
+
+def decode(data: bytes, kind: type[M]) -> M:
+    """A message of the given class from JSON; raises msgspec.ValidationError or DecodeError."""
+    return msgspec.json.decode(data, type=kind)
+
+
+@dataclass(frozen=True)
+class Topic(Generic[M]):
+    """A published stream: its key (below the namespace) and its message class."""
+
+    key: str
+    message: type[M]
+
+    def key_in(self, namespace: str) -> str:
+        return f"{namespace}/{self.key}"
+
+
+@dataclass(frozen=True)
+class Endpoint(Generic[Q, R]):
+    """A queryable: its key `<service>/<query>` (below the namespace), request and reply classes."""
+
+    key: str
+    request: type[Q]
+    reply: type[R]
+
+    @property
+    def service(self) -> str:
+        return self.key.split("/")[0]
+
+    @property
+    def query(self) -> str:
+        return self.key.split("/", 1)[1]
+
+    def key_in(self, namespace: str) -> str:
+        return f"{namespace}/{self.key}"
+
+    def trace_key_in(self, namespace: str) -> str:
+        """Where the service publishes each call it answered."""
+        return f"{namespace}/trace/{self.key}"
+
+
+def to_builtins(message: Message) -> Any:
+    """Plain dicts and lists of a message, for printing."""
+    return msgspec.to_builtins(message)

@@ -1,0 +1,106 @@
+"""Messages of the simulator (`velkin sim`), under `NS/sim/`."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from velkin.schemas.base import Endpoint, Message, Request, Topic, Vector3
+
+
+class JointState(Message, kw_only=True):
+    """The arm's state after each control period (rad, rad, m; rad/s, rad/s, m/s; N m, N m, N)."""
+
+    seq: int
+    stamp_ns: int  # wall clock (Unix epoch) when the state was taken
+    sim_time_s: float
+    position: Vector3
+    velocity: Vector3
+    effort: Vector3  # what was applied over the period that ended here
+    held: bool = False  # the simulator's own brake holds the arm: no effort command arrived in time
+
+
+class EffortCommand(Message, kw_only=True):
+    """Joint efforts for the period that begins with joint state `seq` (N m, N m, N)."""
+
+    seq: int
+    stamp_ns: int
+    effort: Vector3
+
+
+class LatestStateRequest(Request, kw_only=True):
+    """Ask for the latest joint state."""
+
+
+class ResetRequest(Request, kw_only=True):
+    """Teleport the arm; a field left out keeps its current value."""
+
+    q: Vector3 | None = None
+    qdot: Vector3 | None = None
+
+
+class ResetReply(Message, kw_only=True):
+    """The state right after the reset."""
+
+    state: JointState
+
+
+class RobotRequest(Request, kw_only=True):
+    """Ask for the robot's description."""
+
+
+JointKind = Literal["revolute", "continuous", "prismatic"]
+
+
+class JointInfo(Message, kw_only=True):
+    """One actuated joint as the URDF describes it; null where the URDF sets no limit."""
+
+    name: str
+    type: JointKind
+    lower: float | None
+    upper: float | None
+    velocity_limit: float | None
+    effort_limit: float | None
+    damping: float
+
+
+class RobotReply(Message, kw_only=True):
+    """The robot the simulator runs, and how it runs it."""
+
+    name: str
+    joints: list[JointInfo]
+    tool_link: str
+    clock: Literal["realtime", "lockstep"]
+    period_s: float
+    physics_step_s: float
+    urdf: str
+
+
+class StatusRequest(Request, kw_only=True):
+    """Ask how the simulator is running."""
+
+
+class SimStatus(Message, kw_only=True):
+    """How the simulator has been running: its clock, where it is, how well it keeps time."""
+
+    clock: Literal["realtime", "lockstep"]
+    period_s: float
+    seq: int
+    sim_time_s: float
+    held: bool
+    periods: int
+    effort_commands: int
+    late_periods: int  # realtime: periods that began more than one period late
+    jitter_p50_us: float  # realtime: lateness of period starts, over the last 10,000 periods
+    jitter_p99_us: float
+    holds: int  # how often the watchdog braked the arm
+
+
+JOINT_STATES = Topic("sim/joint_states", JointState)
+EFFORT = Topic("sim/effort", EffortCommand)
+LATEST_STATE = Endpoint("sim/joint_states", LatestStateRequest, JointState)
+RESET = Endpoint("sim/reset", ResetRequest, ResetReply)
+ROBOT = Endpoint("sim/robot", RobotRequest, RobotReply)
+STATUS = Endpoint("sim/status", StatusRequest, SimStatus)
+
+ENDPOINTS = (LATEST_STATE, RESET, ROBOT, STATUS)
+TOPICS = (JOINT_STATES, EFFORT)

@@ -1,0 +1,75 @@
+"""`velkin call KEY [FIELD=VALUE ... | JSON]`: send one request and print the reply.
+
+KEY is below the namespace, e.g. `kinematics/jacobian`. The body is either one JSON object, or
+FIELD=VALUE pairs where VALUE is JSON (1.5, true, [1, 2, 3]) or comma-separated numbers (0.3,1.2,1):
+
+    velkin call kinematics/jacobian q=0.3,1.2,1.0
+    velkin call kinematics/inverse_velocity q=0,1.57,1 velocity=0,0.2,0 method=exact
+    velkin call controller/end_effector_velocity '{"vx": 0, "vy": 0.2, "vz": 0}'
+
+It exits 0 on a reply, 1 on an error reply (printed to stderr), 3 when nothing answers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from velkin.rpc import NoReply, call_raw, error_text, wait_for_services
+from velkin.session import add_zenoh_arguments, open_session, zenoh_options
+
+
+def _value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        pass
+    if "," in text:
+        try:
+            return [float(part) for part in text.split(",")]
+        except ValueError:
+            pass
+    return text
+
+
+def request_body(arguments: list[str]) -> bytes:
+    """The JSON request from the command line's words."""
+    if len(arguments) == 1 and arguments[0].lstrip().startswith("{"):
+        return arguments[0].encode()
+    body: dict[str, Any] = {}
+    for argument in arguments:
+        field, sep, text = argument.partition("=")
+        if not sep or not field:
+            raise ValueError(f"{argument!r} is neither FIELD=VALUE nor a JSON object")
+        body[field] = _value(text)
+    return json.dumps(body).encode()
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("key", help="the queryable below the namespace, e.g. kinematics/jacobian")
+    parser.add_argument("body", nargs="*", help="FIELD=VALUE pairs, or one JSON object")
+    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait (default: 5)")
+    add_zenoh_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    options = zenoh_options(args)
+    body = request_body(args.body)
+    with open_session(options) as session:
+        try:
+            wait_for_services(
+                session, options.namespace, [args.key.split("/")[0]], timeout_s=args.timeout
+            )
+            ok, reply = call_raw(
+                session, f"{options.namespace}/{args.key}", body, timeout_s=args.timeout
+            )
+        except (NoReply, TimeoutError) as error:
+            print(f"velkin call: {error}", file=sys.stderr)
+            return 3
+    if not ok:
+        print(f"error: {error_text(reply)}", file=sys.stderr)
+        return 1
+    print(json.dumps(json.loads(reply), indent=2))
+    return 0

@@ -1,0 +1,64 @@
+"""`velkin`: one command, a subcommand per process and per client action."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from velkin import __version__
+
+#: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "router": ("velkin.router", "run a Zenoh router (a Python session in router mode)"),
+    "kinematics": (
+        "velkin.kinematics_service",
+        "serve forward/inverse position and velocity kinematics",
+    ),
+    "sim": ("velkin.sim.service", "simulate the arm in pybullet and publish its joint states"),
+    "controller": ("velkin.controller", "control the arm's joint velocities (PID + feed-forward)"),
+    "call": ("velkin.call", "send one request to a velkin queryable and print the reply"),
+}
+
+
+def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
+    """The parser; only the module of the subcommand being run is imported."""
+    parser = argparse.ArgumentParser(
+        prog="velkin",
+        description="Velocity-level kinematics and control of an RRP arm over Eclipse Zenoh.",
+        epilog="Run `velkin COMMAND --help` for the flags of each command.",
+    )
+    parser.add_argument("--version", action="version", version=f"velkin {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    chosen = next((word for word in argv if not word.startswith("-")), None)
+    for name, (module_name, summary) in COMMANDS.items():
+        if name != chosen:
+            commands.add_parser(name, help=summary)
+            continue
+        module = importlib.import_module(module_name)
+        sub = commands.add_parser(
+            name,
+            help=summary,
+            description=(module.__doc__ or summary).strip(),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(sub)
+        sub.set_defaults(run=module.main)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(words).parse_args(words)
+    try:
+        return int(args.run(args))
+    except KeyboardInterrupt:
+        return 130
+    except (FileNotFoundError, ValueError) as error:
+        print(f"velkin {args.command}: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""The per-joint velocity control law: PID on velocity error, feed-forward from the model.
+
+Pure functions over small immutable records, so that a test can drive them without a network.
+Vectors are tuples of floats, one entry per joint: at three joints plain Python is several times
+faster than numpy, and this runs every millisecond.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+Vector = tuple[float, ...]
+
+
+def vector(values: Sequence[float]) -> Vector:
+    """A tuple of floats from any sequence of numbers."""
+    return tuple(float(v) for v in values)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Velocity-loop gains per joint, and what shapes the output."""
+
+    kp: Vector
+    ki: Vector
+    kd: Vector
+    saturation: Vector  # |effort| <= saturation, N m or N
+    deadband: Vector  # inside |error| < deadband the previous effort is held (the original's rule)
+    derivative_cutoff_hz: float = 50.0  # 0: no filter
+    end_stop_effort_n: float | None = None  # the original held joint 3 with +9.8 N at its stops
+
+    @classmethod
+    def make(
+        cls,
+        *,
+        kp: Sequence[float],
+        ki: Sequence[float],
+        kd: Sequence[float],
+        saturation: Sequence[float],
+        deadband: Sequence[float] | None = None,
+        derivative_cutoff_hz: float = 50.0,
+        end_stop_effort_n: float | None = None,
+    ) -> Gains:
+        """Gains from plain sequences."""
+        return cls(
+            kp=vector(kp),
+            ki=vector(ki),
+            kd=vector(kd),
+            saturation=vector(saturation),
+            deadband=vector(deadband or [0.0] * len(kp)),
+            derivative_cutoff_hz=derivative_cutoff_hz,
+            end_stop_effort_n=end_stop_effort_n,
+        )
+
+    def with_values(self, **values: Sequence[float]) -> Gains:
+        """A copy with some of kp, ki, kd, saturation, deadband replaced."""
+        changed: dict[str, Any] = {name: vector(v) for name, v in values.items()}
+        return replace(self, **changed)
+
+
+@dataclass(frozen=True)
+class PidState:
+    """What the loop remembers between periods."""
+
+    integral: Vector
+    filtered_rate: Vector  # low-passed derivative of the measured velocity
+    previous_velocity: Vector | None
+    previous_effort: Vector
+
+    @classmethod
+    def zero(cls, joints: int = 3, *, effort: Sequence[float] | None = None) -> PidState:
+        """A fresh loop (holding `effort` where a deadband asks for the previous one)."""
+        zeros = (0.0,) * joints
+        return cls(zeros, zeros, None, zeros if effort is None else vector(effort))
+
+
+def low_pass_alpha(cutoff_hz: float, dt_s: float) -> float:
+    """Smoothing factor of a first-order low-pass filter with the given cutoff (1: no filter)."""
+    if cutoff_hz <= 0.0:
+        return 1.0
+    tau = 1.0 / (2.0 * math.pi * cutoff_hz)
+    return dt_s / (tau + dt_s)
+
+
+def pid_step(
+    gains: Gains,
+    state: PidState,
+    *,
+    reference: Sequence[float],
+    velocity: Sequence[float],
+    feedforward: Sequence[float],
+    dt_s: float,
+    reference_acceleration: Sequence[float] | None = None,
+) -> tuple[Vector, PidState]:
+    """One period: effort = feedforward + Kp e + Ki integral(e) - Kd d(velocity)/dt, saturated.
+
+    The derivative acts on the measured acceleration through a low-pass filter, so that a step in
+    the reference gives no kick. Given the reference's own acceleration (bounded by the reference
+    limiter), it acts on the difference, so that it brakes deviations and not the tracked motion.
+    The integral stops growing while the output is saturated in the error's direction
+    (conditional integration, the anti-windup).
+    """
+    alpha = low_pass_alpha(gains.derivative_cutoff_hz, dt_s)
+    efforts, integrals, rates = [], [], []
+    for i, (wanted, measured) in enumerate(zip(reference, velocity, strict=True)):
+        error = wanted - measured
+        raw_rate = 0.0
+        if state.previous_velocity is not None:
+            raw_rate = (measured - state.previous_velocity[i]) / dt_s
+        if reference_acceleration is not None:
+            raw_rate -= reference_acceleration[i]
+        rate = state.filtered_rate[i] + alpha * (raw_rate - state.filtered_rate[i])
+        fixed = feedforward[i] + gains.kp[i] * error - gains.kd[i] * rate
+        integral = state.integral[i] + error * dt_s
+        limit = gains.saturation[i]
+        unclamped = fixed + gains.ki[i] * integral
+        if abs(unclamped) > limit and (unclamped > 0.0) == (error > 0.0):
+            integral = state.integral[i]  # winding up: hold the integral
+            unclamped = fixed + gains.ki[i] * integral
+        effort = min(max(unclamped, -limit), limit)
+        if abs(error) < gains.deadband[i]:
+            effort = state.previous_effort[i]
+        efforts.append(effort)
+        integrals.append(integral)
+        rates.append(rate)
+    held = tuple(efforts)
+    return held, PidState(tuple(integrals), tuple(rates), vector(velocity), held)
+
+
+def position_pd_effort(
+    *,
+    kp: Sequence[float],
+    kd: Sequence[float],
+    position: Sequence[float],
+    velocity: Sequence[float],
+    target: Sequence[float],
+    deadband: float,
+) -> Vector:
+    """The original's Part 2 joint position law: u = -Kp (q - q_ref) - Kd qdot, no gravity term."""
+    efforts = []
+    for i, (q, qdot, goal) in enumerate(zip(position, velocity, target, strict=True)):
+        error = q - goal
+        efforts.append((0.0 if abs(error) < deadband else -kp[i] * error) - kd[i] * qdot)
+    return tuple(efforts)

@@ -1,0 +1,344 @@
+"""The controller's period, without the network: command -> reference -> limits -> effort.
+
+Each period: read the joint state, form the joint-velocity reference of the mode in force, make it
+safe (limits.py), compute efforts (control_law.py, with feed-forward from the URDF), and say what
+was done. The kinematics service is reached through a callable, so that tests can run this alone.
+Commands and gains are immutable records replaced whole by other threads; the period reads each
+once.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from velkin.control_law import Gains, PidState, Vector, pid_step, position_pd_effort, vector
+from velkin.limits import Limits, limit_reference
+from velkin.schemas.controller import ControllerReference, Mode
+from velkin.schemas.sim import EffortCommand, JointState
+from velkin.sim.kinematics import InverseMethod, Kinematics
+from velkin.sim.physics import Dynamics
+
+ZERO: Vector = (0.0, 0.0, 0.0)
+
+
+class KinematicsUnavailable(RuntimeError):
+    """The kinematics service cannot answer (gone, silent or in error); the text says which."""
+
+
+#: (q, tool velocity, method) -> joint velocities, through the kinematics service.
+InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Everything that distinguishes one way of controlling the arm from another."""
+
+    name: str
+    gains: Gains
+    rate_hz: float
+    feedforward: bool
+    limiters: bool  # singularity, position, velocity and acceleration limits on the reference
+    inverse_method: InverseMethod
+    position_gain: float = 3.0  # 1/s: joint_position mode's velocity = gain * position error
+    direct_position_pd: bool = False  # the original's Part 2: PD on position straight to effort
+    position_kp: Vector = (15.0, 9.5, 491.0)
+    position_kd: Vector = (17.0, 9.5, 60.0)
+    position_deadband: float = 1e-4
+
+
+def velkin_profile() -> Profile:
+    """The default: the original's gains with feed-forward from the URDF and every limiter."""
+    return Profile(
+        name="velkin",
+        gains=Gains.make(kp=[50, 20, 10], ki=[0, 0, 0], kd=[0.15, 0, 0], saturation=[20, 20, 20]),
+        rate_hz=1000.0,
+        feedforward=True,
+        limiters=True,
+        inverse_method="damped",
+    )
+
+
+def original_profile() -> Profile:
+    """The original's Part 2/3 controllers as they were: 100 Hz, deadband, clamp, no model."""
+    return Profile(
+        name="original",
+        gains=Gains.make(
+            kp=[50, 20, 10],
+            ki=[0, 0, 0],
+            kd=[0.15, 0, 0],
+            saturation=[20, 20, 20],
+            deadband=[0.02, 0.02, 0.02],
+            derivative_cutoff_hz=0.0,
+            end_stop_effort_n=9.8,
+        ),
+        rate_hz=100.0,
+        feedforward=False,
+        limiters=False,
+        inverse_method="exact",
+        direct_position_pd=True,
+    )
+
+
+PROFILES: dict[str, Callable[[], Profile]] = {
+    "velkin": velkin_profile,
+    "original": original_profile,
+}
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the controller was last told to do."""
+
+    mode: Mode = "stop"
+    values: Vector = ZERO
+    timeout_s: float | None = None
+    issued_at_s: float = 0.0  # simulation time when it was taken on
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The last control period, as the status reports it."""
+
+    state: JointState | None = None
+    reference: Vector = ZERO
+    tool_reference: Vector | None = None
+    effort: Vector = ZERO
+    manipulability: float | None = None
+    limiters: tuple[str, ...] = ()
+    halted_because: str | None = None
+
+
+@dataclass
+class LoopStatistics:
+    """Counters and recent timings of the loop."""
+
+    updates: int = 0
+    states_received: int = 0
+    kinematics_failures: int = 0
+    compute_s: deque[float] = field(default_factory=lambda: deque(maxlen=1000))
+    update_walls: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
+
+    def rate_hz(self) -> float:
+        """Control updates per wall-clock second, over the last second."""
+        now = time.monotonic()
+        recent = [t for t in self.update_walls if now - t <= 1.0]
+        if len(recent) < 2 or recent[-1] <= recent[0]:
+            return 0.0
+        return (len(recent) - 1) / (recent[-1] - recent[0])
+
+
+class ControllerCore:
+    """One control period at a time, for whatever mode and gains are in force."""
+
+    def __init__(
+        self,
+        profile: Profile,
+        kinematics: Kinematics,
+        dynamics: Dynamics,
+        inverse_velocity: InverseVelocity,
+        *,
+        acceleration_limit: float = 10.0,
+    ) -> None:
+        self.profile = profile
+        self.gains = profile.gains
+        self.feedforward = profile.feedforward
+        self.kinematics = kinematics
+        self.dynamics = dynamics
+        self.inverse_velocity = inverse_velocity
+        model = kinematics.model
+        self.limits = Limits(
+            lower=model.position_lower,
+            upper=model.position_upper,
+            velocity=model.velocity_limits,
+            acceleration=(acceleration_limit,) * 3,
+        )
+        self.damping = model.damping
+        self.command = Command()
+        self.snapshot = Snapshot()
+        self.statistics = LoopStatistics()
+        self._pid = PidState.zero()
+        self._reference = ZERO
+        self._effort = ZERO
+        self._last_update_s: float | None = None
+        self._last_state: JointState | None = None
+
+    # -- commands (any thread) ----------------------------------------------------------------
+
+    def set_command(self, mode: Mode, values: Sequence[float], timeout_s: float | None) -> Command:
+        """Take on a command; the reference moves there from where it is (bumpless)."""
+        state = self._last_state
+        self.command = Command(mode, vector(values), timeout_s, state.sim_time_s if state else 0.0)
+        return self.command
+
+    def measured_position(self) -> Vector | None:
+        """The latest measured joint positions, None before the first joint state."""
+        state = self._last_state
+        return None if state is None else vector(state.position)
+
+    # -- one period (one thread at a time) ----------------------------------------------------
+
+    def _continuous(self, state: JointState) -> bool:
+        """Whether this state follows the last one (not a reset, a restart or the first)."""
+        last = self._last_state
+        if last is None or state.sim_time_s <= last.sim_time_s:
+            return False
+        return state.sim_time_s - last.sim_time_s < 5.0 / self.profile.rate_hz + 1e-9
+
+    def _restart_from(self, state: JointState) -> None:
+        """Start afresh from a measured state, with nothing to jump from."""
+        self._pid = PidState.zero(effort=state.effort)
+        self._reference = vector(state.velocity) if self.profile.limiters else ZERO
+        self._effort = vector(state.effort)
+        self._last_update_s = None
+
+    def update(self, state: JointState) -> tuple[EffortCommand, ControllerReference | None]:
+        """Efforts for the period that starts at `state`; on a control tick, what they came from."""
+        started = time.perf_counter()
+        statistics = self.statistics
+        statistics.states_received += 1
+        if not self._continuous(state):
+            self._restart_from(state)
+        self._last_state = state
+        period_s = 1.0 / self.profile.rate_hz
+        last = self._last_update_s
+        reference_message = None
+        if last is None or state.sim_time_s - last >= period_s - 1e-9:
+            self._last_update_s = state.sim_time_s
+            reference_message = self._control(
+                state, period_s if last is None else state.sim_time_s - last
+            )
+            statistics.updates += 1
+            statistics.update_walls.append(time.monotonic())
+        statistics.compute_s.append(time.perf_counter() - started)
+        effort = EffortCommand(seq=state.seq, stamp_ns=time.time_ns(), effort=list(self._effort))
+        return effort, reference_message
+
+    def _target(
+        self, state: JointState, command: Command
+    ) -> tuple[Vector, str | None, Vector | None]:
+        """The mode's joint-velocity target, why it halted (if it did), and any effort override."""
+        if (
+            command.timeout_s is not None
+            and state.sim_time_s - command.issued_at_s > command.timeout_s
+        ):
+            return ZERO, f"command not renewed within timeout_s = {command.timeout_s} s", None
+        if command.mode == "joint_velocity":
+            return command.values, None, None
+        if command.mode == "end_effector_velocity":
+            try:
+                qdot = self.inverse_velocity(
+                    state.position, list(command.values), self.profile.inverse_method
+                )
+            except KinematicsUnavailable as error:
+                self.statistics.kinematics_failures += 1
+                return ZERO, f"kinematics: {error}", None
+            return vector(qdot), None, None
+        if command.mode == "joint_position":
+            if self.profile.direct_position_pd:
+                effort = position_pd_effort(
+                    kp=self.profile.position_kp,
+                    kd=self.profile.position_kd,
+                    position=state.position,
+                    velocity=state.velocity,
+                    target=command.values,
+                    deadband=self.profile.position_deadband,
+                )
+                return ZERO, None, effort
+            gain = self.profile.position_gain
+            return (
+                tuple(
+                    gain * (goal - q)
+                    for goal, q in zip(command.values, state.position, strict=True)
+                ),
+                None,
+                None,
+            )
+        return ZERO, None, None
+
+    def _approach_rate(self, q: Sequence[float], target: Vector, manipulability: float) -> float:
+        """dw/dt along the target, computed only near a singularity where it matters."""
+        if manipulability >= self.limits.slowdown_manipulability:
+            return 0.0
+        gradient = self.kinematics.manipulability_gradient(q).tolist()
+        return float(sum(g * v for g, v in zip(gradient, target, strict=True)))
+
+    def _control(self, state: JointState, dt_s: float) -> ControllerReference:
+        command = self.command
+        q = state.position
+        target, halted, effort_override = self._target(state, command)
+        manipulability = float(self.kinematics.manipulability(q))
+        tool_mode = command.mode == "end_effector_velocity"
+        if self.profile.limiters:
+            reference, limiters = limit_reference(
+                target,
+                self._reference,
+                position=q,
+                manipulability=manipulability,
+                approach_rate=self._approach_rate(q, target, manipulability) if tool_mode else None,
+                dt_s=dt_s,
+                limits=self.limits,
+            )
+        else:
+            reference, limiters = target, []
+        acceleration = tuple(
+            (new - old) / dt_s for new, old in zip(reference, self._reference, strict=True)
+        )
+        feedforward = ZERO
+        if self.feedforward:
+            inertial = self.dynamics.inverse_dynamics(q, reference, acceleration)
+            feedforward = tuple(
+                f + d * v for f, d, v in zip(inertial, self.damping, reference, strict=True)
+            )
+        effort, self._pid = pid_step(
+            self.gains,
+            self._pid,
+            reference=reference,
+            velocity=state.velocity,
+            feedforward=feedforward,
+            dt_s=dt_s,
+            reference_acceleration=acceleration if self.feedforward else None,
+        )
+        if effort_override is not None:
+            effort = tuple(
+                min(max(e, -s), s)
+                for e, s in zip(effort_override, self.gains.saturation, strict=True)
+            )
+        effort = self._end_stops(q, effort)
+        self._reference, self._effort = reference, effort
+        tool_reference = (
+            vector(self.kinematics.forward_velocity(q, reference)[:3].tolist())
+            if tool_mode
+            else None
+        )
+        self.snapshot = Snapshot(
+            state=state,
+            reference=reference,
+            tool_reference=tool_reference,
+            effort=effort,
+            manipulability=manipulability,
+            limiters=tuple(limiters),
+            halted_because=halted,
+        )
+        return ControllerReference(
+            seq=state.seq,
+            stamp_ns=time.time_ns(),
+            sim_time_s=state.sim_time_s,
+            mode=command.mode,
+            command=list(command.values),
+            joint_velocity=list(reference),
+            end_effector_velocity=None if tool_reference is None else list(tool_reference),
+            effort=list(effort),
+            manipulability=manipulability,
+            limiters=limiters,
+        )
+
+    def _end_stops(self, q: Sequence[float], effort: Vector) -> Vector:
+        """The original held joint 3 up with a fixed force whenever it sat at an end stop."""
+        hold = self.gains.end_stop_effort_n
+        if hold is None:
+            return effort
+        at_stop = q[2] <= self.limits.lower[2] + 1e-4 or q[2] >= self.limits.upper[2] - 1e-4
+        return (effort[0], effort[1], hold) if at_stop else effort

@@ -1,0 +1,45 @@
+"""`velkin router`: a Zenoh router, listening on tcp/127.0.0.1:7447 unless told otherwise.
+
+It is a plain Python Zenoh session in router mode: the other velkin processes connect to it, learn
+about each other through it, and then talk peer to peer. The standard `zenohd` router works in its
+place (see the README).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import threading
+
+from velkin.process import setup_logging, stop_event_on_signals
+from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+
+log = logging.getLogger("velkin.router")
+
+
+def run(options: ZenohOptions, stop: threading.Event) -> None:
+    """Route until stop (a threading.Event) is set."""
+    with open_session(options) as session:
+        listening = json.loads(options.config().get_json("listen/endpoints") or "[]")
+        log.info("router %s listening on %s", session.info.zid(), listening)
+        stop.wait()
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_zenoh_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("router")
+    options = zenoh_options(args)
+    if options.mode is None:
+        options = ZenohOptions(
+            namespace=options.namespace,
+            mode="router",
+            connect=options.connect,
+            listen=options.listen,
+            config_file=options.config_file,
+        )
+    run(options, stop_event_on_signals())
+    return 0

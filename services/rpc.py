@@ -1,0 +1,199 @@
+"""Serving and calling velkin's queryables: validation, error replies, traces and readiness.
+
+Every request is decoded into its schema class before a handler sees it. Whatever is wrong with it
+(not JSON, a missing field, a wrong type or shape, NaN, over 1 MiB) gets `reply_err` with
+`{"error": "..."}` naming the problem, and the service goes on serving. Each answered call is
+published on `NS/trace/<service>/<query>`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any, TypeVar
+
+import msgspec
+import zenoh
+
+from velkin.schemas.base import (
+    MAX_REQUEST_BYTES,
+    Endpoint,
+    ErrorReply,
+    Message,
+    Request,
+    decode,
+    encode,
+)
+from velkin.schemas.trace import ServiceCall
+
+log = logging.getLogger(__name__)
+JSON = zenoh.Encoding.APPLICATION_JSON
+Q = TypeVar("Q", bound=Request)
+R = TypeVar("R", bound=Message)
+TRACE_REQUEST_LIMIT_BYTES = 64 * 1024
+
+
+class ServiceError(Exception):
+    """A request the service cannot serve; its text is the `error` of the reply."""
+
+
+class RemoteError(Exception):
+    """The service answered with an error reply."""
+
+
+class NoReply(TimeoutError):
+    """Nothing answered in time (nobody serves the key, or it is gone)."""
+
+
+def alive_key(namespace: str, service: str) -> str:
+    return f"{namespace}/alive/{service}"
+
+
+def decode_request(data: bytes, kind: type[Q]) -> Q:
+    """Decode a request or raise ServiceError saying what is wrong with it."""
+    if len(data) > MAX_REQUEST_BYTES:
+        raise ServiceError(f"request is {len(data)} bytes, over the {MAX_REQUEST_BYTES} byte limit")
+    try:
+        return decode(data or b"{}", kind)
+    except msgspec.ValidationError as error:
+        raise ServiceError(f"invalid request: {error}") from None
+    except msgspec.DecodeError as error:
+        raise ServiceError(f"request is not a JSON object: {error}") from None
+
+
+def _raw_for_trace(data: bytes) -> msgspec.Raw:
+    if len(data) > TRACE_REQUEST_LIMIT_BYTES:
+        return msgspec.Raw(msgspec.json.encode(f"<{len(data)} bytes, not kept>"))
+    try:
+        msgspec.json.decode(data or b"{}")
+        return msgspec.Raw(data or b"{}")
+    except msgspec.DecodeError:
+        return msgspec.Raw(msgspec.json.encode(f"<not JSON: {data[:200]!r}>"))
+
+
+class Service:
+    """The queryables of one service process, and its liveliness token."""
+
+    def __init__(self, session: zenoh.Session, namespace: str, name: str) -> None:
+        self.session = session
+        self.namespace = namespace
+        self.name = name
+        self._declared: list[Any] = []
+        self._sequence = itertools.count()
+        self._token: zenoh.LivelinessToken | None = None
+        self.calls_served = 0
+        self._lock = threading.Lock()
+
+    def serve(self, endpoint: Endpoint[Q, R], handler: Callable[[Q], R]) -> None:
+        """Answer `endpoint` with `handler`, which returns a reply or raises ServiceError."""
+        tracer = self.session.declare_publisher(
+            endpoint.trace_key_in(self.namespace), encoding=JSON
+        )
+
+        def on_query(query: zenoh.Query) -> None:
+            started = time.perf_counter()
+            data = query.payload.to_bytes() if query.payload is not None else b""
+            with query:
+                error, body = self._answer(endpoint, handler, data)
+                if error is None:
+                    query.reply(query.key_expr, body, encoding=JSON)
+                else:
+                    query.reply_err(body, encoding=JSON)
+            call = ServiceCall(
+                seq=next(self._sequence),
+                stamp_ns=time.time_ns(),
+                service=endpoint.service,
+                query=endpoint.query,
+                request=_raw_for_trace(data),
+                reply=msgspec.Raw(body if error is None else b"null"),
+                error=error,
+                duration_s=time.perf_counter() - started,
+            )
+            with self._lock:
+                self.calls_served += 1
+            tracer.put(encode(call))
+
+        self._declared += [
+            tracer,
+            self.session.declare_queryable(endpoint.key_in(self.namespace), on_query),
+        ]
+
+    @staticmethod
+    def _answer(
+        endpoint: Endpoint[Q, R], handler: Callable[[Q], R], data: bytes
+    ) -> tuple[str | None, bytes]:
+        try:
+            return None, encode(handler(decode_request(data, endpoint.request)))
+        except ServiceError as error:
+            message = str(error)
+        except Exception as error:  # a bug must not take the service down; say so and go on
+            log.exception("%s failed", endpoint.key)
+            message = f"internal error in {endpoint.key}: {type(error).__name__}: {error}"
+        return message, encode(ErrorReply(error=message))
+
+    def keep(self, declared: Any) -> None:
+        """Keep a subscriber or publisher alive as long as the service."""
+        self._declared.append(declared)
+
+    def ready(self) -> None:
+        """Declare the liveliness token NS/alive/<name>: clients wait on it."""
+        self._token = self.session.liveliness().declare_token(alive_key(self.namespace, self.name))
+        log.info("%s ready at %s/%s/**", self.name, self.namespace, self.name)
+
+
+def call_raw(
+    session: zenoh.Session, key: str, payload: bytes, *, timeout_s: float
+) -> tuple[bool, bytes]:
+    """Send a payload to a queryable: (ok, reply body). Raises NoReply when nothing answers."""
+    for reply in session.get(key, payload=payload, encoding=JSON, timeout=timeout_s):
+        if reply.ok is not None:
+            return True, reply.ok.payload.to_bytes()
+        if reply.err is not None:
+            return False, reply.err.payload.to_bytes()
+    raise NoReply(f"no reply from {key} within {timeout_s} s (is the service running?)")
+
+
+def error_text(body: bytes) -> str:
+    """The `error` of an error reply body, or the body itself."""
+    try:
+        return decode(body, ErrorReply).error
+    except (msgspec.ValidationError, msgspec.DecodeError):
+        return body.decode("utf-8", "replace")
+
+
+def call(
+    session: zenoh.Session,
+    namespace: str,
+    endpoint: Endpoint[Q, R],
+    request: Q,
+    *,
+    timeout_s: float = 2.0,
+) -> R:
+    """Typed call: the decoded reply, RemoteError on an error reply, NoReply on silence."""
+    ok, body = call_raw(session, endpoint.key_in(namespace), encode(request), timeout_s=timeout_s)
+    if not ok:
+        raise RemoteError(error_text(body))
+    return decode(body, endpoint.reply)
+
+
+def wait_for_services(
+    session: zenoh.Session, namespace: str, services: Iterable[str], *, timeout_s: float
+) -> None:
+    """Block until every service has declared its liveliness token, or raise TimeoutError."""
+    missing = set(services)
+    deadline = time.monotonic() + timeout_s
+    while missing:
+        for reply in session.liveliness().get(f"{namespace}/alive/**", timeout=0.5):
+            if reply.ok is not None:
+                missing.discard(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(
+                f"{', '.join(sorted(missing))} not ready under {namespace}/alive/ "
+                f"after {timeout_s} s"
+            )
+        time.sleep(0.05)

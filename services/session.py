@@ -1,0 +1,177 @@
+"""The one place that turns velkin's Zenoh flags into a `zenoh.Config` and opens the session.
+
+The default scheme, with no flags: a router listens on tcp/127.0.0.1:7447 (`velkin router`, or the
+one `velkin up` starts); every other process is a peer that connects to it and listens on a free
+loopback port of its own, so that peers then talk to each other directly. Multicast scouting is
+off, and nothing listens beyond 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, cast
+
+import zenoh
+
+DEFAULT_NAMESPACE = "rrbot"
+DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
+LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
+ZenohMode = Literal["peer", "client", "router"]
+MODES: tuple[ZenohMode, ...] = ("peer", "client", "router")
+
+
+def check_namespace(namespace: str) -> str:
+    """The namespace if it is a plain key expression (no wildcards, no empty chunks)."""
+    if not namespace or any(c in namespace for c in "*$#?") or "" in namespace.split("/"):
+        raise ValueError(
+            f"namespace {namespace!r} must be a key expression without wildcards or empty chunks"
+        )
+    zenoh.KeyExpr(namespace)
+    return namespace
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """How a process joins the Zenoh network, and under which namespace its keys live."""
+
+    namespace: str = DEFAULT_NAMESPACE
+    mode: ZenohMode | None = None  # None: the config file's mode, else peer
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config_file: Path | None = None
+    overrides: dict[str, str] = field(default_factory=dict)  # JSON5 values by config path
+
+    def resolved_mode(self) -> ZenohMode:
+        if self.mode is not None:
+            return self.mode
+        if self.config_file is not None:
+            mode = json.loads(_file_config(self.config_file).get_json("mode") or '"peer"')
+            return cast(ZenohMode, mode or "peer")
+        return "peer"
+
+    def config(self) -> zenoh.Config:
+        """The zenoh.Config these options describe."""
+        mode = self.resolved_mode()
+        if self.config_file is not None:
+            config = _file_config(self.config_file)
+        else:
+            config = zenoh.Config()
+            config.insert_json5("scouting/multicast/enabled", "false")
+            config.insert_json5("listen/endpoints", json.dumps(default_listen(mode)))
+            config.insert_json5("connect/endpoints", json.dumps(default_connect(mode)))
+        config.insert_json5("mode", json.dumps(mode))
+        if self.listen:
+            config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        if self.connect:
+            config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        for path, value in self.overrides.items():
+            config.insert_json5(path, value)
+        return config
+
+    def with_endpoints(
+        self, *, connect: tuple[str, ...], listen: tuple[str, ...] = ()
+    ) -> ZenohOptions:
+        """The same options with other endpoints (for the processes that `velkin up` starts)."""
+        return ZenohOptions(
+            namespace=self.namespace,
+            mode=self.mode,
+            connect=connect,
+            listen=listen,
+            config_file=self.config_file,
+            overrides=dict(self.overrides),
+        )
+
+    def to_flags(self) -> list[str]:
+        """The command-line flags that give another process these options."""
+        flags = ["--namespace", self.namespace]
+        if self.mode is not None:
+            flags += ["--mode", self.mode]
+        for endpoint in self.connect:
+            flags += ["--connect", endpoint]
+        for endpoint in self.listen:
+            flags += ["--listen", endpoint]
+        if self.config_file is not None:
+            flags += ["--config", str(self.config_file)]
+        return flags
+
+
+def _file_config(path: Path) -> zenoh.Config:
+    if not path.is_file():
+        raise FileNotFoundError(f"Zenoh config file {path} does not exist")
+    return zenoh.Config.from_file(str(path))
+
+
+def default_listen(mode: ZenohMode) -> list[str]:
+    """Routers listen on the well-known loopback port; peers on a free loopback port."""
+    return {"router": [DEFAULT_ROUTER_ENDPOINT], "peer": [LOOPBACK_FREE_PORT], "client": []}[mode]
+
+
+def default_connect(mode: ZenohMode) -> list[str]:
+    """Peers and clients connect to the router on loopback."""
+    return [] if mode == "router" else [DEFAULT_ROUTER_ENDPOINT]
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags every velkin process shares."""
+    group = parser.add_argument_group(
+        "Zenoh",
+        "With none of these, the process joins the router at "
+        f"{DEFAULT_ROUTER_ENDPOINT} as a peer, listening on loopback only, multicast off.",
+    )
+    group.add_argument(
+        "--namespace",
+        default=os.environ.get("VELKIN_NAMESPACE", DEFAULT_NAMESPACE),
+        help="prefix of every key (default: %(default)s, or $VELKIN_NAMESPACE)",
+    )
+    group.add_argument("--mode", choices=MODES, help="Zenoh mode (default: peer, or the config's)")
+    group.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"endpoint to connect to, repeatable (default: {DEFAULT_ROUTER_ENDPOINT})",
+    )
+    group.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, repeatable (default: {LOOPBACK_FREE_PORT} for a peer)",
+    )
+    group.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help="a Zenoh JSON5 config file; the flags above override its values",
+    )
+
+
+def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
+    """ZenohOptions from the shared flags (the namespace checked)."""
+    return ZenohOptions(
+        namespace=check_namespace(args.namespace),
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=tuple(args.listen),
+        config_file=args.config,
+    )
+
+
+def declare_stream_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    """A publisher for the control loop's streams (states, efforts, references): JSON, sent at
+    once (express), and blocking rather than dropping when a link is congested."""
+    return session.declare_publisher(
+        key,
+        encoding=zenoh.Encoding.APPLICATION_JSON,
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        express=True,
+    )
+
+
+def open_session(options: ZenohOptions) -> zenoh.Session:
+    """Open the process's one Zenoh session; use it in a `with` block."""
+    return zenoh.open(options.config())

@@ -1,0 +1,412 @@
+"""Vectorised kinematics of the arm: every function takes one configuration (3,) or a batch (N, 3).
+
+Two derivations live here and are tested equal: a generic one that walks the URDF chain (joint
+origins, types and axes) and builds the geometric Jacobian column by column, and the closed form of
+this SCARA-like arm, whose link lengths are read off the same chain.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from velkin.sim.robot import Joint, RobotModel, load_robot
+
+Array = NDArray[np.float64]
+InverseMethod = Literal["exact", "damped"]
+
+#: Below this manipulability the arm counts as singular: exact inversion is refused and the
+#: condition number is reported as infinite.
+SINGULAR_MANIPULABILITY = 1e-9
+
+
+class Singular(ValueError):
+    """An exact inversion asked for at a singular configuration."""
+
+
+def condition_from_singular_values(sigma: Array) -> Array:
+    """sigma_max / sigma_min; inf where sigma_min is zero (a singular configuration)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(
+            sigma[..., -1] > SINGULAR_MANIPULABILITY, sigma[..., 0] / sigma[..., -1], np.inf
+        )
+
+
+def as_batch(values: ArrayLike, *, width: int = 3, name: str = "q") -> tuple[Array, bool]:
+    """(N, width) float array from one vector or a batch, and whether the input was a batch."""
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim == 1 and array.shape[0] == width:
+        return array[np.newaxis, :], False
+    if array.ndim == 2 and array.shape[1] == width:
+        return array, True
+    raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {array.shape}")
+
+
+def _unbatch(array: Array, batched: bool) -> Array:
+    return array if batched else array[0]
+
+
+def _axis_rotation(axis: Array, angle: Array) -> Array:
+    """(N, 3, 3) rotations by `angle` (N,) about the unit `axis` (Rodrigues)."""
+    x, y, z = axis
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    rotation: Array = np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    return rotation
+
+
+def _joint_motion(joint: Joint, value: Array) -> Array:
+    """(N, 4, 4) motion of a joint by `value` (N,) about or along its axis."""
+    motion = np.broadcast_to(np.eye(4), (value.shape[0], 4, 4)).copy()
+    if joint.type in ("revolute", "continuous"):
+        motion[:, :3, :3] = _axis_rotation(joint.axis, value)
+    elif joint.type == "prismatic":
+        motion[:, :3, 3] = value[:, None] * joint.axis
+    return motion
+
+
+@dataclass(frozen=True)
+class ChainFrames:
+    """World poses along the chain for a batch: each actuated joint's axis and origin, the tool."""
+
+    axes: Array  # (N, J, 3) joint axes in the world frame
+    origins: Array  # (N, J, 3) joint origins in the world frame
+    world_from_tool: Array  # (N, 4, 4)
+
+
+def chain_frames(model: RobotModel, q: Array) -> ChainFrames:
+    """Walk the URDF chain for a batch q (N, J): the generic forward kinematics."""
+    n = q.shape[0]
+    world_from_link = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+    axes, origins = [], []
+    index = 0
+    for joint in model.chain:
+        world_from_joint = world_from_link @ joint.parent_from_joint
+        if joint.actuated:
+            axes.append(world_from_joint[:, :3, :3] @ joint.axis)
+            origins.append(world_from_joint[:, :3, 3])
+            world_from_link = world_from_joint @ _joint_motion(joint, q[:, index])
+            index += 1
+        else:
+            world_from_link = world_from_joint
+    return ChainFrames(np.stack(axes, axis=1), np.stack(origins, axis=1), world_from_link)
+
+
+def generic_jacobian(model: RobotModel, q: ArrayLike) -> Array:
+    """6xJ geometric Jacobian by columns: z x (o_tool - o_i) if revolute, z if prismatic."""
+    batch, batched = as_batch(q, width=len(model.joints))
+    frames = chain_frames(model, batch)
+    tool = frames.world_from_tool[:, :3, 3]
+    columns = []
+    for i, joint in enumerate(model.joints):
+        z = frames.axes[:, i]
+        if joint.type == "prismatic":
+            columns.append(np.concatenate([z, np.zeros_like(z)], axis=1))
+        else:
+            columns.append(np.concatenate([np.cross(z, tool - frames.origins[:, i]), z], axis=1))
+    return _unbatch(np.stack(columns, axis=2), batched)
+
+
+@dataclass(frozen=True)
+class ScaraParameters:
+    """What the closed form needs, read off the URDF chain at q = 0."""
+
+    a1_m: float  # horizontal distance joint1 axis -> joint2 axis
+    a2_m: float  # horizontal distance joint2 axis -> tool
+    z0_m: float  # tool height at q3 = 0
+    tool_from_flange: Array  # rotation of the tool frame relative to Rz(q1 + q2)
+
+
+def scara_parameters(model: RobotModel) -> ScaraParameters:
+    """Check that the chain is revolute-z, revolute-z, prismatic-z and read its lengths."""
+    types = [j.type for j in model.joints]
+    revolute = ("revolute", "continuous")
+    if (
+        len(types) != 3
+        or types[0] not in revolute
+        or types[1] not in revolute
+        or types[2] != ("prismatic")
+    ):
+        raise ValueError(f"the closed form needs an R-R-P chain, the URDF has {types}")
+    frames = chain_frames(model, np.zeros((1, 3)))
+    axes, origins, tool = frames.axes[0], frames.origins[0], frames.world_from_tool[0]
+    if not np.allclose(axes, [0.0, 0.0, 1.0], atol=1e-12):
+        raise ValueError(f"the closed form needs every joint axis along world +z, got {axes}")
+    link1, link2 = origins[1, :2] - origins[0, :2], tool[:2, 3] - origins[1, :2]
+    if not (np.allclose(origins[0, :2], 0.0) and abs(link1[1]) < 1e-12 and abs(link2[1]) < 1e-12):
+        raise ValueError("the closed form needs joint 1 at the origin and the arm along x at q = 0")
+    return ScaraParameters(
+        a1_m=float(link1[0]),
+        a2_m=float(link2[0]),
+        z0_m=float(tool[2, 3]),
+        tool_from_flange=tool[:3, :3].copy(),
+    )
+
+
+class Kinematics:
+    """Forward, inverse and velocity kinematics of the arm in its URDF."""
+
+    def __init__(self, model: RobotModel | None = None) -> None:
+        self.model = model or load_robot()
+        self.scara = scara_parameters(self.model)
+        self.lower = self.model.position_lower
+        self.upper = self.model.position_upper
+
+    # -- position ---------------------------------------------------------------------------
+
+    def forward_position(self, q: ArrayLike) -> tuple[Array, Array]:
+        """Tool position (.., 3) and world_from_tool (.., 4, 4), closed form."""
+        batch, batched = as_batch(q)
+        a1, a2, z0 = self.scara.a1_m, self.scara.a2_m, self.scara.z0_m
+        q12 = batch[:, 0] + batch[:, 1]
+        position = np.stack(
+            [
+                a1 * np.cos(batch[:, 0]) + a2 * np.cos(q12),
+                a1 * np.sin(batch[:, 0]) + a2 * np.sin(q12),
+                z0 + batch[:, 2],
+            ],
+            axis=1,
+        )
+        transform = np.broadcast_to(np.eye(4), (batch.shape[0], 4, 4)).copy()
+        transform[:, :3, :3] = _axis_rotation(np.array([0.0, 0.0, 1.0]), q12) @ (
+            self.scara.tool_from_flange
+        )
+        transform[:, :3, 3] = position
+        return _unbatch(position, batched), _unbatch(transform, batched)
+
+    def inverse_position(self, position: ArrayLike) -> tuple[Array, NDArray[np.int64]]:
+        """Every solution for each position: solutions (.., 2, 3) and their count (..,) in 0..2.
+
+        Solutions come with q2 >= 0 first. Where there is one (the workspace boundary) both rows
+        hold it; where there is none (unreachable) the count is 0 and the rows are zeros.
+        """
+        batch, batched = as_batch(position, name="position")
+        a1, a2 = self.scara.a1_m, self.scara.a2_m
+        x, y, z = batch[:, 0], batch[:, 1], batch[:, 2]
+        cos_q2 = (x * x + y * y - a1 * a1 - a2 * a2) / (2.0 * a1 * a2)
+        q3 = z - self.scara.z0_m
+        tolerance = 1e-12
+        reachable = (
+            (np.abs(cos_q2) <= 1.0 + tolerance)
+            & (q3 >= self.lower[2] - tolerance)
+            & (q3 <= self.upper[2] + tolerance)
+        )
+        # Within rounding of |cos q2| = 1 (the boundary circles) the two elbows are one solution.
+        distinct = np.abs(cos_q2) < 1.0 - 1e-12
+        q2 = np.where(
+            distinct, np.arccos(np.clip(cos_q2, -1.0, 1.0)), np.where(cos_q2 > 0, 0.0, np.pi)
+        )
+        solutions = np.zeros((batch.shape[0], 2, 3))
+        for row, sign in enumerate((1.0, -1.0)):
+            elbow = sign * q2
+            solutions[:, row, 0] = np.arctan2(y, x) - np.arctan2(
+                a2 * np.sin(elbow), a1 + a2 * np.cos(elbow)
+            )
+            solutions[:, row, 1] = elbow
+            solutions[:, row, 2] = np.clip(q3, self.lower[2], self.upper[2])
+        solutions[:, :, 0] = np.angle(np.exp(1j * solutions[:, :, 0]))  # wrap q1 to (-pi, pi]
+        count = np.where(reachable, np.where(distinct, 2, 1), 0).astype(np.int64)
+        solutions[count == 0] = 0.0
+        return _unbatch(solutions, batched), count if batched else count[0]
+
+    def reach_error(self, position: Array) -> str:
+        """Why one position is unreachable, in words."""
+        radius = float(np.hypot(position[0], position[1]))
+        q3 = float(position[2] - self.scara.z0_m)
+        r_min, r_max = abs(self.scara.a1_m - self.scara.a2_m), self.scara.a1_m + self.scara.a2_m
+        if not r_min - 1e-12 <= radius <= r_max + 1e-12:
+            return f"unreachable: radius {radius:.6g} m is outside [{r_min:.6g}, {r_max:.6g}] m"
+        return (
+            f"unreachable: z {position[2]:.6g} m needs q3 = {q3:.6g} m, outside "
+            f"[{self.lower[2]:.6g}, {self.upper[2]:.6g}] m"
+        )
+
+    # -- velocity ---------------------------------------------------------------------------
+    # The linear block is blockdiag(P, 1), with P the planar 2x2 block [[a, b], [c, d]] below.
+    # Everything is written elementwise once, and runs on Python floats for one configuration
+    # (microseconds: this is the services' hot path) or on numpy columns for a batch. The tests
+    # hold it equal to the generic chain and to numpy's SVD and solvers.
+
+    def _planar(self, q: ArrayLike) -> tuple[_Backend, Any, Any, Any, Any]:
+        ops, (q1, q2, _) = _split(q, "q")
+        a1, a2 = self.scara.a1_m, self.scara.a2_m
+        s1, c1, s12, c12 = ops.sin(q1), ops.cos(q1), ops.sin(q1 + q2), ops.cos(q1 + q2)
+        return ops, -(a2 * s12 + a1 * s1), -a2 * s12, a2 * c12 + a1 * c1, a2 * c12
+
+    def jacobian(self, q: ArrayLike) -> Array:
+        """6x3 geometric Jacobian (rows vx, vy, vz, wx, wy, wz), closed form."""
+        _, a, b, c, d = self._planar(q)
+        rows = (a, b, 0.0, c, d, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0)
+        return _columns(*rows).reshape((*np.shape(a), 6, 3))
+
+    def manipulability(self, q: ArrayLike) -> Array:
+        """w = sqrt(det(Jv Jv^T)) of the linear block: |det P| here, a1 a2 |sin q2|."""
+        ops, a, b, c, d = self._planar(q)
+        return np.asarray(ops.abs(a * d - b * c))
+
+    def manipulability_gradient(self, q: ArrayLike, *, step: float = 1e-6) -> Array:
+        """dw/dq (.., 3) by central differences (one batched evaluation)."""
+        q = configurations(q, "q")
+        offsets = np.concatenate([np.eye(3), -np.eye(3)]) * step  # (6, 3)
+        shifted = (q[..., None, :] + offsets).reshape(-1, 3)
+        w = self.manipulability(shifted).reshape((*q.shape[:-1], 6))
+        return (w[..., :3] - w[..., 3:]) / (2.0 * step)
+
+    def singular_values(self, q: ArrayLike) -> Array:
+        """Singular values (.., 3) of the 3x3 linear block, largest first."""
+        return _columns(*_singular_values(*self._planar(q)))
+
+    def condition_number(self, q: ArrayLike) -> Array:
+        """sigma_max / sigma_min of the linear block; inf at a singularity."""
+        ops, *planar = self._planar(q)
+        top, _, bottom = _singular_values(ops, *planar)
+        return np.asarray(ops.ratio_or_inf(top, bottom))
+
+    def forward_velocity(self, q: ArrayLike, qdot: ArrayLike) -> Array:
+        """Twist (vx, vy, vz, wx, wy, wz) of the tool for joint velocities qdot."""
+        _, a, b, c, d = self._planar(q)
+        r1, r2, r3 = _split(qdot, "qdot", like=a)[1]
+        return _columns(a * r1 + b * r2, c * r1 + d * r2, r3, 0.0, 0.0, r1 + r2)
+
+    def inverse_velocity(
+        self,
+        q: ArrayLike,
+        velocity: ArrayLike,
+        *,
+        method: InverseMethod = "damped",
+        damping_threshold: float = 0.1,
+        max_damping_m: float = 0.1,
+    ) -> VelocitySolution:
+        """Joint velocities (.., 3) for a linear tool velocity, with the damping used and how
+        near to singular q is, all from one evaluation of the Jacobian.
+
+        "exact" solves the 3x3 linear block and raises Singular at a singular configuration.
+        "damped" is damped least squares, qdot = Jv^T (Jv Jv^T + l^2 I)^-1 v, with
+        l^2 = max_damping^2 (1 - (w / threshold)^2) below the manipulability threshold and 0 above
+        it, so that it equals the exact solution away from singularities.
+        """
+        if method not in ("exact", "damped"):
+            raise ValueError(f"method must be 'exact' or 'damped', got {method!r}")
+        if method == "damped" and not (damping_threshold > 0.0 and max_damping_m > 0.0):
+            raise ValueError("damped inversion needs damping_threshold > 0 and max_damping_m > 0")
+        ops, a, b, c, d = self._planar(q)
+        v1, v2, v3 = _split(velocity, "velocity", like=a)[1]
+        det = a * d - b * c
+        if method == "exact":
+            if np.any(np.abs(det) < SINGULAR_MANIPULABILITY):
+                index = int(np.argmin(np.abs(np.atleast_1d(det))))
+                where = np.atleast_2d(configurations(q, "q"))[index]
+                raise Singular(
+                    f"configuration {where.tolist()} is singular (manipulability "
+                    f"{abs(float(np.atleast_1d(det)[index])):.3g}): the exact inverse does not "
+                    "exist; use method 'damped'"
+                )
+            damping_sq = 0.0 * det
+            qdot = ((d * v1 - b * v2) / det, (a * v2 - c * v1) / det, v3)
+        else:
+            ratio = ops.minimum(ops.abs(det) / damping_threshold, 1.0)
+            damping_sq = max_damping_m**2 * (1.0 - ratio * ratio)
+            g11, g12, g22 = a * a + b * b + damping_sq, a * c + b * d, c * c + d * d + damping_sq
+            gram_det = g11 * g22 - g12 * g12  # > 0: the damping is > 0 wherever det P = 0
+            y1, y2 = (g22 * v1 - g12 * v2) / gram_det, (g11 * v2 - g12 * v1) / gram_det
+            qdot = (a * y1 + c * y2, b * y1 + d * y2, v3 / (1.0 + damping_sq))
+        top, _, bottom = _singular_values(ops, a, b, c, d)
+        return VelocitySolution(
+            qdot=_columns(*qdot),
+            damping_m=np.asarray(ops.sqrt(damping_sq)),
+            manipulability=np.asarray(ops.abs(det)),
+            condition_number=np.asarray(ops.ratio_or_inf(top, bottom)),
+        )
+
+
+@dataclass(frozen=True)
+class VelocitySolution:
+    """What inverse velocity found: qdot (.., 3) and, per configuration, the damping (m) used,
+    the manipulability and the condition number (inf where singular)."""
+
+    qdot: Array
+    damping_m: Array
+    manipulability: Array
+    condition_number: Array
+
+
+def _singular_values(ops: _Backend, a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any, Any]:
+    """Singular values of blockdiag(P, 1), largest first: those of P = [[a, b], [c, d]], and 1."""
+    total, det = a * a + b * b + c * c + d * d, a * d - b * c
+    spread = ops.sqrt(ops.maximum(total * total - 4.0 * det * det, 0.0))
+    planar_max = ops.sqrt((total + spread) / 2.0)
+    planar_min = ops.sqrt(ops.maximum((total - spread) / 2.0, 0.0))
+    top, bottom = ops.maximum(planar_max, 1.0), ops.minimum(planar_min, 1.0)
+    return top, planar_max + planar_min + 1.0 - top - bottom, bottom
+
+
+class _Backend:
+    """Elementwise maths on Python floats (one configuration) or numpy arrays (a batch)."""
+
+    def __init__(self, module: Any, minimum: Any, maximum: Any, ratio_or_inf: Any) -> None:
+        self.sin, self.cos, self.sqrt = module.sin, module.cos, module.sqrt
+        self.abs, self.minimum, self.maximum, self.ratio_or_inf = (
+            abs,
+            minimum,
+            maximum,
+            ratio_or_inf,
+        )
+
+
+def _ratio_or_inf_arrays(top: Array, bottom: Array) -> Array:
+    infinite = np.full_like(top, np.inf)
+    return np.divide(top, bottom, out=infinite, where=bottom > SINGULAR_MANIPULABILITY)
+
+
+_FLOATS = _Backend(
+    math,
+    min,
+    max,
+    lambda top, bottom: top / bottom if bottom > SINGULAR_MANIPULABILITY else math.inf,
+)
+_ARRAYS = _Backend(np, np.minimum, np.maximum, _ratio_or_inf_arrays)
+
+
+def _split(
+    values: ArrayLike, name: str, *, like: Any = None
+) -> tuple[_Backend, tuple[Any, Any, Any]]:
+    """The three columns of a (3,) or (N, 3) input: Python floats for one row, arrays for N.
+
+    With `like` (a column computed from q), check that the rows go with q: one row for all, or
+    one row per configuration.
+    """
+    array = configurations(values, name)
+    if (like is not None and array.ndim == 2 and array.shape[0] != np.size(like)) or (
+        like is not None and array.ndim == 2 and np.ndim(like) == 0
+    ):
+        raise ValueError(f"{name} has {array.shape[0]} rows, q has {np.size(like)}")
+    if array.ndim == 1:
+        first, second, third = array.tolist()
+        return _FLOATS, (first, second, third)
+    return _ARRAYS, (array[:, 0], array[:, 1], array[:, 2])
+
+
+def _columns(*values: Any) -> Array:
+    """Stack elementwise results as the last axis: (k,) for one configuration, (N, k) for N."""
+    if not any(isinstance(v, np.ndarray) for v in values):
+        return np.array(values, dtype=np.float64)
+    return np.stack(np.broadcast_arrays(*values), axis=-1)
+
+
+def configurations(values: ArrayLike, name: str) -> Array:
+    """values as a float array of shape (3,) or (N, 3), or ValueError."""
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim not in (1, 2) or array.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape (3,) or (N, 3), got {array.shape}")
+    return array
+
+
+@functools.cache
+def default_kinematics() -> Kinematics:
+    """The kinematics of velkin's own URDF, built once."""
+    return Kinematics()
