@@ -75,7 +75,7 @@ class RobotReply(Message, kw_only=True):
     urdf: str
 
 
-class StatusRequest(Request, kw_only=True):
+class SimStatusRequest(Request, kw_only=True):
     """Ask how the simulator is running."""
 
 
@@ -100,7 +100,7 @@ EFFORT = Topic("sim/effort", EffortCommand)
 LATEST_STATE = Endpoint("sim/joint_states", LatestStateRequest, JointState)
 RESET = Endpoint("sim/reset", ResetRequest, ResetReply)
 ROBOT = Endpoint("sim/robot", RobotRequest, RobotReply)
-STATUS = Endpoint("sim/status", StatusRequest, SimStatus)
+STATUS = Endpoint("sim/status", SimStatusRequest, SimStatus)
 
 ENDPOINTS = (LATEST_STATE, RESET, ROBOT, STATUS)
 TOPICS = (JOINT_STATES, EFFORT)

@@ -11,6 +11,7 @@ from velkin import __version__
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("velkin.up", "start router, simulator, kinematics and controller together"),
     "router": ("velkin.router", "run a Zenoh router (a Python session in router mode)"),
     "kinematics": (
         "velkin.kinematics_service",
@@ -18,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "sim": ("velkin.sim.service", "simulate the arm in pybullet and publish its joint states"),
     "controller": ("velkin.controller", "control the arm's joint velocities (PID + feed-forward)"),
+    "scenario": ("velkin.scenario", "run the original's Task 3 on a running stack and measure it"),
     "call": ("velkin.call", "send one request to a velkin queryable and print the reply"),
 }
 

@@ -25,7 +25,14 @@ import numpy as np
 import zenoh
 
 from velkin.control_law import Gains
-from velkin.controller_core import PROFILES, ZERO, ControllerCore, KinematicsUnavailable, Profile
+from velkin.controller_core import (
+    DEFAULT_ACCELERATION_LIMITS,
+    PROFILES,
+    ZERO,
+    ControllerCore,
+    KinematicsUnavailable,
+    Profile,
+)
 from velkin.process import setup_logging, stop_event_on_signals
 from velkin.rpc import Service, ServiceError, alive_key, error_text
 from velkin.schemas import controller as msg
@@ -53,7 +60,7 @@ class ControllerConfig:
     profile: Profile
     kinematics_timeout_s: float = 0.1
     stale_after_s: float = 0.1
-    acceleration_limit: float = 10.0
+    acceleration_limits: tuple[float, ...] = DEFAULT_ACCELERATION_LIMITS
 
 
 class KinematicsClient:
@@ -297,7 +304,7 @@ def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) 
             default_kinematics(),
             dynamics,
             kinematics,
-            acceleration_limit=config.acceleration_limit,
+            acceleration_limits=config.acceleration_limits,
         )
         handlers = ControllerHandlers(core, kinematics)
         service = Service(session, namespace, "controller")
@@ -352,10 +359,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="switch the model feed-forward off (gravity, damping, inertia)",
     )
     parser.add_argument(
-        "--acceleration-limit",
-        type=float,
-        default=10.0,
-        help="reference acceleration limit, rad/s^2 and m/s^2 (default: %(default)s)",
+        "--acceleration-limits",
+        type=_triple,
+        default=DEFAULT_ACCELERATION_LIMITS,
+        metavar="A1,A2,A3",
+        help="reference acceleration limits per joint, rad/s^2 and m/s^2 (default: 4,8,8)",
     )
     parser.add_argument(
         "--kinematics-timeout-s",
@@ -390,7 +398,7 @@ def main(args: argparse.Namespace) -> int:
     config = ControllerConfig(
         profile=profile_from_args(args),
         kinematics_timeout_s=args.kinematics_timeout_s,
-        acceleration_limit=args.acceleration_limit,
+        acceleration_limits=tuple(args.acceleration_limits),
     )
     run(config, zenoh_options(args), stop_event_on_signals())
     return 0

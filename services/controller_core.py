@@ -22,6 +22,9 @@ from velkin.sim.kinematics import InverseMethod, Kinematics
 from velkin.sim.physics import Dynamics
 
 ZERO: Vector = (0.0, 0.0, 0.0)
+#: rad/s^2, rad/s^2, m/s^2: what the +-20 saturation can give joint 1 with the arm stretched
+#: (about 4.6 kg m^2), joint 2 with joint 1's coupling, and joint 3 on top of its weight.
+DEFAULT_ACCELERATION_LIMITS: Vector = (4.0, 8.0, 8.0)
 
 
 class KinematicsUnavailable(RuntimeError):
@@ -140,7 +143,7 @@ class ControllerCore:
         dynamics: Dynamics,
         inverse_velocity: InverseVelocity,
         *,
-        acceleration_limit: float = 10.0,
+        acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,
     ) -> None:
         self.profile = profile
         self.gains = profile.gains
@@ -153,7 +156,7 @@ class ControllerCore:
             lower=model.position_lower,
             upper=model.position_upper,
             velocity=model.velocity_limits,
-            acceleration=(acceleration_limit,) * 3,
+            acceleration=acceleration_limits,
         )
         self.damping = model.damping
         self.command = Command()

@@ -5,17 +5,19 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import msgspec
 import numpy as np
+import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
 from velkin.rpc import Service, ServiceError
 from velkin.schemas import kinematics as msg
 from velkin.schemas.base import decode
-from velkin.schemas.sim import JOINT_STATES, JointState
+from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.sim.kinematics import (
     Array,
@@ -52,29 +54,62 @@ def _nullable(values: Array) -> Any:
     return [float(v) if np.isfinite(v) else None for v in values]
 
 
-class KinematicsHandlers:
-    """The five queries, answered from the library; q defaults to the latest joint state."""
+class LatestJointState:
+    """The latest joint state, followed only from the first time somebody needs it.
 
-    def __init__(self, config: KinematicsConfig, kinematics: Kinematics | None = None) -> None:
-        self.config = config
-        self.kinematics = kinematics or default_kinematics()
-        self.latest_q: list[float] | None = None
+    Most callers give q (the controller always does); following the simulator's 1 kHz stream for
+    them would cost this process a wake-up every period. The first call without q asks the
+    simulator for its latest state and from then on follows NS/sim/joint_states.
+    """
+
+    def __init__(self, session: zenoh.Session | None, namespace: str) -> None:
+        self.session, self.namespace = session, namespace
+        self.position: list[float] | None = None
+        self._subscriber: Any = None
+        self._lock = threading.Lock()
 
     def on_joint_state(self, data: bytes) -> None:
-        """Keep the latest measured configuration (one reference assignment: thread-safe)."""
+        """Keep the state's configuration (one reference assignment: thread-safe)."""
         try:
-            self.latest_q = decode(data, JointState).position
+            self.position = decode(data, JointState).position
         except (msgspec.ValidationError, msgspec.DecodeError) as error:
             log.warning("ignoring a joint state that does not decode: %s", error)
 
+    def __call__(self) -> list[float] | None:
+        if self._subscriber is None and self.session is not None:
+            with self._lock:
+                if self._subscriber is None:
+                    self._subscriber = self.session.declare_subscriber(
+                        JOINT_STATES.key_in(self.namespace),
+                        lambda sample: self.on_joint_state(sample.payload.to_bytes()),
+                    )
+                    for reply in self.session.get(LATEST_STATE.key_in(self.namespace), timeout=0.5):
+                        if reply.ok is not None:
+                            self.on_joint_state(reply.ok.payload.to_bytes())
+        return self.position
+
+
+class KinematicsHandlers:
+    """The five queries, answered from the library; q defaults to the latest joint state."""
+
+    def __init__(
+        self,
+        config: KinematicsConfig,
+        latest: Callable[[], list[float] | None],
+        kinematics: Kinematics | None = None,
+    ) -> None:
+        self.config = config
+        self.latest = latest
+        self.kinematics = kinematics or default_kinematics()
+
     def _q(self, q: list[Any] | None) -> Array:
         if q is None:
-            if self.latest_q is None:
+            q = self.latest()
+            if q is None:
                 raise ServiceError(
                     "no joint state yet: give `q`, or start the simulator (it publishes "
                     "sim/joint_states)"
                 )
-            q = self.latest_q
         return _shaped(q, "q")
 
     def forward_position(self, request: msg.ForwardPositionRequest) -> msg.ForwardPositionReply:
@@ -144,26 +179,22 @@ class KinematicsHandlers:
         )
 
 
-def serve(session: Any, namespace: str, handlers: KinematicsHandlers) -> Service:
-    """Declare the kinematics queryables and the joint-state subscriber on an open session."""
+def serve(session: zenoh.Session, namespace: str, config: KinematicsConfig) -> Service:
+    """Declare the kinematics queryables on an open session."""
+    handlers = KinematicsHandlers(config, LatestJointState(session, namespace))
     service = Service(session, namespace, "kinematics")
     service.serve(msg.FORWARD_POSITION, handlers.forward_position)
     service.serve(msg.INVERSE_POSITION, handlers.inverse_position)
     service.serve(msg.JACOBIAN, handlers.jacobian)
     service.serve(msg.FORWARD_VELOCITY, handlers.forward_velocity)
     service.serve(msg.INVERSE_VELOCITY, handlers.inverse_velocity)
-    service.keep(
-        session.declare_subscriber(
-            JOINT_STATES.key_in(namespace), lambda s: handlers.on_joint_state(s.payload.to_bytes())
-        )
-    )
     return service
 
 
 def run(config: KinematicsConfig, options: ZenohOptions, stop: threading.Event) -> None:
     """Serve until `stop` is set."""
     with open_session(options) as session:
-        service = serve(session, options.namespace, KinematicsHandlers(config))
+        service = serve(session, options.namespace, config)
         service.ready()
         stop.wait()
         log.info("stopping after %d calls", service.calls_served)

@@ -147,12 +147,20 @@ class Service:
 def call_raw(
     session: zenoh.Session, key: str, payload: bytes, *, timeout_s: float
 ) -> tuple[bool, bytes]:
-    """Send a payload to a queryable: (ok, reply body). Raises NoReply when nothing answers."""
-    for reply in session.get(key, payload=payload, encoding=JSON, timeout=timeout_s):
-        if reply.ok is not None:
-            return True, reply.ok.payload.to_bytes()
-        if reply.err is not None:
-            return False, reply.err.payload.to_bytes()
+    """Send a payload to a queryable: (ok, reply body). Raises NoReply when nothing answers.
+
+    A session that has just opened may not know the route to a queryable yet, and then its query
+    ends at once with no reply; it is sent again until the timeout. Every velkin queryable answers
+    each query it receives, so a query that got no reply was never served and is safe to resend.
+    """
+    deadline = time.monotonic() + timeout_s
+    while (remaining := deadline - time.monotonic()) > 0:
+        for reply in session.get(key, payload=payload, encoding=JSON, timeout=remaining):
+            if reply.ok is not None:
+                return True, reply.ok.payload.to_bytes()
+            if reply.err is not None:
+                return False, reply.err.payload.to_bytes()
+        time.sleep(min(0.05, max(deadline - time.monotonic(), 0.0)))
     raise NoReply(f"no reply from {key} within {timeout_s} s (is the service running?)")
 
 

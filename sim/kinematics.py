@@ -240,9 +240,21 @@ class Kinematics:
 
     def jacobian(self, q: ArrayLike) -> Array:
         """6x3 geometric Jacobian (rows vx, vy, vz, wx, wy, wz), closed form."""
-        _, a, b, c, d = self._planar(q)
-        rows = (a, b, 0.0, c, d, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0)
-        return _columns(*rows).reshape((*np.shape(a), 6, 3))
+        ops, a, b, c, d = self._planar(q)
+        if ops is _FLOATS:
+            rows = [
+                [a, b, 0.0],
+                [c, d, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0] * 3,
+                [0.0] * 3,
+                [1.0, 1.0, 0.0],
+            ]
+            return np.array(rows, dtype=np.float64)
+        jacobian = np.zeros((np.size(a), 6, 3))
+        jacobian[:, 0, 0], jacobian[:, 0, 1], jacobian[:, 1, 0], jacobian[:, 1, 1] = a, b, c, d
+        jacobian[:, 2, 2] = jacobian[:, 5, 0] = jacobian[:, 5, 1] = 1.0
+        return jacobian
 
     def manipulability(self, q: ArrayLike) -> Array:
         """w = sqrt(det(Jv Jv^T)) of the linear block: |det P| here, a1 a2 |sin q2|."""

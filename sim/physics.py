@@ -73,6 +73,7 @@ class Physics(_Client):
         self.effort_limits = np.array(self.model.effort_limits)
         self.holding = False
         self.applied = np.zeros(len(self.joint_indices))
+        self._forces = [0.0] * len(self.joint_indices)
         pybullet.setTimeStep(step_s, physicsClientId=self.client)
         for link in range(-1, pybullet.getNumJoints(self.body, physicsClientId=self.client)):
             pybullet.changeDynamics(
@@ -107,20 +108,14 @@ class Physics(_Client):
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def apply_effort(self, effort: ArrayLike) -> Array:
-        """Command joint efforts for the next steps, clipped to the URDF's effort limits."""
+        """Set the joint efforts for the next steps, clipped to the URDF's effort limits."""
         if self.holding:
             self._release()
         clipped: Array = np.minimum(
             np.maximum(np.asarray(effort, float), -self.effort_limits), self.effort_limits
         )
-        pybullet.setJointMotorControlArray(
-            self.body,
-            self.joint_indices,
-            pybullet.TORQUE_CONTROL,
-            forces=clipped.tolist(),
-            physicsClientId=self.client,
-        )
         self.applied = clipped
+        self._forces = clipped.tolist()
         return clipped
 
     def hold(self) -> None:
@@ -138,6 +133,14 @@ class Physics(_Client):
     def step(self, count: int = 1) -> None:
         """Advance the physics by `count` steps under the efforts (or the hold) in force."""
         for _ in range(count):
+            if not self.holding:  # pybullet applies a torque command for one step only
+                pybullet.setJointMotorControlArray(
+                    self.body,
+                    self.joint_indices,
+                    pybullet.TORQUE_CONTROL,
+                    forces=self._forces,
+                    physicsClientId=self.client,
+                )
             pybullet.stepSimulation(physicsClientId=self.client)
         if self.holding:
             states = pybullet.getJointStates(

@@ -1,0 +1,46 @@
+# velkin's two commands, from a fresh clone:
+#   make demo   set up, then run the original's Task 3 end to end (velkin demo)
+#   make test   set up, then run ruff, mypy strict and the whole test suite
+# Set-up is a virtual environment in .venv with velkin installed in editable mode.
+
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+
+.PHONY: demo test setup lint types pytest schemas bench clean
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip setuptools wheel
+	$(BIN)/python -m pip install --quiet -e '.[dev]' --config-settings editable_mode=strict
+	touch $@
+
+# A strict editable install links each module into build/; relinking picks up new modules.
+setup: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e . --config-settings editable_mode=strict
+
+demo: setup
+	$(BIN)/velkin demo
+
+test: setup lint types pytest
+
+lint:
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+types:
+	$(BIN)/mypy -p velkin
+	$(BIN)/mypy tests benchmarks
+
+pytest:
+	$(BIN)/python -m pytest
+
+schemas: setup
+	$(BIN)/python -m velkin.schemas.generate
+
+bench: setup
+	$(BIN)/python benchmarks/kinematics_service.py
+	$(BIN)/python benchmarks/control_loop.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache .hypothesis

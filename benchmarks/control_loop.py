@@ -1,0 +1,193 @@
+"""The control loop's speed: lockstep across processes beside the same loop in one process, and
+realtime at 1 kHz (achieved rate, period jitter, missed periods) beside an empty loop paced the same
+way in the same run (benchmarks/pacing_baseline.py), which shows what the machine itself allows.
+
+    python benchmarks/control_loop.py [--lockstep-s 5] [--realtime-s 30] [--json]
+
+Lockstep: `velkin up --clock lockstep` (router, simulator, kinematics, controller as processes of
+their own) with the tool commanded at 0.05 m/s, so that every period also asks the kinematics
+service; steps per second are counted from the joint states this process receives, in 1 s windows.
+The floor beside it is the same simulator and controller in one process, without Zenoh.
+Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
+status gives jitter (how late each period started) and missed periods (over one period late).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+from stats import print_json, print_table
+
+from velkin.launch import Stack, free_loopback_port
+from velkin.local_loop import control_loop
+from velkin.rpc import call
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.session import open_session
+from velkin.up import UpConfig, start_stack
+
+VELOCITY = (0.0, 0.05, 0.0)
+
+
+def in_process_steps_per_s(steps: int) -> float:
+    """The floor: simulator and controller in this process, no Zenoh, tool mode."""
+    with control_loop() as loop:
+        loop.core.set_command("end_effector_velocity", VELOCITY, None)
+        loop.run(0.1)
+        started = time.perf_counter()
+        loop.run(steps * loop.simulator.config.period_s)
+        return steps / (time.perf_counter() - started)
+
+
+class StateCounter:
+    """Counts the joint states a stack publishes, in wall-clock windows."""
+
+    def __init__(self, session: zenoh.Session, namespace: str) -> None:
+        self.count = 0
+        self._lock = threading.Lock()
+        self.subscriber = session.declare_subscriber(
+            sim.JOINT_STATES.key_in(namespace), self._on_state
+        )
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        with self._lock:
+            self.count += 1
+
+    def rates(self, windows: int, window_s: float = 1.0) -> list[float]:
+        rates = []
+        for _ in range(windows):
+            with self._lock:
+                before = self.count
+            time.sleep(window_s)
+            with self._lock:
+                rates.append((self.count - before) / window_s)
+        return rates
+
+
+def run_stack(clock: str, seconds: float, logs: Path) -> dict[str, Any]:
+    """Start a stack, command the tool, measure for `seconds`, and return what was seen."""
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}", clock=clock, log_dir=logs / clock
+    )
+    with Stack(config.options, log_dir=config.log_dir) as stack:
+        start_stack(config, stack)
+        with open_session(config.options) as session:
+            counter = StateCounter(session, config.namespace)
+            call(
+                session,
+                config.namespace,
+                control.END_EFFECTOR_VELOCITY,
+                control.EndEffectorVelocityCommand(vx=VELOCITY[0], vy=VELOCITY[1], vz=VELOCITY[2]),
+            )
+            time.sleep(1.0)
+            before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
+            baseline = subprocess.Popen(
+                [
+                    sys.executable,
+                    str(Path(__file__).with_name("pacing_baseline.py")),
+                    "--seconds",
+                    str(seconds),
+                ],
+                stdout=subprocess.PIPE,
+            )
+            started = time.monotonic()
+            rates = counter.rates(max(1, round(seconds)))
+            elapsed = time.monotonic() - started
+            machine = json.loads(baseline.communicate(timeout=seconds + 30)[0])
+            after = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
+            status = call(session, config.namespace, control.STATUS, control.StatusRequest())
+    periods = after.periods - before.periods
+    return {
+        "windows_steps_per_s": rates,
+        "median_steps_per_s": float(np.median(rates)),
+        "periods": periods,
+        "achieved_hz": periods / elapsed,
+        "late_periods": after.late_periods - before.late_periods,
+        "missed_fraction": (after.late_periods - before.late_periods) / max(periods, 1),
+        "jitter_p50_us": after.jitter_p50_us,
+        "jitter_p99_us": after.jitter_p99_us,
+        "holds": after.holds,
+        "controller_halted_because": status.halted_because,
+        "empty_loop_baseline": machine,
+    }
+
+
+def _baseline_text(machine: dict[str, Any]) -> str:
+    missed = 100 * machine["missed"] / max(machine["periods"], 1)
+    return (
+        f"missed {machine['missed']} of {machine['periods']} ({missed:.3f} %), "
+        f"jitter p50 {machine['jitter_p50_us']:.0f} us, p99 {machine['jitter_p99_us']:.0f} us"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--lockstep-s", type=float, default=5.0, help="lockstep measurement (default: 5)"
+    )
+    parser.add_argument(
+        "--realtime-s", type=float, default=30.0, help="realtime measurement (default: 30)"
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = parser.parse_args()
+    floor = in_process_steps_per_s(5000)
+    with tempfile.TemporaryDirectory() as logs:
+        lockstep = run_stack("lockstep", args.lockstep_s, Path(logs))
+        realtime = (
+            run_stack("realtime", args.realtime_s, Path(logs)) if args.realtime_s > 0 else None
+        )
+    result = {"in_process_steps_per_s": floor, "lockstep": lockstep, "realtime": realtime}
+    if args.json:
+        print_json(result)
+        return 0
+    rates = lockstep["windows_steps_per_s"]
+    print_table(
+        "Lockstep across processes, tool mode (target: >= 1000 steps/s)",
+        [
+            (
+                "separate processes over Zenoh",
+                f"median {lockstep['median_steps_per_s']:.0f} steps/s "
+                f"(windows {min(rates):.0f} .. {max(rates):.0f})",
+            ),
+            ("one process, no Zenoh (floor)", f"{floor:.0f} steps/s"),
+            ("ratio processes / one process", f"{lockstep['median_steps_per_s'] / floor:.3f}"),
+        ],
+    )
+    if realtime is not None:
+        print_table(
+            f"Realtime at 1 kHz for {args.realtime_s:.0f} s (target: < 0.1 % missed periods)",
+            [
+                (
+                    "achieved rate",
+                    f"{realtime['achieved_hz']:.1f} Hz over {realtime['periods']} periods",
+                ),
+                (
+                    "period start jitter",
+                    f"p50 {realtime['jitter_p50_us']:.0f} us, "
+                    f"p99 {realtime['jitter_p99_us']:.0f} us",
+                ),
+                (
+                    "missed periods (> 1 period late)",
+                    f"{realtime['late_periods']} ({100 * realtime['missed_fraction']:.3f} %)",
+                ),
+                ("an empty 1 kHz loop, same run", _baseline_text(realtime["empty_loop_baseline"])),
+                ("watchdog holds", str(realtime["holds"])),
+            ],
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

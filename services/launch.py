@@ -1,0 +1,178 @@
+"""Starting and stopping velkin processes: each a real subprocess, stopped by its own process id.
+
+Children are started with `subprocess` (never forked from a process that holds a Zenoh session),
+in sessions of their own so that a Ctrl-C in the terminal reaches them only through the launcher,
+and stopped with SIGINT, then SIGTERM, then SIGKILL, each after a grace period.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Self
+
+import zenoh
+
+from velkin.rpc import wait_for_services
+from velkin.session import ZenohOptions
+
+log = logging.getLogger("velkin.launch")
+
+
+def free_loopback_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def connect_endpoint_for(listen: str) -> str:
+    """Where a local process connects to reach a router listening on `listen`."""
+    protocol, _, address = listen.partition("/")
+    host, _, port = address.rpartition(":")
+    if not port.isdigit() or port == "0":
+        raise ValueError(f"the router must listen on a fixed port, not {listen!r}")
+    if host in ("0.0.0.0", "[::]", ""):
+        host = "127.0.0.1"
+    return f"{protocol}/{host}:{port}"
+
+
+def velkin_command(subcommand: str, *arguments: str) -> list[str]:
+    """The command line that runs `velkin SUBCOMMAND ...` with this interpreter."""
+    return [sys.executable, "-m", "velkin.cli", subcommand, *arguments]
+
+
+@dataclass
+class Child:
+    """One started process."""
+
+    name: str
+    process: subprocess.Popen[bytes]
+    log_path: Path | None = None
+    log_file: IO[bytes] | None = field(default=None, repr=False)
+
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+
+def stop_process(process: subprocess.Popen[bytes], *, grace_s: float = 5.0) -> int:
+    """Stop one process we started: SIGINT, then SIGTERM, then SIGKILL. Its exit code."""
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        if process.poll() is not None:
+            break
+        with contextlib.suppress(ProcessLookupError):
+            process.send_signal(signum)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            process.wait(timeout=grace_s)
+    return process.wait()
+
+
+class Stack:
+    """velkin processes started together and stopped together, last started first stopped."""
+
+    def __init__(self, options: ZenohOptions, *, log_dir: Path | None = None) -> None:
+        self.options = options
+        self.log_dir = log_dir
+        self.children: list[Child] = []
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+
+    def start(self, name: str, subcommand: str, *arguments: str, zenoh_flags: bool = True) -> Child:
+        """Start `velkin SUBCOMMAND ARGUMENTS` with this stack's Zenoh flags."""
+        flags = self.options.to_flags() if zenoh_flags else []
+        return self.start_command(name, velkin_command(subcommand, *arguments, *flags))
+
+    def start_command(self, name: str, command: list[str]) -> Child:
+        """Start any command as one of this stack's processes, its output in NAME.log."""
+        log_path = None if self.log_dir is None else self.log_dir / f"{name}.log"
+        log_file = None if log_path is None else log_path.open("ab")
+        process = subprocess.Popen(
+            command,
+            stdin=subprocess.DEVNULL,
+            stdout=log_file,
+            stderr=log_file,
+            start_new_session=True,
+        )
+        child = Child(name, process, log_path, log_file)
+        self.children.append(child)
+        log.info("started %s (pid %d)", name, process.pid)
+        return child
+
+    def start_router(self, listen: str) -> Child:
+        """Start `velkin router` on `listen` and wait until it accepts connections."""
+        child = self.start("router", "router", "--listen", listen, zenoh_flags=False)
+        wait_for_router(connect_endpoint_for(listen), child=child)
+        return child
+
+    def wait_ready(
+        self, session: zenoh.Session, services: list[str], *, timeout_s: float = 30.0
+    ) -> None:
+        """Block until each service's liveliness token is up, or raise naming what failed."""
+        try:
+            wait_for_services(session, self.options.namespace, services, timeout_s=timeout_s)
+        except TimeoutError as error:
+            raise RuntimeError(f"{error}; {self.describe_failures()}") from None
+
+    def describe_failures(self) -> str:
+        """Which children have exited, and where their logs are."""
+        dead = [
+            f"{c.name} exited with {c.process.returncode}"
+            + (f" (log: {c.log_path})" if c.log_path else "")
+            for c in self.children
+            if not c.running()
+        ]
+        return "; ".join(dead) or "every process is still running"
+
+    def stop(self, *, grace_s: float = 5.0) -> dict[str, int]:
+        """Stop every child, last started first; their exit codes by name."""
+        codes = {}
+        for child in reversed(self.children):
+            codes[child.name] = stop_process(child.process, grace_s=grace_s)
+            if child.log_file is not None:
+                child.log_file.close()
+        self.children.clear()
+        return codes
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        value: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()
+
+
+def wait_for_router(endpoint: str, *, child: Child | None = None, timeout_s: float = 20.0) -> None:
+    """Block until a Zenoh client can connect to `endpoint`."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with zenoh.open(config):
+                return
+        except zenoh.ZError:
+            if child is not None and not child.running():
+                raise RuntimeError(
+                    f"the router exited with {child.process.returncode}"
+                    + (f" (log: {child.log_path})" if child.log_path else "")
+                ) from None
+            if time.monotonic() > deadline:
+                raise TimeoutError(
+                    f"no router answered at {endpoint} within {timeout_s} s"
+                ) from None
+            time.sleep(0.1)

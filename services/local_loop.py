@@ -1,0 +1,76 @@
+"""The control loop in one process, without Zenoh: the Simulator and the ControllerCore in lockstep.
+
+The floor that the multi-process loop is measured against (benchmarks/), and a quick way for tests
+to drive the real controller on the real physics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+from velkin.controller_core import ControllerCore, KinematicsUnavailable, Profile, velkin_profile
+from velkin.schemas.controller import ControllerReference
+from velkin.schemas.sim import EffortCommand, JointState
+from velkin.sim.kinematics import InverseMethod, default_kinematics
+from velkin.sim.physics import Dynamics, Physics
+from velkin.sim.service import SimConfig, Simulator
+
+
+class LibraryKinematics:
+    """The kinematics service's answer, computed here; `available` switches it off like a crash."""
+
+    def __init__(self) -> None:
+        self.available = True
+        self.calls = 0
+
+    def __call__(self, q: list[float], velocity: list[float], method: InverseMethod) -> list[float]:
+        if not self.available:
+            raise KinematicsUnavailable("the kinematics service is not running")
+        self.calls += 1
+        qdot: list[float] = (
+            default_kinematics().inverse_velocity(q, velocity, method=method).qdot.tolist()
+        )
+        return qdot
+
+
+@dataclass
+class Loop:
+    """Run periods and keep what they published."""
+
+    simulator: Simulator
+    core: ControllerCore
+    kinematics: LibraryKinematics
+    states: list[JointState] = field(default_factory=list)
+    efforts: list[EffortCommand] = field(default_factory=list)
+    references: list[ControllerReference] = field(default_factory=list)
+
+    def run(self, seconds: float) -> None:
+        for _ in range(round(seconds / self.simulator.config.period_s)):
+            state = self.simulator.state
+            effort, reference = self.core.update(state)
+            self.efforts.append(effort)
+            if reference is not None:
+                self.references.append(reference)
+            self.simulator.on_effort(effort)
+
+
+@contextmanager
+def control_loop(
+    profile: Profile | None = None,
+    *,
+    initial_q: tuple[float, float, float] = (0.0, 1.5707963267948966, 1.0),
+) -> Iterator[Loop]:
+    """A lockstep loop of the real simulator and controller core, all in this process."""
+    with Physics() as physics, Dynamics() as dynamics:
+        loop_states: list[JointState] = []
+        simulator = Simulator(
+            physics, SimConfig(clock="lockstep", initial_q=initial_q), loop_states.append
+        )
+        kinematics = LibraryKinematics()
+        core = ControllerCore(
+            profile or velkin_profile(), default_kinematics(), dynamics, kinematics
+        )
+        loop = Loop(simulator, core, kinematics, states=loop_states)
+        yield loop

@@ -1,0 +1,111 @@
+"""`velkin up`: router, simulator, kinematics and controller, started together on one machine.
+
+The router listens on --listen (default tcp/127.0.0.1:7447) and every process it starts connects
+there, so that two stacks can run side by side on different ports. Ctrl-C stops them all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from velkin.launch import Stack, connect_endpoint_for
+from velkin.process import setup_logging, stop_event_on_signals
+from velkin.session import DEFAULT_NAMESPACE, DEFAULT_ROUTER_ENDPOINT, ZenohOptions, check_namespace
+from velkin.session import open_session as open_zenoh_session
+
+log = logging.getLogger("velkin.up")
+SERVICES = ("sim", "kinematics", "controller")
+
+
+@dataclass(frozen=True)
+class UpConfig:
+    """What `velkin up` starts, and how."""
+
+    namespace: str = DEFAULT_NAMESPACE
+    listen: str = DEFAULT_ROUTER_ENDPOINT
+    clock: str = "realtime"
+    profile: str = "velkin"
+    period_s: float = 0.001
+    log_dir: Path | None = None
+
+    @property
+    def options(self) -> ZenohOptions:
+        """The Zenoh options of every process but the router."""
+        return ZenohOptions(namespace=self.namespace, connect=(connect_endpoint_for(self.listen),))
+
+
+def start_stack(config: UpConfig, stack: Stack) -> None:
+    """Start the router, then the services, and return once all of them are ready."""
+    stack.start_router(config.listen)
+    stack.start("sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s))
+    stack.start("kinematics", "kinematics")
+    stack.start("controller", "controller", "--profile", config.profile)
+    with open_zenoh_session(config.options) as session:
+        stack.wait_ready(session, list(SERVICES))
+
+
+def run(config: UpConfig, stop: threading.Event) -> int:
+    """Run the stack until `stop` is set or one of its processes dies."""
+    with Stack(config.options, log_dir=config.log_dir) as stack:
+        start_stack(config, stack)
+        log.info(
+            "stack ready under %s/ (router %s, clock %s, profile %s); try: velkin call "
+            "controller/status --connect %s",
+            config.namespace,
+            config.listen,
+            config.clock,
+            config.profile,
+            connect_endpoint_for(config.listen),
+        )
+        while not stop.wait(0.5):
+            dead = [c for c in stack.children if not c.running()]
+            if dead:
+                log.error("stopping the stack: %s", stack.describe_failures())
+                return 1
+        log.info("stopping the stack")
+    return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--namespace", default=DEFAULT_NAMESPACE, help="key prefix (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--listen",
+        default=DEFAULT_ROUTER_ENDPOINT,
+        metavar="ENDPOINT",
+        help="where the router listens; every process connects there (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--clock",
+        choices=("realtime", "lockstep"),
+        default="realtime",
+        help="the simulator's clock (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--profile",
+        choices=("velkin", "original"),
+        default="velkin",
+        help="the controller's profile (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--period-s", type=float, default=0.001, help="control period (default: 0.001)"
+    )
+    parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("up")
+    config = UpConfig(
+        namespace=check_namespace(args.namespace),
+        listen=args.listen,
+        clock=args.clock,
+        profile=args.profile,
+        period_s=args.period_s,
+        log_dir=args.log_dir,
+    )
+    return run(config, stop_event_on_signals())

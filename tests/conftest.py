@@ -1,0 +1,62 @@
+"""Shared fixtures: Zenoh sessions on loopback ports of their own, and stacks of real processes."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+from stacks import start_up_stack
+
+from velkin.launch import free_loopback_port
+from velkin.rpc import wait_for_services
+from velkin.session import open_session
+from velkin.up import UpConfig
+
+
+def loopback_config(
+    *, listen: list[str] | None = None, connect: list[str] | None = None
+) -> zenoh.Config:
+    """A peer config that stays on loopback with multicast off."""
+    config = zenoh.Config()
+    config.insert_json5("mode", '"peer"')
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("listen/endpoints", json.dumps(listen or []))
+    config.insert_json5("connect/endpoints", json.dumps(connect or []))
+    return config
+
+
+@pytest.fixture
+def session_pair() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    """Two Zenoh sessions in this process, one listening on a free loopback port, one connected."""
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    with (
+        zenoh.open(loopback_config(listen=[endpoint])) as server,
+        zenoh.open(loopback_config(connect=[endpoint])) as client,
+    ):
+        yield server, client
+
+
+@pytest.fixture
+def namespace(request: pytest.FixtureRequest) -> str:
+    """A namespace of this test's own."""
+    return "test_" + "".join(c if c.isalnum() else "_" for c in request.node.name)[:40]
+
+
+@pytest.fixture(scope="module")
+def lockstep_stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UpConfig]:
+    """One lockstep stack (router, sim, kinematics, controller) shared by a module's tests."""
+    stack, config = start_up_stack(tmp_path_factory.mktemp("stack"))
+    with stack:
+        yield config
+
+
+@pytest.fixture
+def stack_session(lockstep_stack: UpConfig) -> Iterator[zenoh.Session]:
+    """A session connected to the module's stack."""
+    with open_session(lockstep_stack.options) as session:
+        wait_for_services(
+            session, lockstep_stack.namespace, ["sim", "kinematics", "controller"], timeout_s=30
+        )
+        yield session

@@ -1,0 +1,182 @@
+"""The per-joint velocity law and the reference limiters, as pure functions."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from velkin.control_law import Gains, PidState, low_pass_alpha, pid_step, position_pd_effort
+from velkin.limits import (
+    ACCELERATION_LIMIT,
+    POSITION_LIMIT,
+    SINGULARITY,
+    VELOCITY_LIMIT,
+    Limits,
+    acceleration_limited,
+    limit_reference,
+    position_limited,
+    singularity_scale,
+    velocity_limited,
+)
+
+GAINS = Gains.make(kp=[50, 20, 10], ki=[0, 0, 0], kd=[0.15, 0, 0], saturation=[20, 20, 20])
+INF = math.inf
+LIMITS = Limits(
+    lower=(-INF, -INF, 0.0),
+    upper=(INF, INF, 2.1),
+    velocity=(2.0, 2.0, 10.0),
+    acceleration=(10.0,) * 3,
+)
+
+
+def step(
+    gains: Gains, state: PidState, reference: tuple[float, ...], velocity: tuple[float, ...]
+) -> tuple[tuple[float, ...], PidState]:
+    return pid_step(
+        gains,
+        state,
+        reference=reference,
+        velocity=velocity,
+        feedforward=(0.0, 0.0, 0.0),
+        dt_s=0.001,
+    )
+
+
+def test_proportional_action_and_saturation() -> None:
+    effort, _ = step(GAINS, PidState.zero(), (0.1, 0.1, 0.1), (0.0, 0.0, 0.0))
+    assert effort == pytest.approx((5.0, 2.0, 1.0))
+    effort, _ = step(GAINS, PidState.zero(), (10.0, -10.0, 0.0), (0.0, 0.0, 0.0))
+    assert effort == (20.0, -20.0, 0.0)
+
+
+def test_the_derivative_acts_on_the_measurement_so_a_reference_step_gives_no_kick() -> None:
+    _, state = step(GAINS, PidState.zero(), (0.0,) * 3, (0.0,) * 3)
+    stepped, _ = step(GAINS, state, (0.1, 0.0, 0.0), (0.0,) * 3)
+    assert stepped[0] == pytest.approx(50 * 0.1)  # Kp only: no Kd * d(error)/dt spike
+    moved, _ = step(GAINS, state, (0.0,) * 3, (0.01, 0.0, 0.0))
+    assert moved[0] < 50 * -0.01  # the measured acceleration is braked on top of Kp
+
+
+def test_the_integral_does_not_wind_up_while_saturated() -> None:
+    gains = GAINS.with_values(ki=[100.0, 100.0, 100.0])
+    state = PidState.zero()
+    for _ in range(1000):
+        effort, state = step(gains, state, (10.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert effort[0] == 20.0
+    assert state.integral[0] == 0.0, "saturated in the error's direction: no integration"
+    effort, state = step(gains, state, (0.0, 0.0, 0.0), (0.01, 0.0, 0.0))
+    assert effort[0] < 0, "no stored windup to unwind first"
+
+
+def test_an_integral_removes_a_steady_error() -> None:
+    gains = GAINS.with_values(ki=[0.0, 0.0, 50.0])
+    state = PidState.zero()
+    for _ in range(2000):
+        effort, state = step(gains, state, (0.0, 0.0, 0.01), (0.0, 0.0, 0.0))
+    assert effort[2] == pytest.approx(10 * 0.01 + 50 * 0.01 * 2.0, rel=1e-3)
+
+
+def test_inside_the_deadband_the_previous_effort_is_held() -> None:
+    gains = GAINS.with_values(deadband=[0.02, 0.02, 0.02])
+    state = PidState.zero(effort=(3.0, 2.0, 1.0))
+    effort, _ = step(gains, state, (0.01, 0.0, -0.015), (0.0, 0.0, 0.0))
+    assert effort == (3.0, 2.0, 1.0)
+
+
+@given(st.floats(0.1, 1000.0), st.floats(1e-4, 0.1))
+def test_low_pass_alpha_is_a_fraction(cutoff_hz: float, dt_s: float) -> None:
+    assert 0.0 < low_pass_alpha(cutoff_hz, dt_s) < 1.0
+    assert low_pass_alpha(0.0, dt_s) == 1.0
+
+
+def test_the_original_position_pd() -> None:
+    effort = position_pd_effort(
+        kp=(15, 9.5, 491),
+        kd=(17, 9.5, 60),
+        position=(0.1, 0.0, 1.0),
+        velocity=(0.0, 0.0, 0.1),
+        target=(0.0, 0.0, 1.00005),
+        deadband=1e-4,
+    )
+    assert effort == pytest.approx((-1.5, 0.0, -6.0))
+
+
+@given(st.lists(st.floats(-50, 50), min_size=3, max_size=3))
+def test_velocity_limiting_scales_the_whole_vector_keeping_its_direction(
+    reference: list[float],
+) -> None:
+    limited = velocity_limited(reference, LIMITS)
+    assert all(abs(v) <= limit + 1e-12 for v, limit in zip(limited, LIMITS.velocity, strict=True))
+    ratios = [a / b for a, b in zip(limited, reference, strict=True) if abs(b) > 1e-9]
+    assert max(ratios, default=1) == pytest.approx(min(ratios, default=1))
+
+
+def test_acceleration_limiting_moves_at_most_a_dt_per_period() -> None:
+    limited = acceleration_limited((1.0, 0.5, 0.0), (0.0, 0.0, 0.0), 0.001, LIMITS)
+    assert limited == pytest.approx((0.01, 0.005, 0.0))
+
+
+def test_joint3_brakes_before_its_limits_and_never_reaches_them() -> None:
+    assert position_limited((0.0, 0.0, 1.0), (0.0, 0.0, 1.0), LIMITS)[2] == 1.0
+    near_top = position_limited((0.0, 0.0, 1.0), (0.0, 0.0, 2.1 - 0.003), LIMITS)[2]
+    assert 0.0 < near_top < 0.11
+    assert position_limited((0.0, 0.0, 1.0), (0.0, 0.0, 2.099), LIMITS)[2] == 0.0
+    assert position_limited((0.0, 0.0, -1.0), (0.0, 0.0, 0.001), LIMITS)[2] == 0.0
+    assert position_limited((5.0, -5.0, 0.0), (100.0, -100.0, 1.0), LIMITS)[:2] == (5.0, -5.0)
+
+
+def test_singularity_scaling_only_slows_motion_toward_it() -> None:
+    assert singularity_scale(0.5, -1.0, LIMITS) == 1.0
+    assert singularity_scale(0.3, -1.0, LIMITS) == 1.0
+    assert singularity_scale(0.175, -1.0, LIMITS) == pytest.approx(0.5)
+    assert singularity_scale(0.05, -1.0, LIMITS) == 0.0
+    assert singularity_scale(0.01, -1.0, LIMITS) == 0.0
+    assert singularity_scale(0.01, +1.0, LIMITS) == 1.0, (
+        "driving out of a singularity is never slowed"
+    )
+
+
+def test_limit_reference_names_what_acted() -> None:
+    reference, active = limit_reference(
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+        position=(0.0, 1.0, 1.0),
+        manipulability=0.7,
+        approach_rate=None,
+        dt_s=0.001,
+        limits=LIMITS,
+    )
+    assert reference == (0.0, 0.0, 0.0) and active == []
+    reference, active = limit_reference(
+        (4.0, 0.0, 0.0),
+        (2.0, 0.0, 0.0),
+        position=(0.0, 0.1, 1.0),
+        manipulability=0.1,
+        approach_rate=-1.0,
+        dt_s=0.001,
+        limits=LIMITS,
+    )
+    assert active == [SINGULARITY, ACCELERATION_LIMIT]
+    reference, active = limit_reference(
+        (4.0, 0.0, 0.0),
+        (2.0, 0.0, 0.0),
+        position=(0.0, 1.0, 1.0),
+        manipulability=0.7,
+        approach_rate=-1.0,
+        dt_s=0.001,
+        limits=LIMITS,
+    )
+    assert active == [VELOCITY_LIMIT] and reference == (2.0, 0.0, 0.0)
+    _, active = limit_reference(
+        (0.0, 0.0, 1.0),
+        (0.0, 0.0, 0.0),
+        position=(0.0, 1.0, 2.0995),
+        manipulability=0.7,
+        approach_rate=None,
+        dt_s=0.001,
+        limits=LIMITS,
+    )
+    assert active == [POSITION_LIMIT]

@@ -1,0 +1,76 @@
+"""`velkin kinematics` as a real subprocess: it answers, and SIGINT stops it cleanly within 2 s."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from velkin.launch import Stack, free_loopback_port, stop_process, velkin_command
+from velkin.rpc import call_raw, wait_for_services
+from velkin.session import ZenohOptions, open_session
+
+
+def test_kinematics_process_answers_and_exits_cleanly_on_sigint(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    options = ZenohOptions(namespace="e2e", connect=(endpoint,))
+    with Stack(options, log_dir=tmp_path) as stack:
+        stack.start_router(endpoint.replace("tcp/", "tcp/"))
+        service = stack.start("kinematics", "kinematics")
+        with open_session(options) as session:
+            wait_for_services(session, "e2e", ["kinematics"], timeout_s=30)
+            ok, reply = call_raw(
+                session, "e2e/kinematics/jacobian", b'{"q": [0.3, 1.2, 1.0]}', timeout_s=5
+            )
+            assert ok and len(json.loads(reply)["jacobian"]) == 6
+        started = time.monotonic()
+        service.process.send_signal(signal.SIGINT)
+        code = service.process.wait(timeout=10)
+        assert time.monotonic() - started < 2.0
+        assert code == 0
+        assert "stopping after 1 calls" in (tmp_path / "kinematics.log").read_text()
+
+
+def test_velkin_call_prints_the_reply_and_exits_nonzero_on_errors(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    options = ZenohOptions(namespace="e2ecall", connect=(endpoint,))
+    with Stack(options, log_dir=tmp_path) as stack:
+        stack.start_router(endpoint)
+        stack.start("kinematics", "kinematics")
+        flags = ["--namespace", "e2ecall", "--connect", endpoint]
+        good = subprocess.run(
+            velkin_command("call", "kinematics/jacobian", "q=0.3,1.2,1.0", *flags),
+            capture_output=True,
+            timeout=60,
+            check=False,
+        )
+        assert good.returncode == 0, good.stderr
+        assert len(json.loads(good.stdout)["jacobian"]) == 6
+        bad = subprocess.run(
+            velkin_command("call", "kinematics/inverse_position", "position=3,0,1", *flags),
+            capture_output=True,
+            timeout=60,
+            check=False,
+        )
+        assert bad.returncode == 1 and b"unreachable" in bad.stderr
+        raw = subprocess.run(
+            velkin_command("call", "kinematics/forward_position", '{"q": [0, 0, 0.5]}', *flags),
+            capture_output=True,
+            timeout=60,
+            check=False,
+        )
+        assert raw.returncode == 0 and json.loads(raw.stdout)["position"] == [1.9, 0.0, 0.5]
+
+
+def test_stop_process_escalates_when_sigint_is_ignored() -> None:
+    code = (
+        "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+        "print('ready', flush=True); time.sleep(60)"
+    )
+    stubborn = subprocess.Popen(
+        ["python3", "-c", code], stdout=subprocess.PIPE, start_new_session=True
+    )
+    assert stubborn.stdout is not None and stubborn.stdout.readline() == b"ready\n"
+    assert stop_process(stubborn, grace_s=0.5) == -signal.SIGTERM

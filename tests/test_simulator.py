@@ -1,0 +1,123 @@
+"""The pybullet simulator: torque control as the URDF says, its own brake, lockstep and resets."""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+
+import pytest
+
+from velkin.rpc import ServiceError
+from velkin.schemas.sim import EffortCommand, JointState, ResetRequest
+from velkin.sim.physics import Dynamics, Physics
+from velkin.sim.service import SimConfig, Simulator
+
+
+def effort(seq: int, values: tuple[float, float, float]) -> EffortCommand:
+    return EffortCommand(seq=seq, stamp_ns=0, effort=list(values))
+
+
+def test_gravity_feed_forward_holds_joint3_and_zero_effort_lets_it_fall() -> None:
+    with Physics() as physics, Dynamics() as dynamics:
+        physics.reset([0.0, 1.0, 1.0], [0.0, 0.0, 0.0])
+        gravity = dynamics.gravity([0.0, 1.0, 1.0])
+        assert gravity[2] == pytest.approx(9.81, rel=1e-3), "link3's weight, from the URDF"
+        for _ in range(1000):
+            physics.apply_effort(dynamics.gravity(physics.state()[0].tolist()))
+            physics.step()
+        assert physics.state()[0][2] == pytest.approx(1.0, abs=1e-9)
+        for _ in range(300):
+            physics.apply_effort([0.0, 0.0, 0.0])
+            physics.step()
+        assert physics.state()[0][2] < 0.6, "with no effort joint 3 falls"
+
+
+def test_only_the_urdf_joint_damping_takes_energy_out() -> None:
+    """Kinetic energy falls as 0.7 N m s/rad on each joint says (no default link damping)."""
+    with Physics() as physics, Dynamics() as dynamics:
+        physics.reset([0.0, 0.5, 1.0], [1.0, 0.5, 0.0])
+
+        def energy() -> float:
+            q, qdot = physics.state()
+            return float(0.5 * qdot @ dynamics.mass_matrix(q.tolist()) @ qdot)
+
+        start, dissipated = energy(), 0.0
+        for _ in range(200):
+            q, qdot = physics.state()
+            physics.apply_effort(dynamics.gravity(q.tolist()))
+            physics.step()
+            dissipated += 0.7 * float(qdot @ qdot) * physics.step_s
+        assert start - energy() == pytest.approx(dissipated, rel=0.02)
+
+
+def test_efforts_are_clipped_to_the_urdf_limits() -> None:
+    with Physics() as physics:
+        applied = physics.apply_effort([500.0, -500.0, 500.0])
+        assert applied.tolist() == [100.0, -100.0, 50.0]
+
+
+def test_the_brake_stops_the_joints_and_joint3_does_not_fall() -> None:
+    with Physics() as physics:
+        physics.reset([0.0, 1.0, 1.2], [1.0, -1.0, 0.0])
+        physics.hold()
+        for _ in range(2000):
+            physics.step()
+        q, qdot = physics.state()
+        assert max(abs(v) for v in qdot) < 1e-6
+        assert q[2] == pytest.approx(1.2, abs=1e-6)
+        assert physics.applied[2] == pytest.approx(9.81, rel=1e-2)
+
+
+def make_simulator(clock: str = "lockstep") -> tuple[Simulator, list[JointState], Physics]:
+    physics = Physics()
+    published: list[JointState] = []
+    return Simulator(physics, SimConfig(clock=clock), published.append), published, physics  # type: ignore[arg-type]
+
+
+def test_lockstep_runs_a_period_only_for_the_effort_of_the_current_state() -> None:
+    simulator, published, physics = make_simulator()
+    with physics:
+        simulator.on_effort(effort(5, (0.0, 0.0, 9.81)))  # answers no state: ignored
+        assert simulator.seq == 0 and published == []
+        simulator.on_effort(effort(0, (0.0, 0.0, 9.81)))
+        assert simulator.seq == 1 and published[-1].seq == 1
+        assert published[-1].sim_time_s == pytest.approx(0.001)
+        assert published[-1].effort == pytest.approx([0.0, 0.0, 9.81])
+        assert simulator.status().periods == 1 and simulator.status().effort_commands == 2
+
+
+def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
+    simulator, published, physics = make_simulator()
+    with physics:
+        reply = simulator.reset(ResetRequest(q=[0.5, -0.5, 2.0]))
+        assert reply.state.position == pytest.approx([0.5, -0.5, 2.0])
+        assert published[-1] == reply.state
+        with pytest.raises(ServiceError, match=r"q\[2\] = 2.5 is outside joint3's limits"):
+            simulator.reset(ResetRequest(q=[0.0, 0.0, 2.5]))
+        assert simulator.state.position == pytest.approx([0.5, -0.5, 2.0])
+
+
+def test_realtime_holds_the_arm_when_efforts_stop_and_releases_it_when_they_return() -> None:
+    simulator, published, physics = make_simulator("realtime")
+    stop = threading.Event()
+    with physics:
+        runner = threading.Thread(target=simulator.run, args=(stop,))
+        runner.start()
+        try:
+            time.sleep(0.4)  # no effort at all: held from the first period on
+            assert simulator.state.held and simulator.holds == 1
+            height = simulator.state.position[2]
+            deadline = time.monotonic() + 0.3
+            while time.monotonic() < deadline:
+                simulator.on_effort(effort(simulator.seq, (0.0, 0.0, 9.81)))
+                time.sleep(0.005)
+            assert not simulator.state.held
+            time.sleep(0.4)  # efforts stopped again
+            assert simulator.state.held and simulator.holds == 2
+            assert simulator.state.position[2] == pytest.approx(height, abs=1e-3)
+        finally:
+            stop.set()
+            runner.join()
+    assert published[0].seq == 0
+    assert all(b.seq == a.seq + 1 for a, b in itertools.pairwise(published))

@@ -1,0 +1,71 @@
+"""The original's Task 3 over real processes in lockstep: velkin's figures and the original's."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from stacks import start_up_stack
+
+from velkin.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.session import ZenohOptions, open_session
+
+
+def run_on_new_stack(tmp_path: Path, profile: str, config: ScenarioConfig) -> Task3Figures:
+    stack, up = start_up_stack(tmp_path, profile=profile)
+    with (
+        stack,
+        open_session(ZenohOptions(namespace=up.namespace, connect=up.options.connect)) as session,
+    ):
+        figures = run_task3(session, up.namespace, config)
+    print(f"\n{figures.table()}")
+    (tmp_path / f"task3_{profile}.json").write_text(json.dumps(figures.__dict__, indent=2))
+    return figures
+
+
+@pytest.fixture(scope="module")
+def velkin_figures(tmp_path_factory: pytest.TempPathFactory) -> Task3Figures:
+    return run_on_new_stack(tmp_path_factory.mktemp("velkin"), "velkin", ScenarioConfig())
+
+
+def test_tool_velocity_tracks_within_1_mm_s_where_the_original_was_off_by_15(
+    velkin_figures: Task3Figures,
+) -> None:
+    assert velkin_figures.window_end_s - velkin_figures.window_start_s > 2.0, (
+        "a window long enough to judge"
+    )
+    assert velkin_figures.rms_error_x_mm_s <= 1.0
+    assert velkin_figures.rms_error_y_mm_s <= 1.0
+
+
+def test_at_rest_before_the_command_there_is_no_chattering(velkin_figures: Task3Figures) -> None:
+    assert velkin_figures.rest_max_speed_mm_s <= 1.0
+
+
+def test_joint3_holds_its_height_within_1_mm(velkin_figures: Task3Figures) -> None:
+    assert velkin_figures.joint3_max_deviation_mm <= 1.0
+
+
+def test_toward_full_stretch_it_stays_stable_within_limits_and_comes_to_rest(
+    velkin_figures: Task3Figures,
+) -> None:
+    assert velkin_figures.max_joint_speed_ratio <= 1.0
+    assert velkin_figures.came_to_rest
+    assert velkin_figures.final_manipulability >= 0.05 - 1e-3
+    assert velkin_figures.reported_singular and "singularity" in velkin_figures.final_limiters
+
+
+def test_nothing_was_lost_in_lockstep(velkin_figures: Task3Figures) -> None:
+    assert velkin_figures.seq_gaps == 0
+    assert velkin_figures.states > 4000
+
+
+def test_the_original_profile_runs_the_same_scenario_and_does_worse(
+    tmp_path: Path, velkin_figures: Task3Figures
+) -> None:
+    original = run_on_new_stack(tmp_path, "original", ScenarioConfig(max_run_s=5.0))
+    assert original.profile == "original"
+    assert original.rms_error_y_mm_s > 10 * velkin_figures.rms_error_y_mm_s
+    assert original.joint3_max_deviation_mm > 100, "no gravity term: it sags to its stop"
+    assert original.rest_max_speed_mm_s > velkin_figures.rest_max_speed_mm_s
