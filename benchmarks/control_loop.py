@@ -19,7 +19,6 @@ import json
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -50,34 +49,42 @@ def in_process_steps_per_s(steps: int) -> float:
 
 
 class StateCounter:
-    """Counts the joint states a stack publishes, in wall-clock windows."""
+    """Counts the joint states a stack publishes, in wall-clock windows (FIFO channel, drained
+    between samples of the count, so that counting costs the loop as little as possible)."""
 
     def __init__(self, session: zenoh.Session, namespace: str) -> None:
-        self.count = 0
-        self._lock = threading.Lock()
         self.subscriber = session.declare_subscriber(
-            sim.JOINT_STATES.key_in(namespace), self._on_state
+            sim.JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(1_000_000)
         )
 
-    def _on_state(self, sample: zenoh.Sample) -> None:
-        with self._lock:
-            self.count += 1
+    def _take(self) -> int:
+        count = 0
+        while self.subscriber.try_recv() is not None:
+            count += 1
+        return count
 
     def rates(self, windows: int, window_s: float = 1.0) -> list[float]:
+        self._take()
         rates = []
         for _ in range(windows):
-            with self._lock:
-                before = self.count
-            time.sleep(window_s)
-            with self._lock:
-                rates.append((self.count - before) / window_s)
+            started, count = time.monotonic(), 0
+            while time.monotonic() - started < window_s:
+                time.sleep(0.05)
+                count += self._take()
+            rates.append(count / (time.monotonic() - started))
         return rates
 
 
-def run_stack(clock: str, seconds: float, logs: Path) -> dict[str, Any]:
-    """Start a stack, command the tool, measure for `seconds`, and return what was seen."""
+def run_stack(clock: str, seconds: float, logs: Path, *, observed: bool = False) -> dict[str, Any]:
+    """Start a stack (with a recorder and a viewer when observed), command the tool, measure for
+    `seconds`, and return what was seen."""
+    work = logs / f"{clock}{'-observed' if observed else ''}"
     config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}", clock=clock, log_dir=logs / clock
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock=clock,
+        log_dir=work,
+        record=work / "run.mcap" if observed else None,
+        rrd=work / "run.rrd" if observed else None,
     )
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
@@ -145,10 +152,18 @@ def main() -> int:
     floor = in_process_steps_per_s(5000)
     with tempfile.TemporaryDirectory() as logs:
         lockstep = run_stack("lockstep", args.lockstep_s, Path(logs))
-        realtime = (
-            run_stack("realtime", args.realtime_s, Path(logs)) if args.realtime_s > 0 else None
-        )
-    result = {"in_process_steps_per_s": floor, "lockstep": lockstep, "realtime": realtime}
+        observed = run_stack("lockstep", args.lockstep_s, Path(logs), observed=True)
+        realtime = observed_realtime = None
+        if args.realtime_s > 0:
+            realtime = run_stack("realtime", args.realtime_s, Path(logs))
+            observed_realtime = run_stack("realtime", args.realtime_s, Path(logs), observed=True)
+    result = {
+        "in_process_steps_per_s": floor,
+        "lockstep": lockstep,
+        "lockstep_with_recorder_and_viewer": observed,
+        "realtime": realtime,
+        "realtime_with_recorder_and_viewer": observed_realtime,
+    }
     if args.json:
         print_json(result)
         return 0
@@ -163,6 +178,12 @@ def main() -> int:
             ),
             ("one process, no Zenoh (floor)", f"{floor:.0f} steps/s"),
             ("ratio processes / one process", f"{lockstep['median_steps_per_s'] / floor:.3f}"),
+            (
+                "with recorder and viewer attached",
+                f"median {observed['median_steps_per_s']:.0f} steps/s, "
+                f"{100 * (1 - observed['median_steps_per_s'] / lockstep['median_steps_per_s']):.1f}"
+                " % slower (target: < 10 %)",
+            ),
         ],
     )
     if realtime is not None:
@@ -184,6 +205,27 @@ def main() -> int:
                 ),
                 ("an empty 1 kHz loop, same run", _baseline_text(realtime["empty_loop_baseline"])),
                 ("watchdog holds", str(realtime["holds"])),
+            ],
+        )
+    if observed_realtime is not None and realtime is not None:
+        print_table(
+            "Realtime with recorder and viewer attached",
+            [
+                (
+                    "achieved rate",
+                    f"{observed_realtime['achieved_hz']:.1f} Hz "
+                    f"({100 * (1 - observed_realtime['achieved_hz'] / realtime['achieved_hz']):.2f}"
+                    " % below the run without)",
+                ),
+                (
+                    "missed periods",
+                    f"{observed_realtime['late_periods']} "
+                    f"({100 * observed_realtime['missed_fraction']:.3f} %)",
+                ),
+                (
+                    "an empty 1 kHz loop, same run",
+                    _baseline_text(observed_realtime["empty_loop_baseline"]),
+                ),
             ],
         )
     return 0

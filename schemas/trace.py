@@ -1,10 +1,11 @@
-"""The trace of service calls: every answered query, published on `NS/trace/<service>/<query>`."""
+"""The trace of service calls (every answered query, on `NS/trace/<service>/<query>`), and the
+status of the recorder and the viewer that keep the traffic."""
 
 from __future__ import annotations
 
 import msgspec
 
-from velkin.schemas.base import Message
+from velkin.schemas.base import Endpoint, Message, Request
 
 
 class ServiceCall(Message, kw_only=True):
@@ -18,3 +19,36 @@ class ServiceCall(Message, kw_only=True):
     reply: msgspec.Raw  # the reply, or null after an error
     error: str | None
     duration_s: float
+
+
+class RecorderStatusRequest(Request, kw_only=True):
+    """Ask what the recorder has written."""
+
+
+class RecorderStatus(Message, kw_only=True):
+    """What the recorder has written so far, per channel (topic)."""
+
+    output: str
+    messages: int
+    channels: dict[str, int]
+    flushes: int
+    seconds: float
+
+
+class ViewerStatusRequest(Request, kw_only=True):
+    """Ask what the viewer has logged."""
+
+
+class ViewerStatus(Message, kw_only=True):
+    """What the viewer has logged to Rerun, and what it dropped to keep up."""
+
+    sinks: list[str]
+    states_logged: int
+    references_logged: int
+    calls_logged: int
+    dropped: int
+
+
+RECORDER_STATUS = Endpoint("recorder/status", RecorderStatusRequest, RecorderStatus)
+VIEWER_STATUS = Endpoint("viewer/status", ViewerStatusRequest, ViewerStatus)
+ENDPOINTS = (RECORDER_STATUS, VIEWER_STATUS)

@@ -11,6 +11,7 @@ from velkin import __version__
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("velkin.demo", "run the original's Task 3 end to end: record, view, plot, summarise"),
     "up": ("velkin.up", "start router, simulator, kinematics and controller together"),
     "router": ("velkin.router", "run a Zenoh router (a Python session in router mode)"),
     "kinematics": (
@@ -20,6 +21,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("velkin.sim.service", "simulate the arm in pybullet and publish its joint states"),
     "controller": ("velkin.controller", "control the arm's joint velocities (PID + feed-forward)"),
     "scenario": ("velkin.scenario", "run the original's Task 3 on a running stack and measure it"),
+    "record": ("velkin.recorder", "record every message under the namespace to MCAP"),
+    "view": ("velkin.viewer", "stream a run to Rerun, live or from a recording"),
+    "replay": ("velkin.replay", "publish a recording back onto Zenoh in its original timing"),
+    "plot": ("velkin.plot", "draw PNG figures of a recorded run"),
     "call": ("velkin.call", "send one request to a velkin queryable and print the reply"),
 }
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
 import os
 import signal
@@ -30,3 +31,21 @@ def stop_event_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handle)
     signal.signal(signal.SIGTERM, handle)
     return stop
+
+
+def add_nice_argument(parser: argparse.ArgumentParser, *, default: int) -> None:
+    """--nice: how much lower than the control loop this observer runs (CPU priority)."""
+    parser.add_argument(
+        "--nice",
+        type=int,
+        default=default,
+        metavar="N",
+        help="run at this much lower CPU priority, so that the control loop comes first "
+        "(default: %(default)s; 0 keeps the normal priority)",
+    )
+
+
+def lower_priority(niceness: int) -> None:
+    """Give the CPU to the control loop first; this process catches up while the loop waits."""
+    if niceness > 0:
+        os.nice(niceness)

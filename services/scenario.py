@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -50,45 +49,44 @@ class ScenarioConfig:
 
 
 class Collector:
-    """Every joint state and controller reference published while it listens, in order."""
+    """Every joint state and controller reference published while it listens, in order.
+
+    The samples wait in Zenoh FIFO channels and are taken in batches while waiting, so that
+    watching a run costs the run as little as possible.
+    """
 
     def __init__(self, session: zenoh.Session, namespace: str) -> None:
         self.states: list[sim.JointState] = []
         self.references: list[control.ControllerReference] = []
-        self._changed = threading.Condition()
-        self._subscribers = [
-            session.declare_subscriber(
-                sim.JOINT_STATES.key_in(namespace), self._keep(self.states, sim.JointState)
-            ),
-            session.declare_subscriber(
-                control.REFERENCE.key_in(namespace),
-                self._keep(self.references, control.ControllerReference),
-            ),
+        self._streams: list[tuple[Any, type[Message], list[Any]]] = [
+            (session.declare_subscriber(key, zenoh.handlers.FifoChannel(1_000_000)), kind, into)
+            for key, kind, into in (
+                (sim.JOINT_STATES.key_in(namespace), sim.JointState, self.states),
+                (control.REFERENCE.key_in(namespace), control.ControllerReference, self.references),
+            )
         ]
 
-    def _keep(self, into: list[Any], kind: type[Message]) -> Callable[[zenoh.Sample], None]:
-        def on_sample(sample: zenoh.Sample) -> None:
-            try:
-                message = decode(sample.payload.to_bytes(), kind)
-            except (msgspec.ValidationError, msgspec.DecodeError):
-                return
-            with self._changed:
-                into.append(message)
-                self._changed.notify_all()
-
-        return on_sample
+    def collect(self) -> None:
+        """Take what has arrived."""
+        for subscriber, kind, into in self._streams:
+            while (sample := subscriber.try_recv()) is not None:
+                try:
+                    into.append(decode(sample.payload.to_bytes(), kind))
+                except (msgspec.ValidationError, msgspec.DecodeError):
+                    continue
 
     def wait_for(self, done: Callable[[], bool], *, timeout_s: float) -> None:
-        """Block until done() holds (checked as messages come), or raise TimeoutError."""
+        """Collect until done() holds, or raise TimeoutError when the stack stops publishing."""
         deadline = time.monotonic() + timeout_s
-        with self._changed:
-            while not done():
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise TimeoutError(
-                        f"the stack stopped publishing ({len(self.states)} states so far)"
-                    )
-                self._changed.wait(min(remaining, 0.5))
+        while True:
+            self.collect()
+            if done():
+                return
+            if time.monotonic() > deadline:
+                raise TimeoutError(
+                    f"the stack stopped publishing ({len(self.states)} states so far)"
+                )
+            time.sleep(0.01)
 
     @property
     def sim_time_s(self) -> float:
@@ -257,9 +255,9 @@ def run_task3(
     status = call(session, namespace, control.STATUS, control.StatusRequest())
     gains = call(session, namespace, control.GAINS, control.GainsRequest())
     call(session, namespace, control.STOP, control.StopRequest())
-    with collector._changed:
-        states = [s for s in collector.states if s.sim_time_s >= start]
-        references = [r for r in collector.references if r.sim_time_s >= start]
+    collector.collect()
+    states = [s for s in collector.states if s.sim_time_s >= start]
+    references = [r for r in collector.references if r.sim_time_s >= start]
     model = default_kinematics().model
     limits = Limits(
         lower=model.position_lower,

@@ -31,6 +31,31 @@ class UpConfig:
     profile: str = "velkin"
     period_s: float = 0.001
     log_dir: Path | None = None
+    record: Path | None = None  # also run a recorder writing here
+    rrd: Path | None = None  # also run a viewer saving here
+    spawn_viewer: bool = False  # and have that viewer open a Rerun window
+
+    @property
+    def observers(self) -> list[tuple[str, list[str]]]:
+        """The recorder and viewer to start before the stack, as (name, velkin words)."""
+        return [
+            *([("recorder", ["record", "--output", str(self.record)])] if self.record else []),
+            *(
+                [
+                    (
+                        "viewer",
+                        [
+                            "view",
+                            "--save",
+                            str(self.rrd),
+                            *(["--spawn"] if self.spawn_viewer else []),
+                        ],
+                    )
+                ]
+                if self.rrd
+                else []
+            ),
+        ]
 
     @property
     def options(self) -> ZenohOptions:
@@ -39,12 +64,16 @@ class UpConfig:
 
 
 def start_stack(config: UpConfig, stack: Stack) -> None:
-    """Start the router, then the services, and return once all of them are ready."""
+    """Start the router, the observers (so that they see the first message on), then the
+    services, and return once all of them are ready."""
     stack.start_router(config.listen)
-    stack.start("sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s))
-    stack.start("kinematics", "kinematics")
-    stack.start("controller", "controller", "--profile", config.profile)
     with open_zenoh_session(config.options) as session:
+        for name, words in config.observers:
+            stack.start(name, *words)
+        stack.wait_ready(session, [name for name, _ in config.observers])
+        stack.start("sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s))
+        stack.start("kinematics", "kinematics")
+        stack.start("controller", "controller", "--profile", config.profile)
         stack.wait_ready(session, list(SERVICES))
 
 
@@ -96,6 +125,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--period-s", type=float, default=0.001, help="control period (default: 0.001)"
     )
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
+    parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="also record everything")
+    parser.add_argument("--rrd", type=Path, metavar="FILE.rrd", help="also save a Rerun view")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -107,5 +138,7 @@ def main(args: argparse.Namespace) -> int:
         profile=args.profile,
         period_s=args.period_s,
         log_dir=args.log_dir,
+        record=args.record,
+        rrd=args.rrd,
     )
     return run(config, stop_event_on_signals())

@@ -1,0 +1,176 @@
+"""`velkin demo`: the original's Task 3, end to end, recorded, viewed and plotted.
+
+It starts a router on a free loopback port of its own, the recorder and the viewer, then the
+simulator, the kinematics service and the controller; commands vy = 0.2 m/s from rest and keeps it
+until the arm comes to rest at full stretch; stops everything cleanly; and leaves in --output-dir
+(default runs/<timestamp>/): run.mcap, run.rrd, the PNG plots and summary.json, with a table of
+what was measured. Headless by default; --spawn also opens a Rerun viewer where there is a display.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from mcap.reader import make_reader
+
+from velkin.launch import Stack, free_loopback_port
+from velkin.mcap_io import load_run
+from velkin.plot import plot_run
+from velkin.process import setup_logging
+from velkin.rpc import call
+from velkin.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.schemas import sim
+from velkin.session import open_session
+from velkin.up import UpConfig, start_stack
+
+log = logging.getLogger("velkin.demo")
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """How the demo runs and where it leaves its files."""
+
+    output_dir: Path
+    profile: str = "velkin"
+    clock: str = "lockstep"
+    spawn: bool = False
+    listen: str | None = None  # None: a free loopback port
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+
+
+def channel_counts(recording: Path) -> dict[str, int]:
+    """Messages per channel, from the finished file's own statistics."""
+    with recording.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    if summary is None or summary.statistics is None:
+        return {}
+    counts = summary.statistics.channel_message_counts
+    return {summary.channels[i].topic: counts[i] for i in sorted(summary.channels)}
+
+
+def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
+    """Run the demo; the summary it also writes to summary.json."""
+    out = config.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    recording, view = out / "run.mcap", out / "run.rrd"
+    up = UpConfig(
+        listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock=config.clock,
+        profile=config.profile,
+        log_dir=out / "logs",
+        record=recording,
+        rrd=view,
+        spawn_viewer=config.spawn,
+    )
+    namespace = up.namespace
+    with Stack(up.options, log_dir=up.log_dir) as stack:
+        say(f"starting router, recorder, viewer, simulator, kinematics, controller on {up.listen}")
+        start_stack(up, stack)
+        with open_session(up.options) as session:
+            say(f"running Task 3 with the {config.profile} controller ({config.clock} clock)")
+            before = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
+            started = time.monotonic()
+            figures = run_task3(session, namespace, config.scenario, progress=say)
+            elapsed = time.monotonic() - started
+            after = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
+        say("stopping the stack")
+        codes = stack.stop()
+    say("plotting")
+    plots = plot_run(load_run(recording), out)
+    summary = {
+        "figures": asdict(figures),
+        "control_rate_hz": (after.periods - before.periods) / elapsed,
+        "run_wall_s": elapsed,
+        "exit_codes": codes,
+        "messages_per_channel": channel_counts(recording),
+        "files": {
+            "recording": str(recording),
+            "rerun": str(view),
+            "plots": [str(p) for p in plots],
+            "summary": str(out / "summary.json"),
+            "logs": str(out / "logs"),
+        },
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def report(summary: dict[str, Any], figures: Task3Figures) -> str:
+    """The table the demo ends with."""
+    counts = summary["messages_per_channel"]
+    files = summary["files"]
+    lines = [
+        "",
+        figures.table(),
+        f"{'control rate achieved':<36}  {summary['control_rate_hz']:.0f} Hz "
+        f"({summary['run_wall_s']:.1f} s of wall time)",
+        "",
+        f"messages recorded: {sum(counts.values())} on {len(counts)} channels",
+        *(f"  {count:>8}  {topic}" for topic, count in counts.items()),
+        "",
+        "files:",
+        f"  {files['recording']}",
+        f"  {files['rerun']}",
+        *(f"  {path}" for path in files["plots"]),
+        f"  {files['summary']}",
+        "",
+        f"open the view:      rerun {files['rerun']}",
+        f"inspect the record: rerun mcap info {files['recording']}",
+        f"replay it:          velkin replay {files['recording']} --as-namespace replay",
+    ]
+    return "\n".join(lines)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--output-dir", type=Path, help="where the files go (default: runs/<timestamp>/)"
+    )
+    parser.add_argument(
+        "--profile",
+        choices=("velkin", "original"),
+        default="velkin",
+        help="the controller to run (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--clock",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="the simulator's clock (default: %(default)s, the same run on any machine)",
+    )
+    parser.add_argument(
+        "--spawn", action="store_true", help="also open a Rerun viewer (needs a display)"
+    )
+    parser.add_argument(
+        "--listen",
+        metavar="ENDPOINT",
+        help="the router's endpoint (default: a free port on 127.0.0.1)",
+    )
+    parser.add_argument(
+        "--max-run-s",
+        type=float,
+        default=ScenarioConfig.max_run_s,
+        help="stop waiting for rest this long after the command (default: %(default)s)",
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("demo")
+    output_dir = args.output_dir or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    config = DemoConfig(
+        output_dir=output_dir,
+        profile=args.profile,
+        clock=args.clock,
+        spawn=args.spawn,
+        listen=args.listen,
+        scenario=ScenarioConfig(max_run_s=args.max_run_s),
+    )
+    summary = run_demo(config, say=lambda text: print(f"velkin demo: {text}", flush=True))
+    print(report(summary, Task3Figures(**summary["figures"])))
+    return 0

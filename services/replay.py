@@ -1,0 +1,149 @@
+"""`velkin replay FILE.mcap`: publish a recording back onto Zenoh in its original timing.
+
+Every recorded message goes out on its own key (the topic without its leading `/`), in the order
+it was recorded and spaced as its senders stamped it (--speed 2 plays twice as fast, 0 as fast as
+possible), so that anything that listens to velkin (the viewer, a user's own subscriber) can be
+fed a past run. --topics keeps only the keys that match one of the given key expressions
+(`rrbot/sim/**`). Into a namespace where a live simulator or controller runs it refuses, unless
+--allow-live: replayed efforts would move the arm. --as-namespace NS replays under NS instead of
+the recorded namespace.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+from velkin.mcap_io import RUN_METADATA, read_messages
+from velkin.process import setup_logging, stop_event_on_signals
+from velkin.session import (
+    ZenohOptions,
+    add_zenoh_arguments,
+    check_namespace,
+    open_session,
+    zenoh_options,
+)
+
+log = logging.getLogger("velkin.replay")
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """What to replay, and how fast."""
+
+    path: Path
+    speed: float = 1.0
+    topics: tuple[str, ...] = ()
+    namespace: str | None = None  # None: the recorded one
+    allow_live: bool = False
+
+
+def recorded_namespace(path: Path) -> str:
+    """The namespace the recording was made under, from its metadata."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as stream:
+        for record in make_reader(stream).iter_metadata():
+            if record.name in (RUN_METADATA, "velkin.recorder") and "namespace" in record.metadata:
+                return record.metadata["namespace"]
+    return "rrbot"
+
+
+def live_services(session: zenoh.Session, namespace: str) -> list[str]:
+    """Which of the simulator and controller hold a liveliness token under the namespace."""
+    alive = []
+    for reply in session.liveliness().get(f"{namespace}/alive/**", timeout=1.0):
+        if reply.ok is not None:
+            name = str(reply.ok.key_expr).rsplit("/", 1)[-1]
+            if name in ("sim", "controller"):
+                alive.append(name)
+    return sorted(alive)
+
+
+def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) -> int:
+    """Publish the recording; how many messages went out."""
+    source = recorded_namespace(config.path)
+    target = config.namespace or source
+    if not config.allow_live and (running := live_services(session, target)):
+        raise RuntimeError(
+            f"{', '.join(running)} running under {target}/: replaying would drive the arm "
+            "(use --namespace to replay elsewhere, or --allow-live)"
+        )
+    filters = [zenoh.KeyExpr(t) for t in config.topics]
+    publishers: dict[str, zenoh.Publisher] = {}
+    sent, started, first = 0, time.monotonic(), None
+    for message in read_messages(config.path):
+        if stop.is_set():
+            break
+        key = message.topic.lstrip("/")
+        if key.startswith(f"{source}/"):
+            key = f"{target}/{key[len(source) + 1 :]}"
+        if filters and not any(zenoh.KeyExpr(key).intersects(f) for f in filters):
+            continue
+        first = message.publish_time_ns if first is None else first
+        if config.speed > 0:  # paced by the senders' own stamps: the original timing
+            due = started + (message.publish_time_ns - first) * 1e-9 / config.speed
+            if (wait := due - time.monotonic()) > 0 and stop.wait(wait):
+                break
+        if key not in publishers:
+            publishers[key] = session.declare_publisher(
+                key, encoding=zenoh.Encoding.APPLICATION_JSON
+            )
+        publishers[key].put(message.data)
+        sent += 1
+        if sent % 5000 == 0:
+            log.info(
+                "replayed %d messages (%.1f s of the recording)",
+                sent,
+                (message.publish_time_ns - first) * 1e-9,
+            )
+    log.info("replayed %d messages on %d keys under %s/", sent, len(publishers), target)
+    return sent
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, help="the MCAP file to replay")
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="time factor; 0 = as fast as possible"
+    )
+    parser.add_argument(
+        "--topics",
+        nargs="+",
+        default=[],
+        metavar="KEYEXPR",
+        help="replay only keys matching one of these (e.g. 'rrbot/sim/**')",
+    )
+    parser.add_argument("--as-namespace", dest="target", help="replay under this namespace")
+    parser.add_argument(
+        "--allow-live", action="store_true", help="replay even where a simulator or controller runs"
+    )
+    add_zenoh_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("replay")
+    if not args.recording.is_file():
+        raise FileNotFoundError(f"{args.recording} does not exist")
+    if args.speed < 0:
+        raise ValueError("--speed must be >= 0")
+    options: ZenohOptions = zenoh_options(args)
+    config = ReplayConfig(
+        path=args.recording,
+        speed=args.speed,
+        topics=tuple(args.topics),
+        namespace=check_namespace(args.target) if args.target else None,
+        allow_live=args.allow_live,
+    )
+    with open_session(options) as session:
+        try:
+            replay(config, session, stop_event_on_signals())
+        except RuntimeError as error:
+            log.error("%s", error)
+            return 1
+    return 0

@@ -1,0 +1,267 @@
+"""`velkin view`: stream a run to Rerun, live over Zenoh or from a recording.
+
+Sinks (any number): --spawn (start a Rerun viewer), --connect URL (a running viewer, e.g.
+rerun+http://127.0.0.1:9876/proxy), --serve (a gRPC server on 127.0.0.1:--serve-port),
+--save FILE.rrd. Live, it subscribes like the recorder and logs in batches from one thread; it
+never slows the control loop (when it cannot keep up it drops the oldest frames, and says so).
+`velkin view --from FILE.mcap --save FILE.rrd` converts a recording to the same view offline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import rerun as rr
+import zenoh
+
+from velkin.mcap_io import Run, load_run
+from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
+from velkin.rerun_log import APPLICATION_ID, RerunLogger
+from velkin.rpc import Service
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.schemas.base import decode
+from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
+from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+
+log = logging.getLogger("velkin.viewer")
+
+
+@dataclass(frozen=True)
+class ViewerConfig:
+    """Where the view goes."""
+
+    spawn: bool = False
+    connect: str | None = None
+    serve_port: int | None = None
+    save: Path | None = None
+    batch_interval_s: float = 0.1
+    queue_limit: int = 100_000  # frames kept waiting, per stream, before the oldest are dropped
+
+    def describe(self) -> list[str]:
+        return [
+            *(["spawned viewer"] if self.spawn else []),
+            *([f"viewer at {self.connect}"] if self.connect else []),
+            *([f"gRPC server on 127.0.0.1:{self.serve_port}"] if self.serve_port else []),
+            *([f"file {self.save}"] if self.save else []),
+        ]
+
+
+def open_recording(config: ViewerConfig, *, recording_id: str | None = None) -> rr.RecordingStream:
+    """A RecordingStream with the configured sinks."""
+    # Chunks of a quarter second: fewer, larger chunks cost the viewer less CPU, and a live view
+    # that lags by that much is still live.
+    batching = rr.ChunkBatcherConfig(flush_tick=0.25, flush_num_bytes=4 << 20)
+    recording = rr.RecordingStream(
+        APPLICATION_ID, recording_id=recording_id, batcher_config=batching
+    )
+    sinks: list[Any] = []
+    if config.spawn:
+        recording.spawn(connect=False)
+        sinks.append(rr.GrpcSink())
+    if config.connect:
+        sinks.append(rr.GrpcSink(config.connect))
+    if config.serve_port:
+        sinks.append(rr.GrpcServerSink(bind_ip="127.0.0.1", port=config.serve_port))
+    if config.save:
+        config.save.parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(config.save)))
+    recording.set_sinks(*sinks)
+    return recording
+
+
+def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.05) -> Run:
+    """Log a recorded run to Rerun in windows of simulation time, as the live view would."""
+    run = load_run(recording_path)
+    recording = open_recording(config, recording_id=str(recording_path))
+    logger = RerunLogger(recording)
+    logger.log_static()
+    states, references = run.states, run.references
+    start = states[0].sim_time_s if states else 0.0
+    i = j = 0
+    while i < len(states):
+        end = start + window_s
+        batch = []
+        while i < len(states) and states[i].sim_time_s < end:
+            batch.append(states[i])
+            i += 1
+        logger.log_states(batch)
+        refs = []
+        while j < len(references) and references[j].sim_time_s < end:
+            refs.append(references[j])
+            j += 1
+        tool = logger.kinematics.forward_position(batch[-1].position)[0].tolist() if batch else None
+        logger.log_references(refs, tool)
+        start = end
+    logger.log_references(references[j:], None)
+    logger.log_calls(run.calls)
+    recording.flush()
+    recording.disconnect()
+    return run
+
+
+class LiveView:
+    """Frames wait in Zenoh ring channels; one thread takes, decodes and logs them in batches.
+
+    No Python runs per message in Zenoh's delivery path, so a busy viewer never holds anybody
+    up; when it falls behind, the rings drop the oldest frames, which the seq gaps count.
+    """
+
+    def __init__(self, logger: RerunLogger, config: ViewerConfig) -> None:
+        self.logger, self.config = logger, config
+        self.subscribers: dict[type[Any], Any] = {}
+        self.dropped = 0
+        self._last_seq: dict[type[Any], int] = {}
+        self._tool: list[float] | None = None
+
+    def subscribe(self, session: zenoh.Session, namespace: str) -> None:
+        capacity = self.config.queue_limit
+        for kind, key in (
+            (sim.JointState, sim.JOINT_STATES.key_in(namespace)),
+            (control.ControllerReference, control.REFERENCE.key_in(namespace)),
+            (ServiceCall, f"{namespace}/trace/**"),
+        ):
+            self.subscribers[kind] = session.declare_subscriber(
+                key, zenoh.handlers.RingChannel(capacity)
+            )
+
+    def _drain(self, kind: type[Any]) -> list[Any]:
+        subscriber, messages = self.subscribers.get(kind), []
+        while subscriber is not None and (sample := subscriber.try_recv()) is not None:
+            try:
+                message = decode(sample.payload.to_bytes(), kind)
+            except (msgspec.ValidationError, msgspec.DecodeError):
+                continue  # not a velkin message: nothing to show
+            if kind is sim.JointState:  # one stream, seq + 1 each: a gap is what the ring dropped
+                last = self._last_seq.get(kind)
+                if last is not None and message.seq > last + 1:
+                    self.dropped += message.seq - last - 1
+                self._last_seq[kind] = message.seq
+            messages.append(message)
+        return messages
+
+    def log_pending(self) -> None:
+        states = self._drain(sim.JointState)
+        self.logger.log_states(states)
+        if states:
+            self._tool = self.logger.kinematics.forward_position(states[-1].position)[0].tolist()
+        self.logger.log_references(self._drain(control.ControllerReference), self._tool)
+        self.logger.log_calls(self._drain(ServiceCall))
+
+    def run(self, stop: threading.Event, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
+        """Log batches until `stop`; then what is still in flight, until nothing comes for quiet_s."""
+        while not stop.wait(self.config.batch_interval_s):
+            self.log_pending()
+        deadline = time.monotonic() + limit_s
+        while time.monotonic() < deadline:
+            before = (
+                self.logger.states_logged + self.logger.references_logged + self.logger.calls_logged
+            )
+            self.log_pending()
+            after = (
+                self.logger.states_logged + self.logger.references_logged + self.logger.calls_logged
+            )
+            if after == before:
+                return
+            time.sleep(quiet_s)
+
+    def status(self) -> ViewerStatus:
+        return ViewerStatus(
+            sinks=self.config.describe(),
+            states_logged=self.logger.states_logged,
+            references_logged=self.logger.references_logged,
+            calls_logged=self.logger.calls_logged,
+            dropped=self.dropped,
+        )
+
+
+def run(config: ViewerConfig, options: ZenohOptions, stop: threading.Event) -> ViewerStatus:
+    """Stream the live run under the namespace to Rerun until `stop` is set."""
+    namespace = options.namespace
+    recording = open_recording(config)
+    logger = RerunLogger(recording)
+    logger.log_static()
+    live = LiveView(logger, config)
+    with open_session(options) as session:
+        live.subscribe(session, namespace)
+        service = Service(session, namespace, "viewer")
+        service.serve(VIEWER_STATUS, lambda _: live.status())
+        service.ready()
+        log.info("viewing %s/ on %s", namespace, ", ".join(config.describe()))
+        live.run(stop)
+    recording.flush()
+    recording.disconnect()
+    status = live.status()
+    log.info(
+        "logged %d joint states, %d references, %d service calls (%d dropped)",
+        status.states_logged,
+        status.references_logged,
+        status.calls_logged,
+        status.dropped,
+    )
+    return status
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--spawn", action="store_true", help="start a Rerun viewer (needs a display)"
+    )
+    parser.add_argument(
+        "--connect-viewer",
+        dest="viewer_url",
+        metavar="URL",
+        help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy",
+    )
+    parser.add_argument("--serve", action="store_true", help="serve gRPC on 127.0.0.1 for viewers")
+    parser.add_argument(
+        "--serve-port", type=int, default=9876, help="port for --serve (default: 9876)"
+    )
+    parser.add_argument(
+        "--save", type=Path, metavar="FILE.rrd", help="write the view to an .rrd file"
+    )
+    parser.add_argument(
+        "--from",
+        dest="source",
+        type=Path,
+        metavar="FILE.mcap",
+        help="convert a recording instead of viewing live",
+    )
+    add_nice_argument(parser, default=10)
+    add_zenoh_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("viewer")
+    config = ViewerConfig(
+        spawn=args.spawn,
+        connect=args.viewer_url,
+        serve_port=args.serve_port if args.serve else None,
+        save=args.save,
+    )
+    if not config.describe():
+        raise ValueError(
+            "say where the view goes: --spawn, --connect-viewer URL, --serve or --save FILE.rrd"
+        )
+    if args.source is not None:
+        if not args.source.is_file():
+            raise FileNotFoundError(f"{args.source} does not exist")
+        started = time.monotonic()
+        run_data = convert(args.source, config)
+        log.info(
+            "converted %d joint states, %d references, %d service calls in %.1f s",
+            len(run_data.states),
+            len(run_data.references),
+            len(run_data.calls),
+            time.monotonic() - started,
+        )
+        return 0
+    lower_priority(args.nice)
+    run(config, zenoh_options(args), stop_event_on_signals())
+    return 0

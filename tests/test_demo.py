@@ -1,0 +1,54 @@
+"""`velkin demo` end to end, as a user runs it: every file it promises, and a live Rerun view."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import matplotlib.image
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+from velkin.launch import velkin_command
+
+
+def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    result = subprocess.run(
+        velkin_command("demo", "--output-dir", str(out), "--max-run-s", "6"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env={**os.environ, "CI": "true"},
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "vy RMS error (mm/s)" in result.stdout and f"rerun {out / 'run.rrd'}" in result.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["files"]) == {"recording", "rerun", "plots", "summary", "logs"}
+    assert summary["figures"]["rms_error_y_mm_s"] <= 1.0 and summary["figures"]["came_to_rest"]
+    assert summary["control_rate_hz"] > 0
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+    counts = summary["messages_per_channel"]
+    assert counts["/rrbot/sim/joint_states"] > 4000 and counts["/rrbot/controller/reference"] > 4000
+    with (out / "run.mcap").open("rb") as stream:
+        assert make_reader(stream).get_summary() is not None
+    for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts"):
+        assert matplotlib.image.imread(out / f"{name}.png").shape[0] > 400
+    # the live viewer's file: every joint state it saw, with the arm and the plots
+    store = RrdReader(out / "run.rrd").store().summary()
+    rows = sum(
+        int(line.split("rows=")[1].split()[0])
+        for line in store.splitlines()
+        if line.startswith("/plots/joint_velocity/actual ")
+    )
+    assert rows == counts["/rrbot/sim/joint_states"]
+    for entity in (
+        "/transforms/joint2 ",
+        "/world/tool_path ",
+        "/services ",
+        "/plots/tool_velocity/reference ",
+    ):
+        assert any(line.startswith(entity) for line in store.splitlines()), entity

@@ -1,0 +1,273 @@
+"""The recorder: every message of a lockstep run kept in MCAP, read back with the plain mcap reader;
+a SIGKILLed recorder's file recovered; the same run converted to Rerun, replayed and plotted."""
+
+from __future__ import annotations
+
+import io
+import json
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+from mcap.reader import make_reader
+from stacks import start_observed_stack, stop_first
+
+from velkin.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, salvage
+from velkin.plot import plot_run
+from velkin.recorder import McapSink, recover
+from velkin.replay import ReplayConfig, replay
+from velkin.rpc import call
+from velkin.schemas import checked_in_schema_text, controller, sim
+from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
+from velkin.session import open_session
+from velkin.sim.robot import urdf_path
+from velkin.viewer import ViewerConfig, convert
+
+
+def test_the_sink_writes_schemas_stamps_and_sequences() -> None:
+    stream = io.BytesIO()
+    sink = McapSink(stream, "ns", flush_interval_s=0.05)
+    sink.start()
+    state = (
+        b'{"seq": 7, "stamp_ns": 123, "sim_time_s": 0.007, "position": [0,0,0], '
+        b'"velocity": [0,0,0], "effort": [0,0,0]}'
+    )
+    sink._write_sample("ns/sim/joint_states", state, 456)
+    sink._write_sample("ns/elsewhere", b"not json", 789)
+    sink.submit_metadata("velkin.run", {"namespace": "ns"})
+    sink.close()
+    sink.close()  # twice is safe
+    reader = make_reader(io.BytesIO(stream.getvalue()))
+    messages = [
+        (c.topic, s.name if s else None, m.log_time, m.publish_time, m.sequence)
+        for s, c, m in reader.iter_messages()
+    ]
+    assert messages == [
+        ("/ns/sim/joint_states", "JointState", 456, 123, 7),
+        ("/ns/elsewhere", None, 789, 789, 0),
+    ]
+    assert [m.name for m in reader.iter_metadata()] == ["velkin.run"]
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+    """A lockstep run recorded from its first joint state: commands, then the stack stopped
+    before the recorder, so that the file holds everything that was published."""
+    tmp_path = tmp_path_factory.mktemp("recorded")
+    path = tmp_path / "run.mcap"
+    stack, up = start_observed_stack(tmp_path, record=path)
+    with stack, open_session(up.options) as session:
+        ns = up.namespace
+        call(
+            session,
+            ns,
+            controller.JOINT_VELOCITY,
+            controller.JointVelocityCommand(vq1=0.2, vq2=-0.1, vq3=0.0),
+        )
+        while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < 1.0:
+            time.sleep(0.05)
+        call(
+            session,
+            ns,
+            controller.END_EFFECTOR_VELOCITY,
+            controller.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0),
+        )
+        while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < 2.0:
+            time.sleep(0.05)
+        codes = stop_first(stack, ["controller", "kinematics"])
+        last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        codes |= stop_first(stack, ["sim"])
+        time.sleep(0.5)  # the last messages reach the recorder
+        status = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
+        codes |= stop_first(stack, ["recorder"])
+    yield {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}
+
+
+def test_every_channel_has_its_checked_in_schema(recorded: dict[str, Any]) -> None:
+    with recorded["path"].open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None
+    topics = {c.topic: summary.schemas.get(c.schema_id) for c in summary.channels.values()}
+    for topic, kind in (
+        ("/rrbot/sim/joint_states", sim.JointState),
+        ("/rrbot/sim/effort", sim.EffortCommand),
+        ("/rrbot/controller/reference", controller.ControllerReference),
+        ("/rrbot/trace/kinematics/inverse_velocity", None),
+    ):
+        schema = topics[topic]
+        assert schema is not None and schema.encoding == "jsonschema"
+        if kind is not None:
+            assert schema.name == kind.__name__
+            assert schema.data.decode() == checked_in_schema_text(kind)
+    assert all(c.message_encoding == "json" for c in summary.channels.values())
+
+
+def test_nothing_is_lost_no_seq_gap_and_counts_equal_what_was_published(
+    recorded: dict[str, Any],
+) -> None:
+    assert recorded["codes"] == {"controller": 0, "kinematics": 0, "sim": 0, "recorder": 0}
+    run = load_run(recorded["path"])
+    seqs = [s.seq for s in run.states]
+    assert seqs == list(range(recorded["last_seq"] + 1)), "every joint state from 0 to the last"
+    assert len(run.states) > 2000
+    references = [r.seq for r in run.references]
+    assert references == sorted(references) and len(set(references)) == len(references)
+    assert len(run.references) >= len(run.states) - 2  # one per period the controller ran
+    with recorded["path"].open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None and summary.statistics is not None
+    counts = {
+        summary.channels[i].topic: n for i, n in summary.statistics.channel_message_counts.items()
+    }
+    assert counts["/rrbot/sim/joint_states"] == recorded["last_seq"] + 1
+    counts_before_asking = {t: n for t, n in counts.items() if t != "/rrbot/trace/recorder/status"}
+    assert counts_before_asking == recorded["status"].channels, "what the recorder said it wrote"
+    assert counts["/rrbot/trace/kinematics/inverse_velocity"] >= 900, (
+        "service traffic is recorded too"
+    )
+
+
+def test_stamps_are_the_senders_and_the_run_configuration_is_in_the_metadata(
+    recorded: dict[str, Any],
+) -> None:
+    with recorded["path"].open("rb") as stream:
+        reader = make_reader(stream)
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+        first = next(reader.iter_messages(topics=["/rrbot/sim/joint_states"]))
+    run = metadata[RUN_METADATA]
+    assert run["namespace"] == "rrbot" and run["clock"] == "lockstep" and run["profile"] == "velkin"
+    assert float(run["control_rate_hz"]) == 1000.0 and json.loads(run["gains"])["kp"] == [
+        50.0,
+        20.0,
+        10.0,
+    ]
+    assert run["velkin_version"]
+    assert attachments[URDF_ATTACHMENT].decode() == urdf_path().read_text()
+    _, _, message = first
+    assert message.publish_time == json.loads(message.data)["stamp_ns"] <= message.log_time
+    assert message.sequence == 0
+
+
+def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "killed.mcap"
+    stack, up = start_observed_stack(tmp_path, record=path)
+    with stack, open_session(up.options) as session:
+        call(
+            session,
+            up.namespace,
+            controller.JOINT_VELOCITY,
+            controller.JointVelocityCommand(vq1=0.1, vq2=0.0, vq3=0.0),
+        )
+        time.sleep(2.0)
+        written = call(session, up.namespace, RECORDER_STATUS, RecorderStatusRequest()).messages
+        time.sleep(2.5)  # more than two flush intervals: everything counted above is on disk
+        recorder = next(c for c in stack.children if c.name == "recorder")
+        recorder.process.send_signal(signal.SIGKILL)
+        assert recorder.process.wait(timeout=10) == -signal.SIGKILL
+    # the broken file has no summary or index: the plain reader gives up on it
+    with pytest.raises(Exception), path.open("rb") as stream:  # noqa: B017
+        list(make_reader(stream).iter_messages())
+    fixed = tmp_path / "fixed.mcap"
+    recovered = recover(path, fixed)
+    assert recovered >= written > 1000
+    with fixed.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes, "complete and indexed"
+        assert sum(1 for _ in reader.iter_messages()) == recovered
+    assert salvage(fixed).stopped_because is None
+
+
+def test_the_recording_converts_to_a_rerun_view_with_the_expected_entities(
+    recorded: dict[str, Any], tmp_path: Path
+) -> None:
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / "run.rrd"
+    run = convert(recorded["path"], ViewerConfig(save=rrd))
+    summary = RrdReader(rrd).store().summary()
+    entities = {line.split()[0] for line in summary.splitlines() if line.startswith("/")}
+    expected = {
+        "/transforms/joint1",
+        "/transforms/joint2",
+        "/transforms/joint3",
+        "/plots/joint_velocity/actual",
+        "/plots/joint_velocity/reference",
+        "/plots/tool_velocity/actual",
+        "/plots/tool_velocity/reference",
+        "/plots/effort",
+        "/plots/manipulability",
+        "/plots/limiters",
+        "/world/tool_path",
+        "/world/commanded_velocity",
+        "/services",
+        "/tf_static",
+        "/rrbot/visual_geometries/link3/visual_0",
+    }
+    assert expected <= entities, expected - entities
+    rows: dict[str, int] = {}  # the summary has a line per chunk
+    for line in summary.splitlines():
+        if "rows=" in line:
+            entity = line.split()[0]
+            rows[entity] = rows.get(entity, 0) + int(line.split("rows=")[1].split()[0])
+    assert rows["/plots/joint_velocity/actual"] == len(run.states)
+    assert rows["/services"] == len(run.calls)
+
+
+def test_replay_publishes_the_run_again_in_order(
+    recorded: dict[str, Any], tmp_path: Path, session_pair: tuple[zenoh.Session, zenoh.Session]
+) -> None:
+    server, client = session_pair
+    seqs: list[int] = []
+    done = threading.Event()
+    last = recorded["last_seq"]
+
+    def on_state(sample: zenoh.Sample) -> None:
+        seqs.append(json.loads(sample.payload.to_bytes())["seq"])
+        if seqs[-1] == last:
+            done.set()
+
+    client.declare_subscriber("again/sim/joint_states", on_state)
+    time.sleep(0.5)  # the subscription reaches the other session
+    config = ReplayConfig(
+        path=recorded["path"], speed=0.0, namespace="again", topics=("again/sim/**",)
+    )
+    sent = replay(config, server, threading.Event())
+    assert done.wait(10)
+    assert seqs == list(range(last + 1))
+    counts = load_run(recorded["path"]).counts
+    assert sent == counts["/rrbot/sim/joint_states"] + counts["/rrbot/sim/effort"]  # sim/** only
+
+
+def test_replay_refuses_to_drive_a_live_arm(
+    recorded: dict[str, Any], session_pair: tuple[zenoh.Session, zenoh.Session]
+) -> None:
+    server, client = session_pair
+    token = client.liveliness().declare_token("busy/alive/sim")
+    time.sleep(0.3)
+    with pytest.raises(RuntimeError, match="sim running under busy/"):
+        replay(ReplayConfig(path=recorded["path"], namespace="busy"), server, threading.Event())
+    del token
+
+
+def test_plots_are_written_with_units(recorded: dict[str, Any], tmp_path: Path) -> None:
+    import matplotlib.image
+
+    paths = plot_run(load_run(recorded["path"]), tmp_path / "plots")
+    assert [p.name for p in paths] == [
+        "joint_velocities.png",
+        "tool_velocity.png",
+        "tracking_error.png",
+        "efforts.png",
+    ]
+    for path in paths:
+        image = matplotlib.image.imread(path)
+        assert image.shape[0] > 400 and image.shape[1] > 800
