@@ -156,7 +156,7 @@ class LiveView:
         self.logger.log_calls(self._drain(ServiceCall))
 
     def run(self, stop: threading.Event, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
-        """Log batches until `stop`; then what is still in flight, until nothing comes for quiet_s."""
+        """Log batches until `stop`, then what is in flight until nothing comes for quiet_s."""
         while not stop.wait(self.config.batch_interval_s):
             self.log_pending()
         deadline = time.monotonic() + limit_s
