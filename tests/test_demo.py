@@ -42,7 +42,7 @@ def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -
     rows = sum(
         int(line.split("rows=")[1].split()[0])
         for line in store.splitlines()
-        if line.startswith("/plots/joint_velocity/actual ")
+        if line.startswith("/plots/joint_velocity/actual ") and "static=False" in line
     )
     assert rows == counts["/rrbot/sim/joint_states"]
     for entity in (

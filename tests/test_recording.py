@@ -213,9 +213,9 @@ def test_the_recording_converts_to_a_rerun_view_with_the_expected_entities(
         "/rrbot/visual_geometries/link3/visual_0",
     }
     assert expected <= entities, expected - entities
-    rows: dict[str, int] = {}  # the summary has a line per chunk
+    rows: dict[str, int] = {}  # the summary has a line per chunk; static ones hold names, not data
     for line in summary.splitlines():
-        if "rows=" in line:
+        if "rows=" in line and "static=False" in line:
             entity = line.split()[0]
             rows[entity] = rows.get(entity, 0) + int(line.split("rows=")[1].split()[0])
     assert rows["/plots/joint_velocity/actual"] == len(run.states)
