@@ -16,18 +16,21 @@ import msgspec
 #: No request may be larger than this.
 MAX_REQUEST_BYTES = 1 << 20
 
-Vector3 = Annotated[list[float], msgspec.Meta(min_length=3, max_length=3)]
+#: Any number a request may carry: finite (JSON has no NaN or infinity) and at most 1e6 in size,
+#: so that no arithmetic on it overflows to an infinity.
+Number = Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]
+Vector3 = Annotated[list[Number], msgspec.Meta(min_length=3, max_length=3)]
 Vector4 = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
 Matrix4 = Annotated[list[Vector4], msgspec.Meta(min_length=4, max_length=4)]
 #: One configuration [q1, q2, q3] or a batch [[q1, q2, q3], ...]; the shape is checked on decode.
 Vectors3 = Annotated[
-    list[float | Vector3],
+    list[Number | Vector3],
     msgspec.Meta(
         min_length=1,
         description="one vector [a, b, c], or a batch of them [[a, b, c], ...]",
     ),
 ]
-PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0)]
+PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]
 
 
 def array_schema(*shape: int) -> dict[str, Any]:

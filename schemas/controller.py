@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from velkin.schemas.base import Endpoint, Message, PositiveSeconds, Request, Topic, Vector3
+from velkin.schemas.base import Endpoint, Message, Number, PositiveSeconds, Request, Topic, Vector3
 
 Mode = Literal["joint_velocity", "end_effector_velocity", "joint_position", "stop"]
 
@@ -15,27 +15,27 @@ Mode = Literal["joint_velocity", "end_effector_velocity", "joint_position", "sto
 class JointVelocityCommand(Request, kw_only=True):
     """Joint velocities (rad/s, rad/s, m/s); without timeout_s it persists until replaced."""
 
-    vq1: float
-    vq2: float
-    vq3: float
+    vq1: Number
+    vq2: Number
+    vq3: Number
     timeout_s: PositiveSeconds | None = None
 
 
 class EndEffectorVelocityCommand(Request, kw_only=True):
     """Tool linear velocity in the world frame (m/s); without timeout_s it persists."""
 
-    vx: float
-    vy: float
-    vz: float
+    vx: Number
+    vy: Number
+    vz: Number
     timeout_s: PositiveSeconds | None = None
 
 
 class JointPositionCommand(Request, kw_only=True):
     """Joint positions to go to and hold (rad, rad, m)."""
 
-    q1: float
-    q2: float
-    q3: float
+    q1: Number
+    q2: Number
+    q3: Number
 
 
 class ModeRequest(Request, kw_only=True):

@@ -9,6 +9,7 @@ once.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -121,6 +122,7 @@ class LoopStatistics:
     updates: int = 0
     states_received: int = 0
     kinematics_failures: int = 0
+    nonfinite_efforts: int = 0  # a law that produced NaN or inf: the previous effort was kept
     compute_s: deque[float] = field(default_factory=lambda: deque(maxlen=1000))
     update_walls: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
 
@@ -304,6 +306,9 @@ class ControllerCore:
             dt_s=dt_s,
             reference_acceleration=acceleration if self.feedforward else None,
         )
+        if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
+            self.statistics.nonfinite_efforts += 1
+            effort = self._effort
         if effort_override is not None:
             effort = tuple(
                 min(max(e, -s), s)

@@ -2,8 +2,9 @@
 
 It publishes NS/sim/joint_states after every period and takes efforts on NS/sim/effort.
   --clock realtime  periods are paced to the wall clock, and the latest effort applies. If no
-                    effort arrives for --hold-after-s (100 ms), the arm is held: every joint braked
-                    to rest by its motor, joint 3 against gravity, and the state says `held`.
+                    effort arrives for --hold-after-s (100 ms), or the latest answers a state older
+                    than that, the arm is held: every joint braked to rest by its motor, joint 3
+                    against gravity, and the state says `held`.
   --clock lockstep  period n runs only when the effort for joint state n has arrived, so that a
                     run is the same whatever the machine's load (the tests use this).
 Queryables: NS/sim/joint_states (the latest state), NS/sim/reset, NS/sim/robot, NS/sim/status.
@@ -109,6 +110,16 @@ class Simulator:
             if self.config.clock == "lockstep" and command.seq == self.seq:
                 self._advance(command)
 
+    def _usable_effort(self) -> msg.EffortCommand | None:
+        """The latest effort, if it came within hold_after_s and answers a state no older than
+        that: an effort computed for where the arm was long ago is no safer than none."""
+        effort, limit = self._latest_effort, self.config.hold_after_s
+        if effort is None or time.monotonic() - self._latest_effort_at > limit:
+            return None
+        if (self.seq - effort.seq) * self.config.period_s > limit:
+            return None
+        return effort
+
     def reset(self, request: msg.ResetRequest) -> msg.ResetReply:
         """Teleport the arm (fields left out keep their values); the state right after."""
         with self.lock:
@@ -163,8 +174,7 @@ class Simulator:
                 self.lateness_s.append(lateness)
                 if lateness > self.config.period_s:
                     self.late_periods += 1
-                fresh = time.monotonic() - self._latest_effort_at <= self.config.hold_after_s
-                self._advance(self._latest_effort if fresh else None)
+                self._advance(self._usable_effort())
             periods += 1
             if lateness > 0.1:  # fell far behind (suspended?): start the schedule afresh
                 started, periods = time.monotonic(), 0
