@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from velkin.schemas.base import Endpoint, Message, Request, Topic, Vector3
+from velkin.schemas.base import Endpoint, Message, PositiveSeconds, Request, Topic, Vector3
 
 
 class JointState(Message, kw_only=True):
@@ -20,11 +20,19 @@ class JointState(Message, kw_only=True):
 
 
 class EffortCommand(Message, kw_only=True):
-    """Joint efforts for the period that begins with joint state `seq` (N m, N m, N)."""
+    """Joint efforts for the period that begins with joint state `seq` (N m, N m, N).
+
+    An effort is computed for one state. A realtime simulator that has moved on by more than
+    `valid_s` since that state applies `static_effort` instead (what may go on being applied
+    safely: the model's gravity, no acceleration), until a newer effort comes or its own brake
+    takes over.
+    """
 
     seq: int
     stamp_ns: int
     effort: Vector3
+    static_effort: Vector3 | None = None
+    valid_s: PositiveSeconds | None = None
 
 
 class LatestStateRequest(Request, kw_only=True):

@@ -61,6 +61,7 @@ class ControllerConfig:
     kinematics_timeout_s: float = 0.1
     stale_after_s: float = 0.1
     acceleration_limits: tuple[float, ...] = DEFAULT_ACCELERATION_LIMITS
+    effort_valid_s: float = 0.01
 
 
 class KinematicsClient:
@@ -339,6 +340,7 @@ def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) 
             dynamics,
             kinematics,
             acceleration_limits=config.acceleration_limits,
+            effort_valid_s=config.effort_valid_s,
         )
         handlers = ControllerHandlers(core, kinematics)
         service = Service(session, namespace, "controller")
@@ -400,6 +402,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="reference acceleration limits per joint, rad/s^2 and m/s^2 (default: 4,8,8)",
     )
     parser.add_argument(
+        "--effort-valid-s",
+        type=float,
+        default=0.01,
+        help="after this long a realtime simulator applies only gravity from an effort "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
         "--kinematics-timeout-s",
         type=float,
         default=0.1,
@@ -433,6 +442,7 @@ def main(args: argparse.Namespace) -> int:
         profile=profile_from_args(args),
         kinematics_timeout_s=args.kinematics_timeout_s,
         acceleration_limits=tuple(args.acceleration_limits),
+        effort_valid_s=args.effort_valid_s,
     )
     run(config, zenoh_options(args), stop_event_on_signals())
     return 0

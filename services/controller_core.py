@@ -146,6 +146,7 @@ class ControllerCore:
         inverse_velocity: InverseVelocity,
         *,
         acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,
+        effort_valid_s: float = 0.01,
     ) -> None:
         self.profile = profile
         self.gains = profile.gains
@@ -167,6 +168,8 @@ class ControllerCore:
         self._pid = PidState.zero()
         self._reference = ZERO
         self._effort = ZERO
+        self._static_effort = ZERO  # gravity at the last state: safe to go on applying
+        self.effort_valid_s = effort_valid_s
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
 
@@ -204,7 +207,10 @@ class ControllerCore:
         started = time.perf_counter()
         statistics = self.statistics
         statistics.states_received += 1
-        if not self._continuous(state):
+        if not self._continuous(state) or state.held:
+            # After a gap, a reset, or while the simulator's own brake holds the arm, the loop
+            # starts again from what is measured: the reference ramps up from there once the
+            # efforts apply again, instead of pushing to catch up with where it would have been.
             self._restart_from(state)
         self._last_state = state
         period_s = 1.0 / self.profile.rate_hz
@@ -218,7 +224,13 @@ class ControllerCore:
             statistics.updates += 1
             statistics.update_walls.append(time.monotonic())
         statistics.compute_s.append(time.perf_counter() - started)
-        effort = EffortCommand(seq=state.seq, stamp_ns=time.time_ns(), effort=list(self._effort))
+        effort = EffortCommand(
+            seq=state.seq,
+            stamp_ns=time.time_ns(),
+            effort=list(self._effort),
+            static_effort=list(self._static_effort) if self.feedforward else None,
+            valid_s=self.effort_valid_s if self.feedforward else None,
+        )
         return effort, reference_message
 
     def _target(
@@ -294,6 +306,7 @@ class ControllerCore:
         feedforward = ZERO
         if self.feedforward:
             inertial = self.dynamics.inverse_dynamics(q, reference, acceleration)
+            self._static_effort = self.dynamics.gravity(q)
             feedforward = tuple(
                 f + d * v for f, d, v in zip(inertial, self.damping, reference, strict=True)
             )

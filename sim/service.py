@@ -108,17 +108,25 @@ class Simulator:
             self._latest_effort, self._latest_effort_at = command, time.monotonic()
             self.effort_commands += 1
             if self.config.clock == "lockstep" and command.seq == self.seq:
-                self._advance(command)
+                self._advance(command.effort)
 
-    def _usable_effort(self) -> msg.EffortCommand | None:
-        """The latest effort, if it came within hold_after_s and answers a state no older than
-        that: an effort computed for where the arm was long ago is no safer than none."""
-        effort, limit = self._latest_effort, self.config.hold_after_s
-        if effort is None or time.monotonic() - self._latest_effort_at > limit:
+    def _usable_effort(self) -> list[float] | None:
+        """The efforts to apply now: the latest command's, its static part once it is older than
+        its valid_s, and none (hold) once it answers a state older than hold_after_s or came
+        longer ago than that. An effort computed for where the arm was long ago is not safe."""
+        command, limit = self._latest_effort, self.config.hold_after_s
+        if command is None or time.monotonic() - self._latest_effort_at > limit:
             return None
-        if (self.seq - effort.seq) * self.config.period_s > limit:
+        age_s = (self.seq - command.seq) * self.config.period_s
+        if age_s > limit:
             return None
-        return effort
+        if (
+            command.valid_s is not None
+            and command.static_effort is not None
+            and age_s > command.valid_s
+        ):
+            return command.static_effort
+        return command.effort
 
     def reset(self, request: msg.ResetRequest) -> msg.ResetReply:
         """Teleport the arm (fields left out keep their values); the state right after."""
@@ -137,7 +145,7 @@ class Simulator:
             self.publish(self.state)
             return msg.ResetReply(state=self.state)
 
-    def _advance(self, effort: msg.EffortCommand | None) -> None:
+    def _advance(self, effort: list[float] | None) -> None:
         """Run one period under `effort` (None: hold the arm) and publish the state after it."""
         if effort is None:
             if not self.physics.holding:
@@ -149,7 +157,7 @@ class Simulator:
         else:
             if self.physics.holding:
                 log.info("efforts are back: releasing the hold")
-            self.physics.apply_effort(effort.effort)
+            self.physics.apply_effort(effort)
         self.physics.step(self.config.steps_per_period)
         self.steps += self.config.steps_per_period
         self.seq += 1

@@ -91,7 +91,8 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_new_one_takes_over(tmp_pa
         )
         q3_drop_mm = 1e3 * (held[0].position[2] - min(s.position[2] for s in held))
         print(
-            f"\nheld {reaction_ms:.0f} ms after the last effort; the tool coasted {drift_mm:.1f} mm "
+            f"\nheld {reaction_ms:.0f} ms after the last effort; "
+            f"the tool coasted {drift_mm:.1f} mm "
             f"(it was at 0.2 m/s); joint 3 dropped {q3_drop_mm:.4f} mm while held"
         )
         assert reaction_ms <= 100.0 + 50.0, (
@@ -108,7 +109,8 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_new_one_takes_over(tmp_pa
         first_new = next(e for e in collector.efforts if e.seq > held[-1].seq)
         jump = np.abs(np.array(first_new.effort) - holding_effort)
         print(
-            f"the new controller's first effort differs from the brake's by {jump.round(4).tolist()}"
+            "the new controller's first effort differs from the brake's by "
+            f"{jump.round(4).tolist()}"
         )
         assert jump.max() < 0.5, "it picks up the held state with no effort jump"
         call(
@@ -170,7 +172,8 @@ def test_without_the_kinematics_service_tool_mode_halts_and_resumes(tmp_path: Pa
         wait_sim_time(collector, 1.0)
         status = call(session, ns, control.STATUS, control.StatusRequest())
         print(
-            f"\nwithout the kinematics service: {status.halted_because}; tool speed {tool_speed(collector.states[-1]):.2e} m/s"
+            f"\nwithout the kinematics service: {status.halted_because}; "
+            f"tool speed {tool_speed(collector.states[-1]):.2e} m/s"
         )
         assert tool_speed(collector.states[-1]) < 1e-4 and "kinematics" in str(
             status.halted_because

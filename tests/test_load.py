@@ -112,7 +112,8 @@ def test_ten_clients_ten_thousand_queries_every_one_answered_and_the_loop_unmove
                     client.wait()
     answered = sum(r["answered"] for r in results)
     print(
-        f"\nunloaded {unloaded}\nloaded   {loaded}\nqueries answered {answered} of {CLIENTS * QUERIES_EACH}, "
+        f"\nunloaded {unloaded}\nloaded   {loaded}\n"
+        f"queries answered {answered} of {CLIENTS * QUERIES_EACH}, "
         f"client latency median {np.median([r['median_ms'] for r in results]):.2f} ms, "
         f"max {max(r['max_ms'] for r in results):.0f} ms"
     )
