@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from netns import Topology, three_hosts
 
 from velkin.launch import Stack, velkin_command
@@ -172,7 +173,8 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
         drop = "numgen random mod 10 == 0 drop"
         rules.write_text(
             "table inet velkin_loss {\n"
-            f'  chain out {{ type filter hook output priority 0; oifname "{ctl.device}" {drop}; }}\n'
+            f'  chain out {{ type filter hook output priority 0; oifname "{ctl.device}" {drop}; }}'
+            "\n"
             f'  chain in {{ type filter hook input priority 0; iifname "{ctl.device}" {drop}; }}\n'
             "}\n"
         )
