@@ -8,14 +8,13 @@ and stopped with SIGINT, then SIGTERM, then SIGKILL, each after a grace period.
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import signal
 import socket
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Self
@@ -107,10 +106,10 @@ class Stack:
         log.info("started %s (pid %d)", name, process.pid)
         return child
 
-    def start_router(self, listen: str) -> Child:
-        """Start `velkin router` on `listen` and wait until it accepts connections."""
-        child = self.start("router", "router", "--listen", listen, zenoh_flags=False)
-        wait_for_router(connect_endpoint_for(listen), child=child)
+    def start_router(self, listen: str, *arguments: str) -> Child:
+        """Start `velkin router` on `listen` and wait until it accepts this stack's processes."""
+        child = self.start("router", "router", "--listen", listen, *arguments, zenoh_flags=False)
+        wait_for_router(connect_endpoint_for(listen), child=child, options=self.options)
         return child
 
     def wait_ready(
@@ -154,12 +153,17 @@ class Stack:
         self.stop()
 
 
-def wait_for_router(endpoint: str, *, child: Child | None = None, timeout_s: float = 20.0) -> None:
-    """Block until a Zenoh client can connect to `endpoint`."""
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("scouting/multicast/enabled", "false")
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+def wait_for_router(
+    endpoint: str,
+    *,
+    child: Child | None = None,
+    timeout_s: float = 20.0,
+    options: ZenohOptions | None = None,
+) -> None:
+    """Block until a Zenoh client (with the credentials of `options`, if any) can connect."""
+    config = replace(
+        options or ZenohOptions(), mode="client", connect=(endpoint,), listen=()
+    ).config()
     deadline = time.monotonic() + timeout_s
     while True:
         try:

@@ -2,7 +2,9 @@
 
 It is a plain Python Zenoh session in router mode: the other velkin processes connect to it, learn
 about each other through it, and then talk peer to peer. The standard `zenohd` router works in its
-place (see the README).
+place (see the README). With --credentials every process must authenticate (--user and
+--password-file), and with --access-control the router filters what each user may do; run the
+others in client mode then, so that all their traffic passes through the router's rules.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import argparse
 import json
 import logging
 import threading
+from dataclasses import replace
+from pathlib import Path
 
 from velkin.process import setup_logging, stop_event_on_signals
 from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -27,19 +31,30 @@ def run(options: ZenohOptions, stop: threading.Event) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="FILE",
+        help="require user/password authentication: FILE holds the accepted `user:password` lines",
+    )
+    parser.add_argument(
+        "--access-control",
+        type=Path,
+        metavar="FILE",
+        help="Zenoh access control rules (the JSON5 `access_control` object), e.g. "
+        "docker/zenoh/access-control.json5",
+    )
     add_zenoh_arguments(parser)
 
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("router")
-    options = zenoh_options(args)
+    options = replace(
+        zenoh_options(args),
+        credentials_file=args.credentials,
+        access_control_file=args.access_control,
+    )
     if options.mode is None:
-        options = ZenohOptions(
-            namespace=options.namespace,
-            mode="router",
-            connect=options.connect,
-            listen=options.listen,
-            config_file=options.config_file,
-        )
+        options = replace(options, mode="router")
     run(options, stop_event_on_signals())
     return 0

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, cast
 
@@ -43,7 +43,10 @@ class ZenohOptions:
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config_file: Path | None = None
-    overrides: dict[str, str] = field(default_factory=dict)  # JSON5 values by config path
+    user: str | None = None  # user/password authentication on the transport...
+    password_file: Path | None = None  # ...the password read from a file, never a flag
+    credentials_file: Path | None = None  # a router's `user:password` lines it accepts
+    access_control_file: Path | None = None  # a router's access_control rules (JSON5)
 
     def resolved_mode(self) -> ZenohMode:
         if self.mode is not None:
@@ -68,25 +71,29 @@ class ZenohOptions:
             config.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         if self.connect:
             config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
-        for path, value in self.overrides.items():
-            config.insert_json5(path, value)
+        self._secure(config)
         return config
 
-    def with_endpoints(
-        self, *, connect: tuple[str, ...], listen: tuple[str, ...] = ()
-    ) -> ZenohOptions:
-        """The same options with other endpoints (for the processes that `velkin up` starts)."""
-        return ZenohOptions(
-            namespace=self.namespace,
-            mode=self.mode,
-            connect=connect,
-            listen=listen,
-            config_file=self.config_file,
-            overrides=dict(self.overrides),
-        )
+    def _secure(self, config: zenoh.Config) -> None:
+        if (self.user is None) != (self.password_file is None):
+            raise ValueError("--user and --password-file go together")
+        if self.user is not None and self.password_file is not None:
+            password = _read(self.password_file, "password file").strip()
+            config.insert_json5("transport/auth/usrpwd/user", json.dumps(self.user))
+            config.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+        if self.credentials_file is not None:
+            _read(self.credentials_file, "credentials file")
+            config.insert_json5(
+                "transport/auth/usrpwd/dictionary_file", json.dumps(str(self.credentials_file))
+            )
+        if self.access_control_file is not None:
+            config.insert_json5(
+                "access_control", _read(self.access_control_file, "access control file")
+            )
 
     def to_flags(self) -> list[str]:
-        """The command-line flags that give another process these options."""
+        """The command-line flags that give another process these options (the router's own
+        credentials and access control stay with the router)."""
         flags = ["--namespace", self.namespace]
         if self.mode is not None:
             flags += ["--mode", self.mode]
@@ -96,7 +103,15 @@ class ZenohOptions:
             flags += ["--listen", endpoint]
         if self.config_file is not None:
             flags += ["--config", str(self.config_file)]
+        if self.user is not None and self.password_file is not None:
+            flags += ["--user", self.user, "--password-file", str(self.password_file)]
         return flags
+
+
+def _read(path: Path, what: str) -> str:
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {path} does not exist")
+    return path.read_text(encoding="utf-8")
 
 
 def _file_config(path: Path) -> zenoh.Config:
@@ -149,6 +164,15 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         help="a Zenoh JSON5 config file; the flags above override its values",
     )
 
+    group.add_argument(
+        "--user",
+        metavar="NAME",
+        help="authenticate to the router as NAME (user/password on the transport)",
+    )
+    group.add_argument(
+        "--password-file", type=Path, metavar="FILE", help="the password for --user, read from FILE"
+    )
+
 
 def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
     """ZenohOptions from the shared flags (the namespace checked)."""
@@ -158,6 +182,8 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
         connect=tuple(args.connect),
         listen=tuple(args.listen),
         config_file=args.config,
+        user=args.user,
+        password_file=args.password_file,
     )
 
 

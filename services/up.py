@@ -35,38 +35,43 @@ class UpConfig:
     rrd: Path | None = None  # also run a viewer saving here
     spawn_viewer: bool = False  # and have that viewer open a Rerun window
 
+    user: str | None = None  # with credentials: every process authenticates...
+    password_file: Path | None = None
+    credentials: Path | None = None  # ...to a router that requires it
+    access_control: Path | None = None
+
     @property
     def observers(self) -> list[tuple[str, list[str]]]:
         """The recorder and viewer to start before the stack, as (name, velkin words)."""
-        return [
-            *([("recorder", ["record", "--output", str(self.record)])] if self.record else []),
-            *(
-                [
-                    (
-                        "viewer",
-                        [
-                            "view",
-                            "--save",
-                            str(self.rrd),
-                            *(["--spawn"] if self.spawn_viewer else []),
-                        ],
-                    )
-                ]
-                if self.rrd
-                else []
-            ),
-        ]
+        spawn = ["--spawn"] if self.spawn_viewer else []
+        recorder = [("recorder", ["record", "--output", str(self.record)])] if self.record else []
+        viewer = [("viewer", ["view", "--save", str(self.rrd), *spawn])] if self.rrd else []
+        return recorder + viewer
 
     @property
     def options(self) -> ZenohOptions:
-        """The Zenoh options of every process but the router."""
-        return ZenohOptions(namespace=self.namespace, connect=(connect_endpoint_for(self.listen),))
+        """The Zenoh options of every process but the router: behind access control, clients,
+        so that all their traffic passes the router's rules."""
+        return ZenohOptions(
+            namespace=self.namespace,
+            mode="client" if self.access_control else None,
+            connect=(connect_endpoint_for(self.listen),),
+            user=self.user,
+            password_file=self.password_file,
+        )
+
+    @property
+    def router_arguments(self) -> list[str]:
+        return [
+            *(["--credentials", str(self.credentials)] if self.credentials else []),
+            *(["--access-control", str(self.access_control)] if self.access_control else []),
+        ]
 
 
 def start_stack(config: UpConfig, stack: Stack) -> None:
     """Start the router, the observers (so that they see the first message on), then the
     services, and return once all of them are ready."""
-    stack.start_router(config.listen)
+    stack.start_router(config.listen, *config.router_arguments)
     with open_zenoh_session(config.options) as session:
         for name, words in config.observers:
             stack.start(name, *words)
@@ -125,6 +130,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--period-s", type=float, default=0.001, help="control period (default: 0.001)"
     )
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
+    parser.add_argument("--user", metavar="NAME", help="authenticate every process as NAME")
+    parser.add_argument(
+        "--password-file", type=Path, metavar="FILE", help="the password for --user"
+    )
+    parser.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="FILE",
+        help="the router requires user/password: the accepted `user:password` lines",
+    )
+    parser.add_argument(
+        "--access-control",
+        type=Path,
+        metavar="FILE",
+        help="the router's access control rules (JSON5); the others run as clients",
+    )
     parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="also record everything")
     parser.add_argument("--rrd", type=Path, metavar="FILE.rrd", help="also save a Rerun view")
 
@@ -140,5 +161,9 @@ def main(args: argparse.Namespace) -> int:
         log_dir=args.log_dir,
         record=args.record,
         rrd=args.rrd,
+        user=args.user,
+        password_file=args.password_file,
+        credentials=args.credentials,
+        access_control=args.access_control,
     )
     return run(config, stop_event_on_signals())
