@@ -33,7 +33,7 @@ from velkin.controller_core import (
     KinematicsUnavailable,
     Profile,
 )
-from velkin.process import setup_logging, stop_event_on_signals
+from velkin.process import setup_logging, stop_event_on_signals, triple
 from velkin.rpc import Service, ServiceError, alive_key, error_text
 from velkin.schemas import controller as msg
 from velkin.schemas.base import Vectors3, decode, encode
@@ -360,13 +360,6 @@ def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) 
         log.info("stopped after %d updates", core.statistics.updates)
 
 
-def _triple(text: str) -> list[float]:
-    values = [float(v) for v in text.split(",")]
-    if len(values) != 3:
-        raise argparse.ArgumentTypeError(f"{text!r} is not three numbers a,b,c")
-    return values
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--profile",
@@ -380,7 +373,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for name in ("kp", "ki", "kd", "saturation", "deadband"):
         parser.add_argument(
             f"--{name}",
-            type=_triple,
+            type=triple,
             metavar="A,B,C",
             help=f"{name} per joint (default: the profile's)",
         )
@@ -396,7 +389,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--acceleration-limits",
-        type=_triple,
+        type=triple,
         default=DEFAULT_ACCELERATION_LIMITS,
         metavar="A1,A2,A3",
         help="reference acceleration limits per joint, rad/s^2 and m/s^2 (default: 4,8,8)",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import signal
 import sys
@@ -31,6 +32,17 @@ def stop_event_on_signals() -> threading.Event:
     signal.signal(signal.SIGINT, handle)
     signal.signal(signal.SIGTERM, handle)
     return stop
+
+
+def triple(text: str) -> tuple[float, float, float]:
+    """An argparse type: three finite numbers written a,b,c."""
+    try:
+        first, second, third = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not three numbers a,b,c") from None
+    if not all(math.isfinite(v) for v in (first, second, third)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not three finite numbers")
+    return first, second, third
 
 
 def add_nice_argument(parser: argparse.ArgumentParser, *, default: int) -> None:

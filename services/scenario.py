@@ -23,6 +23,7 @@ import numpy as np
 import zenoh
 
 from velkin.limits import Limits
+from velkin.process import triple
 from velkin.rpc import call, wait_for_services
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -278,14 +279,14 @@ def run_task3(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--velocity",
-        type=_triple,
+        type=triple,
         default=ScenarioConfig.velocity,
         metavar="VX,VY,VZ",
         help="tool velocity to command, m/s (default: 0,0.2,0)",
     )
     parser.add_argument(
         "--start-q",
-        type=_triple,
+        type=triple,
         default=ScenarioConfig.start_q,
         metavar="Q1,Q2,Q3",
         help="configuration to start from (default: 0,pi/2,1)",
@@ -298,14 +299,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_zenoh_arguments(parser)
-
-
-def _triple(text: str) -> tuple[float, float, float]:
-    try:
-        first, second, third = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not three numbers a,b,c") from None
-    return first, second, third
 
 
 def main(args: argparse.Namespace) -> int:

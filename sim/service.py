@@ -26,7 +26,7 @@ import msgspec
 import numpy as np
 import zenoh
 
-from velkin.process import setup_logging, stop_event_on_signals
+from velkin.process import setup_logging, stop_event_on_signals, triple
 from velkin.rpc import Service, ServiceError
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
@@ -287,22 +287,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--initial-q",
-        type=_triple,
+        type=triple,
         default=DEFAULT_INITIAL_Q,
         metavar="Q1,Q2,Q3",
         help="configuration at start, rad,rad,m (default: 0,pi/2,1)",
     )
     add_zenoh_arguments(parser)
-
-
-def _triple(text: str) -> tuple[float, float, float]:
-    try:
-        first, second, third = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not three numbers a,b,c") from None
-    if not all(math.isfinite(v) for v in (first, second, third)):
-        raise argparse.ArgumentTypeError(f"{text!r} is not three finite numbers")
-    return first, second, third
 
 
 def main(args: argparse.Namespace) -> int:
