@@ -84,23 +84,24 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_new_one_takes_over(tmp_pa
         last_effort = collector.efforts[-1]
         answered = next(s for s in collector.states if s.seq == last_effort.seq)
         first_held = next(s for s in collector.states if s.held and s.seq > last_effort.seq)
-        reaction_ms = 1e3 * (first_held.stamp_ns - last_effort.stamp_ns) * 1e-9
+        reaction_ms = 1e3 * (first_held.stamp_ns - last_effort.stamp_ns) * 1e-9  # wall clock
+        # In simulation time: what the simulator's own schedule did, whatever the machine's
+        # stalls (this machine's VM is paused for 100 ms and more now and then).
+        reaction_sim_ms = 1e3 * (first_held.sim_time_s - answered.sim_time_s)
         held = [s for s in collector.states if s.seq >= first_held.seq]
         drift_mm = 1e3 * np.linalg.norm(
             K.forward_position(held[-1].position)[0] - K.forward_position(answered.position)[0]
         )
         q3_drop_mm = 1e3 * (held[0].position[2] - min(s.position[2] for s in held))
         print(
-            f"\nheld {reaction_ms:.0f} ms after the last effort; "
-            f"the tool coasted {drift_mm:.1f} mm "
+            f"\nheld {reaction_sim_ms:.0f} ms of simulation ({reaction_ms:.0f} ms of wall clock) "
+            f"after the last effort; the tool coasted {drift_mm:.1f} mm "
             f"(it was at 0.2 m/s); joint 3 dropped {q3_drop_mm:.4f} mm while held"
         )
-        assert reaction_ms <= 100.0 + 50.0, (
-            "the 100 ms watchdog, plus a period and scheduling slack"
-        )
+        assert reaction_sim_ms <= 100.0 + 10.0, "the 100 ms watchdog, plus a few periods"
         assert max(abs(v) for v in held[-1].velocity[:2]) < 1e-3, "joints 1 and 2 at rest"
         assert q3_drop_mm < 0.1, "joint 3 does not fall"
-        assert drift_mm < 0.2 * (reaction_ms + 100) * 1e-3 * 1e3, "no more than the reaction allows"
+        assert drift_mm < 0.2 * (reaction_sim_ms + 50), "no further than the reaction allows (mm)"
 
         holding_effort = np.array(held[-1].effort)
         restart(stack, up, "controller", "controller")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import threading
 import time
+from collections.abc import Callable
 
 import pytest
 
@@ -101,20 +102,27 @@ def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
 def test_realtime_holds_the_arm_when_efforts_stop_and_releases_it_when_they_return() -> None:
     simulator, published, physics = make_simulator("realtime")
     stop = threading.Event()
+
+    def until(condition: Callable[[], bool], *, feeding: bool, timeout_s: float = 5.0) -> bool:
+        """Wait for condition (feeding efforts meanwhile, if asked); the machine may stall."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if feeding:
+                simulator.on_effort(effort(simulator.seq, (0.0, 0.0, 9.81)))
+            if condition():
+                return True
+            time.sleep(0.005)
+        return False
+
     with physics:
         runner = threading.Thread(target=simulator.run, args=(stop,))
         runner.start()
         try:
-            time.sleep(0.4)  # no effort at all: held from the first period on
-            assert simulator.state.held and simulator.holds == 1
+            assert until(lambda: simulator.state.held, feeding=False), "no effort at all: held"
             height = simulator.state.position[2]
-            deadline = time.monotonic() + 0.3
-            while time.monotonic() < deadline:
-                simulator.on_effort(effort(simulator.seq, (0.0, 0.0, 9.81)))
-                time.sleep(0.005)
-            assert not simulator.state.held
-            time.sleep(0.4)  # efforts stopped again
-            assert simulator.state.held and simulator.holds == 2
+            assert until(lambda: not simulator.state.held, feeding=True), "efforts release it"
+            assert until(lambda: simulator.state.held, feeding=False), "held again when they stop"
+            assert simulator.holds >= 2
             assert simulator.state.position[2] == pytest.approx(height, abs=1e-3)
         finally:
             stop.set()
