@@ -7,7 +7,6 @@ neither).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Annotated, Any, Generic, TypeVar
 
@@ -78,12 +77,6 @@ def check_vectors3(name: str, value: list[float | list[float]] | None) -> None:
         raise ValueError(f"`{name}` must be [a, b, c] or a list of such triples")
 
 
-def check_finite(name: str, value: float) -> None:
-    """Raise ValueError on NaN or infinity (msgspec already rejects them in JSON text)."""
-    if not math.isfinite(value):
-        raise ValueError(f"`{name}` must be finite, got {value}")
-
-
 def encode(message: Message) -> bytes:
     """JSON bytes of a message."""
     return msgspec.json.encode(message)
@@ -127,8 +120,3 @@ class Endpoint(Generic[Q, R]):
     def trace_key_in(self, namespace: str) -> str:
         """Where the service publishes each call it answered."""
         return f"{namespace}/trace/{self.key}"
-
-
-def to_builtins(message: Message) -> Any:
-    """Plain dicts and lists of a message, for printing."""
-    return msgspec.to_builtins(message)
