@@ -26,6 +26,7 @@ from velkin.session import (
     ZenohOptions,
     add_zenoh_arguments,
     check_namespace,
+    declare_stream_publisher,
     open_session,
     zenoh_options,
 )
@@ -92,9 +93,7 @@ def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) 
             if (wait := due - time.monotonic()) > 0 and stop.wait(wait):
                 break
         if key not in publishers:
-            publishers[key] = session.declare_publisher(
-                key, encoding=zenoh.Encoding.APPLICATION_JSON
-            )
+            publishers[key] = declare_stream_publisher(session, key)  # blocks rather than drops
         publishers[key].put(message.data)
         sent += 1
         if sent % 5000 == 0:
