@@ -133,6 +133,7 @@ class ControllerReference(Message, kw_only=True):
     effort: Vector3
     manipulability: float
     limiters: list[str]
+    halted_because: str | None = None  # why the mode's target is zero (a timeout, no kinematics)
 
 
 JOINT_VELOCITY = Endpoint("controller/joint_velocity", JointVelocityCommand, CommandReply)

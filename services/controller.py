@@ -44,6 +44,7 @@ from velkin.session import (
     add_zenoh_arguments,
     declare_stream_publisher,
     open_session,
+    wait_for_subscribers,
     zenoh_options,
 )
 from velkin.sim.kinematics import InverseMethod, default_kinematics
@@ -60,6 +61,7 @@ class ControllerConfig:
     profile: Profile
     kinematics_timeout_s: float = 0.1
     stale_after_s: float = 0.1
+    simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
     acceleration_limits: tuple[float, ...] = DEFAULT_ACCELERATION_LIMITS
     effort_valid_s: float = 0.01
 
@@ -285,6 +287,8 @@ class ControlLoop:
             if self._last_effort is not None:  # asked again: the simulator may still wait for it
                 self.effort_publisher.put(self._last_effort)
             return
+        if last is not None and state.seq < last.seq and state.stamp_ns <= last.stamp_ns:
+            return  # the watchdog's reply, overtaken by the stream: the past, answered already
         self._last = state
         effort, reference = self.core.update(state)
         self._last_effort = encode(effort)
@@ -311,6 +315,8 @@ class ControlLoop:
         the subscriber under it fails): it is a daemon, told to stop by `stop` and, at the latest,
         by the session closing under it.
         """
+        if not wait_for_subscribers([self.effort_publisher], self.config.simulator_wait_s):
+            log.warning("no simulator subscribes to %s yet", EFFORT.key_in(self.namespace))
         threading.Thread(
             target=self._answer_states, args=(stop,), name="control-loop", daemon=True
         ).start()

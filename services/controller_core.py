@@ -354,6 +354,7 @@ class ControllerCore:
             effort=list(effort),
             manipulability=manipulability,
             limiters=limiters,
+            halted_because=halted,
         )
 
     def _end_stops(self, q: Sequence[float], effort: Vector) -> Vector:

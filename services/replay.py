@@ -28,6 +28,7 @@ from velkin.session import (
     check_namespace,
     declare_stream_publisher,
     open_session,
+    wait_for_subscribers,
     zenoh_options,
 )
 
@@ -43,6 +44,7 @@ class ReplayConfig:
     topics: tuple[str, ...] = ()
     namespace: str | None = None  # None: the recorded one
     allow_live: bool = False
+    subscriber_wait_s: float = 1.0  # before the first message: time for subscribers to be known
 
 
 def recorded_namespace(path: Path) -> str:
@@ -54,6 +56,18 @@ def recorded_namespace(path: Path) -> str:
             if record.name in (RUN_METADATA, "velkin.recorder") and "namespace" in record.metadata:
                 return record.metadata["namespace"]
     return "rrbot"
+
+
+def recorded_topics(path: Path) -> list[str]:
+    """The topics of the recording's channels: from its summary, or, if it has none, by reading
+    it through."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    if summary is not None:
+        return sorted({channel.topic for channel in summary.channels.values()})
+    return sorted({message.topic for message in read_messages(path)})
 
 
 def live_services(session: zenoh.Session, namespace: str) -> list[str]:
@@ -77,23 +91,35 @@ def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) 
             "(use --namespace to replay elsewhere, or --allow-live)"
         )
     filters = [zenoh.KeyExpr(t) for t in config.topics]
-    publishers: dict[str, zenoh.Publisher] = {}
+
+    def key_of(topic: str) -> str | None:
+        """The key a recorded topic goes out on, or None if --topics leaves it out."""
+        key = topic.lstrip("/")
+        if key.startswith(f"{source}/"):
+            key = f"{target}/{key[len(source) + 1 :]}"
+        if filters and not any(zenoh.KeyExpr(key).intersects(f) for f in filters):
+            return None
+        return key
+
+    publishers = {  # blocking rather than dropping; declared up front, so that they can be heard
+        key: declare_stream_publisher(session, key)
+        for topic in recorded_topics(config.path)
+        if (key := key_of(topic)) is not None
+    }
+    heard = wait_for_subscribers(publishers.values(), config.subscriber_wait_s)
+    log.info("%d of %d keys have a subscriber", heard, len(publishers))
     sent, started, first = 0, time.monotonic(), None
     for message in read_messages(config.path):
         if stop.is_set():
             break
-        key = message.topic.lstrip("/")
-        if key.startswith(f"{source}/"):
-            key = f"{target}/{key[len(source) + 1 :]}"
-        if filters and not any(zenoh.KeyExpr(key).intersects(f) for f in filters):
+        key = key_of(message.topic)
+        if key is None:
             continue
         first = message.publish_time_ns if first is None else first
         if config.speed > 0:  # paced by the senders' own stamps: the original timing
             due = started + (message.publish_time_ns - first) * 1e-9 / config.speed
             if (wait := due - time.monotonic()) > 0 and stop.wait(wait):
                 break
-        if key not in publishers:
-            publishers[key] = declare_stream_publisher(session, key)  # blocks rather than drops
         publishers[key].put(message.data)
         sent += 1
         if sent % 5000 == 0:

@@ -11,9 +11,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, cast
+from typing import Any, Literal, cast
 
 import zenoh
 
@@ -196,6 +198,30 @@ def declare_stream_publisher(session: zenoh.Session, key: str) -> zenoh.Publishe
         congestion_control=zenoh.CongestionControl.BLOCK,
         express=True,
     )
+
+
+def wait_for_subscribers(publishers: Iterable[zenoh.Publisher], timeout_s: float) -> int:
+    """Wait until each publisher's session knows of a subscriber for it, or timeout_s passes;
+    how many have one.
+
+    A session routes a publication only to the subscribers it has learned of, and it learns of
+    them asynchronously: a message put right after the session opens can go nowhere although its
+    subscriber was declared long before (a recorder missed the first joint state this way on a
+    loaded 2-core machine). A stream's first message waits here.
+    """
+    pending = list(publishers)
+    total, deadline = len(pending), time.monotonic() + timeout_s
+    while pending:
+        pending = [p for p in pending if not _has_subscriber(p)]
+        if not pending or time.monotonic() >= deadline:
+            break
+        time.sleep(0.002)
+    return total - len(pending)
+
+
+def _has_subscriber(publisher: zenoh.Publisher) -> bool:
+    status: Any = publisher.matching_status  # a MatchingStatus (zenoh 1.10's stub says bool)
+    return bool(getattr(status, "matching", status))
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:

@@ -36,6 +36,7 @@ from velkin.session import (
     add_zenoh_arguments,
     declare_stream_publisher,
     open_session,
+    wait_for_subscribers,
     zenoh_options,
 )
 from velkin.sim.physics import PHYSICS_STEP_S, Physics
@@ -54,6 +55,7 @@ class SimConfig:
     period_s: float = 0.001
     hold_after_s: float = 0.1
     initial_q: tuple[float, float, float] = DEFAULT_INITIAL_Q
+    subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
 
     @property
     def steps_per_period(self) -> int:
@@ -167,7 +169,8 @@ class Simulator:
     def run(self, stop: threading.Event) -> None:
         """Publish the first state, then run periods until `stop` is set."""
         with self.lock:
-            self.publish(self.state)
+            if self.seq == 0:  # not if an effort (lockstep) or a reset has moved the run on
+                self.publish(self.state)
         if self.config.clock == "lockstep":
             stop.wait()  # the effort callbacks do the work
             return
@@ -249,6 +252,12 @@ def run(config: SimConfig, options: ZenohOptions, stop: threading.Event) -> None
         service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config))
         service.serve(msg.STATUS, lambda _: simulator.status())
         service.ready()
+        if not wait_for_subscribers([publisher], config.subscriber_wait_s):
+            log.warning(
+                "nobody listens to %s after %.1f s; starting anyway",
+                msg.JOINT_STATES.key_in(namespace),
+                config.subscriber_wait_s,
+            )
         log.info(
             "simulating %s, clock %s, period %.4g s",
             physics.model.name,
@@ -292,6 +301,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="Q1,Q2,Q3",
         help="configuration at start, rad,rad,m (default: 0,pi/2,1)",
     )
+    parser.add_argument(
+        "--subscriber-wait-s",
+        type=float,
+        default=SimConfig.subscriber_wait_s,
+        help="hold the first state (and a realtime clock) until someone subscribes to the joint "
+        "states, at most this long, so that a recorder started first misses nothing "
+        "(default: %(default)s)",
+    )
     add_zenoh_arguments(parser)
 
 
@@ -305,6 +322,7 @@ def main(args: argparse.Namespace) -> int:
         period_s=args.period_s,
         hold_after_s=args.hold_after_s,
         initial_q=args.initial_q,
+        subscriber_wait_s=args.subscriber_wait_s,
     )
     run(config, zenoh_options(args), stop_event_on_signals())
     return 0

@@ -127,8 +127,12 @@ def test_nothing_is_lost_no_seq_gap_and_counts_equal_what_was_published(
     assert counts["/rrbot/sim/joint_states"] == recorded["last_seq"] + 1
     counts_before_asking = {t: n for t, n in counts.items() if t != "/rrbot/trace/recorder/status"}
     assert counts_before_asking == recorded["status"].channels, "what the recorder said it wrote"
-    assert counts["/rrbot/trace/kinematics/inverse_velocity"] >= 900, (
-        "service traffic is recorded too"
+    answered = [
+        r for r in run.references if r.mode == "end_effector_velocity" and r.halted_because is None
+    ]
+    assert len(answered) > 0
+    assert counts["/rrbot/trace/kinematics/inverse_velocity"] >= len(answered), (
+        "every inverse velocity the controller got has its trace in the recording"
     )
 
 
@@ -235,8 +239,7 @@ def test_replay_publishes_the_run_again_in_order(
         if seqs[-1] == last:
             done.set()
 
-    client.declare_subscriber("again/sim/joint_states", on_state)
-    time.sleep(0.5)  # the subscription reaches the other session
+    client.declare_subscriber("again/sim/joint_states", on_state)  # the replay waits for it
     config = ReplayConfig(
         path=recorded["path"], speed=0.0, namespace="again", topics=("again/sim/**",)
     )

@@ -4,11 +4,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import pytest
+import zenoh
 
-from velkin.session import ZenohOptions, add_zenoh_arguments, check_namespace, zenoh_options
+from velkin.session import (
+    ZenohOptions,
+    add_zenoh_arguments,
+    check_namespace,
+    declare_stream_publisher,
+    wait_for_subscribers,
+    zenoh_options,
+)
 
 
 def parse(*flags: str) -> ZenohOptions:
@@ -70,3 +79,21 @@ def test_a_config_file_is_the_base_and_flags_still_win(tmp_path: Path) -> None:
 def test_namespaces_with_wildcards_or_empty_chunks_are_refused(namespace: str) -> None:
     with pytest.raises(ValueError, match="namespace"):
         check_namespace(namespace)
+
+
+def test_a_stream_waits_until_its_subscriber_is_known_and_no_longer(
+    session_pair: tuple[zenoh.Session, zenoh.Session],
+) -> None:
+    server, client = session_pair
+    publisher = declare_stream_publisher(server, "waiting/states")
+    started = time.monotonic()
+    assert wait_for_subscribers([publisher], 0.3) == 0, "nobody subscribes yet"
+    assert time.monotonic() - started >= 0.3
+    got: list[bytes] = []
+    client.declare_subscriber("waiting/**", lambda sample: got.append(sample.payload.to_bytes()))
+    assert wait_for_subscribers([publisher], 10.0) == 1
+    publisher.put(b"first")  # sent at once: the session now routes it to the subscriber
+    deadline = time.monotonic() + 5.0
+    while not got and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert got == [b"first"]
