@@ -27,13 +27,13 @@ import numpy as np
 import zenoh
 from stats import print_json, print_table
 
-from velkin.launch import Stack, free_loopback_port
-from velkin.local_loop import control_loop
-from velkin.rpc import call
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.session import open_session
-from velkin.up import UpConfig, start_stack
+from velkin.stack.launch import Stack, free_loopback_port
+from velkin.stack.local_loop import control_loop
+from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
 
 VELOCITY = (0.0, 0.05, 0.0)
 

@@ -15,8 +15,8 @@ import time
 
 import zenoh
 
-from velkin.rpc import alive_key
-from velkin.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.rpc import alive_key
+from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 
 def main() -> None:

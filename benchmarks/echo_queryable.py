@@ -12,8 +12,8 @@ import argparse
 import zenoh
 
 from velkin.process import stop_event_on_signals
-from velkin.rpc import alive_key
-from velkin.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.rpc import alive_key
+from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 
 def main() -> None:

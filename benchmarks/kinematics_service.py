@@ -21,11 +21,11 @@ import numpy as np
 import zenoh
 from stats import latency_summary, print_json, print_table
 
-from velkin.launch import Stack, free_loopback_port
-from velkin.rpc import wait_for_services
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.kinematics import INVERSE_VELOCITY
-from velkin.session import ZenohOptions, open_session
-from velkin.sim.kinematics import default_kinematics
+from velkin.stack.launch import Stack, free_loopback_port
+from velkin.transport.rpc import wait_for_services
+from velkin.transport.session import ZenohOptions, open_session
 
 PAYLOAD = b'{"q": [0.1, 1.2, 1.0], "velocity": [0.0, 0.2, 0.0]}'
 

@@ -25,13 +25,13 @@ import msgspec
 import zenoh
 from stats import print_json, print_table
 
-from velkin.launch import Stack, free_loopback_port, stop_process
-from velkin.mcap_io import load_run
-from velkin.rpc import call, wait_for_services
+from velkin.recording.mcap_io import load_run
 from velkin.schemas.base import encode
 from velkin.schemas.sim import JOINT_STATES, JointState
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
-from velkin.session import ZenohOptions, declare_stream_publisher, open_session
+from velkin.stack.launch import Stack, free_loopback_port, stop_process
+from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.session import ZenohOptions, declare_stream_publisher, open_session
 
 
 def publish(session: zenoh.Session, namespace: str, messages: int) -> float:

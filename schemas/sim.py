@@ -6,6 +6,8 @@ from typing import Literal
 
 from velkin.schemas.base import Endpoint, Message, PositiveSeconds, Request, Topic, Vector3
 
+Clock = Literal["realtime", "lockstep"]
+
 
 class JointState(Message, kw_only=True):
     """The arm's state after each control period (rad, rad, m; rad/s, rad/s, m/s; N m, N m, N)."""
@@ -77,7 +79,7 @@ class RobotReply(Message, kw_only=True):
     name: str
     joints: list[JointInfo]
     tool_link: str
-    clock: Literal["realtime", "lockstep"]
+    clock: Clock
     period_s: float
     physics_step_s: float
     urdf: str
@@ -90,7 +92,7 @@ class SimStatusRequest(Request, kw_only=True):
 class SimStatus(Message, kw_only=True):
     """How the simulator has been running: its clock, where it is, how well it keeps time."""
 
-    clock: Literal["realtime", "lockstep"]
+    clock: Clock
     period_s: float
     seq: int
     sim_time_s: float

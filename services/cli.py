@@ -11,21 +11,33 @@ from velkin import __version__
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("velkin.demo", "run the original's Task 3 end to end: record, view, plot, summarise"),
-    "up": ("velkin.up", "start router, simulator, kinematics and controller together"),
-    "router": ("velkin.router", "run a Zenoh router (a Python session in router mode)"),
+    "demo": (
+        "velkin.stack.demo",
+        "run the original's Task 3 end to end: record, view, plot, summarise",
+    ),
+    "up": ("velkin.stack.up", "start router, simulator, kinematics and controller together"),
+    "router": ("velkin.stack.router", "run a Zenoh router (a Python session in router mode)"),
     "kinematics": (
-        "velkin.kinematics_service",
+        "velkin.kinematics.service",
         "serve forward/inverse position and velocity kinematics",
     ),
     "sim": ("velkin.sim.service", "simulate the arm in pybullet and publish its joint states"),
-    "controller": ("velkin.controller", "control the arm's joint velocities (PID + feed-forward)"),
-    "scenario": ("velkin.scenario", "run the original's Task 3 on a running stack and measure it"),
-    "record": ("velkin.recorder", "record every message under the namespace to MCAP"),
-    "view": ("velkin.viewer", "stream a run to Rerun, live or from a recording"),
-    "replay": ("velkin.replay", "publish a recording back onto Zenoh in its original timing"),
-    "plot": ("velkin.plot", "draw PNG figures of a recorded run"),
-    "call": ("velkin.call", "send one request to a velkin queryable and print the reply"),
+    "controller": (
+        "velkin.controller.service",
+        "control the arm's joint velocities (PID + feed-forward)",
+    ),
+    "scenario": (
+        "velkin.stack.scenario",
+        "run the original's Task 3 on a running stack and measure it",
+    ),
+    "record": ("velkin.recording.recorder", "record every message under the namespace to MCAP"),
+    "view": ("velkin.viewing.viewer", "stream a run to Rerun, live or from a recording"),
+    "replay": (
+        "velkin.recording.replay",
+        "publish a recording back onto Zenoh in its original timing",
+    ),
+    "plot": ("velkin.viewing.plot", "draw PNG figures of a recorded run"),
+    "call": ("velkin.stack.call", "send one request to a velkin queryable and print the reply"),
 }
 
 

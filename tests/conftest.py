@@ -9,10 +9,10 @@ import pytest
 import zenoh
 from stacks import start_up_stack
 
-from velkin.launch import free_loopback_port
-from velkin.rpc import wait_for_services
-from velkin.session import open_session
-from velkin.up import UpConfig
+from velkin.stack.launch import free_loopback_port
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import wait_for_services
+from velkin.transport.session import open_session
 
 
 def loopback_config(

@@ -10,9 +10,9 @@ import json
 import random
 import time
 
-from velkin.rpc import wait_for_services
 from velkin.schemas.kinematics import INVERSE_VELOCITY
-from velkin.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.rpc import wait_for_services
+from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 
 def main() -> None:

@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from velkin.rpc import NoReply, RemoteError, call, wait_for_services
-from velkin.scenario import Collector, ScenarioConfig, run_task3
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.session import add_zenoh_arguments, open_session, zenoh_options
-from velkin.sim.kinematics import default_kinematics
+from velkin.stack.scenario import Collector, ScenarioConfig, run_task3
+from velkin.transport.rpc import NoReply, RemoteError, call, wait_for_services
+from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 K = default_kinematics()
 SPEED = 0.05  # toward -y: far from both singularities for the whole run

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from velkin.launch import Stack, free_loopback_port, stop_process
-from velkin.up import UpConfig, start_stack
+from velkin.stack.launch import Stack, free_loopback_port, stop_process
+from velkin.stack.up import UpConfig, start_stack
 
 
 def start_up_stack(

@@ -19,13 +19,13 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from velkin.launch import Stack, free_loopback_port, wait_for_router
-from velkin.rpc import NoReply, call, wait_for_services
 from velkin.schemas import controller as control
 from velkin.schemas import kinematics, sim
 from velkin.schemas.base import decode
-from velkin.session import ZenohOptions, open_session
-from velkin.up import UpConfig, start_stack
+from velkin.stack.launch import Stack, free_loopback_port, wait_for_router
+from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.rpc import NoReply, call, wait_for_services
+from velkin.transport.session import ZenohOptions, open_session
 
 ACL = Path(__file__).resolve().parents[1] / "docker" / "zenoh" / "access-control.json5"
 

@@ -16,11 +16,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from stacks import start_observed_stack
 
-from velkin.rpc import NoReply, call_raw, wait_for_services
 from velkin.schemas import ENDPOINTS
 from velkin.schemas.base import Endpoint
-from velkin.session import open_session
-from velkin.up import UpConfig
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import NoReply, call_raw, wait_for_services
+from velkin.transport.session import open_session
 
 SERVICES = ["sim", "kinematics", "controller", "recorder", "viewer"]
 NORMAL_REPLY_S = 1.0  # every answer here takes a few milliseconds; a stuck one takes the timeout

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from velkin.control_law import Gains, PidState, low_pass_alpha, pid_step, position_pd_effort
-from velkin.limits import (
+from velkin.controller.law import Gains, PidState, low_pass_alpha, pid_step, position_pd_effort
+from velkin.controller.limits import (
     ACCELERATION_LIMIT,
     POSITION_LIMIT,
     SINGULARITY,

@@ -8,15 +8,16 @@ import time
 
 import zenoh
 
-from velkin.controller import ControllerConfig, ControllerHandlers, ControlLoop
-from velkin.controller_core import ControllerCore, velkin_profile
-from velkin.local_loop import LibraryKinematics
+from velkin.controller.core import ControllerCore
+from velkin.controller.loop import ControlLoop
+from velkin.controller.profiles import ControllerConfig, velkin_profile
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller
 from velkin.schemas.base import encode
 from velkin.schemas.sim import JointState
-from velkin.session import wait_for_subscribers
-from velkin.sim.kinematics import default_kinematics
-from velkin.sim.physics import Dynamics
+from velkin.stack.local_loop import LibraryKinematics
+from velkin.transport.session import wait_for_subscribers
 
 
 def state(seq: int, stamp_ns: int) -> bytes:
@@ -53,9 +54,7 @@ def test_an_older_state_is_not_answered_but_a_restarted_simulators_is(
             dynamics,
             LibraryKinematics(),
         )
-        loop = ControlLoop(
-            server, namespace, core, ControllerHandlers(core), ControllerConfig(velkin_profile())
-        )
+        loop = ControlLoop(server, namespace, core, ControllerConfig(velkin_profile()))
         assert wait_for_subscribers([loop.reference_publisher], 5.0) == 1
         for seq, stamp_ns in ((5, 2_000), (3, 1_000), (6, 2_500), (0, 9_000)):
             loop.handle(state(seq, stamp_ns))

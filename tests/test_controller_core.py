@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from velkin.controller_core import original_profile
-from velkin.limits import SINGULARITY
-from velkin.local_loop import control_loop
-from velkin.sim.kinematics import default_kinematics
+from velkin.controller.limits import SINGULARITY
+from velkin.controller.profiles import original_profile
+from velkin.robot.kinematics import default_kinematics
+from velkin.stack.local_loop import control_loop
 
 K = default_kinematics()
 

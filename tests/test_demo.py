@@ -11,7 +11,7 @@ import matplotlib.image
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from velkin.launch import velkin_command
+from velkin.stack.launch import velkin_command
 
 
 def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -> None:

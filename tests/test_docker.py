@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from velkin.cli import build_parser
-from velkin.session import ZenohOptions
+from velkin.transport.session import ZenohOptions
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "docker" / "compose.yaml"

@@ -11,14 +11,14 @@ import numpy as np
 import zenoh
 from stacks import start_up_stack
 
-from velkin.launch import Stack
-from velkin.rpc import call, wait_for_services
-from velkin.scenario import Collector
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.session import open_session
-from velkin.sim.kinematics import default_kinematics
-from velkin.up import UpConfig
+from velkin.stack.launch import Stack
+from velkin.stack.scenario import Collector
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.session import open_session
 
 K = default_kinematics()
 

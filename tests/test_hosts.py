@@ -18,8 +18,8 @@ from typing import Any
 import pytest
 from netns import Topology, three_hosts
 
-from velkin.launch import Stack, velkin_command
-from velkin.session import ZenohOptions
+from velkin.stack.launch import Stack, velkin_command
+from velkin.transport.session import ZenohOptions
 
 HERE = Path(__file__).parent
 PORT = 7447

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from velkin.sim.kinematics import Singular, default_kinematics, generic_jacobian
+from velkin.robot.kinematics import Singular, default_kinematics, generic_jacobian
 from velkin.sim.physics import Physics
 
 K = default_kinematics()

@@ -8,9 +8,9 @@ import subprocess
 import time
 from pathlib import Path
 
-from velkin.launch import Stack, free_loopback_port, stop_process, velkin_command
-from velkin.rpc import call_raw, wait_for_services
-from velkin.session import ZenohOptions, open_session
+from velkin.stack.launch import Stack, free_loopback_port, stop_process, velkin_command
+from velkin.transport.rpc import call_raw, wait_for_services
+from velkin.transport.session import ZenohOptions, open_session
 
 
 def test_kinematics_process_answers_and_exits_cleanly_on_sigint(tmp_path: Path) -> None:

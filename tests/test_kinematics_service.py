@@ -11,11 +11,11 @@ import msgspec
 import pytest
 import zenoh
 
-from velkin.kinematics_service import KinematicsConfig, serve
-from velkin.rpc import call_raw, wait_for_services
+from velkin.kinematics.service import KinematicsConfig, serve
 from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.schemas.trace import ServiceCall
+from velkin.transport.rpc import call_raw, wait_for_services
 
 Sessions = tuple[zenoh.Session, zenoh.Session]
 

@@ -15,13 +15,13 @@ import numpy as np
 import zenoh
 from stacks import start_up_stack
 
-from velkin.rpc import call
-from velkin.scenario import Collector
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.session import open_session
-from velkin.sim.kinematics import default_kinematics
-from velkin.up import UpConfig
+from velkin.stack.scenario import Collector
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
 
 K = default_kinematics()
 CLIENTS, QUERIES_EACH, RATE_HZ, SECONDS = 10, 1000, 100.0, 10.0

@@ -17,16 +17,16 @@ import zenoh
 from mcap.reader import make_reader
 from stacks import start_observed_stack, stop_first
 
-from velkin.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, salvage
-from velkin.plot import plot_run
-from velkin.recorder import McapSink, recover
-from velkin.replay import ReplayConfig, replay
-from velkin.rpc import call
+from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, salvage
+from velkin.recording.recorder import McapSink, recover
+from velkin.recording.replay import ReplayConfig, replay
+from velkin.robot.model import urdf_path
 from velkin.schemas import checked_in_schema_text, controller, sim
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
-from velkin.session import open_session
-from velkin.sim.robot import urdf_path
-from velkin.viewer import ViewerConfig, convert
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
+from velkin.viewing.plot import plot_run
+from velkin.viewing.viewer import ViewerConfig, convert
 
 
 def test_the_sink_writes_schemas_stamps_and_sequences() -> None:

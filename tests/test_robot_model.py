@@ -7,8 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from velkin.sim.kinematics import default_kinematics
-from velkin.sim.robot import load_robot, parse_urdf, urdf_path
+from velkin.robot.kinematics import default_kinematics
+from velkin.robot.model import load_robot, parse_urdf, urdf_path
 
 
 def test_joints_limits_and_masses_come_from_the_urdf() -> None:
@@ -48,7 +48,7 @@ def test_pi_is_written_in_full_precision() -> None:
 
 def test_a_changed_urdf_changes_the_kinematics() -> None:
     text = urdf_path().read_text().replace('<origin xyz="0.9 0 0.1"', '<origin xyz="0.7 0 0.1"')
-    from velkin.sim.kinematics import Kinematics
+    from velkin.robot.kinematics import Kinematics
 
     assert Kinematics(parse_urdf(text)).scara.a1_m == pytest.approx(0.7)
 

@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 import zenoh
 
-from velkin.rpc import call_raw
-from velkin.up import UpConfig
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call_raw
 
 
 def ask(session: zenoh.Session, ns: str, key: str, body: object) -> tuple[bool, dict[str, Any]]:

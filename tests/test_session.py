@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from velkin.session import (
+from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
     check_namespace,

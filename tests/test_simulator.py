@@ -9,10 +9,11 @@ from collections.abc import Callable
 
 import pytest
 
-from velkin.rpc import ServiceError
+from velkin.robot.dynamics import Dynamics
 from velkin.schemas.sim import EffortCommand, JointState, ResetRequest
-from velkin.sim.physics import Dynamics, Physics
-from velkin.sim.service import SimConfig, Simulator
+from velkin.sim.physics import Physics
+from velkin.sim.simulator import SimConfig, Simulator
+from velkin.transport.rpc import ServiceError
 
 
 def effort(seq: int, values: tuple[float, float, float]) -> EffortCommand:

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from stacks import start_up_stack
 
-from velkin.scenario import ScenarioConfig, Task3Figures, run_task3
-from velkin.session import ZenohOptions, open_session
+from velkin.stack.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.transport.session import ZenohOptions, open_session
 
 
 def run_on_new_stack(tmp_path: Path, profile: str, config: ScenarioConfig) -> Task3Figures:

@@ -29,14 +29,14 @@ import zenoh
 from mcap.writer import CompressionType, Writer
 
 from velkin import __version__
-from velkin.mcap_io import RUN_METADATA, URDF_ATTACHMENT, salvage
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
-from velkin.rpc import NoReply, RemoteError, Service, call, wait_for_services
+from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, salvage
 from velkin.schemas import controller as control
 from velkin.schemas import json_schema_text, schema_for_key, sim
 from velkin.schemas.base import Message
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus
-from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.rpc import NoReply, RemoteError, Service, call, wait_for_services
+from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 log = logging.getLogger("velkin.recorder")
 RECORDER_METADATA = "velkin.recorder"

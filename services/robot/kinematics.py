@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from velkin.sim.robot import Joint, RobotModel, load_robot
+from velkin.robot.model import Joint, RobotModel, load_robot
 
 Array = NDArray[np.float64]
 InverseMethod = Literal["exact", "damped"]

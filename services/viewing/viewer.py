@@ -21,15 +21,15 @@ import msgspec
 import rerun as rr
 import zenoh
 
-from velkin.mcap_io import Run, load_run
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
-from velkin.rerun_log import APPLICATION_ID, RerunLogger
-from velkin.rpc import Service
+from velkin.recording.mcap_io import Run, load_run
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import decode
 from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
-from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.rpc import Service
+from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.viewing.rerun_log import APPLICATION_ID, RerunLogger
 
 log = logging.getLogger("velkin.viewer")
 

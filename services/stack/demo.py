@@ -20,15 +20,15 @@ from typing import Any
 
 from mcap.reader import make_reader
 
-from velkin.launch import Stack, free_loopback_port
-from velkin.mcap_io import load_run
-from velkin.plot import plot_run
 from velkin.process import setup_logging
-from velkin.rpc import call
-from velkin.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.recording.mcap_io import load_run
 from velkin.schemas import sim
-from velkin.session import open_session
-from velkin.up import UpConfig, start_stack
+from velkin.stack.launch import Stack, free_loopback_port
+from velkin.stack.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
+from velkin.viewing.plot import plot_run
 
 log = logging.getLogger("velkin.demo")
 

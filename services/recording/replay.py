@@ -20,9 +20,9 @@ from pathlib import Path
 
 import zenoh
 
-from velkin.mcap_io import RUN_METADATA, read_messages
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.session import (
+from velkin.recording.mcap_io import RUN_METADATA, read_messages
+from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
     check_namespace,

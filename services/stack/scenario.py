@@ -22,15 +22,15 @@ import msgspec
 import numpy as np
 import zenoh
 
-from velkin.limits import Limits
+from velkin.controller.limits import Limits
 from velkin.process import triple
-from velkin.rpc import call, wait_for_services
+from velkin.robot.kinematics import Kinematics, default_kinematics
+from velkin.robot.model import START_POSITION
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import Message, decode
-from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.sim.kinematics import Kinematics, default_kinematics
-from velkin.sim.service import DEFAULT_INITIAL_Q
+from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 Progress = Callable[[str], None]
 
@@ -39,7 +39,7 @@ Progress = Callable[[str], None]
 class ScenarioConfig:
     """The Task 3 run."""
 
-    start_q: tuple[float, float, float] = DEFAULT_INITIAL_Q
+    start_q: tuple[float, float, float] = START_POSITION
     velocity: tuple[float, float, float] = (0.0, 0.2, 0.0)
     rest_before_s: float = 1.0  # at rest before the command (simulation time)
     settle_s: float = 0.5  # the RMS window starts this long after the command

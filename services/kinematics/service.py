@@ -14,12 +14,7 @@ import numpy as np
 import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.rpc import Service, ServiceError
-from velkin.schemas import kinematics as msg
-from velkin.schemas.base import decode
-from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
-from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.sim.kinematics import (
+from velkin.robot.kinematics import (
     Array,
     Kinematics,
     Singular,
@@ -27,6 +22,11 @@ from velkin.sim.kinematics import (
     configurations,
     default_kinematics,
 )
+from velkin.schemas import kinematics as msg
+from velkin.schemas.base import decode
+from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
+from velkin.transport.rpc import Service, ServiceError
+from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 log = logging.getLogger("velkin.kinematics")
 

@@ -22,9 +22,9 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from velkin.mcap_io import Run, load_run
 from velkin.process import setup_logging
-from velkin.sim.kinematics import default_kinematics
+from velkin.recording.mcap_io import Run, load_run
+from velkin.robot.kinematics import default_kinematics
 
 log = logging.getLogger("velkin.plot")
 UNITS = ("rad/s", "rad/s", "m/s")

@@ -15,11 +15,13 @@ from numpy.typing import NDArray
 
 JointType = Literal["revolute", "continuous", "prismatic", "fixed"]
 Matrix4 = NDArray[np.float64]
+#: Where rrbot starts (rad, rad, m): the original's Task 3 start, elbow square, joint 3 at 1 m.
+START_POSITION = (0.0, math.pi / 2, 1.0)
 
 
 def urdf_path() -> Path:
     """Path of the URDF that every part of velkin loads."""
-    return Path(str(resources.files("velkin.sim").joinpath("rrbot.urdf")))
+    return Path(str(resources.files("velkin.robot").joinpath("rrbot.urdf")))
 
 
 @dataclass(frozen=True)

@@ -12,11 +12,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from velkin.robot.kinematics import Kinematics, default_kinematics
+from velkin.robot.model import urdf_path
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import JointState
 from velkin.schemas.trace import ServiceCall
-from velkin.sim.kinematics import Kinematics, default_kinematics
-from velkin.sim.robot import urdf_path
 
 APPLICATION_ID = "velkin"
 AXES = ("x", "y", "z")

@@ -9,7 +9,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from velkin.control_law import Vector
+from velkin.controller.law import Vector
 
 SINGULARITY = "singularity"
 POSITION_LIMIT = "position_limit"

@@ -21,8 +21,8 @@ from typing import IO, Self
 
 import zenoh
 
-from velkin.rpc import wait_for_services
-from velkin.session import ZenohOptions
+from velkin.transport.rpc import wait_for_services
+from velkin.transport.session import ZenohOptions
 
 log = logging.getLogger("velkin.launch")
 

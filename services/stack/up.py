@@ -12,10 +12,15 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from velkin.launch import Stack, connect_endpoint_for
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.session import DEFAULT_NAMESPACE, DEFAULT_ROUTER_ENDPOINT, ZenohOptions, check_namespace
-from velkin.session import open_session as open_zenoh_session
+from velkin.stack.launch import Stack, connect_endpoint_for
+from velkin.transport.session import (
+    DEFAULT_NAMESPACE,
+    DEFAULT_ROUTER_ENDPOINT,
+    ZenohOptions,
+    check_namespace,
+)
+from velkin.transport.session import open_session as open_zenoh_session
 
 log = logging.getLogger("velkin.up")
 SERVICES = ("sim", "kinematics", "controller")

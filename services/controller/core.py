@@ -15,17 +15,15 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from velkin.control_law import Gains, PidState, Vector, pid_step, position_pd_effort, vector
-from velkin.limits import Limits, limit_reference
+from velkin.controller.law import PidState, Vector, pid_step, position_pd_effort, vector
+from velkin.controller.limits import Limits, limit_reference
+from velkin.controller.profiles import DEFAULT_ACCELERATION_LIMITS, Profile
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference, Mode
 from velkin.schemas.sim import EffortCommand, JointState
-from velkin.sim.kinematics import InverseMethod, Kinematics
-from velkin.sim.physics import Dynamics
 
 ZERO: Vector = (0.0, 0.0, 0.0)
-#: rad/s^2, rad/s^2, m/s^2: what the +-20 saturation can give joint 1 with the arm stretched
-#: (about 4.6 kg m^2), joint 2 with joint 1's coupling, and joint 3 on top of its weight.
-DEFAULT_ACCELERATION_LIMITS: Vector = (4.0, 8.0, 8.0)
 
 
 class KinematicsUnavailable(RuntimeError):
@@ -34,62 +32,6 @@ class KinematicsUnavailable(RuntimeError):
 
 #: (q, tool velocity, method) -> joint velocities, through the kinematics service.
 InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
-
-
-@dataclass(frozen=True)
-class Profile:
-    """Everything that distinguishes one way of controlling the arm from another."""
-
-    name: str
-    gains: Gains
-    rate_hz: float
-    feedforward: bool
-    limiters: bool  # singularity, position, velocity and acceleration limits on the reference
-    inverse_method: InverseMethod
-    position_gain: float = 3.0  # 1/s: joint_position mode's velocity = gain * position error
-    direct_position_pd: bool = False  # the original's Part 2: PD on position straight to effort
-    position_kp: Vector = (15.0, 9.5, 491.0)
-    position_kd: Vector = (17.0, 9.5, 60.0)
-    position_deadband: float = 1e-4
-
-
-def velkin_profile() -> Profile:
-    """The default: the original's gains with feed-forward from the URDF and every limiter."""
-    return Profile(
-        name="velkin",
-        gains=Gains.make(kp=[50, 20, 10], ki=[0, 0, 0], kd=[0.15, 0, 0], saturation=[20, 20, 20]),
-        rate_hz=1000.0,
-        feedforward=True,
-        limiters=True,
-        inverse_method="damped",
-    )
-
-
-def original_profile() -> Profile:
-    """The original's Part 2/3 controllers as they were: 100 Hz, deadband, clamp, no model."""
-    return Profile(
-        name="original",
-        gains=Gains.make(
-            kp=[50, 20, 10],
-            ki=[0, 0, 0],
-            kd=[0.15, 0, 0],
-            saturation=[20, 20, 20],
-            deadband=[0.02, 0.02, 0.02],
-            derivative_cutoff_hz=0.0,
-            end_stop_effort_n=9.8,
-        ),
-        rate_hz=100.0,
-        feedforward=False,
-        limiters=False,
-        inverse_method="exact",
-        direct_position_pd=True,
-    )
-
-
-PROFILES: dict[str, Callable[[], Profile]] = {
-    "velkin": velkin_profile,
-    "original": original_profile,
-}
 
 
 @dataclass(frozen=True)

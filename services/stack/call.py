@@ -17,8 +17,8 @@ import json
 import sys
 from typing import Any
 
-from velkin.rpc import NoReply, call_raw, error_text, wait_for_services
-from velkin.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.rpc import NoReply, call_raw, error_text, wait_for_services
+from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 
 def _value(text: str) -> Any:

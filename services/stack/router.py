@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 log = logging.getLogger("velkin.router")
 

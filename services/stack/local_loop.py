@@ -10,12 +10,15 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from velkin.controller_core import ControllerCore, KinematicsUnavailable, Profile, velkin_profile
+from velkin.controller.core import ControllerCore, KinematicsUnavailable
+from velkin.controller.profiles import Profile, velkin_profile
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.kinematics import InverseMethod, default_kinematics
+from velkin.robot.model import START_POSITION
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import EffortCommand, JointState
-from velkin.sim.kinematics import InverseMethod, default_kinematics
-from velkin.sim.physics import Dynamics, Physics
-from velkin.sim.service import SimConfig, Simulator
+from velkin.sim.physics import Physics
+from velkin.sim.simulator import SimConfig, Simulator
 
 
 class LibraryKinematics:
@@ -60,7 +63,7 @@ class Loop:
 def control_loop(
     profile: Profile | None = None,
     *,
-    initial_q: tuple[float, float, float] = (0.0, 1.5707963267948966, 1.0),
+    initial_q: tuple[float, float, float] = START_POSITION,
 ) -> Iterator[Loop]:
     """A lockstep loop of the real simulator and controller core, all in this process."""
     with Physics() as physics, Dynamics() as dynamics:

@@ -1,0 +1,51 @@
+"""The controller's client of the kinematics service: inverse velocity, failing fast while the
+service is gone."""
+
+from __future__ import annotations
+
+import logging
+from typing import cast
+
+import zenoh
+
+from velkin.controller.core import (
+    KinematicsUnavailable,
+)
+from velkin.robot.kinematics import InverseMethod
+from velkin.schemas.base import Vectors3, decode, encode
+from velkin.schemas.kinematics import INVERSE_VELOCITY, InverseVelocityReply, InverseVelocityRequest
+from velkin.transport.rpc import alive_key, error_text
+
+log = logging.getLogger("velkin.controller")
+JSON = zenoh.Encoding.APPLICATION_JSON
+
+
+class KinematicsClient:
+    """Inverse velocity through the kinematics service, failing fast while that service is gone."""
+
+    def __init__(self, session: zenoh.Session, namespace: str, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+        self.available = False  # from the service's liveliness token
+        self.querier = session.declare_querier(
+            INVERSE_VELOCITY.key_in(namespace), timeout=timeout_s
+        )
+        self.token_subscriber = session.liveliness().declare_subscriber(
+            alive_key(namespace, "kinematics"), self._on_liveliness, history=True
+        )
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        self.available = sample.kind == zenoh.SampleKind.PUT
+        log.info("kinematics service %s", "available" if self.available else "gone")
+
+    def __call__(self, q: list[float], velocity: list[float], method: InverseMethod) -> list[float]:
+        if not self.available:
+            raise KinematicsUnavailable("the kinematics service is not running")
+        request = InverseVelocityRequest(
+            q=cast(Vectors3, q), velocity=cast(Vectors3, velocity), method=method
+        )
+        for reply in self.querier.get(payload=encode(request), encoding=JSON):
+            if reply.ok is not None:
+                return decode(reply.ok.payload.to_bytes(), InverseVelocityReply).qdot
+            if reply.err is not None:
+                raise KinematicsUnavailable(error_text(reply.err.payload.to_bytes()))
+        raise KinematicsUnavailable(f"no reply within {self.timeout_s} s")

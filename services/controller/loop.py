@@ -1,0 +1,127 @@
+"""The controller's loop on Zenoh: each joint state in, one effort out; a watchdog for silence."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import msgspec
+import zenoh
+
+from velkin.controller.core import (
+    ControllerCore,
+)
+from velkin.controller.profiles import ControllerConfig
+from velkin.schemas import controller as msg
+from velkin.schemas.base import decode, encode
+from velkin.schemas.sim import EFFORT, JOINT_STATES, LATEST_STATE, JointState
+from velkin.transport.session import (
+    declare_stream_publisher,
+    wait_for_subscribers,
+)
+
+log = logging.getLogger("velkin.controller")
+
+
+class ControlLoop:
+    """Each joint state in, one effort command out, on a thread of its own.
+
+    The states wait in a Zenoh FIFO channel; the loop takes the newest one and answers it, so that
+    a controller that falls behind (a busy machine, a slow link) skips to the present instead of
+    answering the past. In lockstep there is only ever one state waiting: the simulator waits for
+    its answer. When no state has come for stale_after_s the loop says so in the status and asks
+    the simulator for its latest state (a lockstep simulator waits for the effort that answers it,
+    so a controller that starts or restarts late picks the run up).
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        core: ControllerCore,
+        config: ControllerConfig,
+    ) -> None:
+        self.session, self.namespace, self.core = session, namespace, core
+        self.fresh = False  # a joint state arrived within stale_after_s
+        self.config = config
+        self._last: JointState | None = None
+        self._last_effort: bytes | None = None
+        self._last_arrival = -float("inf")
+        self.lock = threading.Lock()  # the loop thread and the watchdog both answer states
+        self.skipped = 0
+        self.effort_publisher = declare_stream_publisher(session, EFFORT.key_in(namespace))
+        self.reference_publisher = declare_stream_publisher(
+            session, msg.REFERENCE.key_in(namespace)
+        )
+        self.states = session.declare_subscriber(
+            JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(10_000)
+        )
+
+    def _newest(self) -> bytes:
+        """Wait for a joint state (the channel blocks without the GIL), then skip to the newest."""
+        sample = self.states.recv()
+        while (newer := self.states.try_recv()) is not None:
+            sample = newer
+            self.skipped += 1
+        return bytes(sample.payload.to_bytes())
+
+    def handle(self, data: bytes) -> None:
+        """One joint state: decode, control, publish the effort (and the reference)."""
+        try:
+            state = decode(data, JointState)
+        except (msgspec.ValidationError, msgspec.DecodeError) as error:
+            log.warning("ignoring a joint state that does not decode: %s", error)
+            return
+        self.fresh = True
+        last = self._last
+        if last is not None and state.seq == last.seq and state.sim_time_s == last.sim_time_s:
+            if self._last_effort is not None:  # asked again: the simulator may still wait for it
+                self.effort_publisher.put(self._last_effort)
+            return
+        if last is not None and state.seq < last.seq and state.stamp_ns <= last.stamp_ns:
+            return  # the watchdog's reply, overtaken by the stream: the past, answered already
+        self._last = state
+        effort, reference = self.core.update(state)
+        self._last_effort = encode(effort)
+        self.effort_publisher.put(self._last_effort)
+        if reference is not None:
+            self.reference_publisher.put(encode(reference))
+
+    def _answer_states(self, stop: threading.Event) -> None:
+        try:
+            while not stop.is_set():
+                data = self._newest()
+                with self.lock:
+                    if stop.is_set():
+                        return
+                    self._last_arrival = time.monotonic()
+                    self.handle(data)
+        except zenoh.ZError:  # the session closed under the loop: it is over
+            return
+
+    def run(self, stop: threading.Event) -> None:
+        """Answer states on a thread of its own; watch for silence here until `stop` is set.
+
+        The loop thread blocks in the channel's recv, which nothing can interrupt (undeclaring
+        the subscriber under it fails): it is a daemon, told to stop by `stop` and, at the latest,
+        by the session closing under it.
+        """
+        if not wait_for_subscribers([self.effort_publisher], self.config.simulator_wait_s):
+            log.warning("no simulator subscribes to %s yet", EFFORT.key_in(self.namespace))
+        threading.Thread(
+            target=self._answer_states, args=(stop,), name="control-loop", daemon=True
+        ).start()
+        self._watch(stop)
+        with self.lock:  # the loop thread sends nothing more once it has seen `stop`
+            pass
+
+    def _watch(self, stop: threading.Event) -> None:
+        while not stop.wait(self.config.stale_after_s / 2):
+            if time.monotonic() - self._last_arrival < self.config.stale_after_s:
+                continue
+            self.fresh = False
+            for reply in self.session.get(LATEST_STATE.key_in(self.namespace), timeout=0.05):
+                if reply.ok is not None:
+                    with self.lock:
+                        self.handle(reply.ok.payload.to_bytes())

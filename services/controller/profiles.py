@@ -1,0 +1,82 @@
+"""Profiles (the ways of controlling the arm: velkin's and the original's) and the controller's
+run configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from velkin.controller.law import Gains, Vector
+from velkin.robot.kinematics import InverseMethod
+
+#: rad/s^2, rad/s^2, m/s^2: what the +-20 saturation can give joint 1 with the arm stretched
+#: (about 4.6 kg m^2), joint 2 with joint 1's coupling, and joint 3 on top of its weight.
+DEFAULT_ACCELERATION_LIMITS: Vector = (4.0, 8.0, 8.0)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Everything that distinguishes one way of controlling the arm from another."""
+
+    name: str
+    gains: Gains
+    rate_hz: float
+    feedforward: bool
+    limiters: bool  # singularity, position, velocity and acceleration limits on the reference
+    inverse_method: InverseMethod
+    position_gain: float = 3.0  # 1/s: joint_position mode's velocity = gain * position error
+    direct_position_pd: bool = False  # the original's Part 2: PD on position straight to effort
+    position_kp: Vector = (15.0, 9.5, 491.0)
+    position_kd: Vector = (17.0, 9.5, 60.0)
+    position_deadband: float = 1e-4
+
+
+def velkin_profile() -> Profile:
+    """The default: the original's gains with feed-forward from the URDF and every limiter."""
+    return Profile(
+        name="velkin",
+        gains=Gains.make(kp=[50, 20, 10], ki=[0, 0, 0], kd=[0.15, 0, 0], saturation=[20, 20, 20]),
+        rate_hz=1000.0,
+        feedforward=True,
+        limiters=True,
+        inverse_method="damped",
+    )
+
+
+def original_profile() -> Profile:
+    """The original's Part 2/3 controllers as they were: 100 Hz, deadband, clamp, no model."""
+    return Profile(
+        name="original",
+        gains=Gains.make(
+            kp=[50, 20, 10],
+            ki=[0, 0, 0],
+            kd=[0.15, 0, 0],
+            saturation=[20, 20, 20],
+            deadband=[0.02, 0.02, 0.02],
+            derivative_cutoff_hz=0.0,
+            end_stop_effort_n=9.8,
+        ),
+        rate_hz=100.0,
+        feedforward=False,
+        limiters=False,
+        inverse_method="exact",
+        direct_position_pd=True,
+    )
+
+
+PROFILES: dict[str, Callable[[], Profile]] = {
+    "velkin": velkin_profile,
+    "original": original_profile,
+}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """How the controller runs."""
+
+    profile: Profile
+    kinematics_timeout_s: float = 0.1
+    stale_after_s: float = 0.1
+    simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
+    acceleration_limits: tuple[float, ...] = DEFAULT_ACCELERATION_LIMITS
+    effort_valid_s: float = 0.01

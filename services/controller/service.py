@@ -1,0 +1,155 @@
+"""`velkin controller`: per-joint velocity control of the arm over Zenoh.
+
+Each period it reads NS/sim/joint_states, forms a joint-velocity reference from its mode, limits it
+(singularity, joint limits, velocity and acceleration), computes efforts (PID on velocity error with
+feed-forward from the URDF) and publishes them on NS/sim/effort, with what they came from on
+NS/controller/reference. In end_effector_velocity mode the reference comes from the kinematics
+service every period. Commands: NS/controller/{joint_velocity, end_effector_velocity,
+joint_position, stop, mode, gains, status}.
+
+`--profile original` runs the original project's controller instead (its gains, 0.02 deadband, +-20
+clamp, no feed-forward, no limiters, 100 Hz), so that both can be compared on the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+from dataclasses import replace
+
+from velkin.controller.client import KinematicsClient
+from velkin.controller.core import ControllerCore
+from velkin.controller.handlers import ControllerHandlers
+from velkin.controller.loop import ControlLoop
+from velkin.controller.profiles import (
+    DEFAULT_ACCELERATION_LIMITS,
+    PROFILES,
+    ControllerConfig,
+    Profile,
+)
+from velkin.process import setup_logging, stop_event_on_signals, triple
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.kinematics import default_kinematics
+from velkin.schemas import controller as msg
+from velkin.transport.rpc import Service
+from velkin.transport.session import (
+    ZenohOptions,
+    add_zenoh_arguments,
+    open_session,
+    zenoh_options,
+)
+
+log = logging.getLogger("velkin.controller")
+
+
+def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) -> None:
+    """Control until `stop` is set."""
+    namespace = options.namespace
+    with Dynamics() as dynamics, open_session(options) as session:
+        kinematics = KinematicsClient(session, namespace, config.kinematics_timeout_s)
+        core = ControllerCore(
+            config.profile,
+            default_kinematics(),
+            dynamics,
+            kinematics,
+            acceleration_limits=config.acceleration_limits,
+            effort_valid_s=config.effort_valid_s,
+        )
+        loop = ControlLoop(session, namespace, core, config)
+        handlers = ControllerHandlers(core, kinematics, fresh=lambda: loop.fresh)
+        service = Service(session, namespace, "controller")
+        service.serve(msg.JOINT_VELOCITY, handlers.joint_velocity)
+        service.serve(msg.END_EFFECTOR_VELOCITY, handlers.end_effector_velocity)
+        service.serve(msg.JOINT_POSITION, handlers.joint_position)
+        service.serve(msg.STOP, handlers.stop)
+        service.serve(msg.MODE, handlers.mode)
+        service.serve(msg.GAINS, handlers.gains)
+        service.serve(msg.STATUS, handlers.status)
+        service.ready()
+        log.info(
+            "controlling with profile %s at %.0f Hz", config.profile.name, config.profile.rate_hz
+        )
+        loop.run(stop)
+        log.info("stopped after %d updates", core.statistics.updates)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--profile",
+        choices=sorted(PROFILES),
+        default="velkin",
+        help="velkin (default) or the original project's controller",
+    )
+    parser.add_argument(
+        "--rate-hz", type=float, help="control rate (default: the profile's, 1000 or 100)"
+    )
+    for name in ("kp", "ki", "kd", "saturation", "deadband"):
+        parser.add_argument(
+            f"--{name}",
+            type=triple,
+            metavar="A,B,C",
+            help=f"{name} per joint (default: the profile's)",
+        )
+    parser.add_argument(
+        "--derivative-cutoff-hz",
+        type=float,
+        help="low-pass cutoff of the derivative term (default: 50; 0 = no filter)",
+    )
+    parser.add_argument(
+        "--no-feedforward",
+        action="store_true",
+        help="switch the model feed-forward off (gravity, damping, inertia)",
+    )
+    parser.add_argument(
+        "--acceleration-limits",
+        type=triple,
+        default=DEFAULT_ACCELERATION_LIMITS,
+        metavar="A1,A2,A3",
+        help="reference acceleration limits per joint, rad/s^2 and m/s^2 (default: 4,8,8)",
+    )
+    parser.add_argument(
+        "--effort-valid-s",
+        type=float,
+        default=0.01,
+        help="after this long a realtime simulator applies only gravity from an effort "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--kinematics-timeout-s",
+        type=float,
+        default=0.1,
+        help="how long to wait for the kinematics service each period (default: %(default)s)",
+    )
+    add_zenoh_arguments(parser)
+
+
+def profile_from_args(args: argparse.Namespace) -> Profile:
+    """The chosen profile with any flag overrides applied."""
+    profile = PROFILES[args.profile]()
+    values = {
+        n: getattr(args, n)
+        for n in ("kp", "ki", "kd", "saturation", "deadband")
+        if getattr(args, n)
+    }
+    gains = profile.gains.with_values(**values)
+    if args.derivative_cutoff_hz is not None:
+        gains = replace(gains, derivative_cutoff_hz=args.derivative_cutoff_hz)
+    return replace(
+        profile,
+        gains=gains,
+        rate_hz=args.rate_hz or profile.rate_hz,
+        feedforward=profile.feedforward and not args.no_feedforward,
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("controller")
+    config = ControllerConfig(
+        profile=profile_from_args(args),
+        kinematics_timeout_s=args.kinematics_timeout_s,
+        acceleration_limits=tuple(args.acceleration_limits),
+        effort_valid_s=args.effort_valid_s,
+    )
+    run(config, zenoh_options(args), stop_event_on_signals())
+    return 0

@@ -1,0 +1,208 @@
+"""The simulator without the network: the physics one control period at a time, its clock and its
+watchdog. `sim/service.py` puts it on Zenoh."""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import cast
+
+import numpy as np
+
+from velkin.robot.model import START_POSITION, RobotModel
+from velkin.schemas import sim as msg
+from velkin.schemas.sim import Clock, JointKind
+from velkin.sim.physics import PHYSICS_STEP_S, Physics
+from velkin.transport.rpc import ServiceError
+
+log = logging.getLogger("velkin.sim")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How the simulator runs."""
+
+    clock: Clock = "realtime"
+    period_s: float = 0.001
+    hold_after_s: float = 0.1
+    initial_q: tuple[float, float, float] = START_POSITION
+    subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
+
+    @property
+    def steps_per_period(self) -> int:
+        return round(self.period_s / PHYSICS_STEP_S)
+
+
+class Simulator:
+    """The physics, one period at a time, under one lock: efforts, resets and the clock all come
+    from different threads (Zenoh callbacks and the realtime loop), and pybullet is not reentrant.
+
+    In lockstep the period runs in the callback that delivers its effort, so that a step costs
+    no thread hand-over; in realtime a loop on the main thread runs it at each deadline.
+    """
+
+    def __init__(
+        self, physics: Physics, config: SimConfig, publish: Callable[[msg.JointState], None]
+    ) -> None:
+        self.physics = physics
+        self.config = config
+        self.publish = publish
+        self.seq = 0
+        self.steps = 0
+        self.lock = threading.Lock()
+        self._latest_effort: msg.EffortCommand | None = None
+        self._latest_effort_at = -math.inf  # monotonic time it arrived
+        self.effort_commands = 0
+        self.late_periods = 0
+        self.holds = 0
+        self.lateness_s: deque[float] = deque(maxlen=10_000)
+        physics.reset(config.initial_q, [0.0, 0.0, 0.0])
+        self.state = self._measure()
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.steps * self.physics.step_s
+
+    def _measure(self) -> msg.JointState:
+        q, qdot = self.physics.state()
+        return msg.JointState(
+            seq=self.seq,
+            stamp_ns=time.time_ns(),
+            sim_time_s=self.sim_time_s,
+            position=q.tolist(),
+            velocity=qdot.tolist(),
+            effort=self.physics.applied.tolist(),
+            held=self.physics.holding,
+        )
+
+    def on_effort(self, command: msg.EffortCommand) -> None:
+        """Take an effort command; in lockstep, run the period it answers."""
+        with self.lock:
+            self._latest_effort, self._latest_effort_at = command, time.monotonic()
+            self.effort_commands += 1
+            if self.config.clock == "lockstep" and command.seq == self.seq:
+                self._advance(command.effort)
+
+    def _usable_effort(self) -> list[float] | None:
+        """The efforts to apply now: the latest command's, its static part once it is older than
+        its valid_s, and none (hold) once it answers a state older than hold_after_s or came
+        longer ago than that. An effort computed for where the arm was long ago is not safe."""
+        command, limit = self._latest_effort, self.config.hold_after_s
+        if command is None or time.monotonic() - self._latest_effort_at > limit:
+            return None
+        age_s = (self.seq - command.seq) * self.config.period_s
+        if age_s > limit:
+            return None
+        if (
+            command.valid_s is not None
+            and command.static_effort is not None
+            and age_s > command.valid_s
+        ):
+            return command.static_effort
+        return command.effort
+
+    def reset(self, request: msg.ResetRequest) -> msg.ResetReply:
+        """Teleport the arm (fields left out keep their values); the state right after."""
+        with self.lock:
+            q = request.q if request.q is not None else self.state.position
+            qdot = request.qdot if request.qdot is not None else self.state.velocity
+            lower, upper = self.physics.model.position_lower, self.physics.model.position_upper
+            for i, name in enumerate(self.physics.model.joint_names):
+                if not lower[i] <= q[i] <= upper[i]:
+                    raise ServiceError(
+                        f"q[{i}] = {q[i]} is outside {name}'s limits [{lower[i]}, {upper[i]}]"
+                    )
+            self.physics.reset(q, qdot)
+            self.seq += 1
+            self.state = self._measure()
+            self.publish(self.state)
+            return msg.ResetReply(state=self.state)
+
+    def _advance(self, effort: list[float] | None) -> None:
+        """Run one period under `effort` (None: hold the arm) and publish the state after it."""
+        if effort is None:
+            if not self.physics.holding:
+                self.holds += 1
+                log.warning(
+                    "no effort for %.0f ms: holding the arm", 1e3 * self.config.hold_after_s
+                )
+                self.physics.hold()
+        else:
+            if self.physics.holding:
+                log.info("efforts are back: releasing the hold")
+            self.physics.apply_effort(effort)
+        self.physics.step(self.config.steps_per_period)
+        self.steps += self.config.steps_per_period
+        self.seq += 1
+        self.state = self._measure()
+        self.publish(self.state)
+
+    def run(self, stop: threading.Event) -> None:
+        """Publish the first state, then run periods until `stop` is set."""
+        with self.lock:
+            if self.seq == 0:  # not if an effort (lockstep) or a reset has moved the run on
+                self.publish(self.state)
+        if self.config.clock == "lockstep":
+            stop.wait()  # the effort callbacks do the work
+            return
+        started, periods = time.monotonic(), 0
+        while not stop.is_set():
+            due = started + periods * self.config.period_s
+            remaining = due - time.monotonic()
+            if remaining > 0:
+                time.sleep(remaining)
+            lateness = time.monotonic() - due
+            with self.lock:
+                self.lateness_s.append(lateness)
+                if lateness > self.config.period_s:
+                    self.late_periods += 1
+                self._advance(self._usable_effort())
+            periods += 1
+            if lateness > 0.1:  # fell far behind (suspended?): start the schedule afresh
+                started, periods = time.monotonic(), 0
+
+    def status(self) -> msg.SimStatus:
+        with self.lock:
+            lateness = np.array(self.lateness_s) if self.lateness_s else np.zeros(1)
+            return msg.SimStatus(
+                clock=self.config.clock,
+                period_s=self.config.period_s,
+                seq=self.state.seq,
+                sim_time_s=self.state.sim_time_s,
+                held=self.state.held,
+                periods=self.steps // self.config.steps_per_period,
+                effort_commands=self.effort_commands,
+                late_periods=self.late_periods,
+                jitter_p50_us=float(np.percentile(lateness, 50) * 1e6),
+                jitter_p99_us=float(np.percentile(lateness, 99) * 1e6),
+                holds=self.holds,
+            )
+
+
+def robot_reply(model: RobotModel, config: SimConfig) -> msg.RobotReply:
+    """The robot's description, from the URDF."""
+    return msg.RobotReply(
+        name=model.name,
+        joints=[
+            msg.JointInfo(
+                name=j.name,
+                type=cast(JointKind, j.type),  # actuated joints are never "fixed"
+                lower=j.lower,
+                upper=j.upper,
+                velocity_limit=j.velocity_limit,
+                effort_limit=j.effort_limit,
+                damping=j.damping,
+            )
+            for j in model.joints
+        ],
+        tool_link=model.tool_link,
+        clock=config.clock,
+        period_s=config.period_s,
+        physics_step_s=PHYSICS_STEP_S,
+        urdf=model.urdf_text,
+    )
