@@ -12,6 +12,30 @@ from typing import Annotated, Any, Generic, TypeVar
 
 import msgspec
 
+#: The namespace every key lives under unless a process is told another.
+DEFAULT_NAMESPACE = "rrbot"
+
+
+def alive_key(namespace: str, service: str) -> str:
+    """The liveliness token a service declares when it is ready: `NS/alive/<service>`."""
+    return f"{namespace}/alive/{service}"
+
+
+def alive_pattern(namespace: str) -> str:
+    """Every liveliness token under a namespace."""
+    return alive_key(namespace, "**")
+
+
+def service_of_alive_key(key: str) -> str:
+    """The service a liveliness token names."""
+    return key.rsplit("/", 1)[-1]
+
+
+def trace_pattern(namespace: str) -> str:
+    """Every trace of service calls under a namespace: `NS/trace/<service>/<query>`."""
+    return f"{namespace}/trace/**"
+
+
 #: No request may be larger than this.
 MAX_REQUEST_BYTES = 1 << 20
 
@@ -119,4 +143,4 @@ class Endpoint(Generic[Q, R]):
 
     def trace_key_in(self, namespace: str) -> str:
         """Where the service publishes each call it answered."""
-        return f"{namespace}/trace/{self.key}"
+        return trace_pattern(namespace).removesuffix("**") + self.key

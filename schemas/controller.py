@@ -9,6 +9,13 @@ from typing import Literal
 
 from velkin.schemas.base import Endpoint, Message, Number, PositiveSeconds, Request, Topic, Vector3
 
+#: The names of the limiters a reference can pass through, as the status and references list them.
+SINGULARITY = "singularity"
+POSITION_LIMIT = "position_limit"
+VELOCITY_LIMIT = "velocity_limit"
+ACCELERATION_LIMIT = "acceleration_limit"
+LIMITERS = (SINGULARITY, POSITION_LIMIT, VELOCITY_LIMIT, ACCELERATION_LIMIT)
+
 Mode = Literal["joint_velocity", "end_effector_velocity", "joint_position", "stop"]
 
 

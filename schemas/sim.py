@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 from velkin.schemas.base import Endpoint, Message, PositiveSeconds, Request, Topic, Vector3
 
 Clock = Literal["realtime", "lockstep"]
+CLOCKS: tuple[Clock, ...] = get_args(Clock)
 
 
 class JointState(Message, kw_only=True):

@@ -9,6 +9,7 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from types import FrameType
 
 
@@ -34,15 +35,23 @@ def stop_event_on_signals() -> threading.Event:
     return stop
 
 
-def triple(text: str) -> tuple[float, float, float]:
-    """An argparse type: three finite numbers written a,b,c."""
-    try:
-        first, second, third = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not three numbers a,b,c") from None
-    if not all(math.isfinite(v) for v in (first, second, third)):
-        raise argparse.ArgumentTypeError(f"{text!r} is not three finite numbers")
-    return first, second, third
+def numbers(count: int) -> Callable[[str], tuple[float, ...]]:
+    """An argparse type: `count` finite numbers written a,b,c."""
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {count} comma-separated numbers"
+            ) from None
+        if len(values) != count:
+            raise argparse.ArgumentTypeError(f"{text!r} has {len(values)} numbers, not {count}")
+        if not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {count} finite numbers")
+        return values
+
+    return parse
 
 
 def add_nice_argument(parser: argparse.ArgumentParser, *, default: int) -> None:

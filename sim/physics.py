@@ -10,9 +10,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from velkin.robot.dynamics import PybulletClient
 from velkin.robot.model import RobotModel
+from velkin.sim.config import PHYSICS_STEP_S
 
 Array = NDArray[np.float64]
-PHYSICS_STEP_S = 0.001
 
 
 class Physics(PybulletClient):

@@ -19,12 +19,14 @@ import threading
 import msgspec
 import zenoh
 
-from velkin.process import setup_logging, stop_event_on_signals, triple
+from velkin.process import numbers, setup_logging, stop_event_on_signals
 from velkin.robot.model import START_POSITION
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
-from velkin.sim.physics import PHYSICS_STEP_S, Physics
-from velkin.sim.simulator import SimConfig, Simulator, robot_reply
+from velkin.schemas.sim import CLOCKS
+from velkin.sim.config import SimConfig
+from velkin.sim.physics import Physics
+from velkin.sim.simulator import Simulator, robot_reply
 from velkin.transport.rpc import Service
 from velkin.transport.session import (
     ZenohOptions,
@@ -84,8 +86,8 @@ def run(config: SimConfig, options: ZenohOptions, stop: threading.Event) -> None
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--clock",
-        choices=("realtime", "lockstep"),
-        default="realtime",
+        choices=CLOCKS,
+        default=SimConfig.clock,
         help="pace to the wall clock, or step when each effort arrives (default: %(default)s)",
     )
     parser.add_argument(
@@ -102,7 +104,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--initial-q",
-        type=triple,
+        type=numbers(3),
         default=START_POSITION,
         metavar="Q1,Q2,Q3",
         help="configuration at start, rad,rad,m (default: 0,pi/2,1)",
@@ -120,9 +122,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("sim")
-    steps = args.period_s / PHYSICS_STEP_S
-    if args.period_s <= 0 or abs(steps - round(steps)) > 1e-9:
-        raise SystemExit(f"--period-s must be a positive multiple of {PHYSICS_STEP_S} s")
     config = SimConfig(
         clock=args.clock,
         period_s=args.period_s,

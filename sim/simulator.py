@@ -9,33 +9,18 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
 
-from velkin.robot.model import START_POSITION, RobotModel
+from velkin.robot.model import RobotModel
 from velkin.schemas import sim as msg
-from velkin.schemas.sim import Clock, JointKind
-from velkin.sim.physics import PHYSICS_STEP_S, Physics
+from velkin.schemas.sim import JointKind
+from velkin.sim.config import PHYSICS_STEP_S, SimConfig
+from velkin.sim.physics import Physics
 from velkin.transport.rpc import ServiceError
 
 log = logging.getLogger("velkin.sim")
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    """How the simulator runs."""
-
-    clock: Clock = "realtime"
-    period_s: float = 0.001
-    hold_after_s: float = 0.1
-    initial_q: tuple[float, float, float] = START_POSITION
-    subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
-
-    @property
-    def steps_per_period(self) -> int:
-        return round(self.period_s / PHYSICS_STEP_S)
 
 
 class Simulator:

@@ -12,9 +12,9 @@ from velkin.controller.core import (
     KinematicsUnavailable,
 )
 from velkin.robot.kinematics import InverseMethod
-from velkin.schemas.base import Vectors3, decode, encode
+from velkin.schemas.base import Vectors3, alive_key, decode, encode
 from velkin.schemas.kinematics import INVERSE_VELOCITY, InverseVelocityReply, InverseVelocityRequest
-from velkin.transport.rpc import alive_key, error_text
+from velkin.transport.rpc import error_text
 
 log = logging.getLogger("velkin.controller")
 JSON = zenoh.Encoding.APPLICATION_JSON

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from velkin.controller.law import PidState, Vector, pid_step, position_pd_effort, vector
 from velkin.controller.limits import Limits, limit_reference
-from velkin.controller.profiles import DEFAULT_ACCELERATION_LIMITS, Profile
+from velkin.controller.profiles import DEFAULT_ACCELERATION_LIMITS, ControllerConfig, Profile
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference, Mode
@@ -88,7 +88,7 @@ class ControllerCore:
         inverse_velocity: InverseVelocity,
         *,
         acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,
-        effort_valid_s: float = 0.01,
+        effort_valid_s: float = ControllerConfig.effort_valid_s,
     ) -> None:
         self.profile = profile
         self.gains = profile.gains

@@ -10,11 +10,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from velkin.controller.law import Vector
-
-SINGULARITY = "singularity"
-POSITION_LIMIT = "position_limit"
-VELOCITY_LIMIT = "velocity_limit"
-ACCELERATION_LIMIT = "acceleration_limit"
+from velkin.schemas.controller import (
+    ACCELERATION_LIMIT,
+    POSITION_LIMIT,
+    SINGULARITY,
+    VELOCITY_LIMIT,
+)
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,7 @@ def original_profile() -> Profile:
     )
 
 
+DEFAULT_PROFILE = "velkin"
 PROFILES: dict[str, Callable[[], Profile]] = {
     "velkin": velkin_profile,
     "original": original_profile,
@@ -79,4 +80,13 @@ class ControllerConfig:
     stale_after_s: float = 0.1
     simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
     acceleration_limits: tuple[float, ...] = DEFAULT_ACCELERATION_LIMITS
-    effort_valid_s: float = 0.01
+    effort_valid_s: float = 0.01  # a realtime simulator applies only static_effort after this
+
+    def __post_init__(self) -> None:
+        for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} = {getattr(self, name)} must be > 0")
+        if not all(a > 0 for a in self.acceleration_limits):
+            raise ValueError(f"acceleration limits {self.acceleration_limits} must all be > 0")
+        if not self.profile.rate_hz > 0:
+            raise ValueError(f"the control rate {self.profile.rate_hz} Hz must be > 0")

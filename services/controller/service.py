@@ -24,11 +24,12 @@ from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
+    DEFAULT_PROFILE,
     PROFILES,
     ControllerConfig,
     Profile,
 )
-from velkin.process import setup_logging, stop_event_on_signals, triple
+from velkin.process import numbers, setup_logging, stop_event_on_signals
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as msg
@@ -78,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--profile",
         choices=sorted(PROFILES),
-        default="velkin",
+        default=DEFAULT_PROFILE,
         help="velkin (default) or the original project's controller",
     )
     parser.add_argument(
@@ -87,7 +88,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for name in ("kp", "ki", "kd", "saturation", "deadband"):
         parser.add_argument(
             f"--{name}",
-            type=triple,
+            type=numbers(3),
             metavar="A,B,C",
             help=f"{name} per joint (default: the profile's)",
         )
@@ -103,7 +104,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--acceleration-limits",
-        type=triple,
+        type=numbers(3),
         default=DEFAULT_ACCELERATION_LIMITS,
         metavar="A1,A2,A3",
         help="reference acceleration limits per joint, rad/s^2 and m/s^2 (default: 4,8,8)",
@@ -111,14 +112,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--effort-valid-s",
         type=float,
-        default=0.01,
+        default=ControllerConfig.effort_valid_s,
         help="after this long a realtime simulator applies only gravity from an effort "
         "(default: %(default)s)",
     )
     parser.add_argument(
         "--kinematics-timeout-s",
         type=float,
-        default=0.1,
+        default=ControllerConfig.kinematics_timeout_s,
         help="how long to wait for the kinematics service each period (default: %(default)s)",
     )
     add_zenoh_arguments(parser)

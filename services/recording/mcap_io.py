@@ -1,4 +1,5 @@
-"""Reading velkin's MCAP files back: messages in order, decoded into their schema classes.
+"""velkin's MCAP files: their conventions, the writer's set-up, reading them back (messages in
+order, decoded into their schema classes) and recovering what a killed recorder left.
 
 A complete file is read through its index; a file that a killed recorder left unfinished is read
 record by record as far as it goes (pitfalls: `make_reader` fails on it with a misleading error).
@@ -6,23 +7,56 @@ record by record as far as it goes (pitfalls: `make_reader` fails on it with a m
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import msgspec
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
 
+from velkin import __version__
 from velkin.schemas import controller, sim
-from velkin.schemas.base import decode
+from velkin.schemas.base import DEFAULT_NAMESPACE, decode, trace_pattern
 from velkin.schemas.trace import ServiceCall
 
-#: MCAP metadata record names that velkin writes.
+log = logging.getLogger("velkin.recording")
+
+#: MCAP metadata record names that velkin writes: the run's configuration, once the stack answers,
+#: and the recorder's own, at once.
 RUN_METADATA = "velkin.run"
+RECORDER_METADATA = "velkin.recorder"
 URDF_ATTACHMENT = "rrbot.urdf"
+
+
+def topic_for_key(key: str) -> str:
+    """The MCAP topic of a Zenoh key: `/` + key (Foxglove wants topics to begin with `/`)."""
+    return f"/{key}"
+
+
+def key_for_topic(topic: str) -> str:
+    """The Zenoh key an MCAP topic was recorded from."""
+    return topic.removeprefix("/")
+
+
+def start_writer(stream: IO[bytes]) -> Writer:
+    """An MCAP writer as velkin writes every file: zstd chunks, velkin's library string."""
+    writer = Writer(stream, compression=CompressionType.ZSTD)
+    writer.start(profile="", library=f"velkin {__version__}")
+    return writer
+
+
+def recorded_namespace(path: Path) -> str:
+    """The namespace a finished recording was made under, from its metadata."""
+    with path.open("rb") as stream:
+        for record in make_reader(stream).iter_metadata():
+            if record.name in (RUN_METADATA, RECORDER_METADATA) and "namespace" in record.metadata:
+                return record.metadata["namespace"]
+    return DEFAULT_NAMESPACE
 
 
 @dataclass(frozen=True)
@@ -102,15 +136,15 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
         for record in reader.iter_metadata():
             if record.name == RUN_METADATA:
                 metadata = dict(record.metadata)
-    run = Run(namespace=namespace or metadata.get("namespace", "rrbot"), metadata=metadata)
+    run = Run(namespace=namespace or recorded_namespace(path), metadata=metadata)
     kinds: dict[str, tuple[type[Any], list[Any]]] = {
-        f"/{run.namespace}/{sim.JOINT_STATES.key}": (sim.JointState, run.states),
-        f"/{run.namespace}/{controller.REFERENCE.key}": (
+        topic_for_key(sim.JOINT_STATES.key_in(run.namespace)): (sim.JointState, run.states),
+        topic_for_key(controller.REFERENCE.key_in(run.namespace)): (
             controller.ControllerReference,
             run.references,
         ),
     }
-    trace_prefix = f"/{run.namespace}/trace/"
+    trace_prefix = topic_for_key(trace_pattern(run.namespace).removesuffix("**"))
     for message in read_messages(path):
         run.counts[message.topic] = run.counts.get(message.topic, 0) + 1
         kind = kinds.get(message.topic)
@@ -122,3 +156,49 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
         except (msgspec.ValidationError, msgspec.DecodeError):
             continue  # a message this velkin does not understand: counted, not decoded
     return run
+
+
+def recover(broken: Path, output: Path) -> int:
+    """Write the messages of a broken file into a complete, indexed one; how many."""
+    found = salvage(broken)
+    with output.open("wb") as stream:
+        writer = start_writer(stream)
+        schemas = {
+            old: writer.register_schema(s.name, s.encoding, s.data)
+            for old, s in found.schemas.items()
+        }
+        channels = {
+            old: writer.register_channel(
+                c.topic, c.message_encoding, schemas.get(c.schema_id, 0), c.metadata
+            )
+            for old, c in found.channels.items()
+        }
+        for message in found.messages:
+            if message.channel_id in channels:
+                writer.add_message(
+                    channels[message.channel_id],
+                    message.log_time,
+                    message.data,
+                    message.publish_time,
+                    message.sequence,
+                )
+        for record in found.metadata:
+            writer.add_metadata(record.name, dict(record.metadata))
+        for attachment in found.attachments:
+            writer.add_attachment(
+                attachment.create_time,
+                attachment.log_time,
+                attachment.name,
+                attachment.media_type,
+                attachment.data,
+            )
+        writer.finish()  # type: ignore[no-untyped-call]
+    log.info(
+        "recovered %d messages on %d channels from %s into %s%s",
+        len(found.messages),
+        len(found.channels),
+        broken,
+        output,
+        f" (the file broke off: {found.stopped_because})" if found.stopped_because else "",
+    )
+    return len(found.messages)

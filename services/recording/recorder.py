@@ -26,11 +26,17 @@ from typing import IO, Any
 
 import msgspec
 import zenoh
-from mcap.writer import CompressionType, Writer
 
 from velkin import __version__
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
-from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, salvage
+from velkin.recording.mcap_io import (
+    RECORDER_METADATA,
+    RUN_METADATA,
+    URDF_ATTACHMENT,
+    recover,
+    start_writer,
+    topic_for_key,
+)
 from velkin.schemas import controller as control
 from velkin.schemas import json_schema_text, schema_for_key, sim
 from velkin.schemas.base import Message
@@ -39,7 +45,6 @@ from velkin.transport.rpc import NoReply, RemoteError, Service, call, wait_for_s
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 log = logging.getLogger("velkin.recorder")
-RECORDER_METADATA = "velkin.recorder"
 
 
 class _Stamp(msgspec.Struct):
@@ -84,8 +89,7 @@ class McapSink:
         self.namespace = namespace
         self.flush_interval_s = flush_interval_s
         self.batch_interval_s = min(batch_interval_s, flush_interval_s)
-        self.writer = Writer(stream, compression=CompressionType.ZSTD)
-        self.writer.start(profile="", library=f"velkin {__version__}")
+        self.writer = start_writer(stream)
         self.extras: queue.SimpleQueue[_Extra] = queue.SimpleQueue()
         self.counts: dict[str, int] = {}
         self.flushes = 0
@@ -178,7 +182,7 @@ class McapSink:
             publish_time=stamp.stamp_ns if stamp.stamp_ns is not None else received_ns,
             sequence=(stamp.seq or 0) & 0xFFFFFFFF,
         )
-        topic = f"/{key}"
+        topic = topic_for_key(key)
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def _channel(self, key: str) -> int:
@@ -193,7 +197,7 @@ class McapSink:
                         kind.__name__, "jsonschema", json_schema_text(kind).encode()
                     )
                     self._schemas[kind] = schema
-            channel = self.writer.register_channel(f"/{key}", "json", schema)
+            channel = self.writer.register_channel(topic_for_key(key), "json", schema)
             self._channels[key] = channel
         return channel
 
@@ -296,53 +300,6 @@ def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) ->
         "wrote %d messages on %d channels to %s", sink.messages, len(sink.counts), config.output
     )
     return dict(sink.counts)
-
-
-def recover(broken: Path, output: Path) -> int:
-    """Write the messages of a broken file into a complete, indexed one; how many."""
-    found = salvage(broken)
-    with output.open("wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
-        writer.start(profile="", library=f"velkin {__version__}")
-        schemas = {
-            old: writer.register_schema(s.name, s.encoding, s.data)
-            for old, s in found.schemas.items()
-        }
-        channels = {
-            old: writer.register_channel(
-                c.topic, c.message_encoding, schemas.get(c.schema_id, 0), c.metadata
-            )
-            for old, c in found.channels.items()
-        }
-        for message in found.messages:
-            if message.channel_id in channels:
-                writer.add_message(
-                    channels[message.channel_id],
-                    message.log_time,
-                    message.data,
-                    message.publish_time,
-                    message.sequence,
-                )
-        for record in found.metadata:
-            writer.add_metadata(record.name, dict(record.metadata))
-        for attachment in found.attachments:
-            writer.add_attachment(
-                attachment.create_time,
-                attachment.log_time,
-                attachment.name,
-                attachment.media_type,
-                attachment.data,
-            )
-        writer.finish()  # type: ignore[no-untyped-call]
-    log.info(
-        "recovered %d messages on %d channels from %s into %s%s",
-        len(found.messages),
-        len(found.channels),
-        broken,
-        output,
-        f" (the file broke off: {found.stopped_because})" if found.stopped_because else "",
-    )
-    return len(found.messages)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -21,7 +21,8 @@ from pathlib import Path
 import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.recording.mcap_io import RUN_METADATA, read_messages
+from velkin.recording.mcap_io import key_for_topic, read_messages, recorded_namespace
+from velkin.schemas.base import alive_pattern, service_of_alive_key
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
@@ -47,17 +48,6 @@ class ReplayConfig:
     subscriber_wait_s: float = 1.0  # before the first message: time for subscribers to be known
 
 
-def recorded_namespace(path: Path) -> str:
-    """The namespace the recording was made under, from its metadata."""
-    from mcap.reader import make_reader
-
-    with path.open("rb") as stream:
-        for record in make_reader(stream).iter_metadata():
-            if record.name in (RUN_METADATA, "velkin.recorder") and "namespace" in record.metadata:
-                return record.metadata["namespace"]
-    return "rrbot"
-
-
 def recorded_topics(path: Path) -> list[str]:
     """The topics of the recording's channels: from its summary, or, if it has none, by reading
     it through."""
@@ -73,9 +63,9 @@ def recorded_topics(path: Path) -> list[str]:
 def live_services(session: zenoh.Session, namespace: str) -> list[str]:
     """Which of the simulator and controller hold a liveliness token under the namespace."""
     alive = []
-    for reply in session.liveliness().get(f"{namespace}/alive/**", timeout=1.0):
+    for reply in session.liveliness().get(alive_pattern(namespace), timeout=1.0):
         if reply.ok is not None:
-            name = str(reply.ok.key_expr).rsplit("/", 1)[-1]
+            name = service_of_alive_key(str(reply.ok.key_expr))
             if name in ("sim", "controller"):
                 alive.append(name)
     return sorted(alive)
@@ -88,13 +78,13 @@ def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) 
     if not config.allow_live and (running := live_services(session, target)):
         raise RuntimeError(
             f"{', '.join(running)} running under {target}/: replaying would drive the arm "
-            "(use --namespace to replay elsewhere, or --allow-live)"
+            "(use --as-namespace to replay elsewhere, or --allow-live)"
         )
     filters = [zenoh.KeyExpr(t) for t in config.topics]
 
     def key_of(topic: str) -> str | None:
         """The key a recorded topic goes out on, or None if --topics leaves it out."""
-        key = topic.lstrip("/")
+        key = key_for_topic(topic)
         if key.startswith(f"{source}/"):
             key = f"{target}/{key[len(source) + 1 :]}"
         if filters and not any(zenoh.KeyExpr(key).intersects(f) for f in filters):

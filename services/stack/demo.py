@@ -20,9 +20,11 @@ from typing import Any
 
 from mcap.reader import make_reader
 
+from velkin.controller.profiles import DEFAULT_PROFILE, PROFILES
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
 from velkin.schemas import sim
+from velkin.schemas.sim import CLOCKS, Clock
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.scenario import ScenarioConfig, Task3Figures, run_task3
 from velkin.stack.up import UpConfig, start_stack
@@ -38,8 +40,8 @@ class DemoConfig:
     """How the demo runs and where it leaves its files."""
 
     output_dir: Path
-    profile: str = "velkin"
-    clock: str = "lockstep"
+    profile: str = DEFAULT_PROFILE
+    clock: Clock = "lockstep"
     spawn: bool = False
     listen: str | None = None  # None: a free loopback port
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
@@ -134,14 +136,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--profile",
-        choices=("velkin", "original"),
-        default="velkin",
+        choices=sorted(PROFILES),
+        default=DemoConfig.profile,
         help="the controller to run (default: %(default)s)",
     )
     parser.add_argument(
         "--clock",
-        choices=("lockstep", "realtime"),
-        default="lockstep",
+        choices=CLOCKS,
+        default=DemoConfig.clock,
         help="the simulator's clock (default: %(default)s, the same run on any machine)",
     )
     parser.add_argument(

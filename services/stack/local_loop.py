@@ -17,8 +17,9 @@ from velkin.robot.kinematics import InverseMethod, default_kinematics
 from velkin.robot.model import START_POSITION
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import EffortCommand, JointState
+from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
-from velkin.sim.simulator import SimConfig, Simulator
+from velkin.sim.simulator import Simulator
 
 
 class LibraryKinematics:

@@ -14,10 +14,15 @@ import json
 import logging
 import threading
 from dataclasses import replace
-from pathlib import Path
 
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.session import (
+    ZenohOptions,
+    add_router_security_arguments,
+    add_zenoh_arguments,
+    open_session,
+    zenoh_options,
+)
 
 log = logging.getLogger("velkin.router")
 
@@ -31,19 +36,7 @@ def run(options: ZenohOptions, stop: threading.Event) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--credentials",
-        type=Path,
-        metavar="FILE",
-        help="require user/password authentication: FILE holds the accepted `user:password` lines",
-    )
-    parser.add_argument(
-        "--access-control",
-        type=Path,
-        metavar="FILE",
-        help="Zenoh access control rules (the JSON5 `access_control` object), e.g. "
-        "docker/zenoh/access-control.json5",
-    )
+    add_router_security_arguments(parser)
     add_zenoh_arguments(parser)
 
 

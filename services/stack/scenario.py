@@ -23,7 +23,7 @@ import numpy as np
 import zenoh
 
 from velkin.controller.limits import Limits
-from velkin.process import triple
+from velkin.process import numbers
 from velkin.robot.kinematics import Kinematics, default_kinematics
 from velkin.robot.model import START_POSITION
 from velkin.schemas import controller as control
@@ -279,14 +279,14 @@ def run_task3(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--velocity",
-        type=triple,
+        type=numbers(3),
         default=ScenarioConfig.velocity,
         metavar="VX,VY,VZ",
         help="tool velocity to command, m/s (default: 0,0.2,0)",
     )
     parser.add_argument(
         "--start-q",
-        type=triple,
+        type=numbers(3),
         default=ScenarioConfig.start_q,
         metavar="Q1,Q2,Q3",
         help="configuration to start from (default: 0,pi/2,1)",

@@ -12,12 +12,18 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from velkin.controller.profiles import DEFAULT_PROFILE, PROFILES
 from velkin.process import setup_logging, stop_event_on_signals
+from velkin.schemas.base import DEFAULT_NAMESPACE
+from velkin.schemas.sim import CLOCKS, Clock
+from velkin.sim.config import SimConfig
 from velkin.stack.launch import Stack, connect_endpoint_for
 from velkin.transport.session import (
-    DEFAULT_NAMESPACE,
     DEFAULT_ROUTER_ENDPOINT,
     ZenohOptions,
+    add_namespace_argument,
+    add_router_security_arguments,
+    add_user_arguments,
     check_namespace,
 )
 from velkin.transport.session import open_session as open_zenoh_session
@@ -32,9 +38,9 @@ class UpConfig:
 
     namespace: str = DEFAULT_NAMESPACE
     listen: str = DEFAULT_ROUTER_ENDPOINT
-    clock: str = "realtime"
-    profile: str = "velkin"
-    period_s: float = 0.001
+    clock: Clock = SimConfig.clock
+    profile: str = DEFAULT_PROFILE
+    period_s: float = SimConfig.period_s
     log_dir: Path | None = None
     record: Path | None = None  # also run a recorder writing here
     rrd: Path | None = None  # also run a viewer saving here
@@ -110,9 +116,7 @@ def run(config: UpConfig, stop: threading.Event) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--namespace", default=DEFAULT_NAMESPACE, help="key prefix (default: %(default)s)"
-    )
+    add_namespace_argument(parser)
     parser.add_argument(
         "--listen",
         default=DEFAULT_ROUTER_ENDPOINT,
@@ -121,36 +125,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--clock",
-        choices=("realtime", "lockstep"),
-        default="realtime",
+        choices=CLOCKS,
+        default=UpConfig.clock,
         help="the simulator's clock (default: %(default)s)",
     )
     parser.add_argument(
         "--profile",
-        choices=("velkin", "original"),
-        default="velkin",
+        choices=sorted(PROFILES),
+        default=UpConfig.profile,
         help="the controller's profile (default: %(default)s)",
     )
     parser.add_argument(
-        "--period-s", type=float, default=0.001, help="control period (default: 0.001)"
+        "--period-s",
+        type=float,
+        default=UpConfig.period_s,
+        help="control period (default: %(default)s)",
     )
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
-    parser.add_argument("--user", metavar="NAME", help="authenticate every process as NAME")
-    parser.add_argument(
-        "--password-file", type=Path, metavar="FILE", help="the password for --user"
-    )
-    parser.add_argument(
-        "--credentials",
-        type=Path,
-        metavar="FILE",
-        help="the router requires user/password: the accepted `user:password` lines",
-    )
-    parser.add_argument(
-        "--access-control",
-        type=Path,
-        metavar="FILE",
-        help="the router's access control rules (JSON5); the others run as clients",
-    )
+    add_user_arguments(parser)
+    add_router_security_arguments(parser)
     parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="also record everything")
     parser.add_argument("--rrd", type=Path, metavar="FILE.rrd", help="also save a Rerun view")
 

@@ -24,8 +24,11 @@ from velkin.schemas.base import (
     ErrorReply,
     Message,
     Request,
+    alive_key,
+    alive_pattern,
     decode,
     encode,
+    service_of_alive_key,
 )
 from velkin.schemas.trace import ServiceCall
 
@@ -46,10 +49,6 @@ class RemoteError(Exception):
 
 class NoReply(TimeoutError):
     """Nothing answered in time (nobody serves the key, or it is gone)."""
-
-
-def alive_key(namespace: str, service: str) -> str:
-    return f"{namespace}/alive/{service}"
 
 
 def decode_request(data: bytes, kind: type[Q]) -> Q:
@@ -194,14 +193,14 @@ def wait_for_services(
     missing = set(services)
     deadline = time.monotonic() + timeout_s
     while missing:
-        for reply in session.liveliness().get(f"{namespace}/alive/**", timeout=0.5):
+        for reply in session.liveliness().get(alive_pattern(namespace), timeout=0.5):
             if reply.ok is not None:
-                missing.discard(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+                missing.discard(service_of_alive_key(str(reply.ok.key_expr)))
         if not missing:
             return
         if time.monotonic() > deadline:
             raise TimeoutError(
-                f"{', '.join(sorted(missing))} not ready under {namespace}/alive/ "
+                f"{', '.join(sorted(missing))} not ready under {alive_pattern(namespace)} "
                 f"after {timeout_s} s"
             )
         time.sleep(0.05)

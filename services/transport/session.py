@@ -15,15 +15,17 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, cast
+from typing import Any, Literal, cast, get_args
 
 import zenoh
 
-DEFAULT_NAMESPACE = "rrbot"
+from velkin.schemas.base import DEFAULT_NAMESPACE
+
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
 ZenohMode = Literal["peer", "client", "router"]
-MODES: tuple[ZenohMode, ...] = ("peer", "client", "router")
+MODES: tuple[ZenohMode, ...] = get_args(ZenohMode)
+ArgumentContainer = argparse.ArgumentParser | argparse._ArgumentGroup
 
 
 def check_namespace(namespace: str) -> str:
@@ -139,11 +141,7 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         "With none of these, the process joins the router at "
         f"{DEFAULT_ROUTER_ENDPOINT} as a peer, listening on loopback only, multicast off.",
     )
-    group.add_argument(
-        "--namespace",
-        default=os.environ.get("VELKIN_NAMESPACE", DEFAULT_NAMESPACE),
-        help="prefix of every key (default: %(default)s, or $VELKIN_NAMESPACE)",
-    )
+    add_namespace_argument(group)
     group.add_argument("--mode", choices=MODES, help="Zenoh mode (default: peer, or the config's)")
     group.add_argument(
         "--connect",
@@ -165,14 +163,44 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="a Zenoh JSON5 config file; the flags above override its values",
     )
+    add_user_arguments(group)
 
-    group.add_argument(
+
+def add_namespace_argument(parser: ArgumentContainer) -> None:
+    """--namespace, from $VELKIN_NAMESPACE when it is set."""
+    parser.add_argument(
+        "--namespace",
+        default=os.environ.get("VELKIN_NAMESPACE", DEFAULT_NAMESPACE),
+        help="prefix of every key (default: %(default)s, or $VELKIN_NAMESPACE)",
+    )
+
+
+def add_user_arguments(parser: ArgumentContainer) -> None:
+    """--user and --password-file: user/password authentication on the transport."""
+    parser.add_argument(
         "--user",
         metavar="NAME",
         help="authenticate to the router as NAME (user/password on the transport)",
     )
-    group.add_argument(
+    parser.add_argument(
         "--password-file", type=Path, metavar="FILE", help="the password for --user, read from FILE"
+    )
+
+
+def add_router_security_arguments(parser: ArgumentContainer) -> None:
+    """A router's --credentials and --access-control."""
+    parser.add_argument(
+        "--credentials",
+        type=Path,
+        metavar="FILE",
+        help="require user/password authentication: FILE holds the accepted `user:password` lines",
+    )
+    parser.add_argument(
+        "--access-control",
+        type=Path,
+        metavar="FILE",
+        help="Zenoh access control rules (the JSON5 `access_control` object), e.g. "
+        "docker/zenoh/access-control.json5; the other processes then run as clients",
     )
 
 

@@ -14,13 +14,12 @@ import rerun.blueprint as rrb
 
 from velkin.robot.kinematics import Kinematics, default_kinematics
 from velkin.robot.model import urdf_path
-from velkin.schemas.controller import ControllerReference
+from velkin.schemas.controller import LIMITERS, ControllerReference
 from velkin.schemas.sim import JointState
 from velkin.schemas.trace import ServiceCall
 
 APPLICATION_ID = "velkin"
 AXES = ("x", "y", "z")
-LIMITERS = ("singularity", "position_limit", "velocity_limit", "acceleration_limit")
 PATH_STEP_S = 0.01
 PATH_POINTS = 3000
 TEXT_CHARS = 120  # of each request and reply in the text log

@@ -25,7 +25,7 @@ from velkin.process import add_nice_argument, lower_priority, setup_logging, sto
 from velkin.recording.mcap_io import Run, load_run
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.schemas.base import decode
+from velkin.schemas.base import decode, trace_pattern
 from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
 from velkin.transport.rpc import Service
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -126,7 +126,7 @@ class LiveView:
         for kind, key in (
             (sim.JointState, sim.JOINT_STATES.key_in(namespace)),
             (control.ControllerReference, control.REFERENCE.key_in(namespace)),
-            (ServiceCall, f"{namespace}/trace/**"),
+            (ServiceCall, trace_pattern(namespace)),
         ):
             self.subscribers[kind] = session.declare_subscriber(
                 key, zenoh.handlers.RingChannel(capacity)

@@ -1,0 +1,40 @@
+"""How the simulator runs: its clock, period, watchdog and start, each default stated once here.
+
+Pure (no pybullet), so that `velkin up` and the demo can read the defaults without loading physics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from velkin.robot.model import START_POSITION
+from velkin.schemas.sim import Clock
+
+PHYSICS_STEP_S = 0.001
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How the simulator runs."""
+
+    clock: Clock = "realtime"
+    period_s: float = 0.001  # the control period: a whole number of physics steps
+    hold_after_s: float = 0.1  # realtime: hold the arm when no usable effort came for this long
+    initial_q: tuple[float, ...] = START_POSITION
+    subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
+
+    def __post_init__(self) -> None:
+        steps = self.period_s / PHYSICS_STEP_S
+        if self.period_s <= 0 or abs(steps - round(steps)) > 1e-9:
+            raise ValueError(
+                f"period_s = {self.period_s} is not a positive multiple of the {PHYSICS_STEP_S} s "
+                "physics step"
+            )
+        if self.hold_after_s <= 0:
+            raise ValueError(f"hold_after_s = {self.hold_after_s} must be > 0")
+        if self.subscriber_wait_s < 0:
+            raise ValueError(f"subscriber_wait_s = {self.subscriber_wait_s} must be >= 0")
+
+    @property
+    def steps_per_period(self) -> int:
+        return round(self.period_s / PHYSICS_STEP_S)
