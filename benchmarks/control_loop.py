@@ -29,6 +29,7 @@ from stats import print_json, print_table
 
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.local_loop import control_loop
 from velkin.stack.up import UpConfig, start_stack
@@ -75,7 +76,9 @@ class StateCounter:
         return rates
 
 
-def run_stack(clock: str, seconds: float, logs: Path, *, observed: bool = False) -> dict[str, Any]:
+def run_stack(
+    clock: Clock, seconds: float, logs: Path, *, observed: bool = False
+) -> dict[str, Any]:
     """Start a stack (with a recorder and a viewer when observed), command the tool, measure for
     `seconds`, and return what was seen."""
     work = logs / f"{clock}{'-observed' if observed else ''}"

@@ -2,7 +2,8 @@
 
     python benchmarks/count_subscriber.py --key NS/bench/** --expect N [zenoh flags]
 
-It declares NS/alive/counter when subscribed, drains a FIFO channel as the recorder does, and
+It declares NS/alive/counter when subscribed, drains a FIFO channel (the least a subscriber can
+do; the recorder hands each sample to a byte-bounded queue in a callback), and
 prints one JSON line when it has counted N samples (or after --timeout-s): count and seconds
 from the first sample to the last.
 """
@@ -15,7 +16,7 @@ import time
 
 import zenoh
 
-from velkin.transport.rpc import alive_key
+from velkin.schemas.base import alive_key
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 

@@ -12,7 +12,7 @@ import argparse
 import zenoh
 
 from velkin.process import stop_event_on_signals
-from velkin.transport.rpc import alive_key
+from velkin.schemas.base import alive_key
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 

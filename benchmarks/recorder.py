@@ -31,14 +31,15 @@ from velkin.schemas.sim import JOINT_STATES, JointState
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import Stack, free_loopback_port, stop_process
 from velkin.transport.rpc import call, wait_for_services
-from velkin.transport.session import ZenohOptions, declare_stream_publisher, open_session
+from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import declare_stream_publisher
 
 
 def publish(session: zenoh.Session, namespace: str, messages: int) -> float:
     """Publish `messages` joint states as fast as Zenoh takes them; the seconds it took.
 
     The payloads are made beforehand, so that this process is not what limits the rate."""
-    publisher = declare_stream_publisher(session, JOINT_STATES.key_in(namespace))
+    publisher = declare_stream_publisher(session, JOINT_STATES.key_in(namespace), block=True)
     template = JointState(
         seq=0,
         stamp_ns=time.time_ns(),
@@ -60,9 +61,7 @@ def publish(session: zenoh.Session, namespace: str, messages: int) -> float:
 offered: list[float] = []  # what the publisher managed, round by round
 
 
-def counter_round(
-    stack: Stack, session: zenoh.Session, options: ZenohOptions, messages: int
-) -> float:
+def counter_round(session: zenoh.Session, options: ZenohOptions, messages: int) -> float:
     script = str(Path(__file__).with_name("count_subscriber.py"))
     key = JOINT_STATES.key_in(options.namespace)
     counter = subprocess.Popen(
@@ -135,7 +134,7 @@ def main() -> int:
         stack.start_router(endpoint)
         with open_session(options) as session:
             for i in range(args.rounds):
-                counter_rates.append(counter_round(stack, session, options, args.messages))
+                counter_rates.append(counter_round(session, options, args.messages))
                 recorder_rates.append(
                     recorder_round(
                         stack, session, options, args.messages, Path(work) / f"r{i}.mcap"

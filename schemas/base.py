@@ -16,19 +16,22 @@ import msgspec
 DEFAULT_NAMESPACE = "rrbot"
 
 
-def alive_key(namespace: str, service: str) -> str:
-    """The liveliness token a service declares when it is ready: `NS/alive/<service>`."""
-    return f"{namespace}/alive/{service}"
+def alive_key(namespace: str, service: str, session_id: str | None = None) -> str:
+    """The liveliness token a service declares when it is ready:
+    `NS/alive/<service>/<session id>` (the session id tells instances apart)."""
+    key = f"{namespace}/alive/{service}"
+    return key if session_id is None else f"{key}/{session_id}"
 
 
-def alive_pattern(namespace: str) -> str:
-    """Every liveliness token under a namespace."""
-    return alive_key(namespace, "**")
+def alive_pattern(namespace: str, service: str = "*") -> str:
+    """Every liveliness token under a namespace, or one service's."""
+    return f"{namespace}/alive/{service}/**"
 
 
-def service_of_alive_key(key: str) -> str:
-    """The service a liveliness token names."""
-    return key.rsplit("/", 1)[-1]
+def parse_alive_key(key: str, namespace: str) -> tuple[str, str | None]:
+    """(service, session id or None) of a liveliness token under `namespace`."""
+    chunks = key.removeprefix(f"{namespace}/alive/").split("/")
+    return chunks[0], chunks[1] if len(chunks) > 1 else None
 
 
 def trace_pattern(namespace: str) -> str:
@@ -38,6 +41,11 @@ def trace_pattern(namespace: str) -> str:
 
 #: No request may be larger than this.
 MAX_REQUEST_BYTES = 1 << 20
+#: No Zenoh message velkin sends or receives may be larger than this: set as the transport's own
+#: limit in every session, because Zenoh receives a whole message before the application can
+#: look at its size (one 100 MB query grew a service by ~250 MB, and the router by ~240 MB). Room
+#: for the largest reply: a batch of Jacobians is about 12 times the size of its request.
+MAX_MESSAGE_BYTES = 16 * MAX_REQUEST_BYTES
 
 #: Any number a request may carry: finite (JSON has no NaN or infinity) and at most 1e6 in size,
 #: so that no arithmetic on it overflows to an infinity.
@@ -107,8 +115,26 @@ def encode(message: Message) -> bytes:
 
 
 def decode(data: bytes, kind: type[M]) -> M:
-    """A message of the given class from JSON; raises msgspec.ValidationError or DecodeError."""
-    return msgspec.json.decode(data, type=kind)
+    """A message of the given class from JSON, whatever the bytes are.
+
+    Raises msgspec.DecodeError (or its subclass ValidationError) and nothing else: JSON nested
+    deeper than msgspec can follow raises RecursionError inside msgspec (one 2 KB message did, on
+    a field it was only skipping), which would otherwise escape every `except` and kill the thread
+    that decodes.
+    """
+    try:
+        return msgspec.json.decode(data, type=kind)
+    except RecursionError:
+        raise msgspec.DecodeError("JSON is nested too deeply to decode") from None
+
+
+def is_json(data: bytes) -> bool:
+    """Whether the bytes are one JSON value (of any depth msgspec can follow)."""
+    try:
+        msgspec.json.decode(data)
+    except (msgspec.DecodeError, RecursionError):
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -129,6 +155,10 @@ class Endpoint(Generic[Q, R]):
     key: str
     request: type[Q]
     reply: type[R]
+    #: Whether a call moves the arm or changes what the service does (a command, a reset, gains):
+    #: such a queryable answers only a query on its own key, never a wildcard (`get NS/**` with
+    #: `{}` once stopped a moving arm).
+    actuates: bool = False
 
     @property
     def service(self) -> str:

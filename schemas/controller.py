@@ -5,7 +5,9 @@ The first two commands keep the original project's field names (vq1.., vx..).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
+
+import msgspec
 
 from velkin.schemas.base import Endpoint, Message, Number, PositiveSeconds, Request, Topic, Vector3
 
@@ -64,15 +66,34 @@ class CommandReply(Message, kw_only=True):
     timeout_s: float | None = None
 
 
-class GainsRequest(Request, kw_only=True):
-    """Read the gains ({}), or set any subset of them."""
+#: A gain as any robot may take it: finite and not negative. How large it may be on this robot,
+#: at this control rate, is the controller's to say (velkin.controller.profiles.GainBounds).
+Gain = Annotated[float, msgspec.Meta(ge=0.0, le=1e6)]
+Gains3 = Annotated[list[Gain], msgspec.Meta(min_length=3, max_length=3)]
+#: An output limit: finite and above zero (a zero one would leave the joint uncontrolled).
+Saturations3 = Annotated[
+    list[Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]], msgspec.Meta(min_length=3, max_length=3)
+]
 
-    kp: Vector3 | None = None
-    ki: Vector3 | None = None
-    kd: Vector3 | None = None
-    saturation: Vector3 | None = None
-    deadband: Vector3 | None = None
-    feedforward: bool | None = None
+
+class GainsRequest(Request, kw_only=True):
+    """Read the gains ({}), or set any subset of them: all within the robot's bounds, or none."""
+
+    kp: Gains3 | None = None
+    ki: Gains3 | None = None
+    kd: Gains3 | None = None
+    saturation: Saturations3 | None = None
+    deadband: Gains3 | None = None
+    feedforward: (
+        Annotated[
+            bool,
+            msgspec.Meta(
+                description="false drops the model's inertia, Coriolis and damping terms; "
+                "velkin's profile keeps its gravity term, which holds joint 3 up"
+            ),
+        ]
+        | None
+    ) = None
 
 
 class GainsReply(Message, kw_only=True):
@@ -98,10 +119,13 @@ class LoopStatistics(Message, kw_only=True):
 
     updates: int
     states_received: int
+    states_skipped: int  # passed over to answer a newer one (the loop fell behind)
+    states_rejected: int  # ignored: undecodable, or not from the live simulator
     rate_hz: float  # control updates per second of wall time, over the last second
     compute_median_us: float
     compute_max_us: float
     kinematics_failures: int
+    nonfinite_efforts: int  # periods whose law gave NaN or inf: the previous effort was kept
 
 
 class StatusReply(Message, kw_only=True):
@@ -143,14 +167,18 @@ class ControllerReference(Message, kw_only=True):
     halted_because: str | None = None  # why the mode's target is zero (a timeout, no kinematics)
 
 
-JOINT_VELOCITY = Endpoint("controller/joint_velocity", JointVelocityCommand, CommandReply)
-END_EFFECTOR_VELOCITY = Endpoint(
-    "controller/end_effector_velocity", EndEffectorVelocityCommand, CommandReply
+JOINT_VELOCITY = Endpoint(
+    "controller/joint_velocity", JointVelocityCommand, CommandReply, actuates=True
 )
-JOINT_POSITION = Endpoint("controller/joint_position", JointPositionCommand, CommandReply)
-STOP = Endpoint("controller/stop", StopRequest, CommandReply)
-MODE = Endpoint("controller/mode", ModeRequest, CommandReply)
-GAINS = Endpoint("controller/gains", GainsRequest, GainsReply)
+END_EFFECTOR_VELOCITY = Endpoint(
+    "controller/end_effector_velocity", EndEffectorVelocityCommand, CommandReply, actuates=True
+)
+JOINT_POSITION = Endpoint(
+    "controller/joint_position", JointPositionCommand, CommandReply, actuates=True
+)
+STOP = Endpoint("controller/stop", StopRequest, CommandReply, actuates=True)
+MODE = Endpoint("controller/mode", ModeRequest, CommandReply, actuates=True)
+GAINS = Endpoint("controller/gains", GainsRequest, GainsReply, actuates=True)
 STATUS = Endpoint("controller/status", StatusRequest, StatusReply)
 REFERENCE = Topic("controller/reference", ControllerReference)
 

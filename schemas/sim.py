@@ -104,12 +104,13 @@ class SimStatus(Message, kw_only=True):
     jitter_p50_us: float  # realtime: lateness of period starts, over the last 10,000 periods
     jitter_p99_us: float
     holds: int  # how often the watchdog braked the arm
+    efforts_rejected: int  # undecodable, not from the live controller, or for a future state
 
 
 JOINT_STATES = Topic("sim/joint_states", JointState)
 EFFORT = Topic("sim/effort", EffortCommand)
 LATEST_STATE = Endpoint("sim/joint_states", LatestStateRequest, JointState)
-RESET = Endpoint("sim/reset", ResetRequest, ResetReply)
+RESET = Endpoint("sim/reset", ResetRequest, ResetReply, actuates=True)
 ROBOT = Endpoint("sim/robot", RobotRequest, RobotReply)
 STATUS = Endpoint("sim/status", SimStatusRequest, SimStatus)
 

@@ -26,13 +26,22 @@ class RecorderStatusRequest(Request, kw_only=True):
 
 
 class RecorderStatus(Message, kw_only=True):
-    """What the recorder has written so far, per channel (topic)."""
+    """What the recorder has written so far, per channel (topic), what it knows is missing, and
+    why it stopped if it could not write. (The fields after `seconds` came later: a reply without
+    them decodes with their defaults.)"""
 
     output: str
     messages: int
     channels: dict[str, int]
     flushes: int
     seconds: float
+    gaps: dict[str, int] = msgspec.field(default_factory=dict)  # per stream: missing by seq jumps
+    gaps_total: int = 0
+    dropped: dict[str, int] = msgspec.field(default_factory=dict)  # by the recorder, queue full
+    dropped_total: int = 0
+    queued_bytes: int = 0  # samples waiting for the writer, at most queue_limit_bytes
+    queue_limit_bytes: int = 0
+    error: str | None = None  # the write error that stopped the recording (the process exits)
 
 
 class ViewerStatusRequest(Request, kw_only=True):

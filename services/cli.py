@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from velkin import __version__
+from velkin.process import StartupError
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -74,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args))
     except KeyboardInterrupt:
         return 130
-    except (FileNotFoundError, ValueError) as error:
+    except (FileNotFoundError, ValueError, StartupError) as error:
         print(f"velkin {args.command}: {error}", file=sys.stderr)
         return 2
 

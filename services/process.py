@@ -9,25 +9,100 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from types import FrameType
+from typing import Self
+
+
+class StartupError(Exception):
+    """A process cannot start as asked (its text says why, in one line): the CLI prints it and
+    exits with status 2, like a bad flag."""
+
+
+class Closable:
+    """A resource that closes when its `with` block is left; `close` is safe to call twice."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+#: The exit status of a process one of whose threads died (sysexits' EX_SOFTWARE).
+EXIT_THREAD_DIED = 70
 
 
 def setup_logging(name: str) -> logging.Logger:
-    """Log lines `time level name: message` to stderr; VELKIN_LOG_LEVEL sets the level."""
+    """Log lines `time level name: message` to stderr; VELKIN_LOG_LEVEL sets the level.
+
+    From here on a thread that dies of an exception takes the process down (see
+    `exit_when_a_thread_dies`): a process is whole or gone, never half alive with a healthy status.
+    """
     logging.basicConfig(
         level=os.environ.get("VELKIN_LOG_LEVEL", "INFO").upper(),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    threading.excepthook = exit_when_a_thread_dies
     return logging.getLogger(f"velkin.{name}")
+
+
+def exit_when_a_thread_dies(hook: threading.ExceptHookArgs) -> None:
+    """threading.excepthook: log the thread's death as critical and end the process at once.
+
+    A control loop or a writer thread that dies would leave its process serving queries and
+    holding its liveliness token while it does nothing; exiting drops the token, so that the
+    watchdogs and supervisors see what happened. Exiting at once (no clean shutdown) is deliberate:
+    the other threads may be waiting on the dead one.
+    """
+    if hook.exc_type is SystemExit:
+        return
+    logging.getLogger("velkin").critical(
+        "thread %s died: the process exits with status %d",
+        hook.thread.name if hook.thread else "?",
+        EXIT_THREAD_DIED,
+        exc_info=(hook.exc_type, hook.exc_value or hook.exc_type(), hook.exc_traceback),
+    )
+    logging.shutdown()
+    os._exit(EXIT_THREAD_DIED)
+
+
+class RateLimitedLog:
+    """Counts an event (a message that does not decode, a sample from a stranger) and logs it at
+    most once per interval, with how many came since, so that a flood of garbage costs a line a
+    second and not a line a message."""
+
+    def __init__(self, logger: logging.Logger, what: str, *, interval_s: float = 1.0) -> None:
+        self.logger, self.what, self.interval_s = logger, what, interval_s
+        self.count = 0
+        self._logged_count = 0
+        self._next_log = 0.0
+        self._lock = threading.Lock()
+
+    def __call__(self, reason: object) -> None:
+        """One more such event, for `reason` (the latest reason is the one logged)."""
+        with self._lock:
+            self.count += 1
+            now = time.monotonic()
+            if now < self._next_log:
+                return
+            since, self._logged_count = self.count - self._logged_count, self.count
+            self._next_log = now + self.interval_s
+        self.logger.warning(
+            "%s (%d since the last report, %d in all): %s", self.what, since, self.count, reason
+        )
 
 
 def stop_event_on_signals() -> threading.Event:
     """An event set by SIGINT or SIGTERM, so that the main loop can leave its `with` blocks."""
     stop = threading.Event()
 
-    def handle(signum: int, frame: FrameType | None) -> None:
+    def handle(_signum: int, _frame: FrameType | None) -> None:
         stop.set()
 
     signal.signal(signal.SIGINT, handle)

@@ -31,10 +31,14 @@ from velkin.transport.rpc import Service
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
-    declare_stream_publisher,
     open_session,
-    wait_for_subscribers,
     zenoh_options,
+)
+from velkin.transport.streams import (
+    LiveSources,
+    declare_stream_publisher,
+    sample_source,
+    wait_for_subscribers,
 )
 
 log = logging.getLogger("velkin.sim")
@@ -47,11 +51,18 @@ def run(config: SimConfig, options: ZenohOptions, stop: threading.Event) -> None
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))
         simulator = Simulator(physics, config, lambda state: publisher.put(encode(state)))
 
+        controllers = LiveSources(session, namespace, "controller")  # efforts come from it alone
+
         def on_effort(sample: zenoh.Sample) -> None:
+            source = sample_source(sample)
+            if not controllers.accepts(source):
+                live = ", ".join(controllers.live) or "none"
+                simulator.rejected(f"one from {source}, not the live controller ({live})")
+                return
             try:
                 simulator.on_effort(decode(sample.payload.to_bytes(), msg.EffortCommand))
-            except (msgspec.ValidationError, msgspec.DecodeError) as error:
-                log.warning("ignoring an effort command that does not decode: %s", error)
+            except msgspec.DecodeError as error:
+                simulator.rejected(f"one that does not decode: {error}")
 
         service = Service(session, namespace, "sim")
         service.keep(session.declare_subscriber(msg.EFFORT.key_in(namespace), on_effort))

@@ -13,6 +13,7 @@ from typing import cast
 
 import numpy as np
 
+from velkin.process import RateLimitedLog
 from velkin.robot.model import RobotModel
 from velkin.schemas import sim as msg
 from velkin.schemas.sim import JointKind
@@ -45,6 +46,7 @@ class Simulator:
         self.effort_commands = 0
         self.late_periods = 0
         self.holds = 0
+        self.rejected = RateLimitedLog(log, "ignoring effort commands")
         self.lateness_s: deque[float] = deque(maxlen=10_000)
         physics.reset(config.initial_q, [0.0, 0.0, 0.0])
         self.state = self._measure()
@@ -66,8 +68,13 @@ class Simulator:
         )
 
     def on_effort(self, command: msg.EffortCommand) -> None:
-        """Take an effort command; in lockstep, run the period it answers."""
+        """Take an effort command; in lockstep, run the period it answers. An effort for a state
+        not yet published (a wild or forged `seq`) is refused: its age would come out negative and
+        pass every check."""
         with self.lock:
+            if command.seq > self.seq:
+                self.rejected(f"an effort for state {command.seq}, newer than the {self.seq} sent")
+                return
             self._latest_effort, self._latest_effort_at = command, time.monotonic()
             self.effort_commands += 1
             if self.config.clock == "lockstep" and command.seq == self.seq:
@@ -96,12 +103,8 @@ class Simulator:
         with self.lock:
             q = request.q if request.q is not None else self.state.position
             qdot = request.qdot if request.qdot is not None else self.state.velocity
-            lower, upper = self.physics.model.position_lower, self.physics.model.position_upper
-            for i, name in enumerate(self.physics.model.joint_names):
-                if not lower[i] <= q[i] <= upper[i]:
-                    raise ServiceError(
-                        f"q[{i}] = {q[i]} is outside {name}'s limits [{lower[i]}, {upper[i]}]"
-                    )
+            if (why := self.physics.model.outside_limits(q)) is not None:
+                raise ServiceError(why)
             self.physics.reset(q, qdot)
             self.seq += 1
             self.state = self._measure()
@@ -166,6 +169,7 @@ class Simulator:
                 jitter_p50_us=float(np.percentile(lateness, 50) * 1e6),
                 jitter_p99_us=float(np.percentile(lateness, 99) * 1e6),
                 holds=self.holds,
+                efforts_rejected=self.rejected.count,
             )
 
 

@@ -56,10 +56,6 @@ class Topology:
         """A command line that runs `command` inside a namespace."""
         return ["ip", "netns", "exec", namespace, *command]
 
-    def set_link(self, role: str, up: bool) -> None:
-        link = self.links[role]
-        _ip("-n", link.host, "link", "set", link.device, "up" if up else "down")
-
 
 @contextmanager
 def three_hosts() -> Iterator[Topology]:

@@ -25,7 +25,8 @@ import numpy as np
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.scenario import Collector, ScenarioConfig, run_task3
+from velkin.stack.figures import ScenarioConfig
+from velkin.stack.scenario import Collector, run_task3
 from velkin.transport.rpc import NoReply, RemoteError, call, wait_for_services
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 

@@ -1,30 +1,32 @@
-"""Stacks of real velkin processes for the tests, each on a free loopback port of its own."""
+"""Stacks of real velkin processes for the tests, each on a free loopback port of its own, and
+asking their queryables."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
 
+import zenoh
+
+from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port, stop_process
 from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.rpc import call_raw
 
 
 def start_up_stack(
-    tmp_path: Path, *, clock: str = "lockstep", profile: str = "velkin"
+    tmp_path: Path, *, clock: Clock = "lockstep", profile: str = "velkin"
 ) -> tuple[Stack, UpConfig]:
     """`velkin up`'s processes as real subprocesses on a free port, their logs in tmp_path."""
-    config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        clock=clock,
-        profile=profile,
-        log_dir=tmp_path / "logs",
+    return start_configured_stack(
+        UpConfig(
+            listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+            clock=clock,
+            profile=profile,
+            log_dir=tmp_path / "logs",
+        )
     )
-    stack = Stack(config.options, log_dir=config.log_dir)
-    try:
-        start_stack(config, stack)
-    except BaseException:
-        stack.stop()
-        raise
-    return stack, config
 
 
 def start_observed_stack(
@@ -32,13 +34,20 @@ def start_observed_stack(
 ) -> tuple[Stack, UpConfig]:
     """A lockstep stack with a recorder and/or viewer that start first, so that they see every
     message from the first joint state on."""
-    config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        clock="lockstep",
-        log_dir=tmp_path / "logs",
-        record=record,
-        rrd=rrd,
+    return start_configured_stack(
+        UpConfig(
+            listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+            clock="lockstep",
+            log_dir=tmp_path / "logs",
+            record=record,
+            rrd=rrd,
+        )
     )
+
+
+def start_configured_stack(config: UpConfig) -> tuple[Stack, UpConfig]:
+    """The stack `config` describes, started and ready; the caller stops it (`with stack:`).
+    Should one of its processes fail to start, those that did are stopped again."""
     stack = Stack(config.options, log_dir=config.log_dir)
     try:
         start_stack(config, stack)
@@ -56,3 +65,13 @@ def stop_first(stack: Stack, names: list[str]) -> dict[str, int]:
         codes[name] = stop_process(child.process)
         stack.children.remove(child)
     return codes
+
+
+def ask(
+    session: zenoh.Session, namespace: str, key: str, body: object, *, timeout_s: float = 5.0
+) -> tuple[bool, dict[str, Any]]:
+    """Send `body` to the queryable NS/key (bytes as they are, anything else as JSON): whether
+    the reply is an answer rather than an error reply, and the reply's JSON object."""
+    payload = body if isinstance(body, bytes) else json.dumps(body).encode()
+    ok, reply = call_raw(session, f"{namespace}/{key}", payload, timeout_s=timeout_s)
+    return ok, json.loads(reply)

@@ -12,6 +12,7 @@ import secrets
 import shutil
 import subprocess
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -122,17 +123,15 @@ def test_an_observer_reads_joint_states_but_cannot_command_or_reset(
             )
     with open_session(secured["operator"]) as session:
         status = call(session, "rrbot", control.STATUS, control.StatusRequest())
-        assert status.mode == "stop" and status.command == [0.0, 0.0, 0.0], (
-            "nothing the observer sent got through"
-        )
+        assert status.mode == "stop", "nothing the observer sent got through"
+        assert status.command == [0.0, 0.0, 0.0], "nothing the observer sent got through"
         assert call(session, "rrbot", control.GAINS, control.GainsRequest()).kp == [
             50.0,
             20.0,
             10.0,
         ]
-        assert status.position is not None and status.position[2] == pytest.approx(1.0, abs=1e-3), (
-            "no reset"
-        )
+        assert status.position is not None
+        assert status.position[2] == pytest.approx(1.0, abs=1e-3), "no reset"
 
 
 def test_an_operator_commands_and_resets(secured: dict[str, ZenohOptions]) -> None:
@@ -144,10 +143,32 @@ def test_an_operator_commands_and_resets(secured: dict[str, ZenohOptions]) -> No
             control.JOINT_VELOCITY,
             control.JointVelocityCommand(vq1=0.0, vq2=0.0, vq3=0.1),
         )
-        assert reply.accepted and reply.mode == "joint_velocity"
+        assert reply.accepted
+        assert reply.mode == "joint_velocity"
         reset = call(session, "rrbot", sim.RESET, sim.ResetRequest(q=[0.5, 1.0, 1.5]))
         assert reset.state.position == pytest.approx([0.5, 1.0, 1.5])
         call(session, "rrbot", control.STOP, control.StopRequest())
+
+
+def test_an_operator_cannot_publish_raw_efforts_or_joint_states(
+    secured: dict[str, ZenohOptions],
+) -> None:
+    """Operators command through the controller's queryables; the actuation streams come only
+    from the velkin processes (the router drops an operator's puts)."""
+    with open_session(secured["operator"]) as session:
+        wait_for_services(session, "rrbot", ["sim", "controller"], timeout_s=30)
+        before = call(session, "rrbot", sim.STATUS, sim.SimStatusRequest())
+        rejected = call(session, "rrbot", control.STATUS, control.StatusRequest()).loop
+        efforts = session.declare_publisher(sim.EFFORT.key_in("rrbot"))
+        states = session.declare_publisher(sim.JOINT_STATES.key_in("rrbot"))
+        for _ in range(50):
+            efforts.put(b"not even an effort")
+            states.put(b"not even a state")
+        time.sleep(1.0)
+        after = call(session, "rrbot", sim.STATUS, sim.SimStatusRequest())
+        status = call(session, "rrbot", control.STATUS, control.StatusRequest())
+    assert after.efforts_rejected == before.efforts_rejected, "no operator effort arrived"
+    assert status.loop.states_rejected == rejected.states_rejected, "no operator state arrived"
 
 
 def make_certificates(tmp: Path) -> tuple[Path, Path, Path]:
@@ -242,9 +263,10 @@ def test_tls_endpoints_carry_the_traffic_and_refuse_an_unknown_ca(tmp_path: Path
     )
     options = ZenohOptions(config_file=client_config)
     with Stack(options, log_dir=tmp_path / "logs") as stack:
-        stack.start("router", "router", "--config", str(router_config), zenoh_flags=False)
+        router = stack.start("router", "router", "--config", str(router_config), zenoh_flags=False)
+        # A client gives up at once when nothing listens yet: start it once the router does.
+        wait_for_router(endpoint, child=router, options=options, timeout_s=30)
         stack.start("kinematics", "kinematics")
-        wait_for_router(endpoint, options=options, timeout_s=30)
         with open_session(options) as session:
             wait_for_services(session, "rrbot", ["kinematics"], timeout_s=30)
             reply = call(

@@ -14,12 +14,12 @@ import pytest
 import zenoh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from stacks import start_observed_stack
+from stacks import ask, start_observed_stack
 
 from velkin.schemas import ENDPOINTS
 from velkin.schemas.base import Endpoint
 from velkin.stack.up import UpConfig
-from velkin.transport.rpc import NoReply, call_raw, wait_for_services
+from velkin.transport.rpc import NoReply, wait_for_services
 from velkin.transport.session import open_session
 
 SERVICES = ["sim", "kinematics", "controller", "recorder", "viewer"]
@@ -69,14 +69,6 @@ def requests(draw: st.DrawFn) -> tuple[Endpoint[Any, Any], bytes]:
     return endpoint, draw(payloads(endpoint))
 
 
-def ask(
-    session: zenoh.Session, ns: str, endpoint: Endpoint[Any, Any], payload: bytes
-) -> tuple[bool, Any, float]:
-    started = time.monotonic()
-    ok, body = call_raw(session, endpoint.key_in(ns), payload, timeout_s=5.0)
-    return ok, json.loads(body), time.monotonic() - started
-
-
 @settings(
     max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
@@ -86,15 +78,19 @@ def test_anything_gets_a_reply_in_its_normal_time(
 ) -> None:
     up, session = full_stack
     endpoint, payload = request
+    started = time.monotonic()
     try:
-        ok, body, took_s = ask(session, up.namespace, endpoint, payload)
+        ok, body = ask(session, up.namespace, endpoint.key, payload)
     except NoReply:
         pytest.fail(f"{endpoint.key} gave no reply to {payload[:80]!r}")
+    took_s = time.monotonic() - started
     assert took_s < NORMAL_REPLY_S, f"{endpoint.key} took {took_s:.2f} s"
     if ok:
         msgspec.json.decode(json.dumps(body).encode(), type=endpoint.reply)  # a well-formed reply
     else:
-        assert set(body) == {"error"} and isinstance(body["error"], str) and body["error"]
+        assert set(body) == {"error"}
+        assert isinstance(body["error"], str)
+        assert body["error"]
 
 
 def test_every_service_still_serves_and_the_loop_still_runs(
@@ -103,15 +99,13 @@ def test_every_service_still_serves_and_the_loop_still_runs(
     up, session = full_stack
     ns = up.namespace
     for key in ("sim/status", "controller/status", "recorder/status", "viewer/status"):
-        ok, body = call_raw(session, f"{ns}/{key}", b"{}", timeout_s=5.0)
+        ok, body = ask(session, ns, key, {})
         assert ok, (key, body)
-    ok, body = call_raw(
-        session, f"{ns}/kinematics/jacobian", b'{"q": [0.3, 1.2, 1.0]}', timeout_s=5.0
-    )
-    assert ok
-    before = json.loads(call_raw(session, f"{ns}/sim/status", b"{}", timeout_s=5.0)[1])["periods"]
+    ok, body = ask(session, ns, "kinematics/jacobian", {"q": [0.3, 1.2, 1.0]})
+    assert ok, body
+    before = ask(session, ns, "sim/status", {})[1]["periods"]
     time.sleep(1.0)
-    after = json.loads(call_raw(session, f"{ns}/sim/status", b"{}", timeout_s=5.0)[1])["periods"]
+    after = ask(session, ns, "sim/status", {})[1]["periods"]
     assert after > before, "the lockstep loop goes on"
     for log in Path(up.log_dir or ".").glob("*.log"):
         assert "Traceback" not in log.read_text(), f"an exception escaped in {log.name}"

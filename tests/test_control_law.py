@@ -10,16 +10,18 @@ from hypothesis import strategies as st
 
 from velkin.controller.law import Gains, PidState, low_pass_alpha, pid_step, position_pd_effort
 from velkin.controller.limits import (
-    ACCELERATION_LIMIT,
-    POSITION_LIMIT,
-    SINGULARITY,
-    VELOCITY_LIMIT,
     Limits,
     acceleration_limited,
     limit_reference,
     position_limited,
     singularity_scale,
     velocity_limited,
+)
+from velkin.schemas.controller import (
+    ACCELERATION_LIMIT,
+    POSITION_LIMIT,
+    SINGULARITY,
+    VELOCITY_LIMIT,
 )
 
 GAINS = Gains.make(kp=[50, 20, 10], ki=[0, 0, 0], kd=[0.15, 0, 0], saturation=[20, 20, 20])
@@ -149,7 +151,8 @@ def test_limit_reference_names_what_acted() -> None:
         dt_s=0.001,
         limits=LIMITS,
     )
-    assert reference == (0.0, 0.0, 0.0) and active == []
+    assert reference == (0.0, 0.0, 0.0)
+    assert active == []
     reference, active = limit_reference(
         (4.0, 0.0, 0.0),
         (2.0, 0.0, 0.0),
@@ -169,7 +172,8 @@ def test_limit_reference_names_what_acted() -> None:
         dt_s=0.001,
         limits=LIMITS,
     )
-    assert active == [VELOCITY_LIMIT] and reference == (2.0, 0.0, 0.0)
+    assert active == [VELOCITY_LIMIT]
+    assert reference == (2.0, 0.0, 0.0)
     _, active = limit_reference(
         (0.0, 0.0, 1.0),
         (0.0, 0.0, 0.0),

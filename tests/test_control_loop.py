@@ -17,7 +17,7 @@ from velkin.schemas import controller
 from velkin.schemas.base import encode
 from velkin.schemas.sim import JointState
 from velkin.stack.local_loop import LibraryKinematics
-from velkin.transport.session import wait_for_subscribers
+from velkin.transport.streams import wait_for_subscribers
 
 
 def state(seq: int, stamp_ns: int) -> bytes:
@@ -33,11 +33,11 @@ def state(seq: int, stamp_ns: int) -> bytes:
     )
 
 
-def test_an_older_state_is_not_answered_but_a_restarted_simulators_is(
+def test_every_state_of_the_stream_is_answered_in_order_whatever_its_seq(
     session_pair: tuple[zenoh.Session, zenoh.Session], namespace: str
 ) -> None:
-    """The watchdog's latest-state reply can arrive after the stream has moved on; answering it
-    would feed the filters the past and put an out-of-order reference in the recording."""
+    """The stream is in order: a state is never dropped for its `seq` (a forged 2**62 once made
+    the controller drop every real state after it), and the same state twice is answered once."""
     server, client = session_pair
     answered: list[int] = []
     heard = threading.Event()
@@ -56,10 +56,10 @@ def test_an_older_state_is_not_answered_but_a_restarted_simulators_is(
         )
         loop = ControlLoop(server, namespace, core, ControllerConfig(velkin_profile()))
         assert wait_for_subscribers([loop.reference_publisher], 5.0) == 1
-        for seq, stamp_ns in ((5, 2_000), (3, 1_000), (6, 2_500), (0, 9_000)):
+        for seq, stamp_ns in ((5, 2_000), (2**62, 2**62), (6, 2_500), (6, 2_500), (0, 9_000)):
             loop.handle(state(seq, stamp_ns))
         deadline = time.monotonic() + 5.0
-        while len(answered) < 3 and time.monotonic() < deadline:
+        while len(answered) < 4 and time.monotonic() < deadline:
             heard.wait(0.1)
         time.sleep(0.2)  # anything more would have come by now
-    assert answered == [5, 6, 0], "3 is older than 5 in both seq and stamp; 0 is a new run"
+    assert answered == [5, 2**62, 6, 0]

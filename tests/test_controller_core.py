@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from velkin.controller.limits import SINGULARITY
 from velkin.controller.profiles import original_profile
 from velkin.robot.kinematics import default_kinematics
+from velkin.schemas.controller import SINGULARITY
 from velkin.stack.local_loop import control_loop
 
 K = default_kinematics()
@@ -76,7 +76,9 @@ def test_a_command_with_timeout_brings_the_arm_to_rest_when_not_renewed() -> Non
         assert loop.simulator.state.velocity[0] > 0.2
         loop.run(0.5)
         assert abs(loop.simulator.state.velocity[0]) < 1e-4
-        assert "timeout_s = 0.2" in str(loop.core.snapshot.halted_because)
+        last = loop.core.last_reference
+        assert last is not None
+        assert "timeout_s = 0.2" in str(last.halted_because)
 
 
 def test_without_the_kinematics_service_tool_mode_halts_and_then_resumes() -> None:
@@ -86,7 +88,9 @@ def test_without_the_kinematics_service_tool_mode_halts_and_then_resumes() -> No
         loop.kinematics.available = False
         loop.run(0.5)
         assert max(abs(v) for v in loop.simulator.state.velocity) < 1e-4
-        assert "not running" in str(loop.core.snapshot.halted_because)
+        last = loop.core.last_reference
+        assert last is not None
+        assert "not running" in str(last.halted_because)
         loop.kinematics.available = True
         loop.run(0.5)
         state = loop.simulator.state

@@ -8,12 +8,14 @@ import subprocess
 from pathlib import Path
 
 import matplotlib.image
+import pytest
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
 from velkin.stack.launch import velkin_command
 
 
+@pytest.mark.slow
 def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     result = subprocess.run(
@@ -25,14 +27,21 @@ def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -
         env={**os.environ, "CI": "true"},
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "vy RMS error (mm/s)" in result.stdout and f"rerun {out / 'run.rrd'}" in result.stdout
+    assert "vy RMS error (mm/s)" in result.stdout
+    assert f"rerun {out / 'run.rrd'}" in result.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["files"]) == {"recording", "rerun", "plots", "summary", "logs"}
-    assert summary["figures"]["rms_error_y_mm_s"] <= 1.0 and summary["figures"]["came_to_rest"]
-    assert summary["control_rate_hz"] > 0
+    assert summary["figures"]["rms_error_y_mm_s"] <= 1.0
+    assert summary["figures"]["came_to_rest"]
+    # The rate is the simulator's periods over the run's wall time (in lockstep, as fast as the
+    # machine allows); the run saw a joint state a period, and one more at its reset, give or
+    # take the few periods before the reset and after the last state it took
+    periods = summary["control_rate_hz"] * summary["run_wall_s"]
+    assert periods == pytest.approx(summary["figures"]["states"] - 1, rel=0.05)
     assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
     counts = summary["messages_per_channel"]
-    assert counts["/rrbot/sim/joint_states"] > 4000 and counts["/rrbot/controller/reference"] > 4000
+    assert counts["/rrbot/sim/joint_states"] > 4000
+    assert counts["/rrbot/controller/reference"] > 4000
     with (out / "run.mcap").open("rb") as stream:
         assert make_reader(stream).get_summary() is not None
     for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts"):

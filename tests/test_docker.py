@@ -45,12 +45,13 @@ def test_the_compose_file_has_the_router_and_every_process() -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "command"), velkin_services(), ids=[n for n, _ in velkin_services()]
+    "command", [c for _, c in velkin_services()], ids=[n for n, _ in velkin_services()]
 )
-def test_each_service_runs_a_velkin_command_that_parses(name: str, command: list[str]) -> None:
+def test_each_service_runs_a_velkin_command_that_parses(command: list[str]) -> None:
     args = build_parser(command).parse_args(command)
     assert args.command == command[0]
-    assert args.mode == "client" and args.connect == ["tcp/zenohd:7447"]
+    assert args.mode == "client"
+    assert args.connect == ["tcp/zenohd:7447"]
 
 
 def test_the_recorder_writes_to_a_volume() -> None:

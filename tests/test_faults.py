@@ -31,10 +31,6 @@ def kill(stack: Stack, name: str) -> None:
     stack.children.remove(found)
 
 
-def restart(stack: Stack, up: UpConfig, name: str, *words: str) -> None:
-    stack.start(name, *words)
-
-
 def tool_speed(state: sim.JointState) -> float:
     return float(np.linalg.norm(K.forward_velocity(state.position, state.velocity)[:3]))
 
@@ -104,7 +100,7 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_new_one_takes_over(tmp_pa
         assert drift_mm < 0.2 * (reaction_sim_ms + 50), "no further than the reaction allows (mm)"
 
         holding_effort = np.array(held[-1].effort)
-        restart(stack, up, "controller", "controller")
+        stack.start("controller", "controller")
         wait_for_services(session, up.namespace, ["controller"], timeout_s=30)
         collector.wait_for(lambda: not collector.states[-1].held, timeout_s=10)
         first_new = next(e for e in collector.efforts if e.seq > held[-1].seq)
@@ -146,7 +142,7 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
         assert len(collector.efforts) == efforts_while_gone, (
             "no effort goes out with no state to answer"
         )
-        restart(stack, up, "sim", "sim", "--clock", "lockstep")
+        stack.start("sim", "sim", "--clock", "lockstep")
         wait_for_services(session, ns, ["sim"], timeout_s=30)
         collector.wait_for(
             lambda: collector.states[-1].seq > 100, timeout_s=30
@@ -154,9 +150,8 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
         restarted = [s for s in collector.states if s.sim_time_s < 0.2 and s.seq < 200]
         first_efforts = [e for e in collector.efforts[efforts_while_gone:] if e.seq <= 3]
         print(f"\nafter the restart the first efforts are {[e.effort for e in first_efforts[:2]]}")
-        assert first_efforts and all(abs(e.effort[2] - 9.81) < 0.5 for e in first_efforts), (
-            "gravity, no jump"
-        )
+        assert first_efforts, "the new simulator's first states were answered"
+        assert all(abs(e.effort[2] - 9.81) < 0.5 for e in first_efforts), "gravity, no jump"
         assert call(session, ns, control.STATUS, control.StatusRequest()).state_fresh is True
         wait_sim_time(collector, 0.8)
         assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "and the command goes on"
@@ -176,11 +171,10 @@ def test_without_the_kinematics_service_tool_mode_halts_and_resumes(tmp_path: Pa
             f"\nwithout the kinematics service: {status.halted_because}; "
             f"tool speed {tool_speed(collector.states[-1]):.2e} m/s"
         )
-        assert tool_speed(collector.states[-1]) < 1e-4 and "kinematics" in str(
-            status.halted_because
-        )
+        assert tool_speed(collector.states[-1]) < 1e-4
+        assert "kinematics" in str(status.halted_because)
         assert status.kinematics_available is False
-        restart(stack, up, "kinematics", "kinematics")
+        stack.start("kinematics", "kinematics")
         wait_for_services(session, ns, ["kinematics"], timeout_s=30)
         wait_sim_time(collector, 1.0)
         assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "back to the commanded speed"

@@ -52,7 +52,7 @@ def start_hosts(
                 sys.executable,
                 "-c",
                 (
-                    "from velkin.launch import wait_for_router; "
+                    "from velkin.stack.launch import wait_for_router; "
                     f"wait_for_router('tcp/127.0.0.1:{PORT}')"
                 ),
             ],
@@ -145,6 +145,7 @@ def drive(net: Topology, mode: str, *extra: str, timeout_s: float = 300) -> dict
     return report
 
 
+@pytest.mark.slow
 def test_task3_across_three_hosts(tmp_path: Path) -> None:
     with three_hosts() as net, Stack(ZenohOptions(), log_dir=tmp_path / "logs") as stack:
         start_hosts(stack, net, clock="lockstep")
@@ -155,11 +156,14 @@ def test_task3_across_three_hosts(tmp_path: Path) -> None:
         f"{figures['rms_error_y_mm_s']:.3f} mm/s, {figures['states']} states, "
         f"rest {figures['came_to_rest']}"
     )
-    assert figures["rms_error_x_mm_s"] <= 1.0 and figures["rms_error_y_mm_s"] <= 1.0
-    assert figures["came_to_rest"] and figures["seq_gaps"] == 0
+    assert figures["rms_error_x_mm_s"] <= 1.0
+    assert figures["rms_error_y_mm_s"] <= 1.0
+    assert figures["came_to_rest"]
+    assert figures["seq_gaps"] == 0
     assert figures["joint3_max_deviation_mm"] <= 1.0
 
 
+@pytest.mark.slow
 def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) -> None:
     if shutil.which("nft") is None:
         pytest.skip("no `nft` command (nftables): cannot drop packets on the test link")
@@ -219,7 +223,8 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
     assert phases["healthy"]["held_fraction"] < 0.25  # host stalls hold it now and then
     assert phases["healed"]["moving_again_after_s"] is not None, "moving again once the link heals"
     cut = phases["cut"]
-    assert cut["held_after_cut_ms"] is not None and cut["held_after_cut_ms"] < 300
+    assert cut["held_after_cut_ms"] is not None
+    assert cut["held_after_cut_ms"] < 300
     assert cut["final_tool_speed_m_s"] < 1e-3, "at rest while the link is down"
     assert phases["restored"]["moving_again_after_s"] is not None, (
         "and moving again once it is back"

@@ -181,7 +181,8 @@ def test_at_a_singularity_exact_inversion_refuses_and_damped_stays_finite(q2: fl
     with pytest.raises(Singular, match="singular"):
         K.inverse_velocity(q, [0.0, 0.2, 0.0], method="exact")
     solution = K.inverse_velocity(q, [0.0, 0.2, 0.0], method="damped")
-    assert np.all(np.isfinite(solution.qdot)) and float(solution.damping_m) > 0
+    assert np.all(np.isfinite(solution.qdot))
+    assert float(solution.damping_m) > 0
     assert np.isinf(K.condition_number(q))
 
 

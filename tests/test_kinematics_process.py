@@ -8,8 +8,10 @@ import subprocess
 import time
 from pathlib import Path
 
+from stacks import ask
+
 from velkin.stack.launch import Stack, free_loopback_port, stop_process, velkin_command
-from velkin.transport.rpc import call_raw, wait_for_services
+from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
 
 
@@ -17,20 +19,26 @@ def test_kinematics_process_answers_and_exits_cleanly_on_sigint(tmp_path: Path) 
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     options = ZenohOptions(namespace="e2e", connect=(endpoint,))
     with Stack(options, log_dir=tmp_path) as stack:
-        stack.start_router(endpoint.replace("tcp/", "tcp/"))
+        stack.start_router(endpoint)
         service = stack.start("kinematics", "kinematics")
         with open_session(options) as session:
             wait_for_services(session, "e2e", ["kinematics"], timeout_s=30)
-            ok, reply = call_raw(
-                session, "e2e/kinematics/jacobian", b'{"q": [0.3, 1.2, 1.0]}', timeout_s=5
-            )
-            assert ok and len(json.loads(reply)["jacobian"]) == 6
+            ok, reply = ask(session, "e2e", "kinematics/jacobian", {"q": [0.3, 1.2, 1.0]})
+            assert ok
+            assert len(reply["jacobian"]) == 6
         started = time.monotonic()
         service.process.send_signal(signal.SIGINT)
         code = service.process.wait(timeout=10)
         assert time.monotonic() - started < 2.0
         assert code == 0
         assert "stopping after 1 calls" in (tmp_path / "kinematics.log").read_text()
+
+
+def velkin_call(*words: str) -> subprocess.CompletedProcess[bytes]:
+    """`velkin call WORDS...` as a user runs it, its output captured."""
+    return subprocess.run(
+        velkin_command("call", *words), capture_output=True, timeout=60, check=False
+    )
 
 
 def test_velkin_call_prints_the_reply_and_exits_nonzero_on_errors(tmp_path: Path) -> None:
@@ -40,28 +48,15 @@ def test_velkin_call_prints_the_reply_and_exits_nonzero_on_errors(tmp_path: Path
         stack.start_router(endpoint)
         stack.start("kinematics", "kinematics")
         flags = ["--namespace", "e2ecall", "--connect", endpoint]
-        good = subprocess.run(
-            velkin_command("call", "kinematics/jacobian", "q=0.3,1.2,1.0", *flags),
-            capture_output=True,
-            timeout=60,
-            check=False,
-        )
+        good = velkin_call("kinematics/jacobian", "q=0.3,1.2,1.0", *flags)
         assert good.returncode == 0, good.stderr
         assert len(json.loads(good.stdout)["jacobian"]) == 6
-        bad = subprocess.run(
-            velkin_command("call", "kinematics/inverse_position", "position=3,0,1", *flags),
-            capture_output=True,
-            timeout=60,
-            check=False,
-        )
-        assert bad.returncode == 1 and b"unreachable" in bad.stderr
-        raw = subprocess.run(
-            velkin_command("call", "kinematics/forward_position", '{"q": [0, 0, 0.5]}', *flags),
-            capture_output=True,
-            timeout=60,
-            check=False,
-        )
-        assert raw.returncode == 0 and json.loads(raw.stdout)["position"] == [1.9, 0.0, 0.5]
+        bad = velkin_call("kinematics/inverse_position", "position=3,0,1", *flags)
+        assert bad.returncode == 1
+        assert b"unreachable" in bad.stderr
+        raw = velkin_call("kinematics/forward_position", '{"q": [0, 0, 0.5]}', *flags)
+        assert raw.returncode == 0
+        assert json.loads(raw.stdout)["position"] == [1.9, 0.0, 0.5]
 
 
 def test_stop_process_escalates_when_sigint_is_ignored() -> None:
@@ -72,5 +67,6 @@ def test_stop_process_escalates_when_sigint_is_ignored() -> None:
     stubborn = subprocess.Popen(
         ["python3", "-c", code], stdout=subprocess.PIPE, start_new_session=True
     )
-    assert stubborn.stdout is not None and stubborn.stdout.readline() == b"ready\n"
+    assert stubborn.stdout is not None
+    assert stubborn.stdout.readline() == b"ready\n"
     assert stop_process(stubborn, grace_s=0.5) == -signal.SIGTERM

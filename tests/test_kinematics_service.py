@@ -2,119 +2,122 @@
 
 from __future__ import annotations
 
-import json
 import threading
-from collections.abc import Iterator
-from typing import Any
 
 import msgspec
 import pytest
 import zenoh
+from stacks import ask
 
 from velkin.kinematics.service import KinematicsConfig, serve
 from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.schemas.trace import ServiceCall
-from velkin.transport.rpc import call_raw, wait_for_services
+from velkin.transport.rpc import wait_for_services
 
 Sessions = tuple[zenoh.Session, zenoh.Session]
 
 
 @pytest.fixture
-def kinematics(session_pair: Sessions, namespace: str) -> Iterator[zenoh.Session]:
+def kinematics(session_pair: Sessions, namespace: str) -> zenoh.Session:
     """The kinematics service on one session; the other is returned for the client."""
     server, client = session_pair
     service = serve(server, namespace, KinematicsConfig())
     service.ready()
     wait_for_services(client, namespace, ["kinematics"], timeout_s=10)
-    yield client
-
-
-def ask(
-    session: zenoh.Session, namespace: str, query: str, body: object
-) -> tuple[bool, dict[str, Any]]:
-    payload = body if isinstance(body, bytes) else json.dumps(body).encode()
-    ok, reply = call_raw(session, f"{namespace}/kinematics/{query}", payload, timeout_s=5.0)
-    return ok, json.loads(reply)
+    return client
 
 
 def test_each_query_answers_with_the_documented_fields(
     kinematics: zenoh.Session, namespace: str
 ) -> None:
     ok, forward = ask(
-        kinematics, namespace, "forward_position", {"q": [0.0, 1.5707963267948966, 1.0]}
+        kinematics, namespace, "kinematics/forward_position", {"q": [0.0, 1.5707963267948966, 1.0]}
     )
-    assert ok and forward["position"] == pytest.approx([0.9, 1.0, 1.0])
+    assert ok
+    assert forward["position"] == pytest.approx([0.9, 1.0, 1.0])
     assert len(forward["world_from_tool"]) == 4
-    ok, inverse = ask(kinematics, namespace, "inverse_position", {"position": [0.9, 1.0, 1.0]})
-    assert ok and len(inverse["solutions"]) == 2
-    ok, jacobian = ask(kinematics, namespace, "jacobian", {"q": [0.3, 1.2, 1.0]})
-    assert (
-        ok
-        and len(jacobian["jacobian"]) == 6
-        and jacobian["manipulability"] == pytest.approx(0.9 * 0.932039, rel=1e-5)
+    ok, inverse = ask(
+        kinematics, namespace, "kinematics/inverse_position", {"position": [0.9, 1.0, 1.0]}
     )
+    assert ok
+    assert len(inverse["solutions"]) == 2
+    ok, jacobian = ask(kinematics, namespace, "kinematics/jacobian", {"q": [0.3, 1.2, 1.0]})
+    assert ok
+    assert len(jacobian["jacobian"]) == 6
+    assert jacobian["manipulability"] == pytest.approx(0.9 * 0.932039, rel=1e-5)
     assert jacobian["condition_number"] > 1
     ok, twist = ask(
-        kinematics, namespace, "forward_velocity", {"q": [0.0, 1.57, 1.0], "qdot": [0.1, 0.0, 0.2]}
+        kinematics,
+        namespace,
+        "kinematics/forward_velocity",
+        {"q": [0.0, 1.57, 1.0], "qdot": [0.1, 0.0, 0.2]},
     )
-    assert ok and len(twist["twist"]) == 6 and twist["twist"][2] == pytest.approx(0.2)
+    assert ok
+    assert len(twist["twist"]) == 6
+    assert twist["twist"][2] == pytest.approx(0.2)
     ok, rates = ask(
         kinematics,
         namespace,
-        "inverse_velocity",
+        "kinematics/inverse_velocity",
         {"q": [0.3, 1.2, 1.0], "velocity": [0.0, 0.2, 0.0]},
     )
-    assert ok and rates["damped"] is False and rates["method"] == "damped"
+    assert ok
+    assert rates["damped"] is False
+    assert rates["method"] == "damped"
 
 
 def test_a_batch_gets_a_leading_n(kinematics: zenoh.Session, namespace: str) -> None:
-    ok, reply = ask(kinematics, namespace, "jacobian", {"q": [[0.3, 1.2, 1.0], [0.0, 0.0, 0.0]]})
-    assert ok
-    assert (
-        len(reply["jacobian"]) == 2 and reply["condition_number"][1] is None
-    )  # singular: infinite
     ok, reply = ask(
-        kinematics, namespace, "inverse_position", {"position": [[0.9, 1.0, 1.0], [1.9, 0.0, 0.5]]}
+        kinematics, namespace, "kinematics/jacobian", {"q": [[0.3, 1.2, 1.0], [0.0, 0.0, 0.0]]}
     )
-    assert ok and [len(s) for s in reply["solutions"]] == [2, 1]
+    assert ok
+    assert len(reply["jacobian"]) == 2
+    assert reply["condition_number"][1] is None  # singular: infinite
+    ok, reply = ask(
+        kinematics,
+        namespace,
+        "kinematics/inverse_position",
+        {"position": [[0.9, 1.0, 1.0], [1.9, 0.0, 0.5]]},
+    )
+    assert ok
+    assert [len(s) for s in reply["solutions"]] == [2, 1]
+
+
+def at_rest(seq: int, position: list[float]) -> JointState:
+    """Joint state `seq` (of 1 ms periods) of an arm at rest at `position`."""
+    return JointState(
+        seq=seq,
+        stamp_ns=0,
+        sim_time_s=seq * 0.001,
+        position=position,
+        velocity=[0, 0, 0],
+        effort=[0, 0, 0],
+    )
 
 
 def test_without_q_it_uses_the_latest_joint_state(
     kinematics: zenoh.Session, namespace: str
 ) -> None:
-    ok, reply = ask(kinematics, namespace, "forward_position", {})
-    assert not ok and "no joint state yet" in str(reply["error"])
-    state = JointState(
-        seq=7,
-        stamp_ns=0,
-        sim_time_s=0.007,
-        position=[0.0, 0.0, 0.5],
-        velocity=[0, 0, 0],
-        effort=[0, 0, 0],
-    )
+    ok, reply = ask(kinematics, namespace, "kinematics/forward_position", {})
+    assert not ok
+    assert "no joint state yet" in str(reply["error"])
+    state = at_rest(7, [0.0, 0.0, 0.5])
     for _ in range(100):  # the service follows the joint states from its first q-less call on
         kinematics.put(JOINT_STATES.key_in(namespace), encode(state))
-        ok, reply = ask(kinematics, namespace, "forward_position", {})
+        ok, reply = ask(kinematics, namespace, "kinematics/forward_position", {})
         if ok:
             break
-    assert (
-        ok and reply["position"] == pytest.approx([1.9, 0.0, 0.5]) and reply["q"] == [0.0, 0.0, 0.5]
-    )
+    assert ok
+    assert reply["position"] == pytest.approx([1.9, 0.0, 0.5])
+    assert reply["q"] == [0.0, 0.0, 0.5]
 
 
 def test_without_q_it_asks_the_simulator_for_its_latest_state(
     session_pair: Sessions, namespace: str
 ) -> None:
     server, client = session_pair
-    state = JointState(
-        seq=3,
-        stamp_ns=0,
-        sim_time_s=0.003,
-        position=[0.0, 0.0, 1.5],
-        velocity=[0, 0, 0],
-        effort=[0, 0, 0],
-    )
+    state = at_rest(3, [0.0, 0.0, 1.5])
 
     def latest(query: zenoh.Query) -> None:
         with query:
@@ -123,18 +126,19 @@ def test_without_q_it_asks_the_simulator_for_its_latest_state(
     client.declare_queryable(LATEST_STATE.key_in(namespace), latest)
     serve(server, namespace, KinematicsConfig()).ready()
     wait_for_services(client, namespace, ["kinematics"], timeout_s=10)
-    ok, reply = ask(client, namespace, "forward_position", {})
-    assert ok and reply["q"] == [0.0, 0.0, 1.5]
+    ok, reply = ask(client, namespace, "kinematics/forward_position", {})
+    assert ok
+    assert reply["q"] == [0.0, 0.0, 1.5]
 
 
 BAD_REQUESTS = [
-    ("jacobian", b"not json", "not a JSON object"),
+    ("jacobian", b"not json", "not valid JSON"),
     ("jacobian", b"[1, 2, 3]", "Expected `object`"),
     ("jacobian", b'{"q": [1, 2]}', "`q` must be"),
     ("jacobian", b'{"q": "0,1,2"}', "got `str`"),
-    ("jacobian", b'{"q": [NaN, 1, 2]}', "not a JSON object"),
+    ("jacobian", b'{"q": [NaN, 1, 2]}', "not valid JSON"),
     ("jacobian", b'{"q": [1e999, 1, 2]}', "out of range"),
-    ("jacobian", b'{"q": [Infinity, 1, 2]}', "not a JSON object"),
+    ("jacobian", b'{"q": [Infinity, 1, 2]}', "not valid JSON"),
     ("jacobian", b'{"qq": [0, 1, 2]}', "unknown field `qq`"),
     ("forward_velocity", b'{"q": [0, 1, 2]}', "missing required field `qdot`"),
     (
@@ -155,7 +159,7 @@ BAD_REQUESTS = [
     ("inverse_position", b'{"position": [3, 0, 1]}', "unreachable: radius 3 m"),
     ("inverse_position", b'{"position": [[0.9, 1, 1], [3, 0, 1]]}', "position[1]"),
     ("jacobian", b'{"q": [' + b"0," * 600_000 + b"0]}", "over the 1048576 byte limit"),
-    ("jacobian", b"\xff\xfe\x00", "not a JSON object"),
+    ("jacobian", b"\xff\xfe\x00", "not valid JSON"),
 ]
 
 
@@ -165,11 +169,12 @@ BAD_REQUESTS = [
 def test_bad_input_gets_an_error_reply_and_the_service_keeps_serving(
     kinematics: zenoh.Session, namespace: str, query: str, payload: bytes, complaint: str
 ) -> None:
-    ok, reply = ask(kinematics, namespace, query, payload)
+    ok, reply = ask(kinematics, namespace, f"kinematics/{query}", payload)
     assert not ok
     assert complaint in str(reply["error"]), reply
-    ok, after = ask(kinematics, namespace, "jacobian", {"q": [0.3, 1.2, 1.0]})
-    assert ok and "jacobian" in after
+    ok, after = ask(kinematics, namespace, "kinematics/jacobian", {"q": [0.3, 1.2, 1.0]})
+    assert ok
+    assert "jacobian" in after
 
 
 def test_every_answered_call_is_traced(kinematics: zenoh.Session, namespace: str) -> None:
@@ -184,10 +189,10 @@ def test_every_answered_call_is_traced(kinematics: zenoh.Session, namespace: str
 
     kinematics.declare_subscriber(f"{namespace}/trace/kinematics/**", on_trace)
     for _ in range(100):  # the subscription needs a moment to reach the service's session
-        ask(kinematics, namespace, "jacobian", {"q": [0.3, 1.2, 1.0]})
+        ask(kinematics, namespace, "kinematics/jacobian", {"q": [0.3, 1.2, 1.0]})
         if calls:
             break
-    ask(kinematics, namespace, "inverse_position", {"position": [5, 0, 0]})
+    ask(kinematics, namespace, "kinematics/inverse_position", {"position": [5, 0, 0]})
     assert got_error.wait(5)
     good = calls[0]
     bad = next(c for c in calls if c.query == "inverse_position")
@@ -195,5 +200,6 @@ def test_every_answered_call_is_traced(kinematics: zenoh.Session, namespace: str
     assert msgspec.json.decode(good.request) == {"q": [0.3, 1.2, 1.0]}
     assert "jacobian" in msgspec.json.decode(good.reply)
     assert "unreachable" in str(bad.error)
-    assert msgspec.json.decode(bad.reply) is None and good.duration_s > 0
+    assert msgspec.json.decode(bad.reply) is None
+    assert good.duration_s > 0
     assert [c.seq for c in calls] == sorted(c.seq for c in calls)

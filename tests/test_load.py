@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 import zenoh
 from stacks import start_up_stack
 
@@ -59,6 +60,7 @@ def measure(session: zenoh.Session, up: UpConfig, seconds: float) -> dict[str, A
     }
 
 
+@pytest.mark.slow
 def test_ten_clients_ten_thousand_queries_every_one_answered_and_the_loop_unmoved(
     tmp_path: Path,
 ) -> None:
@@ -117,7 +119,8 @@ def test_ten_clients_ten_thousand_queries_every_one_answered_and_the_loop_unmove
         f"client latency median {np.median([r['median_ms'] for r in results]):.2f} ms, "
         f"max {max(r['max_ms'] for r in results):.0f} ms"
     )
-    assert answered == CLIENTS * QUERIES_EACH and all(r["errors"] == 0 for r in results)
+    assert answered == CLIENTS * QUERIES_EACH
+    assert all(r["errors"] == 0 for r in results)
     assert loaded["command_max_ms"] < 500, "commands are not starved"
     # On these 2 cores the ten clients and the 1 kHz loop share the CPU: the loop keeps control
     # (tracking stays near the unloaded run's, far from a runaway) but not its full rate; the

@@ -8,18 +8,18 @@ import json
 import signal
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 import zenoh
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from stacks import start_observed_stack, stop_first
 
-from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, salvage
-from velkin.recording.recorder import McapSink, recover
+from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, recover, salvage
 from velkin.recording.replay import ReplayConfig, replay
+from velkin.recording.sink import McapSink
 from velkin.robot.model import urdf_path
 from velkin.schemas import checked_in_schema_text, controller, sim
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
@@ -51,11 +51,15 @@ def test_the_sink_writes_schemas_stamps_and_sequences() -> None:
         ("/ns/sim/joint_states", "JointState", 456, 123, 7),
         ("/ns/elsewhere", None, 789, 789, 0),
     ]
-    assert [m.name for m in reader.iter_metadata()] == ["velkin.run"]
+    assert [m.name for m in reader.iter_metadata()] == [
+        "velkin.run",
+        "velkin.recorder.gaps",
+        "velkin.recorder.dropped",
+    ]
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """A lockstep run recorded from its first joint state: commands, then the stack stopped
     before the recorder, so that the file holds everything that was published."""
     tmp_path = tmp_path_factory.mktemp("recorded")
@@ -85,7 +89,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any
         time.sleep(0.5)  # the last messages reach the recorder
         status = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
         codes |= stop_first(stack, ["recorder"])
-    yield {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}
+    return {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}
 
 
 def test_every_channel_has_its_checked_in_schema(recorded: dict[str, Any]) -> None:
@@ -100,7 +104,8 @@ def test_every_channel_has_its_checked_in_schema(recorded: dict[str, Any]) -> No
         ("/rrbot/trace/kinematics/inverse_velocity", None),
     ):
         schema = topics[topic]
-        assert schema is not None and schema.encoding == "jsonschema"
+        assert schema is not None
+        assert schema.encoding == "jsonschema"
         if kind is not None:
             assert schema.name == kind.__name__
             assert schema.data.decode() == checked_in_schema_text(kind)
@@ -116,11 +121,13 @@ def test_nothing_is_lost_no_seq_gap_and_counts_equal_what_was_published(
     assert seqs == list(range(recorded["last_seq"] + 1)), "every joint state from 0 to the last"
     assert len(run.states) > 2000
     references = [r.seq for r in run.references]
-    assert references == sorted(references) and len(set(references)) == len(references)
+    assert references == sorted(references)
+    assert len(set(references)) == len(references)
     assert len(run.references) >= len(run.states) - 2  # one per period the controller ran
     with recorded["path"].open("rb") as stream:
         summary = make_reader(stream).get_summary()
-    assert summary is not None and summary.statistics is not None
+    assert summary is not None
+    assert summary.statistics is not None
     counts = {
         summary.channels[i].topic: n for i, n in summary.statistics.channel_message_counts.items()
     }
@@ -145,12 +152,11 @@ def test_stamps_are_the_senders_and_the_run_configuration_is_in_the_metadata(
         attachments = {a.name: a.data for a in reader.iter_attachments()}
         first = next(reader.iter_messages(topics=["/rrbot/sim/joint_states"]))
     run = metadata[RUN_METADATA]
-    assert run["namespace"] == "rrbot" and run["clock"] == "lockstep" and run["profile"] == "velkin"
-    assert float(run["control_rate_hz"]) == 1000.0 and json.loads(run["gains"])["kp"] == [
-        50.0,
-        20.0,
-        10.0,
-    ]
+    assert run["namespace"] == "rrbot"
+    assert run["clock"] == "lockstep"
+    assert run["profile"] == "velkin"
+    assert float(run["control_rate_hz"]) == 1000.0
+    assert json.loads(run["gains"])["kp"] == [50.0, 20.0, 10.0]
     assert run["velkin_version"]
     assert attachments[URDF_ATTACHMENT].decode() == urdf_path().read_text()
     _, _, message = first
@@ -158,6 +164,7 @@ def test_stamps_are_the_senders_and_the_run_configuration_is_in_the_metadata(
     assert message.sequence == 0
 
 
+@pytest.mark.slow
 def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
     tmp_path: Path,
 ) -> None:
@@ -176,8 +183,10 @@ def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
         recorder = next(c for c in stack.children if c.name == "recorder")
         recorder.process.send_signal(signal.SIGKILL)
         assert recorder.process.wait(timeout=10) == -signal.SIGKILL
-    # the broken file has no summary or index: the plain reader gives up on it
-    with pytest.raises(Exception), path.open("rb") as stream:  # noqa: B017
+    # the broken file has no footer, summary or index: the plain reader reads the last bytes as
+    # a footer and gives up on it (mostly RecordLengthLimitExceeded, EndOfFile where the file
+    # breaks off in a different place: both McapErrors)
+    with pytest.raises(McapError), path.open("rb") as stream:
         list(make_reader(stream).iter_messages())
     fixed = tmp_path / "fixed.mcap"
     recovered = recover(path, fixed)
@@ -185,7 +194,8 @@ def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
     with fixed.open("rb") as stream:
         reader = make_reader(stream)
         summary = reader.get_summary()
-        assert summary is not None and summary.chunk_indexes, "complete and indexed"
+        assert summary is not None, "complete"
+        assert summary.chunk_indexes, "and indexed"
         assert sum(1 for _ in reader.iter_messages()) == recovered
     assert salvage(fixed).stopped_because is None
 
@@ -227,7 +237,7 @@ def test_the_recording_converts_to_a_rerun_view_with_the_expected_entities(
 
 
 def test_replay_publishes_the_run_again_in_order(
-    recorded: dict[str, Any], tmp_path: Path, session_pair: tuple[zenoh.Session, zenoh.Session]
+    recorded: dict[str, Any], session_pair: tuple[zenoh.Session, zenoh.Session]
 ) -> None:
     server, client = session_pair
     seqs: list[int] = []
@@ -273,4 +283,5 @@ def test_plots_are_written_with_units(recorded: dict[str, Any], tmp_path: Path) 
     ]
     for path in paths:
         image = matplotlib.image.imread(path)
-        assert image.shape[0] > 400 and image.shape[1] > 800
+        assert image.shape[0] > 400
+        assert image.shape[1] > 800

@@ -15,10 +15,12 @@ def test_joints_limits_and_masses_come_from_the_urdf() -> None:
     model = load_robot()
     assert model.joint_names == ["joint1", "joint2", "joint3"]
     assert [j.type for j in model.joints] == ["continuous", "continuous", "prismatic"]
-    assert model.position_lower[2] == 0.0 and model.position_upper[2] == 2.1
+    assert model.position_lower[2] == 0.0
+    assert model.position_upper[2] == 2.1
     assert model.effort_limits[2] == 50.0
     assert model.damping == (0.7, 0.7, 0.7)
-    assert math.isinf(model.position_lower[0]) and math.isinf(model.position_upper[1])
+    assert math.isinf(model.position_lower[0])
+    assert math.isinf(model.position_upper[1])
     assert {name: link.mass_kg for name, link in model.links.items() if link.mass_kg >= 0.5} == {
         "base_link": 1.0,
         "link1": 1.0,

@@ -14,10 +14,9 @@ from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
     check_namespace,
-    declare_stream_publisher,
-    wait_for_subscribers,
     zenoh_options,
 )
+from velkin.transport.streams import declare_stream_publisher, wait_for_subscribers
 
 
 def parse(*flags: str) -> ZenohOptions:

@@ -11,8 +11,9 @@ import pytest
 
 from velkin.robot.dynamics import Dynamics
 from velkin.schemas.sim import EffortCommand, JointState, ResetRequest
+from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
-from velkin.sim.simulator import SimConfig, Simulator
+from velkin.sim.simulator import Simulator
 from velkin.transport.rpc import ServiceError
 
 
@@ -80,13 +81,17 @@ def make_simulator(clock: str = "lockstep") -> tuple[Simulator, list[JointState]
 def test_lockstep_runs_a_period_only_for_the_effort_of_the_current_state() -> None:
     simulator, published, physics = make_simulator()
     with physics:
-        simulator.on_effort(effort(5, (0.0, 0.0, 9.81)))  # answers no state: ignored
-        assert simulator.seq == 0 and published == []
+        simulator.on_effort(effort(5, (0.0, 0.0, 9.81)))  # for a state not yet sent: refused
+        assert simulator.seq == 0
+        assert published == []
         simulator.on_effort(effort(0, (0.0, 0.0, 9.81)))
-        assert simulator.seq == 1 and published[-1].seq == 1
+        assert simulator.seq == 1
+        assert published[-1].seq == 1
         assert published[-1].sim_time_s == pytest.approx(0.001)
         assert published[-1].effort == pytest.approx([0.0, 0.0, 9.81])
-        assert simulator.status().periods == 1 and simulator.status().effort_commands == 2
+        assert simulator.status().periods == 1
+        assert simulator.status().effort_commands == 1
+        assert simulator.status().efforts_rejected == 1
 
 
 def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
@@ -95,7 +100,7 @@ def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
         reply = simulator.reset(ResetRequest(q=[0.5, -0.5, 2.0]))
         assert reply.state.position == pytest.approx([0.5, -0.5, 2.0])
         assert published[-1] == reply.state
-        with pytest.raises(ServiceError, match=r"q\[2\] = 2.5 is outside joint3's limits"):
+        with pytest.raises(ServiceError, match=r"joint3 = 2.5 is outside its limits"):
             simulator.reset(ResetRequest(q=[0.0, 0.0, 2.5]))
         assert simulator.state.position == pytest.approx([0.5, -0.5, 2.0])
 

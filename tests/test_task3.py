@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 from stacks import start_up_stack
 
-from velkin.stack.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.stack.figures import ScenarioConfig, Task3Figures
+from velkin.stack.scenario import run_task3
 from velkin.transport.session import ZenohOptions, open_session
 
 
@@ -53,7 +54,8 @@ def test_toward_full_stretch_it_stays_stable_within_limits_and_comes_to_rest(
     assert velkin_figures.max_joint_speed_ratio <= 1.0
     assert velkin_figures.came_to_rest
     assert velkin_figures.final_manipulability >= 0.05 - 1e-3
-    assert velkin_figures.reported_singular and "singularity" in velkin_figures.final_limiters
+    assert velkin_figures.reported_singular
+    assert "singularity" in velkin_figures.final_limiters
 
 
 def test_nothing_was_lost_in_lockstep(velkin_figures: Task3Figures) -> None:

@@ -12,9 +12,10 @@ from velkin.controller.core import (
     KinematicsUnavailable,
 )
 from velkin.robot.kinematics import InverseMethod
-from velkin.schemas.base import Vectors3, alive_key, decode, encode
+from velkin.schemas.base import Vectors3, decode, encode
 from velkin.schemas.kinematics import INVERSE_VELOCITY, InverseVelocityReply, InverseVelocityRequest
 from velkin.transport.rpc import error_text
+from velkin.transport.streams import LiveSources
 
 log = logging.getLogger("velkin.controller")
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -25,17 +26,15 @@ class KinematicsClient:
 
     def __init__(self, session: zenoh.Session, namespace: str, timeout_s: float) -> None:
         self.timeout_s = timeout_s
-        self.available = False  # from the service's liveliness token
         self.querier = session.declare_querier(
             INVERSE_VELOCITY.key_in(namespace), timeout=timeout_s
         )
-        self.token_subscriber = session.liveliness().declare_subscriber(
-            alive_key(namespace, "kinematics"), self._on_liveliness, history=True
-        )
+        self.services = LiveSources(session, namespace, "kinematics")
 
-    def _on_liveliness(self, sample: zenoh.Sample) -> None:
-        self.available = sample.kind == zenoh.SampleKind.PUT
-        log.info("kinematics service %s", "available" if self.available else "gone")
+    @property
+    def available(self) -> bool:
+        """Whether a kinematics service holds its liveliness token."""
+        return bool(self.services.live)
 
     def __call__(self, q: list[float], velocity: list[float], method: InverseMethod) -> list[float]:
         if not self.available:

@@ -11,13 +11,24 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from velkin.controller.law import PidState, Vector, pid_step, position_pd_effort, vector
-from velkin.controller.limits import Limits, limit_reference
-from velkin.controller.profiles import DEFAULT_ACCELERATION_LIMITS, ControllerConfig, Profile
+from velkin.controller.counters import LoopCounters
+from velkin.controller.law import PidState, Vector, feedforward_terms, pid_step, vector
+from velkin.controller.limits import (
+    Limits,
+    effort_budget,
+    feedforward_acceleration,
+    held_at_end_stops,
+    limit_reference,
+)
+from velkin.controller.profiles import (
+    DEFAULT_ACCELERATION_LIMITS,
+    ControllerConfig,
+    Profile,
+    position_mode,
+)
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference, Mode
@@ -42,39 +53,6 @@ class Command:
     values: Vector = ZERO
     timeout_s: float | None = None
     issued_at_s: float = 0.0  # simulation time when it was taken on
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """The last control period, as the status reports it."""
-
-    state: JointState | None = None
-    reference: Vector = ZERO
-    tool_reference: Vector | None = None
-    effort: Vector = ZERO
-    manipulability: float | None = None
-    limiters: tuple[str, ...] = ()
-    halted_because: str | None = None
-
-
-@dataclass
-class LoopStatistics:
-    """Counters and recent timings of the loop."""
-
-    updates: int = 0
-    states_received: int = 0
-    kinematics_failures: int = 0
-    nonfinite_efforts: int = 0  # a law that produced NaN or inf: the previous effort was kept
-    compute_s: deque[float] = field(default_factory=lambda: deque(maxlen=1000))
-    update_walls: deque[float] = field(default_factory=lambda: deque(maxlen=2000))
-
-    def rate_hz(self) -> float:
-        """Control updates per wall-clock second, over the last second."""
-        now = time.monotonic()
-        recent = [t for t in self.update_walls if now - t <= 1.0]
-        if len(recent) < 2 or recent[-1] <= recent[0]:
-            return 0.0
-        return (len(recent) - 1) / (recent[-1] - recent[0])
 
 
 class ControllerCore:
@@ -104,13 +82,14 @@ class ControllerCore:
             acceleration=acceleration_limits,
         )
         self.damping = model.damping
+        self.effort_limits = model.effort_limits
         self.command = Command()
-        self.snapshot = Snapshot()
-        self.statistics = LoopStatistics()
+        self.last_reference: ControllerReference | None = None  # the last control update's
+        self.statistics = LoopCounters()
         self._pid = PidState.zero()
         self._reference = ZERO
         self._effort = ZERO
-        self._static_effort = ZERO  # gravity at the last state: safe to go on applying
+        self._static_effort: Vector | None = None  # gravity at the last state: safe to hold
         self.effort_valid_s = effort_valid_s
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
@@ -144,11 +123,15 @@ class ControllerCore:
         self._effort = vector(state.effort)
         self._last_update_s = None
 
+    @property
+    def last_state(self) -> JointState | None:
+        """The latest joint state the loop answered."""
+        return self._last_state
+
     def update(self, state: JointState) -> tuple[EffortCommand, ControllerReference | None]:
         """Efforts for the period that starts at `state`; on a control tick, what they came from."""
         started = time.perf_counter()
-        statistics = self.statistics
-        statistics.states_received += 1
+        self.statistics.states_received += 1
         if not self._continuous(state) or state.held:
             # After a gap, a reset, or while the simulator's own brake holds the arm, the loop
             # starts again from what is measured: the reference ramps up from there once the
@@ -163,15 +146,15 @@ class ControllerCore:
             reference_message = self._control(
                 state, period_s if last is None else state.sim_time_s - last
             )
-            statistics.updates += 1
-            statistics.update_walls.append(time.monotonic())
-        statistics.compute_s.append(time.perf_counter() - started)
+            self.last_reference = reference_message
+        self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)
+        static = self._static_effort
         effort = EffortCommand(
             seq=state.seq,
             stamp_ns=time.time_ns(),
             effort=list(self._effort),
-            static_effort=list(self._static_effort) if self.feedforward else None,
-            valid_s=self.effort_valid_s if self.feedforward else None,
+            static_effort=None if static is None else list(static),
+            valid_s=None if static is None else self.effort_valid_s,
         )
         return effort, reference_message
 
@@ -196,25 +179,8 @@ class ControllerCore:
                 return ZERO, f"kinematics: {error}", None
             return vector(qdot), None, None
         if command.mode == "joint_position":
-            if self.profile.direct_position_pd:
-                effort = position_pd_effort(
-                    kp=self.profile.position_kp,
-                    kd=self.profile.position_kd,
-                    position=state.position,
-                    velocity=state.velocity,
-                    target=command.values,
-                    deadband=self.profile.position_deadband,
-                )
-                return ZERO, None, effort
-            gain = self.profile.position_gain
-            return (
-                tuple(
-                    gain * (goal - q)
-                    for goal, q in zip(command.values, state.position, strict=True)
-                ),
-                None,
-                None,
-            )
+            target, effort = position_mode(self.profile, command.values, state)
+            return target, None, effort
         return ZERO, None, None
 
     def _approach_rate(self, q: Sequence[float], target: Vector, manipulability: float) -> float:
@@ -225,65 +191,20 @@ class ControllerCore:
         return float(sum(g * v for g, v in zip(gradient, target, strict=True)))
 
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:
+        """One control update: target, safe reference, effort; what it came from."""
         command = self.command
         q = state.position
         target, halted, effort_override = self._target(state, command)
         manipulability = float(self.kinematics.manipulability(q))
         tool_mode = command.mode == "end_effector_velocity"
-        if self.profile.limiters:
-            reference, limiters = limit_reference(
-                target,
-                self._reference,
-                position=q,
-                manipulability=manipulability,
-                approach_rate=self._approach_rate(q, target, manipulability) if tool_mode else None,
-                dt_s=dt_s,
-                limits=self.limits,
-            )
-        else:
-            reference, limiters = target, []
-        acceleration = tuple(
-            (new - old) / dt_s for new, old in zip(reference, self._reference, strict=True)
+        reference, limiters = self._safe_reference(
+            q, target, manipulability, dt_s, tool_mode=tool_mode
         )
-        feedforward = ZERO
-        if self.feedforward:
-            inertial = self.dynamics.inverse_dynamics(q, reference, acceleration)
-            self._static_effort = self.dynamics.gravity(q)
-            feedforward = tuple(
-                f + d * v for f, d, v in zip(inertial, self.damping, reference, strict=True)
-            )
-        effort, self._pid = pid_step(
-            self.gains,
-            self._pid,
-            reference=reference,
-            velocity=state.velocity,
-            feedforward=feedforward,
-            dt_s=dt_s,
-            reference_acceleration=acceleration if self.feedforward else None,
-        )
-        if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
-            self.statistics.nonfinite_efforts += 1
-            effort = self._effort
-        if effort_override is not None:
-            effort = tuple(
-                min(max(e, -s), s)
-                for e, s in zip(effort_override, self.gains.saturation, strict=True)
-            )
-        effort = self._end_stops(q, effort)
+        braking = command.mode == "stop" or halted is not None
+        effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
         tool_reference = (
-            vector(self.kinematics.forward_velocity(q, reference)[:3].tolist())
-            if tool_mode
-            else None
-        )
-        self.snapshot = Snapshot(
-            state=state,
-            reference=reference,
-            tool_reference=tool_reference,
-            effort=effort,
-            manipulability=manipulability,
-            limiters=tuple(limiters),
-            halted_because=halted,
+            list(self.kinematics.forward_velocity(q, reference)[:3].tolist()) if tool_mode else None
         )
         return ControllerReference(
             seq=state.seq,
@@ -292,17 +213,85 @@ class ControllerCore:
             mode=command.mode,
             command=list(command.values),
             joint_velocity=list(reference),
-            end_effector_velocity=None if tool_reference is None else list(tool_reference),
+            end_effector_velocity=tool_reference,
             effort=list(effort),
             manipulability=manipulability,
             limiters=limiters,
             halted_because=halted,
         )
 
-    def _end_stops(self, q: Sequence[float], effort: Vector) -> Vector:
-        """The original held joint 3 up with a fixed force whenever it sat at an end stop."""
+    def _safe_reference(
+        self,
+        q: Sequence[float],
+        target: Vector,
+        manipulability: float,
+        dt_s: float,
+        *,
+        tool_mode: bool,
+    ) -> tuple[Vector, list[str]]:
+        """The target made safe by the limiters (the original profile has none)."""
+        if not self.profile.limiters:
+            return target, []
+        return limit_reference(
+            target,
+            self._reference,
+            position=q,
+            manipulability=manipulability,
+            approach_rate=self._approach_rate(q, target, manipulability) if tool_mode else None,
+            dt_s=dt_s,
+            limits=self.limits,
+            budget=effort_budget(
+                self.dynamics,
+                self.damping,
+                position=q,
+                previous=self._reference,
+                ceilings=(self.gains.saturation, self.effort_limits),
+            ),
+        )
+
+    def _effort_for(
+        self,
+        state: JointState,
+        reference: Vector,
+        dt_s: float,
+        effort_override: Vector | None,
+        *,
+        braking: bool,
+    ) -> Vector:
+        """PID on the velocity error plus feed-forward; finite, saturated, end stops applied."""
+        acceleration = vector(
+            (new - old) / dt_s for new, old in zip(reference, self._reference, strict=True)
+        )
+        if self.profile.limiters:
+            acceleration = feedforward_acceleration(state.velocity, acceleration, dt_s, self.limits)
+        feedforward, self._static_effort = feedforward_terms(
+            self.dynamics,
+            self.damping,
+            position=state.position,
+            velocity=reference,
+            acceleration=acceleration,
+            dynamic=self.feedforward,
+            gravity=self.feedforward or self.profile.gravity_compensation,
+        )
+        effort, self._pid = pid_step(
+            self.gains,
+            self._pid,
+            reference=reference,
+            velocity=state.velocity,
+            feedforward=feedforward,
+            dt_s=dt_s,
+            reference_acceleration=acceleration if self.feedforward else None,
+            hold_in_deadband=not braking,
+        )
+        if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
+            self.statistics.nonfinite_efforts += 1
+            effort = self._effort
+        if effort_override is not None:
+            effort = vector(
+                min(max(e, -s), s)
+                for e, s in zip(effort_override, self.gains.saturation, strict=True)
+            )
         hold = self.gains.end_stop_effort_n
-        if hold is None:
-            return effort
-        at_stop = q[2] <= self.limits.lower[2] + 1e-4 or q[2] >= self.limits.upper[2] - 1e-4
-        return (effort[0], effort[1], hold) if at_stop else effort
+        return (
+            effort if hold is None else held_at_end_stops(effort, state.position, hold, self.limits)
+        )

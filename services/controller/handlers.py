@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import cast
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
+from velkin.controller.bounds import BOUNDED, GainBounds
 from velkin.controller.client import KinematicsClient
 from velkin.controller.core import (
     ZERO,
@@ -17,6 +18,28 @@ from velkin.schemas import controller as msg
 from velkin.transport.rpc import ServiceError
 
 
+class LoopView(Protocol):
+    """What the status reports of the loop that feeds the core."""
+
+    @property
+    def fresh(self) -> bool: ...  # a joint state arrived within stale_after_s
+
+    @property
+    def skipped(self) -> int: ...  # states passed over to answer a newer one
+
+    @property
+    def rejected(self) -> int: ...  # states ignored: undecodable, or not from the live simulator
+
+
+@dataclass
+class IdleLoop:
+    """No loop (a core driven directly, as in tests)."""
+
+    fresh: bool = False
+    skipped: int = 0
+    rejected: int = 0
+
+
 class ControllerHandlers:
     """The command queryables; each validates, then replaces the command or gains atomically."""
 
@@ -25,11 +48,16 @@ class ControllerHandlers:
         core: ControllerCore,
         kinematics: KinematicsClient | None = None,
         *,
-        fresh: Callable[[], bool] = lambda: False,
+        loop: LoopView | None = None,
     ) -> None:
         self.core = core
         self.kinematics = kinematics
-        self.fresh = fresh  # whether a joint state arrived within stale_after_s (the loop knows)
+        self.loop: LoopView = loop or IdleLoop()
+        self.bounds = GainBounds.derive(
+            core.profile, core.kinematics.model, core.dynamics, core.limits.acceleration
+        )
+        if complaints := self.bounds.violations(core.gains):  # as given on the command line
+            raise ValueError(f"unsafe gains for this robot: {'; '.join(complaints)}")
 
     def _reply(self) -> msg.CommandReply:
         command = self.core.command
@@ -59,16 +87,10 @@ class ControllerHandlers:
         return self._reply()
 
     def _check_reachable(self, target: tuple[float, float, float]) -> None:
-        limits = self.core.limits
-        for i, value in enumerate(target):
-            if not limits.lower[i] <= value <= limits.upper[i]:
-                name = self.core.kinematics.model.joint_names[i]
-                raise ServiceError(
-                    f"q{i + 1} = {value} is outside {name}'s limits "
-                    f"[{limits.lower[i]}, {limits.upper[i]}]"
-                )
+        if (why := self.core.kinematics.model.outside_limits(target)) is not None:
+            raise ServiceError(why)
 
-    def stop(self, request: msg.StopRequest) -> msg.CommandReply:
+    def stop(self, _request: msg.StopRequest) -> msg.CommandReply:
         self.core.set_command("stop", ZERO, None)
         return self._reply()
 
@@ -83,25 +105,24 @@ class ControllerHandlers:
         return self._reply()
 
     def gains(self, request: msg.GainsRequest) -> msg.GainsReply:
-        values = {
-            name: cast(list[float], getattr(request, name))
-            for name in ("kp", "ki", "kd", "saturation", "deadband")
-            if getattr(request, name) is not None
-        }
-        for name, vector in values.items():
-            assert vector is not None
-            if any(v < 0 for v in vector) or (name == "saturation" and any(v == 0 for v in vector)):
-                bound = "> 0" if name == "saturation" else ">= 0"
-                raise ServiceError(f"`{name}` must be {bound} for every joint, got {vector}")
-        if values:
-            self.core.gains = self.core.gains.with_values(**values)
+        """Set any subset of the gains, all of them within the bounds or none (GainBounds).
+
+        `feedforward=false` drops the model's inertia, Coriolis and damping terms; a profile with
+        gravity compensation (velkin's) keeps its gravity term, which holds joint 3 up.
+        """
+        values = {name: getattr(request, name) for name in BOUNDED}
+        changed = {name: vector for name, vector in values.items() if vector is not None}
+        candidate = self.core.gains.with_values(**changed) if changed else self.core.gains
+        if complaints := self.bounds.violations(candidate, self.core.gains):
+            raise ServiceError("; ".join(complaints))
+        self.core.gains = candidate
         if request.feedforward is not None:
             self.core.feedforward = request.feedforward
         return gains_reply(self.core)
 
-    def status(self, request: msg.StatusRequest) -> msg.StatusReply:
+    def status(self, _request: msg.StatusRequest) -> msg.StatusReply:
         available = self.kinematics is not None and self.kinematics.available
-        return status_reply(self.core, fresh=self.fresh(), kinematics_available=available)
+        return status_reply(self.core, self.loop, kinematics_available=available)
 
 
 def gains_reply(core: ControllerCore) -> msg.GainsReply:
@@ -120,38 +141,44 @@ def gains_reply(core: ControllerCore) -> msg.GainsReply:
 
 
 def status_reply(
-    core: ControllerCore, *, fresh: bool, kinematics_available: bool
+    core: ControllerCore, loop: LoopView, *, kinematics_available: bool
 ) -> msg.StatusReply:
-    snap, command, statistics = core.snapshot, core.command, core.statistics
-    state = snap.state
-    compute = np.array(statistics.compute_s) if statistics.compute_s else np.zeros(1)
+    """What the controller is doing, from its last update and the latest state."""
+    last, state, command = core.last_reference, core.last_state, core.command
+    counters = core.statistics
+    zeros = [0.0] * len(command.values)
+    compute = np.array(counters.compute_times_s() or [0.0])
+    manipulability = None if last is None else last.manipulability
     return msg.StatusReply(
         profile=core.profile.name,
         mode=command.mode,
         command=list(command.values),
         command_timeout_s=command.timeout_s,
-        state_fresh=fresh,
+        state_fresh=loop.fresh,
         kinematics_available=kinematics_available,
         seq=None if state is None else state.seq,
         sim_time_s=None if state is None else state.sim_time_s,
         position=None if state is None else state.position,
         velocity=None if state is None else state.velocity,
-        reference_joint_velocity=list(snap.reference),
-        reference_end_effector_velocity=None
-        if snap.tool_reference is None
-        else list(snap.tool_reference),
-        effort=list(snap.effort),
-        manipulability=snap.manipulability,
-        singular=snap.manipulability is not None
-        and snap.manipulability < core.limits.slowdown_manipulability,
-        limiters=list(snap.limiters),
-        halted_because=snap.halted_because,
+        reference_joint_velocity=[0.0] * len(command.values)
+        if last is None
+        else last.joint_velocity,
+        reference_end_effector_velocity=None if last is None else last.end_effector_velocity,
+        effort=zeros if last is None else last.effort,
+        manipulability=manipulability,
+        singular=manipulability is not None
+        and manipulability < core.limits.slowdown_manipulability,
+        limiters=[] if last is None else last.limiters,
+        halted_because=None if last is None else last.halted_because,
         loop=msg.LoopStatistics(
-            updates=statistics.updates,
-            states_received=statistics.states_received,
-            rate_hz=statistics.rate_hz(),
+            updates=counters.updates,
+            states_received=counters.states_received,
+            states_skipped=loop.skipped,
+            states_rejected=loop.rejected,
+            rate_hz=counters.rate_hz(),
             compute_median_us=float(np.median(compute) * 1e6),
             compute_max_us=float(compute.max() * 1e6),
-            kinematics_failures=statistics.kinematics_failures,
+            kinematics_failures=counters.kinematics_failures,
+            nonfinite_efforts=counters.nonfinite_efforts,
         ),
     )

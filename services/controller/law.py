@@ -8,14 +8,14 @@ faster than numpy, and this runs every millisecond.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Protocol
 
 Vector = tuple[float, ...]
 
 
-def vector(values: Sequence[float]) -> Vector:
+def vector(values: Iterable[float]) -> Vector:
     """A tuple of floats from any sequence of numbers."""
     return tuple(float(v) for v in values)
 
@@ -94,6 +94,7 @@ def pid_step(
     feedforward: Sequence[float],
     dt_s: float,
     reference_acceleration: Sequence[float] | None = None,
+    hold_in_deadband: bool = True,
 ) -> tuple[Vector, PidState]:
     """One period: effort = feedforward + Kp e + Ki integral(e) - Kd d(velocity)/dt, saturated.
 
@@ -101,7 +102,8 @@ def pid_step(
     the reference gives no kick. Given the reference's own acceleration (bounded by the reference
     limiter), it acts on the difference, so that it brakes deviations and not the tracked motion.
     The integral stops growing while the output is saturated in the error's direction
-    (conditional integration, the anti-windup).
+    (conditional integration, the anti-windup). Without `hold_in_deadband` (bringing the arm to
+    rest) the deadband holds nothing: a held effort would keep the arm moving.
     """
     alpha = low_pass_alpha(gains.derivative_cutoff_hz, dt_s)
     efforts, integrals, rates = [], [], []
@@ -121,13 +123,63 @@ def pid_step(
             integral = state.integral[i]  # winding up: hold the integral
             unclamped = fixed + gains.ki[i] * integral
         effort = min(max(unclamped, -limit), limit)
-        if abs(error) < gains.deadband[i]:
+        if hold_in_deadband and abs(error) < gains.deadband[i]:
             effort = state.previous_effort[i]
         efforts.append(effort)
         integrals.append(integral)
         rates.append(rate)
     held = tuple(efforts)
     return held, PidState(tuple(integrals), tuple(rates), vector(velocity), held)
+
+
+class InverseDynamics(Protocol):
+    """The URDF's dynamics model (velkin.robot.dynamics.Dynamics)."""
+
+    def inverse_dynamics(
+        self, q: Sequence[float], qdot: Sequence[float], qddot: Sequence[float]
+    ) -> tuple[float, ...]: ...
+
+    def gravity(self, q: Sequence[float]) -> tuple[float, ...]: ...
+
+
+def model_effort(
+    model: InverseDynamics,
+    damping: Sequence[float],
+    *,
+    position: Sequence[float],
+    velocity: Sequence[float],
+    acceleration: Sequence[float],
+) -> Vector:
+    """What the model needs for a motion: inverse dynamics (inertia, Coriolis, gravity) plus the
+    URDF's joint damping, which pybullet's inverse dynamics leaves out."""
+    inertial = model.inverse_dynamics(position, velocity, acceleration)
+    return vector(f + d * v for f, d, v in zip(inertial, damping, velocity, strict=True))
+
+
+def feedforward_terms(
+    model: InverseDynamics,
+    damping: Sequence[float],
+    *,
+    position: Sequence[float],
+    velocity: Sequence[float],
+    acceleration: Sequence[float],
+    dynamic: bool,
+    gravity: bool,
+) -> tuple[Vector, Vector | None]:
+    """The feed-forward effort, and the gravity term in it (None without one).
+
+    Without `dynamic` only the gravity term stays (with `gravity`): the feed-forward switched off
+    must not let joint 3 fall. Neither: no model at all (the original's controller).
+    """
+    if not (dynamic or gravity):
+        return (0.0,) * len(position), None
+    static = vector(model.gravity(position))
+    if not dynamic:
+        return static, static
+    moving = model_effort(
+        model, damping, position=position, velocity=velocity, acceleration=acceleration
+    )
+    return moving, static
 
 
 def position_pd_effort(

@@ -6,10 +6,10 @@ Vectors are tuples of floats, one entry per joint (see control_law.py for why no
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from velkin.controller.law import Vector
+from velkin.controller.law import InverseDynamics, Vector, model_effort, vector
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
     POSITION_LIMIT,
@@ -77,6 +77,102 @@ def acceleration_limited(
     return tuple(old + c / ratio for old, c in zip(previous, change, strict=True))
 
 
+#: reference acceleration -> the efforts the model needs for it, along the previous reference.
+EffortModel = Callable[[Vector], Vector]
+
+
+@dataclass(frozen=True)
+class EffortBudget:
+    """What the actuators can give a change of reference: the model's efforts, and their ceiling.
+
+    Without it the reference may ask for more acceleration than the saturated output can give:
+    joint 1 then lags its reference, and the feed-forward, which assumes joint 1 follows, drives
+    joint 2 through their coupling past its own reference (11 % over its velocity limit when
+    both joints were sent to -2 rad/s).
+    """
+
+    effort_for: EffortModel
+    ceiling: Vector  # |effort| the reference may ask of the model, per joint (N m or N)
+
+
+#: The share of the output's saturation, beyond the gravity it holds, that the reference's
+#: acceleration may take: the rest is left to the PID for what the model misses.
+EFFORT_HEADROOM = 0.8
+
+
+def effort_budget(
+    model: InverseDynamics,
+    damping: Sequence[float],
+    *,
+    position: Sequence[float],
+    previous: Sequence[float],
+    ceilings: tuple[Sequence[float], ...],
+) -> EffortBudget:
+    """The budget of the reference's next step at `position`, moving on from `previous`, under
+    the lowest of `ceilings` (the output's saturation, the URDF's effort limits).
+
+    The ceiling is the gravity effort plus EFFORT_HEADROOM of what the output has left above it:
+    a share of the whole saturation fell below joint 3's weight at the smallest saturation the
+    gains allow, and held the reference still. The model's efforts count with or without the
+    feed-forward: the PID would have to give them.
+    """
+
+    def effort_for(acceleration: Vector) -> Vector:
+        return model_effort(
+            model, damping, position=position, velocity=previous, acceleration=acceleration
+        )
+
+    ceiling = []
+    for weight, *limits in zip(model.gravity(position), *ceilings, strict=True):
+        ceiling.append(abs(weight) + EFFORT_HEADROOM * max(min(limits) - abs(weight), 0.0))
+    return EffortBudget(effort_for, vector(ceiling))
+
+
+def effort_limited(
+    reference: Sequence[float], previous: Sequence[float], dt_s: float, budget: EffortBudget
+) -> Vector:
+    """Shorten the step from the previous reference until the model's efforts fit the ceiling.
+
+    The efforts are affine in the acceleration, e(s) = e0 + s (e1 - e0) for the fraction s of
+    the step, so each joint bounds s in closed form; the step keeps its direction. A joint over
+    its ceiling with no acceleration at all (Coriolis at speed) bounds nothing: holding the step
+    back for it would freeze the whole reference, and a stop with it.
+    """
+    change = [new - old for new, old in zip(reference, previous, strict=True)]
+    if not any(change):
+        return tuple(reference)
+    at_rest = budget.effort_for(tuple(0.0 for _ in change))
+    full = budget.effort_for(tuple(c / dt_s for c in change))
+    fraction = 1.0
+    for base, whole, ceiling in zip(at_rest, full, budget.ceiling, strict=True):
+        if abs(base) <= ceiling < abs(whole):  # so whole != base
+            bound = ceiling if whole > base else -ceiling
+            fraction = min(fraction, (bound - base) / (whole - base))
+    if fraction >= 1.0:
+        return tuple(reference)
+    return tuple(old + fraction * c for old, c in zip(previous, change, strict=True))
+
+
+def feedforward_acceleration(
+    velocity: Sequence[float], acceleration: Sequence[float], dt_s: float, limits: Limits
+) -> Vector:
+    """The reference's acceleration, less what would carry a joint from its measured `velocity`
+    past its velocity limit over the coming period (a guard on the measured speed).
+
+    The feed-forward gives over the period the acceleration of the step just taken, and the PID
+    keeps the arm at the reference, so the arm runs one step ahead of a ramping reference; as the
+    ramp eases onto the limit that lead remains, and carried joints 1 and 2 0.2 to 0.4 % past it.
+    Joint by joint, and only toward the limit: a braking joint keeps all its deceleration.
+    """
+    guarded = []
+    for speed, rate, limit in zip(velocity, acceleration, limits.velocity, strict=True):
+        if abs(speed + rate * dt_s) > limit and (rate > 0.0) == (speed > 0.0):
+            guarded.append(math.copysign(max(limit - abs(speed), 0.0) / dt_s, rate))
+        else:
+            guarded.append(rate)
+    return tuple(guarded)
+
+
 def limit_reference(
     target: Sequence[float],
     previous: Sequence[float],
@@ -86,11 +182,14 @@ def limit_reference(
     approach_rate: float | None,
     dt_s: float,
     limits: Limits,
+    budget: EffortBudget | None = None,
 ) -> tuple[Vector, list[str]]:
     """The target joint velocity made safe, and the names of the limiters that changed it.
 
     `approach_rate` (dw/dt along the target) is given where the target comes from an end-effector
     command; it is None where joint velocities are commanded directly (no inversion to blow up).
+    With an effort budget, the acceleration is also what the actuators can give (named as the
+    acceleration limit).
     """
     active: list[str] = []
     reference = tuple(target)
@@ -109,13 +208,26 @@ def limit_reference(
     def by_acceleration(r: Vector) -> Vector:
         return acceleration_limited(r, previous, dt_s, limits)
 
+    def by_effort(r: Vector) -> Vector:
+        return r if budget is None else effort_limited(r, previous, dt_s, budget)
+
     for name, step in (
         (POSITION_LIMIT, by_position),
         (VELOCITY_LIMIT, by_velocity),
         (ACCELERATION_LIMIT, by_acceleration),
+        (ACCELERATION_LIMIT, by_effort),
     ):
         limited = step(reference)
-        if limited != reference:
+        if limited != reference and name not in active:
             active.append(name)
         reference = limited
     return reference, active
+
+
+def held_at_end_stops(
+    effort: Sequence[float], position: Sequence[float], hold_n: float, limits: Limits
+) -> Vector:
+    """The original held joint 3 up with a fixed force whenever it sat at an end stop."""
+    q3 = position[2]
+    at_stop = q3 <= limits.lower[2] + 1e-4 or q3 >= limits.upper[2] - 1e-4
+    return (effort[0], effort[1], hold_n) if at_stop else tuple(effort)

@@ -13,11 +13,15 @@ from velkin.controller.core import (
     ControllerCore,
 )
 from velkin.controller.profiles import ControllerConfig
+from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
 from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import EFFORT, JOINT_STATES, LATEST_STATE, JointState
-from velkin.transport.session import (
+from velkin.transport.streams import (
+    LiveSources,
     declare_stream_publisher,
+    reply_source,
+    sample_source,
     wait_for_subscribers,
 )
 
@@ -50,6 +54,9 @@ class ControlLoop:
         self._last_arrival = -float("inf")
         self.lock = threading.Lock()  # the loop thread and the watchdog both answer states
         self.skipped = 0
+        self.sources = LiveSources(session, namespace, "sim")  # states come from it alone
+        self.undecodable = RateLimitedLog(log, "ignoring joint states that do not decode")
+        self.strangers = RateLimitedLog(log, "ignoring joint states not from the live simulator")
         self.effort_publisher = declare_stream_publisher(session, EFFORT.key_in(namespace))
         self.reference_publisher = declare_stream_publisher(
             session, msg.REFERENCE.key_in(namespace)
@@ -58,20 +65,41 @@ class ControlLoop:
             JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(10_000)
         )
 
-    def _newest(self) -> bytes:
-        """Wait for a joint state (the channel blocks without the GIL), then skip to the newest."""
-        sample = self.states.recv()
-        while (newer := self.states.try_recv()) is not None:
-            sample = newer
-            self.skipped += 1
-        return bytes(sample.payload.to_bytes())
+    @property
+    def rejected(self) -> int:
+        """Joint states ignored: undecodable, or not from the live simulator."""
+        return self.undecodable.count + self.strangers.count
+
+    def _accepts(self, source: str | None) -> bool:
+        if self.sources.accepts(source):
+            return True
+        self.strangers(
+            f"from {source or 'a sender that gives no session id'}; the live "
+            f"simulator is {', '.join(self.sources.live) or 'not known yet'}"
+        )
+        return False
+
+    def _newest(self) -> bytes | None:
+        """Wait for a joint state (the channel blocks without the GIL), then take the newest one
+        from the live simulator; the older ones are skipped, strangers' counted and dropped."""
+        newest = None
+        sample: zenoh.Sample | None = self.states.recv()
+        while sample is not None:
+            if self._accepts(sample_source(sample)):
+                self.skipped += newest is not None
+                newest = sample
+            sample = self.states.try_recv()
+        return None if newest is None else bytes(newest.payload.to_bytes())
 
     def handle(self, data: bytes) -> None:
-        """One joint state: decode, control, publish the effort (and the reference)."""
+        """One joint state from the simulator: decode, control, publish the effort (and the
+        reference). States are answered in the order they come, whatever their `seq`: a wild one
+        costs one period (its effort, for a state the simulator never sent, is refused there),
+        never control for good."""
         try:
             state = decode(data, JointState)
-        except (msgspec.ValidationError, msgspec.DecodeError) as error:
-            log.warning("ignoring a joint state that does not decode: %s", error)
+        except msgspec.DecodeError as error:
+            self.undecodable(error)
             return
         self.fresh = True
         last = self._last
@@ -79,8 +107,6 @@ class ControlLoop:
             if self._last_effort is not None:  # asked again: the simulator may still wait for it
                 self.effort_publisher.put(self._last_effort)
             return
-        if last is not None and state.seq < last.seq and state.stamp_ns <= last.stamp_ns:
-            return  # the watchdog's reply, overtaken by the stream: the past, answered already
         self._last = state
         effort, reference = self.core.update(state)
         self._last_effort = encode(effort)
@@ -92,6 +118,8 @@ class ControlLoop:
         try:
             while not stop.is_set():
                 data = self._newest()
+                if data is None:
+                    continue
                 with self.lock:
                     if stop.is_set():
                         return
@@ -121,7 +149,10 @@ class ControlLoop:
             if time.monotonic() - self._last_arrival < self.config.stale_after_s:
                 continue
             self.fresh = False
+            asked_at = time.monotonic()
             for reply in self.session.get(LATEST_STATE.key_in(self.namespace), timeout=0.05):
-                if reply.ok is not None:
+                if reply.ok is not None and self._accepts(reply_source(reply)):
                     with self.lock:
+                        if self._last_arrival > asked_at:
+                            continue  # the stream is back and answered: this reply is the past
                         self.handle(reply.ok.payload.to_bytes())

@@ -1,16 +1,18 @@
 """Profiles (the ways of controlling the arm: velkin's and the original's) and the controller's
-run configuration."""
+run configuration. The bounds their gains must keep are in bounds.py."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from velkin.controller.law import Gains, Vector
+from velkin.controller.law import Gains, Vector, position_pd_effort
 from velkin.robot.kinematics import InverseMethod
+from velkin.schemas.sim import JointState
 
-#: rad/s^2, rad/s^2, m/s^2: what the +-20 saturation can give joint 1 with the arm stretched
-#: (about 4.6 kg m^2), joint 2 with joint 1's coupling, and joint 3 on top of its weight.
+#: rad/s^2, rad/s^2, m/s^2: about what the +-20 saturation can give joint 1 half stretched, joint 2
+#: with joint 1's coupling, and joint 3 on top of its weight. Stretched, joint 1 weighs 5.8 kg m^2
+#: (23 N m at 4 rad/s^2): the effort budget (limits.py) then takes the acceleration down.
 DEFAULT_ACCELERATION_LIMITS: Vector = (4.0, 8.0, 8.0)
 
 
@@ -21,7 +23,7 @@ class Profile:
     name: str
     gains: Gains
     rate_hz: float
-    feedforward: bool
+    feedforward: bool  # the model's inertia, Coriolis and damping terms (and its gravity)
     limiters: bool  # singularity, position, velocity and acceleration limits on the reference
     inverse_method: InverseMethod
     position_gain: float = 3.0  # 1/s: joint_position mode's velocity = gain * position error
@@ -29,6 +31,9 @@ class Profile:
     position_kp: Vector = (15.0, 9.5, 491.0)
     position_kd: Vector = (17.0, 9.5, 60.0)
     position_deadband: float = 1e-4
+    #: The model's gravity term even with the feed-forward switched off: without it joint 3
+    #: falls to its stop (the original had none).
+    gravity_compensation: bool = True
 
 
 def velkin_profile() -> Profile:
@@ -61,7 +66,27 @@ def original_profile() -> Profile:
         limiters=False,
         inverse_method="exact",
         direct_position_pd=True,
+        gravity_compensation=False,
     )
+
+
+def position_mode(
+    profile: Profile, goal: Sequence[float], state: JointState
+) -> tuple[Vector, Vector | None]:
+    """joint_position mode's velocity target, and the effort of the original's direct PD (which
+    overrides the velocity loop) where the profile has it."""
+    if profile.direct_position_pd:
+        effort = position_pd_effort(
+            kp=profile.position_kp,
+            kd=profile.position_kd,
+            position=state.position,
+            velocity=state.velocity,
+            target=goal,
+            deadband=profile.position_deadband,
+        )
+        return (0.0,) * len(goal), effort
+    gain = profile.position_gain
+    return tuple(gain * (g - q) for g, q in zip(goal, state.position, strict=True)), None
 
 
 DEFAULT_PROFILE = "velkin"

@@ -58,7 +58,7 @@ def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) 
             effort_valid_s=config.effort_valid_s,
         )
         loop = ControlLoop(session, namespace, core, config)
-        handlers = ControllerHandlers(core, kinematics, fresh=lambda: loop.fresh)
+        handlers = ControllerHandlers(core, kinematics, loop=loop)
         service = Service(session, namespace, "controller")
         service.serve(msg.JOINT_VELOCITY, handlers.joint_velocity)
         service.serve(msg.END_EFFECTOR_VELOCITY, handlers.end_effector_velocity)
@@ -100,7 +100,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-feedforward",
         action="store_true",
-        help="switch the model feed-forward off (gravity, damping, inertia)",
+        help="switch the model's inertia, Coriolis and damping feed-forward off (the velkin "
+        "profile keeps its gravity term, so that the arm still holds itself up)",
     )
     parser.add_argument(
         "--acceleration-limits",

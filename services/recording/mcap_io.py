@@ -30,6 +30,8 @@ log = logging.getLogger("velkin.recording")
 #: and the recorder's own, at once.
 RUN_METADATA = "velkin.run"
 RECORDER_METADATA = "velkin.recorder"
+GAPS_METADATA = "velkin.recorder.gaps"  # per topic: messages missing by their seq
+DROPPED_METADATA = "velkin.recorder.dropped"  # per topic: dropped with the queue full
 URDF_ATTACHMENT = "rrbot.urdf"
 
 

@@ -1,15 +1,22 @@
 """`velkin record --output FILE.mcap`: every sample under NS/** into an MCAP file, as it arrives.
 
 One channel per key (topic `/` + key), JSON messages under the checked-in JSON Schema of their
-class; log_time is when the recorder received a message (its writer takes messages from the
-subscription every 5 ms, so to within that), publish_time its sender's stamp_ns, and sequence its
-seq. Chunks are zstd-compressed and flushed at least every --flush-interval-s, so a recorder killed
-with SIGKILL loses at most that much; SIGINT or SIGTERM finishes the file with its summary and
-index. The run's configuration (namespace, clock, rate, gains, velkin version) goes into the
-file's metadata and the URDF into an attachment, as soon as the stack answers.
+class; log_time is when the recorder received a message, publish_time its sender's stamp_ns, and
+sequence its seq. Chunks are zstd-compressed and flushed at least every --flush-interval-s, so a
+recorder killed with SIGKILL loses at most that much; SIGINT or SIGTERM finishes the file with its
+summary and index. The run's configuration (namespace, clock, rate, gains, velkin version) goes
+into the file's metadata and the URDF into an attachment, as soon as the stack answers.
 
-`velkin record --recover BROKEN.mcap --output FIXED.mcap` turns the file a killed recorder left
-into a complete, indexed one, holding everything up to its last flush.
+What is lost is counted, never hidden. The senders drop rather than wait for a recorder that
+falls behind or is frozen (SIGSTOP): the recorder counts the messages missing from each stream by
+jumps in their seq, and at most --queue-limit-mb of samples wait for its writer, beyond which it
+drops them and counts them too. `recorder/status` says both (`gaps`, `dropped`), and the file's
+metadata `velkin.recorder.gaps` and `velkin.recorder.dropped` at the end. A write error (a full
+disk) stops the recording: the error is logged with the file and errno and said in status
+(`error`), and the process exits with status 1 a few seconds later, its liveliness token gone.
+
+`velkin record --recover BROKEN.mcap --output FIXED.mcap` turns the file a killed (or failed)
+recorder left into a complete, indexed one, holding everything up to its last flush.
 """
 
 from __future__ import annotations
@@ -17,12 +24,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import queue
+import math
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import msgspec
 import zenoh
@@ -34,172 +41,16 @@ from velkin.recording.mcap_io import (
     RUN_METADATA,
     URDF_ATTACHMENT,
     recover,
-    start_writer,
-    topic_for_key,
 )
+from velkin.recording.sink import DEFAULT_QUEUE_LIMIT_BYTES, McapSink
 from velkin.schemas import controller as control
-from velkin.schemas import json_schema_text, schema_for_key, sim
-from velkin.schemas.base import Message
+from velkin.schemas import sim
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus
 from velkin.transport.rpc import NoReply, RemoteError, Service, call, wait_for_services
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 log = logging.getLogger("velkin.recorder")
-
-
-class _Stamp(msgspec.Struct):
-    """The two fields the recorder reads from any message, when it has them."""
-
-    seq: int | None = None
-    stamp_ns: int | None = None
-
-
-@dataclass(frozen=True)
-class _Extra:
-    """Metadata or an attachment, written in turn with the messages."""
-
-    name: str
-    metadata: dict[str, str] | None = None
-    attachment: bytes | None = None
-    media_type: str = ""
-
-
-#: Samples the subscription may hold while the writer catches up (about 10 minutes of a stack
-#: at 1 kHz); beyond it Zenoh holds back delivery rather than drop anything.
-SUBSCRIPTION_CAPACITY = 2_000_000
-
-
-class McapSink:
-    """The MCAP writer and the thread that owns it.
-
-    The thread wakes every batch_interval_s and writes everything that came meanwhile: the
-    subscription's samples wait in a Zenoh FIFO channel (no Python runs per message until then),
-    metadata and attachments in a queue. One wake-up per batch, not per message, keeps the
-    recorder's share of the CPU small, and nothing in Zenoh's delivery path waits for Python.
-    """
-
-    def __init__(
-        self,
-        stream: IO[bytes],
-        namespace: str,
-        *,
-        flush_interval_s: float = 1.0,
-        batch_interval_s: float = 0.005,
-    ) -> None:
-        self.namespace = namespace
-        self.flush_interval_s = flush_interval_s
-        self.batch_interval_s = min(batch_interval_s, flush_interval_s)
-        self.writer = start_writer(stream)
-        self.extras: queue.SimpleQueue[_Extra] = queue.SimpleQueue()
-        self.counts: dict[str, int] = {}
-        self.flushes = 0
-        self.subscriber: Any = None
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[type[Message], int] = {}
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
-
-    def subscribe(self, session: zenoh.Session, key: str) -> None:
-        """Record every sample on `key` from now on."""
-        self.subscriber = session.declare_subscriber(
-            key, zenoh.handlers.FifoChannel(SUBSCRIPTION_CAPACITY)
-        )
-
-    def submit_metadata(self, name: str, values: dict[str, str]) -> None:
-        self.extras.put(_Extra(name, metadata=values))
-
-    def submit_attachment(self, name: str, data: bytes, media_type: str) -> None:
-        self.extras.put(_Extra(name, attachment=data, media_type=media_type))
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def close(self) -> None:
-        """Write what has come, then the summary and index. Safe to call twice."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join()
-
-    @property
-    def messages(self) -> int:
-        return sum(self.counts.values())
-
-    def _run(self) -> None:
-        next_flush = time.monotonic() + self.flush_interval_s
-        try:
-            while True:
-                stopping = self._stop.wait(self.batch_interval_s)
-                self._write_pending()
-                if stopping:
-                    self._write_until_quiet()
-                    break
-                if time.monotonic() >= next_flush:
-                    self.writer.flush()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
-                    self.flushes += 1
-                    next_flush = time.monotonic() + self.flush_interval_s
-        finally:
-            self.writer.finish()  # type: ignore[no-untyped-call]
-
-    def _write_until_quiet(self, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
-        """On the way out, keep what is still in flight: write until nothing came for quiet_s."""
-        deadline = time.monotonic() + limit_s
-        while time.monotonic() < deadline:
-            before = self.messages
-            time.sleep(quiet_s)
-            self._write_pending()
-            if self.messages == before:
-                return
-
-    def _write_pending(self) -> None:
-        while True:
-            try:
-                self._write_extra(self.extras.get_nowait())
-            except queue.Empty:
-                break
-        if self.subscriber is None:
-            return
-        received_ns = time.time_ns()  # to within batch_interval_s: the channel keeps no times
-        while (sample := self.subscriber.try_recv()) is not None:
-            self._write_sample(str(sample.key_expr), sample.payload.to_bytes(), received_ns)
-
-    def _write_extra(self, extra: _Extra) -> None:
-        if extra.metadata is not None:
-            self.writer.add_metadata(extra.name, extra.metadata)
-        elif extra.attachment is not None:
-            now = time.time_ns()
-            self.writer.add_attachment(now, now, extra.name, extra.media_type, extra.attachment)
-
-    def _write_sample(self, key: str, payload: bytes, received_ns: int) -> None:
-        channel = self._channel(key)
-        try:
-            stamp = msgspec.json.decode(payload, type=_Stamp)
-        except (msgspec.ValidationError, msgspec.DecodeError):
-            stamp = _Stamp()
-        self.writer.add_message(
-            channel,
-            log_time=received_ns,
-            data=payload,
-            publish_time=stamp.stamp_ns if stamp.stamp_ns is not None else received_ns,
-            sequence=(stamp.seq or 0) & 0xFFFFFFFF,
-        )
-        topic = topic_for_key(key)
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-
-    def _channel(self, key: str) -> int:
-        channel = self._channels.get(key)
-        if channel is None:
-            kind = schema_for_key(key, self.namespace)
-            schema = 0  # a key velkin does not know: JSON without a schema
-            if kind is not None:
-                schema = self._schemas.get(kind, 0)
-                if not schema:
-                    schema = self.writer.register_schema(
-                        kind.__name__, "jsonschema", json_schema_text(kind).encode()
-                    )
-                    self._schemas[kind] = schema
-            channel = self.writer.register_channel(topic_for_key(key), "json", schema)
-            self._channels[key] = channel
-        return channel
+MIB = 1 << 20
 
 
 def record_run_configuration(
@@ -251,55 +102,123 @@ class RecorderConfig:
     flush_interval_s: float = 1.0
     metadata_timeout_s: float = 60.0
     progress_interval_s: float = 5.0
+    queue_limit_bytes: int = DEFAULT_QUEUE_LIMIT_BYTES
+    error_linger_s: float = 2.0  # after a write error, status still says why for this long
 
 
-def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) -> dict[str, int]:
-    """Record until `stop` is set; the messages written per channel."""
+@dataclass(frozen=True)
+class Outcome:
+    """What a recording came to: messages written, missing (by seq) and dropped, per channel."""
+
+    counts: dict[str, int]
+    gaps: dict[str, int]
+    dropped: dict[str, int]
+    error: str | None  # the write error that ended it, if one did
+
+
+def status_of(sink: McapSink, config: RecorderConfig, started: float) -> RecorderStatus:
+    # dict() copies in one step under the GIL, while the writer thread goes on counting
+    gaps, dropped = dict(sink.gaps.missing), dict(sink.queue.dropped)
+    return RecorderStatus(
+        output=str(config.output),
+        messages=sink.messages,
+        channels=dict(sink.counts),
+        flushes=sink.flushes,
+        seconds=time.monotonic() - started,
+        gaps=gaps,
+        gaps_total=sum(gaps.values()),
+        dropped=dropped,
+        dropped_total=sum(dropped.values()),
+        queued_bytes=sink.queue.queued_bytes,
+        queue_limit_bytes=sink.queue.limit_bytes,
+        error=sink.error,
+    )
+
+
+def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) -> Outcome:
+    """Record until `stop` is set or the file cannot be written."""
     namespace = options.namespace
     config.output.parent.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    with config.output.open("wb") as stream, open_session(options) as session:
-        sink = McapSink(stream, namespace, flush_interval_s=config.flush_interval_s)
-        sink.submit_metadata(
-            RECORDER_METADATA,
-            {
-                "namespace": namespace,
-                "velkin_version": __version__,
-                "started_ns": str(time.time_ns()),
-            },
-        )
-        sink.subscribe(session, f"{namespace}/**")
-        sink.start()
-        try:
-            service = Service(session, namespace, "recorder")
-            service.serve(
-                RECORDER_STATUS,
-                lambda _: RecorderStatus(
-                    output=str(config.output),
-                    messages=sink.messages,
-                    channels=dict(sink.counts),
-                    flushes=sink.flushes,
-                    seconds=time.monotonic() - started,
-                ),
+    stream = config.output.open("wb")
+    sink = McapSink(
+        stream,
+        namespace,
+        flush_interval_s=config.flush_interval_s,
+        queue_limit_bytes=config.queue_limit_bytes,
+    )
+    try:
+        with open_session(options) as session:
+            sink.submit_metadata(
+                RECORDER_METADATA,
+                {
+                    "namespace": namespace,
+                    "velkin_version": __version__,
+                    "started_ns": str(time.time_ns()),
+                },
             )
-            service.ready()
-            log.info("recording %s/** to %s", namespace, config.output)
-            threading.Thread(
-                target=record_run_configuration,
-                args=(session, namespace, sink),
-                kwargs={"timeout_s": config.metadata_timeout_s, "stop": stop},
-                daemon=True,
-            ).start()
-            while not stop.wait(config.progress_interval_s):
-                log.info("recorded %d messages on %d channels", sink.messages, len(sink.counts))
-        finally:
-            sink.close()
+            sink.subscribe(session, f"{namespace}/**")
+            sink.start()
+            try:
+                service = Service(session, namespace, "recorder")  # lives as long as `run`
+                service.serve(RECORDER_STATUS, lambda _: status_of(sink, config, started))
+                service.ready()
+                log.info("recording %s/** to %s", namespace, config.output)
+                threading.Thread(
+                    target=record_run_configuration,
+                    args=(session, namespace, sink),
+                    kwargs={"timeout_s": config.metadata_timeout_s, "stop": stop},
+                    daemon=True,
+                ).start()
+                wait_until_stopped(config, sink, stop)
+            finally:
+                sink.close()
+    finally:
+        close_output(stream)
+    return report(config.output, sink)
+
+
+def wait_until_stopped(config: RecorderConfig, sink: McapSink, stop: threading.Event) -> None:
+    """Until a signal, or a write error: then linger so that a status query can still say why
+    (the error is logged already), and leave, so that the liveliness token goes."""
+    next_progress = time.monotonic() + config.progress_interval_s
+    while not stop.wait(0.1):
+        if sink.error is not None:
+            stop.wait(config.error_linger_s)
+            return
+        if time.monotonic() >= next_progress:
+            log.info("recorded %d messages on %d channels", sink.messages, len(sink.counts))
+            next_progress += config.progress_interval_s
+
+
+def close_output(stream: IO[bytes]) -> None:
+    """Close the file. After a write error its buffer cannot reach the disk: that was said."""
+    try:
+        stream.close()
+    except OSError as error:
+        log.warning("closing %s: %s", stream.name, error)
+
+
+def report(output: Path, sink: McapSink) -> Outcome:
     for topic, count in sorted(sink.counts.items()):
         log.info("%8d  %s", count, topic)
-    log.info(
-        "wrote %d messages on %d channels to %s", sink.messages, len(sink.counts), config.output
+    if sink.error is None:
+        log.info("wrote %d messages on %d channels to %s", sink.messages, len(sink.counts), output)
+    else:
+        log.error("stopped after %d messages: %s", sink.messages, sink.error)
+    outcome = Outcome(
+        dict(sink.counts), dict(sink.gaps.missing), dict(sink.queue.dropped), sink.error
     )
-    return dict(sink.counts)
+    missing, dropped = sum(outcome.gaps.values()), sum(outcome.dropped.values())
+    if missing or dropped:
+        log.warning(
+            "%d messages missing by their seq %s; %d dropped with the queue full %s",
+            missing,
+            {t: n for t, n in outcome.gaps.items() if n},
+            dropped,
+            outcome.dropped,
+        )
+    return outcome
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -311,6 +230,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="instead of recording, turn an unfinished file into a complete one",
     )
     add_nice_argument(parser, default=10)
+    parser.add_argument(
+        "--queue-limit-mb",
+        type=float,
+        default=DEFAULT_QUEUE_LIMIT_BYTES / MIB,
+        help="at most this many MiB of samples wait for the writer; more are dropped and "
+        "counted (default: %(default)s)",
+    )
     parser.add_argument(
         "--flush-interval-s",
         type=float,
@@ -331,7 +257,13 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if args.flush_interval_s <= 0:
         raise ValueError("--flush-interval-s must be > 0")
+    if not 0 < args.queue_limit_mb < math.inf:
+        raise ValueError("--queue-limit-mb must be a positive number")
     lower_priority(args.nice)
-    config = RecorderConfig(output=args.output, flush_interval_s=args.flush_interval_s)
-    run(config, zenoh_options(args), stop_event_on_signals())
-    return 0
+    config = RecorderConfig(
+        output=args.output,
+        flush_interval_s=args.flush_interval_s,
+        queue_limit_bytes=int(args.queue_limit_mb * MIB),
+    )
+    outcome = run(config, zenoh_options(args), stop_event_on_signals())
+    return 1 if outcome.error is not None else 0

@@ -22,18 +22,24 @@ import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
 from velkin.recording.mcap_io import key_for_topic, read_messages, recorded_namespace
-from velkin.schemas.base import alive_pattern, service_of_alive_key
+from velkin.schemas.base import alive_pattern, parse_alive_key
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
     check_namespace,
-    declare_stream_publisher,
     open_session,
-    wait_for_subscribers,
     zenoh_options,
+)
+from velkin.transport.streams import (
+    LiveSources,
+    declare_stream_publisher,
+    wait_for_subscribers,
 )
 
 log = logging.getLogger("velkin.replay")
+#: The services a replay must never drive: replayed efforts move a simulated arm, replayed joint
+#: states feed a controller.
+ACTUATED = ("sim", "controller")
 
 
 @dataclass(frozen=True)
@@ -65,21 +71,49 @@ def live_services(session: zenoh.Session, namespace: str) -> list[str]:
     alive = []
     for reply in session.liveliness().get(alive_pattern(namespace), timeout=1.0):
         if reply.ok is not None:
-            name = service_of_alive_key(str(reply.ok.key_expr))
-            if name in ("sim", "controller"):
+            name = parse_alive_key(str(reply.ok.key_expr), namespace)[0]
+            if name in ACTUATED:
                 alive.append(name)
     return sorted(alive)
+
+
+class LiveStack:
+    """Whether a simulator or controller runs under the namespace, now and while the replay goes
+    on: their liveliness tokens are watched, so that one started mid-replay stops it (a simulator
+    started 1.5 s into a replay was driven by the replayed efforts)."""
+
+    def __init__(self, session: zenoh.Session, namespace: str) -> None:
+        self.namespace = namespace
+        self.watchers = {name: LiveSources(session, namespace, name) for name in ACTUATED}
+
+    def running(self, session: zenoh.Session) -> list[str]:
+        """The actuated services running now (the watchers, and a query for what they may not
+        have heard of yet)."""
+        now = {name for name, watcher in self.watchers.items() if watcher.live}
+        return sorted(now | set(live_services(session, self.namespace)))
+
+    def check(self, *, allow_live: bool) -> None:
+        """Raise RuntimeError if replaying could drive a live arm."""
+        if allow_live:
+            return
+        if running := sorted(n for n, w in self.watchers.items() if w.live):
+            raise RuntimeError(refusal(running, self.namespace))
+
+
+def refusal(running: list[str], namespace: str) -> str:
+    return (
+        f"{', '.join(running)} running under {namespace}/: replaying would drive the arm "
+        "(use --as-namespace to replay elsewhere, or --allow-live)"
+    )
 
 
 def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) -> int:
     """Publish the recording; how many messages went out."""
     source = recorded_namespace(config.path)
     target = config.namespace or source
-    if not config.allow_live and (running := live_services(session, target)):
-        raise RuntimeError(
-            f"{', '.join(running)} running under {target}/: replaying would drive the arm "
-            "(use --as-namespace to replay elsewhere, or --allow-live)"
-        )
+    live = LiveStack(session, target)
+    if not config.allow_live and (running := live.running(session)):
+        raise RuntimeError(refusal(running, target))
     filters = [zenoh.KeyExpr(t) for t in config.topics]
 
     def key_of(topic: str) -> str | None:
@@ -92,7 +126,7 @@ def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) 
         return key
 
     publishers = {  # blocking rather than dropping; declared up front, so that they can be heard
-        key: declare_stream_publisher(session, key)
+        key: declare_stream_publisher(session, key, block=True)
         for topic in recorded_topics(config.path)
         if (key := key_of(topic)) is not None
     }
@@ -110,6 +144,7 @@ def replay(config: ReplayConfig, session: zenoh.Session, stop: threading.Event) 
             due = started + (message.publish_time_ns - first) * 1e-9 / config.speed
             if (wait := due - time.monotonic()) > 0 and stop.wait(wait):
                 break
+        live.check(allow_live=config.allow_live)
         publishers[key].put(message.data)
         sent += 1
         if sent % 5000 == 0:

@@ -8,20 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 import pybullet
 from numpy.typing import NDArray
 
+from velkin.process import Closable
 from velkin.robot.model import RobotModel, load_robot, urdf_path
 
 Array = NDArray[np.float64]
 GRAVITY_M_S2 = 9.81
 
 
-class PybulletClient:
+class PybulletClient(Closable):
     """A pybullet DIRECT client with the URDF loaded; closing twice is safe."""
 
     def __init__(self, model: RobotModel | None = None, path: Path | None = None) -> None:
@@ -44,17 +43,6 @@ class PybulletClient:
         if self.client is not None:
             pybullet.disconnect(physicsClientId=self.client)
             self.client = None
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        value: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 class Dynamics(PybulletClient):

@@ -2,7 +2,9 @@
 
 Two derivations live here and are tested equal: a generic one that walks the URDF chain (joint
 origins, types and axes) and builds the geometric Jacobian column by column, and the closed form of
-this SCARA-like arm, whose link lengths are read off the same chain.
+this SCARA-like arm, whose link lengths are read off the same chain. Long because the two
+derivations and the closed-form inverse position belong together until the closed form is only
+rrbot's (the any-arm work splits them).
 """
 
 from __future__ import annotations

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -85,6 +86,15 @@ class RobotModel:
     def position_upper(self) -> tuple[float, ...]:
         """Upper position limits, +inf where a joint has none."""
         return tuple(math.inf if j.upper is None else j.upper for j in self.joints)
+
+    def outside_limits(self, q: Sequence[float]) -> str | None:
+        """Why a configuration is outside the joints' position limits, or None when it is not."""
+        for joint, value, low, high in zip(
+            self.joints, q, self.position_lower, self.position_upper, strict=True
+        ):
+            if not low <= value <= high:
+                return f"{joint.name} = {value} is outside its limits [{low}, {high}]"
+        return None
 
     @property
     def velocity_limits(self) -> tuple[float, ...]:

@@ -50,7 +50,9 @@ def request_body(arguments: list[str]) -> bytes:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("key", help="the queryable below the namespace, e.g. kinematics/jacobian")
     parser.add_argument("body", nargs="*", help="FIELD=VALUE pairs, or one JSON object")
-    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait (default: 5)")
+    parser.add_argument(
+        "--timeout-s", type=float, default=5.0, help="seconds to wait (default: %(default)s)"
+    )
     add_zenoh_arguments(parser)
 
 
@@ -60,10 +62,10 @@ def main(args: argparse.Namespace) -> int:
     with open_session(options) as session:
         try:
             wait_for_services(
-                session, options.namespace, [args.key.split("/")[0]], timeout_s=args.timeout
+                session, options.namespace, [args.key.split("/")[0]], timeout_s=args.timeout_s
             )
             ok, reply = call_raw(
-                session, f"{options.namespace}/{args.key}", body, timeout_s=args.timeout
+                session, f"{options.namespace}/{args.key}", body, timeout_s=args.timeout_s
             )
         except (NoReply, TimeoutError) as error:
             print(f"velkin call: {error}", file=sys.stderr)

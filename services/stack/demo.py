@@ -25,8 +25,9 @@ from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
 from velkin.schemas import sim
 from velkin.schemas.sim import CLOCKS, Clock
+from velkin.stack.figures import ScenarioConfig, Task3Figures
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.stack.scenario import ScenarioConfig, Task3Figures, run_task3
+from velkin.stack.scenario import run_task3
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session

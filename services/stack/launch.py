@@ -16,11 +16,11 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Self
+from typing import IO
 
 import zenoh
 
+from velkin.process import Closable
 from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions
 
@@ -75,7 +75,7 @@ def stop_process(process: subprocess.Popen[bytes], *, grace_s: float = 5.0) -> i
     return process.wait()
 
 
-class Stack:
+class Stack(Closable):
     """velkin processes started together and stopped together, last started first stopped."""
 
     def __init__(self, options: ZenohOptions, *, log_dir: Path | None = None) -> None:
@@ -141,15 +141,7 @@ class Stack:
         self.children.clear()
         return codes
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        kind: type[BaseException] | None,
-        value: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def close(self) -> None:
         self.stop()
 
 

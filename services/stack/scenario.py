@@ -15,38 +15,23 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from typing import Any
 
 import msgspec
-import numpy as np
 import zenoh
 
 from velkin.controller.limits import Limits
 from velkin.process import numbers
-from velkin.robot.kinematics import Kinematics, default_kinematics
-from velkin.robot.model import START_POSITION
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import Message, decode
+from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
 from velkin.transport.rpc import call, wait_for_services
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 
 Progress = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class ScenarioConfig:
-    """The Task 3 run."""
-
-    start_q: tuple[float, float, float] = START_POSITION
-    velocity: tuple[float, float, float] = (0.0, 0.2, 0.0)
-    rest_before_s: float = 1.0  # at rest before the command (simulation time)
-    settle_s: float = 0.5  # the RMS window starts this long after the command
-    max_run_s: float = 8.0  # give up waiting for rest this long after the command
-    rest_speed: float = 1e-3  # rad/s or m/s: below this on every joint the arm is at rest...
-    rest_hold_s: float = 0.2  # ...for this long
-    wall_timeout_s: float = 300.0  # a stack that stops answering fails the run
 
 
 class Collector:
@@ -99,105 +84,6 @@ class Collector:
         return self.states[-1].sim_time_s if self.states else -math.inf
 
 
-@dataclass(frozen=True)
-class Task3Figures:
-    """What the run measured (mm/s and mm for readability; the window in simulation seconds)."""
-
-    profile: str
-    command_time_s: float
-    window_start_s: float
-    window_end_s: float
-    rms_error_x_mm_s: float
-    rms_error_y_mm_s: float
-    rms_error_mm_s: float  # of the whole tracking error vector (x, y, z)
-    rest_max_speed_mm_s: float  # tool speed at rest before the command
-    joint3_max_deviation_mm: float  # from its height at the command, over the whole run
-    max_joint_speed_ratio: float  # max |qdot_i| / velocity limit_i over the run
-    came_to_rest: bool
-    final_manipulability: float
-    final_joint_speeds: list[float]
-    reported_singular: bool
-    final_limiters: list[str]
-    states: int
-    seq_gaps: int
-    run_s: float = field(default=0.0)
-
-    def table(self) -> str:
-        """The figures as aligned lines."""
-        rows = [
-            ("profile", self.profile),
-            ("window (s after start)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
-            ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
-            ("vy RMS error (mm/s)", f"{self.rms_error_y_mm_s:.3f}"),
-            ("speed at rest before command (mm/s)", f"{self.rest_max_speed_mm_s:.4f}"),
-            ("joint 3 max deviation (mm)", f"{self.joint3_max_deviation_mm:.4f}"),
-            ("max |qdot| / limit", f"{self.max_joint_speed_ratio:.3f}"),
-            ("came to rest", str(self.came_to_rest)),
-            ("final manipulability", f"{self.final_manipulability:.4f}"),
-            ("status singular / limiters", f"{self.reported_singular} {self.final_limiters}"),
-            ("joint states (seq gaps)", f"{self.states} ({self.seq_gaps})"),
-        ]
-        width = max(len(name) for name, _ in rows)
-        return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
-
-
-def task3_figures(
-    states: list[sim.JointState],
-    references: list[control.ControllerReference],
-    *,
-    config: ScenarioConfig,
-    limits: Limits,
-    profile: str,
-    status: control.StatusReply | None = None,
-    kinematics: Kinematics | None = None,
-) -> Task3Figures:
-    """The figures of a run, from the messages it published (a pure function: tests call it)."""
-    kinematics = kinematics or default_kinematics()
-    command_time = next(r.sim_time_s for r in references if r.mode == "end_effector_velocity")
-    t = np.array([s.sim_time_s for s in states])
-    q = np.array([s.position for s in states])
-    qdot = np.array([s.velocity for s in states])
-    tool = kinematics.forward_velocity(q, qdot)[:, :3]
-    w = kinematics.manipulability(q)
-    after = t >= command_time
-    slow = np.flatnonzero(after & (w < limits.slowdown_manipulability))
-    window_end = float(t[slow[0]]) if slow.size else float(t[-1])
-    window = (t >= command_time + config.settle_s) & (t < window_end)
-    error = tool[window] - np.array(config.velocity)
-    rest = (t >= command_time - config.rest_before_s + 0.2) & (t < command_time)
-    at_command = q[np.searchsorted(t, command_time)]
-    seqs = np.array([s.seq for s in states])
-    final_speeds = np.abs(qdot[-1])
-    return Task3Figures(
-        profile=profile,
-        command_time_s=float(command_time),
-        window_start_s=float(command_time + config.settle_s - t[0]),
-        window_end_s=float(window_end - t[0]),
-        rms_error_x_mm_s=float(np.sqrt(np.mean(error[:, 0] ** 2)) * 1e3)
-        if error.size
-        else math.nan,
-        rms_error_y_mm_s=float(np.sqrt(np.mean(error[:, 1] ** 2)) * 1e3)
-        if error.size
-        else math.nan,
-        rms_error_mm_s=float(np.sqrt(np.mean(np.sum(error**2, axis=1))) * 1e3)
-        if error.size
-        else math.nan,
-        rest_max_speed_mm_s=float(np.max(np.linalg.norm(tool[rest], axis=1)) * 1e3)
-        if rest.any()
-        else math.nan,
-        joint3_max_deviation_mm=float(np.max(np.abs(q[:, 2] - at_command[2])) * 1e3),
-        max_joint_speed_ratio=float(np.max(np.abs(qdot) / np.array(limits.velocity))),
-        came_to_rest=bool(np.all(final_speeds < config.rest_speed)),
-        final_manipulability=float(w[-1]),
-        final_joint_speeds=final_speeds.tolist(),
-        reported_singular=bool(status.singular) if status else False,
-        final_limiters=list(status.limiters) if status else [],
-        states=len(states),
-        seq_gaps=int(np.sum(np.diff(seqs) != 1)),
-        run_s=float(t[-1] - command_time),
-    )
-
-
 def _at_rest(collector: Collector, config: ScenarioConfig, since_s: float) -> bool:
     """Every joint slower than rest_speed for the last rest_hold_s, after since_s."""
     states = collector.states
@@ -212,6 +98,42 @@ def _at_rest(collector: Collector, config: ScenarioConfig, since_s: float) -> bo
     return False
 
 
+def _command_velocity(
+    session: zenoh.Session,
+    namespace: str,
+    velocity: tuple[float, ...],
+    collector: Collector,
+) -> float:
+    """Command the tool's velocity; the simulation time it was commanded at."""
+    vx, vy, vz = velocity
+    call(
+        session,
+        namespace,
+        control.END_EFFECTOR_VELOCITY,
+        control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz),
+    )
+    return collector.sim_time_s
+
+
+def _finished_after(
+    commanded: float, collector: Collector, config: ScenarioConfig, say: Progress
+) -> Callable[[], bool]:
+    """Whether the run is over (at rest, or out of time), saying how far it is each second."""
+    last_report = [commanded]
+
+    def finished() -> bool:
+        now = collector.sim_time_s
+        if now - last_report[0] >= 1.0:
+            last_report[0] = now
+            say(f"t = {now - commanded:.1f} s after the command")
+        moving_for = now - commanded
+        return moving_for >= config.max_run_s or (
+            moving_for > config.settle_s and _at_rest(collector, config, commanded)
+        )
+
+    return finished
+
+
 def run_task3(
     session: zenoh.Session,
     namespace: str,
@@ -220,7 +142,7 @@ def run_task3(
     progress: Progress | None = None,
 ) -> Task3Figures:
     """Run Task 3 on the stack under `namespace` and measure it."""
-    say = progress or (lambda text: None)
+    say = progress or (lambda _text: None)
     wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
     collector = Collector(session, namespace)
     call(session, namespace, control.STOP, control.StopRequest())
@@ -236,27 +158,9 @@ def run_task3(
         lambda: collector.sim_time_s >= start + config.rest_before_s,
         timeout_s=config.wall_timeout_s,
     )
-    vx, vy, vz = config.velocity
-    call(
-        session,
-        namespace,
-        control.END_EFFECTOR_VELOCITY,
-        control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz),
-    )
-    commanded = collector.sim_time_s
+    commanded = _command_velocity(session, namespace, config.velocity, collector)
     say(f"commanded v = {list(config.velocity)} m/s at t = {commanded:.3f} s")
-    last_report = [commanded]
-
-    def finished() -> bool:
-        now = collector.sim_time_s
-        if now - last_report[0] >= 1.0:
-            last_report[0] = now
-            say(f"t = {now - commanded:.1f} s after the command")
-        moving_for = now - commanded
-        return moving_for >= config.max_run_s or (
-            moving_for > config.settle_s and _at_rest(collector, config, commanded)
-        )
-
+    finished = _finished_after(commanded, collector, config, say)
     collector.wait_for(finished, timeout_s=config.wall_timeout_s)
     status = call(session, namespace, control.STATUS, control.StatusRequest())
     gains = call(session, namespace, control.GAINS, control.GainsRequest())

@@ -13,11 +13,13 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
 import msgspec
 import zenoh
 
+from velkin.process import StartupError
 from velkin.schemas.base import (
     MAX_REQUEST_BYTES,
     Endpoint,
@@ -28,7 +30,8 @@ from velkin.schemas.base import (
     alive_pattern,
     decode,
     encode,
-    service_of_alive_key,
+    is_json,
+    parse_alive_key,
 )
 from velkin.schemas.trace import ServiceCall
 
@@ -36,7 +39,9 @@ log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
 Q = TypeVar("Q", bound=Request)
 R = TypeVar("R", bound=Message)
-TRACE_REQUEST_LIMIT_BYTES = 64 * 1024
+TRACE_REQUEST_LIMIT_BYTES = 64 * 1024  # larger requests and replies are traced by size only
+#: Requests larger than this (batches) are answered on a background thread.
+BACKGROUND_REQUEST_BYTES = 16 * 1024
 
 
 class ServiceError(Exception):
@@ -45,6 +50,10 @@ class ServiceError(Exception):
 
 class RemoteError(Exception):
     """The service answered with an error reply."""
+
+
+class AlreadyRunning(StartupError):
+    """Another instance of a service that must be the only one runs under the namespace."""
 
 
 class NoReply(TimeoutError):
@@ -60,41 +69,57 @@ def decode_request(data: bytes, kind: type[Q]) -> Q:
     except msgspec.ValidationError as error:
         raise ServiceError(f"invalid request: {error}") from None
     except msgspec.DecodeError as error:
-        raise ServiceError(f"request is not a JSON object: {error}") from None
+        raise ServiceError(
+            f"request is not valid JSON (NaN and Infinity are not JSON numbers): {error}"
+        ) from None
 
 
 def _raw_for_trace(data: bytes) -> msgspec.Raw:
     if len(data) > TRACE_REQUEST_LIMIT_BYTES:
         return msgspec.Raw(msgspec.json.encode(f"<{len(data)} bytes, not kept>"))
-    try:
-        msgspec.json.decode(data or b"{}")
+    if is_json(data or b"{}"):
         return msgspec.Raw(data or b"{}")
-    except msgspec.DecodeError:
-        return msgspec.Raw(msgspec.json.encode(f"<not JSON: {data[:200]!r}>"))
+    return msgspec.Raw(msgspec.json.encode(f"<not JSON: {data[:200]!r}>"))
 
 
 class Service:
     """The queryables of one service process, and its liveliness token."""
 
-    def __init__(self, session: zenoh.Session, namespace: str, name: str) -> None:
+    def __init__(
+        self, session: zenoh.Session, namespace: str, name: str, *, unique: bool = True
+    ) -> None:
         self.session = session
         self.namespace = namespace
         self.name = name
+        self.unique = unique  # a second instance under the namespace refuses to start
+        self.session_id = str(session.info.zid())
+        self.wildcard_queries = 0  # queries on a wildcard, not answered by actuating queryables
         self._declared: list[Any] = []
         self._sequence = itertools.count()
         self._token: zenoh.LivelinessToken | None = None
         self.calls_served = 0
         self._lock = threading.Lock()
+        self._background = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"{name}-batch")
+        if unique and (others := self.other_instances()):  # before serving anything
+            raise AlreadyRunning(
+                f"a {name} already runs under {namespace}/ (Zenoh session "
+                f"{', '.join(others)}): stop it first, or use another --namespace"
+            )
 
     def serve(self, endpoint: Endpoint[Q, R], handler: Callable[[Q], R]) -> None:
-        """Answer `endpoint` with `handler`, which returns a reply or raises ServiceError."""
+        """Answer `endpoint` with `handler`, which returns a reply or raises ServiceError.
+
+        A large request (a batch) is answered on the service's one background thread, so that a
+        1 MiB batch of Jacobians queues behind other batches and never in front of the small
+        queries the control loop makes every period.
+        """
         tracer = self.session.declare_publisher(
             endpoint.trace_key_in(self.namespace), encoding=JSON
         )
+        exact_key = endpoint.key_in(self.namespace)
 
-        def on_query(query: zenoh.Query) -> None:
+        def respond(query: zenoh.Query, data: bytes) -> None:
             started = time.perf_counter()
-            data = query.payload.to_bytes() if query.payload is not None else b""
             with query:
                 error, body = self._answer(endpoint, handler, data)
                 if error is None:
@@ -107,7 +132,7 @@ class Service:
                 service=endpoint.service,
                 query=endpoint.query,
                 request=_raw_for_trace(data),
-                reply=msgspec.Raw(body if error is None else b"null"),
+                reply=_raw_for_trace(body) if error is None else msgspec.Raw(b"null"),
                 error=error,
                 duration_s=time.perf_counter() - started,
             )
@@ -115,10 +140,18 @@ class Service:
                 self.calls_served += 1
             tracer.put(encode(call))
 
-        self._declared += [
-            tracer,
-            self.session.declare_queryable(endpoint.key_in(self.namespace), on_query),
-        ]
+        def on_query(query: zenoh.Query) -> None:
+            if endpoint.actuates and str(query.key_expr) != exact_key:
+                with query, self._lock:  # drop it unanswered: only an exact key commands
+                    self.wildcard_queries += 1
+                return
+            data = query.payload.to_bytes() if query.payload is not None else b""
+            if len(data) > BACKGROUND_REQUEST_BYTES:
+                self._background.submit(respond, query, data)
+            else:
+                respond(query, data)
+
+        self._declared += [tracer, self.session.declare_queryable(exact_key, on_query)]
 
     @staticmethod
     def _answer(
@@ -138,9 +171,35 @@ class Service:
         self._declared.append(declared)
 
     def ready(self) -> None:
-        """Declare the liveliness token NS/alive/<name>: clients wait on it."""
-        self._token = self.session.liveliness().declare_token(alive_key(self.namespace, self.name))
-        log.info("%s ready at %s/%s/**", self.name, self.namespace, self.name)
+        """Declare the liveliness token NS/alive/<name>/<session id>: clients wait on it, and
+        streams from this process are accepted by it. (A unique service has refused to start,
+        when it was made, while another instance held its token.)"""
+        key = alive_key(self.namespace, self.name, self.session_id)
+        self._token = self.session.liveliness().declare_token(key)
+        log.info(
+            "%s ready at %s/%s/** (session %s)",
+            self.name,
+            self.namespace,
+            self.name,
+            self.session_id,
+        )
+
+    def other_instances(self, *, within_s: float = 0.5) -> list[str]:
+        """The session ids of other live instances of this service. A session that has just
+        opened does not know every token yet (a liveliness query a few ms after opening found
+        nothing in most tries here, one ~7 ms later found it): ask again for `within_s`."""
+        pattern = alive_pattern(self.namespace, self.name)
+        deadline = time.monotonic() + within_s
+        while True:
+            found = []
+            for reply in self.session.liveliness().get(pattern, timeout=0.1):
+                if reply.ok is not None:
+                    _, source = parse_alive_key(str(reply.ok.key_expr), self.namespace)
+                    if source != self.session_id:
+                        found.append(source or "unknown")
+            if found or time.monotonic() >= deadline:
+                return found
+            time.sleep(0.01)
 
 
 def call_raw(
@@ -195,7 +254,7 @@ def wait_for_services(
     while missing:
         for reply in session.liveliness().get(alive_pattern(namespace), timeout=0.5):
             if reply.ok is not None:
-                missing.discard(service_of_alive_key(str(reply.ok.key_expr)))
+                missing.discard(parse_alive_key(str(reply.ok.key_expr), namespace)[0])
         if not missing:
             return
         if time.monotonic() > deadline:

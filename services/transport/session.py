@@ -11,15 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, cast, get_args
+from typing import Literal, cast, get_args
 
 import zenoh
 
-from velkin.schemas.base import DEFAULT_NAMESPACE
+from velkin.schemas.base import DEFAULT_NAMESPACE, MAX_MESSAGE_BYTES
 
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
@@ -76,6 +74,7 @@ class ZenohOptions:
         if self.connect:
             config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         self._secure(config)
+        _limit_message_size(config)
         return config
 
     def _secure(self, config: zenoh.Config) -> None:
@@ -110,6 +109,14 @@ class ZenohOptions:
         if self.user is not None and self.password_file is not None:
             flags += ["--user", self.user, "--password-file", str(self.password_file)]
         return flags
+
+
+def _limit_message_size(config: zenoh.Config) -> None:
+    """The transport's message-size limit: velkin's, unless a config file sets a smaller one."""
+    key = "transport/link/rx/max_message_size"
+    configured = json.loads(config.get_json(key) or "null")
+    if not isinstance(configured, int) or configured > MAX_MESSAGE_BYTES:
+        config.insert_json5(key, str(MAX_MESSAGE_BYTES))
 
 
 def _read(path: Path, what: str) -> str:
@@ -215,41 +222,6 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
         user=args.user,
         password_file=args.password_file,
     )
-
-
-def declare_stream_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
-    """A publisher for the control loop's streams (states, efforts, references): JSON, sent at
-    once (express), and blocking rather than dropping when a link is congested."""
-    return session.declare_publisher(
-        key,
-        encoding=zenoh.Encoding.APPLICATION_JSON,
-        congestion_control=zenoh.CongestionControl.BLOCK,
-        express=True,
-    )
-
-
-def wait_for_subscribers(publishers: Iterable[zenoh.Publisher], timeout_s: float) -> int:
-    """Wait until each publisher's session knows of a subscriber for it, or timeout_s passes;
-    how many have one.
-
-    A session routes a publication only to the subscribers it has learned of, and it learns of
-    them asynchronously: a message put right after the session opens can go nowhere although its
-    subscriber was declared long before (a recorder missed the first joint state this way on a
-    loaded 2-core machine). A stream's first message waits here.
-    """
-    pending = list(publishers)
-    total, deadline = len(pending), time.monotonic() + timeout_s
-    while pending:
-        pending = [p for p in pending if not _has_subscriber(p)]
-        if not pending or time.monotonic() >= deadline:
-            break
-        time.sleep(0.002)
-    return total - len(pending)
-
-
-def _has_subscriber(publisher: zenoh.Publisher) -> bool:
-    status: Any = publisher.matching_status  # a MatchingStatus (zenoh 1.10's stub says bool)
-    return bool(getattr(status, "matching", status))
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:

@@ -70,6 +70,19 @@ def _save(figure: Figure, axes: list[Axes], path: Path) -> Path:
     return path
 
 
+def _reference_against_actual(
+    data: dict[str, NDArray[np.float64]], series: str, labels: list[str], title: str, path: Path
+) -> Path:
+    """One panel per component: the reference (`ref_<series>`) over the actual (`<series>`)."""
+    figure, axes = _figure(len(labels), title)
+    for i, axis in enumerate(axes):
+        axis.plot(data["ref_t"], data[f"ref_{series}"][:, i], label="reference", linewidth=1.5)
+        axis.plot(data["t"], data[series][:, i], label="actual", linewidth=0.8)
+        axis.set_ylabel(labels[i])
+        axis.legend(loc="upper right")
+    return _save(figure, axes, path)
+
+
 def plot_run(run: Run, output_dir: Path) -> list[Path]:
     """Write the four figures; their paths."""
     if not run.states:
@@ -79,21 +92,24 @@ def plot_run(run: Run, output_dir: Path) -> list[Path]:
     names = default_kinematics().model.joint_names
     written = []
 
-    figure, axes = _figure(3, "Joint velocities: reference against actual")
-    for i, axis in enumerate(axes):
-        axis.plot(data["ref_t"], data["ref_qdot"][:, i], label="reference", linewidth=1.5)
-        axis.plot(data["t"], data["qdot"][:, i], label="actual", linewidth=0.8)
-        axis.set_ylabel(f"{names[i]} ({UNITS[i]})")
-        axis.legend(loc="upper right")
-    written.append(_save(figure, axes, output_dir / "joint_velocities.png"))
-
-    figure, axes = _figure(3, "Tool velocity: reference against actual")
-    for i, axis in enumerate(axes):
-        axis.plot(data["ref_t"], data["ref_tool"][:, i], label="reference", linewidth=1.5)
-        axis.plot(data["t"], data["tool"][:, i], label="actual", linewidth=0.8)
-        axis.set_ylabel(f"v{'xyz'[i]} (m/s)")
-        axis.legend(loc="upper right")
-    written.append(_save(figure, axes, output_dir / "tool_velocity.png"))
+    written.append(
+        _reference_against_actual(
+            data,
+            "qdot",
+            [f"{name} ({unit})" for name, unit in zip(names, UNITS, strict=True)],
+            "Joint velocities: reference against actual",
+            output_dir / "joint_velocities.png",
+        )
+    )
+    written.append(
+        _reference_against_actual(
+            data,
+            "tool",
+            [f"v{axis} (m/s)" for axis in "xyz"],
+            "Tool velocity: reference against actual",
+            output_dir / "tool_velocity.png",
+        )
+    )
 
     figure, axes = _figure(2, "Tracking error")
     reference_at_states = np.array(

@@ -1,6 +1,6 @@
 """`velkin view`: stream a run to Rerun, live over Zenoh or from a recording.
 
-Sinks (any number): --spawn (start a Rerun viewer), --connect URL (a running viewer, e.g.
+Sinks (any number): --spawn (start a Rerun viewer), --connect-viewer URL (a running viewer, e.g.
 rerun+http://127.0.0.1:9876/proxy), --serve (a gRPC server on 127.0.0.1:--serve-port),
 --save FILE.rrd. Live, it subscribes like the recorder and logs in batches from one thread; it
 never slows the control loop (when it cannot keep up it drops the oldest frames, and says so).
@@ -191,7 +191,7 @@ def run(config: ViewerConfig, options: ZenohOptions, stop: threading.Event) -> V
     live = LiveView(logger, config)
     with open_session(options) as session:
         live.subscribe(session, namespace)
-        service = Service(session, namespace, "viewer")
+        service = Service(session, namespace, "viewer", unique=False)
         service.serve(VIEWER_STATUS, lambda _: live.status())
         service.ready()
         log.info("viewing %s/ on %s", namespace, ", ".join(config.describe()))

@@ -1,0 +1,128 @@
+"""The figures of a Task 3 run, computed from the messages it published: a pure function that
+the scenario, the demo and the tests share."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from velkin.controller.limits import Limits
+from velkin.robot.kinematics import Kinematics, default_kinematics
+from velkin.robot.model import START_POSITION
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """The Task 3 run."""
+
+    start_q: tuple[float, float, float] = START_POSITION
+    velocity: tuple[float, float, float] = (0.0, 0.2, 0.0)
+    rest_before_s: float = 1.0  # at rest before the command (simulation time)
+    settle_s: float = 0.5  # the RMS window starts this long after the command
+    max_run_s: float = 8.0  # give up waiting for rest this long after the command
+    rest_speed: float = 1e-3  # rad/s or m/s: below this on every joint the arm is at rest...
+    rest_hold_s: float = 0.2  # ...for this long
+    wall_timeout_s: float = 300.0  # a stack that stops answering fails the run
+
+
+@dataclass(frozen=True)
+class Task3Figures:
+    """What the run measured (mm/s and mm for readability; the window in simulation seconds)."""
+
+    profile: str
+    command_time_s: float
+    window_start_s: float
+    window_end_s: float
+    rms_error_x_mm_s: float
+    rms_error_y_mm_s: float
+    rms_error_mm_s: float  # of the whole tracking error vector (x, y, z)
+    rest_max_speed_mm_s: float  # tool speed at rest before the command
+    joint3_max_deviation_mm: float  # from its height at the command, over the whole run
+    max_joint_speed_ratio: float  # max |qdot_i| / velocity limit_i over the run
+    came_to_rest: bool
+    final_manipulability: float
+    final_joint_speeds: list[float]
+    reported_singular: bool
+    final_limiters: list[str]
+    states: int
+    seq_gaps: int
+    run_s: float = field(default=0.0)
+
+    def table(self) -> str:
+        """The figures as aligned lines."""
+        rows = [
+            ("profile", self.profile),
+            ("window (s after start)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
+            ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
+            ("vy RMS error (mm/s)", f"{self.rms_error_y_mm_s:.3f}"),
+            ("speed at rest before command (mm/s)", f"{self.rest_max_speed_mm_s:.4f}"),
+            ("joint 3 max deviation (mm)", f"{self.joint3_max_deviation_mm:.4f}"),
+            ("max |qdot| / limit", f"{self.max_joint_speed_ratio:.3f}"),
+            ("came to rest", str(self.came_to_rest)),
+            ("final manipulability", f"{self.final_manipulability:.4f}"),
+            ("status singular / limiters", f"{self.reported_singular} {self.final_limiters}"),
+            ("joint states (seq gaps)", f"{self.states} ({self.seq_gaps})"),
+        ]
+        width = max(len(name) for name, _ in rows)
+        return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def task3_figures(
+    states: list[sim.JointState],
+    references: list[control.ControllerReference],
+    *,
+    config: ScenarioConfig,
+    limits: Limits,
+    profile: str,
+    status: control.StatusReply | None = None,
+    kinematics: Kinematics | None = None,
+) -> Task3Figures:
+    """The figures of a run, from the messages it published (a pure function: tests call it)."""
+    kinematics = kinematics or default_kinematics()
+    command_time = next(r.sim_time_s for r in references if r.mode == "end_effector_velocity")
+    t = np.array([s.sim_time_s for s in states])
+    q = np.array([s.position for s in states])
+    qdot = np.array([s.velocity for s in states])
+    tool = kinematics.forward_velocity(q, qdot)[:, :3]
+    w = kinematics.manipulability(q)
+    after = t >= command_time
+    slow = np.flatnonzero(after & (w < limits.slowdown_manipulability))
+    window_end = float(t[slow[0]]) if slow.size else float(t[-1])
+    window = (t >= command_time + config.settle_s) & (t < window_end)
+    error = tool[window] - np.array(config.velocity)
+    rest = (t >= command_time - config.rest_before_s + 0.2) & (t < command_time)
+    at_command = q[np.searchsorted(t, command_time)]
+    seqs = np.array([s.seq for s in states])
+    final_speeds = np.abs(qdot[-1])
+    return Task3Figures(
+        profile=profile,
+        command_time_s=float(command_time),
+        window_start_s=float(command_time + config.settle_s - t[0]),
+        window_end_s=float(window_end - t[0]),
+        rms_error_x_mm_s=_rms_mm_s(error[:, 0]),
+        rms_error_y_mm_s=_rms_mm_s(error[:, 1]),
+        rms_error_mm_s=_rms_mm_s(np.linalg.norm(error, axis=1)),
+        rest_max_speed_mm_s=float(np.max(np.linalg.norm(tool[rest], axis=1)) * 1e3)
+        if rest.any()
+        else math.nan,
+        joint3_max_deviation_mm=float(np.max(np.abs(q[:, 2] - at_command[2])) * 1e3),
+        max_joint_speed_ratio=float(np.max(np.abs(qdot) / np.array(limits.velocity))),
+        came_to_rest=bool(np.all(final_speeds < config.rest_speed)),
+        final_manipulability=float(w[-1]),
+        final_joint_speeds=final_speeds.tolist(),
+        reported_singular=bool(status.singular) if status else False,
+        final_limiters=list(status.limiters) if status else [],
+        states=len(states),
+        seq_gaps=int(np.sum(np.diff(seqs) != 1)),
+        run_s=float(t[-1] - command_time),
+    )
+
+
+def _rms_mm_s(values: NDArray[np.float64]) -> float:
+    """RMS of speeds in m/s, in mm/s; NaN for none."""
+    return float(np.sqrt(np.mean(values**2)) * 1e3) if values.size else math.nan

@@ -1,0 +1,121 @@
+"""The control loop's streams (joint states, efforts, references) and who may send them.
+
+A stream is sent at once (express) and, by default, dropped rather than queued when a link is
+congested: a frozen recorder or viewer must never hold up the simulator or the controller (with
+blocking congestion control a SIGSTOPped recorder stalled the efforts after ~6 s and held the arm).
+Each sample carries, as its attachment, the Zenoh session id of the process that sent it, and a
+consumer accepts a stream only from the live instance of the service it must come from, as the
+service's liveliness token `NS/alive/<service>/<session id>` says: one forged joint state with a
+huge `seq` silenced the controller for good before. (Against a deliberate attacker the answer is
+access control; this keeps strays, replays and a second simulator out.)
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable
+from typing import Any
+
+import zenoh
+
+from velkin.schemas.base import alive_pattern, parse_alive_key
+
+
+def session_id(session: zenoh.Session) -> str:
+    """The session's Zenoh id, as the attachment of its stream samples and in its tokens."""
+    return str(session.info.zid())
+
+
+class StreamPublisher:
+    """A publisher of one stream, attaching the sending session's id to every sample."""
+
+    def __init__(self, session: zenoh.Session, key: str, *, block: bool = False) -> None:
+        self.publisher = session.declare_publisher(
+            key,
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            congestion_control=zenoh.CongestionControl.BLOCK
+            if block
+            else zenoh.CongestionControl.DROP,
+            express=True,
+        )
+        self.source = session_id(session).encode()
+
+    def put(self, payload: bytes) -> None:
+        self.publisher.put(payload, attachment=self.source)
+
+    def has_subscriber(self) -> bool:
+        status: Any = self.publisher.matching_status  # a MatchingStatus (1.10's stub says bool)
+        return bool(getattr(status, "matching", status))
+
+
+def declare_stream_publisher(
+    session: zenoh.Session, key: str, *, block: bool = False
+) -> StreamPublisher:
+    """A stream publisher; `block` only where losing a sample is worse than waiting (replay)."""
+    return StreamPublisher(session, key, block=block)
+
+
+def wait_for_subscribers(publishers: Iterable[StreamPublisher], timeout_s: float) -> int:
+    """Wait until each publisher's session knows of a subscriber for it, or timeout_s passes;
+    how many have one.
+
+    A session routes a publication only to the subscribers it has learned of, and it learns of
+    them asynchronously: a message put right after the session opens can go nowhere although its
+    subscriber was declared long before (a recorder missed the first joint state this way on a
+    loaded 2-core machine). A stream's first message waits here.
+    """
+    pending = list(publishers)
+    total, deadline = len(pending), time.monotonic() + timeout_s
+    while pending:
+        pending = [p for p in pending if not p.has_subscriber()]
+        if not pending or time.monotonic() >= deadline:
+            break
+        time.sleep(0.002)
+    return total - len(pending)
+
+
+def sample_source(sample: zenoh.Sample) -> str | None:
+    """The session id a stream sample says it came from, if it says."""
+    attachment = sample.attachment
+    if attachment is None:
+        return None
+    return attachment.to_bytes().decode("utf-8", "replace")
+
+
+def reply_source(reply: zenoh.Reply) -> str | None:
+    """The session id of the process that answered a query."""
+    replier = reply.replier_id
+    return None if replier is None else str(replier.zid)
+
+
+class LiveSources:
+    """The session ids of the live instances of one service, from their liveliness tokens."""
+
+    def __init__(self, session: zenoh.Session, namespace: str, service: str) -> None:
+        self.namespace, self.service = namespace, service
+        self._live: set[str] = set()
+        self._lock = threading.Lock()
+        self._subscriber = session.liveliness().declare_subscriber(
+            alive_pattern(namespace, service), self._on_token, history=True
+        )
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        service, source = parse_alive_key(str(sample.key_expr), self.namespace)
+        if service != self.service or source is None:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._live.add(source)
+            else:
+                self._live.discard(source)
+
+    def accepts(self, source: str | None) -> bool:
+        """Whether a sample from `source` comes from a live instance of the service."""
+        with self._lock:
+            return source is not None and source in self._live
+
+    @property
+    def live(self) -> list[str]:
+        with self._lock:
+            return sorted(self._live)
