@@ -42,6 +42,7 @@ class RecorderStatus(Message, kw_only=True):
     queued_bytes: int = 0  # samples waiting for the writer, at most queue_limit_bytes
     queue_limit_bytes: int = 0
     error: str | None = None  # the write error that stopped the recording (the process exits)
+    latest_seq: dict[str, int] = msgspec.field(default_factory=dict)  # last written, per stream
 
 
 class ViewerStatusRequest(Request, kw_only=True):

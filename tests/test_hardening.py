@@ -37,7 +37,6 @@ from velkin.schemas.base import encode, parse_alive_key
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import Stack, velkin_command
 from velkin.stack.local_loop import LibraryKinematics
-from velkin.stack.scenario import Collector
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call, wait_for_services
 from velkin.transport.session import open_session
@@ -265,30 +264,33 @@ def test_a_message_over_the_size_limit_is_refused_by_the_transport(
 def test_a_batch_of_jacobians_does_not_hold_up_the_tool(
     attacked: tuple[Stack, UpConfig], session: zenoh.Session
 ) -> None:
+    """Small queries (the controller's, every period) are answered while a 1 MiB batch is being
+    computed, not after it: told by the order of the replies, whatever the machine's load."""
     _, up = attacked
     ns = up.namespace
     call(session, ns, control.STOP, control.StopRequest())
     call(session, ns, sim.RESET, sim.ResetRequest(q=[0.0, 1.2, 1.0], qdot=[0.0] * 3))
-    collector = Collector(session, ns)
     command = control.EndEffectorVelocityCommand(vx=-0.02, vy=0.0, vz=0.0)
     call(session, ns, control.END_EFFECTOR_VELOCITY, command)
-    collector.wait_for(lambda: len(collector.states) > 300, timeout_s=30)
-    failures = call(session, ns, control.STATUS, control.StatusRequest()).loop.kinematics_failures
     batch = msgspec.json.encode({"q": [[0.3, 1.2, 1.0]] * 30_000})  # just under 1 MiB
-    done = threading.Event()
+    small = msgspec.json.encode({"q": [0.3, 1.2, 1.0]})
+    answered: list[str] = []
 
-    def ask_batches() -> None:
-        for _ in range(4):
-            list(session.get(kinematics.JACOBIAN.key_in(ns), payload=batch, timeout=30.0))
-        done.set()
+    def ask(payload: bytes, name: str) -> None:
+        replies = list(session.get(kinematics.JACOBIAN.key_in(ns), payload=payload, timeout=60))
+        assert [r for r in replies if r.ok is not None], f"the {name} query was answered"
+        answered.append(name)
 
-    asker = threading.Thread(target=ask_batches)
-    asker.start()
-    asker.join(timeout=120)
-    assert done.is_set()
-    collector.collect()
+    for _ in range(3):
+        answered.clear()
+        asker = threading.Thread(target=ask, args=(batch, "batch"))
+        asker.start()
+        time.sleep(0.05)  # the batch has reached the service and is being computed
+        ask(small, "small")
+        asker.join(timeout=120)
+        assert answered == ["small", "batch"], "the small query waited for the batch"
     status = call(session, ns, control.STATUS, control.StatusRequest())
-    assert status.loop.kinematics_failures == failures, "no period went without its inversion"
+    assert status.mode == "end_effector_velocity"
     assert status.halted_because is None
 
 

@@ -18,7 +18,7 @@ import zenoh
 from mcap.reader import make_reader
 from stacks import start_observed_stack, stop_first
 
-from velkin.recording.mcap_io import DROPPED_METADATA, GAPS_METADATA, recover
+from velkin.recording.mcap_io import DROPPED_METADATA, GAPS_METADATA, recover, topic_for_key
 from velkin.recording.sink import McapSink, SampleQueue
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -30,11 +30,14 @@ from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import declare_stream_publisher, wait_for_subscribers
 
 STREAMS = ("/rrbot/sim/joint_states", "/rrbot/sim/effort", "/rrbot/controller/reference")
-FREEZE_S = 8.0
+#: Past Zenoh's 10 s lease, so that the frozen recorder's link is closed under it: as a peer, it
+#: then never got the simulator's joint states again (2 runs in 3); as a client of the router it
+#: gets every stream back (every run since).
+FREEZE_S = 12.0
 #: Enough traffic to overflow the sockets of a frozen reader (~5.6 MB a link here; 16,000 periods
-#: are ~10 MB on the controller's link). Past Zenoh's 10 s lease its links close: losses for sure.
+#: are ~10 MB on the controller's link).
 FREEZE_PERIODS = 16_000
-FREEZE_MAX_S = 15.0
+FREEZE_MAX_S = 20.0
 
 
 def child(stack: Stack, name: str) -> Child:
@@ -142,8 +145,8 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
         during, frozen_s = freeze(child(stack, "recorder").process, session, ns)
         resumed_ns = time.time_ns()
         time.sleep(2.0)
-        status = recorder_status(session, ns, timeout_s=10.0)
         last_seq = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest()).seq
+        status = caught_up(session, ns, last_seq)
         codes = stop_first(stack, ["recorder"])
     streams, metadata = file_streams(path)
     recorded_gaps = {t: int(n) for t, n in metadata[GAPS_METADATA].items() if t != "total"}
@@ -165,6 +168,18 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
     for topic in STREAMS:
         assert recorded_gaps[topic] == in_file[topic], f"{topic}: as the file's seqs show"
     assert int(metadata[GAPS_METADATA]["total"]) == sum(recorded_gaps.values())
+
+
+def caught_up(
+    session: zenoh.Session, ns: str, seq: int, *, timeout_s: float = 120.0
+) -> RecorderStatus:
+    """The recorder's status once it has written the joint state `seq` (it drains what the
+    freeze left waiting at its own pace, which a loaded machine slows)."""
+    topic, deadline = topic_for_key(sim.JOINT_STATES.key_in(ns)), time.monotonic() + timeout_s
+    while (status := recorder_status(session, ns, timeout_s=10.0)).latest_seq.get(topic, -1) < seq:
+        assert time.monotonic() < deadline, f"the recorder never caught up: {status}"
+        time.sleep(0.2)
+    return status
 
 
 def recorder_alive(session: zenoh.Session, ns: str) -> bool:

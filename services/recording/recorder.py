@@ -132,6 +132,7 @@ def status_of(sink: McapSink, config: RecorderConfig, started: float) -> Recorde
         queued_bytes=sink.queue.queued_bytes,
         queue_limit_bytes=sink.queue.limit_bytes,
         error=sink.error,
+        latest_seq=sink.gaps.latest,
     )
 
 
@@ -243,7 +244,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.0,
         help="write finished chunks at least this often (default: %(default)s)",
     )
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, default_mode="client")
 
 
 def main(args: argparse.Namespace) -> int:

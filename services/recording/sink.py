@@ -119,6 +119,10 @@ class SeqGaps:
         self.missing: dict[str, int] = {}
         self._last: dict[str, int] = {}
 
+    @property
+    def latest(self) -> dict[str, int]:  # the seq last written per topic: how far it has got
+        return dict(self._last)
+
     def see(self, topic: str, seq: int) -> None:
         last = self._last.get(topic)
         self._last[topic] = seq

@@ -41,7 +41,12 @@ class ZenohOptions:
     """How a process joins the Zenoh network, and under which namespace its keys live."""
 
     namespace: str = DEFAULT_NAMESPACE
-    mode: ZenohMode | None = None  # None: the config file's mode, else peer
+    mode: ZenohMode | None = None  # None: the config file's mode, else default_mode
+    #: Observers (recorder, viewer) are clients of the router unless told otherwise: a peer frozen
+    #: past Zenoh's lease (10 s) loses its direct links to the other peers and, seen here, never
+    #: got the simulator's joint states again while the controller's came back; a client has one
+    #: link, to the router, and connects to it again.
+    default_mode: ZenohMode = "peer"
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config_file: Path | None = None
@@ -54,9 +59,9 @@ class ZenohOptions:
         if self.mode is not None:
             return self.mode
         if self.config_file is not None:
-            mode = json.loads(_file_config(self.config_file).get_json("mode") or '"peer"')
-            return cast(ZenohMode, mode or "peer")
-        return "peer"
+            mode = json.loads(_file_config(self.config_file).get_json("mode") or "null")
+            return cast(ZenohMode, mode or self.default_mode)
+        return self.default_mode
 
     def config(self) -> zenoh.Config:
         """The zenoh.Config these options describe."""
@@ -141,15 +146,21 @@ def default_connect(mode: ZenohMode) -> list[str]:
     return [] if mode == "router" else [DEFAULT_ROUTER_ENDPOINT]
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags every velkin process shares."""
+def add_zenoh_arguments(
+    parser: argparse.ArgumentParser, *, default_mode: ZenohMode = "peer"
+) -> None:
+    """The flags every velkin process shares; observers pass default_mode="client"."""
+    listening = ", listening on loopback only" if default_mode == "peer" else ""
     group = parser.add_argument_group(
         "Zenoh",
         "With none of these, the process joins the router at "
-        f"{DEFAULT_ROUTER_ENDPOINT} as a peer, listening on loopback only, multicast off.",
+        f"{DEFAULT_ROUTER_ENDPOINT} as a {default_mode}{listening}, multicast off.",
     )
     add_namespace_argument(group)
-    group.add_argument("--mode", choices=MODES, help="Zenoh mode (default: peer, or the config's)")
+    parser.set_defaults(default_mode=default_mode)
+    group.add_argument(
+        "--mode", choices=MODES, help=f"Zenoh mode (default: {default_mode}, or the config's)"
+    )
     group.add_argument(
         "--connect",
         action="append",
@@ -216,6 +227,7 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
     return ZenohOptions(
         namespace=check_namespace(args.namespace),
         mode=args.mode,
+        default_mode=getattr(args, "default_mode", "peer"),
         connect=tuple(args.connect),
         listen=tuple(args.listen),
         config_file=args.config,
