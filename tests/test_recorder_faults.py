@@ -30,14 +30,14 @@ from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import declare_stream_publisher, wait_for_subscribers
 
 STREAMS = ("/rrbot/sim/joint_states", "/rrbot/sim/effort", "/rrbot/controller/reference")
-#: Past Zenoh's 10 s lease, so that the frozen recorder's link is closed under it: as a peer, it
-#: then never got the simulator's joint states again (2 runs in 3); as a client of the router it
-#: gets every stream back (every run since).
-FREEZE_S = 12.0
+#: Past Zenoh's default lease (10 s): a recorder that announced it lost its links under the
+#: freeze and then never got the simulator's joint states again (2 runs in 3); the recorder's own
+#: 60 s lease keeps them.
+FREEZE_S = 20.0
 #: Enough traffic to overflow the sockets of a frozen reader (~5.6 MB a link here; 16,000 periods
 #: are ~10 MB on the controller's link).
 FREEZE_PERIODS = 16_000
-FREEZE_MAX_S = 20.0
+FREEZE_MAX_S = 30.0
 
 
 def child(stack: Stack, name: str) -> Child:

@@ -244,7 +244,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.0,
         help="write finished chunks at least this often (default: %(default)s)",
     )
-    add_zenoh_arguments(parser, default_mode="client")
+    add_zenoh_arguments(parser, observer=True)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -21,6 +21,8 @@ from velkin.schemas.base import DEFAULT_NAMESPACE, MAX_MESSAGE_BYTES
 
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
+TX_QUEUE_BATCHES = 16
+OBSERVER_LEASE_S = 60.0
 ZenohMode = Literal["peer", "client", "router"]
 MODES: tuple[ZenohMode, ...] = get_args(ZenohMode)
 ArgumentContainer = argparse.ArgumentParser | argparse._ArgumentGroup
@@ -41,12 +43,12 @@ class ZenohOptions:
     """How a process joins the Zenoh network, and under which namespace its keys live."""
 
     namespace: str = DEFAULT_NAMESPACE
-    mode: ZenohMode | None = None  # None: the config file's mode, else default_mode
-    #: Observers (recorder, viewer) are clients of the router unless told otherwise: a peer frozen
-    #: past Zenoh's lease (10 s) loses its direct links to the other peers and, seen here, never
-    #: got the simulator's joint states again while the controller's came back; a client has one
-    #: link, to the router, and connects to it again.
-    default_mode: ZenohMode = "peer"
+    mode: ZenohMode | None = None  # None: the config file's mode, else peer
+    #: The lease this session announces (None: Zenoh's 10 s): how long the others keep their
+    #: links to it while it is silent. Observers announce OBSERVER_LEASE_S: a recorder frozen
+    #: past 10 s lost its direct links to the other peers and, seen here, never got the
+    #: simulator's joint states again; within its lease every stream comes back.
+    lease_s: float | None = None
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     config_file: Path | None = None
@@ -59,9 +61,9 @@ class ZenohOptions:
         if self.mode is not None:
             return self.mode
         if self.config_file is not None:
-            mode = json.loads(_file_config(self.config_file).get_json("mode") or "null")
-            return cast(ZenohMode, mode or self.default_mode)
-        return self.default_mode
+            mode = json.loads(_file_config(self.config_file).get_json("mode") or '"peer"')
+            return cast(ZenohMode, mode or "peer")
+        return "peer"
 
     def config(self) -> zenoh.Config:
         """The zenoh.Config these options describe."""
@@ -80,6 +82,12 @@ class ZenohOptions:
             config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         self._secure(config)
         _limit_message_size(config)
+        # Zenoh's largest transmit queue (16 batches, of 2 by default) for the priority velkin's
+        # samples go at: the streams are express (a batch a message) and drop on a full queue,
+        # and with 2 a recorder behind the router lost runs of joint states in most tries here.
+        config.insert_json5("transport/link/tx/queue/size/data", str(TX_QUEUE_BATCHES))
+        if self.lease_s is not None:
+            config.insert_json5("transport/link/tx/lease", str(round(self.lease_s * 1000)))
         return config
 
     def _secure(self, config: zenoh.Config) -> None:
@@ -146,21 +154,17 @@ def default_connect(mode: ZenohMode) -> list[str]:
     return [] if mode == "router" else [DEFAULT_ROUTER_ENDPOINT]
 
 
-def add_zenoh_arguments(
-    parser: argparse.ArgumentParser, *, default_mode: ZenohMode = "peer"
-) -> None:
-    """The flags every velkin process shares; observers pass default_mode="client"."""
-    listening = ", listening on loopback only" if default_mode == "peer" else ""
+def add_zenoh_arguments(parser: argparse.ArgumentParser, *, observer: bool = False) -> None:
+    """The flags every velkin process shares; an observer (recorder, viewer) announces a long
+    lease, so that a frozen observer keeps its links (see ZenohOptions.lease_s)."""
     group = parser.add_argument_group(
         "Zenoh",
         "With none of these, the process joins the router at "
-        f"{DEFAULT_ROUTER_ENDPOINT} as a {default_mode}{listening}, multicast off.",
+        f"{DEFAULT_ROUTER_ENDPOINT} as a peer, listening on loopback only, multicast off.",
     )
     add_namespace_argument(group)
-    parser.set_defaults(default_mode=default_mode)
-    group.add_argument(
-        "--mode", choices=MODES, help=f"Zenoh mode (default: {default_mode}, or the config's)"
-    )
+    parser.set_defaults(lease_s=OBSERVER_LEASE_S if observer else None)
+    group.add_argument("--mode", choices=MODES, help="Zenoh mode (default: peer, or the config's)")
     group.add_argument(
         "--connect",
         action="append",
@@ -227,7 +231,7 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
     return ZenohOptions(
         namespace=check_namespace(args.namespace),
         mode=args.mode,
-        default_mode=getattr(args, "default_mode", "peer"),
+        lease_s=getattr(args, "lease_s", None),
         connect=tuple(args.connect),
         listen=tuple(args.listen),
         config_file=args.config,

@@ -234,7 +234,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="convert a recording instead of viewing live",
     )
     add_nice_argument(parser, default=10)
-    add_zenoh_arguments(parser, default_mode="client")
+    add_zenoh_arguments(parser, observer=True)
 
 
 def main(args: argparse.Namespace) -> int:
