@@ -55,8 +55,10 @@ def test_a_changed_urdf_changes_the_kinematics() -> None:
     assert Kinematics(parse_urdf(text)).scara.a1_m == pytest.approx(0.7)
 
 
-def test_a_branching_urdf_is_refused() -> None:
-    text = (
+def test_a_fixed_side_branch_is_passed_by_and_two_leaves_are_ambiguous() -> None:
+    """A link hung off the chain (a camera, a marker) leaves the chain and the tool as they were;
+    a second leaf at the chain's end makes the tool ambiguous, and the error lists both."""
+    branched = (
         urdf_path()
         .read_text()
         .replace(
@@ -65,5 +67,18 @@ def test_a_branching_urdf_is_refused() -> None:
             '<child link="extra"/></joint></robot>',
         )
     )
-    with pytest.raises(ValueError, match="branches"):
-        parse_urdf(text)
+    model = parse_urdf(branched)
+    assert model.tool_link == "tool"
+    assert model.joint_names == ["joint1", "joint2", "joint3"]
+    two_tips = (
+        urdf_path()
+        .read_text()
+        .replace(
+            "</robot>",
+            '<link name="camera"/><joint name="camera_mount" type="fixed"><parent link="link3"/>'
+            '<child link="camera"/></joint></robot>',
+        )
+    )
+    with pytest.raises(ValueError, match="camera") as refused:
+        parse_urdf(two_tips)
+    assert "tool" in str(refused.value)

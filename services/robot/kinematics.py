@@ -1,30 +1,43 @@
-"""Vectorised kinematics of the arm: every function takes one configuration (3,) or a batch (N, 3).
+"""rrbot's closed-form kinematics: every function takes one configuration (3,) or a batch (N, 3).
 
-Two derivations live here and are tested equal: a generic one that walks the URDF chain (joint
-origins, types and axes) and builds the geometric Jacobian column by column, and the closed form of
-this SCARA-like arm, whose link lengths are read off the same chain. Long because the two
-derivations and the closed-form inverse position belong together until the closed form is only
-rrbot's (the any-arm work splits them).
+The closed form of this SCARA-like arm (R-R-P, every axis vertical), its link lengths read off the
+URDF chain, with its inverse position and its inverse velocity. The generic kinematics of any
+chain (velkin.robot.chain_kinematics) are tested equal to it on rrbot; the names of that module
+that this one has always offered (as_batch, chain_frames, generic_jacobian, ChainFrames) are
+still importable from here.
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from velkin.robot.model import Joint, RobotModel, load_robot
+from velkin.robot import elementwise
+
+# Re-exported (`X as X`): these were this module's before the generic kinematics had their own.
+from velkin.robot.chain_kinematics import ChainFrames as ChainFrames  # noqa: PLC0414
+from velkin.robot.chain_kinematics import as_batch as as_batch  # noqa: PLC0414
+from velkin.robot.chain_kinematics import axis_rotation, unbatch
+from velkin.robot.chain_kinematics import chain_frames as chain_frames  # noqa: PLC0414
+from velkin.robot.chain_kinematics import generic_jacobian as generic_jacobian  # noqa: PLC0414
+from velkin.robot.elementwise import (
+    FLOATS,
+    Backend,
+    columns,
+    singular_values_p1,
+    split,
+)
+from velkin.robot.elementwise import configurations as configurations  # noqa: PLC0414
+from velkin.robot.model import RobotModel, load_robot
 
 Array = NDArray[np.float64]
 InverseMethod = Literal["exact", "damped"]
-
-#: Below this manipulability the arm counts as singular: exact inversion is refused and the
-#: condition number is reported as infinite.
-SINGULAR_MANIPULABILITY = 1e-9
+#: Below this manipulability the arm counts as singular (velkin.robot.elementwise owns it).
+SINGULAR_MANIPULABILITY = elementwise.SINGULAR_MANIPULABILITY
 
 
 class Singular(ValueError):
@@ -37,81 +50,6 @@ def condition_from_singular_values(sigma: Array) -> Array:
         return np.where(
             sigma[..., -1] > SINGULAR_MANIPULABILITY, sigma[..., 0] / sigma[..., -1], np.inf
         )
-
-
-def as_batch(values: ArrayLike, *, width: int = 3, name: str = "q") -> tuple[Array, bool]:
-    """(N, width) float array from one vector or a batch, and whether the input was a batch."""
-    array = np.asarray(values, dtype=np.float64)
-    if array.ndim == 1 and array.shape[0] == width:
-        return array[np.newaxis, :], False
-    if array.ndim == 2 and array.shape[1] == width:
-        return array, True
-    raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {array.shape}")
-
-
-def _unbatch(array: Array, batched: bool) -> Array:
-    return array if batched else array[0]
-
-
-def _axis_rotation(axis: Array, angle: Array) -> Array:
-    """(N, 3, 3) rotations by `angle` (N,) about the unit `axis` (Rodrigues)."""
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    rotation: Array = np.eye(3) + s * k + (1.0 - c) * (k @ k)
-    return rotation
-
-
-def _joint_motion(joint: Joint, value: Array) -> Array:
-    """(N, 4, 4) motion of a joint by `value` (N,) about or along its axis."""
-    motion = np.broadcast_to(np.eye(4), (value.shape[0], 4, 4)).copy()
-    if joint.type in ("revolute", "continuous"):
-        motion[:, :3, :3] = _axis_rotation(joint.axis, value)
-    elif joint.type == "prismatic":
-        motion[:, :3, 3] = value[:, None] * joint.axis
-    return motion
-
-
-@dataclass(frozen=True)
-class ChainFrames:
-    """World poses along the chain for a batch: each actuated joint's axis and origin, the tool."""
-
-    axes: Array  # (N, J, 3) joint axes in the world frame
-    origins: Array  # (N, J, 3) joint origins in the world frame
-    world_from_tool: Array  # (N, 4, 4)
-
-
-def chain_frames(model: RobotModel, q: Array) -> ChainFrames:
-    """Walk the URDF chain for a batch q (N, J): the generic forward kinematics."""
-    n = q.shape[0]
-    world_from_link = np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
-    axes, origins = [], []
-    index = 0
-    for joint in model.chain:
-        world_from_joint = world_from_link @ joint.parent_from_joint
-        if joint.actuated:
-            axes.append(world_from_joint[:, :3, :3] @ joint.axis)
-            origins.append(world_from_joint[:, :3, 3])
-            world_from_link = world_from_joint @ _joint_motion(joint, q[:, index])
-            index += 1
-        else:
-            world_from_link = world_from_joint
-    return ChainFrames(np.stack(axes, axis=1), np.stack(origins, axis=1), world_from_link)
-
-
-def generic_jacobian(model: RobotModel, q: ArrayLike) -> Array:
-    """6xJ geometric Jacobian by columns: z x (o_tool - o_i) if revolute, z if prismatic."""
-    batch, batched = as_batch(q, width=len(model.joints))
-    frames = chain_frames(model, batch)
-    tool = frames.world_from_tool[:, :3, 3]
-    columns = []
-    for i, joint in enumerate(model.joints):
-        z = frames.axes[:, i]
-        if joint.type == "prismatic":
-            columns.append(np.concatenate([z, np.zeros_like(z)], axis=1))
-        else:
-            columns.append(np.concatenate([np.cross(z, tool - frames.origins[:, i]), z], axis=1))
-    return _unbatch(np.stack(columns, axis=2), batched)
 
 
 @dataclass(frozen=True)
@@ -175,11 +113,11 @@ class Kinematics:
             axis=1,
         )
         transform = np.broadcast_to(np.eye(4), (batch.shape[0], 4, 4)).copy()
-        transform[:, :3, :3] = _axis_rotation(np.array([0.0, 0.0, 1.0]), q12) @ (
+        transform[:, :3, :3] = axis_rotation(np.array([0.0, 0.0, 1.0]), q12) @ (
             self.scara.tool_from_flange
         )
         transform[:, :3, 3] = position
-        return _unbatch(position, batched), _unbatch(transform, batched)
+        return unbatch(position, batched), unbatch(transform, batched)
 
     def inverse_position(self, position: ArrayLike) -> tuple[Array, NDArray[np.int64]]:
         """Every solution for each position: solutions (.., 2, 3) and their count (..,) in 0..2.
@@ -214,7 +152,7 @@ class Kinematics:
         solutions[:, :, 0] = np.angle(np.exp(1j * solutions[:, :, 0]))  # wrap q1 to (-pi, pi]
         count = np.where(reachable, np.where(distinct, 2, 1), 0).astype(np.int64)
         solutions[count == 0] = 0.0
-        return _unbatch(solutions, batched), count if batched else count[0]
+        return unbatch(solutions, batched), count if batched else count[0]
 
     def reach_error(self, position: Array) -> str:
         """Why one position is unreachable, in words."""
@@ -234,8 +172,8 @@ class Kinematics:
     # (microseconds: this is the services' hot path) or on numpy columns for a batch. The tests
     # hold it equal to the generic chain and to numpy's SVD and solvers.
 
-    def _planar(self, q: ArrayLike) -> tuple[_Backend, Any, Any, Any, Any]:
-        ops, (q1, q2, _) = _split(q, "q")
+    def _planar(self, q: ArrayLike) -> tuple[Backend, Any, Any, Any, Any]:
+        ops, (q1, q2, _) = split(q, "q")
         a1, a2 = self.scara.a1_m, self.scara.a2_m
         s1, c1, s12, c12 = ops.sin(q1), ops.cos(q1), ops.sin(q1 + q2), ops.cos(q1 + q2)
         return ops, -(a2 * s12 + a1 * s1), -a2 * s12, a2 * c12 + a1 * c1, a2 * c12
@@ -243,7 +181,7 @@ class Kinematics:
     def jacobian(self, q: ArrayLike) -> Array:
         """6x3 geometric Jacobian (rows vx, vy, vz, wx, wy, wz), closed form."""
         ops, a, b, c, d = self._planar(q)
-        if ops is _FLOATS:
+        if ops is FLOATS:
             rows = [
                 [a, b, 0.0],
                 [c, d, 0.0],
@@ -273,19 +211,19 @@ class Kinematics:
 
     def singular_values(self, q: ArrayLike) -> Array:
         """Singular values (.., 3) of the 3x3 linear block, largest first."""
-        return _columns(*_singular_values(*self._planar(q)))
+        return columns(*singular_values_p1(*self._planar(q)))
 
     def condition_number(self, q: ArrayLike) -> Array:
         """sigma_max / sigma_min of the linear block; inf at a singularity."""
         ops, *planar = self._planar(q)
-        top, _, bottom = _singular_values(ops, *planar)
+        top, _, bottom = singular_values_p1(ops, *planar)
         return np.asarray(ops.ratio_or_inf(top, bottom))
 
     def forward_velocity(self, q: ArrayLike, qdot: ArrayLike) -> Array:
         """Twist (vx, vy, vz, wx, wy, wz) of the tool for joint velocities qdot."""
         _, a, b, c, d = self._planar(q)
-        r1, r2, r3 = _split(qdot, "qdot", like=a)[1]
-        return _columns(a * r1 + b * r2, c * r1 + d * r2, r3, 0.0, 0.0, r1 + r2)
+        r1, r2, r3 = split(qdot, "qdot", like=a)[1]
+        return columns(a * r1 + b * r2, c * r1 + d * r2, r3, 0.0, 0.0, r1 + r2)
 
     def inverse_velocity(
         self,
@@ -309,7 +247,7 @@ class Kinematics:
         if method == "damped" and not (damping_threshold > 0.0 and max_damping_m > 0.0):
             raise ValueError("damped inversion needs damping_threshold > 0 and max_damping_m > 0")
         ops, a, b, c, d = self._planar(q)
-        v1, v2, v3 = _split(velocity, "velocity", like=a)[1]
+        v1, v2, v3 = split(velocity, "velocity", like=a)[1]
         det = a * d - b * c
         if method == "exact":
             if np.any(np.abs(det) < SINGULAR_MANIPULABILITY):
@@ -329,9 +267,9 @@ class Kinematics:
             gram_det = g11 * g22 - g12 * g12  # > 0: the damping is > 0 wherever det P = 0
             y1, y2 = (g22 * v1 - g12 * v2) / gram_det, (g11 * v2 - g12 * v1) / gram_det
             qdot = (a * y1 + c * y2, b * y1 + d * y2, v3 / (1.0 + damping_sq))
-        top, _, bottom = _singular_values(ops, a, b, c, d)
+        top, _, bottom = singular_values_p1(ops, a, b, c, d)
         return VelocitySolution(
-            qdot=_columns(*qdot),
+            qdot=columns(*qdot),
             damping_m=np.asarray(ops.sqrt(damping_sq)),
             manipulability=np.asarray(ops.abs(det)),
             condition_number=np.asarray(ops.ratio_or_inf(top, bottom)),
@@ -347,77 +285,6 @@ class VelocitySolution:
     damping_m: Array
     manipulability: Array
     condition_number: Array
-
-
-def _singular_values(ops: _Backend, a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any, Any]:
-    """Singular values of blockdiag(P, 1), largest first: those of P = [[a, b], [c, d]], and 1."""
-    total, det = a * a + b * b + c * c + d * d, a * d - b * c
-    spread = ops.sqrt(ops.maximum(total * total - 4.0 * det * det, 0.0))
-    planar_max = ops.sqrt((total + spread) / 2.0)
-    planar_min = ops.sqrt(ops.maximum((total - spread) / 2.0, 0.0))
-    top, bottom = ops.maximum(planar_max, 1.0), ops.minimum(planar_min, 1.0)
-    return top, planar_max + planar_min + 1.0 - top - bottom, bottom
-
-
-class _Backend:
-    """Elementwise maths on Python floats (one configuration) or numpy arrays (a batch)."""
-
-    def __init__(self, module: Any, minimum: Any, maximum: Any, ratio_or_inf: Any) -> None:
-        self.sin, self.cos, self.sqrt = module.sin, module.cos, module.sqrt
-        self.abs, self.minimum, self.maximum, self.ratio_or_inf = (
-            abs,
-            minimum,
-            maximum,
-            ratio_or_inf,
-        )
-
-
-def _ratio_or_inf_arrays(top: Array, bottom: Array) -> Array:
-    infinite = np.full_like(top, np.inf)
-    return np.divide(top, bottom, out=infinite, where=bottom > SINGULAR_MANIPULABILITY)
-
-
-_FLOATS = _Backend(
-    math,
-    min,
-    max,
-    lambda top, bottom: top / bottom if bottom > SINGULAR_MANIPULABILITY else math.inf,
-)
-_ARRAYS = _Backend(np, np.minimum, np.maximum, _ratio_or_inf_arrays)
-
-
-def _split(
-    values: ArrayLike, name: str, *, like: Any = None
-) -> tuple[_Backend, tuple[Any, Any, Any]]:
-    """The three columns of a (3,) or (N, 3) input: Python floats for one row, arrays for N.
-
-    With `like` (a column computed from q), check that the rows go with q: one row for all, or
-    one row per configuration.
-    """
-    array = configurations(values, name)
-    if (like is not None and array.ndim == 2 and array.shape[0] != np.size(like)) or (
-        like is not None and array.ndim == 2 and np.ndim(like) == 0
-    ):
-        raise ValueError(f"{name} has {array.shape[0]} rows, q has {np.size(like)}")
-    if array.ndim == 1:
-        first, second, third = array.tolist()
-        return _FLOATS, (first, second, third)
-    return _ARRAYS, (array[:, 0], array[:, 1], array[:, 2])
-
-
-def _columns(*values: Any) -> Array:
-    """Stack elementwise results as the last axis: (k,) for one configuration, (N, k) for N."""
-    if not any(isinstance(v, np.ndarray) for v in values):
-        return np.array(values, dtype=np.float64)
-    return np.stack(np.broadcast_arrays(*values), axis=-1)
-
-
-def configurations(values: ArrayLike, name: str) -> Array:
-    """values as a float array of shape (3,) or (N, 3), or ValueError."""
-    array = np.asarray(values, dtype=np.float64)
-    if array.ndim not in (1, 2) or array.shape[-1] != 3:
-        raise ValueError(f"{name} must have shape (3,) or (N, 3), got {array.shape}")
-    return array
 
 
 @functools.cache

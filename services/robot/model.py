@@ -1,8 +1,10 @@
-"""The robot model read from the one URDF: joints, limits, links and masses."""
+"""The robot model read from a URDF: joints, limits, links and masses, and the chain between the
+base link and the tool link (velkin.robot.chain picks it out of the URDF's tree)."""
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
@@ -14,14 +16,17 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from velkin.robot.chain import LockedJoint, extract_chain
+
 JointType = Literal["revolute", "continuous", "prismatic", "fixed"]
+MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 Matrix4 = NDArray[np.float64]
 #: Where rrbot starts (rad, rad, m): the original's Task 3 start, elbow square, joint 3 at 1 m.
 START_POSITION = (0.0, math.pi / 2, 1.0)
 
 
 def urdf_path() -> Path:
-    """Path of the URDF that every part of velkin loads."""
+    """Path of velkin's own URDF (rrbot), the default robot."""
     return Path(str(resources.files("velkin.robot").joinpath("rrbot.urdf")))
 
 
@@ -40,11 +45,19 @@ class Joint:
     effort_limit: float | None
     velocity_limit: float | None
     damping: float
+    mimic: str | None = None  # the joint this one mimics, if it has a <mimic> element
 
     @property
     def actuated(self) -> bool:
         """True for joints that move (everything but fixed)."""
         return self.type != "fixed"
+
+    @property
+    def lock_position(self) -> float:
+        """Where the joint is held when it is locked: 0 clamped into its position limits."""
+        low = -math.inf if self.lower is None else self.lower
+        high = math.inf if self.upper is None else self.upper
+        return min(max(0.0, low), high)
 
 
 @dataclass(frozen=True)
@@ -57,25 +70,44 @@ class Link:
 
 @dataclass(frozen=True)
 class RobotModel:
-    """The serial chain from the root link to the tool link, as the URDF describes it."""
+    """The chain from the base link to the tool link, as the URDF describes it.
+
+    `chain` holds every joint on that path, base to tool: fixed ones (their transform), locked
+    ones (their transform at the locked position) and the actuated ones, which `joints` lists.
+    """
 
     name: str
     chain: tuple[Joint, ...]
     links: dict[str, Link]
     urdf_text: str
+    base_link: str
+    tool_link: str
+    locked: tuple[LockedJoint, ...] = ()
+    source: Path | None = None  # the URDF file, when read from one (meshes resolve beside it)
 
     @property
     def joints(self) -> tuple[Joint, ...]:
-        """The actuated joints, root to tip."""
-        return tuple(j for j in self.chain if j.actuated)
+        """The actuated joints, base to tool: the configuration's entries, in order."""
+        held = {j.name for j in self.locked}
+        return tuple(j for j in self.chain if j.actuated and j.name not in held)
 
     @property
     def joint_names(self) -> list[str]:
         return [j.name for j in self.joints]
 
     @property
-    def tool_link(self) -> str:
-        return self.chain[-1].child
+    def joint_types(self) -> tuple[JointType, ...]:
+        return tuple(j.type for j in self.joints)
+
+    @property
+    def locked_positions(self) -> dict[str, float]:
+        """Locked joint name -> the position it is held at."""
+        return {j.name: j.position for j in self.locked}
+
+    @property
+    def urdf_sha256(self) -> str:
+        """SHA-256 (hex) of the URDF text as read (of the file's bytes, for a UTF-8 file)."""
+        return hashlib.sha256(self.urdf_text.encode("utf-8")).hexdigest()
 
     @property
     def position_lower(self) -> tuple[float, ...]:
@@ -146,56 +178,57 @@ def _optional_float(element: ET.Element | None, attribute: str) -> float | None:
     return float(element.get(attribute, "0"))
 
 
+def _link_of(element: ET.Element, tag: str, joint: str) -> str:
+    found = element.find(tag)
+    if found is None or not found.get("link"):
+        raise ValueError(f"joint {joint!r} has no <{tag} link=...>")
+    return found.get("link", "")
+
+
 def _parse_joint(element: ET.Element) -> Joint:
     name = element.get("name", "")
     joint_type = element.get("type", "")
-    if joint_type not in ("revolute", "continuous", "prismatic", "fixed"):
+    if joint_type in ("floating", "planar"):
+        raise ValueError(
+            f"joint {name!r} is {joint_type}: velkin models fixed-base arms of revolute, "
+            "continuous, prismatic and fixed joints"
+        )
+    if joint_type not in (*MOVABLE_TYPES, "fixed"):
         raise ValueError(f"joint {name!r}: type {joint_type!r} is not supported")
-    origin = element.find("origin")
-    limit = element.find("limit")
-    dynamics = element.find("dynamics")
+    origin, limit = element.find("origin"), element.find("limit")
     axis = _vector(element.find("axis"), "xyz", "1 0 0")
+    if joint_type in MOVABLE_TYPES and not np.linalg.norm(axis) > 0.0:
+        raise ValueError(f"joint {name!r} has a zero axis")
     lower, upper = _optional_float(limit, "lower"), _optional_float(limit, "upper")
     if joint_type == "continuous":
         lower = upper = None
+    mimic = element.find("mimic")
     return Joint(
         name=name,
         type=joint_type,  # type: ignore[arg-type]
-        parent=element.find("parent").get("link", ""),  # type: ignore[union-attr]
-        child=element.find("child").get("link", ""),  # type: ignore[union-attr]
+        parent=_link_of(element, "parent", name),
+        child=_link_of(element, "child", name),
         parent_from_joint=transform_from_origin(
             _vector(origin, "xyz", "0 0 0"), _vector(origin, "rpy", "0 0 0")
         ),
-        axis=axis / np.linalg.norm(axis),
+        axis=axis / (np.linalg.norm(axis) or 1.0),
         lower=lower,
         upper=upper,
         effort_limit=_optional_float(limit, "effort"),
         velocity_limit=_optional_float(limit, "velocity"),
-        damping=_optional_float(dynamics, "damping") or 0.0,
+        damping=_optional_float(element.find("dynamics"), "damping") or 0.0,
+        mimic=None if mimic is None else mimic.get("joint", ""),
     )
 
 
-def _serial_chain(joints: list[Joint]) -> tuple[Joint, ...]:
-    """Order the joints root to tip; the URDF must be one unbranched chain."""
-    by_parent: dict[str, list[Joint]] = {}
-    for joint in joints:
-        by_parent.setdefault(joint.parent, []).append(joint)
-    children = {j.child for j in joints}
-    roots = [p for p in by_parent if p not in children]
-    if len(roots) != 1:
-        raise ValueError(f"the URDF must have one root link, found {roots}")
-    chain: list[Joint] = []
-    link = roots[0]
-    while link in by_parent:
-        if len(by_parent[link]) != 1:
-            raise ValueError(f"link {link!r} branches; velkin models one serial chain")
-        chain.append(by_parent[link][0])
-        link = chain[-1].child
-    return tuple(chain)
+def parse_urdf(
+    text: str, *, base: str | None = None, tool: str | None = None, source: Path | None = None
+) -> RobotModel:
+    """Parse URDF text into a RobotModel of the chain from `base` to `tool`.
 
-
-def parse_urdf(text: str) -> RobotModel:
-    """Parse URDF text into a RobotModel."""
+    base defaults to the root link, tool to the end of the chain (velkin.robot.chain.default_tool
+    says how it is chosen). Ambiguous or impossible choices raise ValueError naming the options.
+    """
     root = ET.fromstring(text)
     links = {}
     for element in root.findall("link"):
@@ -204,11 +237,31 @@ def parse_urdf(text: str) -> RobotModel:
             name=element.get("name", ""),
             mass_kg=0.0 if mass is None else float(mass.get("value", "0")),
         )
-    chain = _serial_chain([_parse_joint(e) for e in root.findall("joint")])
-    return RobotModel(name=root.get("name", ""), chain=chain, links=links, urdf_text=text)
+    joints = [_parse_joint(e) for e in root.findall("joint")]
+    chain = extract_chain(joints, links=list(links), base=base, tool=tool)
+    return RobotModel(
+        name=root.get("name", ""),
+        chain=chain.joints,
+        links=links,
+        urdf_text=text,
+        base_link=chain.base,
+        tool_link=chain.tool,
+        locked=chain.locked,
+        source=source,
+    )
+
+
+def load_robot(
+    path: Path | None = None, *, base: str | None = None, tool: str | None = None
+) -> RobotModel:
+    """Load (once) the robot model from a URDF file, velkin's own (rrbot) unless a path is given.
+
+    velkin.robot.catalog.load_model also takes a robot's name (rrbot, panda, iiwa, xarm6).
+    """
+    return _load((path or urdf_path()).resolve(), base, tool)
 
 
 @functools.cache
-def load_robot(path: Path | None = None) -> RobotModel:
-    """Load (once) the robot model from the URDF, velkin's own unless a path is given."""
-    return parse_urdf((path or urdf_path()).read_text(encoding="utf-8"))
+def _load(source: Path, base: str | None, tool: str | None) -> RobotModel:
+    text = source.read_bytes().decode("utf-8")  # exactly the file: no newline translation
+    return parse_urdf(text, base=base, tool=tool, source=source)
