@@ -72,12 +72,16 @@ def session(attacked: tuple[Stack, UpConfig]) -> Iterator[zenoh.Session]:
 
 
 def session_of(session: zenoh.Session, namespace: str, service: str) -> str:
-    """The Zenoh session id of the live instance of a service (from its liveliness token)."""
-    for reply in session.liveliness().get(f"{namespace}/alive/{service}/**", timeout=2.0):
-        if reply.ok is not None:
-            _, found = parse_alive_key(str(reply.ok.key_expr), namespace)
-            if found is not None:
-                return found
+    """The Zenoh session id of the live instance of a service (from its liveliness token; a
+    liveliness query can come back empty while the session is new: ask again)."""
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        for reply in session.liveliness().get(f"{namespace}/alive/{service}/**", timeout=2.0):
+            if reply.ok is not None:
+                _, found = parse_alive_key(str(reply.ok.key_expr), namespace)
+                if found is not None:
+                    return found
+        time.sleep(0.05)
     raise AssertionError(f"no {service} token")
 
 
@@ -158,7 +162,8 @@ def test_a_forged_joint_state_with_a_wild_seq_silences_nothing(
     session.put(sim.JOINT_STATES.key_in(ns), encode(forged))  # a stranger's: no session id
     simulator = session_of(session, ns, "sim").encode()
     session.put(sim.JOINT_STATES.key_in(ns), encode(forged), attachment=simulator)  # spoofed
-    following(session, up, -0.2)
+    time.sleep(0.2)  # both have reached the controller; the spoofed one restarted its loop
+    following(session, up, -0.2, sim_s=1.0)
     after = call(session, ns, control.STATUS, control.StatusRequest())
     assert after.loop.states_rejected == rejected + 1, "the stranger's state counted, not used"
     assert after.seq is not None
@@ -188,18 +193,21 @@ def test_garbage_on_the_effort_stream_costs_a_counted_line_a_second(
     assert log_path is not None
     lines_before = log_path.read_text().count("ignoring effort commands")
     before = call(session, ns, sim.STATUS, sim.SimStatusRequest()).efforts_rejected
-    publisher = session.declare_publisher(sim.EFFORT.key_in(ns))
+    # Blocking, so that the whole flood arrives: the simulator is the one under test, not the link.
+    publisher = session.declare_publisher(
+        sim.EFFORT.key_in(ns), congestion_control=zenoh.CongestionControl.BLOCK
+    )
     time.sleep(1.1)  # past the log's interval: the first of the flood is logged at once
     started = time.monotonic()
     for i in range(2000):
         publisher.put(f"garbage {i}".encode())
-    elapsed_s = time.monotonic() - started
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30
     while call(session, ns, sim.STATUS, sim.SimStatusRequest()).efforts_rejected < before + 2000:
         assert time.monotonic() < deadline, "every garbage message counted"
         time.sleep(0.1)
+    counted_s = time.monotonic() - started  # the simulator logged within this time
     lines = log_path.read_text().count("ignoring effort commands") - lines_before
-    assert 1 <= lines <= math.ceil(elapsed_s) + 1, f"{lines} lines for 2000 messages"
+    assert 1 <= lines <= math.ceil(counted_s) + 1, f"{lines} lines for 2000 messages"
 
 
 def test_a_second_simulator_or_controller_refuses_to_start(
