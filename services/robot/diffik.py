@@ -172,7 +172,8 @@ def _invert(p: Problem, damping: float, threshold: float, *, null_space: bool) -
         coefficients *= kept * kept / (kept * kept + damping**2 * fade)
     if sigma_min < threshold < math.inf:  # at most the slowest limit times sigma / threshold
         near = (kept < threshold) & (coefficients != 0.0)
-        ratio = kept[near] / (threshold * np.abs(coefficients[near]))
+        with np.errstate(over="ignore"):  # a vanishing coefficient's ratio is inf: no cap
+            ratio = kept[near] / (threshold * np.abs(coefficients[near]))
         cap = min(1.0, float(p.limits.velocity.min()) * float(ratio.min(initial=1.0)))
     null = vt[rank:].T if null_space else np.zeros((jc.shape[1], 0))
     reachable = u[:, :rank] @ (kept * coefficients)
