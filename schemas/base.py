@@ -34,9 +34,14 @@ def parse_alive_key(key: str, namespace: str) -> tuple[str, str | None]:
     return chunks[0], chunks[1] if len(chunks) > 1 else None
 
 
+def trace_prefix(namespace: str) -> str:
+    """What every trace key begins with: traces are `NS/trace/<service>/<query>`."""
+    return f"{namespace}/trace/"
+
+
 def trace_pattern(namespace: str) -> str:
-    """Every trace of service calls under a namespace: `NS/trace/<service>/<query>`."""
-    return f"{namespace}/trace/**"
+    """Every trace of service calls under a namespace."""
+    return trace_prefix(namespace) + "**"
 
 
 #: No request may be larger than this.
@@ -173,4 +178,4 @@ class Endpoint(Generic[Q, R]):
 
     def trace_key_in(self, namespace: str) -> str:
         """Where the service publishes each call it answered."""
-        return trace_pattern(namespace).removesuffix("**") + self.key
+        return trace_prefix(namespace) + self.key

@@ -54,10 +54,7 @@ def run(config: SimConfig, options: ZenohOptions, stop: threading.Event) -> None
         controllers = LiveSources(session, namespace, "controller")  # efforts come from it alone
 
         def on_effort(sample: zenoh.Sample) -> None:
-            source = sample_source(sample)
-            if not controllers.accepts(source):
-                live = ", ".join(controllers.live) or "none"
-                simulator.rejected(f"one from {source}, not the live controller ({live})")
+            if not controllers.admit(sample_source(sample), simulator.rejected):
                 return
             try:
                 simulator.on_effort(decode(sample.payload.to_bytes(), msg.EffortCommand))

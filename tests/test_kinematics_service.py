@@ -10,10 +10,11 @@ import zenoh
 from stacks import ask
 
 from velkin.kinematics.service import KinematicsConfig, serve
-from velkin.schemas.base import decode, encode
+from velkin.schemas.base import alive_key, decode, encode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.schemas.trace import ServiceCall
 from velkin.transport.rpc import wait_for_services
+from velkin.transport.streams import session_id
 
 Sessions = tuple[zenoh.Session, zenoh.Session]
 
@@ -96,15 +97,24 @@ def at_rest(seq: int, position: list[float]) -> JointState:
     )
 
 
+def as_simulator(session: zenoh.Session, namespace: str) -> tuple[zenoh.LivelinessToken, bytes]:
+    """Make `session` the live simulator: its token, and the session id its samples carry."""
+    source = session_id(session)
+    return session.liveliness().declare_token(alive_key(namespace, "sim", source)), source.encode()
+
+
 def test_without_q_it_uses_the_latest_joint_state(
     kinematics: zenoh.Session, namespace: str
 ) -> None:
     ok, reply = ask(kinematics, namespace, "kinematics/forward_position", {})
     assert not ok
     assert "no joint state yet" in str(reply["error"])
+    _token, source = as_simulator(kinematics, namespace)
+    stranger = at_rest(8, [0.0, 0.0, 2.0])
     state = at_rest(7, [0.0, 0.0, 0.5])
     for _ in range(100):  # the service follows the joint states from its first q-less call on
-        kinematics.put(JOINT_STATES.key_in(namespace), encode(state))
+        kinematics.put(JOINT_STATES.key_in(namespace), encode(stranger))  # not the simulator's
+        kinematics.put(JOINT_STATES.key_in(namespace), encode(state), attachment=source)
         ok, reply = ask(kinematics, namespace, "kinematics/forward_position", {})
         if ok:
             break
@@ -124,6 +134,7 @@ def test_without_q_it_asks_the_simulator_for_its_latest_state(
             query.reply(query.key_expr, encode(state))
 
     client.declare_queryable(LATEST_STATE.key_in(namespace), latest)
+    _token, _ = as_simulator(client, namespace)
     serve(server, namespace, KinematicsConfig()).ready()
     wait_for_services(client, namespace, ["kinematics"], timeout_s=10)
     ok, reply = ask(client, namespace, "kinematics/forward_position", {})

@@ -70,22 +70,13 @@ class ControlLoop:
         """Joint states ignored: undecodable, or not from the live simulator."""
         return self.undecodable.count + self.strangers.count
 
-    def _accepts(self, source: str | None) -> bool:
-        if self.sources.accepts(source):
-            return True
-        self.strangers(
-            f"from {source or 'a sender that gives no session id'}; the live "
-            f"simulator is {', '.join(self.sources.live) or 'not known yet'}"
-        )
-        return False
-
     def _newest(self) -> bytes | None:
         """Wait for a joint state (the channel blocks without the GIL), then take the newest one
         from the live simulator; the older ones are skipped, strangers' counted and dropped."""
         newest = None
         sample: zenoh.Sample | None = self.states.recv()
         while sample is not None:
-            if self._accepts(sample_source(sample)):
+            if self.sources.admit(sample_source(sample), self.strangers):
                 self.skipped += newest is not None
                 newest = sample
             sample = self.states.try_recv()
@@ -151,7 +142,7 @@ class ControlLoop:
             self.fresh = False
             asked_at = time.monotonic()
             for reply in self.session.get(LATEST_STATE.key_in(self.namespace), timeout=0.05):
-                if reply.ok is not None and self._accepts(reply_source(reply)):
+                if reply.ok is not None and self.sources.admit(reply_source(reply), self.strangers):
                     with self.lock:
                         if self._last_arrival > asked_at:
                             continue  # the stream is back and answered: this reply is the past

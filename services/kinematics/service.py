@@ -13,7 +13,7 @@ import msgspec
 import numpy as np
 import zenoh
 
-from velkin.process import setup_logging, stop_event_on_signals
+from velkin.process import RateLimitedLog, setup_logging, stop_event_on_signals
 from velkin.robot.kinematics import (
     Array,
     Kinematics,
@@ -27,6 +27,7 @@ from velkin.schemas.base import decode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.transport.rpc import Service, ServiceError
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.streams import LiveSources, reply_source, sample_source
 
 log = logging.getLogger("velkin.kinematics")
 
@@ -66,26 +67,32 @@ class LatestJointState:
         self.session, self.namespace = session, namespace
         self.position: list[float] | None = None
         self._subscriber: Any = None
+        self._simulators: LiveSources | None = None  # states come from the live one alone
+        self.rejected = RateLimitedLog(log, "ignoring joint states")
         self._lock = threading.Lock()
 
-    def on_joint_state(self, data: bytes) -> None:
+    def on_joint_state(self, data: bytes, source: str | None) -> None:
         """Keep the state's configuration (one reference assignment: thread-safe)."""
+        if self._simulators is None or not self._simulators.admit(source, self.rejected):
+            return
         try:
             self.position = decode(data, JointState).position
-        except (msgspec.ValidationError, msgspec.DecodeError) as error:
-            log.warning("ignoring a joint state that does not decode: %s", error)
+        except msgspec.DecodeError as error:
+            self.rejected(f"one that does not decode: {error}")
 
     def __call__(self) -> list[float] | None:
         if self._subscriber is None and self.session is not None:
             with self._lock:
                 if self._subscriber is None:
+                    self._simulators = LiveSources(self.session, self.namespace, "sim")
+                    self._simulators.wait_for_one(timeout_s=0.5)  # its token, before its state
                     self._subscriber = self.session.declare_subscriber(
                         JOINT_STATES.key_in(self.namespace),
-                        lambda sample: self.on_joint_state(sample.payload.to_bytes()),
+                        lambda s: self.on_joint_state(s.payload.to_bytes(), sample_source(s)),
                     )
                     for reply in self.session.get(LATEST_STATE.key_in(self.namespace), timeout=0.5):
                         if reply.ok is not None:
-                            self.on_joint_state(reply.ok.payload.to_bytes())
+                            self.on_joint_state(reply.ok.payload.to_bytes(), reply_source(reply))
         return self.position
 
 

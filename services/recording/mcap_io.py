@@ -21,7 +21,7 @@ from mcap.writer import CompressionType, Writer
 
 from velkin import __version__
 from velkin.schemas import controller, sim
-from velkin.schemas.base import DEFAULT_NAMESPACE, decode, trace_pattern
+from velkin.schemas.base import DEFAULT_NAMESPACE, decode, trace_prefix
 from velkin.schemas.trace import ServiceCall
 
 log = logging.getLogger("velkin.recording")
@@ -146,16 +146,16 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
             run.references,
         ),
     }
-    trace_prefix = topic_for_key(trace_pattern(run.namespace).removesuffix("**"))
+    traces = topic_for_key(trace_prefix(run.namespace))
     for message in read_messages(path):
         run.counts[message.topic] = run.counts.get(message.topic, 0) + 1
         kind = kinds.get(message.topic)
         try:
             if kind is not None:
                 kind[1].append(decode(message.data, kind[0]))
-            elif message.topic.startswith(trace_prefix):
+            elif message.topic.startswith(traces):
                 run.calls.append(decode(message.data, ServiceCall))
-        except (msgspec.ValidationError, msgspec.DecodeError):
+        except msgspec.DecodeError:
             continue  # a message this velkin does not understand: counted, not decoded
     return run
 

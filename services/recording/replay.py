@@ -22,7 +22,6 @@ import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
 from velkin.recording.mcap_io import key_for_topic, read_messages, recorded_namespace
-from velkin.schemas.base import alive_pattern, parse_alive_key
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
@@ -32,6 +31,7 @@ from velkin.transport.session import (
 )
 from velkin.transport.streams import (
     LiveSources,
+    alive_tokens,
     declare_stream_publisher,
     wait_for_subscribers,
 )
@@ -68,13 +68,8 @@ def recorded_topics(path: Path) -> list[str]:
 
 def live_services(session: zenoh.Session, namespace: str) -> list[str]:
     """Which of the simulator and controller hold a liveliness token under the namespace."""
-    alive = []
-    for reply in session.liveliness().get(alive_pattern(namespace), timeout=1.0):
-        if reply.ok is not None:
-            name = parse_alive_key(str(reply.ok.key_expr), namespace)[0]
-            if name in ACTUATED:
-                alive.append(name)
-    return sorted(alive)
+    tokens = alive_tokens(session, namespace, timeout_s=1.0)
+    return sorted({service for service, _ in tokens if service in ACTUATED})
 
 
 class LiveStack:

@@ -35,12 +35,10 @@ from velkin.recording.mcap_io import (
     topic_for_key,
 )
 from velkin.schemas import json_schema_text, schema_for_key
-from velkin.schemas.base import Message, decode, trace_pattern
+from velkin.schemas.base import Message, decode, trace_prefix
 
 log = logging.getLogger("velkin.recorder")
 
-#: Metadata records written when the file is finished: messages missing per channel by their
-#: seq, and samples the recorder itself dropped with its queue full (each with a "total").
 DEFAULT_QUEUE_LIMIT_BYTES = 64 * 1024 * 1024
 #: What a queued sample costs besides its key and payload: the tuple, the str, the bytes and the
 #: int objects around them (CPython, 64 bit), so that a flood of tiny samples is bounded too.
@@ -170,7 +168,7 @@ class McapSink:
         self.flushes = 0
         self.error: str | None = None
         self.subscriber: Any = None
-        self._trace_prefix = trace_pattern(namespace).removesuffix("**")
+        self._trace_prefix = trace_prefix(namespace)
         self._channels: dict[str, _Channel] = {}
         self._schemas: dict[type[Message], int] = {}
         self._stop = threading.Event()

@@ -63,7 +63,7 @@ class Collector:
             while (sample := subscriber.try_recv()) is not None:
                 try:
                     into.append(decode(sample.payload.to_bytes(), kind))
-                except (msgspec.ValidationError, msgspec.DecodeError):
+                except msgspec.DecodeError:
                     continue
 
     def wait_for(self, done: Callable[[], bool], *, timeout_s: float) -> None:

@@ -31,9 +31,9 @@ from velkin.schemas.base import (
     decode,
     encode,
     is_json,
-    parse_alive_key,
 )
 from velkin.schemas.trace import ServiceCall
+from velkin.transport.streams import alive_tokens
 
 log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -91,9 +91,7 @@ class Service:
         self.session = session
         self.namespace = namespace
         self.name = name
-        self.unique = unique  # a second instance under the namespace refuses to start
         self.session_id = str(session.info.zid())
-        self.wildcard_queries = 0  # queries on a wildcard, not answered by actuating queryables
         self._declared: list[Any] = []
         self._sequence = itertools.count()
         self._token: zenoh.LivelinessToken | None = None
@@ -142,9 +140,8 @@ class Service:
 
         def on_query(query: zenoh.Query) -> None:
             if endpoint.actuates and str(query.key_expr) != exact_key:
-                with query, self._lock:  # drop it unanswered: only an exact key commands
-                    self.wildcard_queries += 1
-                return
+                with query:  # dropped unanswered: only a query on its own key commands
+                    return
             data = query.payload.to_bytes() if query.payload is not None else b""
             if len(data) > BACKGROUND_REQUEST_BYTES:
                 self._background.submit(respond, query, data)
@@ -188,15 +185,10 @@ class Service:
         """The session ids of other live instances of this service. A session that has just
         opened does not know every token yet (a liveliness query a few ms after opening found
         nothing in most tries here, one ~7 ms later found it): ask again for `within_s`."""
-        pattern = alive_pattern(self.namespace, self.name)
         deadline = time.monotonic() + within_s
         while True:
-            found = []
-            for reply in self.session.liveliness().get(pattern, timeout=0.1):
-                if reply.ok is not None:
-                    _, source = parse_alive_key(str(reply.ok.key_expr), self.namespace)
-                    if source != self.session_id:
-                        found.append(source or "unknown")
+            tokens = alive_tokens(self.session, self.namespace, self.name, timeout_s=0.1)
+            found = [source or "unknown" for _, source in tokens if source != self.session_id]
             if found or time.monotonic() >= deadline:
                 return found
             time.sleep(0.01)
@@ -226,7 +218,7 @@ def error_text(body: bytes) -> str:
     """The `error` of an error reply body, or the body itself."""
     try:
         return decode(body, ErrorReply).error
-    except (msgspec.ValidationError, msgspec.DecodeError):
+    except msgspec.DecodeError:
         return body.decode("utf-8", "replace")
 
 
@@ -252,9 +244,7 @@ def wait_for_services(
     missing = set(services)
     deadline = time.monotonic() + timeout_s
     while missing:
-        for reply in session.liveliness().get(alive_pattern(namespace), timeout=0.5):
-            if reply.ok is not None:
-                missing.discard(parse_alive_key(str(reply.ok.key_expr), namespace)[0])
+        missing -= {service for service, _ in alive_tokens(session, namespace, timeout_s=0.5)}
         if not missing:
             return
         if time.monotonic() > deadline:

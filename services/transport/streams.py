@@ -19,6 +19,7 @@ from typing import Any
 
 import zenoh
 
+from velkin.process import RateLimitedLog
 from velkin.schemas.base import alive_pattern, parse_alive_key
 
 
@@ -89,6 +90,18 @@ def reply_source(reply: zenoh.Reply) -> str | None:
     return None if replier is None else str(replier.zid)
 
 
+def alive_tokens(
+    session: zenoh.Session, namespace: str, service: str = "*", *, timeout_s: float
+) -> list[tuple[str, str | None]]:
+    """The liveliness tokens up now under the namespace (one service's, or all): (service,
+    session id or None) each."""
+    return [
+        parse_alive_key(str(reply.ok.key_expr), namespace)
+        for reply in session.liveliness().get(alive_pattern(namespace, service), timeout=timeout_s)
+        if reply.ok is not None
+    ]
+
+
 class LiveSources:
     """The session ids of the live instances of one service, from their liveliness tokens."""
 
@@ -114,6 +127,23 @@ class LiveSources:
         """Whether a sample from `source` comes from a live instance of the service."""
         with self._lock:
             return source is not None and source in self._live
+
+    def admit(self, source: str | None, rejected: RateLimitedLog) -> bool:
+        """accepts(), counting and logging (rate-limited) a sample it refuses."""
+        if self.accepts(source):
+            return True
+        rejected(
+            f"from {source or 'a sender that gives no session id'}; the live {self.service} is "
+            f"{', '.join(self.live) or 'not known yet'}"
+        )
+        return False
+
+    def wait_for_one(self, *, timeout_s: float) -> bool:
+        """Wait until an instance is known (its token arrives after the subscriber is declared)."""
+        deadline = time.monotonic() + timeout_s
+        while not self.live and time.monotonic() < deadline:
+            time.sleep(0.005)
+        return bool(self.live)
 
     @property
     def live(self) -> list[str]:

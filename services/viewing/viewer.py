@@ -137,7 +137,7 @@ class LiveView:
         while subscriber is not None and (sample := subscriber.try_recv()) is not None:
             try:
                 message = decode(sample.payload.to_bytes(), kind)
-            except (msgspec.ValidationError, msgspec.DecodeError):
+            except msgspec.DecodeError:
                 continue  # not a velkin message: nothing to show
             if kind is sim.JointState:  # one stream, seq + 1 each: a gap is what the ring dropped
                 last = self._last_seq.get(kind)
