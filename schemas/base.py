@@ -67,6 +67,22 @@ Vectors3 = Annotated[
     ),
 ]
 PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]
+#: The most joints a chain may have: far more than any serial arm, few enough to bound a message.
+MAX_JOINTS = 64
+#: One value per joint of the chain, in the order of the robot's joint names (rad or m, per s, ...).
+JointVector = Annotated[
+    list[Number],
+    msgspec.Meta(min_length=1, max_length=MAX_JOINTS, description="one entry per chain joint"),
+]
+#: One vector, or a batch of them [[...], ...]; the shape is checked on decode, the length by
+#: the service that knows the robot.
+Vectors = Annotated[
+    list[Number | JointVector],
+    msgspec.Meta(
+        min_length=1,
+        description="one vector [a, b, ...], or a batch of them [[a, b, ...], ...]",
+    ),
+]
 
 
 def array_schema(*shape: int) -> dict[str, Any]:
@@ -112,6 +128,16 @@ def check_vectors3(name: str, value: list[float | list[float]] | None) -> None:
     nested = all(isinstance(v, list) for v in value)
     if not ((flat and len(value) == 3) or (nested and value)):
         raise ValueError(f"`{name}` must be [a, b, c] or a list of such triples")
+
+
+def check_vectors(name: str, value: list[float | list[float]] | None) -> None:
+    """Raise ValueError unless value is None, one vector, or a non-empty list of vectors."""
+    if value is None:
+        return
+    flat = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    nested = all(isinstance(v, list) for v in value)
+    if not (flat or (nested and value)):
+        raise ValueError(f"`{name}` must be one vector [a, b, ...] or a list of such vectors")
 
 
 def encode(message: Message) -> bytes:

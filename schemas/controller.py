@@ -1,6 +1,8 @@
 """Messages of the controller (`velkin controller`), under `NS/controller/`.
 
-The first two commands keep the original project's field names (vq1.., vx..).
+Joint vectors have one entry per chain joint, in the order of the robot's joint names
+(NS/sim/robot); for a 3-joint arm the commands also take the original project's field names
+(vq1.., q1..), and vx, vy, vz are the original's tool velocity.
 """
 
 from __future__ import annotations
@@ -9,42 +11,115 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from velkin.schemas.base import Endpoint, Message, Number, PositiveSeconds, Request, Topic, Vector3
+from velkin.schemas.base import (
+    MAX_JOINTS,
+    Endpoint,
+    JointVector,
+    Message,
+    Number,
+    PositiveSeconds,
+    Request,
+    Topic,
+    Vector3,
+)
 
 #: The names of the limiters a reference can pass through, as the status and references list them.
 SINGULARITY = "singularity"
 POSITION_LIMIT = "position_limit"
 VELOCITY_LIMIT = "velocity_limit"
 ACCELERATION_LIMIT = "acceleration_limit"
-LIMITERS = (SINGULARITY, POSITION_LIMIT, VELOCITY_LIMIT, ACCELERATION_LIMIT)
+SCALING = "scaling"  # the twist is followed slower, along its direction
+OFF_DIRECTION = "off_direction"  # no speed along the direction met the limits: it gave way
+LIMITERS = (
+    SINGULARITY,
+    POSITION_LIMIT,
+    VELOCITY_LIMIT,
+    ACCELERATION_LIMIT,
+    SCALING,
+    OFF_DIRECTION,
+)
+
+
+def limiter_kind(name: str) -> str:
+    """The limiter a status entry names: "position_limit:panda_joint4" -> "position_limit"."""
+    return name.split(":", 1)[0]
 
 Mode = Literal["joint_velocity", "end_effector_velocity", "joint_position", "stop"]
 
 
+def _one_form(request: str, named: dict[str, float | None], vector: list[float] | None) -> None:
+    """Raise ValueError unless exactly one of the two forms of a joint command is given whole."""
+    given = [name for name, value in named.items() if value is not None]
+    if vector is not None and given:
+        raise ValueError(f"{request}: give either the list or {', '.join(named)}, not both")
+    if vector is None and len(given) != len(named):
+        raise ValueError(f"{request}: give the list (one entry per joint) or all of {named}")
+
+
 class JointVelocityCommand(Request, kw_only=True):
-    """Joint velocities (rad/s, rad/s, m/s); without timeout_s it persists until replaced."""
+    """Joint velocities (rad/s or m/s): `velocity`, one per joint in the robot's joint order, or
+    for a 3-joint arm the original's vq1, vq2, vq3. Without timeout_s it persists until replaced.
+    """
 
-    vq1: Number
-    vq2: Number
-    vq3: Number
+    velocity: JointVector | None = None
+    vq1: Number | None = None
+    vq2: Number | None = None
+    vq3: Number | None = None
     timeout_s: PositiveSeconds | None = None
 
+    def __post_init__(self) -> None:
+        _one_form("joint_velocity", {"vq1": self.vq1, "vq2": self.vq2, "vq3": self.vq3}, self.velocity)
 
-class EndEffectorVelocityCommand(Request, kw_only=True):
-    """Tool linear velocity in the world frame (m/s); without timeout_s it persists."""
-
-    vx: Number
-    vy: Number
-    vz: Number
-    timeout_s: PositiveSeconds | None = None
+    def values(self) -> list[float]:
+        return list(self.velocity or (self.vq1, self.vq2, self.vq3))  # type: ignore[arg-type]
 
 
 class JointPositionCommand(Request, kw_only=True):
-    """Joint positions to go to and hold (rad, rad, m)."""
+    """Joint positions to go to and hold (rad or m): `position`, or for a 3-joint arm q1, q2, q3."""
 
-    q1: Number
-    q2: Number
-    q3: Number
+    position: JointVector | None = None
+    q1: Number | None = None
+    q2: Number | None = None
+    q3: Number | None = None
+
+    def __post_init__(self) -> None:
+        _one_form("joint_position", {"q1": self.q1, "q2": self.q2, "q3": self.q3}, self.position)
+
+    def values(self) -> list[float]:
+        return list(self.position or (self.q1, self.q2, self.q3))  # type: ignore[arg-type]
+
+
+#: The rows of a twist, in order: linear (m/s) then angular (rad/s).
+TWIST_AXES = ("vx", "vy", "vz", "wx", "wy", "wz")
+Frame = Literal["world", "tool"]
+
+
+class EndEffectorVelocityCommand(Request, kw_only=True):
+    """Tool velocity: the rows named are controlled, the rows left out are free (so {vx, vy, vz}
+    leaves the orientation free, and wx = wy = wz = 0 holds it). Linear rows in m/s, angular in
+    rad/s, about the tool frame's origin, in the world frame's axes or the tool's own. Without
+    timeout_s it persists until replaced."""
+
+    vx: Number | None = None
+    vy: Number | None = None
+    vz: Number | None = None
+    wx: Number | None = None
+    wy: Number | None = None
+    wz: Number | None = None
+    frame: Frame = "world"
+    timeout_s: PositiveSeconds | None = None
+
+    def __post_init__(self) -> None:
+        if not self.axes():
+            raise ValueError(f"end_effector_velocity: name at least one of {', '.join(TWIST_AXES)}")
+
+    def axes(self) -> list[str]:
+        """The rows named, in TWIST_AXES order."""
+        return [axis for axis in TWIST_AXES if getattr(self, axis) is not None]
+
+    def twist(self) -> list[float]:
+        """All six rows, 0 where free."""
+        return [float(getattr(self, axis) or 0.0) for axis in TWIST_AXES]
 
 
 class ModeRequest(Request, kw_only=True):
@@ -62,28 +137,31 @@ class CommandReply(Message, kw_only=True):
 
     accepted: bool
     mode: Mode
-    command: list[float]
+    command: list[float]  # joint velocities or positions; a tool mode's six rows (0 where free)
+    axes: list[str] | None = None  # a tool mode's controlled rows
+    frame: Frame | None = None  # a tool mode's frame
     timeout_s: float | None = None
 
 
 #: A gain as any robot may take it: finite and not negative. How large it may be on this robot,
 #: at this control rate, is the controller's to say (velkin.controller.profiles.GainBounds).
 Gain = Annotated[float, msgspec.Meta(ge=0.0, le=1e6)]
-Gains3 = Annotated[list[Gain], msgspec.Meta(min_length=3, max_length=3)]
+Gains = Annotated[list[Gain], msgspec.Meta(min_length=1, max_length=MAX_JOINTS)]
 #: An output limit: finite and above zero (a zero one would leave the joint uncontrolled).
-Saturations3 = Annotated[
-    list[Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]], msgspec.Meta(min_length=3, max_length=3)
+Saturations = Annotated[
+    list[Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]],
+    msgspec.Meta(min_length=1, max_length=MAX_JOINTS),
 ]
 
 
 class GainsRequest(Request, kw_only=True):
     """Read the gains ({}), or set any subset of them: all within the robot's bounds, or none."""
 
-    kp: Gains3 | None = None
-    ki: Gains3 | None = None
-    kd: Gains3 | None = None
-    saturation: Saturations3 | None = None
-    deadband: Gains3 | None = None
+    kp: Gains | None = None
+    ki: Gains | None = None
+    kd: Gains | None = None
+    saturation: Saturations | None = None
+    deadband: Gains | None = None
     feedforward: (
         Annotated[
             bool,
@@ -100,11 +178,12 @@ class GainsReply(Message, kw_only=True):
     """The gains in force."""
 
     profile: str
-    kp: Vector3
-    ki: Vector3
-    kd: Vector3
-    saturation: Vector3
-    deadband: Vector3
+    law: Literal["pid", "computed_torque"]  # computed_torque: kp in 1/s, ki in 1/s^2, per joint
+    kp: JointVector
+    ki: JointVector
+    kd: JointVector
+    saturation: JointVector
+    deadband: JointVector
     derivative_cutoff_hz: float
     feedforward: bool
     rate_hz: float
@@ -139,11 +218,13 @@ class StatusReply(Message, kw_only=True):
     kinematics_available: bool
     seq: int | None
     sim_time_s: float | None
-    position: Vector3 | None
-    velocity: Vector3 | None
-    reference_joint_velocity: Vector3
+    joint_names: list[str]
+    position: JointVector | None
+    velocity: JointVector | None
+    reference_joint_velocity: JointVector
     reference_end_effector_velocity: Vector3 | None
-    effort: Vector3
+    reference_end_effector_angular_velocity: Vector3 | None
+    effort: JointVector
     manipulability: float | None
     singular: bool
     limiters: list[str]
@@ -159,10 +240,15 @@ class ControllerReference(Message, kw_only=True):
     sim_time_s: float
     mode: Mode
     command: list[float]  # the mode's command: joint or tool velocity, or joint positions
-    joint_velocity: Vector3  # the joint-velocity reference, after every limiter
-    end_effector_velocity: Vector3 | None  # the tool velocity that reference gives (tool modes)
-    effort: Vector3
+    joint_velocity: JointVector  # the joint-velocity reference, after every limiter
+    #: the tool velocity that reference gives (tool modes), world axes: m/s and rad/s
+    end_effector_velocity: Vector3 | None
+    end_effector_angular_velocity: Vector3 | None = None
+    scale: float | None = None  # computed_torque tool modes: the share of the twist followed
+    effort: JointVector
     manipulability: float
+    #: every active constraint: a limit (with ":" and the joint, where it names one), singularity,
+    #: scaling
     limiters: list[str]
     halted_because: str | None = None  # why the mode's target is zero (a timeout, no kinematics)
 

@@ -4,26 +4,35 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
-from velkin.schemas.base import Endpoint, Message, PositiveSeconds, Request, Topic, Vector3
+from velkin.schemas.base import (
+    JointVector,
+    Endpoint,
+    Message,
+    PositiveSeconds,
+    Request,
+    Topic,
+)
 
 Clock = Literal["realtime", "lockstep"]
 CLOCKS: tuple[Clock, ...] = get_args(Clock)
 
 
 class JointState(Message, kw_only=True):
-    """The arm's state after each control period (rad, rad, m; rad/s, rad/s, m/s; N m, N m, N)."""
+    """The arm's state after each control period, one entry per chain joint in `name`'s order,
+    as sensor_msgs/JointState (rad or m; rad/s or m/s; N m or N)."""
 
     seq: int
     stamp_ns: int  # wall clock (Unix epoch) when the state was taken
     sim_time_s: float
-    position: Vector3
-    velocity: Vector3
-    effort: Vector3  # what was applied over the period that ended here
+    name: list[str] = []  # the chain's joint names, base to tool
+    position: JointVector
+    velocity: JointVector
+    effort: JointVector  # what was applied over the period that ended here
     held: bool = False  # the simulator's own brake holds the arm: no effort command arrived in time
 
 
 class EffortCommand(Message, kw_only=True):
-    """Joint efforts for the period that begins with joint state `seq` (N m, N m, N).
+    """Joint efforts for the period that begins with joint state `seq` (N m or N, per joint).
 
     An effort is computed for one state. A realtime simulator that has moved on by more than
     `valid_s` since that state applies `static_effort` instead (what may go on being applied
@@ -33,8 +42,8 @@ class EffortCommand(Message, kw_only=True):
 
     seq: int
     stamp_ns: int
-    effort: Vector3
-    static_effort: Vector3 | None = None
+    effort: JointVector
+    static_effort: JointVector | None = None
     valid_s: PositiveSeconds | None = None
 
 
@@ -45,8 +54,8 @@ class LatestStateRequest(Request, kw_only=True):
 class ResetRequest(Request, kw_only=True):
     """Teleport the arm; a field left out keeps its current value."""
 
-    q: Vector3 | None = None
-    qdot: Vector3 | None = None
+    q: JointVector | None = None
+    qdot: JointVector | None = None
 
 
 class ResetReply(Message, kw_only=True):
@@ -74,12 +83,25 @@ class JointInfo(Message, kw_only=True):
     damping: float
 
 
-class RobotReply(Message, kw_only=True):
-    """The robot the simulator runs, and how it runs it."""
+class LockedJointInfo(Message, kw_only=True):
+    """A movable joint the simulator holds still: off the base-tool chain, or a mimic joint."""
 
     name: str
-    joints: list[JointInfo]
+    type: JointKind
+    position: float
+    reason: str
+
+
+class RobotReply(Message, kw_only=True):
+    """The robot the simulator runs, and how it runs it. Every other process compares
+    `urdf_sha256` with its own URDF's and refuses to start on another."""
+
+    name: str
+    joints: list[JointInfo]  # the chain's movable joints, base to tool
+    base_link: str
     tool_link: str
+    locked: list[LockedJointInfo]
+    urdf_sha256: str
     clock: Clock
     period_s: float
     physics_step_s: float

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pybullet
 from numpy.typing import ArrayLike, NDArray
@@ -21,11 +19,11 @@ class Physics(PybulletClient):
     def __init__(
         self,
         model: RobotModel | None = None,
-        path: Path | None = None,
+        package_path: str | None = None,
         *,
         step_s: float = PHYSICS_STEP_S,
     ) -> None:
-        super().__init__(model, path)
+        super().__init__(model, package_path)
         self.step_s = step_s
         self.effort_limits = np.array(self.model.effort_limits)
         self.holding = False

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from velkin.robot.home import choose_home
 from velkin.robot.meshes import PackagePath, absolute_mesh_urdf
-from velkin.robot.model import RobotModel, load_robot, urdf_path
+from velkin.robot.model import START_POSITION, RobotModel, load_robot, urdf_path
 
 DEFAULT_ROBOT = "rrbot"
 #: Name -> the URDF's path inside pybullet_data ("" for velkin's own).
@@ -20,6 +21,11 @@ PYBULLET_DATA_ROBOTS = {
     "iiwa": "kuka_iiwa/model.urdf",
     "xarm6": "xarm/xarm6_robot.urdf",
 }
+
+
+#: Name -> its home configuration where the name fixes one (rrbot: the original's Task 3 start);
+#: every other robot's is chosen from its URDF (velkin.robot.home).
+HOMES: dict[str, tuple[float, ...]] = {DEFAULT_ROBOT: START_POSITION}
 
 
 class UnknownRobot(ValueError):
@@ -64,3 +70,9 @@ def loadable_urdf(model: RobotModel, package_path: PackagePath = None) -> str:
     meshes resolve beside model.source, or the working folder for a model parsed from text)."""
     folder = Path.cwd() if model.source is None else model.source.parent
     return absolute_mesh_urdf(model.urdf_text, folder, package_path)
+
+
+def home_position(robot: str | Path | None, model: RobotModel) -> tuple[float, ...]:
+    """Where the arm starts unless told: the name's home, or velkin.robot.home's choice."""
+    name = DEFAULT_ROBOT if robot is None or str(robot) == "" else str(robot)
+    return HOMES.get(name) or choose_home(model)

@@ -35,7 +35,8 @@ Array = NDArray[np.float64]
 AXES = ("vx", "vy", "vz", "wx", "wy", "wz")  # the Jacobian's rows, in order
 #: Active constraints are named by a limit (velkin.schemas.controller's names) + ":" + a joint.
 LIMIT_NAMES = ("position_limit", "velocity_limit", "acceleration_limit")
-SCALED, SINGULAR, OFF_DIRECTION = "scaled", "singular", "off_direction"
+#: As velkin.schemas.controller.LIMITERS names them (robot/ imports no schemas).
+SCALED, SINGULAR, OFF_DIRECTION = "scaling", "singularity", "off_direction"
 #: A bound within this of qdot (rad/s or m/s) is active: DAQP holds its active set to rounding.
 ACTIVE_TOLERANCE = 1e-9
 #: Singular values below this share of the largest (or of 1) are null: those directions are free.

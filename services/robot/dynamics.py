@@ -1,43 +1,66 @@
 """The dynamics model of the URDF, from pybullet: what the controller's feed-forward uses.
 
 The same URDF as the simulator's, in a pybullet DIRECT client of its own, asked for inverse
-dynamics instead of hand-coded equations.
+dynamics instead of hand-coded equations. pybullet models every movable joint of the URDF; the
+chain's are the configuration, the locked ones (velkin.robot.chain) sit at their lock positions.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import pybullet
 from numpy.typing import NDArray
 
 from velkin.process import Closable
-from velkin.robot.model import RobotModel, load_robot, urdf_path
+from velkin.robot.model import RobotModel, load_robot
+from velkin.robot.selection import loadable_urdf_file
 
 Array = NDArray[np.float64]
 GRAVITY_M_S2 = 9.81
 
 
 class PybulletClient(Closable):
-    """A pybullet DIRECT client with the URDF loaded; closing twice is safe."""
+    """A pybullet DIRECT client with the model's URDF loaded (meshes at absolute paths, so that
+    package:// ones load too); closing twice is safe.
 
-    def __init__(self, model: RobotModel | None = None, path: Path | None = None) -> None:
-        self.model = model or load_robot(path)
+    joint_indices: pybullet's index of each chain joint; dof_indices: every movable joint's, in
+    pybullet's order (its inverse dynamics and mass matrix take one entry per such joint);
+    chain_dofs: where the chain's joints are among those; locked_indices/positions: the rest.
+    """
+
+    def __init__(self, model: RobotModel | None = None, package_path: str | None = None) -> None:
+        self.model = model or load_robot()
         self.client: int | None = pybullet.connect(pybullet.DIRECT)
         self.body = pybullet.loadURDF(
-            str(path or urdf_path()),
+            str(loadable_urdf_file(self.model, package_path)),
             useFixedBase=True,
             flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
             physicsClientId=self.client,
         )
-        by_name = {
-            pybullet.getJointInfo(self.body, i, physicsClientId=self.client)[1].decode(): i
+        infos = [
+            pybullet.getJointInfo(self.body, i, physicsClientId=self.client)
             for i in range(pybullet.getNumJoints(self.body, physicsClientId=self.client))
-        }
+        ]
+        by_name = {info[1].decode(): info[0] for info in infos}
         self.joint_indices = [by_name[name] for name in self.model.joint_names]
+        self.dof_indices = [info[0] for info in infos if info[2] != pybullet.JOINT_FIXED]
+        self.chain_dofs = [self.dof_indices.index(i) for i in self.joint_indices]
+        locked = self.model.locked_positions
+        self.locked_indices = [by_name[name] for name in locked if name in by_name]
+        self.locked_positions = [locked[name] for name in locked if name in by_name]
+        self._full = np.zeros(len(self.dof_indices))
+        for index, position in zip(self.locked_indices, self.locked_positions, strict=True):
+            self._full[self.dof_indices.index(index)] = position
         pybullet.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=self.client)
+
+    def full(self, chain_values: Sequence[float], *, locked: bool = True) -> list[float]:
+        """One value per pybullet movable joint: the chain's where they are, the locked joints'
+        positions (or 0, for velocities and accelerations)."""
+        values = self._full.copy() if locked else np.zeros(len(self.dof_indices))
+        values[self.chain_dofs] = chain_values
+        return values.tolist()
 
     def close(self) -> None:
         if self.client is not None:
@@ -46,17 +69,21 @@ class PybulletClient(Closable):
 
 
 class Dynamics(PybulletClient):
-    """Inverse dynamics of the URDF: M(q) qddot + C(q, qdot) qdot + g(q) (joint damping apart)."""
+    """Inverse dynamics of the URDF: M(q) qddot + C(q, qdot) qdot + g(q) (joint damping apart),
+    over the chain's joints, the locked ones held still."""
 
     def inverse_dynamics(
         self, q: Sequence[float], qdot: Sequence[float], qddot: Sequence[float]
     ) -> tuple[float, ...]:
         """Joint efforts that produce the acceleration qddot at (q, qdot)."""
-        return tuple(
-            pybullet.calculateInverseDynamics(
-                self.body, list(q), list(qdot), list(qddot), physicsClientId=self.client
-            )
+        efforts = pybullet.calculateInverseDynamics(
+            self.body,
+            self.full(q),
+            self.full(qdot, locked=False),
+            self.full(qddot, locked=False),
+            physicsClientId=self.client,
         )
+        return tuple(efforts[i] for i in self.chain_dofs)
 
     def gravity(self, q: Sequence[float]) -> tuple[float, ...]:
         """The efforts that hold the arm still at q."""
@@ -64,6 +91,6 @@ class Dynamics(PybulletClient):
         return self.inverse_dynamics(q, zero, zero)
 
     def mass_matrix(self, q: Sequence[float]) -> Array:
-        """M(q)."""
-        matrix = pybullet.calculateMassMatrix(self.body, list(q), physicsClientId=self.client)
-        return np.asarray(matrix, dtype=np.float64)
+        """M(q) of the chain's joints."""
+        matrix = pybullet.calculateMassMatrix(self.body, self.full(q), physicsClientId=self.client)
+        return np.asarray(matrix, dtype=np.float64)[np.ix_(self.chain_dofs, self.chain_dofs)]

@@ -1,0 +1,96 @@
+"""The robot a process runs on, as its flags choose it: `--robot PATH|NAME`, `--base LINK`,
+`--tool LINK`, `--package-path DIR[:DIR...]`. Every process takes the same four flags, and a
+launcher hands them on with `RobotChoice.as_args`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from velkin.robot.catalog import (
+    DEFAULT_ROBOT,
+    home_position,
+    load_model,
+    loadable_urdf,
+    robot_names,
+)
+from velkin.robot.model import RobotModel
+
+
+@dataclass(frozen=True)
+class RobotChoice:
+    """Which URDF, and which chain of it."""
+
+    robot: str = DEFAULT_ROBOT
+    base: str | None = None
+    tool: str | None = None
+    package_path: str | None = None  # DIR[:DIR...], searched before ROS_PACKAGE_PATH
+
+    def model(self) -> RobotModel:
+        """The chain's model (ValueError, FileNotFoundError or ChainError saying what is wrong)."""
+        return load_model(self.robot, base=self.base, tool=self.tool)
+
+    def home(self) -> tuple[float, ...]:
+        """Where the arm starts unless told (velkin.robot.catalog.home_position)."""
+        return home_position(self.robot, self.model())
+
+    def as_args(self) -> list[str]:
+        """The flags that make another velkin process choose the same robot."""
+        args = ["--robot", self.robot]
+        for flag, value in (
+            ("--base", self.base),
+            ("--tool", self.tool),
+            ("--package-path", self.package_path),
+        ):
+            if value is not None:
+                args += [flag, value]
+        return args
+
+
+def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """--robot, --base, --tool and --package-path."""
+    group = parser.add_argument_group("robot")
+    group.add_argument(
+        "--robot",
+        default=DEFAULT_ROBOT,
+        metavar="PATH|NAME",
+        help=f"a URDF file, or one of {', '.join(robot_names())} (default: %(default)s)",
+    )
+    group.add_argument(
+        "--base", metavar="LINK", help="the chain's base link (default: the URDF's root link)"
+    )
+    group.add_argument(
+        "--tool",
+        metavar="LINK",
+        help="the controlled frame (default: the chain's single end link; several are an error "
+        "that lists them)",
+    )
+    group.add_argument(
+        "--package-path",
+        metavar="DIR[:DIR...]",
+        help="where package://NAME/... meshes are looked for (as DIR/NAME/...), before "
+        "ROS_PACKAGE_PATH and the URDF's own folders",
+    )
+
+
+def robot_choice(args: argparse.Namespace) -> RobotChoice:
+    """The choice the flags of add_robot_arguments made."""
+    return RobotChoice(
+        robot=args.robot, base=args.base, tool=args.tool, package_path=args.package_path
+    )
+
+
+def loadable_urdf_file(model: RobotModel, package_path: str | None = None) -> Path:
+    """A URDF file of the model with every mesh at its absolute path, for pybullet (which does not
+    resolve package:// paths); removed when the process exits."""
+    handle, name = tempfile.mkstemp(prefix=f"velkin-{model.name or 'robot'}-", suffix=".urdf")
+    with os.fdopen(handle, "w", encoding="utf-8") as file:
+        file.write(loadable_urdf(model, package_path))
+    path = Path(name)
+    atexit.register(path.unlink, missing_ok=True)
+    return path
