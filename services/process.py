@@ -110,20 +110,22 @@ def stop_event_on_signals() -> threading.Event:
     return stop
 
 
-def numbers(count: int) -> Callable[[str], tuple[float, ...]]:
-    """An argparse type: `count` finite numbers written a,b,c."""
+def numbers(count: int | None = None) -> Callable[[str], tuple[float, ...]]:
+    """An argparse type: `count` finite numbers written a,b,c (None: one or more; the robot's
+    joint count is checked once the robot is known)."""
+    many = "one or more" if count is None else str(count)
 
     def parse(text: str) -> tuple[float, ...]:
         try:
             values = tuple(float(v) for v in text.split(","))
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"{text!r} is not {count} comma-separated numbers"
+                f"{text!r} is not {many} comma-separated numbers"
             ) from None
-        if len(values) != count:
+        if count is not None and len(values) != count:
             raise argparse.ArgumentTypeError(f"{text!r} has {len(values)} numbers, not {count}")
         if not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(f"{text!r} is not {count} finite numbers")
+            raise argparse.ArgumentTypeError(f"{text!r} is not {many} finite numbers")
         return values
 
     return parse

@@ -190,3 +190,59 @@ class GainBounds:
         if name == "ki":
             given.append(f"kp {gains.kp[i]:g} for a damping ratio >= {PI_DAMPING}")
         return f" (given {' and '.join(given)})" if given else ""
+
+
+@dataclass(frozen=True)
+class TorqueGainBounds:
+    """The gains of the computed-torque law (torque.py) that keep its loop stable, for any arm.
+
+    With the model exact the velocity error obeys e+ = (1 - Kv dt) e - Ki dt^2 sum(e): kp (Kv,
+    1/s) within [1 / SETTLE_S, 0.5 / dt] (no period removing over half the error, stable with
+    two periods of delay), ki (Ki, 1/s^2) within [0, min(Kv^2 / (4 PI_DAMPING^2), (0.1 / dt)^2)]
+    (a damping ratio of at least PI_DAMPING, a natural frequency within 0.1 / dt); kd is not used
+    (0); saturation within (0, the URDF's effort limit]; deadband at most DEADBAND_SHARE of the
+    velocity limit.
+    """
+
+    joints: tuple[str, ...]
+    dt_s: float
+    effort_limits: Vector
+    deadband_high: Vector
+
+    @classmethod
+    def derive(cls, profile: Profile, model: RobotModel) -> TorqueGainBounds:
+        return cls(
+            joints=tuple(model.joint_names),
+            dt_s=1.0 / profile.rate_hz,
+            effort_limits=model.effort_limits,
+            deadband_high=tuple(DEADBAND_SHARE * v for v in model.velocity_limits),
+        )
+
+    def range_of(self, name: str, gains: Gains, i: int) -> tuple[float, float]:
+        """What joint i's `name` may be, given the rest of `gains`."""
+        if name == "kp":
+            return 1.0 / SETTLE_S, 0.5 / self.dt_s
+        if name == "ki":
+            return 0.0, min(gains.kp[i] ** 2 / (4 * PI_DAMPING**2), (0.1 / self.dt_s) ** 2)
+        if name == "kd":
+            return 0.0, 0.0
+        if name == "saturation":
+            return 0.0, self.effort_limits[i]
+        return 0.0, self.deadband_high[i]
+
+    def violations(self, gains: Gains, in_force: Gains | None = None) -> list[str]:
+        """What is wrong with `gains`, one line per gain and joint out of its range."""
+        del in_force  # the joints share no budget: each is judged alone
+        complaints = []
+        for name in BOUNDED:
+            for i, value in enumerate(getattr(gains, name)):
+                low, high = self.range_of(name, gains, i)
+                inside = low * (1 - 1e-5) <= value <= high * (1 + 1e-5)
+                if inside and (value > 0 or name != "saturation"):
+                    continue
+                unit = {"kp": " (1/s)", "ki": " (1/s^2)"}.get(name, "")
+                complaints.append(
+                    f"{name}{unit} for {self.joints[i]} must be within [{low:.6g}, {high:.6g}] "
+                    f"under the computed_torque law, got {value:.10g}"
+                )
+        return complaints

@@ -1,10 +1,10 @@
-"""The controller's period, without the network: command -> reference -> limits -> effort.
+"""The PID law's period, without the network: command -> reference -> limits -> effort.
 
-Each period: read the joint state, form the joint-velocity reference of the mode in force, make it
-safe (limits.py), compute efforts (control_law.py, with feed-forward from the URDF), and say what
-was done. The kinematics service is reached through a callable, so that tests can run this alone.
-Commands and gains are immutable records replaced whole by other threads; the period reads each
-once.
+The velkin and original profiles of the 3-joint arm they were tuned for (rrbot). Each period:
+read the joint state, form the joint-velocity reference of the mode in force, make it safe
+(limits.py), compute efforts (law.py, with feed-forward from the URDF), and say what was done.
+The kinematics service is reached through a callable, so that tests can run this alone. What
+every law shares is in base.py; torque.py is the law for any arm.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from typing import cast
 
-from velkin.controller.counters import LoopCounters
+from velkin.controller.base import Command, CoreBase, KinematicsUnavailable
 from velkin.controller.law import PidState, Vector, feedforward_terms, pid_step, vector
 from velkin.controller.limits import (
     Limits,
@@ -31,31 +31,16 @@ from velkin.controller.profiles import (
 )
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
-from velkin.schemas.controller import ControllerReference, Mode
-from velkin.schemas.sim import EffortCommand, JointState
+from velkin.schemas.controller import ControllerReference
+from velkin.schemas.sim import JointState
 
 ZERO: Vector = (0.0, 0.0, 0.0)
-
-
-class KinematicsUnavailable(RuntimeError):
-    """The kinematics service cannot answer (gone, silent or in error); the text says which."""
-
-
 #: (q, tool velocity, method) -> joint velocities, through the kinematics service.
 InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
+__all__ = ["ZERO", "Command", "ControllerCore", "InverseVelocity", "KinematicsUnavailable"]
 
 
-@dataclass(frozen=True)
-class Command:
-    """What the controller was last told to do."""
-
-    mode: Mode = "stop"
-    values: Vector = ZERO
-    timeout_s: float | None = None
-    issued_at_s: float = 0.0  # simulation time when it was taken on
-
-
-class ControllerCore:
+class ControllerCore(CoreBase):
     """One control period at a time, for whatever mode and gains are in force."""
 
     def __init__(
@@ -68,11 +53,8 @@ class ControllerCore:
         acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,
         effort_valid_s: float = ControllerConfig.effort_valid_s,
     ) -> None:
-        self.profile = profile
-        self.gains = profile.gains
-        self.feedforward = profile.feedforward
+        super().__init__(profile, kinematics.model, dynamics, effort_valid_s=effort_valid_s)
         self.kinematics = kinematics
-        self.dynamics = dynamics
         self.inverse_velocity = inverse_velocity
         model = kinematics.model
         self.limits = Limits(
@@ -83,97 +65,31 @@ class ControllerCore:
         )
         self.damping = model.damping
         self.effort_limits = model.effort_limits
-        self.command = Command()
-        self.last_reference: ControllerReference | None = None  # the last control update's
-        self.statistics = LoopCounters()
         self._pid = PidState.zero()
         self._reference = ZERO
-        self._effort = ZERO
-        self._static_effort: Vector | None = None  # gravity at the last state: safe to hold
-        self.effort_valid_s = effort_valid_s
-        self._last_update_s: float | None = None
-        self._last_state: JointState | None = None
 
-    # -- commands (any thread) ----------------------------------------------------------------
-
-    def set_command(self, mode: Mode, values: Sequence[float], timeout_s: float | None) -> Command:
-        """Take on a command; the reference moves there from where it is (bumpless)."""
-        state = self._last_state
-        self.command = Command(mode, vector(values), timeout_s, state.sim_time_s if state else 0.0)
-        return self.command
-
-    def measured_position(self) -> Vector | None:
-        """The latest measured joint positions, None before the first joint state."""
-        state = self._last_state
-        return None if state is None else vector(state.position)
-
-    # -- one period (one thread at a time) ----------------------------------------------------
-
-    def _continuous(self, state: JointState) -> bool:
-        """Whether this state follows the last one (not a reset, a restart or the first)."""
-        last = self._last_state
-        if last is None or state.sim_time_s <= last.sim_time_s:
-            return False
-        return state.sim_time_s - last.sim_time_s < 5.0 / self.profile.rate_hz + 1e-9
+    def singular(self) -> bool:
+        last = self.last_reference
+        return last is not None and last.manipulability < self.limits.slowdown_manipulability
 
     def _restart_from(self, state: JointState) -> None:
         """Start afresh from a measured state, with nothing to jump from."""
         self._pid = PidState.zero(effort=state.effort)
         self._reference = vector(state.velocity) if self.profile.limiters else ZERO
         self._effort = vector(state.effort)
-        self._last_update_s = None
-
-    @property
-    def last_state(self) -> JointState | None:
-        """The latest joint state the loop answered."""
-        return self._last_state
-
-    def update(self, state: JointState) -> tuple[EffortCommand, ControllerReference | None]:
-        """Efforts for the period that starts at `state`; on a control tick, what they came from."""
-        started = time.perf_counter()
-        self.statistics.states_received += 1
-        if not self._continuous(state) or state.held:
-            # After a gap, a reset, or while the simulator's own brake holds the arm, the loop
-            # starts again from what is measured: the reference ramps up from there once the
-            # efforts apply again, instead of pushing to catch up with where it would have been.
-            self._restart_from(state)
-        self._last_state = state
-        period_s = 1.0 / self.profile.rate_hz
-        last = self._last_update_s
-        reference_message = None
-        if last is None or state.sim_time_s - last >= period_s - 1e-9:
-            self._last_update_s = state.sim_time_s
-            reference_message = self._control(
-                state, period_s if last is None else state.sim_time_s - last
-            )
-            self.last_reference = reference_message
-        self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)
-        static = self._static_effort
-        effort = EffortCommand(
-            seq=state.seq,
-            stamp_ns=time.time_ns(),
-            effort=list(self._effort),
-            static_effort=None if static is None else list(static),
-            valid_s=None if static is None else self.effort_valid_s,
-        )
-        return effort, reference_message
 
     def _target(
         self, state: JointState, command: Command
     ) -> tuple[Vector, str | None, Vector | None]:
         """The mode's joint-velocity target, why it halted (if it did), and any effort override."""
-        if (
-            command.timeout_s is not None
-            and state.sim_time_s - command.issued_at_s > command.timeout_s
-        ):
-            return ZERO, f"command not renewed within timeout_s = {command.timeout_s} s", None
+        if (why := command.timed_out(state.sim_time_s)) is not None:
+            return ZERO, why, None
         if command.mode == "joint_velocity":
             return command.values, None, None
         if command.mode == "end_effector_velocity":
             try:
-                qdot = self.inverse_velocity(
-                    state.position, list(command.values), self.profile.inverse_method
-                )
+                method = cast(InverseMethod, self.profile.inverse_method)  # PID profiles: no qp
+                qdot = self.inverse_velocity(state.position, list(command.values), method)
             except KinematicsUnavailable as error:
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None

@@ -9,9 +9,7 @@ import time
 import msgspec
 import zenoh
 
-from velkin.controller.core import (
-    ControllerCore,
-)
+from velkin.controller.base import CoreBase
 from velkin.controller.profiles import ControllerConfig
 from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
@@ -43,7 +41,7 @@ class ControlLoop:
         self,
         session: zenoh.Session,
         namespace: str,
-        core: ControllerCore,
+        core: CoreBase,
         config: ControllerConfig,
     ) -> None:
         self.session, self.namespace, self.core = session, namespace, core
@@ -57,6 +55,7 @@ class ControlLoop:
         self.sources = LiveSources(session, namespace, "sim")  # states come from it alone
         self.undecodable = RateLimitedLog(log, "ignoring joint states that do not decode")
         self.strangers = RateLimitedLog(log, "ignoring joint states not from the live simulator")
+        self.other_robot = RateLimitedLog(log, "ignoring joint states of another chain")
         self.effort_publisher = declare_stream_publisher(session, EFFORT.key_in(namespace))
         self.reference_publisher = declare_stream_publisher(
             session, msg.REFERENCE.key_in(namespace)
@@ -67,8 +66,21 @@ class ControlLoop:
 
     @property
     def rejected(self) -> int:
-        """Joint states ignored: undecodable, or not from the live simulator."""
-        return self.undecodable.count + self.strangers.count
+        """Joint states ignored: undecodable, not from the live simulator, or of another chain."""
+        return self.undecodable.count + self.strangers.count + self.other_robot.count
+
+    def _of_this_chain(self, state: JointState) -> bool:
+        """Whether a state's joints are the chain's (a simulator of another robot, or a forged
+        state, must not reach the law: its vectors would not fit)."""
+        names, count = self.core.joint_names, len(self.core.joint_names)
+        sizes = {len(state.position), len(state.velocity), len(state.effort)}
+        if (state.name and state.name != names) or sizes != {count}:
+            self.other_robot(
+                f"joints {state.name or '(unnamed)'} with {sorted(sizes)} entries; this "
+                f"controller's chain is {names}"
+            )
+            return False
+        return True
 
     def _newest(self) -> bytes | None:
         """Wait for a joint state (the channel blocks without the GIL), then take the newest one
@@ -91,6 +103,8 @@ class ControlLoop:
             state = decode(data, JointState)
         except msgspec.DecodeError as error:
             self.undecodable(error)
+            return
+        if not self._of_this_chain(state):
             return
         self.fresh = True
         last = self._last

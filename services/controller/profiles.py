@@ -4,11 +4,22 @@ run configuration. The bounds their gains must keep are in bounds.py."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Literal
 
 from velkin.controller.law import Gains, Vector, position_pd_effort
-from velkin.robot.kinematics import InverseMethod
+from velkin.robot.catalog import load_model
+from velkin.robot.model import RobotModel
 from velkin.schemas.sim import JointState
+
+Law = Literal["pid", "computed_torque"]
+#: The largest effort a message carries (velkin.schemas.base.Number): where a URDF sets no
+#: effort limit, the computed-torque law's saturation.
+UNLIMITED_EFFORT = 1e6
+#: rad/s^2 or m/s^2 per joint: the computed-torque profile's reference acceleration limit where
+#: none is given (URDFs carry none). What the arm can give is the effort limits' to say: a
+#: saturated joint holds its integral (anti-windup) and lags.
+DEFAULT_TORQUE_ACCELERATION = 10.0
 
 #: rad/s^2, rad/s^2, m/s^2: about what the +-20 saturation can give joint 1 half stretched, joint 2
 #: with joint 1's coupling, and joint 3 on top of its weight. Stretched, joint 1 weighs 5.8 kg m^2
@@ -25,7 +36,7 @@ class Profile:
     rate_hz: float
     feedforward: bool  # the model's inertia, Coriolis and damping terms (and its gravity)
     limiters: bool  # singularity, position, velocity and acceleration limits on the reference
-    inverse_method: InverseMethod
+    inverse_method: Literal["exact", "damped", "qp"]
     position_gain: float = 3.0  # 1/s: joint_position mode's velocity = gain * position error
     direct_position_pd: bool = False  # the original's Part 2: PD on position straight to effort
     position_kp: Vector = (15.0, 9.5, 491.0)
@@ -34,6 +45,13 @@ class Profile:
     #: The model's gravity term even with the feed-forward switched off: without it joint 3
     #: falls to its stop (the original had none).
     gravity_compensation: bool = True
+    #: pid: per-joint PID on velocity error with feed-forward, references from the kinematics
+    #: service (core.py); computed_torque: effort = M(q) (a_ref + Kv e + Ki integral e) + h(q,
+    #: qdot), references from the QP each period (torque.py).
+    law: Law = "pid"
+    #: The robot (a velkin.robot.catalog name) whose URDF its per-joint gains were tuned for;
+    #: None: gains in 1/s that suit every arm.
+    tuned_for: str | None = None
 
 
 def velkin_profile() -> Profile:
@@ -45,6 +63,7 @@ def velkin_profile() -> Profile:
         feedforward=True,
         limiters=True,
         inverse_method="damped",
+        tuned_for="rrbot",
     )
 
 
@@ -67,6 +86,21 @@ def original_profile() -> Profile:
         inverse_method="exact",
         direct_position_pd=True,
         gravity_compensation=False,
+        tuned_for="rrbot",
+    )
+
+
+def computed_torque_profile() -> Profile:
+    """Any arm: computed torque from the URDF's dynamics, gains in 1/s alike for every joint (kp
+    is Kv, ki is Ki; one entry, sized to the arm by `sized_for`), the QP each period."""
+    return Profile(
+        name="computed_torque",
+        gains=Gains.make(kp=[50.0], ki=[0.0], kd=[0.0], saturation=[UNLIMITED_EFFORT]),
+        rate_hz=1000.0,
+        feedforward=True,
+        limiters=True,
+        inverse_method="qp",
+        law="computed_torque",
     )
 
 
@@ -89,11 +123,55 @@ def position_mode(
     return tuple(gain * (g - q) for g, q in zip(goal, state.position, strict=True)), None
 
 
-DEFAULT_PROFILE = "velkin"
+AUTO = "auto"
+DEFAULT_PROFILE = AUTO
 PROFILES: dict[str, Callable[[], Profile]] = {
     "velkin": velkin_profile,
     "original": original_profile,
+    "computed_torque": computed_torque_profile,
 }
+
+
+def tuned_for_model(profile: Profile, model: RobotModel) -> bool:
+    """Whether the profile's gains suit the model: gains in 1/s suit any arm, per-joint gains the
+    URDF (and chain) they were tuned for."""
+    if profile.tuned_for is None:
+        return True
+    tuned = load_model(profile.tuned_for)
+    return (tuned.urdf_sha256, tuned.joint_names) == (model.urdf_sha256, model.joint_names)
+
+
+def sized_for(profile: Profile, model: RobotModel) -> Profile:
+    """The profile for this arm: one-entry gains repeated for each joint, the computed-torque
+    saturation at the URDF's effort limits."""
+    count, gains = len(model.joints), profile.gains
+    if profile.law != "computed_torque" or len(gains.kp) == count:
+        return profile
+    limits = [min(limit, UNLIMITED_EFFORT) for limit in model.effort_limits]
+    sized = Gains.make(
+        kp=gains.kp * count,
+        ki=gains.ki * count,
+        kd=gains.kd * count,
+        saturation=limits,
+        derivative_cutoff_hz=gains.derivative_cutoff_hz,
+    )
+    return replace(profile, gains=sized)
+
+
+def choose_profile(name: str, model: RobotModel) -> Profile:
+    """The profile `--profile NAME` means on this robot: `auto` is the first profile tuned for
+    it (velkin on rrbot), else computed_torque; a profile tuned for another robot is refused."""
+    if name == AUTO:
+        tuned = [f() for f in PROFILES.values() if f().tuned_for is not None]
+        fits = [p for p in tuned if tuned_for_model(p, model)]
+        return sized_for(fits[0] if fits else computed_torque_profile(), model)
+    profile = PROFILES[name]()
+    if not tuned_for_model(profile, model):
+        raise ValueError(
+            f"profile {name}'s gains are tuned for {profile.tuned_for}, not for {model.name!r} "
+            f"({len(model.joints)} joints): use --profile computed_torque (or auto)"
+        )
+    return sized_for(profile, model)
 
 
 @dataclass(frozen=True)
@@ -104,14 +182,17 @@ class ControllerConfig:
     kinematics_timeout_s: float = 0.1
     stale_after_s: float = 0.1
     simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
-    acceleration_limits: tuple[float, ...] = DEFAULT_ACCELERATION_LIMITS
+    #: None: the profile's (velkin.controller.build.acceleration_limits_for)
+    acceleration_limits: tuple[float, ...] | None = None
     effort_valid_s: float = 0.01  # a realtime simulator applies only static_effort after this
 
     def __post_init__(self) -> None:
         for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} = {getattr(self, name)} must be > 0")
-        if not all(a > 0 for a in self.acceleration_limits):
+        if self.acceleration_limits is not None and not all(
+            a > 0 for a in self.acceleration_limits
+        ):
             raise ValueError(f"acceleration limits {self.acceleration_limits} must all be > 0")
         if not self.profile.rate_hz > 0:
             raise ValueError(f"the control rate {self.profile.rate_hz} Hz must be > 0")

@@ -18,22 +18,25 @@ import logging
 import threading
 from dataclasses import replace
 
+from velkin.controller.build import build_core
 from velkin.controller.client import KinematicsClient
-from velkin.controller.core import ControllerCore
 from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
-    DEFAULT_ACCELERATION_LIMITS,
+    AUTO,
     DEFAULT_PROFILE,
     PROFILES,
     ControllerConfig,
     Profile,
+    choose_profile,
 )
 from velkin.process import numbers, setup_logging, stop_event_on_signals
 from velkin.robot.dynamics import Dynamics
-from velkin.robot.kinematics import default_kinematics
+from velkin.robot.model import RobotModel
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as msg
 from velkin.transport.rpc import Service
+from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
@@ -44,14 +47,30 @@ from velkin.transport.session import (
 log = logging.getLogger("velkin.controller")
 
 
-def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) -> None:
+def run(
+    config: ControllerConfig,
+    options: ZenohOptions,
+    stop: threading.Event,
+    *,
+    robot: RobotChoice | None = None,
+) -> None:
     """Control until `stop` is set."""
     namespace = options.namespace
-    with Dynamics() as dynamics, open_session(options) as session:
+    choice = robot or RobotChoice()
+    model = choice.model()
+    with Dynamics(model, choice.package_path) as dynamics, open_session(options) as session:
+        check_same_robot(
+            session,
+            namespace,
+            urdf_sha256=model.urdf_sha256,
+            joint_names=model.joint_names,
+            who="the controller",
+            wait_s=config.simulator_wait_s,
+        )
         kinematics = KinematicsClient(session, namespace, config.kinematics_timeout_s)
-        core = ControllerCore(
+        core = build_core(
             config.profile,
-            default_kinematics(),
+            model,
             dynamics,
             kinematics,
             acceleration_limits=config.acceleration_limits,
@@ -69,18 +88,27 @@ def run(config: ControllerConfig, options: ZenohOptions, stop: threading.Event) 
         service.serve(msg.STATUS, handlers.status)
         service.ready()
         log.info(
-            "controlling with profile %s at %.0f Hz", config.profile.name, config.profile.rate_hz
+            "controlling %s (%d joints, %s to %s) with profile %s (%s law) at %.0f Hz",
+            model.name,
+            len(model.joints),
+            model.base_link,
+            model.tool_link,
+            config.profile.name,
+            config.profile.law,
+            config.profile.rate_hz,
         )
         loop.run(stop)
         log.info("stopped after %d updates", core.statistics.updates)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_robot_arguments(parser)
     parser.add_argument(
         "--profile",
-        choices=sorted(PROFILES),
+        choices=[AUTO, *PROFILES],
         default=DEFAULT_PROFILE,
-        help="velkin (default) or the original project's controller",
+        help="auto (default): the profile tuned for this robot (velkin, on rrbot), else "
+        "computed_torque (any arm, gains in 1/s); original: the original project's controller",
     )
     parser.add_argument(
         "--rate-hz", type=float, help="control rate (default: the profile's, 1000 or 100)"
@@ -88,8 +116,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for name in ("kp", "ki", "kd", "saturation", "deadband"):
         parser.add_argument(
             f"--{name}",
-            type=numbers(3),
-            metavar="A,B,C",
+            type=numbers(),
+            metavar="A,B,...",
             help=f"{name} per joint (default: the profile's)",
         )
     parser.add_argument(
@@ -105,10 +133,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--acceleration-limits",
-        type=numbers(3),
-        default=DEFAULT_ACCELERATION_LIMITS,
-        metavar="A1,A2,A3",
-        help="reference acceleration limits per joint, rad/s^2 and m/s^2 (default: 4,8,8)",
+        type=numbers(),
+        metavar="A[,A...]",
+        help="reference acceleration limits, rad/s^2 or m/s^2: one for every joint, or one per "
+        "joint (default: the profile's, 4,8,8 for velkin on rrbot, 10 per joint for "
+        "computed_torque)",
     )
     parser.add_argument(
         "--effort-valid-s",
@@ -126,9 +155,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-def profile_from_args(args: argparse.Namespace) -> Profile:
-    """The chosen profile with any flag overrides applied."""
-    profile = PROFILES[args.profile]()
+def profile_from_args(args: argparse.Namespace, model: RobotModel) -> Profile:
+    """The chosen profile, for this robot, with any flag overrides applied."""
+    profile = choose_profile(args.profile, model)
     values = {
         n: getattr(args, n)
         for n in ("kp", "ki", "kd", "saturation", "deadband")
@@ -147,11 +176,14 @@ def profile_from_args(args: argparse.Namespace) -> Profile:
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("controller")
+    choice = robot_choice(args)
     config = ControllerConfig(
-        profile=profile_from_args(args),
+        profile=profile_from_args(args, choice.model()),
         kinematics_timeout_s=args.kinematics_timeout_s,
-        acceleration_limits=tuple(args.acceleration_limits),
+        acceleration_limits=None
+        if args.acceleration_limits is None
+        else tuple(args.acceleration_limits),
         effort_valid_s=args.effort_valid_s,
     )
-    run(config, zenoh_options(args), stop_event_on_signals())
+    run(config, zenoh_options(args), stop_event_on_signals(), robot=choice)
     return 0

@@ -72,7 +72,11 @@ def loadable_urdf(model: RobotModel, package_path: PackagePath = None) -> str:
     return absolute_mesh_urdf(model.urdf_text, folder, package_path)
 
 
-def home_position(robot: str | Path | None, model: RobotModel) -> tuple[float, ...]:
-    """Where the arm starts unless told: the name's home, or velkin.robot.home's choice."""
-    name = DEFAULT_ROBOT if robot is None or str(robot) == "" else str(robot)
-    return HOMES.get(name) or choose_home(model)
+def home_position(model: RobotModel) -> tuple[float, ...]:
+    """Where the arm starts unless told: the home of the known robot with this URDF and chain,
+    else velkin.robot.home's choice."""
+    for name, home in HOMES.items():
+        known = load_model(name)
+        if (known.urdf_sha256, known.joint_names) == (model.urdf_sha256, model.joint_names):
+            return home
+    return choose_home(model)

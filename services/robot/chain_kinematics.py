@@ -172,6 +172,10 @@ class ChainKinematics:
     def jacobian(self, q: ArrayLike) -> Array:
         """6xN geometric Jacobian (.., 6, N): z x (o_tool - o_i) over z if revolute, z over 0
         if prismatic, each joint's axis z and origin o_i in the base frame."""
+        return self.pose_and_jacobian(q)[1]
+
+    def pose_and_jacobian(self, q: ArrayLike) -> tuple[Array, Array]:
+        """world_from_tool (.., 4, 4) and the Jacobian (.., 6, N) from one walk of the chain."""
         batch, batched = as_batch(q, width=self.dof)
         frames = self.frames(batch)
         lever = frames.world_from_tool[:, None, :3, 3] - frames.origins  # (M, N, 3)
@@ -179,7 +183,8 @@ class ChainKinematics:
         linear = np.where(prismatic, frames.axes, np.cross(frames.axes, lever))
         angular = np.where(prismatic, 0.0, frames.axes)
         jacobian = np.concatenate([linear, angular], axis=2).transpose(0, 2, 1)
-        return unbatch(np.ascontiguousarray(jacobian), batched)
+        pose = unbatch(frames.world_from_tool, batched)
+        return pose, unbatch(np.ascontiguousarray(jacobian), batched)
 
 
 def chain_frames(model: RobotModel, q: Array) -> ChainFrames:

@@ -22,62 +22,32 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import daqp
 import numpy as np
 from numpy.typing import NDArray
 
+from velkin.robot.joint_bounds import (
+    ACTIVE_TOLERANCE,
+    JointLimits,
+    active_limits,
+    velocity_bounds,
+)
 from velkin.robot.kinematics import SINGULAR_MANIPULABILITY, Singular
 
 Array = NDArray[np.float64]
 AXES = ("vx", "vy", "vz", "wx", "wy", "wz")  # the Jacobian's rows, in order
-#: Active constraints are named by a limit (velkin.schemas.controller's names) + ":" + a joint.
-LIMIT_NAMES = ("position_limit", "velocity_limit", "acceleration_limit")
 #: As velkin.schemas.controller.LIMITERS names them (robot/ imports no schemas).
 SCALED, SINGULAR, OFF_DIRECTION = "scaling", "singularity", "off_direction"
-#: A bound within this of qdot (rad/s or m/s) is active: DAQP holds its active set to rounding.
-ACTIVE_TOLERANCE = 1e-9
 #: Singular values below this share of the largest (or of 1) are null: those directions are free.
 RANK_TOLERANCE = 1e-10
 #: Where the direction must give way: the weight of speed against |twist off the direction|^2.
 SPEED_WEIGHT = 1e-4
-#: Position bounds brake at this share of the acceleration: the rest lets the others keep pace.
-BRAKING_SHARE = 0.5
-#: Room (rad or m) beyond which a joint counts as unlimited: keeps inf / inf out of the bounds.
-UNLIMITED_ROOM = 1e12
 #: DAQP's defaults let an inactive bound slip by 1e-6, and drop any row with A H^-1 A^T below
 #: 1e-11 (a joint that barely moves along p) however far it is broken.
 _DAQP_OPTIONS = {"primal_tol": 1e-10, "zero_tol": 1e-20}
-_TOWARD = np.array([[-1.0], [1.0]])  # room to the upper limit shrinks with q, to the lower grows
-
-
-@dataclass(frozen=True)
-class JointLimits:
-    """Per joint, in the Jacobian's column order (rad or m, per s, per s^2); inf where none."""
-
-    lower: Array
-    upper: Array
-    velocity: Array
-    acceleration: Array
-    names: tuple[str, ...] = ()  # joint1..jointN when left out
-    position_margin: float = 0.002  # rad or m: stop this far short of a position limit
-    room_base: Array = field(init=False, repr=False)  # room to each limit = base + [-q, q]
-
-    def __post_init__(self) -> None:
-        given = (self.lower, self.upper, self.velocity, self.acceleration)
-        low, high, speed, rate = (np.array(v, dtype=np.float64) for v in given)
-        names = tuple(self.names) or tuple(f"joint{i + 1}" for i in range(low.size))
-        if not all(a.shape == (len(names),) for a in (low, high, speed, rate)) or not names:
-            raise ValueError("limits need four vectors and the names of one length (a joint each)")
-        margin = self.position_margin
-        if not (np.all(low <= high) and np.all(speed > 0) and np.all(rate > 0) and margin >= 0):
-            raise ValueError("limits need lower <= upper, velocity, acceleration > 0, margin >= 0")
-        base = np.minimum([high - margin, -low - margin], UNLIMITED_ROOM)
-        values = {"lower": low, "upper": high, "velocity": speed, "acceleration": rate}
-        for name, value in {**values, "names": names, "room_base": base}.items():
-            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)
@@ -182,19 +152,7 @@ def _invert(p: Problem, damping: float, threshold: float, *, null_space: bool) -
 
 
 def _bounds(p: Problem) -> tuple[Array, Array, Array, Array]:
-    """The bounds on qdot, and each limit's own (3, N). Position: the largest v >= 0 with v dt +
-    v^2 / 2b <= room (a period at v, then braking at b = BRAKING_SHARE a), which braking keeps;
-    where an arm is too fast to stop in time, position and velocity hold over acceleration."""
-    limits, dt_s = p.limits, p.dt_s
-    room = np.maximum(limits.room_base + _TOWARD * p.q, 0.0)
-    braking = (2.0 / BRAKING_SHARE) * room / limits.acceleration  # v^2 at b over that room
-    up, down = 2.0 * room / (dt_s + np.sqrt(dt_s * dt_s + braking))
-    step = limits.acceleration * dt_s
-    own_lower = np.array([-down, -limits.velocity, p.qdot_prev - step])
-    own_upper = np.array([up, limits.velocity, p.qdot_prev + step])
-    low, high = np.maximum(-down, -limits.velocity), np.minimum(up, limits.velocity)  # hold 0
-    lower = np.minimum(np.maximum(own_lower[2], low), high)
-    return lower, np.minimum(np.maximum(own_upper[2], low), high), own_lower, own_upper
+    return velocity_bounds(p.limits, p.q, p.qdot_prev, p.dt_s)
 
 
 def _posture(p: Problem, inv: _Inversion) -> tuple[float, Array]:
@@ -262,9 +220,7 @@ def _solve(p: Problem, inv: _Inversion) -> Solution:
             x = _nearest_direction(p, inv, lower, upper)
             scale, qdot = min(max(float(x[-1]), 0.0), 1.0), x[:-1]
             active.append(OFF_DIRECTION)
-    hit = (qdot >= own_upper - ACTIVE_TOLERANCE) | (qdot <= own_lower + ACTIVE_TOLERANCE)
-    for limit, joint in zip(*hit.nonzero(), strict=True):
-        active.append(f"{LIMIT_NAMES[limit]}:{p.limits.names[joint]}")
+    active += active_limits(qdot, own_lower, own_upper, p.limits.names)
     if scale < 1.0 - ACTIVE_TOLERANCE and inv.reachable.any():
         active.append(SCALED)
     if inv.sigma_min < p.singular_threshold:

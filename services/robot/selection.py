@@ -37,7 +37,7 @@ class RobotChoice:
 
     def home(self) -> tuple[float, ...]:
         """Where the arm starts unless told (velkin.robot.catalog.home_position)."""
-        return home_position(self.robot, self.model())
+        return home_position(self.model())
 
     def as_args(self) -> list[str]:
         """The flags that make another velkin process choose the same robot."""

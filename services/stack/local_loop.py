@@ -10,11 +10,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from velkin.controller.core import ControllerCore, KinematicsUnavailable
+from velkin.controller.base import CoreBase, KinematicsUnavailable
+from velkin.controller.build import build_core
 from velkin.controller.profiles import Profile, velkin_profile
+from velkin.robot.catalog import home_position
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, default_kinematics
-from velkin.robot.model import START_POSITION
+from velkin.robot.model import RobotModel
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import EffortCommand, JointState
 from velkin.sim.config import SimConfig
@@ -44,7 +46,7 @@ class Loop:
     """Run periods and keep what they published."""
 
     simulator: Simulator
-    core: ControllerCore
+    core: CoreBase
     kinematics: LibraryKinematics
     states: list[JointState] = field(default_factory=list)
     efforts: list[EffortCommand] = field(default_factory=list)
@@ -64,17 +66,18 @@ class Loop:
 def control_loop(
     profile: Profile | None = None,
     *,
-    initial_q: tuple[float, float, float] = START_POSITION,
+    initial_q: tuple[float, ...] | None = None,
+    model: RobotModel | None = None,
 ) -> Iterator[Loop]:
-    """A lockstep loop of the real simulator and controller core, all in this process."""
-    with Physics() as physics, Dynamics() as dynamics:
+    """A lockstep loop of the real simulator and controller core, all in this process: rrbot
+    unless a model is given, from its home unless initial_q is."""
+    with Physics(model) as physics, Dynamics(physics.model) as dynamics:
         loop_states: list[JointState] = []
+        start = initial_q or home_position(physics.model)
         simulator = Simulator(
-            physics, SimConfig(clock="lockstep", initial_q=initial_q), loop_states.append
+            physics, SimConfig(clock="lockstep", initial_q=start), loop_states.append
         )
         kinematics = LibraryKinematics()
-        core = ControllerCore(
-            profile or velkin_profile(), default_kinematics(), dynamics, kinematics
-        )
+        core = build_core(profile or velkin_profile(), physics.model, dynamics, kinematics)
         loop = Loop(simulator, core, kinematics, states=loop_states)
         yield loop

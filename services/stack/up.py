@@ -14,6 +14,7 @@ from pathlib import Path
 
 from velkin.controller.profiles import DEFAULT_PROFILE, PROFILES
 from velkin.process import setup_logging, stop_event_on_signals
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.sim import CLOCKS, Clock
 from velkin.sim.config import SimConfig
@@ -38,6 +39,7 @@ class UpConfig:
 
     namespace: str = DEFAULT_NAMESPACE
     listen: str = DEFAULT_ROUTER_ENDPOINT
+    robot: RobotChoice = RobotChoice()
     clock: Clock = SimConfig.clock
     profile: str = DEFAULT_PROFILE
     period_s: float = SimConfig.period_s
@@ -52,11 +54,21 @@ class UpConfig:
     access_control: Path | None = None
 
     @property
+    def robot_arguments(self) -> list[str]:
+        """The robot flags every process but the router and the recorder takes (none for the
+        default robot, so that its command lines stay as they were)."""
+        return [] if self.robot == RobotChoice() else self.robot.as_args()
+
+    @property
     def observers(self) -> list[tuple[str, list[str]]]:
         """The recorder and viewer to start before the stack, as (name, velkin words)."""
         spawn = ["--spawn"] if self.spawn_viewer else []
         recorder = [("recorder", ["record", "--output", str(self.record)])] if self.record else []
-        viewer = [("viewer", ["view", "--save", str(self.rrd), *spawn])] if self.rrd else []
+        viewer = (
+            [("viewer", ["view", "--save", str(self.rrd), *spawn, *self.robot_arguments])]
+            if self.rrd
+            else []
+        )
         return recorder + viewer
 
     @property
@@ -87,9 +99,12 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         for name, words in config.observers:
             stack.start(name, *words)
         stack.wait_ready(session, [name for name, _ in config.observers])
-        stack.start("sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s))
-        stack.start("kinematics", "kinematics")
-        stack.start("controller", "controller", "--profile", config.profile)
+        robot = config.robot_arguments
+        stack.start(
+            "sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s), *robot
+        )
+        stack.start("kinematics", "kinematics", *robot)
+        stack.start("controller", "controller", "--profile", config.profile, *robot)
         stack.wait_ready(session, list(SERVICES))
 
 
@@ -117,6 +132,7 @@ def run(config: UpConfig, stop: threading.Event) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_namespace_argument(parser)
+    add_robot_arguments(parser)
     parser.add_argument(
         "--listen",
         default=DEFAULT_ROUTER_ENDPOINT,
@@ -153,6 +169,7 @@ def main(args: argparse.Namespace) -> int:
     config = UpConfig(
         namespace=check_namespace(args.namespace),
         listen=args.listen,
+        robot=robot_choice(args),
         clock=args.clock,
         profile=args.profile,
         period_s=args.period_s,

@@ -1,0 +1,150 @@
+"""What every control law's period shares: the command in force, the clock of control updates,
+restarts after a gap, and the effort message. A law (core.py's PID, torque.py's computed torque)
+says how a state becomes a reference and an effort.
+
+Commands and gains are immutable records replaced whole by other threads; a period reads each
+once.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from velkin.controller.counters import LoopCounters
+from velkin.controller.law import Gains, Vector, vector
+from velkin.controller.profiles import Profile
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.model import RobotModel
+from velkin.schemas.controller import ControllerReference, Frame, Mode
+from velkin.schemas.sim import EffortCommand, JointState
+
+
+class KinematicsUnavailable(RuntimeError):
+    """The kinematics service cannot answer (gone, silent or in error); the text says which."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the controller was last told to do: joint values, or a tool mode's named rows."""
+
+    mode: Mode = "stop"
+    values: Vector = ()
+    timeout_s: float | None = None
+    issued_at_s: float = 0.0  # simulation time when it was taken on
+    axes: tuple[str, ...] = ()  # a tool mode's rows, in the order of `values`
+    frame: Frame = "world"
+
+    def timed_out(self, sim_time_s: float) -> str | None:
+        """Why the command no longer holds, or None while it does."""
+        if self.timeout_s is not None and sim_time_s - self.issued_at_s > self.timeout_s:
+            return f"command not renewed within timeout_s = {self.timeout_s} s"
+        return None
+
+
+class CoreBase:
+    """One control period at a time: the parts every law shares."""
+
+    #: Whether the limiters' names in references are "limit:joint" (the QP's) or bare (PID's).
+    law = "pid"
+
+    def __init__(
+        self, profile: Profile, model: RobotModel, dynamics: Dynamics, *, effort_valid_s: float
+    ) -> None:
+        self.profile = profile
+        self.gains: Gains = profile.gains
+        self.feedforward = profile.feedforward
+        self.model = model
+        self.dynamics = dynamics
+        self.command = Command(values=(0.0,) * len(model.joints))
+        self.last_reference: ControllerReference | None = None  # the last control update's
+        self.statistics = LoopCounters()
+        self._effort: Vector = (0.0,) * len(model.joints)
+        self._static_effort: Vector | None = None  # gravity at the last state: safe to hold
+        self.effort_valid_s = effort_valid_s
+        self._last_update_s: float | None = None
+        self._last_state: JointState | None = None
+
+    @property
+    def joint_names(self) -> list[str]:
+        return self.model.joint_names
+
+    # -- commands (any thread) ----------------------------------------------------------------
+
+    def set_command(
+        self,
+        mode: Mode,
+        values: Sequence[float],
+        timeout_s: float | None,
+        *,
+        axes: Sequence[str] = (),
+        frame: Frame = "world",
+    ) -> Command:
+        """Take on a command; the reference moves there from where it is (bumpless)."""
+        state = self._last_state
+        issued = state.sim_time_s if state else 0.0
+        self.command = Command(mode, vector(values), timeout_s, issued, tuple(axes), frame)
+        return self.command
+
+    def measured_position(self) -> Vector | None:
+        """The latest measured joint positions, None before the first joint state."""
+        state = self._last_state
+        return None if state is None else vector(state.position)
+
+    @property
+    def last_state(self) -> JointState | None:
+        """The latest joint state the loop answered."""
+        return self._last_state
+
+    def singular(self) -> bool:
+        """Whether the last update found the arm near a singularity."""
+        raise NotImplementedError
+
+    # -- one period (one thread at a time) ----------------------------------------------------
+
+    def _continuous(self, state: JointState) -> bool:
+        """Whether this state follows the last one (not a reset, a restart or the first)."""
+        last = self._last_state
+        if last is None or state.sim_time_s <= last.sim_time_s:
+            return False
+        return state.sim_time_s - last.sim_time_s < 5.0 / self.profile.rate_hz + 1e-9
+
+    def _restart_from(self, state: JointState) -> None:
+        """Start afresh from a measured state, with nothing to jump from."""
+        raise NotImplementedError
+
+    def _control(self, state: JointState, dt_s: float) -> ControllerReference:
+        """One control update: reference and effort (stored in _effort), and what they came from."""
+        raise NotImplementedError
+
+    def update(self, state: JointState) -> tuple[EffortCommand, ControllerReference | None]:
+        """Efforts for the period that starts at `state`; on a control tick, what they came from."""
+        started = time.perf_counter()
+        self.statistics.states_received += 1
+        if not self._continuous(state) or state.held:
+            # After a gap, a reset, or while the simulator's own brake holds the arm, the loop
+            # starts again from what is measured: the reference ramps up from there once the
+            # efforts apply again, instead of pushing to catch up with where it would have been.
+            self._restart_from(state)
+            self._last_update_s = None
+        self._last_state = state
+        period_s = 1.0 / self.profile.rate_hz
+        last = self._last_update_s
+        reference_message = None
+        if last is None or state.sim_time_s - last >= period_s - 1e-9:
+            self._last_update_s = state.sim_time_s
+            reference_message = self._control(
+                state, period_s if last is None else state.sim_time_s - last
+            )
+            self.last_reference = reference_message
+        self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)
+        static = self._static_effort
+        effort = EffortCommand(
+            seq=state.seq,
+            stamp_ns=time.time_ns(),
+            effort=list(self._effort),
+            static_effort=None if static is None else list(static),
+            valid_s=None if static is None else self.effort_valid_s,
+        )
+        return effort, reference_message

@@ -1,0 +1,67 @@
+"""The controller core a profile asks for, on a robot: the PID law (profiles tuned for one arm)
+or the computed-torque law (any arm)."""
+
+from __future__ import annotations
+
+from velkin.controller.base import CoreBase
+from velkin.controller.core import ControllerCore, InverseVelocity
+from velkin.controller.profiles import (
+    DEFAULT_ACCELERATION_LIMITS,
+    DEFAULT_TORQUE_ACCELERATION,
+    ControllerConfig,
+    Profile,
+)
+from velkin.controller.torque import TorqueCore
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.kinematics import Kinematics
+from velkin.robot.model import RobotModel
+
+
+def acceleration_limits_for(
+    profile: Profile, model: RobotModel, given: tuple[float, ...] | None = None
+) -> tuple[float, ...]:
+    """The reference acceleration limits: as given (one value for every joint, or one each),
+    else the profile's default."""
+    count = len(model.joints)
+    if given is None:
+        if profile.law == "computed_torque":
+            return (DEFAULT_TORQUE_ACCELERATION,) * count
+        return DEFAULT_ACCELERATION_LIMITS
+    values = given * count if len(given) == 1 else given
+    if len(values) != count:
+        raise ValueError(
+            f"{len(given)} acceleration limits for {count} joints "
+            f"({', '.join(model.joint_names)}): give one, or one per joint"
+        )
+    if not all(a > 0 for a in values):
+        raise ValueError(f"acceleration limits {values} must all be > 0")
+    return tuple(values)
+
+
+def build_core(
+    profile: Profile,
+    model: RobotModel,
+    dynamics: Dynamics,
+    inverse_velocity: InverseVelocity,
+    *,
+    acceleration_limits: tuple[float, ...] | None = None,
+    effort_valid_s: float = ControllerConfig.effort_valid_s,
+) -> CoreBase:
+    """The core for the profile's law."""
+    accelerations = acceleration_limits_for(profile, model, acceleration_limits)
+    if profile.law == "computed_torque":
+        return TorqueCore(
+            profile,
+            model,
+            dynamics,
+            acceleration_limits=accelerations,
+            effort_valid_s=effort_valid_s,
+        )
+    return ControllerCore(
+        profile,
+        Kinematics(model),
+        dynamics,
+        inverse_velocity,
+        acceleration_limits=accelerations,
+        effort_valid_s=effort_valid_s,
+    )

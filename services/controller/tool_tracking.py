@@ -1,0 +1,81 @@
+"""Where the tool should be: the commanded twist integrated from where it was when the command
+came, so that velocity errors do not add up to drift.
+
+Each period the twist asked of the QP is the command plus POSE_GAIN_PER_S times the pose error
+(target - measured) on the rows the command controls, and the target then moves by what the QP
+could follow (scale times the command), so that a slowed command does not wind the target up.
+The error is corrected only for a group of rows controlled whole: the three linear rows, or the
+three angular rows. A partly free group (say vx, vy controlled and vz free, in the tool's frame)
+follows the velocity alone: its free motion would otherwise leak into the controlled rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from velkin.robot.inverse_position import rotation_vector
+
+Array = NDArray[np.float64]
+#: 1/s: how fast a pose error is taken back (a 0.1 s time constant, well inside the loop's).
+POSE_GAIN_PER_S = 10.0
+LINEAR, ANGULAR = ("vx", "vy", "vz"), ("wx", "wy", "wz")
+
+
+def axis_angle_rotation(rotation_vector_rad: Array) -> Array:
+    """The rotation matrix of a rotation vector (Rodrigues)."""
+    angle = float(np.linalg.norm(rotation_vector_rad))
+    if angle < 1e-12:
+        return np.eye(3)
+    x, y, z = rotation_vector_rad / angle
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    rotation: Array = np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+    return rotation
+
+
+@dataclass
+class PoseTarget:
+    """The pose the tool should have (world frame), and which error groups are corrected."""
+
+    position: Array
+    rotation: Array
+    correct_linear: bool
+    correct_angular: bool
+
+    @classmethod
+    def start(cls, pose: Array, axes: tuple[str, ...]) -> PoseTarget:
+        """A target at the measured pose (4x4), for a command on `axes`."""
+        return cls(
+            position=pose[:3, 3].copy(),
+            rotation=pose[:3, :3].copy(),
+            correct_linear=set(LINEAR) <= set(axes),
+            correct_angular=set(ANGULAR) <= set(axes),
+        )
+
+    def error(self, pose: Array) -> Array:
+        """(6,) world-frame error target - measured: position, then rotation vector; 0 for a
+        group that is not corrected."""
+        linear = self.position - pose[:3, 3] if self.correct_linear else np.zeros(3)
+        angular = (
+            rotation_vector((self.rotation @ pose[:3, :3].T)[None])[0]
+            if self.correct_angular
+            else np.zeros(3)
+        )
+        return np.concatenate((linear, angular))
+
+    def advance(self, world_twist: Array, dt_s: float) -> None:
+        """Move the target by a world-frame twist followed for dt_s."""
+        self.position = self.position + world_twist[:3] * dt_s
+        self.rotation = axis_angle_rotation(world_twist[3:] * dt_s) @ self.rotation
+
+
+def frame_rotation(pose: Array, frame: str) -> Array:
+    """(6, 6) taking a world-frame twist into the command's frame (identity for world)."""
+    if frame == "world":
+        return np.eye(6)
+    inverse = pose[:3, :3].T
+    block = np.zeros((6, 6))
+    block[:3, :3] = block[3:, 3:] = inverse
+    return block

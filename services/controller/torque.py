@@ -1,0 +1,204 @@
+"""The computed-torque law for any serial arm, without the network: command -> QP -> effort.
+
+Each period, from the joint state:
+- the reference r (joint velocities for the end of the period): in the tool mode, the QP of
+  velkin.robot.diffik on the commanded rows (plus the pose error, tool_tracking.py), within every
+  joint's position, velocity and acceleration limits, scaled along the command where it cannot be
+  met; in the joint modes, the target clipped joint by joint into the same bounds
+  (velkin.robot.joint_bounds);
+- the effort, from the URDF's dynamics (pybullet's inverse dynamics, plus the joint damping):
+
+      effort = M(q) (a_ref + Kv e + Ki integral(e)) + C(q, qdot) qdot + g(q) + D qdot
+
+  with a_ref = (r - r_prev) / dt and e = r_prev - qdot (where the arm should be now). With the
+  model exact, e shrinks by (1 - Kv dt) each period: Kv and Ki are in 1/s and 1/s^2, the same for
+  every arm. The effort saturates at the URDF's effort limits, where the integral stops growing
+  (anti-windup). With the feed-forward off only M(q) (Kv e + Ki integral(e)) + g(q) is left.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from velkin.controller.base import Command, CoreBase
+from velkin.controller.law import vector
+from velkin.controller.profiles import Profile
+from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
+from velkin.robot.chain_kinematics import ChainKinematics
+from velkin.robot.diffik import AXES, SINGULAR, Posture, Problem, solve_qp
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.joint_bounds import JointLimits, limit_joint_velocity
+from velkin.robot.model import RobotModel
+from velkin.schemas.controller import ControllerReference
+from velkin.schemas.sim import JointState
+
+Array = NDArray[np.float64]
+
+
+class TorqueCore(CoreBase):
+    """One control period at a time of the computed-torque law, for any chain."""
+
+    law = "computed_torque"
+
+    def __init__(
+        self,
+        profile: Profile,
+        model: RobotModel,
+        dynamics: Dynamics,
+        *,
+        acceleration_limits: tuple[float, ...],
+        effort_valid_s: float,
+    ) -> None:
+        super().__init__(profile, model, dynamics, effort_valid_s=effort_valid_s)
+        count = len(model.joints)
+        if len(acceleration_limits) != count:
+            raise ValueError(
+                f"{len(acceleration_limits)} acceleration limits given for {count} joints "
+                f"({', '.join(model.joint_names)})"
+            )
+        self.kinematics = ChainKinematics(model)
+        self.limits = JointLimits(
+            lower=np.array(model.position_lower),
+            upper=np.array(model.position_upper),
+            velocity=np.array(model.velocity_limits),
+            acceleration=np.array(acceleration_limits),
+            names=tuple(model.joint_names),
+        )
+        self.damping = np.array(model.damping)
+        self._reference = np.zeros(count)
+        self._integral = np.zeros(count)
+        self._pose_target: PoseTarget | None = None
+        self._target_for: Command | None = None  # the command the pose target follows
+        self._posture = np.zeros(count)
+        self._singular = False
+
+    def singular(self) -> bool:
+        return self._singular
+
+    def _restart_from(self, state: JointState) -> None:
+        self._reference = np.array(state.velocity, dtype=np.float64)
+        self._integral = np.zeros_like(self._reference)
+        self._effort = vector(state.effort)
+        self._pose_target = None
+
+    def _control(self, state: JointState, dt_s: float) -> ControllerReference:
+        command = self.command
+        q = np.array(state.position, dtype=np.float64)
+        qdot = np.array(state.velocity, dtype=np.float64)
+        pose, jacobian = self.kinematics.pose_and_jacobian(q)
+        halted = command.timed_out(state.sim_time_s)
+        scale: float | None = None
+        rows = jacobian
+        if command.mode == "end_effector_velocity" and halted is None:
+            reference, limiters, scale, rows = self._tool_reference(
+                command, q, pose, jacobian, dt_s
+            )
+        else:
+            self._pose_target = None
+            target = self._joint_target(command, q, halted)
+            reference, limiters = limit_joint_velocity(
+                target, self.limits, q, self._reference, dt_s
+            )
+        self._singular = SINGULAR in limiters
+        effort = self._effort_for(q, qdot, reference, dt_s)
+        self._reference, self._effort = reference, vector(effort)
+        twist = jacobian @ reference
+        sigma = np.linalg.svd(rows, compute_uv=False)
+        return ControllerReference(
+            seq=state.seq,
+            stamp_ns=time.time_ns(),
+            sim_time_s=state.sim_time_s,
+            mode=command.mode,
+            command=list(command.values),
+            joint_velocity=reference.tolist(),
+            end_effector_velocity=twist[:3].tolist(),
+            end_effector_angular_velocity=twist[3:].tolist(),
+            scale=scale,
+            effort=list(self._effort),
+            manipulability=float(np.prod(sigma[: min(rows.shape)])),
+            limiters=limiters,
+            halted_because=halted,
+        )
+
+    def _joint_target(self, command: Command, q: Array, halted: str | None) -> Array:
+        """The joint modes' velocity target (zero once halted or stopped)."""
+        if halted is not None or command.mode in ("stop", "end_effector_velocity"):
+            return np.zeros_like(q)
+        if command.mode == "joint_position":
+            return self.profile.position_gain * (np.array(command.values) - q)
+        return np.array(command.values, dtype=np.float64)
+
+    def _tool_reference(
+        self, command: Command, q: Array, pose: Array, jacobian: Array, dt_s: float
+    ) -> tuple[Array, list[str], float, Array]:
+        """The QP's joint velocities, its active constraints, its scale, the controlled rows."""
+        if self._pose_target is None or self._target_for is not command:
+            self._pose_target = PoseTarget.start(pose, command.axes)
+            self._target_for, self._posture = command, q.copy()
+        to_frame = frame_rotation(pose, command.frame)
+        twist = np.zeros(6)
+        for axis, value in zip(command.axes, command.values, strict=True):
+            twist[AXES.index(axis)] = value
+        correction = to_frame @ (POSE_GAIN_PER_S * self._pose_target.error(pose))
+        framed = to_frame @ jacobian
+        solution = solve_qp(
+            Problem(
+                jacobian=framed,
+                twist=twist + correction,
+                axes=command.axes,
+                q=q,
+                qdot_prev=self._reference,
+                dt_s=dt_s,
+                limits=self.limits,
+                posture=Posture(self._posture),
+            )
+        )
+        self._pose_target.advance(to_frame.T @ (solution.scale * twist), dt_s)
+        rows = framed[[AXES.index(a) for a in solution.axes]]
+        return solution.qdot, list(solution.active), solution.scale, rows
+
+    def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
+        """Computed torque toward `reference`, saturated, with conditional integration."""
+        gains = self.gains
+        ki, saturation = np.array(gains.ki), np.array(gains.saturation)
+        error = self._reference - qdot
+        integral = self._integral + error * dt_s
+        effort = self._model_effort(q, qdot, (reference - self._reference) / dt_s, error, integral)
+        winding = (np.abs(effort) > saturation) & (np.sign(effort) == np.sign(error)) & (ki > 0)
+        if winding.any():  # hold those joints' integrals
+            integral = np.where(winding, self._integral, integral)
+            effort = self._model_effort(
+                q, qdot, (reference - self._reference) / dt_s, error, integral
+            )
+        self._integral = integral
+        if not np.all(np.isfinite(effort)):  # never send what the simulator cannot take
+            self.statistics.nonfinite_efforts += 1
+            return np.array(self._effort)
+        self._static_effort = vector(self.dynamics.gravity(q.tolist()))
+        clipped: Array = np.clip(effort, -saturation, saturation)
+        return clipped
+
+    def _model_effort(
+        self, q: Array, qdot: Array, acceleration: Array, error: Array, integral: Array
+    ) -> Array:
+        gains = self.gains
+        feedback = np.array(gains.kp) * error + np.array(gains.ki) * integral
+        if not self.feedforward:
+            gravity = np.array(self.dynamics.gravity(q.tolist()))
+            result: Array = self.dynamics.mass_matrix(q.tolist()) @ feedback + gravity
+            return result
+        inertial = self.dynamics.inverse_dynamics(
+            q.tolist(), qdot.tolist(), (acceleration + feedback).tolist()
+        )
+        return np.array(inertial) + self.damping * qdot
+
+
+def uniform_acceleration_limits(model: RobotModel, value: float) -> tuple[float, ...]:
+    """One acceleration limit for every joint of the chain."""
+    if not (value > 0 and math.isfinite(value)):
+        raise ValueError(f"acceleration limit {value} must be finite and > 0")
+    return (float(value),) * len(model.joints)

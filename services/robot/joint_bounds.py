@@ -1,0 +1,85 @@
+"""How fast each joint may move over the next period: within its position limits (with room to
+brake), its velocity limit and its acceleration limit. Shared by the differential IK (the QP's
+bounds) and the controller's joint modes (a joint-velocity reference clipped into them)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+#: Active constraints are named by a limit (velkin.schemas.controller's names) + ":" + a joint.
+LIMIT_NAMES = ("position_limit", "velocity_limit", "acceleration_limit")
+#: A bound within this of qdot (rad/s or m/s) is active: DAQP holds its active set to rounding.
+ACTIVE_TOLERANCE = 1e-9
+#: Position bounds brake at this share of the acceleration: the rest lets the others keep pace.
+BRAKING_SHARE = 0.5
+#: Room (rad or m) beyond which a joint counts as unlimited: keeps inf / inf out of the bounds.
+UNLIMITED_ROOM = 1e12
+_TOWARD = np.array([[-1.0], [1.0]])  # room to the upper limit shrinks with q, to the lower grows
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per joint, in the Jacobian's column order (rad or m, per s, per s^2); inf where none."""
+
+    lower: Array
+    upper: Array
+    velocity: Array
+    acceleration: Array
+    names: tuple[str, ...] = ()  # joint1..jointN when left out
+    position_margin: float = 0.002  # rad or m: stop this far short of a position limit
+    room_base: Array = field(init=False, repr=False)  # room to each limit = base + [-q, q]
+
+    def __post_init__(self) -> None:
+        given = (self.lower, self.upper, self.velocity, self.acceleration)
+        low, high, speed, rate = (np.array(v, dtype=np.float64) for v in given)
+        names = tuple(self.names) or tuple(f"joint{i + 1}" for i in range(low.size))
+        if not all(a.shape == (len(names),) for a in (low, high, speed, rate)) or not names:
+            raise ValueError("limits need four vectors and the names of one length (a joint each)")
+        margin = self.position_margin
+        if not (np.all(low <= high) and np.all(speed > 0) and np.all(rate > 0) and margin >= 0):
+            raise ValueError("limits need lower <= upper, velocity, acceleration > 0, margin >= 0")
+        base = np.minimum([high - margin, -low - margin], UNLIMITED_ROOM)
+        values = {"lower": low, "upper": high, "velocity": speed, "acceleration": rate}
+        for name, value in {**values, "names": names, "room_base": base}.items():
+            object.__setattr__(self, name, value)
+
+
+def velocity_bounds(
+    limits: JointLimits, q: Array, qdot_prev: Array, dt_s: float
+) -> tuple[Array, Array, Array, Array]:
+    """The bounds on qdot, and each limit's own (3, N). Position: the largest v >= 0 with v dt +
+    v^2 / 2b <= room (a period at v, then braking at b = BRAKING_SHARE a), which braking keeps;
+    where an arm is too fast to stop in time, position and velocity hold over acceleration."""
+    room = np.maximum(limits.room_base + _TOWARD * q, 0.0)
+    braking = (2.0 / BRAKING_SHARE) * room / limits.acceleration  # v^2 at b over that room
+    up, down = 2.0 * room / (dt_s + np.sqrt(dt_s * dt_s + braking))
+    step = limits.acceleration * dt_s
+    own_lower = np.array([-down, -limits.velocity, qdot_prev - step])
+    own_upper = np.array([up, limits.velocity, qdot_prev + step])
+    low, high = np.maximum(-down, -limits.velocity), np.minimum(up, limits.velocity)  # hold 0
+    lower = np.minimum(np.maximum(own_lower[2], low), high)
+    return lower, np.minimum(np.maximum(own_upper[2], low), high), own_lower, own_upper
+
+
+def active_limits(
+    qdot: Array, own_lower: Array, own_upper: Array, names: tuple[str, ...]
+) -> list[str]:
+    """ "limit:joint" for each bound qdot is at (velocity_bounds' own bounds, 3 x N)."""
+    hit = (qdot >= own_upper - ACTIVE_TOLERANCE) | (qdot <= own_lower + ACTIVE_TOLERANCE)
+    return [
+        f"{LIMIT_NAMES[limit]}:{names[joint]}" for limit, joint in zip(*hit.nonzero(), strict=True)
+    ]
+
+
+def limit_joint_velocity(
+    target: Array, limits: JointLimits, q: Array, qdot_prev: Array, dt_s: float
+) -> tuple[Array, list[str]]:
+    """A joint-velocity target clipped, joint by joint, into the bounds of the next period, and
+    the limits that bind (a joint mode's reference: each joint stops at its own limit)."""
+    lower, upper, own_lower, own_upper = velocity_bounds(limits, q, qdot_prev, dt_s)
+    qdot: Array = np.minimum(np.maximum(np.asarray(target, dtype=np.float64), lower), upper)
+    return qdot, active_limits(qdot, own_lower, own_upper, limits.names)
