@@ -57,6 +57,7 @@ MAX_MESSAGE_BYTES = 16 * MAX_REQUEST_BYTES
 Number = Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]
 Vector3 = Annotated[list[Number], msgspec.Meta(min_length=3, max_length=3)]
 Vector4 = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
+Vector6 = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6)]
 Matrix4 = Annotated[list[Vector4], msgspec.Meta(min_length=4, max_length=4)]
 #: One configuration [q1, q2, q3] or a batch [[q1, q2, q3], ...]; the shape is checked on decode.
 Vectors3 = Annotated[

@@ -21,6 +21,7 @@ from velkin.schemas.base import (
     Request,
     Topic,
     Vector3,
+    Vector6,
 )
 
 #: The names of the limiters a reference can pass through, as the status and references list them.
@@ -43,6 +44,7 @@ LIMITERS = (
 def limiter_kind(name: str) -> str:
     """The limiter a status entry names: "position_limit:panda_joint4" -> "position_limit"."""
     return name.split(":", 1)[0]
+
 
 Mode = Literal["joint_velocity", "end_effector_velocity", "joint_position", "stop"]
 
@@ -68,7 +70,9 @@ class JointVelocityCommand(Request, kw_only=True):
     timeout_s: PositiveSeconds | None = None
 
     def __post_init__(self) -> None:
-        _one_form("joint_velocity", {"vq1": self.vq1, "vq2": self.vq2, "vq3": self.vq3}, self.velocity)
+        _one_form(
+            "joint_velocity", {"vq1": self.vq1, "vq2": self.vq2, "vq3": self.vq3}, self.velocity
+        )
 
     def values(self) -> list[float]:
         return list(self.velocity or (self.vq1, self.vq2, self.vq3))  # type: ignore[arg-type]
@@ -245,6 +249,9 @@ class ControllerReference(Message, kw_only=True):
     end_effector_velocity: Vector3 | None
     end_effector_angular_velocity: Vector3 | None = None
     scale: float | None = None  # computed_torque tool modes: the share of the twist followed
+    #: computed_torque tool modes: what of the scaled twist the joints cannot give (more rows
+    #: than the arm can follow: least squares), rows vx..wz in the command's frame, 0 where free
+    unfollowed_twist: Vector6 | None = None
     effort: JointVector
     manipulability: float
     #: every active constraint: a limit (with ":" and the joint, where it names one), singularity,

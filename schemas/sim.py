@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
+import msgspec
+
 from velkin.schemas.base import (
-    JointVector,
     Endpoint,
+    JointVector,
     Message,
     PositiveSeconds,
     Request,
@@ -24,7 +26,7 @@ class JointState(Message, kw_only=True):
     seq: int
     stamp_ns: int  # wall clock (Unix epoch) when the state was taken
     sim_time_s: float
-    name: list[str] = []  # the chain's joint names, base to tool
+    name: list[str] = msgspec.field(default_factory=list)  # the chain's joints, base to tool
     position: JointVector
     velocity: JointVector
     effort: JointVector  # what was applied over the period that ended here

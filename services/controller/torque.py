@@ -29,7 +29,7 @@ from velkin.controller.law import vector
 from velkin.controller.profiles import Profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
 from velkin.robot.chain_kinematics import ChainKinematics
-from velkin.robot.diffik import AXES, SINGULAR, Posture, Problem, solve_qp
+from velkin.robot.diffik import AXES, SINGULAR, Posture, Problem, Solution, solve_qp
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.joint_bounds import JointLimits, limit_joint_velocity
 from velkin.robot.model import RobotModel
@@ -37,6 +37,9 @@ from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import JointState
 
 Array = NDArray[np.float64]
+#: The QP's price of null-space motion (m^2/rad^2 per |twist|^2, velkin.robot.diffik): a redundant
+#: arm reconfigures only where that buys real speed along the command, not a crawl at a limit.
+NULLSPACE_DAMPING = 0.1
 
 
 class TorqueCore(CoreBase):
@@ -92,11 +95,14 @@ class TorqueCore(CoreBase):
         pose, jacobian = self.kinematics.pose_and_jacobian(q)
         halted = command.timed_out(state.sim_time_s)
         scale: float | None = None
+        unfollowed: list[float] | None = None
         rows = jacobian
         if command.mode == "end_effector_velocity" and halted is None:
-            reference, limiters, scale, rows = self._tool_reference(
-                command, q, pose, jacobian, dt_s
-            )
+            solution, rows = self._tool_reference(command, q, pose, jacobian, dt_s)
+            reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
+            unfollowed = [0.0] * 6
+            for axis, value in zip(solution.axes, solution.residual, strict=True):
+                unfollowed[AXES.index(axis)] = float(value)
         else:
             self._pose_target = None
             target = self._joint_target(command, q, halted)
@@ -118,6 +124,7 @@ class TorqueCore(CoreBase):
             end_effector_velocity=twist[:3].tolist(),
             end_effector_angular_velocity=twist[3:].tolist(),
             scale=scale,
+            unfollowed_twist=unfollowed,
             effort=list(self._effort),
             manipulability=float(np.prod(sigma[: min(rows.shape)])),
             limiters=limiters,
@@ -134,8 +141,8 @@ class TorqueCore(CoreBase):
 
     def _tool_reference(
         self, command: Command, q: Array, pose: Array, jacobian: Array, dt_s: float
-    ) -> tuple[Array, list[str], float, Array]:
-        """The QP's joint velocities, its active constraints, its scale, the controlled rows."""
+    ) -> tuple[Solution, Array]:
+        """The QP's solution, and the controlled rows of the Jacobian in the command's frame."""
         if self._pose_target is None or self._target_for is not command:
             self._pose_target = PoseTarget.start(pose, command.axes)
             self._target_for, self._posture = command, q.copy()
@@ -155,11 +162,11 @@ class TorqueCore(CoreBase):
                 dt_s=dt_s,
                 limits=self.limits,
                 posture=Posture(self._posture),
+                nullspace_damping=NULLSPACE_DAMPING,
             )
         )
         self._pose_target.advance(to_frame.T @ (solution.scale * twist), dt_s)
-        rows = framed[[AXES.index(a) for a in solution.axes]]
-        return solution.qdot, list(solution.active), solution.scale, rows
+        return solution, framed[[AXES.index(a) for a in solution.axes]]
 
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
         """Computed torque toward `reference`, saturated, with conditional integration."""

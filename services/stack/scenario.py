@@ -1,101 +1,43 @@
-"""`velkin scenario`: the original project's Task 3 against a running stack, and its figures.
+"""`velkin scenario`: a scenario against a running stack, and its figures.
 
-From rest at --start-q, command the tool to move at --velocity (default vy = 0.2 m/s) and keep it
-until the arm comes to rest at full stretch (or --max-run-s passes). Every joint state and every
-controller reference is collected, and the figures computed from them: end-effector velocity RMS
-error over the window from --settle-s after the command until the manipulability falls below the
-controller's slowdown threshold, speed at rest before the command, how far joint 3 strayed,
-and how the arm ended.
+--scenario arm (any arm; the default where the controller runs the computed_torque law): from
+rest at --home (default: the robot's home, velkin.robot.home says how it is chosen), the tool
+moves at 0.05 m/s along +y for 2 s holding its orientation, then along -z for 2 s, then turns at
+wz = 0.3 rad/s for 2 s in place, then stops. Figures: linear (mm/s) and angular (mrad/s) RMS
+error of the tool twist, orientation and position drift, the smallest joint-limit margin, how
+the run ended.
+
+--scenario task3 (the default where the controller runs a profile tuned for this robot: velkin
+on rrbot): the original project's Task 3. From rest at --start-q, command the tool to move at
+--velocity (default vy = 0.2 m/s) and keep it until the arm comes to rest at full stretch (or
+--max-run-s passes). Every joint state and every controller reference is collected, and the
+figures computed from them: end-effector velocity RMS error over the window from --settle-s
+after the command until the manipulability falls below the controller's slowdown threshold,
+speed at rest before the command, how far joint 3 strayed, and how the arm ended.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
-import time
 from collections.abc import Callable
 from dataclasses import asdict
-from typing import Any
 
-import msgspec
 import zenoh
 
 from velkin.controller.limits import Limits
 from velkin.process import numbers
 from velkin.robot.kinematics import default_kinematics
+from velkin.robot.model import RobotModel
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.schemas.base import Message, decode
+from velkin.stack.arm_figures import ArmFigures
+from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
+from velkin.stack.collect import Collector, Progress, at_rest
 from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
 from velkin.transport.rpc import call, wait_for_services
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-
-Progress = Callable[[str], None]
-
-
-class Collector:
-    """Every joint state and controller reference (and effort, if asked) published while it
-    listens, in order.
-
-    The samples wait in Zenoh FIFO channels and are taken in batches while waiting, so that
-    watching a run costs the run as little as possible.
-    """
-
-    def __init__(self, session: zenoh.Session, namespace: str, *, efforts: bool = False) -> None:
-        self.states: list[sim.JointState] = []
-        self.references: list[control.ControllerReference] = []
-        self.efforts: list[sim.EffortCommand] = []
-        streams: list[tuple[str, type[Message], list[Any]]] = [
-            (sim.JOINT_STATES.key_in(namespace), sim.JointState, self.states),
-            (control.REFERENCE.key_in(namespace), control.ControllerReference, self.references),
-        ]
-        if efforts:
-            streams.append((sim.EFFORT.key_in(namespace), sim.EffortCommand, self.efforts))
-        self._streams = [
-            (session.declare_subscriber(key, zenoh.handlers.FifoChannel(1_000_000)), kind, into)
-            for key, kind, into in streams
-        ]
-
-    def collect(self) -> None:
-        """Take what has arrived."""
-        for subscriber, kind, into in self._streams:
-            while (sample := subscriber.try_recv()) is not None:
-                try:
-                    into.append(decode(sample.payload.to_bytes(), kind))
-                except msgspec.DecodeError:
-                    continue
-
-    def wait_for(self, done: Callable[[], bool], *, timeout_s: float) -> None:
-        """Collect until done() holds, or raise TimeoutError when the stack stops publishing."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            self.collect()
-            if done():
-                return
-            if time.monotonic() > deadline:
-                raise TimeoutError(
-                    f"the stack stopped publishing ({len(self.states)} states so far)"
-                )
-            time.sleep(0.01)
-
-    @property
-    def sim_time_s(self) -> float:
-        return self.states[-1].sim_time_s if self.states else -math.inf
-
-
-def _at_rest(collector: Collector, config: ScenarioConfig, since_s: float) -> bool:
-    """Every joint slower than rest_speed for the last rest_hold_s, after since_s."""
-    states = collector.states
-    if not states or states[-1].sim_time_s < since_s + config.rest_hold_s:
-        return False
-    horizon = states[-1].sim_time_s - config.rest_hold_s
-    for state in reversed(states):
-        if state.sim_time_s < horizon:
-            return True
-        if max(abs(v) for v in state.velocity) >= config.rest_speed:
-            return False
-    return False
 
 
 def _command_velocity(
@@ -128,7 +70,8 @@ def _finished_after(
             say(f"t = {now - commanded:.1f} s after the command")
         moving_for = now - commanded
         return moving_for >= config.max_run_s or (
-            moving_for > config.settle_s and _at_rest(collector, config, commanded)
+            moving_for > config.settle_s
+            and at_rest(collector.states, config.rest_speed, config.rest_hold_s, since_s=commanded)
         )
 
     return finished
@@ -180,35 +123,82 @@ def run_task3(
     )
 
 
+SCENARIOS = ("auto", "task3", "arm")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scenario",
+        choices=SCENARIOS,
+        default="auto",
+        help="auto (default): task3 where the controller runs a profile tuned for this robot, "
+        "arm where it runs computed_torque",
+    )
+    add_robot_arguments(parser)
+    parser.add_argument(
+        "--home",
+        type=numbers(),
+        metavar="Q1,..,QN",
+        help="arm: the configuration to start from (default: the robot's home)",
+    )
     parser.add_argument(
         "--velocity",
         type=numbers(3),
         default=ScenarioConfig.velocity,
         metavar="VX,VY,VZ",
-        help="tool velocity to command, m/s (default: 0,0.2,0)",
+        help="task3: tool velocity to command, m/s (default: 0,0.2,0)",
     )
     parser.add_argument(
         "--start-q",
         type=numbers(3),
         default=ScenarioConfig.start_q,
         metavar="Q1,Q2,Q3",
-        help="configuration to start from (default: 0,pi/2,1)",
+        help="task3: configuration to start from (default: 0,pi/2,1)",
     )
     parser.add_argument(
         "--max-run-s",
         type=float,
         default=ScenarioConfig.max_run_s,
-        help="stop waiting for rest after this long (default: %(default)s)",
+        help="task3: stop waiting for rest after this long (default: %(default)s)",
     )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_zenoh_arguments(parser)
 
 
+def arm_home(
+    choice: RobotChoice, model: RobotModel, home: tuple[float, ...] | None
+) -> tuple[float, ...]:
+    """--home checked against the chain, or the robot's home."""
+    if home is None:
+        return choice.home()
+    if len(home) != len(model.joints):
+        raise ValueError(
+            f"--home has {len(home)} values; {model.name} has {len(model.joints)} joints: "
+            f"{', '.join(model.joint_names)}"
+        )
+    if (why := model.outside_limits(home)) is not None:
+        raise ValueError(f"--home: {why}")
+    return home
+
+
 def main(args: argparse.Namespace) -> int:
     options: ZenohOptions = zenoh_options(args)
-    config = ScenarioConfig(start_q=args.start_q, velocity=args.velocity, max_run_s=args.max_run_s)
+    choice = robot_choice(args)
+    model = choice.model()
+    figures: Task3Figures | ArmFigures
     with open_session(options) as session:
-        figures = run_task3(session, options.namespace, config, progress=print)
+        scenario = args.scenario
+        if scenario == "auto":
+            wait_for_services(session, options.namespace, ["controller"], timeout_s=30.0)
+            gains = call(session, options.namespace, control.GAINS, control.GainsRequest())
+            scenario = "arm" if gains.law == "computed_torque" else "task3"
+        if scenario == "arm":
+            config = ArmScenarioConfig(home=arm_home(choice, model, args.home))
+            figures = run_arm_scenario(session, options.namespace, model, config, progress=print)
+        else:
+            task3 = ScenarioConfig(
+                start_q=args.start_q, velocity=args.velocity, max_run_s=args.max_run_s
+            )
+            figures = run_task3(session, options.namespace, task3, progress=print)
     print(json.dumps(asdict(figures), indent=2) if args.json else figures.table())
     return 0

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from velkin.controller.profiles import DEFAULT_PROFILE, PROFILES
@@ -39,7 +39,7 @@ class UpConfig:
 
     namespace: str = DEFAULT_NAMESPACE
     listen: str = DEFAULT_ROUTER_ENDPOINT
-    robot: RobotChoice = RobotChoice()
+    robot: RobotChoice = field(default_factory=RobotChoice)
     clock: Clock = SimConfig.clock
     profile: str = DEFAULT_PROFILE
     period_s: float = SimConfig.period_s

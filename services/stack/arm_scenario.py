@@ -1,0 +1,84 @@
+"""The arm scenario on a running stack, for any arm: from rest at home, each segment's twist in
+turn (world frame, all six rows, so that the orientation is held where w = 0), then stop; every
+joint state and reference collected and measured (arm_figures.py)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import zenoh
+
+from velkin.robot.model import RobotModel
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.stack.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
+from velkin.stack.collect import Collector, Progress, at_rest
+from velkin.transport.rpc import call, wait_for_services
+
+
+@dataclass(frozen=True)
+class ArmScenarioConfig:
+    """The run."""
+
+    home: tuple[float, ...]
+    segments: Sequence[Segment] = ARM_SEGMENTS
+    rest_before_s: float = 0.5
+    settle_s: float = 0.1  # each segment's RMS window starts this long after its command
+    stop_within_s: float = 3.0  # after the last segment, wait at most this long for rest
+    rest_speed: float = 1e-3  # rad/s or m/s: below this on every joint the arm is at rest...
+    rest_hold_s: float = 0.2  # ...for this long
+    wall_timeout_s: float = 300.0  # a stack that stops answering fails the run
+
+
+def _until(collector: Collector, sim_time_s: float, timeout_s: float) -> None:
+    collector.wait_for(lambda: collector.sim_time_s >= sim_time_s, timeout_s=timeout_s)
+
+
+def run_arm_scenario(
+    session: zenoh.Session,
+    namespace: str,
+    model: RobotModel,
+    config: ArmScenarioConfig,
+    *,
+    progress: Progress | None = None,
+) -> ArmFigures:
+    """Run the segments on the stack under `namespace` and measure them."""
+    say = progress or (lambda _text: None)
+    wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
+    collector = Collector(session, namespace)
+    call(session, namespace, control.STOP, control.StopRequest())
+    zeros = [0.0] * len(config.home)
+    reset = call(session, namespace, sim.RESET, sim.ResetRequest(q=list(config.home), qdot=zeros))
+    start = reset.state.sim_time_s
+    say(f"reset {model.name} to its home q = {[round(v, 4) for v in config.home]}")
+    _until(collector, start + config.rest_before_s, config.wall_timeout_s)
+    for segment in config.segments:
+        vx, vy, vz, wx, wy, wz = segment.twist
+        command = control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz, wx=wx, wy=wy, wz=wz)
+        call(session, namespace, control.END_EFFECTOR_VELOCITY, command)
+        commanded = collector.sim_time_s
+        say(f"{segment.name} for {segment.duration_s} s from t = {commanded - start:.3f} s")
+        _until(collector, commanded + segment.duration_s, config.wall_timeout_s)
+    call(session, namespace, control.STOP, control.StopRequest())
+    stopped = collector.sim_time_s
+    collector.wait_for(
+        lambda: (
+            collector.sim_time_s >= stopped + config.stop_within_s
+            or at_rest(collector.states, config.rest_speed, config.rest_hold_s, since_s=stopped)
+        ),
+        timeout_s=config.wall_timeout_s,
+    )
+    status = call(session, namespace, control.STATUS, control.StatusRequest())
+    gains = call(session, namespace, control.GAINS, control.GainsRequest())
+    collector.collect()
+    return arm_figures(
+        [s for s in collector.states if s.sim_time_s >= start],
+        [r for r in collector.references if r.sim_time_s >= start],
+        model=model,
+        profile=gains.profile,
+        settle_s=config.settle_s,
+        names=[s.name for s in config.segments],
+        status=status,
+        rest_speed=config.rest_speed,
+    )
