@@ -1,6 +1,20 @@
-"""pybullet, headless, with the URDF loaded for torque control: the physics behind `velkin sim`."""
+"""pybullet, headless, with the URDF loaded for torque control: the physics behind `velkin sim`.
+
+The chain's joints take torques (or the watchdog's brake); every locked joint (a gripper's
+fingers, a mimic joint, another branch: velkin.robot.chain) is reset to its lock position and held
+there by a position motor, so that the arm moves as the model that the kinematics and the
+controller's feed-forward use (velkin.robot.dynamics: the locked joints still at their positions).
+
+pybullet applies a joint's URDF damping explicitly, once per step: a light link on a damped joint
+(the xarm6's joint 6: 1 N m s/rad on about 8e-5 kg m^2) gains speed from its damping and spins up
+to pybullet's 100 rad/s cap within 20 ms. Where the 1 ms step is too long for that, each step is
+split into `substeps` of equal length (stable_substeps), so that no damping mode overshoots.
+"""
 
 from __future__ import annotations
+
+import logging
+import math
 
 import numpy as np
 import pybullet
@@ -11,6 +25,20 @@ from velkin.robot.model import RobotModel
 from velkin.sim.config import PHYSICS_STEP_S
 
 Array = NDArray[np.float64]
+#: The position motor's force cap on a locked joint (N or N m): far above what the arm's motion
+#: asks of a gripper's fingers (the panda's stay within 2e-7 m of their lock while the arm swings
+#: through its range), whatever effort limit the URDF gives a joint it does not drive.
+LOCKED_FORCE = 1e4
+#: The watchdog brake's force on a chain joint whose URDF gives no effort limit (N or N m): a
+#: finite cap is needed (pybullet takes no inf), and this one holds any arm of a human's size.
+UNLIMITED_HOLD_FORCE = 1e3
+#: The most substeps a physics step is split into; a URDF that would need more is simulated with
+#: this many and a warning (its damping then oscillates: give its light links real inertias).
+MAX_SUBSTEPS = 64
+#: Configurations, besides the mid-range one, at which the damping modes are measured.
+DAMPING_SAMPLES = 16
+
+log = logging.getLogger("velkin.sim")
 
 
 class Physics(PybulletClient):
@@ -26,18 +54,73 @@ class Physics(PybulletClient):
         super().__init__(model, package_path)
         self.step_s = step_s
         self.effort_limits = np.array(self.model.effort_limits)
+        self.hold_forces = [
+            limit if math.isfinite(limit) else UNLIMITED_HOLD_FORCE
+            for limit in self.model.effort_limits
+        ]
         self.holding = False
         self.applied = np.zeros(len(self.joint_indices))
         self._forces = [0.0] * len(self.joint_indices)
-        pybullet.setTimeStep(step_s, physicsClientId=self.client)
         for link in range(-1, pybullet.getNumJoints(self.body, physicsClientId=self.client)):
             pybullet.changeDynamics(
                 self.body, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=self.client
             )
+        for index in self.locked_indices:  # held by their motors: their damping does nothing
+            pybullet.changeDynamics(self.body, index, jointDamping=0.0, physicsClientId=self.client)
+        self.substeps = self.stable_substeps()
+        pybullet.setTimeStep(step_s / self.substeps, physicsClientId=self.client)
+        self._lock()
         self._release()
 
+    def stable_substeps(self) -> int:
+        """The fewest substeps a step needs for the explicit damping not to overshoot: the
+        substep h with h * lambda <= 1 for the fastest damping mode, lambda the largest
+        eigenvalue of M(q)^-1 B (B the chain's URDF damping), over the mid-range configuration
+        and DAMPING_SAMPLES draws within the limits (h * lambda < 2 is stable: a margin of 2)."""
+        damping = np.sqrt(np.array(self.model.damping))
+        if not damping.any():
+            return 1
+        low = np.nan_to_num(np.array(self.model.position_lower), neginf=-math.pi)
+        high = np.nan_to_num(np.array(self.model.position_upper), posinf=math.pi)
+        draws = np.random.default_rng(0).uniform(low, high, size=(DAMPING_SAMPLES, low.size))
+        fastest = 0.0
+        for q in [(low + high) / 2.0, *draws]:
+            matrix = pybullet.calculateMassMatrix(
+                self.body, self.full(q.tolist()), physicsClientId=self.client
+            )
+            mass = np.asarray(matrix)[np.ix_(self.chain_dofs, self.chain_dofs)]
+            modes = damping[:, None] * np.linalg.inv(mass) * damping[None, :]
+            fastest = max(fastest, float(np.linalg.eigvalsh(modes).max()))
+        needed = math.ceil(self.step_s * fastest)
+        if needed > MAX_SUBSTEPS:
+            log.warning(
+                "%s's joint damping needs %d substeps of the %g s step; simulating with %d",
+                self.model.name,
+                needed,
+                self.step_s,
+                MAX_SUBSTEPS,
+            )
+        return max(1, min(needed, MAX_SUBSTEPS))
+
+    def _lock(self) -> None:
+        """Put the locked joints at their lock positions, at rest, and hold them there (a
+        position motor keeps its target until told otherwise)."""
+        if not self.locked_indices:
+            return
+        for index, position in zip(self.locked_indices, self.locked_positions, strict=True):
+            pybullet.resetJointState(self.body, index, position, 0.0, physicsClientId=self.client)
+        pybullet.setJointMotorControlArray(
+            self.body,
+            self.locked_indices,
+            pybullet.POSITION_CONTROL,
+            targetPositions=self.locked_positions,
+            targetVelocities=[0.0] * len(self.locked_indices),
+            forces=[LOCKED_FORCE] * len(self.locked_indices),
+            physicsClientId=self.client,
+        )
+
     def _release(self) -> None:
-        """Switch the default velocity motors off, so that the joints take torques."""
+        """Switch the chain's velocity motors off, so that its joints take torques."""
         pybullet.setJointMotorControlArray(
             self.body,
             self.joint_indices,
@@ -49,45 +132,59 @@ class Physics(PybulletClient):
         self.holding = False
 
     def reset(self, q: ArrayLike, qdot: ArrayLike) -> None:
-        """Teleport the joints to q with velocities qdot."""
+        """Teleport the chain's joints to q with velocities qdot (the locked ones to their lock
+        positions, at rest)."""
         for index, position, velocity in zip(
             self.joint_indices, np.asarray(q, float), np.asarray(qdot, float), strict=True
         ):
             pybullet.resetJointState(
                 self.body, index, float(position), float(velocity), physicsClientId=self.client
             )
+        self._lock()
 
     def state(self) -> tuple[Array, Array]:
-        """Joint positions and velocities."""
+        """The chain's joint positions and velocities."""
         states = pybullet.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
+    def locked_state(self) -> Array:
+        """The locked joints' positions, in the order of `locked_indices`."""
+        states = pybullet.getJointStates(
+            self.body, self.locked_indices, physicsClientId=self.client
+        )
+        return np.array([s[0] for s in states], dtype=np.float64)
+
     def apply_effort(self, effort: ArrayLike) -> Array:
-        """Set the joint efforts for the next steps, clipped to the URDF's effort limits."""
+        """Set the chain's efforts for the next steps, clipped to the URDF's effort limits (a
+        joint without one takes any)."""
         if self.holding:
             self._release()
-        clipped: Array = np.minimum(
-            np.maximum(np.asarray(effort, float), -self.effort_limits), self.effort_limits
-        )
+        clipped: Array = np.clip(np.asarray(effort, float), -self.effort_limits, self.effort_limits)
         self.applied = clipped
         self._forces = clipped.tolist()
         return clipped
 
     def hold(self) -> None:
-        """Brake every joint to rest, motors at their effort limits (joint 3 against gravity)."""
+        """Brake every chain joint to rest and hold it where the hold began, each motor at its
+        effort limit (UNLIMITED_HOLD_FORCE where the URDF gives none), against gravity too.
+
+        A position motor: a velocity motor alone lets a 7-joint arm creep under gravity (about
+        3e-4 rad/s on the panda, the iiwa and the xarm6), this one does not."""
+        here = self.state()[0].tolist()
         pybullet.setJointMotorControlArray(
             self.body,
             self.joint_indices,
-            pybullet.VELOCITY_CONTROL,
+            pybullet.POSITION_CONTROL,
+            targetPositions=here,
             targetVelocities=[0.0] * len(self.joint_indices),
-            forces=self.effort_limits.tolist(),
+            forces=self.hold_forces,
             physicsClientId=self.client,
         )
         self.holding = True
 
     def step(self, count: int = 1) -> None:
         """Advance the physics by `count` steps under the efforts (or the hold) in force."""
-        for _ in range(count):
+        for _ in range(count * self.substeps):
             if not self.holding:  # pybullet applies a torque command for one step only
                 pybullet.setJointMotorControlArray(
                     self.body,

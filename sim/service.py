@@ -1,10 +1,12 @@
 """`velkin sim`: the arm in pybullet (headless), stepped one control period at a time over Zenoh.
 
-It publishes NS/sim/joint_states after every period and takes efforts on NS/sim/effort.
+Any serial arm of a URDF (--robot, --base, --tool, --package-path): its chain's joints take the
+efforts, every other movable joint (a gripper's fingers, a mimic joint) is held at its lock
+position. It publishes NS/sim/joint_states after every period and takes efforts on NS/sim/effort.
   --clock realtime  periods are paced to the wall clock, and the latest effort applies. If no
                     effort arrives for --hold-after-s (100 ms), or the latest answers a state older
-                    than that, the arm is held: every joint braked to rest by its motor, joint 3
-                    against gravity, and the state says `held`.
+                    than that, the arm is held: every chain joint braked to rest by its motor
+                    (against gravity too), and the state says `held`.
   --clock lockstep  period n runs only when the effort for joint state n has arrived, so that a
                     run is the same whatever the machine's load (the tests use this).
 Queryables: NS/sim/joint_states (the latest state), NS/sim/reset, NS/sim/robot, NS/sim/status.
@@ -19,14 +21,15 @@ import threading
 import msgspec
 import zenoh
 
-from velkin.process import numbers, setup_logging, stop_event_on_signals
-from velkin.robot.model import START_POSITION
+from velkin.process import StartupError, numbers, setup_logging, stop_event_on_signals
+from velkin.robot.model import RobotModel
+from velkin.robot.selection import add_robot_arguments, robot_choice
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import CLOCKS
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
-from velkin.sim.simulator import Simulator, robot_reply
+from velkin.sim.simulator import Simulator, robot_reply, wrong_length
 from velkin.transport.rpc import Service
 from velkin.transport.session import (
     ZenohOptions,
@@ -44,10 +47,28 @@ from velkin.transport.streams import (
 log = logging.getLogger("velkin.sim")
 
 
-def run(config: SimConfig, options: ZenohOptions, stop: threading.Event) -> None:
-    """Simulate until `stop` is set."""
+def describe(model: RobotModel) -> str:
+    """One line naming the robot, its chain and its locked joints."""
+    locked = ", ".join(f"{j.name} at {j.position:g} ({j.reason})" for j in model.locked)
+    return (
+        f"robot {model.name}: {len(model.joints)} joints ({', '.join(model.joint_names)}), "
+        f"base {model.base_link}, tool {model.tool_link}, locked: {locked or 'none'}"
+    )
+
+
+def run(
+    config: SimConfig,
+    options: ZenohOptions,
+    stop: threading.Event,
+    *,
+    model: RobotModel | None = None,
+    package_path: str | None = None,
+) -> None:
+    """Simulate `model` (default: rrbot) until `stop` is set; package:// meshes are looked for
+    in `package_path` first (velkin.robot.meshes)."""
     namespace = options.namespace
-    with Physics() as physics, open_session(options) as session:
+    with Physics(model, package_path) as physics, open_session(options) as session:
+        log.info("%s", describe(physics.model))
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))
         simulator = Simulator(physics, config, lambda state: publisher.put(encode(state)))
 
@@ -74,21 +95,19 @@ def run(config: SimConfig, options: ZenohOptions, stop: threading.Event) -> None
                 msg.JOINT_STATES.key_in(namespace),
                 config.subscriber_wait_s,
             )
-        log.info(
-            "simulating %s, clock %s, period %.4g s",
-            physics.model.name,
-            config.clock,
-            config.period_s,
-        )
+        log.info("simulating, clock %s, period %.4g s", config.clock, config.period_s)
         simulator.run(stop)
-        status = simulator.status()
-        log.info(
-            "stopped at t = %.3f s after %d periods (%d late, %d holds)",
-            status.sim_time_s,
-            status.periods,
-            status.late_periods,
-            status.holds,
-        )
+        log_stop(simulator.status())
+
+
+def log_stop(status: msg.SimStatus) -> None:
+    log.info(
+        "stopped at t = %.3f s after %d periods (%d late, %d holds)",
+        status.sim_time_s,
+        status.periods,
+        status.late_periods,
+        status.holds,
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -112,10 +131,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--initial-q",
-        type=numbers(3),
-        default=START_POSITION,
-        metavar="Q1,Q2,Q3",
-        help="configuration at start, rad,rad,m (default: 0,pi/2,1)",
+        type=configuration,
+        metavar="Q1,Q2,...",
+        help="configuration at start, one entry per chain joint, rad or m (default: the robot's "
+        "home; rrbot's is 0,pi/2,1)",
     )
     parser.add_argument(
         "--subscriber-wait-s",
@@ -125,17 +144,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "states, at most this long, so that a recorder started first misses nothing "
         "(default: %(default)s)",
     )
+    add_robot_arguments(parser)
     add_zenoh_arguments(parser)
+
+
+def configuration(text: str) -> tuple[float, ...]:
+    """An argparse type: finite numbers written a,b,c (as many as given; the robot's joint count
+    is checked once the robot is loaded)."""
+    return numbers(len(text.split(",")))(text)
+
+
+def initial_configuration(model: RobotModel, q: tuple[float, ...]) -> tuple[float, ...]:
+    """q, or StartupError when it does not fit the robot's joints or their limits."""
+    why = wrong_length(model, q, "--initial-q") or model.outside_limits(q)
+    if why is not None:
+        raise StartupError(why)
+    return q
 
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("sim")
+    choice = robot_choice(args)
+    model = choice.model()
     config = SimConfig(
         clock=args.clock,
         period_s=args.period_s,
         hold_after_s=args.hold_after_s,
-        initial_q=args.initial_q,
+        initial_q=initial_configuration(model, args.initial_q or choice.home()),
         subscriber_wait_s=args.subscriber_wait_s,
     )
-    run(config, zenoh_options(args), stop_event_on_signals())
+    run(
+        config,
+        zenoh_options(args),
+        stop_event_on_signals(),
+        model=model,
+        package_path=choice.package_path,
+    )
     return 0

@@ -8,7 +8,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import cast
 
 import numpy as np
@@ -48,7 +48,13 @@ class Simulator:
         self.holds = 0
         self.rejected = RateLimitedLog(log, "ignoring effort commands")
         self.lateness_s: deque[float] = deque(maxlen=10_000)
-        physics.reset(config.initial_q, [0.0, 0.0, 0.0])
+        model = physics.model
+        why = wrong_length(model, config.initial_q, "initial_q") or model.outside_limits(
+            config.initial_q
+        )
+        if why is not None:
+            raise ValueError(why)
+        physics.reset(config.initial_q, [0.0] * len(model.joints))
         self.state = self._measure()
 
     @property
@@ -61,6 +67,7 @@ class Simulator:
             seq=self.seq,
             stamp_ns=time.time_ns(),
             sim_time_s=self.sim_time_s,
+            name=self.physics.model.joint_names,
             position=q.tolist(),
             velocity=qdot.tolist(),
             effort=self.physics.applied.tolist(),
@@ -70,7 +77,14 @@ class Simulator:
     def on_effort(self, command: msg.EffortCommand) -> None:
         """Take an effort command; in lockstep, run the period it answers. An effort for a state
         not yet published (a wild or forged `seq`) is refused: its age would come out negative and
-        pass every check."""
+        pass every check. So is one whose vectors do not have an entry per chain joint."""
+        model = self.physics.model
+        why = wrong_length(model, command.effort, "effort")
+        if why is None and command.static_effort is not None:
+            why = wrong_length(model, command.static_effort, "static_effort")
+        if why is not None:
+            self.rejected(why)
+            return
         with self.lock:
             if command.seq > self.seq:
                 self.rejected(f"an effort for state {command.seq}, newer than the {self.seq} sent")
@@ -103,7 +117,9 @@ class Simulator:
         with self.lock:
             q = request.q if request.q is not None else self.state.position
             qdot = request.qdot if request.qdot is not None else self.state.velocity
-            if (why := self.physics.model.outside_limits(q)) is not None:
+            model = self.physics.model
+            why = wrong_length(model, q, "q") or wrong_length(model, qdot, "qdot")
+            if (why := why or model.outside_limits(q)) is not None:
                 raise ServiceError(why)
             self.physics.reset(q, qdot)
             self.seq += 1
@@ -173,6 +189,16 @@ class Simulator:
             )
 
 
+def wrong_length(model: RobotModel, values: Sequence[float], what: str) -> str | None:
+    """Why `values` is not one entry per chain joint, or None when it is."""
+    if len(values) == len(model.joints):
+        return None
+    return (
+        f"{what} has {len(values)} entries, but {model.name} takes {len(model.joints)}, one per "
+        f"joint: {', '.join(model.joint_names)}"
+    )
+
+
 def robot_reply(model: RobotModel, config: SimConfig) -> msg.RobotReply:
     """The robot's description, from the URDF."""
     return msg.RobotReply(
@@ -189,7 +215,15 @@ def robot_reply(model: RobotModel, config: SimConfig) -> msg.RobotReply:
             )
             for j in model.joints
         ],
+        base_link=model.base_link,
         tool_link=model.tool_link,
+        locked=[
+            msg.LockedJointInfo(
+                name=j.name, type=cast(JointKind, j.type), position=j.position, reason=j.reason
+            )
+            for j in model.locked
+        ],
+        urdf_sha256=model.urdf_sha256,
         clock=config.clock,
         period_s=config.period_s,
         physics_step_s=PHYSICS_STEP_S,

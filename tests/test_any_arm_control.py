@@ -73,14 +73,16 @@ def test_a_push_toward_a_singularity_brings_the_arm_to_rest_and_says_so() -> Non
     assert status.singular
     assert "singularity" in status.limiters
     assert np.abs(final).max() < 0.1
-    assert loop.references[-1].scale is not None and loop.references[-1].scale < 0.01
+    last_scale = loop.references[-1].scale
+    assert last_scale is not None
+    assert last_scale < 0.01
 
 
 def test_joint_commands_of_the_wrong_length_name_the_joints() -> None:
     model = load_model("iiwa")
     with control_loop(choose_profile("auto", model), model=model) as loop:
         handlers = ControllerHandlers(loop.core)
-        with pytest.raises(ServiceError, match="7 joints.*lbr_iiwa_joint_1"):
+        with pytest.raises(ServiceError, match=r"7 joints.*lbr_iiwa_joint_1"):
             handlers.joint_velocity(msg.JointVelocityCommand(vq1=0.1, vq2=0.0, vq3=0.0))
         handlers.joint_velocity(msg.JointVelocityCommand(velocity=[0.0] * 6 + [0.2]))
         loop.run(0.5)

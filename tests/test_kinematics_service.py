@@ -85,12 +85,16 @@ def test_a_batch_gets_a_leading_n(kinematics: zenoh.Session, namespace: str) -> 
     assert [len(s) for s in reply["solutions"]] == [2, 1]
 
 
-def at_rest(seq: int, position: list[float]) -> JointState:
-    """Joint state `seq` (of 1 ms periods) of an arm at rest at `position`."""
+RRBOT_JOINTS = ["joint1", "joint2", "joint3"]
+
+
+def at_rest(seq: int, position: list[float], names: list[str] | None = None) -> JointState:
+    """Joint state `seq` (of 1 ms periods) of an arm (rrbot's joints) at rest at `position`."""
     return JointState(
         seq=seq,
         stamp_ns=0,
         sim_time_s=seq * 0.001,
+        name=RRBOT_JOINTS if names is None else names,
         position=position,
         velocity=[0, 0, 0],
         effort=[0, 0, 0],

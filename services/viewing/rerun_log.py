@@ -1,63 +1,34 @@
 """velkin's Rerun view: what a run looks like on a Rerun timeline, logged in columns.
 
 The same code serves the live viewer and the offline conversion of a recording: both hand it
-batches of decoded messages. Timelines: `sim_time` (simulation time) and `wall_time`.
+batches of decoded messages. Timelines: `sim_time` (simulation time) and `wall_time`. The arm is
+velkin.viewing.arm's, the layout and the plots' entities velkin.viewing.blueprint's.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
-from velkin.robot.kinematics import Kinematics, default_kinematics
-from velkin.robot.model import urdf_path
-from velkin.schemas.controller import LIMITERS, ControllerReference
+from velkin.process import RateLimitedLog
+from velkin.robot.model import RobotModel, load_robot
+from velkin.schemas.controller import LIMITERS, ControllerReference, limiter_kind
 from velkin.schemas.sim import JointState
 from velkin.schemas.trace import ServiceCall
+from velkin.viewing import blueprint as plots
+from velkin.viewing.arm import ArmView
+
+log = logging.getLogger("velkin.viewer")
 
 APPLICATION_ID = "velkin"
 AXES = ("x", "y", "z")
 PATH_STEP_S = 0.01
 PATH_POINTS = 3000
 TEXT_CHARS = 120  # of each request and reply in the text log
-
-
-def blueprint(robot: str) -> rrb.Blueprint:
-    """The first view worth having: the arm, and reference against actual beside it."""
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial3DView(
-                    name="arm",
-                    origin="/",
-                    contents=["/**", "- /plots/**", "- /services/**"],
-                    overrides={f"/{robot}/collision_geometries": rrb.EntityBehavior(visible=False)},
-                ),
-                rrb.TextLogView(name="service calls", origin="/services"),
-                row_shares=[3, 1],
-            ),
-            rrb.Vertical(
-                rrb.TimeSeriesView(
-                    name="joint velocity: reference vs actual (Fig. 6)",
-                    origin="/plots/joint_velocity",
-                ),
-                rrb.TimeSeriesView(
-                    name="tool velocity: reference vs actual (Fig. 7)",
-                    origin="/plots/tool_velocity",
-                ),
-                rrb.TimeSeriesView(name="effort", origin="/plots/effort"),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="manipulability", origin="/plots/manipulability"),
-                    rrb.TimeSeriesView(name="active limiters", origin="/plots/limiters"),
-                ),
-            ),
-            column_shares=[2, 3],
-        ),
-        collapse_panels=True,
-    )
+ACTUAL, REFERENCE = [0, 114, 189], [230, 120, 20]  # the colours of a joint's two lines
 
 
 def _times(
@@ -77,93 +48,158 @@ def _sim_times(messages: Sequence[JointState | ControllerReference]) -> list[rr.
     ]
 
 
-class RerunLogger:
-    """Logs velkin's messages to one RecordingStream, in batches, from one thread."""
+def _rows(vectors: Sequence[Sequence[float] | None]) -> np.ndarray:
+    """(M, 3) rows; NaN for a missing vector (outside tool modes): a gap in the line."""
+    return np.array([vector if vector is not None else [np.nan] * 3 for vector in vectors])
 
-    def __init__(self, recording: rr.RecordingStream, kinematics: Kinematics | None = None) -> None:
+
+def _limiter_rows(references: Sequence[ControllerReference]) -> np.ndarray:
+    """(M, len(LIMITERS)): 1 where a limiter of that kind was active (for any joint), else 0."""
+    rows = []
+    for reference in references:
+        active = {limiter_kind(name) for name in reference.limiters}
+        rows.append([1.0 if kind in active else 0.0 for kind in LIMITERS])
+    return np.array(rows)
+
+
+class RerunLogger:
+    """Logs velkin's messages about one chain to one RecordingStream, in batches, from one thread.
+
+    Joint states of another chain (other joint names) and references of another length are
+    counted and left out: a view of another arm's numbers on this arm would mislead.
+    """
+
+    def __init__(
+        self,
+        recording: rr.RecordingStream,
+        model: RobotModel | None = None,
+        *,
+        package_path: str | None = None,
+    ) -> None:
         self.recording = recording
-        self.kinematics = kinematics or default_kinematics()
-        self.tree = rr.urdf.UrdfTree.from_file_path(str(urdf_path()))
-        self.joints = [j for j in self.tree.joints() if j.joint_type != "fixed"]
+        self.arm = ArmView(model or load_robot(), package_path=package_path)
+        self.joints = self.arm.model.joint_names
+        self.tool_at: list[float] | None = None  # where the tool was at the last state
         self._path: list[list[float]] = []
         self._next_path_s = -float("inf")
         self.states_logged = self.references_logged = self.calls_logged = 0
+        self.ignored_states = RateLimitedLog(log, "ignoring joint states of another chain")
+        self.ignored_references = RateLimitedLog(log, "ignoring references of another chain")
+
+    @property
+    def logged(self) -> int:
+        """Messages logged so far, of every kind."""
+        return self.states_logged + self.references_logged + self.calls_logged
 
     def log_static(self) -> None:
         """The arm from its URDF, the tool's frames, the series' names and the blueprint."""
-        self.recording.send_blueprint(blueprint(self.tree.name))
-        self.tree.log_urdf_to_recording(self.recording)
-        root = self.tree.root_link().name
+        self.recording.send_blueprint(plots.blueprint(self.arm.robot_entity, self.joints))
+        self.arm.log_static(self.recording)
         for entity in ("world/tool_path", "world/commanded_velocity"):
-            self.recording.log(entity, rr.CoordinateFrame(root), static=True)
-        joints = self.kinematics.model.joint_names
-        for series, names in (
-            ("joint_velocity/actual", [f"{j} actual" for j in joints]),
-            ("joint_velocity/reference", [f"{j} reference" for j in joints]),
-            ("tool_velocity/actual", [f"v{a} actual" for a in AXES]),
-            ("tool_velocity/reference", [f"v{a} reference" for a in AXES]),
-            ("effort", list(joints)),
-            ("manipulability", ["w"]),
-            ("limiters", list(LIMITERS)),
+            self.recording.log(entity, rr.CoordinateFrame(self.arm.model.base_link), static=True)
+        joints, count = self.joints, len(self.joints)
+        for entity, names, colors in (
+            (plots.JOINT_POSITION, list(joints), None),
+            (f"{plots.JOINT_VELOCITY}/actual", [f"{j} actual" for j in joints], [ACTUAL] * count),
+            (
+                f"{plots.JOINT_VELOCITY}/reference",
+                [f"{j} reference" for j in joints],
+                [REFERENCE] * count,
+            ),
+            (plots.EFFORT, list(joints), None),
+            (f"{plots.TOOL_VELOCITY}/actual", [f"v{a} actual" for a in AXES], None),
+            (f"{plots.TOOL_VELOCITY}/reference", [f"v{a} reference" for a in AXES], None),
+            (f"{plots.TOOL_ANGULAR_VELOCITY}/actual", [f"w{a} actual" for a in AXES], None),
+            (f"{plots.TOOL_ANGULAR_VELOCITY}/reference", [f"w{a} reference" for a in AXES], None),
+            (plots.MANIPULABILITY, ["w"], None),
+            (plots.SCALE, ["scale"], None),
+            (plots.LIMITERS, list(LIMITERS), None),
         ):
-            self.recording.log(f"plots/{series}", rr.SeriesLines(names=names), static=True)
+            self.recording.log(entity, rr.SeriesLines(names=names, colors=colors), static=True)
+
+    def _accepted_states(self, states: Sequence[JointState]) -> list[JointState]:
+        accepted = []
+        for state in states:
+            if self.arm.accepts(state):
+                accepted.append(state)
+            else:
+                self.ignored_states(
+                    f"joints {state.name or '(unnamed)'} with {len(state.position)} positions; "
+                    f"this view is of {self.joints}"
+                )
+        return accepted
 
     def log_states(self, states: Sequence[JointState]) -> None:
-        """Joint transforms, the tool's path, actual joint and tool velocities, efforts."""
+        """Joint transforms, the tool's path, positions, velocities (joint and tool), efforts."""
+        states = self._accepted_states(states)
         if not states:
             return
         times = _sim_times(states)
         q = np.array([s.position for s in states])
         qdot = np.array([s.velocity for s in states])
-        for i, joint in enumerate(self.joints):
-            self.recording.send_columns(
-                f"transforms/{joint.name}",
-                indexes=times,
-                columns=joint.compute_transform_columns(q[:, i].tolist()),
-            )
-        position, _ = self.kinematics.forward_position(q)
-        self._scalars("plots/joint_velocity/actual", times, qdot)
-        self._scalars(
-            "plots/tool_velocity/actual", times, self.kinematics.forward_velocity(q, qdot)[:, :3]
-        )
-        self._scalars("plots/effort", times, np.array([s.effort for s in states]))
-        self._scalars("plots/manipulability", times, self.kinematics.manipulability(q)[:, None])
-        # The path, a point every PATH_STEP_S of simulation time and the last PATH_POINTS of them.
-        for state, point in zip(states, position.tolist(), strict=True):
+        self.arm.log_joints(self.recording, times, q)
+        twists = self.arm.tool_twists(q, qdot)
+        self._scalars(plots.JOINT_POSITION, times, q)
+        self._scalars(f"{plots.JOINT_VELOCITY}/actual", times, qdot)
+        self._scalars(f"{plots.TOOL_VELOCITY}/actual", times, twists[:, :3])
+        self._scalars(f"{plots.TOOL_ANGULAR_VELOCITY}/actual", times, twists[:, 3:])
+        self._scalars(plots.EFFORT, times, np.array([s.effort for s in states]))
+        self._extend_path(states, self.arm.tool_positions(q))
+        self.states_logged += len(states)
+
+    def _extend_path(self, states: Sequence[JointState], positions: np.ndarray) -> None:
+        """The path, a point every PATH_STEP_S of simulation time and the last PATH_POINTS."""
+        for state, point in zip(states, positions.tolist(), strict=True):
             if state.sim_time_s >= self._next_path_s:
                 self._path.append(point)
                 self._next_path_s = state.sim_time_s + PATH_STEP_S
         del self._path[:-PATH_POINTS]
+        self.tool_at = positions[-1].tolist()
         self.recording.set_time("sim_time", duration=states[-1].sim_time_s)
         self.recording.set_time("wall_time", timestamp=np.datetime64(states[-1].stamp_ns, "ns"))
         self.recording.log("world/tool_path", rr.LineStrips3D([self._path], radii=0.01))
-        self.states_logged += len(states)
 
-    def log_references(
-        self, references: Sequence[ControllerReference], tool_at: Sequence[float] | None
-    ) -> None:
-        """Reference joint and tool velocities, the commanded tool velocity (an arrow), limiters."""
+    def _accepted_references(
+        self, references: Sequence[ControllerReference]
+    ) -> list[ControllerReference]:
+        dof, accepted = len(self.joints), []
+        for reference in references:
+            if len(reference.joint_velocity) == len(reference.effort) == dof:
+                accepted.append(reference)
+            else:
+                self.ignored_references(
+                    f"{len(reference.joint_velocity)} joint velocities; this view has {dof} joints"
+                )
+        return accepted
+
+    def log_references(self, references: Sequence[ControllerReference]) -> None:
+        """Reference joint and tool velocities, the controller's manipulability, twist scale and
+        limiters, and the reference tool velocity (world axes) as an arrow at the tool."""
+        references = self._accepted_references(references)
         if not references:
             return
         times = _sim_times(references)
-        self._scalars(
-            "plots/joint_velocity/reference",
-            times,
-            np.array([r.joint_velocity for r in references]),
-        )
-        no_tool = [np.nan] * 3  # outside tool mode there is no tool reference: a gap in the line
-        tool = np.array([r.end_effector_velocity or no_tool for r in references])
-        self._scalars("plots/tool_velocity/reference", times, tool)
-        active = np.array(
-            [[1.0 if name in r.limiters else 0.0 for name in LIMITERS] for r in references]
-        )
-        self._scalars("plots/limiters", times, active)
+        for entity, rows in (
+            (f"{plots.JOINT_VELOCITY}/reference", np.array([r.joint_velocity for r in references])),
+            (
+                f"{plots.TOOL_VELOCITY}/reference",
+                _rows([r.end_effector_velocity for r in references]),
+            ),
+            (
+                f"{plots.TOOL_ANGULAR_VELOCITY}/reference",
+                _rows([r.end_effector_angular_velocity for r in references]),
+            ),
+            (plots.MANIPULABILITY, np.array([[r.manipulability] for r in references])),
+            (plots.SCALE, np.array([[np.nan if r.scale is None else r.scale] for r in references])),
+            (plots.LIMITERS, _limiter_rows(references)),
+        ):
+            self._scalars(entity, times, rows)
         last = references[-1]
-        if tool_at is not None:
+        if self.tool_at is not None:
             self.recording.set_time("sim_time", duration=last.sim_time_s)
-            vector = last.command if last.mode == "end_effector_velocity" else [0.0, 0.0, 0.0]
+            vector = last.end_effector_velocity or [0.0, 0.0, 0.0]
             self.recording.log(
-                "world/commanded_velocity", rr.Arrows3D(origins=[tool_at], vectors=[vector])
+                "world/commanded_velocity", rr.Arrows3D(origins=[self.tool_at], vectors=[vector])
             )
         self.references_logged += len(references)
 

@@ -5,15 +5,18 @@ rerun+http://127.0.0.1:9876/proxy), --serve (a gRPC server on 127.0.0.1:--serve-
 --save FILE.rrd. Live, it subscribes like the recorder and logs in batches from one thread; it
 never slows the control loop (when it cannot keep up it drops the oldest frames, and says so).
 `velkin view --from FILE.mcap --save FILE.rrd` converts a recording to the same view offline.
+The arm is the one --robot/--base/--tool choose (rrbot by default), for a recording too: one
+whose metadata names other joints is refused, and so is a live simulator of another URDF.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +26,14 @@ import zenoh
 
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
 from velkin.recording.mcap_io import Run, load_run
+from velkin.robot.model import RobotModel
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import decode, trace_pattern
 from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
 from velkin.transport.rpc import Service
+from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.viewing.rerun_log import APPLICATION_ID, RerunLogger
 
@@ -36,8 +42,9 @@ log = logging.getLogger("velkin.viewer")
 
 @dataclass(frozen=True)
 class ViewerConfig:
-    """Where the view goes."""
+    """Where the view goes, and of which arm."""
 
+    robot: RobotChoice = field(default_factory=RobotChoice)
     spawn: bool = False
     connect: str | None = None
     serve_port: int | None = None
@@ -77,11 +84,25 @@ def open_recording(config: ViewerConfig, *, recording_id: str | None = None) -> 
     return recording
 
 
+def check_recorded_robot(run: Run, model: RobotModel) -> None:
+    """ValueError when the recording's metadata (velkin.run) names other joints than the model's."""
+    recorded = run.metadata.get("joints")
+    joints = None if recorded is None else json.loads(recorded)
+    if joints is not None and joints != model.joint_names:
+        raise ValueError(
+            f"the recording is of {run.metadata.get('robot', '?')!r}, joints {joints}, and the "
+            f"view of {model.name!r}, joints {model.joint_names}: give the recording's --robot "
+            "(and --base/--tool)"
+        )
+
+
 def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.05) -> Run:
     """Log a recorded run to Rerun in windows of simulation time, as the live view would."""
     run = load_run(recording_path)
+    model = config.robot.model()
+    check_recorded_robot(run, model)
     recording = open_recording(config, recording_id=str(recording_path))
-    logger = RerunLogger(recording)
+    logger = RerunLogger(recording, model, package_path=config.robot.package_path)
     logger.log_static()
     states, references = run.states, run.references
     start = states[0].sim_time_s if states else 0.0
@@ -97,10 +118,9 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
         while j < len(references) and references[j].sim_time_s < end:
             refs.append(references[j])
             j += 1
-        tool = logger.kinematics.forward_position(batch[-1].position)[0].tolist() if batch else None
-        logger.log_references(refs, tool)
+        logger.log_references(refs)
         start = end
-    logger.log_references(references[j:], None)
+    logger.log_references(references[j:])
     logger.log_calls(run.calls)
     recording.flush()
     recording.disconnect()
@@ -119,7 +139,6 @@ class LiveView:
         self.subscribers: dict[type[Any], Any] = {}
         self.dropped = 0
         self._last_seq: dict[type[Any], int] = {}
-        self._tool: list[float] | None = None
 
     def subscribe(self, session: zenoh.Session, namespace: str) -> None:
         capacity = self.config.queue_limit
@@ -148,11 +167,8 @@ class LiveView:
         return messages
 
     def log_pending(self) -> None:
-        states = self._drain(sim.JointState)
-        self.logger.log_states(states)
-        if states:
-            self._tool = self.logger.kinematics.forward_position(states[-1].position)[0].tolist()
-        self.logger.log_references(self._drain(control.ControllerReference), self._tool)
+        self.logger.log_states(self._drain(sim.JointState))
+        self.logger.log_references(self._drain(control.ControllerReference))
         self.logger.log_calls(self._drain(ServiceCall))
 
     def run(self, stop: threading.Event, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
@@ -161,14 +177,9 @@ class LiveView:
             self.log_pending()
         deadline = time.monotonic() + limit_s
         while time.monotonic() < deadline:
-            before = (
-                self.logger.states_logged + self.logger.references_logged + self.logger.calls_logged
-            )
+            before = self.logger.logged
             self.log_pending()
-            after = (
-                self.logger.states_logged + self.logger.references_logged + self.logger.calls_logged
-            )
-            if after == before:
+            if self.logger.logged == before:
                 return
             time.sleep(quiet_s)
 
@@ -184,12 +195,21 @@ class LiveView:
 
 def run(config: ViewerConfig, options: ZenohOptions, stop: threading.Event) -> ViewerStatus:
     """Stream the live run under the namespace to Rerun until `stop` is set."""
-    namespace = options.namespace
-    recording = open_recording(config)
-    logger = RerunLogger(recording)
-    logger.log_static()
-    live = LiveView(logger, config)
+    namespace, model = options.namespace, config.robot.model()
     with open_session(options) as session:
+        # A simulator started later (the usual order: observers first) is caught by its states'
+        # joint names instead, which RerunLogger checks.
+        check_same_robot(
+            session,
+            namespace,
+            urdf_sha256=model.urdf_sha256,
+            joint_names=model.joint_names,
+            who="the viewer",
+        )
+        recording = open_recording(config)
+        logger = RerunLogger(recording, model, package_path=config.robot.package_path)
+        logger.log_static()
+        live = LiveView(logger, config)
         live.subscribe(session, namespace)
         service = Service(session, namespace, "viewer", unique=False)
         service.serve(VIEWER_STATUS, lambda _: live.status())
@@ -200,11 +220,14 @@ def run(config: ViewerConfig, options: ZenohOptions, stop: threading.Event) -> V
     recording.disconnect()
     status = live.status()
     log.info(
-        "logged %d joint states, %d references, %d service calls (%d dropped)",
+        "logged %d joint states, %d references, %d service calls (%d dropped; %d states and "
+        "%d references of another chain ignored)",
         status.states_logged,
         status.references_logged,
         status.calls_logged,
         status.dropped,
+        logger.ignored_states.count,
+        logger.ignored_references.count,
     )
     return status
 
@@ -233,6 +256,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE.mcap",
         help="convert a recording instead of viewing live",
     )
+    add_robot_arguments(parser)
     add_nice_argument(parser, default=10)
     add_zenoh_arguments(parser, observer=True)
 
@@ -240,6 +264,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     setup_logging("viewer")
     config = ViewerConfig(
+        robot=robot_choice(args),
         spawn=args.spawn,
         connect=args.viewer_url,
         serve_port=args.serve_port if args.serve else None,
