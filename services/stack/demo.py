@@ -1,8 +1,11 @@
-"""`velkin demo`: the original's Task 3, end to end, recorded, viewed and plotted.
+"""`velkin demo`: a scenario end to end, recorded, viewed and plotted: the original's Task 3 on
+rrbot (the default), the arm scenario on any other arm (--robot panda, iiwa, a URDF file).
 
 It starts a router on a free loopback port of its own, the recorder and the viewer, then the
-simulator, the kinematics service and the controller; commands vy = 0.2 m/s from rest and keeps it
-until the arm comes to rest at full stretch; stops everything cleanly; and leaves in --output-dir
+simulator, the kinematics service and the controller. Task 3 commands vy = 0.2 m/s from rest and
+keeps it until the arm comes to rest at full stretch; the arm scenario (velkin scenario --help)
+moves the tool along +y, then -z, holding its orientation, then turns it in place. It stops
+everything cleanly and leaves in --output-dir
 (default runs/<timestamp>/): run.mcap, run.rrd, the PNG plots and summary.json, with a table of
 what was measured. Headless by default; --spawn also opens a Rerun viewer where there is a display.
 """
@@ -20,11 +23,14 @@ from typing import Any
 
 from mcap.reader import make_reader
 
-from velkin.controller.profiles import DEFAULT_PROFILE, PROFILES
+from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES, choose_profile
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import sim
 from velkin.schemas.sim import CLOCKS, Clock
+from velkin.stack.arm_figures import ArmFigures
+from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.stack.figures import ScenarioConfig, Task3Figures
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.scenario import run_task3
@@ -41,6 +47,7 @@ class DemoConfig:
     """How the demo runs and where it leaves its files."""
 
     output_dir: Path
+    robot: RobotChoice = field(default_factory=RobotChoice)
     profile: str = DEFAULT_PROFILE
     clock: Clock = "lockstep"
     spawn: bool = False
@@ -63,8 +70,11 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
     out = config.output_dir
     out.mkdir(parents=True, exist_ok=True)
     recording, view = out / "run.mcap", out / "run.rrd"
+    model = config.robot.model()
+    law = choose_profile(config.profile, model).law  # a profile that does not fit fails here
     up = UpConfig(
         listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",
+        robot=config.robot,
         clock=config.clock,
         profile=config.profile,
         log_dir=out / "logs",
@@ -77,10 +87,16 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
         say(f"starting router, recorder, viewer, simulator, kinematics, controller on {up.listen}")
         start_stack(up, stack)
         with open_session(up.options) as session:
-            say(f"running Task 3 with the {config.profile} controller ({config.clock} clock)")
+            scenario = "the arm scenario" if law == "computed_torque" else "Task 3"
+            say(f"running {scenario} on {model.name} ({config.clock} clock)")
             before = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
             started = time.monotonic()
-            figures = run_task3(session, namespace, config.scenario, progress=say)
+            figures: Task3Figures | ArmFigures
+            if law == "computed_torque":
+                arm = ArmScenarioConfig(home=config.robot.home())
+                figures = run_arm_scenario(session, namespace, model, arm, progress=say)
+            else:
+                figures = run_task3(session, namespace, config.scenario, progress=say)
             elapsed = time.monotonic() - started
             after = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
         say("stopping the stack")
@@ -88,6 +104,8 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
     say("plotting")
     plots = plot_run(load_run(recording), out)
     summary = {
+        "scenario": "arm" if isinstance(figures, ArmFigures) else "task3",
+        "table": figures.table(),
         "figures": asdict(figures),
         "control_rate_hz": (after.periods - before.periods) / elapsed,
         "run_wall_s": elapsed,
@@ -105,13 +123,13 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
     return summary
 
 
-def report(summary: dict[str, Any], figures: Task3Figures) -> str:
+def report(summary: dict[str, Any]) -> str:
     """The table the demo ends with."""
     counts = summary["messages_per_channel"]
     files = summary["files"]
     lines = [
         "",
-        figures.table(),
+        summary["table"],
         f"{'control rate achieved':<36}  {summary['control_rate_hz']:.0f} Hz "
         f"({summary['run_wall_s']:.1f} s of wall time)",
         "",
@@ -135,11 +153,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--output-dir", type=Path, help="where the files go (default: runs/<timestamp>/)"
     )
+    add_robot_arguments(parser)
     parser.add_argument(
         "--profile",
-        choices=sorted(PROFILES),
+        choices=[AUTO, *PROFILES],
         default=DemoConfig.profile,
-        help="the controller to run (default: %(default)s)",
+        help="the controller to run (default: %(default)s: velkin on rrbot, computed_torque "
+        "on any other arm)",
     )
     parser.add_argument(
         "--clock",
@@ -168,6 +188,7 @@ def main(args: argparse.Namespace) -> int:
     output_dir = args.output_dir or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
     config = DemoConfig(
         output_dir=output_dir,
+        robot=robot_choice(args),
         profile=args.profile,
         clock=args.clock,
         spawn=args.spawn,
@@ -175,5 +196,5 @@ def main(args: argparse.Namespace) -> int:
         scenario=ScenarioConfig(max_run_s=args.max_run_s),
     )
     summary = run_demo(config, say=lambda text: print(f"velkin demo: {text}", flush=True))
-    print(report(summary, Task3Figures(**summary["figures"])))
+    print(report(summary))
     return 0

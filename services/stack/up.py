@@ -12,7 +12,7 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from velkin.controller.profiles import DEFAULT_PROFILE, PROFILES
+from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES
 from velkin.process import setup_logging, stop_event_on_signals
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas.base import DEFAULT_NAMESPACE
@@ -147,9 +147,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--profile",
-        choices=sorted(PROFILES),
+        choices=[AUTO, *PROFILES],
         default=UpConfig.profile,
-        help="the controller's profile (default: %(default)s)",
+        help="the controller's profile (default: %(default)s: the one tuned for this robot, "
+        "else computed_torque)",
     )
     parser.add_argument(
         "--period-s",
