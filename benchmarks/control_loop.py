@@ -2,12 +2,14 @@
 realtime at 1 kHz (achieved rate, period jitter, missed periods) beside an empty loop paced the same
 way in the same run (benchmarks/pacing_baseline.py), which shows what the machine itself allows.
 
-    python benchmarks/control_loop.py [--lockstep-s 5] [--realtime-s 30] [--json]
+    python benchmarks/control_loop.py [--lockstep-s 5] [--realtime-s 30] [--robot panda] [--json]
 
 Lockstep: `velkin up --clock lockstep` (router, simulator, kinematics, controller as processes of
 their own) with the tool commanded at 0.05 m/s, so that every period also asks the kinematics
 service; steps per second are counted from the joint states this process receives, in 1 s windows.
 The floor beside it is the same simulator and controller in one process, without Zenoh.
+Any arm: the same lockstep stack on --robot (default panda, computed-torque law, all six tool
+rows held) beside rrbot's in the same run (target: >= 0.8 of rrbot's steps/s).
 Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
 status gives jitter (how late each period started) and missed periods (over one period late).
 """
@@ -27,6 +29,7 @@ import numpy as np
 import zenoh
 from stats import print_json, print_table
 
+from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.sim import Clock
@@ -76,14 +79,24 @@ class StateCounter:
         return rates
 
 
+def tool_command(session: zenoh.Session, namespace: str) -> control.EndEffectorVelocityCommand:
+    """vy = 0.05 m/s: the three linear rows for the PID law (rrbot), all six for any other."""
+    gains = call(session, namespace, control.GAINS, control.GainsRequest())
+    vx, vy, vz = VELOCITY
+    if gains.law == "pid":
+        return control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz)
+    return control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz, wx=0.0, wy=0.0, wz=0.0)
+
+
 def run_stack(
-    clock: Clock, seconds: float, logs: Path, *, observed: bool = False
+    clock: Clock, seconds: float, logs: Path, *, observed: bool = False, robot: str = "rrbot"
 ) -> dict[str, Any]:
     """Start a stack (with a recorder and a viewer when observed), command the tool, measure for
     `seconds`, and return what was seen."""
-    work = logs / f"{clock}{'-observed' if observed else ''}"
+    work = logs / f"{robot}-{clock}{'-observed' if observed else ''}"
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        robot=RobotChoice(robot),
         clock=clock,
         log_dir=work,
         record=work / "run.mcap" if observed else None,
@@ -93,12 +106,8 @@ def run_stack(
         start_stack(config, stack)
         with open_session(config.options) as session:
             counter = StateCounter(session, config.namespace)
-            call(
-                session,
-                config.namespace,
-                control.END_EFFECTOR_VELOCITY,
-                control.EndEffectorVelocityCommand(vx=VELOCITY[0], vy=VELOCITY[1], vz=VELOCITY[2]),
-            )
+            command = tool_command(session, config.namespace)
+            call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)
             time.sleep(1.0)
             before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
             baseline = subprocess.Popen(
@@ -128,6 +137,7 @@ def run_stack(
         "jitter_p99_us": after.jitter_p99_us,
         "holds": after.holds,
         "controller_halted_because": status.halted_because,
+        "controller_compute_median_us": status.loop.compute_median_us,
         "empty_loop_baseline": machine,
     }
 
@@ -150,11 +160,15 @@ def main() -> int:
     parser.add_argument(
         "--realtime-s", type=float, default=30.0, help="realtime measurement (default: 30)"
     )
+    parser.add_argument(
+        "--robot", default="panda", help="the arm compared with rrbot in lockstep (default: panda)"
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args()
     floor = in_process_steps_per_s(5000)
     with tempfile.TemporaryDirectory() as logs:
         lockstep = run_stack("lockstep", args.lockstep_s, Path(logs))
+        arm = run_stack("lockstep", args.lockstep_s, Path(logs), robot=args.robot)
         observed = run_stack("lockstep", args.lockstep_s, Path(logs), observed=True)
         realtime = observed_realtime = None
         if args.realtime_s > 0:
@@ -163,6 +177,7 @@ def main() -> int:
     result = {
         "in_process_steps_per_s": floor,
         "lockstep": lockstep,
+        f"lockstep_{args.robot}": arm,
         "lockstep_with_recorder_and_viewer": observed,
         "realtime": realtime,
         "realtime_with_recorder_and_viewer": observed_realtime,
@@ -186,6 +201,27 @@ def main() -> int:
                 f"median {observed['median_steps_per_s']:.0f} steps/s, "
                 f"{100 * (1 - observed['median_steps_per_s'] / lockstep['median_steps_per_s']):.1f}"
                 " % slower (target: < 10 %)",
+            ),
+        ],
+    )
+    arm_rates = arm["windows_steps_per_s"]
+    print_table(
+        f"Lockstep across processes, {args.robot} beside rrbot (target: >= 0.8 x rrbot)",
+        [
+            (
+                f"{args.robot}",
+                f"median {arm['median_steps_per_s']:.0f} steps/s "
+                f"(windows {min(arm_rates):.0f} .. {max(arm_rates):.0f}), controller compute "
+                f"median {arm['controller_compute_median_us']:.0f} us",
+            ),
+            (
+                "rrbot",
+                f"median {lockstep['median_steps_per_s']:.0f} steps/s, controller compute "
+                f"median {lockstep['controller_compute_median_us']:.0f} us",
+            ),
+            (
+                f"ratio {args.robot} / rrbot",
+                f"{arm['median_steps_per_s'] / lockstep['median_steps_per_s']:.3f}",
             ),
         ],
     )
