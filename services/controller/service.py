@@ -87,18 +87,37 @@ def run(
         service.serve(msg.GAINS, handlers.gains)
         service.serve(msg.STATUS, handlers.status)
         service.ready()
-        log.info(
-            "controlling %s (%d joints, %s to %s) with profile %s (%s law) at %.0f Hz",
-            model.name,
-            len(model.joints),
-            model.base_link,
-            model.tool_link,
-            config.profile.name,
-            config.profile.law,
-            config.profile.rate_hz,
-        )
+        _log_start(model, config.profile)
         loop.run(stop)
         log.info("stopped after %d updates", core.statistics.updates)
+
+
+def _log_start(model: RobotModel, profile: Profile) -> None:
+    log.info(
+        "controlling %s (%d joints, %s to %s) with profile %s (%s law) at %.0f Hz",
+        model.name,
+        len(model.joints),
+        model.base_link,
+        model.tool_link,
+        profile.name,
+        profile.law,
+        profile.rate_hz,
+    )
+
+
+def _add_gain_arguments(parser: argparse.ArgumentParser) -> None:
+    for name in ("kp", "ki", "kd", "saturation", "deadband"):
+        parser.add_argument(
+            f"--{name}",
+            type=numbers(),
+            metavar="A,B,...",
+            help=f"{name} per joint (default: the profile's)",
+        )
+    parser.add_argument(
+        "--derivative-cutoff-hz",
+        type=float,
+        help="low-pass cutoff of the derivative term (default: 50; 0 = no filter)",
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -113,18 +132,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--rate-hz", type=float, help="control rate (default: the profile's, 1000 or 100)"
     )
-    for name in ("kp", "ki", "kd", "saturation", "deadband"):
-        parser.add_argument(
-            f"--{name}",
-            type=numbers(),
-            metavar="A,B,...",
-            help=f"{name} per joint (default: the profile's)",
-        )
-    parser.add_argument(
-        "--derivative-cutoff-hz",
-        type=float,
-        help="low-pass cutoff of the derivative term (default: 50; 0 = no filter)",
-    )
+    _add_gain_arguments(parser)
     parser.add_argument(
         "--no-feedforward",
         action="store_true",

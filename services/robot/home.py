@@ -49,7 +49,8 @@ def home_scores(model: RobotModel, q: Array) -> Array:
     weakest = sigma[:, min(6, q.shape[1]) - 1]
     span = np.where(bounded, 2.0 * half, 1.0)
     room = np.where(bounded, np.minimum(q - (mid - half), (mid + half) - q) / span, 0.5)
-    return weakest * np.minimum(1.0, 4.0 * room.min(axis=1))
+    scores: Array = weakest * np.minimum(1.0, 4.0 * room.min(axis=1))
+    return scores
 
 
 def choose_home(model: RobotModel) -> tuple[float, ...]:

@@ -152,6 +152,31 @@ def _drift(
     return worst_angle, worst_distance
 
 
+def _segments(
+    states: list[sim.JointState],
+    references: list[control.ControllerReference],
+    twist: Array,
+    settle_s: float,
+    names: list[str],
+) -> tuple[list[SegmentFigures], Array, list[tuple[float, float]]]:
+    """Each segment's figures, every settled error (M, 6), and the settled windows."""
+    t = np.array([s.sim_time_s for s in states])
+    starts = _command_starts(references)
+    last = starts[-1][0] if starts else t[-1]
+    stops = [r.sim_time_s for r in references if r.mode != TOOL_MODE and r.sim_time_s > last]
+    ends = [start for start, _ in starts[1:]] + [min(stops, default=float(t[-1]))]
+    segments, errors, windows = [], [], []
+    for (start, command), end, name in zip(starts, ends, names, strict=False):
+        window = (t >= start + settle_s) & (t < end)
+        error = twist[window] - command
+        errors.append(error)
+        windows.append((start + settle_s, end))
+        segments.append(
+            SegmentFigures(name, windows[-1], _rms(error[:, :3]) * 1e3, _rms(error[:, 3:]) * 1e3)
+        )
+    return segments, np.concatenate(errors) if errors else np.zeros((0, 6)), windows
+
+
 def arm_figures(
     states: list[sim.JointState],
     references: list[control.ControllerReference],
@@ -165,27 +190,9 @@ def arm_figures(
 ) -> ArmFigures:
     """The figures of a run (see the module's docstring)."""
     kinematics = ChainKinematics(model)
-    t = np.array([s.sim_time_s for s in states])
     q, qdot = np.array([s.position for s in states]), np.array([s.velocity for s in states])
     twist = np.einsum("mij,mj->mi", kinematics.jacobian(q), qdot)
-    starts = _command_starts(references)
-    ends = [start for start, _ in starts[1:]] + [
-        next(
-            (r.sim_time_s for r in references if r.mode == "stop" and r.sim_time_s > starts[-1][0]),
-            t[-1],
-        )
-    ]
-    segments, errors = [], []
-    for (start, command), end, name in zip(starts, ends, names, strict=False):
-        window = (t >= start + settle_s) & (t < end)
-        error = twist[window] - command
-        errors.append(error)
-        segments.append(
-            SegmentFigures(
-                name, (start + settle_s, end), _rms(error[:, :3]) * 1e3, _rms(error[:, 3:]) * 1e3
-            )
-        )
-    every = np.concatenate(errors) if errors else np.zeros((0, 6))
+    segments, every, windows = _segments(states, references, twist, settle_s, names)
     angle, distance = _drift(kinematics, states, references)
     lower, upper = np.array(model.position_lower), np.array(model.position_upper)
     margins = np.minimum(q - lower, upper - q).min(axis=0)
@@ -193,8 +200,7 @@ def arm_figures(
     settled = [
         r.scale
         for r in references
-        if r.scale is not None
-        and any(s + settle_s <= r.sim_time_s < e for (s, _), e in zip(starts, ends, strict=False))
+        if r.scale is not None and any(a <= r.sim_time_s < b for a, b in windows)
     ]
     seen = sorted({name for r in references for name in r.limiters})
     return ArmFigures(

@@ -21,6 +21,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import zenoh
 from mcap.reader import make_reader
 
 from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES, choose_profile
@@ -65,13 +66,25 @@ def channel_counts(recording: Path) -> dict[str, int]:
     return {summary.channels[i].topic: counts[i] for i in sorted(summary.channels)}
 
 
+def _run_scenario(
+    session: zenoh.Session, config: DemoConfig, law: str, say: Any
+) -> Task3Figures | ArmFigures:
+    """The arm scenario under the computed-torque law, else the original's Task 3."""
+    namespace = UpConfig().namespace
+    name = "the arm scenario" if law == "computed_torque" else "Task 3"
+    say(f"running {name} on {config.robot.robot} ({config.clock} clock)")
+    if law == "computed_torque":
+        arm = ArmScenarioConfig(home=config.robot.home())
+        return run_arm_scenario(session, namespace, config.robot.model(), arm, progress=say)
+    return run_task3(session, namespace, config.scenario, progress=say)
+
+
 def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
     """Run the demo; the summary it also writes to summary.json."""
     out = config.output_dir
     out.mkdir(parents=True, exist_ok=True)
     recording, view = out / "run.mcap", out / "run.rrd"
-    model = config.robot.model()
-    law = choose_profile(config.profile, model).law  # a profile that does not fit fails here
+    law = choose_profile(config.profile, config.robot.model()).law  # one that does not fit: here
     up = UpConfig(
         listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=config.robot,
@@ -87,16 +100,9 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
         say(f"starting router, recorder, viewer, simulator, kinematics, controller on {up.listen}")
         start_stack(up, stack)
         with open_session(up.options) as session:
-            scenario = "the arm scenario" if law == "computed_torque" else "Task 3"
-            say(f"running {scenario} on {model.name} ({config.clock} clock)")
             before = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
             started = time.monotonic()
-            figures: Task3Figures | ArmFigures
-            if law == "computed_torque":
-                arm = ArmScenarioConfig(home=config.robot.home())
-                figures = run_arm_scenario(session, namespace, model, arm, progress=say)
-            else:
-                figures = run_task3(session, namespace, config.scenario, progress=say)
+            figures = _run_scenario(session, config, law, say)
             elapsed = time.monotonic() - started
             after = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
         say("stopping the stack")
