@@ -133,7 +133,7 @@ class Physics(PybulletClient):
 
     def reset(self, q: ArrayLike, qdot: ArrayLike) -> None:
         """Teleport the chain's joints to q with velocities qdot (the locked ones to their lock
-        positions, at rest)."""
+        positions, at rest); a hold in force holds the arm at q from then on."""
         for index, position, velocity in zip(
             self.joint_indices, np.asarray(q, float), np.asarray(qdot, float), strict=True
         ):
@@ -141,6 +141,8 @@ class Physics(PybulletClient):
                 self.body, index, float(position), float(velocity), physicsClientId=self.client
             )
         self._lock()
+        if self.holding:
+            self.hold()
 
     def state(self) -> tuple[Array, Array]:
         """The chain's joint positions and velocities."""

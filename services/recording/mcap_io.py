@@ -32,7 +32,7 @@ RUN_METADATA = "velkin.run"
 RECORDER_METADATA = "velkin.recorder"
 GAPS_METADATA = "velkin.recorder.gaps"  # per topic: messages missing by their seq
 DROPPED_METADATA = "velkin.recorder.dropped"  # per topic: dropped with the queue full
-URDF_ATTACHMENT = "rrbot.urdf"
+URDF_ATTACHMENT = "robot.urdf"  # the simulator's URDF, exactly as it read it
 
 
 def topic_for_key(key: str) -> str:

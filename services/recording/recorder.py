@@ -88,6 +88,10 @@ def record_run_configuration(
             "control_rate_hz": repr(gains.rate_hz),
             "gains": msgspec.json.encode(gains).decode(),
             "joints": json.dumps([j.name for j in robot.joints]),
+            "base_link": robot.base_link,
+            "tool_link": robot.tool_link,
+            "locked_joints": json.dumps([j.name for j in robot.locked]),
+            "urdf_sha256": robot.urdf_sha256,
         },
     )
     sink.submit_attachment(URDF_ATTACHMENT, robot.urdf.encode(), "application/xml")

@@ -108,7 +108,7 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
         say("stopping the stack")
         codes = stack.stop()
     say("plotting")
-    plots = plot_run(load_run(recording), out)
+    plots = plot_run(load_run(recording), out, model=config.robot.model())
     summary = {
         "scenario": "arm" if isinstance(figures, ArmFigures) else "task3",
         "table": figures.table(),

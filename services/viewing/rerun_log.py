@@ -20,6 +20,7 @@ from velkin.schemas.sim import JointState
 from velkin.schemas.trace import ServiceCall
 from velkin.viewing import blueprint as plots
 from velkin.viewing.arm import ArmView
+from velkin.viewing.recorded import reference_of_chain, state_of_chain
 
 log = logging.getLogger("velkin.viewer")
 
@@ -120,7 +121,7 @@ class RerunLogger:
     def _accepted_states(self, states: Sequence[JointState]) -> list[JointState]:
         accepted = []
         for state in states:
-            if self.arm.accepts(state):
+            if state_of_chain(state, self.arm.model):
                 accepted.append(state)
             else:
                 self.ignored_states(
@@ -162,13 +163,14 @@ class RerunLogger:
     def _accepted_references(
         self, references: Sequence[ControllerReference]
     ) -> list[ControllerReference]:
-        dof, accepted = len(self.joints), []
+        accepted = []
         for reference in references:
-            if len(reference.joint_velocity) == len(reference.effort) == dof:
+            if reference_of_chain(reference, self.arm.model):
                 accepted.append(reference)
             else:
                 self.ignored_references(
-                    f"{len(reference.joint_velocity)} joint velocities; this view has {dof} joints"
+                    f"{len(reference.joint_velocity)} joint velocities; this view is of "
+                    f"{len(self.joints)} joints"
                 )
         return accepted
 

@@ -12,7 +12,6 @@ whose metadata names other joints is refused, and so is a live simulator of anot
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import threading
 import time
@@ -26,7 +25,6 @@ import zenoh
 
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
 from velkin.recording.mcap_io import Run, load_run
-from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -35,6 +33,7 @@ from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.viewing.recorded import check_recorded_robot
 from velkin.viewing.rerun_log import APPLICATION_ID, RerunLogger
 
 log = logging.getLogger("velkin.viewer")
@@ -82,18 +81,6 @@ def open_recording(config: ViewerConfig, *, recording_id: str | None = None) -> 
         sinks.append(rr.FileSink(str(config.save)))
     recording.set_sinks(*sinks)
     return recording
-
-
-def check_recorded_robot(run: Run, model: RobotModel) -> None:
-    """ValueError when the recording's metadata (velkin.run) names other joints than the model's."""
-    recorded = run.metadata.get("joints")
-    joints = None if recorded is None else json.loads(recorded)
-    if joints is not None and joints != model.joint_names:
-        raise ValueError(
-            f"the recording is of {run.metadata.get('robot', '?')!r}, joints {joints}, and the "
-            f"view of {model.name!r}, joints {model.joint_names}: give the recording's --robot "
-            "(and --base/--tool)"
-        )
 
 
 def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.05) -> Run:

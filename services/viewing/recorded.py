@@ -1,0 +1,37 @@
+"""Which arm a recording, or a message, is of: a run's metadata (velkin.run) names the chain's
+joints, and so does each joint state."""
+
+from __future__ import annotations
+
+import json
+
+from velkin.recording.mcap_io import Run
+from velkin.robot.model import RobotModel
+from velkin.schemas.controller import ControllerReference
+from velkin.schemas.sim import JointState
+
+
+def check_recorded_robot(run: Run, model: RobotModel) -> None:
+    """ValueError when the recording's metadata names other joints than the model's (a recording
+    without them, from a velkin before they were written, passes)."""
+    recorded = run.metadata.get("joints")
+    joints = None if recorded is None else json.loads(recorded)
+    if joints is not None and joints != model.joint_names:
+        raise ValueError(
+            f"the recording is of {run.metadata.get('robot', '?')!r}, joints {joints}, and the "
+            f"view of {model.name!r}, joints {model.joint_names}: give the recording's --robot "
+            "(and --base/--tool)"
+        )
+
+
+def state_of_chain(state: JointState, model: RobotModel) -> bool:
+    """Whether a joint state is of the model's chain: its joint names (none, from a velkin before
+    they were sent, passes on its length) and one value per joint in every vector."""
+    names_match = state.name == model.joint_names or not state.name
+    dof = len(model.joints)
+    return names_match and len(state.position) == len(state.velocity) == len(state.effort) == dof
+
+
+def reference_of_chain(reference: ControllerReference, model: RobotModel) -> bool:
+    """Whether a controller reference has one joint velocity and effort per joint of the chain."""
+    return len(reference.joint_velocity) == len(reference.effort) == len(model.joints)
