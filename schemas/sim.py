@@ -104,6 +104,9 @@ class RobotReply(Message, kw_only=True):
     tool_link: str
     locked: list[LockedJointInfo]
     urdf_sha256: str
+    #: the flags that choose this robot in any velkin process (--robot, and --base, --tool,
+    #: --package-path where given): recordings keep them, so that a view needs none
+    robot_flags: list[str] = msgspec.field(default_factory=list)
     clock: Clock
     period_s: float
     physics_step_s: float

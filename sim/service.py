@@ -63,6 +63,7 @@ def run(
     *,
     model: RobotModel | None = None,
     package_path: str | None = None,
+    robot_flags: list[str] | None = None,
 ) -> None:
     """Simulate `model` (default: rrbot) until `stop` is set; package:// meshes are looked for
     in `package_path` first (velkin.robot.meshes)."""
@@ -86,7 +87,7 @@ def run(
         service.keep(session.declare_subscriber(msg.EFFORT.key_in(namespace), on_effort))
         service.serve(msg.LATEST_STATE, lambda _: simulator.state)  # one reference read
         service.serve(msg.RESET, simulator.reset)
-        service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config))
+        service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config, robot_flags))
         service.serve(msg.STATUS, lambda _: simulator.status())
         service.ready()
         if not wait_for_subscribers([publisher], config.subscriber_wait_s):
@@ -179,5 +180,6 @@ def main(args: argparse.Namespace) -> int:
         stop_event_on_signals(),
         model=model,
         package_path=choice.package_path,
+        robot_flags=choice.as_args(),
     )
     return 0

@@ -199,8 +199,10 @@ def wrong_length(model: RobotModel, values: Sequence[float], what: str) -> str |
     )
 
 
-def robot_reply(model: RobotModel, config: SimConfig) -> msg.RobotReply:
-    """The robot's description, from the URDF."""
+def robot_reply(
+    model: RobotModel, config: SimConfig, robot_flags: list[str] | None = None
+) -> msg.RobotReply:
+    """The robot's description, from the URDF (and the flags that chose it)."""
     return msg.RobotReply(
         name=model.name,
         joints=[
@@ -228,4 +230,5 @@ def robot_reply(model: RobotModel, config: SimConfig) -> msg.RobotReply:
         period_s=config.period_s,
         physics_step_s=PHYSICS_STEP_S,
         urdf=model.urdf_text,
+        robot_flags=list(robot_flags or []),
     )

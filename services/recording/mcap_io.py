@@ -61,6 +61,15 @@ def recorded_namespace(path: Path) -> str:
     return DEFAULT_NAMESPACE
 
 
+def run_metadata(path: Path) -> dict[str, str]:
+    """The run's configuration (velkin.run metadata) of a finished recording; {} without one."""
+    with path.open("rb") as stream:
+        for record in make_reader(stream).iter_metadata():
+            if record.name == RUN_METADATA:
+                return dict(record.metadata)
+    return {}
+
+
 @dataclass(frozen=True)
 class Recorded:
     """One message as the recorder stored it."""

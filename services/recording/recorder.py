@@ -92,6 +92,7 @@ def record_run_configuration(
             "tool_link": robot.tool_link,
             "locked_joints": json.dumps([j.name for j in robot.locked]),
             "urdf_sha256": robot.urdf_sha256,
+            "robot_flags": json.dumps(robot.robot_flags),
         },
     )
     sink.submit_attachment(URDF_ATTACHMENT, robot.urdf.encode(), "application/xml")

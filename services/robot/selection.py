@@ -57,9 +57,9 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("robot")
     group.add_argument(
         "--robot",
-        default=DEFAULT_ROBOT,
         metavar="PATH|NAME",
-        help=f"a URDF file, or one of {', '.join(robot_names())} (default: %(default)s)",
+        help=f"a URDF file, or one of {', '.join(robot_names())} (default: {DEFAULT_ROBOT}; "
+        "viewing or plotting a recording: the recording's)",
     )
     group.add_argument(
         "--base", metavar="LINK", help="the chain's base link (default: the URDF's root link)"
@@ -81,8 +81,27 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
 def robot_choice(args: argparse.Namespace) -> RobotChoice:
     """The choice the flags of add_robot_arguments made."""
     return RobotChoice(
-        robot=args.robot, base=args.base, tool=args.tool, package_path=args.package_path
+        robot=args.robot or DEFAULT_ROBOT,
+        base=args.base,
+        tool=args.tool,
+        package_path=args.package_path,
     )
+
+
+def robot_given(args: argparse.Namespace) -> bool:
+    """Whether any of the robot flags was given (else a recording's own choice may stand)."""
+    return any(getattr(args, name) is not None for name in ("robot", "base", "tool"))
+
+
+def choice_from_flags(flags: list[str]) -> RobotChoice:
+    """The RobotChoice that RobotChoice.as_args wrote (a recording's `robot_flags`)."""
+    parser = argparse.ArgumentParser(add_help=False, exit_on_error=False)
+    add_robot_arguments(parser)
+    try:
+        args, _ = parser.parse_known_args(flags)
+    except argparse.ArgumentError as error:
+        raise ValueError(f"cannot read the robot flags {flags}: {error}") from None
+    return robot_choice(args)
 
 
 def loadable_urdf_file(model: RobotModel, package_path: str | None = None) -> Path:

@@ -6,7 +6,8 @@ tool_velocity.png     reference against actual tool velocity (Figure 7): vx, vy,
 tracking_error.png    the tool's velocity error and each joint's velocity error
 efforts.png           what each joint was given
 
-The arm is the one --robot/--base/--tool choose (rrbot by default); a recording whose metadata
+The arm is the one --robot/--base/--tool choose, else the one the recording was made of (its
+metadata keeps the simulator's robot flags), else rrbot; a recording whose metadata
 names other joints is refused, and joint states of another chain are left out. The tool's actual
 velocity is J(q) qdot of each joint state.
 """
@@ -28,11 +29,16 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from velkin.process import setup_logging
-from velkin.recording.mcap_io import Run, load_run
+from velkin.recording.mcap_io import Run, load_run, run_metadata
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel, load_robot
-from velkin.robot.selection import add_robot_arguments, robot_choice
-from velkin.viewing.recorded import check_recorded_robot, reference_of_chain, state_of_chain
+from velkin.robot.selection import add_robot_arguments, robot_choice, robot_given
+from velkin.viewing.recorded import (
+    check_recorded_robot,
+    recorded_choice,
+    reference_of_chain,
+    state_of_chain,
+)
 
 log = logging.getLogger("velkin.plot")
 Array = NDArray[np.float64]
@@ -163,7 +169,8 @@ def main(args: argparse.Namespace) -> int:
     setup_logging("plot")
     if not args.recording.is_file():
         raise FileNotFoundError(f"{args.recording} does not exist")
-    model = robot_choice(args).model()
+    given = robot_choice(args) if robot_given(args) else None
+    model = recorded_choice(run_metadata(args.recording), given).model()
     run = load_run(args.recording)
     check_recorded_robot(run, model)
     for path in plot_run(run, args.output_dir, model=model):

@@ -7,8 +7,18 @@ import json
 
 from velkin.recording.mcap_io import Run
 from velkin.robot.model import RobotModel
+from velkin.robot.selection import RobotChoice, choice_from_flags
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import JointState
+
+
+def recorded_choice(metadata: dict[str, str], given: RobotChoice | None) -> RobotChoice:
+    """The robot to view a recording as: the one given, else the one the recording's simulator
+    was started on (the run metadata's `robot_flags`), else rrbot."""
+    if given is not None:
+        return given
+    flags = json.loads(metadata.get("robot_flags", "[]"))
+    return choice_from_flags(flags) if flags else RobotChoice()
 
 
 def check_recorded_robot(run: Run, model: RobotModel) -> None:

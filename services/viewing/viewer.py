@@ -5,8 +5,9 @@ rerun+http://127.0.0.1:9876/proxy), --serve (a gRPC server on 127.0.0.1:--serve-
 --save FILE.rrd. Live, it subscribes like the recorder and logs in batches from one thread; it
 never slows the control loop (when it cannot keep up it drops the oldest frames, and says so).
 `velkin view --from FILE.mcap --save FILE.rrd` converts a recording to the same view offline.
-The arm is the one --robot/--base/--tool choose (rrbot by default), for a recording too: one
-whose metadata names other joints is refused, and so is a live simulator of another URDF.
+The arm is the one --robot/--base/--tool choose (rrbot by default). For a recording, without
+those flags, the one it was made of (its metadata keeps the simulator's robot flags); one whose
+metadata names other joints than the flags' is refused, and so is a live simulator of another URDF.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import argparse
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +25,8 @@ import rerun as rr
 import zenoh
 
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
-from velkin.recording.mcap_io import Run, load_run
-from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.recording.mcap_io import Run, load_run, run_metadata
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice, robot_given
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import decode, trace_pattern
@@ -33,7 +34,7 @@ from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.viewing.recorded import check_recorded_robot
+from velkin.viewing.recorded import check_recorded_robot, recorded_choice
 from velkin.viewing.rerun_log import APPLICATION_ID, RerunLogger
 
 log = logging.getLogger("velkin.viewer")
@@ -264,6 +265,8 @@ def main(args: argparse.Namespace) -> int:
     if args.source is not None:
         if not args.source.is_file():
             raise FileNotFoundError(f"{args.source} does not exist")
+        given = robot_choice(args) if robot_given(args) else None
+        config = replace(config, robot=recorded_choice(run_metadata(args.source), given))
         started = time.monotonic()
         run_data = convert(args.source, config)
         log.info(

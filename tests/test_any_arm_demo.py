@@ -1,0 +1,68 @@
+"""`velkin demo --robot panda` end to end, as a user runs it: the arm scenario recorded, viewed
+and plotted, and the recording reviewed afterwards without saying which arm it was."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import matplotlib.image
+import pytest
+from rerun.chunk import RrdReader
+
+from velkin.recording.mcap_io import run_metadata
+from velkin.robot.catalog import load_model
+from velkin.stack.launch import velkin_command
+
+ENV = {**os.environ, "CI": "true"}
+
+
+def velkin(*words: str, timeout_s: float = 300.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        velkin_command(*words),
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+        env=ENV,
+    )
+
+
+@pytest.mark.slow
+def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "demo"
+    result = velkin("demo", "--robot", "panda", "--output-dir", str(out))
+    assert result.returncode == 0, result.stderr[-3000:]
+    print(result.stdout[-2500:])
+    assert "orientation drift (mrad)" in result.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    figures = summary["figures"]
+    assert summary["scenario"] == "arm"
+    assert figures["profile"] == "computed_torque"
+    assert figures["linear_rms_mm_s"] <= 1.0
+    assert figures["angular_rms_mrad_s"] <= 1.0
+    assert figures["orientation_drift_mrad"] <= 1.0
+    assert figures["came_to_rest"]
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+    model = load_model("panda")
+    metadata = run_metadata(out / "run.mcap")
+    assert metadata["urdf_sha256"] == model.urdf_sha256
+    assert json.loads(metadata["joints"]) == model.joint_names
+    assert json.loads(metadata["robot_flags"]) == ["--robot", "panda"]
+    for path in summary["files"]["plots"]:
+        assert matplotlib.image.imread(path).shape[0] > 400
+    live = RrdReader(out / "run.rrd").store().summary()
+    assert "/transforms/panda_joint7 " in live
+    assert "/plots/tool_angular_velocity/actual " in live
+    # afterwards, from the recording alone: the arm comes from its metadata, no --robot
+    review = tmp_path / "review.rrd"
+    converted = velkin("view", "--from", str(out / "run.mcap"), "--save", str(review))
+    assert converted.returncode == 0, converted.stderr[-3000:]
+    assert "/transforms/panda_joint7 " in RrdReader(review).store().summary()
+    plotted = velkin("plot", str(out / "run.mcap"), "--output-dir", str(tmp_path / "plots"))
+    assert plotted.returncode == 0, plotted.stderr[-3000:]
+    assert len(list((tmp_path / "plots").glob("*.png"))) == len(summary["files"]["plots"])
