@@ -93,9 +93,10 @@ class ForwardPositionReply(Message, kw_only=True):
 class InversePositionRequest(Request, kw_only=True):
     """Tool position (and orientation, when given) -> every joint solution within the limits.
 
-    rrbot's position-only solutions are closed form; any other request is solved numerically
-    (damped least squares from several seeds), at most MAX_NUMERICAL_TARGETS positions at once.
-    `orientation` is one quaternion x, y, z, w for every position, or one per position.
+    rrbot's solutions are closed form (with an orientation, those of them that turn the tool to
+    it, within 1e-6 rad); any other chain's are numerical (damped least squares from several
+    seeds, velkin.robot.inverse_position), at most MAX_NUMERICAL_TARGETS positions a request.
+    `orientation` is one quaternion x, y, z, w (normalised) for every position, or one each.
     """
 
     position: Vectors3

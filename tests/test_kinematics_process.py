@@ -70,3 +70,15 @@ def test_stop_process_escalates_when_sigint_is_ignored() -> None:
     assert stubborn.stdout is not None
     assert stubborn.stdout.readline() == b"ready\n"
     assert stop_process(stubborn, grace_s=0.5) == -signal.SIGTERM
+
+
+def test_an_unknown_robot_is_refused_before_zenoh_with_exit_code_2() -> None:
+    refused = subprocess.run(
+        velkin_command("kinematics", "--robot", "no-such-arm", "--connect", "tcp/127.0.0.1:9"),
+        capture_output=True,
+        timeout=60,
+        check=False,
+    )
+    assert refused.returncode == 2
+    assert b"unknown robot 'no-such-arm'" in refused.stderr
+    assert b"panda" in refused.stderr  # the names it knows

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import msgspec
+import numpy as np
 import pytest
 import zenoh
 from stacks import ask
 
 from velkin.kinematics.service import KinematicsConfig, serve
+from velkin.robot.chain_kinematics import quaternion_from_matrix
+from velkin.robot.diffik import AXES
+from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.base import alive_key, decode, encode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.schemas.trace import ServiceCall
@@ -171,6 +176,24 @@ BAD_REQUESTS = [
         b'{"q": [0, 1, 1], "velocity": [0, 0.2, 0], "method": "magic"}',
         "Invalid enum value 'magic'",
     ),
+    ("jacobian", b'{"q": [1, 2, 3, 4]}', "one per joint (joint1, joint2, joint3)"),
+    ("jacobian", b'{"q": [0, 1, 2], "axes": ["vz", "vv"]}', "Invalid enum value 'vv'"),
+    (
+        "inverse_velocity",
+        b'{"q": [0, 1, 1], "velocity": [0, 0.2, 0], "twist": [0, 0, 0, 0, 0, 0]}',
+        "exactly one of `velocity`",
+    ),
+    (
+        "inverse_velocity",
+        b'{"q": [0, 1, 1], "twist": [0, 0.2, 0, 0, 0, 0], "axes": ["vx", "vy", "vz", "wz"], '
+        b'"method": "exact"}',
+        "at most a controlled row per joint",
+    ),
+    (
+        "inverse_velocity",
+        b'{"q": [0, 1, 1], "velocity": [0, 0.2, 0], "qdot_prev": [0, 0], "method": "qp"}',
+        "`qdot_prev` must be 3 numbers",
+    ),
     ("inverse_position", b'{"position": [3, 0, 1]}', "unreachable: radius 3 m"),
     ("inverse_position", b'{"position": [[0.9, 1, 1], [3, 0, 1]]}', "position[1]"),
     ("jacobian", b'{"q": [' + b"0," * 600_000 + b"0]}", "over the 1048576 byte limit"),
@@ -218,3 +241,95 @@ def test_every_answered_call_is_traced(kinematics: zenoh.Session, namespace: str
     assert msgspec.json.decode(bad.reply) is None
     assert good.duration_s > 0
     assert [c.seq for c in calls] == sorted(c.seq for c in calls)
+
+
+def test_rrbot_keeps_every_field_and_gains_the_new_ones(
+    kinematics: zenoh.Session, namespace: str
+) -> None:
+    closed = default_kinematics()
+    q = [0.3, 1.2, 1.0]
+    ok, forward = ask(kinematics, namespace, "kinematics/forward_position", {"q": q})
+    assert ok
+    rotation = closed.forward_position(np.array(q))[1][:3, :3]
+    assert forward["orientation"] == pytest.approx(quaternion_from_matrix(rotation).tolist())
+    ok, jacobian = ask(kinematics, namespace, "kinematics/jacobian", {"q": q})
+    assert ok
+    assert jacobian["axes"] == ["vx", "vy", "vz"]
+    assert jacobian["singular_values"] == pytest.approx(closed.singular_values(q).tolist())
+    ok, six = ask(kinematics, namespace, "kinematics/jacobian", {"q": q, "axes": list(AXES)})
+    assert ok
+    whole = np.linalg.svd(closed.jacobian(q), compute_uv=False)
+    assert six["singular_values"] == pytest.approx(whole.tolist())  # min(6, 3) of them
+    request = {"q": q, "velocity": [0.0, 0.2, 0.0], "method": "exact"}
+    ok, exact = ask(kinematics, namespace, "kinematics/inverse_velocity", request)
+    assert ok
+    assert exact["qdot"] == pytest.approx(
+        closed.inverse_velocity(q, [0, 0.2, 0], method="exact").qdot.tolist()
+    )
+    assert (exact["axes"], exact["scale"], exact["active"]) == (["vx", "vy", "vz"], 1.0, [])
+    assert np.abs(exact["residual"]).max() <= 1e-12
+    near = {"q": [0.3, 0.01, 1.0], "velocity": [0.0, 0.2, 0.0]}  # the elbow almost straight
+    ok, damped = ask(kinematics, namespace, "kinematics/inverse_velocity", near)
+    assert ok
+    assert (damped["damped"], damped["active"]) == (True, ["singularity"])
+    assert np.abs(damped["residual"]).max() > 1e-3  # what the damping gave up
+
+
+def test_rrbot_takes_a_twist_and_qp_within_its_urdf_limits(
+    kinematics: zenoh.Session, namespace: str
+) -> None:
+    q = [0.3, 1.2, 1.0]
+    ok, linear = ask(
+        kinematics, namespace, "kinematics/inverse_velocity", {"q": q, "velocity": [0, 0.2, 0]}
+    )
+    assert ok
+    twist = {"q": q, "twist": [0, 0.2, 0, 0, 0, 0]}  # rrbot's default rows: the linear three
+    ok, same = ask(kinematics, namespace, "kinematics/inverse_velocity", twist)
+    assert ok
+    assert same["qdot"] == pytest.approx(linear["qdot"], abs=1e-12)
+    fast = {"q": q, "velocity": [0.0, 5.0, 0.0], "method": "qp"}
+    ok, qp = ask(kinematics, namespace, "kinematics/inverse_velocity", fast)
+    assert ok
+    assert 0.0 < qp["scale"] < 1.0
+    assert "scaling" in qp["active"]
+    assert any(a.startswith("velocity_limit:joint") for a in qp["active"])
+    assert np.all(np.abs(qp["qdot"]) <= np.array([2.0, 2.0, 10.0]) + 1e-9)  # rrbot.urdf's limits
+    moved = default_kinematics().forward_velocity(q, qp["qdot"])[:3]
+    assert moved == pytest.approx([0.0, 5.0 * qp["scale"], 0.0], abs=1e-9)
+
+
+def test_joint_states_of_another_chain_are_refused(
+    kinematics: zenoh.Session, namespace: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    ask(kinematics, namespace, "kinematics/forward_position", {})  # it follows the states now
+    _token, source = as_simulator(kinematics, namespace)
+    panda = at_rest(5, [0.0] * 7, names=[f"panda_joint{i}" for i in range(1, 8)])
+    renamed = at_rest(6, [0.0, 0.0, 0.5], names=["a", "b", "c"])
+    for _ in range(250):  # until the subscription has reached the publisher: well under 5 s
+        for state in (panda, renamed):
+            kinematics.put(JOINT_STATES.key_in(namespace), encode(state), attachment=source)
+        if "another chain" in caplog.text:
+            break
+        time.sleep(0.02)
+    ok, reply = ask(kinematics, namespace, "kinematics/forward_position", {})
+    assert not ok
+    assert "no joint state yet" in str(reply["error"])
+    assert "ignoring joint states of another chain" in caplog.text
+    assert "serves ['joint1', 'joint2', 'joint3']" in caplog.text
+
+
+def test_rrbot_keeps_the_closed_form_solutions_that_turn_the_tool_as_asked(
+    kinematics: zenoh.Session, namespace: str
+) -> None:
+    closed = default_kinematics()
+    q = np.array([0.3, 1.2, 1.0])
+    position, pose = closed.forward_position(q)
+    turned = quaternion_from_matrix(pose[:3, :3]).tolist()
+    body = {"position": position.tolist(), "orientation": turned}
+    ok, reply = ask(kinematics, namespace, "kinematics/inverse_position", body)
+    assert ok
+    assert reply["solutions"] == [pytest.approx(q.tolist(), abs=1e-12)]  # the other elbow is off
+    body["orientation"] = [0.0, 0.0, 0.0, 1.0]
+    ok, reply = ask(kinematics, namespace, "kinematics/inverse_position", body)
+    assert not ok
+    assert "closed-form solutions there turns the tool" in str(reply["error"])

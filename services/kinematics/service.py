@@ -27,6 +27,24 @@ from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_ses
 log = logging.getLogger("velkin.kinematics")
 
 
+def declare(service: Service, handlers: KinematicsHandlers) -> None:
+    """Declare the five queryables of the service."""
+    service.serve(msg.FORWARD_POSITION, handlers.forward_position)
+    service.serve(msg.INVERSE_POSITION, handlers.inverse_position)
+    service.serve(msg.JACOBIAN, handlers.jacobian)
+    service.serve(msg.FORWARD_VELOCITY, handlers.forward_velocity)
+    service.serve(msg.INVERSE_VELOCITY, handlers.inverse_velocity)
+
+
+def handlers_for(
+    session: zenoh.Session, namespace: str, config: KinematicsConfig, model: RobotModel
+) -> KinematicsHandlers:
+    """The handlers of `model`'s chain, q defaulting to its latest joint state."""
+    return KinematicsHandlers(
+        config, LatestJointState(session, namespace, model.joint_names), model
+    )
+
+
 def serve(
     session: zenoh.Session,
     namespace: str,
@@ -36,15 +54,8 @@ def serve(
 ) -> Service:
     """Declare the kinematics queryables on an open session (the chain: config.robot's, unless
     a model is given)."""
-    model = model or config.robot.model()
-    latest = LatestJointState(session, namespace, model.joint_names)
-    handlers = KinematicsHandlers(config, latest, model)
     service = Service(session, namespace, "kinematics")
-    service.serve(msg.FORWARD_POSITION, handlers.forward_position)
-    service.serve(msg.INVERSE_POSITION, handlers.inverse_position)
-    service.serve(msg.JACOBIAN, handlers.jacobian)
-    service.serve(msg.FORWARD_VELOCITY, handlers.forward_velocity)
-    service.serve(msg.INVERSE_VELOCITY, handlers.inverse_velocity)
+    declare(service, handlers_for(session, namespace, config, model or config.robot.model()))
     return service
 
 
@@ -52,15 +63,19 @@ def run(config: KinematicsConfig, options: ZenohOptions, stop: threading.Event) 
     """Serve until `stop` is set; OtherRobot (exit 2) while a simulator runs another URDF."""
     model = config.robot.model()
     with open_session(options) as session:
+        # Made first: it looks for other instances for 0.5 s, time in which the new session
+        # learns the live tokens. Asked at once after opening, a liveliness query through a
+        # router found no simulator in about half the tries here.
+        service = Service(session, options.namespace, "kinematics")
         check_same_robot(
             session,
             options.namespace,
             urdf_sha256=model.urdf_sha256,
             joint_names=model.joint_names,
-            who="velkin kinematics",
+            who="this kinematics service",
             wait_s=0.0,
         )
-        service = serve(session, options.namespace, config, model=model)
+        declare(service, handlers_for(session, options.namespace, config, model))
         service.ready()
         log.info("serving %s: %s", model.name, ", ".join(model.joint_names))
         stop.wait()

@@ -1,0 +1,22 @@
+"""What `velkin kinematics` serves: the robot, and how inverse velocity damps near singularities."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from velkin.robot.selection import RobotChoice
+
+
+@dataclass(frozen=True)
+class KinematicsConfig:
+    """The robot, and the damping of inverse velocity near singularities.
+
+    rrbot's closed form (a `velocity` on the linear rows, exact or damped) damps by its
+    manipulability, as it always has; every other request, on any chain, damps by the smallest
+    singular value of the controlled rows. Both reach max_damping_m at the singularity itself.
+    """
+
+    damping_threshold: float = 0.1  # closed form: manipulability below which damping starts
+    max_damping_m: float = 0.1  # damping at the singularity itself
+    singular_threshold: float = 0.05  # any chain: smallest singular value below which it damps
+    robot: RobotChoice = field(default_factory=RobotChoice)

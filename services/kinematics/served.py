@@ -1,0 +1,60 @@
+"""The chain a kinematics service serves: its model, the kinematics of any chain, and the closed
+form where the chain has rrbot's structure (velkin.robot.kinematics recognises it)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from velkin.kinematics.conditioning import default_axes
+from velkin.kinematics.vectors import Array, batch, joint_rows
+from velkin.robot.chain_kinematics import ChainKinematics
+from velkin.robot.kinematics import Kinematics
+from velkin.robot.model import RobotModel
+
+
+def closed_form(model: RobotModel) -> Kinematics | None:
+    """The closed form of an R-R-P chain with vertical axes (rrbot's), None for any other."""
+    try:
+        return Kinematics(model)
+    except ValueError:
+        return None
+
+
+@dataclass(frozen=True)
+class ServedChain:
+    """What every handler needs to know about the chain."""
+
+    model: RobotModel
+    chain: ChainKinematics
+    closed: Kinematics | None
+
+    @classmethod
+    def of(cls, model: RobotModel) -> ServedChain:
+        return cls(model, ChainKinematics(model), closed_form(model))
+
+    @property
+    def joint_names(self) -> list[str]:
+        return self.model.joint_names
+
+    @property
+    def default_axes(self) -> tuple[str, ...]:
+        """The rows controlled unless a request names them (velkin.kinematics.conditioning)."""
+        return default_axes(self.chain.dof)
+
+    def joint_rows(self, values: Sequence[Any], name: str) -> Array:
+        """A value per joint (N,) or a batch (M, N), or ServiceError naming the joints."""
+        return joint_rows(values, name, self.joint_names)
+
+    def forward_position(self, q: Array) -> tuple[Array, Array]:
+        """Tool position (.., 3) and world_from_tool (.., 4, 4)."""
+        return (self.closed or self.chain).forward_position(q)
+
+    def jacobian(self, q: Array) -> Array:
+        """(.., 6, N), rows vx..wz, in the base frame at the tool origin."""
+        return self.closed.jacobian(q) if self.closed is not None else self.chain.jacobian(q)
+
+    def jacobians(self, q: Array) -> Array:
+        """(M, 6, N) for one configuration (M = 1) or a batch."""
+        return self.jacobian(batch(q))
