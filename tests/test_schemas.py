@@ -59,9 +59,8 @@ def test_keys_map_back_to_their_message_classes() -> None:
 @pytest.mark.parametrize(
     ("payload", "complaint"),
     [
-        (b'{"q": [1, 2]}', "must be [a, b, c]"),
-        (b'{"q": [1, 2, 3, 4, 5]}', "must be [a, b, c]"),
-        (b'{"q": [1, [1, 2, 3]]}', "must be [a, b, c]"),
+        (b'{"q": []}', "length >= 1"),  # the length per joint: the service knows the robot
+        (b'{"q": [1, [1, 2, 3]]}', "must be one vector"),
         (b'{"q": [NaN, 2, 3]}', "malformed"),
         (b'{"q": [1e999, 2, 3]}', "out of range"),
         (b'{"q": ["a", 2, 3]}', "got `str`"),

@@ -1,11 +1,13 @@
 """`velkin call KEY [FIELD=VALUE ... | JSON]`: send one request and print the reply.
 
 KEY is below the namespace, e.g. `kinematics/jacobian`. The body is either one JSON object, or
-FIELD=VALUE pairs where VALUE is JSON (1.5, true, [1, 2, 3]) or comma-separated numbers (0.3,1.2,1):
+FIELD=VALUE pairs where VALUE is JSON (1.5, true, [1, 2, 3]), comma-separated numbers (0.3,1.2,1)
+or comma-separated words (vx,vy,vz):
 
     velkin call kinematics/jacobian q=0.3,1.2,1.0
     velkin call kinematics/inverse_velocity q=0,1.57,1 velocity=0,0.2,0 method=exact
     velkin call controller/end_effector_velocity '{"vx": 0, "vy": 0.2, "vz": 0}'
+    velkin call kinematics/jacobian q=0,0,0,-1.5,0,1.5,0 axes=vx,vy,vz   # on a 7-joint arm
 
 It exits 0 on a reply, 1 on an error reply (printed to stderr), 3 when nothing answers.
 """
@@ -27,10 +29,11 @@ def _value(text: str) -> Any:
     except json.JSONDecodeError:
         pass
     if "," in text:
+        parts = text.split(",")
         try:
-            return [float(part) for part in text.split(",")]
+            return [float(part) for part in parts]
         except ValueError:
-            pass
+            return parts  # words: axes=vx,vy,vz
     return text
 
 

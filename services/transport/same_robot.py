@@ -19,6 +19,8 @@ from velkin.transport.rpc import NoReply, RemoteError, call
 from velkin.transport.streams import alive_tokens
 
 log = logging.getLogger(__name__)
+#: How long a fresh session keeps looking for a simulator's token before it takes "none".
+DISCOVERY_S = 1.0
 
 
 class OtherRobot(StartupError):
@@ -35,8 +37,9 @@ def check_same_robot(
     wait_s: float = 0.0,
 ) -> RobotReply | None:
     """The simulator's robot when one is live (waiting up to wait_s for one), None when none is;
-    OtherRobot when it runs another URDF or chain."""
-    deadline = time.monotonic() + wait_s
+    OtherRobot when it runs another URDF or chain. A session that has just opened may not see the
+    tokens already up for a moment: it looks for at least DISCOVERY_S."""
+    deadline = time.monotonic() + max(wait_s, DISCOVERY_S)
     while not alive_tokens(session, namespace, "sim", timeout_s=0.5):
         if time.monotonic() >= deadline:
             return None
