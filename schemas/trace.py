@@ -18,7 +18,8 @@ class ServiceCall(Message, kw_only=True):
     request: msgspec.Raw  # the request as sent, when it was JSON; else a string describing it
     reply: msgspec.Raw  # the reply, or null after an error
     error: str | None
-    duration_s: float
+    duration_s: float  # from the query's arrival to its reply sent
+    compute_s: float = 0.0  # of that, decoding, answering and encoding (no Zenoh)
 
 
 class RecorderStatusRequest(Request, kw_only=True):

@@ -25,8 +25,9 @@ import numpy as np
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.stack.collect import Collector
 from velkin.stack.figures import ScenarioConfig
-from velkin.stack.scenario import Collector, run_task3
+from velkin.stack.scenario import run_task3
 from velkin.transport.rpc import NoReply, RemoteError, call, wait_for_services
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 

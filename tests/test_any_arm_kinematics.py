@@ -146,6 +146,16 @@ def test_forward_kinematics_and_jacobian_match_pinocchio(case: Case) -> None:
     assert worst(case.jacobians, reference.jacobians) <= EXACT
 
 
+def test_the_one_configuration_path_matches_pinocchio(case: Case) -> None:
+    """One configuration at a time (every control period) takes a path of its own."""
+    kinematics = ChainKinematics(case.model)
+    q = case.q[:200]
+    reference = pinocchio_reference(case.model, q)
+    walked = [kinematics.pose_and_jacobian(row) for row in q]
+    assert worst(np.stack([pose for pose, _ in walked]), reference.poses) <= EXACT
+    assert worst(np.stack([jacobian for _, jacobian in walked]), reference.jacobians) <= EXACT
+
+
 def test_jacobian_and_link_frames_match_pybullet(case: Case, tmp_path: Path) -> None:
     reference = pybullet_reference(case.model, case.q, tmp_path)
     assert worst(case.jacobians, reference.jacobians) <= EXACT
@@ -201,7 +211,8 @@ def test_one_configuration_and_a_batch_agree() -> None:
     assert kinematics.tool_pose(q).shape == (4, 4, 4)
     assert kinematics.orientation(q).shape == (4, 4)
     for function in (kinematics.jacobian, kinematics.tool_pose, kinematics.orientation):
-        assert np.allclose(np.stack([function(row) for row in q]), function(q), atol=0.0)
+        # one configuration takes a walk of its own (faster for one): equal to rounding
+        assert np.allclose(np.stack([function(row) for row in q]), function(q), atol=1e-12)
     position, pose = kinematics.forward_position(q[0])
     assert position.shape == (3,)
     assert np.array_equal(pose[:3, 3], position)

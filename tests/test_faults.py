@@ -14,8 +14,8 @@ from stacks import start_up_stack
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.stack.collect import Collector
 from velkin.stack.launch import Stack
-from velkin.stack.scenario import Collector
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call, wait_for_services
 from velkin.transport.session import open_session

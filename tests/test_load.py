@@ -19,7 +19,7 @@ from stacks import start_up_stack
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.scenario import Collector
+from velkin.stack.collect import Collector
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session

@@ -32,8 +32,8 @@ from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.controller import Mode
+from velkin.stack.collect import Collector
 from velkin.stack.local_loop import control_loop
-from velkin.stack.scenario import Collector
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 

@@ -11,7 +11,6 @@ from velkin.kinematics.served import ServedChain
 from velkin.kinematics.vectors import Array, batch, count, matching, nullable, rows_of, unbatched
 from velkin.kinematics.velocity import Bounds, VelocityAnswer, VelocityTask, invert, invert_qp
 from velkin.robot.diffik import SINGULAR
-from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.kinematics import Kinematics, Singular
 from velkin.schemas import kinematics as msg
 from velkin.transport.rpc import ServiceError
@@ -52,8 +51,8 @@ def _twist(request: msg.InverseVelocityRequest, q: Array) -> Array:
 
 def _bounds(served: ServedChain, request: msg.InverseVelocityRequest, q: Array) -> Bounds:
     """The URDF's position and velocity limits, the request's acceleration limits, if any."""
-    model, joints = served.model, len(served.joint_names)
-    acceleration = np.full(joints, np.inf)
+    joints = len(served.joint_names)
+    acceleration = None
     if request.acceleration_limit is not None:
         acceleration = served.joint_rows(request.acceleration_limit, "acceleration_limit")
     previous = np.zeros((count(q), joints))
@@ -61,13 +60,7 @@ def _bounds(served: ServedChain, request: msg.InverseVelocityRequest, q: Array) 
         rows = served.joint_rows(request.qdot_prev, "qdot_prev")
         previous = matching(rows, "qdot_prev", q)
     try:
-        limits = JointLimits(
-            lower=np.array(model.position_lower),
-            upper=np.array(model.position_upper),
-            velocity=np.array(model.velocity_limits),
-            acceleration=acceleration,
-            names=tuple(served.joint_names),
-        )
+        limits = served.limits(acceleration)
     except ValueError as error:
         raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
     return Bounds(limits=limits, dt_s=request.dt_s, qdot_prev=previous)

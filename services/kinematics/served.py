@@ -3,15 +3,29 @@ form where the chain has rrbot's structure (velkin.robot.kinematics recognises i
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from velkin.kinematics.conditioning import default_axes
 from velkin.kinematics.vectors import Array, batch, joint_rows
 from velkin.robot.chain_kinematics import ChainKinematics
+from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
+
+
+def _limits(model: RobotModel, acceleration: Array) -> JointLimits:
+    return JointLimits(
+        lower=np.array(model.position_lower),
+        upper=np.array(model.position_upper),
+        velocity=np.array(model.velocity_limits),
+        acceleration=acceleration,
+        names=tuple(model.joint_names),
+    )
 
 
 def closed_form(model: RobotModel) -> Kinematics | None:
@@ -37,6 +51,17 @@ class ServedChain:
     @property
     def joint_names(self) -> list[str]:
         return self.model.joint_names
+
+    def limits(self, acceleration: Array | None = None) -> JointLimits:
+        """The URDF's position and velocity limits, with these acceleration limits (none: no
+        acceleration limit); built once for the common case, without acceleration limits."""
+        if acceleration is None:
+            return self._unaccelerated
+        return _limits(self.model, acceleration)
+
+    @functools.cached_property
+    def _unaccelerated(self) -> JointLimits:
+        return _limits(self.model, np.full(len(self.model.joints), np.inf))
 
     @property
     def default_axes(self) -> tuple[str, ...]:

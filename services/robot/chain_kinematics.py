@@ -124,6 +124,7 @@ class ChainKinematics:
         self.segments, self.tail = _segments(model)
         self.dof = len(self.segments)
         self.prismatic = np.array([s.joint.type == "prismatic" for s in self.segments])
+        self._one = _OneConfiguration(self.segments, self.prismatic)
 
     def frames(self, q: ArrayLike) -> ChainFrames:
         """Joint axes and origins and the tool pose, for a batch q (M, N) (or one (N,)).
@@ -177,6 +178,11 @@ class ChainKinematics:
     def pose_and_jacobian(self, q: ArrayLike) -> tuple[Array, Array]:
         """world_from_tool (.., 4, 4) and the Jacobian (.., 6, N) from one walk of the chain."""
         batch, batched = as_batch(q, width=self.dof)
+        if batch.shape[0] == 1:  # one configuration, every period of the controller: 3x faster
+            last, axes, origins = self._one(batch[0])
+            pose = last @ self.tail
+            jacobian = self._one.jacobian(pose, axes, origins)
+            return (pose[None], jacobian[None]) if batched else (pose, jacobian)
         frames = self.frames(batch)
         lever = frames.world_from_tool[:, None, :3, 3] - frames.origins  # (M, N, 3)
         prismatic = self.prismatic[None, :, None]
@@ -185,6 +191,54 @@ class ChainKinematics:
         jacobian = np.concatenate([linear, angular], axis=2).transpose(0, 2, 1)
         pose = unbatch(frames.world_from_tool, batched)
         return pose, unbatch(np.ascontiguousarray(jacobian), batched)
+
+
+class _OneConfiguration:
+    """The chain walk for one configuration: each segment's constant and moved transforms
+    folded into 4x4 arrays up front, B M(q) = B + sin q B[a]x + (1 - cos q) B[a]x^2 + q B[a],
+    all segments at once, then one 4x4 product per segment (numpy's overhead per call, not
+    arithmetic, is the cost of one configuration)."""
+
+    def __init__(self, segments: tuple[_Segment, ...], prismatic: NDArray[np.bool_]) -> None:
+        count = len(segments)
+        before = np.stack([s.before for s in segments])
+        self.axis = np.stack([s.joint.axis for s in segments])
+        parts = np.zeros((3, count, 4, 4))
+        parts[0, :, :3, :3] = np.stack([s.cross for s in segments])
+        parts[1, :, :3, :3] = np.stack([s.cross_squared for s in segments])
+        parts[2, :, :3, 3] = self.axis
+        self.before, (self.sine, self.versine, self.slide) = before, before @ parts
+        self.revolute = (~prismatic).astype(np.float64)
+        self.prismatic = prismatic.astype(np.float64)
+
+    def __call__(self, q: Array) -> tuple[Array, Array, Array]:
+        """The last segment's moved frame (4, 4), each joint's axis and origin (N, 3)."""
+        turn, slide = self.revolute * q, self.prismatic * q
+        moved = (
+            self.before
+            + np.sin(turn)[:, None, None] * self.sine
+            + (1.0 - np.cos(turn))[:, None, None] * self.versine
+            + slide[:, None, None] * self.slide
+        )
+        frames = np.empty_like(moved)
+        frame = frames[0] = moved[0]
+        for i in range(1, q.size):
+            frame = frames[i] = frame @ moved[i]
+        axes = (frames[:, :3, :3] @ self.axis[:, :, None])[:, :, 0]
+        origins = frames[:, :3, 3] - slide[:, None] * axes  # a slide moved the origin along
+        return frame, axes, origins
+
+    def jacobian(self, pose: Array, axes: Array, origins: Array) -> Array:
+        """(6, N) from the tool pose and each joint's axis and origin."""
+        revolute = self.revolute
+        lever = pose[:3, 3] - origins
+        jacobian = np.empty((6, axes.shape[0]))
+        jacobian[0] = axes[:, 1] * lever[:, 2] - axes[:, 2] * lever[:, 1]
+        jacobian[1] = axes[:, 2] * lever[:, 0] - axes[:, 0] * lever[:, 2]
+        jacobian[2] = axes[:, 0] * lever[:, 1] - axes[:, 1] * lever[:, 0]
+        jacobian[:3] = np.where(revolute > 0.0, jacobian[:3], axes.T)
+        jacobian[3:] = (revolute[:, None] * axes).T
+        return jacobian
 
 
 def chain_frames(model: RobotModel, q: Array) -> ChainFrames:

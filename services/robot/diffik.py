@@ -38,6 +38,23 @@ from velkin.robot.joint_bounds import (
 from velkin.robot.kinematics import SINGULAR_MANIPULABILITY, Singular
 
 Array = NDArray[np.float64]
+__all__ = [
+    "AXES",
+    "OFF_DIRECTION",
+    "SCALED",
+    "SINGULAR",
+    "SOLVERS",
+    "JointLimits",
+    "Posture",
+    "Problem",
+    "QuadraticProgram",
+    "Solution",
+    "formulate",
+    "solve_damped",
+    "solve_daqp",
+    "solve_exact",
+    "solve_qp",
+]
 AXES = ("vx", "vy", "vz", "wx", "wy", "wz")  # the Jacobian's rows, in order
 #: As velkin.schemas.controller.LIMITERS names them (robot/ imports no schemas).
 SCALED, SINGULAR, OFF_DIRECTION = "scaling", "singularity", "off_direction"

@@ -85,7 +85,7 @@ class RobotModel:
     locked: tuple[LockedJoint, ...] = ()
     source: Path | None = None  # the URDF file, when read from one (meshes resolve beside it)
 
-    @property
+    @functools.cached_property
     def joints(self) -> tuple[Joint, ...]:
         """The actuated joints, base to tool: the configuration's entries, in order."""
         held = {j.name for j in self.locked}
@@ -93,9 +93,13 @@ class RobotModel:
 
     @property
     def joint_names(self) -> list[str]:
-        return [j.name for j in self.joints]
+        return list(self._joint_names)
 
-    @property
+    @functools.cached_property
+    def _joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @functools.cached_property
     def joint_types(self) -> tuple[JointType, ...]:
         return tuple(j.type for j in self.joints)
 
@@ -104,17 +108,17 @@ class RobotModel:
         """Locked joint name -> the position it is held at."""
         return {j.name: j.position for j in self.locked}
 
-    @property
+    @functools.cached_property
     def urdf_sha256(self) -> str:
         """SHA-256 (hex) of the URDF text as read (of the file's bytes, for a UTF-8 file)."""
         return hashlib.sha256(self.urdf_text.encode("utf-8")).hexdigest()
 
-    @property
+    @functools.cached_property
     def position_lower(self) -> tuple[float, ...]:
         """Lower position limits, -inf where a joint has none."""
         return tuple(-math.inf if j.lower is None else j.lower for j in self.joints)
 
-    @property
+    @functools.cached_property
     def position_upper(self) -> tuple[float, ...]:
         """Upper position limits, +inf where a joint has none."""
         return tuple(math.inf if j.upper is None else j.upper for j in self.joints)
@@ -128,19 +132,19 @@ class RobotModel:
                 return f"{joint.name} = {value} is outside its limits [{low}, {high}]"
         return None
 
-    @property
+    @functools.cached_property
     def velocity_limits(self) -> tuple[float, ...]:
         """Velocity limits, +inf where a joint has none."""
         return tuple(
             math.inf if j.velocity_limit is None else j.velocity_limit for j in self.joints
         )
 
-    @property
+    @functools.cached_property
     def effort_limits(self) -> tuple[float, ...]:
         """Effort limits, +inf where a joint has none."""
         return tuple(math.inf if j.effort_limit is None else j.effort_limit for j in self.joints)
 
-    @property
+    @functools.cached_property
     def damping(self) -> tuple[float, ...]:
         """Viscous joint damping (N m s/rad or N s/m)."""
         return tuple(j.damping for j in self.joints)

@@ -120,6 +120,7 @@ class Service:
             started = time.perf_counter()
             with query:
                 error, body = self._answer(endpoint, handler, data)
+                computed_s = time.perf_counter() - started
                 if error is None:
                     query.reply(query.key_expr, body, encoding=JSON)
                 else:
@@ -133,6 +134,7 @@ class Service:
                 reply=_raw_for_trace(body) if error is None else msgspec.Raw(b"null"),
                 error=error,
                 duration_s=time.perf_counter() - started,
+                compute_s=computed_s,
             )
             with self._lock:
                 self.calls_served += 1
