@@ -49,13 +49,17 @@ def limiter_kind(name: str) -> str:
 Mode = Literal["joint_velocity", "end_effector_velocity", "joint_position", "stop"]
 
 
-def _one_form(request: str, named: dict[str, float | None], vector: list[float] | None) -> None:
+def _one_form(field: str, named: dict[str, float | None], vector: list[float] | None) -> None:
     """Raise ValueError unless exactly one of the two forms of a joint command is given whole."""
     given = [name for name, value in named.items() if value is not None]
+    names = ", ".join(named)
     if vector is not None and given:
-        raise ValueError(f"{request}: give either the list or {', '.join(named)}, not both")
+        raise ValueError(f"give either `{field}` or {names}, not both")
     if vector is None and len(given) != len(named):
-        raise ValueError(f"{request}: give the list (one entry per joint) or all of {named}")
+        missing = ", ".join(name for name in named if name not in given)
+        raise ValueError(
+            f"give `{field}` (one entry per joint), or all of {names} (missing: {missing})"
+        )
 
 
 class JointVelocityCommand(Request, kw_only=True):
@@ -70,9 +74,7 @@ class JointVelocityCommand(Request, kw_only=True):
     timeout_s: PositiveSeconds | None = None
 
     def __post_init__(self) -> None:
-        _one_form(
-            "joint_velocity", {"vq1": self.vq1, "vq2": self.vq2, "vq3": self.vq3}, self.velocity
-        )
+        _one_form("velocity", {"vq1": self.vq1, "vq2": self.vq2, "vq3": self.vq3}, self.velocity)
 
     def values(self) -> list[float]:
         return list(self.velocity or (self.vq1, self.vq2, self.vq3))  # type: ignore[arg-type]
@@ -87,7 +89,7 @@ class JointPositionCommand(Request, kw_only=True):
     q3: Number | None = None
 
     def __post_init__(self) -> None:
-        _one_form("joint_position", {"q1": self.q1, "q2": self.q2, "q3": self.q3}, self.position)
+        _one_form("position", {"q1": self.q1, "q2": self.q2, "q3": self.q3}, self.position)
 
     def values(self) -> list[float]:
         return list(self.position or (self.q1, self.q2, self.q3))  # type: ignore[arg-type]

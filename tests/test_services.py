@@ -43,9 +43,9 @@ def test_latest_state_and_status_answer(
     ("key", "body", "complaint"),
     [
         ("sim/reset", {"q": [0, 0, 3.0]}, "joint3 = 3.0 is outside its limits"),
-        ("sim/reset", {"q": [0, 0]}, "length >= 3"),
+        ("sim/reset", {"q": [0, 0]}, "takes 3, one per joint: joint1, joint2, joint3"),
         ("sim/reset", b'{"qdot": [NaN, 0, 0]}', "not valid JSON"),
-        ("controller/joint_velocity", {"vq1": 0.1, "vq2": 0.0}, "missing required field `vq3`"),
+        ("controller/joint_velocity", {"vq1": 0.1, "vq2": 0.0}, "(missing: vq3)"),
         ("controller/joint_velocity", b'{"vq1": 1e999, "vq2": 0, "vq3": 0}', "out of range"),
         (
             "controller/joint_velocity",
@@ -59,7 +59,7 @@ def test_latest_state_and_status_answer(
             "joint3 = 2.5 is outside its limits",
         ),
         ("controller/mode", {"mode": "dance"}, "Invalid enum value 'dance'"),
-        ("controller/gains", {"kp": [1, 2]}, "length >= 3"),
+        ("controller/gains", {"kp": [1, 2]}, "kp has 2 entries; this robot has 3 joints"),
         ("controller/gains", {"kp": [-1, 2, 3]}, "Expected `float` >= 0.0 - at `$.kp[0]`"),
         (
             "controller/gains",
@@ -100,6 +100,8 @@ def test_commands_are_taken_and_reported(
         "accepted": True,
         "mode": "joint_velocity",
         "command": [0.1, 0.0, 0.0],
+        "axes": None,  # a tool mode's rows and frame
+        "frame": None,
         "timeout_s": 0.5,
     }
     ok, before = ask(stack_session, ns, "sim/joint_states", {})
