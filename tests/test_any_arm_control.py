@@ -10,12 +10,14 @@ import pytest
 from velkin.controller.handlers import ControllerHandlers, IdleLoop, status_reply
 from velkin.controller.profiles import choose_profile
 from velkin.robot.catalog import load_model
+from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel
 from velkin.schemas import controller as msg
 from velkin.stack.local_loop import Loop, control_loop
 from velkin.transport.rpc import ServiceError
 
 ALL_ROWS = ["vx", "vy", "vz", "wx", "wy", "wz"]
+LINEAR = ["vx", "vy", "vz"]
 
 
 def drive(loop: Loop, twist: list[float], seconds: float) -> None:
@@ -97,3 +99,29 @@ def test_a_joint_velocity_command_stops_each_joint_at_its_limit() -> None:
     assert overshoot(model, loop) <= 1e-3
     assert "position_limit:lbr_iiwa_joint_7" in loop.references[-1].limiters
     assert abs(loop.states[-1].velocity[-1]) < 1e-2
+
+
+def test_an_arm_of_five_joints_follows_three_rows_and_reports_what_six_cannot() -> None:
+    """The iiwa cut at its fifth link (`--tool lbr_iiwa_link_5`: joints 6 and 7 locked)."""
+    model = load_model("iiwa", tool="lbr_iiwa_link_5")
+    assert len(model.joints) == 5
+    kinematics = ChainKinematics(model)
+    with control_loop(choose_profile("auto", model), model=model) as loop:
+        loop.run(0.05)
+        start = len(loop.states)
+        loop.core.set_command("end_effector_velocity", [0.0, 0.05, 0.0], None, axes=LINEAR)
+        loop.run(1.5)
+        settled = loop.states[start + 100 :]
+        loop.core.set_command("end_effector_velocity", [0.0, 0.05, 0, 0, 0, 0], None, axes=ALL_ROWS)
+        loop.run(0.2)
+        early = np.linalg.norm(loop.references[-1].unfollowed_twist or [])
+        loop.run(1.0)
+        late = np.linalg.norm(loop.references[-1].unfollowed_twist or [])
+    q = np.array([s.position for s in settled])
+    qdot = np.array([s.velocity for s in settled])
+    twist = np.einsum("mij,mj->mi", kinematics.jacobian(q), qdot)
+    error = np.sqrt(np.mean(np.sum((twist[:, :3] - [0.0, 0.05, 0.0]) ** 2, axis=1)))
+    print(f"5-joint iiwa: linear RMS {error * 1e3:.4f} mm/s; six rows unfollowed {late:.4f}")
+    assert error <= 1e-3  # m/s: 1 mm/s
+    assert early > 1e-4, "six rows on five joints: a part cannot be followed, and is said"
+    assert late <= 2.0 * early, "what cannot be followed does not wind up"

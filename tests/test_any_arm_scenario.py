@@ -41,6 +41,7 @@ def test_the_arm_scenario_meets_the_figures(robot: str, tmp_path: Path) -> None:
     assert figures.linear_rms_mm_s <= 1.0
     assert figures.angular_rms_mrad_s <= 1.0
     assert figures.orientation_drift_mrad <= 1.0
+    assert figures.final_position_drift_mm <= 0.01  # a turn's deviation is taken back: no drift
     assert figures.min_limit_margin > 0.0
     assert figures.min_scale > 0.99  # nothing limited the run: it went as commanded
     assert figures.came_to_rest

@@ -29,7 +29,15 @@ from velkin.controller.law import vector
 from velkin.controller.profiles import Profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
 from velkin.robot.chain_kinematics import ChainKinematics
-from velkin.robot.diffik import AXES, SINGULAR, Posture, Problem, Solution, solve_qp
+from velkin.robot.diffik import (
+    AXES,
+    OFF_DIRECTION,
+    SINGULAR,
+    Posture,
+    Problem,
+    Solution,
+    solve_qp,
+)
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.joint_bounds import JointLimits, limit_joint_velocity
 from velkin.robot.model import RobotModel
@@ -75,7 +83,7 @@ class TorqueCore(CoreBase):
         self._reference = np.zeros(count)
         self._integral = np.zeros(count)
         self._pose_target: PoseTarget | None = None
-        self._target_for: Command | None = None  # the command the pose target follows
+        self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = np.zeros(count)
         self._singular = False
 
@@ -143,9 +151,12 @@ class TorqueCore(CoreBase):
         self, command: Command, q: Array, pose: Array, jacobian: Array, dt_s: float
     ) -> tuple[Solution, Array]:
         """The QP's solution, and the controlled rows of the Jacobian in the command's frame."""
-        if self._pose_target is None or self._target_for is not command:
+        # One target while tool commands on the same rows and frame follow each other (a
+        # teleoperator streaming twists): what a transition leaves is taken back, never kept.
+        rows = (command.axes, command.frame)
+        if self._pose_target is None or self._target_for != rows:
             self._pose_target = PoseTarget.start(pose, command.axes)
-            self._target_for, self._posture = command, q.copy()
+            self._target_for, self._posture = rows, q.copy()
         to_frame = frame_rotation(pose, command.frame)
         twist = np.zeros(6)
         for axis, value in zip(command.axes, command.values, strict=True):
@@ -165,7 +176,15 @@ class TorqueCore(CoreBase):
                 nullspace_damping=NULLSPACE_DAMPING,
             )
         )
-        self._pose_target.advance(to_frame.T @ (solution.scale * twist), dt_s)
+        # The target moves as the arm can: the share of the command followed, less what the
+        # joints cannot give at all (more rows than joints: the least-squares residual), so that
+        # an unreachable part never winds up. Off the direction (a sharp turn under the
+        # acceleration limits) the residual is a transient, and what it leaves is taken back.
+        followed = solution.scale * twist
+        if OFF_DIRECTION not in solution.active:
+            for axis, value in zip(solution.axes, solution.residual, strict=True):
+                followed[AXES.index(axis)] -= value
+        self._pose_target.advance(to_frame.T @ followed, dt_s)
         return solution, framed[[AXES.index(a) for a in solution.axes]]
 
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:

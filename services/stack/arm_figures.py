@@ -10,7 +10,9 @@ J(q) qdot of the measured state):
 - orientation and position drift: how far the measured tool pose strays from the pose the
   commands integrate to, each period advanced by the share of the command the controller
   followed (the reference's `scale`; 1 once a ramp is over), so that the acceleration ramps are
-  not counted as drift; over the whole run;
+  not counted as drift: the largest over the whole run, and (position) at its end. A sharp turn
+  under the acceleration limits takes the tool off its path for a moment; the controller then
+  takes that back, which shows as the largest drift and not at the end;
 - the smallest distance of any joint from a position limit, and which joint;
 - how the run ended: at rest or not, and the limiters active at the end.
 """
@@ -71,7 +73,8 @@ class ArmFigures:
     linear_rms_mm_s: float  # over every segment's window
     angular_rms_mrad_s: float
     orientation_drift_mrad: float
-    position_drift_mm: float
+    position_drift_mm: float  # the largest over the run (a sharp turn leaves some, taken back)
+    final_position_drift_mm: float  # at the end of the last command
     min_limit_margin: float  # rad or m
     min_limit_margin_joint: str
     min_scale: float  # the least share of a command the controller followed, after the ramps
@@ -94,7 +97,10 @@ class ArmFigures:
             ("linear RMS error (mm/s)", f"{self.linear_rms_mm_s:.4f}"),
             ("angular RMS error (mrad/s)", f"{self.angular_rms_mrad_s:.4f}"),
             ("orientation drift (mrad)", f"{self.orientation_drift_mrad:.4f}"),
-            ("position drift (mm)", f"{self.position_drift_mm:.4f}"),
+            (
+                "position drift (mm): largest / at the end",
+                f"{self.position_drift_mm:.4f} / {self.final_position_drift_mm:.4f}",
+            ),
             (
                 "smallest joint-limit margin",
                 f"{self.min_limit_margin:.4f} ({self.min_limit_margin_joint})",
@@ -127,16 +133,17 @@ def _drift(
     kinematics: ChainKinematics,
     states: list[sim.JointState],
     references: list[control.ControllerReference],
-) -> tuple[float, float]:
-    """(orientation drift rad, position drift m) against the followed commands' integral."""
+) -> tuple[float, float, float]:
+    """The largest orientation (rad) and position (m) drift from the followed commands'
+    integral over the run, and the position drift at its end (m)."""
     tool = [r for r in references if r.mode == TOOL_MODE and len(r.command) == 6]
     if not tool:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     by_time = {s.sim_time_s: s for s in states}
     first = by_time.get(tool[0].sim_time_s, states[0])
     pose = kinematics.tool_pose(np.array(first.position))
     position, rotation = pose[:3, 3].copy(), pose[:3, :3].copy()
-    worst_angle, worst_distance = 0.0, 0.0
+    worst_angle, worst_distance, distance = 0.0, 0.0, 0.0
     for this, after in itertools.pairwise(tool):
         dt = after.sim_time_s - this.sim_time_s
         twist = (this.scale if this.scale is not None else 1.0) * np.array(this.command)
@@ -147,9 +154,9 @@ def _drift(
             continue
         measured = kinematics.tool_pose(np.array(state.position))
         angle = float(np.linalg.norm(rotation_vector((rotation @ measured[:3, :3].T)[None])[0]))
-        worst_angle = max(worst_angle, angle)
-        worst_distance = max(worst_distance, float(np.linalg.norm(position - measured[:3, 3])))
-    return worst_angle, worst_distance
+        distance = float(np.linalg.norm(position - measured[:3, 3]))
+        worst_angle, worst_distance = max(worst_angle, angle), max(worst_distance, distance)
+    return worst_angle, worst_distance, distance
 
 
 def _segments(
@@ -193,7 +200,7 @@ def arm_figures(
     q, qdot = np.array([s.position for s in states]), np.array([s.velocity for s in states])
     twist = np.einsum("mij,mj->mi", kinematics.jacobian(q), qdot)
     segments, every, windows = _segments(states, references, twist, settle_s, names)
-    angle, distance = _drift(kinematics, states, references)
+    angle, distance, final = _drift(kinematics, states, references)
     lower, upper = np.array(model.position_lower), np.array(model.position_upper)
     margins = np.minimum(q - lower, upper - q).min(axis=0)
     worst = int(np.argmin(margins))
@@ -213,6 +220,7 @@ def arm_figures(
         angular_rms_mrad_s=_rms(every[:, 3:]) * 1e3,
         orientation_drift_mrad=angle * 1e3,
         position_drift_mm=distance * 1e3,
+        final_position_drift_mm=final * 1e3,
         min_limit_margin=float(margins[worst]),
         min_limit_margin_joint=model.joint_names[worst],
         min_scale=min(settled, default=1.0),
