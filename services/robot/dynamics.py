@@ -53,11 +53,15 @@ class PybulletClient(Closable):
         self._full = np.zeros(len(self.dof_indices))
         for index, position in zip(self.locked_indices, self.locked_positions, strict=True):
             self._full[self.dof_indices.index(index)] = position
+        #: every movable joint is on the chain, in order (rrbot): values pass through as they are
+        self.chain_only = self.chain_dofs == list(range(len(self.dof_indices)))
         pybullet.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=self.client)
 
     def full(self, chain_values: Sequence[float], *, locked: bool = True) -> list[float]:
         """One value per pybullet movable joint: the chain's where they are, the locked joints'
         positions (or 0, for velocities and accelerations)."""
+        if self.chain_only:  # every period: no numpy round trip for what needs no mapping
+            return list(chain_values)
         values = self._full.copy() if locked else np.zeros(len(self.dof_indices))
         values[self.chain_dofs] = chain_values
         return values.tolist()
@@ -83,7 +87,7 @@ class Dynamics(PybulletClient):
             self.full(qddot, locked=False),
             physicsClientId=self.client,
         )
-        return tuple(efforts[i] for i in self.chain_dofs)
+        return tuple(efforts) if self.chain_only else tuple(efforts[i] for i in self.chain_dofs)
 
     def gravity(self, q: Sequence[float]) -> tuple[float, ...]:
         """The efforts that hold the arm still at q."""
