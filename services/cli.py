@@ -14,7 +14,8 @@ from velkin.process import StartupError
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": (
         "velkin.stack.demo",
-        "run the original's Task 3 end to end: record, view, plot, summarise",
+        "run a scenario end to end (Task 3 on rrbot, the arm scenario on others): record, "
+        "view, plot, summarise",
     ),
     "up": ("velkin.stack.up", "start router, simulator, kinematics and controller together"),
     "router": ("velkin.stack.router", "run a Zenoh router (a Python session in router mode)"),
@@ -25,11 +26,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("velkin.sim.service", "simulate the arm in pybullet and publish its joint states"),
     "controller": (
         "velkin.controller.service",
-        "control the arm's joint velocities (PID + feed-forward)",
+        "control the arm (computed torque and a QP for any arm; velkin's PID on rrbot)",
     ),
     "scenario": (
         "velkin.stack.scenario",
-        "run the original's Task 3 on a running stack and measure it",
+        "run a scenario on a running stack and measure it",
     ),
     "record": ("velkin.recording.recorder", "record every message under the namespace to MCAP"),
     "view": ("velkin.viewing.viewer", "stream a run to Rerun, live or from a recording"),
@@ -46,7 +47,8 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser; only the module of the subcommand being run is imported."""
     parser = argparse.ArgumentParser(
         prog="velkin",
-        description="Velocity-level kinematics and control of an RRP arm over Eclipse Zenoh.",
+        description="Velocity-level kinematics and control of robot arms over Eclipse Zenoh "
+        "(any serial arm from its URDF: --robot).",
         epilog="Run `velkin COMMAND --help` for the flags of each command.",
     )
     parser.add_argument("--version", action="version", version=f"velkin {__version__}")

@@ -1,11 +1,16 @@
-"""`velkin controller`: per-joint velocity control of the arm over Zenoh.
+"""`velkin controller`: velocity-level control of the arm over Zenoh, for any serial arm.
 
-Each period it reads NS/sim/joint_states, forms a joint-velocity reference from its mode, limits it
-(singularity, joint limits, velocity and acceleration), computes efforts (PID on velocity error with
-feed-forward from the URDF) and publishes them on NS/sim/effort, with what they came from on
-NS/controller/reference. In end_effector_velocity mode the reference comes from the kinematics
-service every period. Commands: NS/controller/{joint_velocity, end_effector_velocity,
+Each period it reads NS/sim/joint_states, forms a joint-velocity reference from its mode, keeps it
+within the joints' position, velocity and acceleration limits and away from singularities,
+computes efforts and publishes them on NS/sim/effort, with what they came from on
+NS/controller/reference. Commands: NS/controller/{joint_velocity, end_effector_velocity,
 joint_position, stop, mode, gains, status}.
+
+--profile auto (the default) is the profile tuned for the robot's URDF where there is one
+(velkin, on rrbot: PID on velocity error with feed-forward from the URDF, the tool mode through
+the kinematics service each period), else computed_torque (any arm: effort = M(q) (a_ref + Kv e
++ Ki integral e) + h(q, qdot) from the URDF's dynamics, the tool mode a QP in this process each
+period that follows the named rows along their direction within every limit).
 
 `--profile original` runs the original project's controller instead (its gains, 0.02 deadband, +-20
 clamp, no feed-forward, no limiters, 100 Hz), so that both can be compared on the same run.
