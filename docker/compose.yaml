@@ -4,6 +4,8 @@
 # SIGINT, on which the recorder finishes its MCAP file.
 #   docker compose -f docker/compose.yaml up --build
 #   velkin call controller/end_effector_velocity vx=0 vy=0.2 vz=0 --mode client --connect tcp/127.0.0.1:7447
+# Another arm: VELKIN_ROBOT=panda docker compose -f docker/compose.yaml up (a name velkin knows,
+# or a URDF path inside the image).
 name: velkin
 
 x-velkin: &velkin
@@ -22,15 +24,15 @@ services:
 
   sim:
     <<: *velkin
-    command: ["sim", "--clock", "realtime", "--mode", "client", "--connect", "tcp/zenohd:7447"]
+    command: ["sim", "--clock", "realtime", "--robot", "${VELKIN_ROBOT:-rrbot}", "--mode", "client", "--connect", "tcp/zenohd:7447"]
 
   kinematics:
     <<: *velkin
-    command: ["kinematics", "--mode", "client", "--connect", "tcp/zenohd:7447"]
+    command: ["kinematics", "--robot", "${VELKIN_ROBOT:-rrbot}", "--mode", "client", "--connect", "tcp/zenohd:7447"]
 
   controller:
     <<: *velkin
-    command: ["controller", "--mode", "client", "--connect", "tcp/zenohd:7447"]
+    command: ["controller", "--robot", "${VELKIN_ROBOT:-rrbot}", "--mode", "client", "--connect", "tcp/zenohd:7447"]
 
   recorder:
     <<: *velkin
