@@ -211,6 +211,8 @@ class LoopStatistics(Message, kw_only=True):
     compute_max_us: float
     kinematics_failures: int
     nonfinite_efforts: int  # periods whose law gave NaN or inf: the previous effort was kept
+    rt_priority: int = 0  # the loop thread's SCHED_FIFO priority; 0: normal scheduling
+    rt_note: str | None = None  # why not, where it was asked for and refused (or not asked)
 
 
 class StatusReply(Message, kw_only=True):

@@ -132,6 +132,8 @@ class SimStatus(Message, kw_only=True):
     jitter_p99_us: float
     holds: int  # how often the watchdog braked the arm
     efforts_rejected: int  # undecodable, not from the live controller, or for a future state
+    rt_priority: int = 0  # the realtime loop's SCHED_FIFO priority; 0: normal scheduling
+    rt_note: str | None = None  # why not, where it was asked for and refused (or not asked)
 
 
 JOINT_STATES = Topic("sim/joint_states", JointState)

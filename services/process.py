@@ -147,3 +147,41 @@ def lower_priority(niceness: int) -> None:
     """Give the CPU to the control loop first; this process catches up while the loop waits."""
     if niceness > 0:
         os.nice(niceness)
+
+
+#: The SCHED_FIFO priority `velkin up --rt-priority` suggests: above every normal process, below
+#: the kernel's own threads (which run at 50 and up on PREEMPT_RT kernels).
+SUGGESTED_RT_PRIORITY = 20
+
+
+def add_rt_priority_argument(parser: argparse.ArgumentParser) -> None:
+    """--rt-priority: real-time scheduling of the loop thread (the simulator's and the
+    controller's; observers never take it)."""
+    parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the loop thread under SCHED_FIFO at priority N (1-99), so that other work on "
+        "the machine cannot delay it; needs root, CAP_SYS_NICE or an rtprio limit (ulimit -r). "
+        f"0: off (default); {SUGGESTED_RT_PRIORITY} is a sane choice",
+    )
+
+
+def take_realtime_priority(priority: int, logger: logging.Logger) -> str | None:
+    """Put the calling thread under SCHED_FIFO at `priority`; None when it runs so, else why
+    not (logged as a warning once: the process goes on at normal priority)."""
+    if priority <= 0:
+        return "not asked for (--rt-priority 0)"
+    if not 1 <= priority <= 99:
+        return f"--rt-priority {priority} is outside 1-99"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as error:  # PermissionError without the right, others where unsupported
+        why = (
+            f"SCHED_FIFO {priority} refused ({error.strerror or error}): running at normal priority"
+        )
+        logger.warning("%s; run as root, with CAP_SYS_NICE, or raise `ulimit -r`", why)
+        return why
+    logger.info("loop thread under SCHED_FIFO at priority %d", priority)
+    return None

@@ -22,6 +22,7 @@ class SimConfig:
     hold_after_s: float = 0.1  # realtime: hold the arm when no usable effort came for this long
     initial_q: tuple[float, ...] = START_POSITION
     subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
+    rt_priority: int = 0  # realtime: SCHED_FIFO priority of the loop thread (0: normal)
 
     def __post_init__(self) -> None:
         steps = self.period_s / PHYSICS_STEP_S

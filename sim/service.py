@@ -21,7 +21,13 @@ import threading
 import msgspec
 import zenoh
 
-from velkin.process import StartupError, numbers, setup_logging, stop_event_on_signals
+from velkin.process import (
+    StartupError,
+    add_rt_priority_argument,
+    numbers,
+    setup_logging,
+    stop_event_on_signals,
+)
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
 from velkin.schemas import sim as msg
@@ -146,6 +152,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: %(default)s)",
     )
     add_robot_arguments(parser)
+    add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
 
 
@@ -173,6 +180,7 @@ def main(args: argparse.Namespace) -> int:
         hold_after_s=args.hold_after_s,
         initial_q=initial_configuration(model, args.initial_q or choice.home()),
         subscriber_wait_s=args.subscriber_wait_s,
+        rt_priority=args.rt_priority,
     )
     run(
         config,

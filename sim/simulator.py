@@ -13,7 +13,7 @@ from typing import cast
 
 import numpy as np
 
-from velkin.process import RateLimitedLog
+from velkin.process import RateLimitedLog, take_realtime_priority
 from velkin.robot.model import RobotModel
 from velkin.schemas import sim as msg
 from velkin.schemas.sim import JointKind
@@ -48,6 +48,9 @@ class Simulator:
         self.holds = 0
         self.rejected = RateLimitedLog(log, "ignoring effort commands")
         self.lateness_s: deque[float] = deque(maxlen=10_000)
+        self.rt_note: str | None = (
+            "lockstep: no real-time loop" if config.clock == "lockstep" else ("not started yet")
+        )
         model = physics.model
         why = wrong_length(model, config.initial_q, "initial_q") or model.outside_limits(
             config.initial_q
@@ -152,8 +155,9 @@ class Simulator:
             if self.seq == 0:  # not if an effort (lockstep) or a reset has moved the run on
                 self.publish(self.state)
         if self.config.clock == "lockstep":
-            stop.wait()  # the effort callbacks do the work
+            stop.wait()  # the effort callbacks do the work (lockstep needs no priority)
             return
+        self.rt_note = take_realtime_priority(self.config.rt_priority, log)
         started, periods = time.monotonic(), 0
         while not stop.is_set():
             due = started + periods * self.config.period_s
@@ -186,6 +190,8 @@ class Simulator:
                 jitter_p99_us=float(np.percentile(lateness, 99) * 1e6),
                 holds=self.holds,
                 efforts_rejected=self.rejected.count,
+                rt_priority=self.config.rt_priority if self.rt_note is None else 0,
+                rt_note=self.rt_note,
             )
 
 

@@ -31,6 +31,12 @@ class LoopView(Protocol):
     @property
     def rejected(self) -> int: ...  # states ignored: undecodable, or not from the live simulator
 
+    @property
+    def rt_priority(self) -> int: ...  # the loop thread's SCHED_FIFO priority, 0 when none
+
+    @property
+    def rt_note(self) -> str | None: ...  # why it runs at normal priority, if it does
+
 
 @dataclass
 class IdleLoop:
@@ -39,6 +45,8 @@ class IdleLoop:
     fresh: bool = False
     skipped: int = 0
     rejected: int = 0
+    rt_priority: int = 0
+    rt_note: str | None = "no loop"
 
 
 class ControllerHandlers:
@@ -211,5 +219,7 @@ def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) 
             compute_max_us=float(compute.max() * 1e6),
             kinematics_failures=counters.kinematics_failures,
             nonfinite_efforts=counters.nonfinite_efforts,
+            rt_priority=loop.rt_priority,
+            rt_note=loop.rt_note,
         ),
     )

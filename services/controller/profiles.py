@@ -185,6 +185,7 @@ class ControllerConfig:
     #: None: the profile's (velkin.controller.build.acceleration_limits_for)
     acceleration_limits: tuple[float, ...] | None = None
     effort_valid_s: float = 0.01  # a realtime simulator applies only static_effort after this
+    rt_priority: int = 0  # SCHED_FIFO priority of the loop thread (0: normal scheduling)
 
     def __post_init__(self) -> None:
         for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s"):

@@ -35,7 +35,7 @@ from velkin.controller.profiles import (
     Profile,
     choose_profile,
 )
-from velkin.process import numbers, setup_logging, stop_event_on_signals
+from velkin.process import add_rt_priority_argument, numbers, setup_logging, stop_event_on_signals
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
@@ -165,6 +165,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=ControllerConfig.kinematics_timeout_s,
         help="how long to wait for the kinematics service each period (default: %(default)s)",
     )
+    add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
 
 
@@ -197,6 +198,7 @@ def main(args: argparse.Namespace) -> int:
         if args.acceleration_limits is None
         else tuple(args.acceleration_limits),
         effort_valid_s=args.effort_valid_s,
+        rt_priority=args.rt_priority,
     )
     run(config, zenoh_options(args), stop_event_on_signals(), robot=choice)
     return 0

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES
-from velkin.process import setup_logging, stop_event_on_signals
+from velkin.process import add_rt_priority_argument, setup_logging, stop_event_on_signals
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.sim import CLOCKS, Clock
@@ -43,6 +43,7 @@ class UpConfig:
     clock: Clock = SimConfig.clock
     profile: str = DEFAULT_PROFILE
     period_s: float = SimConfig.period_s
+    rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
     log_dir: Path | None = None
     record: Path | None = None  # also run a recorder writing here
     rrd: Path | None = None  # also run a viewer saving here
@@ -100,11 +101,12 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             stack.start(name, *words)
         stack.wait_ready(session, [name for name, _ in config.observers])
         robot = config.robot_arguments
+        rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority else []
         stack.start(
-            "sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s), *robot
+            "sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s), *robot, *rt
         )
         stack.start("kinematics", "kinematics", *robot)
-        stack.start("controller", "controller", "--profile", config.profile, *robot)
+        stack.start("controller", "controller", "--profile", config.profile, *robot, *rt)
         stack.wait_ready(session, list(SERVICES))
 
 
@@ -158,6 +160,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=UpConfig.period_s,
         help="control period (default: %(default)s)",
     )
+    add_rt_priority_argument(parser)
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
     add_user_arguments(parser)
     add_router_security_arguments(parser)
@@ -174,6 +177,7 @@ def main(args: argparse.Namespace) -> int:
         clock=args.clock,
         profile=args.profile,
         period_s=args.period_s,
+        rt_priority=args.rt_priority,
         log_dir=args.log_dir,
         record=args.record,
         rrd=args.rrd,

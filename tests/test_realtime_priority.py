@@ -1,0 +1,91 @@
+"""Real-time scheduling of the loop threads (`--rt-priority N`): taken where the OS allows it,
+said in the status either way, and never a reason not to run."""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+from stacks import ask, start_configured_stack
+
+from velkin.process import take_realtime_priority
+from velkin.stack.launch import Stack, free_loopback_port, velkin_command
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import wait_for_services
+from velkin.transport.session import ZenohOptions, open_session
+
+log = logging.getLogger("test")
+
+
+def fifo_threads(pid: int) -> list[str]:
+    """The names of a process's threads under SCHED_FIFO, but Zenoh's own (its shared-memory
+    watchdogs run real-time in any process, by Zenoh's choice)."""
+    tasks = Path(f"/proc/{pid}/task")
+    names = [
+        (task / "comm").read_text().strip()
+        for task in tasks.iterdir()
+        if os.sched_getscheduler(int(task.name)) == os.SCHED_FIFO
+    ]
+    return [name for name in names if not name.startswith("Watchdog")]
+
+
+def test_no_priority_asked_or_one_out_of_range_is_said_and_nothing_changes() -> None:
+    before = os.sched_getscheduler(0)
+    assert take_realtime_priority(0, log) == "not asked for (--rt-priority 0)"
+    assert "outside 1-99" in (take_realtime_priority(150, log) or "")
+    assert os.sched_getscheduler(0) == before
+
+
+def test_a_realtime_stack_runs_both_loops_under_sched_fifo(tmp_path: Path) -> None:
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock="realtime",
+        rt_priority=20,
+        log_dir=tmp_path / "logs",
+    )
+    stack, _ = start_configured_stack(config)
+    with stack, open_session(config.options) as session:
+        ok, sim = ask(session, config.namespace, "sim/status", {})
+        assert ok
+        ok, controller = ask(session, config.namespace, "controller/status", {})
+        assert ok
+        pids = {child.name: child.process.pid for child in stack.children}
+        assert (sim["rt_priority"], sim["rt_note"]) == (20, None)
+        assert (controller["loop"]["rt_priority"], controller["loop"]["rt_note"]) == (20, None)
+        # one thread each (the loop), the rest of each process at normal priority
+        assert len(fifo_threads(pids["sim"])) == 1, fifo_threads(pids["sim"])
+        assert len(fifo_threads(pids["controller"])) == 1, fifo_threads(pids["controller"])
+        assert fifo_threads(pids["kinematics"]) == []
+
+
+def test_without_the_right_the_simulator_says_so_and_keeps_time(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    options = ZenohOptions(namespace="rt", connect=(endpoint,))
+    no_nice = ["setpriv", "--inh-caps", "-sys_nice", "--bounding-set", "-sys_nice"]
+    with Stack(options, log_dir=tmp_path) as stack:
+        stack.start_router(endpoint)
+        command = velkin_command(
+            "sim", "--clock", "realtime", "--rt-priority", "20", *options.to_flags()
+        )
+        stack.start_command("sim", [*no_nice, *command])
+        with open_session(options) as session:
+            wait_for_services(session, "rt", ["sim"], timeout_s=30.0)
+            status = status_after_a_while(session)
+    assert status["rt_priority"] == 0
+    assert "refused" in status["rt_note"]
+    assert status["periods"] > 0, "it runs at normal priority"
+
+
+def status_after_a_while(session: zenoh.Session) -> dict[str, Any]:
+    """The status once the paced loop runs (it waits up to 5 s for a subscriber first)."""
+    deadline = time.monotonic() + 20.0
+    while True:
+        ok, status = ask(session, "rt", "sim/status", {})
+        assert ok
+        if status["periods"] > 0 or time.monotonic() > deadline:
+            return dict(status)
+        time.sleep(0.1)
