@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import os
@@ -154,34 +155,40 @@ def lower_priority(niceness: int) -> None:
 SUGGESTED_RT_PRIORITY = 20
 
 
-def add_rt_priority_argument(parser: argparse.ArgumentParser) -> None:
-    """--rt-priority: real-time scheduling of the loop thread (the simulator's and the
-    controller's; observers never take it)."""
+def add_rt_priority_argument(parser: argparse.ArgumentParser, *, default: int = 0) -> None:
+    """--rt-priority: real-time scheduling of a process on the loop's path (simulator,
+    controller, kinematics; observers never take it)."""
     parser.add_argument(
         "--rt-priority",
         type=int,
-        default=0,
+        default=default,
         metavar="N",
-        help="run the loop thread under SCHED_FIFO at priority N (1-99), so that other work on "
-        "the machine cannot delay it; needs root, CAP_SYS_NICE or an rtprio limit (ulimit -r). "
-        f"0: off (default); {SUGGESTED_RT_PRIORITY} is a sane choice",
+        help="run this process (its loop and the Zenoh threads that carry its messages) under "
+        "SCHED_FIFO at priority N (1-99), so that other work on the machine cannot delay it; "
+        "needs root, CAP_SYS_NICE or an rtprio limit (ulimit -r), and where refused runs at "
+        f"normal priority and says so in its status. 0: off. {SUGGESTED_RT_PRIORITY} is a sane "
+        "choice (default: %(default)s)",
     )
 
 
 def take_realtime_priority(priority: int, logger: logging.Logger) -> str | None:
-    """Put the calling thread under SCHED_FIFO at `priority`; None when it runs so, else why
-    not (logged as a warning once: the process goes on at normal priority)."""
+    """Put the whole process under SCHED_FIFO at `priority`: every thread up now, and every one
+    started later (glibc gives a new thread its creator's policy); None when it runs so, else
+    why not (logged as a warning: the process goes on at normal priority)."""
     if priority <= 0:
         return "not asked for (--rt-priority 0)"
     if not 1 <= priority <= 99:
         return f"--rt-priority {priority} is outside 1-99"
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        for task in os.listdir("/proc/self/task"):  # the threads already up (numpy's BLAS...)
+            with contextlib.suppress(ProcessLookupError):  # one that ended meanwhile
+                os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
     except OSError as error:  # PermissionError without the right, others where unsupported
         why = (
             f"SCHED_FIFO {priority} refused ({error.strerror or error}): running at normal priority"
         )
         logger.warning("%s; run as root, with CAP_SYS_NICE, or raise `ulimit -r`", why)
         return why
-    logger.info("loop thread under SCHED_FIFO at priority %d", priority)
+    logger.info("under SCHED_FIFO at priority %d", priority)
     return None

@@ -27,6 +27,7 @@ from velkin.process import (
     numbers,
     setup_logging,
     stop_event_on_signals,
+    take_realtime_priority,
 )
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
@@ -74,10 +75,12 @@ def run(
     """Simulate `model` (default: rrbot) until `stop` is set; package:// meshes are looked for
     in `package_path` first (velkin.robot.meshes)."""
     namespace = options.namespace
+    rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
     with Physics(model, package_path) as physics, open_session(options) as session:
         log.info("%s", describe(physics.model))
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))
         simulator = Simulator(physics, config, lambda state: publisher.put(encode(state)))
+        simulator.rt_note = rt_note
 
         controllers = LiveSources(session, namespace, "controller")  # efforts come from it alone
 

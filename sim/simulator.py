@@ -13,7 +13,7 @@ from typing import cast
 
 import numpy as np
 
-from velkin.process import RateLimitedLog, take_realtime_priority
+from velkin.process import RateLimitedLog
 from velkin.robot.model import RobotModel
 from velkin.schemas import sim as msg
 from velkin.schemas.sim import JointKind
@@ -48,9 +48,8 @@ class Simulator:
         self.holds = 0
         self.rejected = RateLimitedLog(log, "ignoring effort commands")
         self.lateness_s: deque[float] = deque(maxlen=10_000)
-        self.rt_note: str | None = (
-            "lockstep: no real-time loop" if config.clock == "lockstep" else ("not started yet")
-        )
+        #: why the process runs at normal priority (None: under SCHED_FIFO); the service says
+        self.rt_note: str | None = "not asked for (--rt-priority 0)"
         model = physics.model
         why = wrong_length(model, config.initial_q, "initial_q") or model.outside_limits(
             config.initial_q
@@ -157,7 +156,6 @@ class Simulator:
         if self.config.clock == "lockstep":
             stop.wait()  # the effort callbacks do the work (lockstep needs no priority)
             return
-        self.rt_note = take_realtime_priority(self.config.rt_priority, log)
         started, periods = time.monotonic(), 0
         while not stop.is_set():
             due = started + periods * self.config.period_s

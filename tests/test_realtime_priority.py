@@ -33,6 +33,16 @@ def fifo_threads(pid: int) -> list[str]:
     return [name for name in names if not name.startswith("Watchdog")]
 
 
+def normal_threads(pid: int) -> list[str]:
+    """The names of a process's threads not under SCHED_FIFO."""
+    tasks = Path(f"/proc/{pid}/task")
+    return [
+        (task / "comm").read_text().strip()
+        for task in tasks.iterdir()
+        if os.sched_getscheduler(int(task.name)) != os.SCHED_FIFO
+    ]
+
+
 def test_no_priority_asked_or_one_out_of_range_is_said_and_nothing_changes() -> None:
     before = os.sched_getscheduler(0)
     assert take_realtime_priority(0, log) == "not asked for (--rt-priority 0)"
@@ -40,7 +50,7 @@ def test_no_priority_asked_or_one_out_of_range_is_said_and_nothing_changes() -> 
     assert os.sched_getscheduler(0) == before
 
 
-def test_a_realtime_stack_runs_both_loops_under_sched_fifo(tmp_path: Path) -> None:
+def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) -> None:
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         clock="realtime",
@@ -56,10 +66,11 @@ def test_a_realtime_stack_runs_both_loops_under_sched_fifo(tmp_path: Path) -> No
         pids = {child.name: child.process.pid for child in stack.children}
         assert (sim["rt_priority"], sim["rt_note"]) == (20, None)
         assert (controller["loop"]["rt_priority"], controller["loop"]["rt_note"]) == (20, None)
-        # one thread each (the loop), the rest of each process at normal priority
-        assert len(fifo_threads(pids["sim"])) == 1, fifo_threads(pids["sim"])
-        assert len(fifo_threads(pids["controller"])) == 1, fifo_threads(pids["controller"])
-        assert fifo_threads(pids["kinematics"]) == []
+        # every thread of the three processes on the loop's path (Zenoh's that carry its
+        # messages too: the loop alone real-time still starved behind them), none elsewhere
+        for name in ("sim", "controller", "kinematics"):
+            assert normal_threads(pids[name]) == [], name
+        assert not fifo_threads(pids["router"])
 
 
 def test_without_the_right_the_simulator_says_so_and_keeps_time(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ import zenoh
 
 from velkin.controller.base import CoreBase
 from velkin.controller.profiles import ControllerConfig
-from velkin.process import RateLimitedLog, take_realtime_priority
+from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
 from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import EFFORT, JOINT_STATES, LATEST_STATE, JointState
@@ -52,7 +52,8 @@ class ControlLoop:
         self._last_arrival = -float("inf")
         self.lock = threading.Lock()  # the loop thread and the watchdog both answer states
         self.skipped = 0
-        self.rt_note: str | None = "the loop has not started"
+        #: why the process runs at normal priority (None: under SCHED_FIFO); the service says
+        self.rt_note: str | None = "not asked for (--rt-priority 0)"
         self.sources = LiveSources(session, namespace, "sim")  # states come from it alone
         self.undecodable = RateLimitedLog(log, "ignoring joint states that do not decode")
         self.strangers = RateLimitedLog(log, "ignoring joint states not from the live simulator")
@@ -126,7 +127,6 @@ class ControlLoop:
             self.reference_publisher.put(encode(reference))
 
     def _answer_states(self, stop: threading.Event) -> None:
-        self.rt_note = take_realtime_priority(self.config.rt_priority, log)
         try:
             while not stop.is_set():
                 data = self._newest()

@@ -35,7 +35,13 @@ from velkin.controller.profiles import (
     Profile,
     choose_profile,
 )
-from velkin.process import add_rt_priority_argument, numbers, setup_logging, stop_event_on_signals
+from velkin.process import (
+    add_rt_priority_argument,
+    numbers,
+    setup_logging,
+    stop_event_on_signals,
+    take_realtime_priority,
+)
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
@@ -63,6 +69,7 @@ def run(
     namespace = options.namespace
     choice = robot or RobotChoice()
     model = choice.model()
+    rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
     with Dynamics(model, choice.package_path) as dynamics, open_session(options) as session:
         check_same_robot(
             session,
@@ -82,6 +89,7 @@ def run(
             effort_valid_s=config.effort_valid_s,
         )
         loop = ControlLoop(session, namespace, core, config)
+        loop.rt_note = rt_note
         handlers = ControllerHandlers(core, kinematics, loop=loop)
         service = Service(session, namespace, "controller")
         service.serve(msg.JOINT_VELOCITY, handlers.joint_velocity)

@@ -20,3 +20,4 @@ class KinematicsConfig:
     max_damping_m: float = 0.1  # damping at the singularity itself
     singular_threshold: float = 0.05  # any chain: smallest singular value below which it damps
     robot: RobotChoice = field(default_factory=RobotChoice)
+    rt_priority: int = 0  # SCHED_FIFO priority of the whole process (0: normal scheduling)

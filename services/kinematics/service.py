@@ -16,7 +16,12 @@ import zenoh
 from velkin.kinematics.config import KinematicsConfig as KinematicsConfig  # noqa: PLC0414
 from velkin.kinematics.handlers import KinematicsHandlers as KinematicsHandlers  # noqa: PLC0414
 from velkin.kinematics.latest import LatestJointState as LatestJointState  # noqa: PLC0414
-from velkin.process import setup_logging, stop_event_on_signals
+from velkin.process import (
+    add_rt_priority_argument,
+    setup_logging,
+    stop_event_on_signals,
+    take_realtime_priority,
+)
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
 from velkin.schemas import kinematics as msg
@@ -62,6 +67,7 @@ def serve(
 def run(config: KinematicsConfig, options: ZenohOptions, stop: threading.Event) -> None:
     """Serve until `stop` is set; OtherRobot (exit 2) while a simulator runs another URDF."""
     model = config.robot.model()
+    take_realtime_priority(config.rt_priority, log)  # before any thread: all inherit it
     with open_session(options) as session:
         # Made first: it looks for other instances for 0.5 s, time in which the new session
         # learns the live tokens. Asked at once after opening, a liveliness query through a
@@ -104,6 +110,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="damping (m) of damped inversion at a singularity (default: %(default)s)",
     )
     add_robot_arguments(parser)
+    add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
 
 
@@ -118,6 +125,7 @@ def main(args: argparse.Namespace) -> int:
         max_damping_m=args.max_damping,
         singular_threshold=args.singular_threshold,
         robot=robot_choice(args),
+        rt_priority=args.rt_priority,
     )
     config.robot.model()  # a URDF or chain that cannot be read fails here, before Zenoh
     run(config, zenoh_options(args), stop_event_on_signals())

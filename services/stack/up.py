@@ -13,7 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES
-from velkin.process import add_rt_priority_argument, setup_logging, stop_event_on_signals
+from velkin.process import (
+    SUGGESTED_RT_PRIORITY,
+    add_rt_priority_argument,
+    setup_logging,
+    stop_event_on_signals,
+)
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.sim import CLOCKS, Clock
@@ -105,7 +110,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         stack.start(
             "sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s), *robot, *rt
         )
-        stack.start("kinematics", "kinematics", *robot)
+        stack.start("kinematics", "kinematics", *robot, *rt)  # on the tool mode's path
         stack.start("controller", "controller", "--profile", config.profile, *robot, *rt)
         stack.wait_ready(session, list(SERVICES))
 
@@ -160,7 +165,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=UpConfig.period_s,
         help="control period (default: %(default)s)",
     )
-    add_rt_priority_argument(parser)
+    add_rt_priority_argument(parser, default=SUGGESTED_RT_PRIORITY)
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
     add_user_arguments(parser)
     add_router_security_arguments(parser)
