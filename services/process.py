@@ -155,7 +155,9 @@ def lower_priority(niceness: int) -> None:
 SUGGESTED_RT_PRIORITY = 20
 
 
-def add_rt_priority_argument(parser: argparse.ArgumentParser, *, default: int = 0) -> None:
+def add_rt_priority_argument(
+    parser: argparse.ArgumentParser, *, default: int = 0, what: str = "this process"
+) -> None:
     """--rt-priority: real-time scheduling of a process on the loop's path (simulator,
     controller, kinematics; observers never take it)."""
     parser.add_argument(
@@ -163,7 +165,7 @@ def add_rt_priority_argument(parser: argparse.ArgumentParser, *, default: int = 
         type=int,
         default=default,
         metavar="N",
-        help="run this process (its loop and the Zenoh threads that carry its messages) under "
+        help=f"run {what} (the loop and the Zenoh threads that carry its messages) under "
         "SCHED_FIFO at priority N (1-99), so that other work on the machine cannot delay it; "
         "needs root, CAP_SYS_NICE or an rtprio limit (ulimit -r), and where refused runs at "
         f"normal priority and says so in its status. 0: off. {SUGGESTED_RT_PRIORITY} is a sane "

@@ -165,7 +165,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=UpConfig.period_s,
         help="control period (default: %(default)s)",
     )
-    add_rt_priority_argument(parser, default=SUGGESTED_RT_PRIORITY)
+    add_rt_priority_argument(
+        parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
+    )
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
     add_user_arguments(parser)
     add_router_security_arguments(parser)
