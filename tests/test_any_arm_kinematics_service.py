@@ -22,7 +22,9 @@ from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel
 from velkin.schemas.base import alive_key, encode
-from velkin.schemas.sim import ROBOT, JointInfo, RobotReply
+from velkin.schemas.sim import ROBOT, RobotReply
+from velkin.sim.config import SimConfig
+from velkin.sim.simulator import robot_reply as simulator_robot_reply
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
@@ -355,31 +357,8 @@ def test_batches_answer_what_each_configuration_answers_alone(session: zenoh.Ses
 
 
 def robot_reply(model: RobotModel) -> RobotReply:
-    """What a simulator of `model` answers on sim/robot."""
-    joints = [
-        JointInfo(
-            name=j.name,
-            type=j.type,  # type: ignore[arg-type]
-            lower=j.lower,
-            upper=j.upper,
-            velocity_limit=j.velocity_limit,
-            effort_limit=j.effort_limit,
-            damping=j.damping,
-        )
-        for j in model.joints
-    ]
-    return RobotReply(
-        name=model.name,
-        joints=joints,
-        base_link=model.base_link,
-        tool_link=model.tool_link,
-        locked=[],
-        urdf_sha256=model.urdf_sha256,
-        clock="lockstep",
-        period_s=0.001,
-        physics_step_s=0.001,
-        urdf="",
-    )
+    """What a simulator of `model` answers on sim/robot (the simulator's own function)."""
+    return simulator_robot_reply(model, SimConfig(clock="lockstep"))
 
 
 def test_it_refuses_to_start_beside_a_simulator_of_another_robot(tmp_path: Path) -> None:

@@ -28,6 +28,8 @@ from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller, sim
 from velkin.schemas.base import encode
+from velkin.sim.config import SimConfig
+from velkin.sim.simulator import robot_reply
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.transport.rpc import Service, wait_for_services
 from velkin.transport.same_robot import OtherRobot
@@ -350,29 +352,7 @@ def test_velkin_view_takes_the_robot_flags(panda_view: dict[str, Any], tmp_path:
 def _fake_simulator(session: zenoh.Session, namespace: str, model: RobotModel) -> Service:
     """NS/sim/robot answering for `model`, and the simulator's liveliness token."""
     service = Service(session, namespace, "sim")
-    reply = sim.RobotReply(
-        name=model.name,
-        joints=[
-            sim.JointInfo(
-                name=j.name,
-                type=j.type,  # type: ignore[arg-type]
-                lower=j.lower,
-                upper=j.upper,
-                velocity_limit=j.velocity_limit,
-                effort_limit=j.effort_limit,
-                damping=j.damping,
-            )
-            for j in model.joints
-        ],
-        base_link=model.base_link,
-        tool_link=model.tool_link,
-        locked=[],
-        urdf_sha256=model.urdf_sha256,
-        clock="lockstep",
-        period_s=PERIOD_S,
-        physics_step_s=PERIOD_S,
-        urdf=model.urdf_text,
-    )
+    reply = robot_reply(model, SimConfig(clock="lockstep", period_s=PERIOD_S))  # the real one
     service.serve(sim.ROBOT, lambda _: reply)
     service.ready()
     return service
