@@ -81,10 +81,14 @@ class UpConfig:
     def options(self) -> ZenohOptions:
         """The Zenoh options of every process but the router: behind access control, clients,
         so that all their traffic passes the router's rules."""
+        protocol = self.listen.partition("/")[0]
         return ZenohOptions(
             namespace=self.namespace,
             mode="client" if self.access_control else None,
             connect=(connect_endpoint_for(self.listen),),
+            # the peers speak the router's protocol among themselves too (udp: the streams'
+            # best-effort path); over tcp each listens on a free port of its own, as by default
+            listen=() if protocol == "tcp" or self.access_control else (f"{protocol}/127.0.0.1:0",),
             user=self.user,
             password_file=self.password_file,
         )
