@@ -10,6 +10,8 @@ service; steps per second are counted from the joint states this process receive
 The floor beside it is the same simulator and controller in one process, without Zenoh.
 Any arm: the same lockstep stack on --robot (default panda, computed-torque law, all six tool
 rows held) beside rrbot's in the same run (target: >= 0.8 of rrbot's steps/s).
+The bare pipeline beside them (benchmarks/bare_pipeline.py): the same three processes' message
+pattern (state, kinematics query, effort, reference) with no computation.
 Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
 status gives jitter (how late each period started) and missed periods (over one period late).
 """
@@ -36,8 +38,8 @@ from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.local_loop import control_loop
 from velkin.stack.up import UpConfig, start_stack
-from velkin.transport.rpc import call
-from velkin.transport.session import open_session
+from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.session import ZenohOptions, open_session
 
 VELOCITY = (0.0, 0.05, 0.0)
 
@@ -142,6 +144,24 @@ def run_stack(
     }
 
 
+def run_bare(seconds: float, logs: Path) -> dict[str, Any]:
+    """The bare pipeline (benchmarks/bare_pipeline.py): the same three processes' message
+    pattern behind a router, with no computation; steps per second counted the same way."""
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    options = ZenohOptions(namespace="bare", connect=(endpoint,))
+    script = str(Path(__file__).with_name("bare_pipeline.py"))
+    with Stack(options, log_dir=logs / "bare") as stack:
+        stack.start_router(endpoint)
+        for role in ("kinematics", "controller", "sim"):
+            stack.start_command(role, [sys.executable, script, role, *options.to_flags()])
+        with open_session(options) as session:
+            wait_for_services(session, "bare", ["kinematics", "controller", "sim"], timeout_s=30)
+            counter = StateCounter(session, "bare")
+            time.sleep(1.0)
+            rates = counter.rates(max(1, round(seconds)))
+    return {"windows_steps_per_s": rates, "median_steps_per_s": float(np.median(rates))}
+
+
 def _baseline_text(machine: dict[str, Any]) -> str:
     missed = 100 * machine["missed"] / max(machine["periods"], 1)
     return (
@@ -167,6 +187,7 @@ def main() -> int:
     args = parser.parse_args()
     floor = in_process_steps_per_s(5000)
     with tempfile.TemporaryDirectory() as logs:
+        bare = run_bare(args.lockstep_s, Path(logs))
         lockstep = run_stack("lockstep", args.lockstep_s, Path(logs))
         arm = run_stack("lockstep", args.lockstep_s, Path(logs), robot=args.robot)
         observed = run_stack("lockstep", args.lockstep_s, Path(logs), observed=True)
@@ -176,6 +197,7 @@ def main() -> int:
             observed_realtime = run_stack("realtime", args.realtime_s, Path(logs), observed=True)
     result = {
         "in_process_steps_per_s": floor,
+        "bare_pipeline": bare,
         "lockstep": lockstep,
         f"lockstep_{args.robot}": arm,
         "lockstep_with_recorder_and_viewer": observed,
@@ -196,6 +218,13 @@ def main() -> int:
             ),
             ("one process, no Zenoh (floor)", f"{floor:.0f} steps/s"),
             ("ratio processes / one process", f"{lockstep['median_steps_per_s'] / floor:.3f}"),
+            (
+                "bare pipeline: the same messages, no work",
+                f"median {bare['median_steps_per_s']:.0f} steps/s; velkin / bare "
+                f"{lockstep['median_steps_per_s'] / bare['median_steps_per_s']:.3f} "
+                "(target >= 0.85), with recorder and viewer "
+                f"{observed['median_steps_per_s'] / bare['median_steps_per_s']:.3f} (>= 0.75)",
+            ),
             (
                 "with recorder and viewer attached",
                 f"median {observed['median_steps_per_s']:.0f} steps/s, "

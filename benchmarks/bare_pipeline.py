@@ -1,0 +1,111 @@
+"""The bare three-process pipeline: velkin's lockstep message pattern with no computation, the
+baseline of benchmarks/control_loop.py.
+
+    python benchmarks/bare_pipeline.py sim|controller|kinematics --connect tcp/127.0.0.1:7447
+
+- sim: publishes a joint state (a real JointState's JSON) on NS/sim/joint_states, and the next
+  one each time an effort arrives on NS/sim/effort;
+- controller: on each state, asks NS/kinematics/inverse_velocity (as the tool mode does every
+  period), then publishes an effort (a real EffortCommand's JSON) and a reference;
+- kinematics: answers that query with a canned reply of the real one's size.
+Each declares NS/alive/<role> when ready; the sim starts once the controller's token is up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+
+import zenoh
+
+from velkin.process import stop_event_on_signals
+from velkin.schemas.base import alive_key, alive_pattern, encode
+from velkin.schemas.sim import EffortCommand, JointState
+from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
+
+JSON = zenoh.Encoding.APPLICATION_JSON
+STATE = encode(
+    JointState(
+        seq=123456,
+        stamp_ns=time.time_ns(),
+        sim_time_s=123.456,
+        name=["joint1", "joint2", "joint3"],
+        position=[0.123456789, 1.23456789, 0.987654321],
+        velocity=[0.0123456789, -0.123456789, 0.000123456],
+        effort=[1.23456789, -2.3456789, 9.87654321],
+    )
+)
+EFFORT = encode(
+    EffortCommand(
+        seq=123456,
+        stamp_ns=time.time_ns(),
+        effort=[1.23456789, -2.3456789, 9.87654321],
+        static_effort=[0.0, 0.0, 9.81],
+        valid_s=0.01,
+    )
+)
+REPLY = b'{"qdot":[0.1234567,0.1234567,0.0],"condition_number":1.2345,"manipulability":0.5,' + (
+    b'"damped":false,"damping":0.0,"method":"damped","q":[0.1,1.2,1.0]}'
+)
+
+
+def sim(session: zenoh.Session, ns: str, stop: threading.Event) -> list[object]:
+    publisher = session.declare_publisher(f"{ns}/sim/joint_states", encoding=JSON, express=True)
+    subscriber = session.declare_subscriber(f"{ns}/sim/effort", lambda _: publisher.put(STATE))
+    while not stop.is_set():  # start once the controller listens
+        if list(session.liveliness().get(alive_pattern(ns, "controller"), timeout=0.5)):
+            break
+    time.sleep(0.5)
+    publisher.put(STATE)
+    return [publisher, subscriber]
+
+
+def controller(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[object]:
+    querier = session.declare_querier(f"{ns}/kinematics/inverse_velocity", timeout=1.0)
+    effort = session.declare_publisher(f"{ns}/sim/effort", encoding=JSON, express=True)
+    reference = session.declare_publisher(f"{ns}/controller/reference", encoding=JSON, express=True)
+    states = session.declare_subscriber(
+        f"{ns}/sim/joint_states", zenoh.handlers.FifoChannel(10_000)
+    )
+
+    def answer() -> None:
+        while True:
+            states.recv()
+            list(querier.get(payload=b'{"q":[0.1,1.2,1.0],"velocity":[0.0,0.05,0.0]}'))
+            effort.put(EFFORT)
+            reference.put(STATE)
+
+    threading.Thread(target=answer, daemon=True).start()
+    return [querier, effort, reference, states]
+
+
+def kinematics(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[object]:
+    def reply(query: zenoh.Query) -> None:
+        with query:
+            query.reply(query.key_expr, REPLY, encoding=JSON)
+
+    return [session.declare_queryable(f"{ns}/kinematics/inverse_velocity", reply)]
+
+
+ROLES = {"sim": sim, "controller": controller, "kinematics": kinematics}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("role", choices=sorted(ROLES))
+    add_zenoh_arguments(parser)
+    args = parser.parse_args()
+    options = zenoh_options(args)
+    stop = stop_event_on_signals()
+    with open_session(options) as session:
+        token = session.liveliness().declare_token(alive_key(options.namespace, args.role))
+        kept = ROLES[args.role](session, options.namespace, stop)
+        stop.wait()
+        del kept, token
+
+
+if __name__ == "__main__":
+    main()
