@@ -1,5 +1,5 @@
-"""A stack over UDP (`velkin up --listen udp/...`): the streams go best effort over it, the
-commands and queries too, and the arm is controlled as over TCP."""
+"""A stack over UDP (`velkin up --listen udp/...`): the streams, commands and queries all go
+over it, and the arm is controlled as over TCP."""
 
 from __future__ import annotations
 

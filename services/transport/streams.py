@@ -29,8 +29,8 @@ def session_id(session: zenoh.Session) -> str:
 
 
 class StreamPublisher:
-    """A publisher of one stream (best effort, dropping on congestion: a stale sample is worth
-    nothing), attaching the sending session's id to every sample."""
+    """A publisher of one stream (dropping on congestion: a stale sample is worth nothing),
+    attaching the sending session's id to every sample."""
 
     def __init__(self, session: zenoh.Session, key: str, *, block: bool = False) -> None:
         self.publisher = session.declare_publisher(
@@ -39,9 +39,10 @@ class StreamPublisher:
             congestion_control=zenoh.CongestionControl.BLOCK
             if block
             else zenoh.CongestionControl.DROP,
-            # Best effort, newest wins: over a UDP link a lost state or effort is not resent
-            # (the next one is already on its way); over TCP, which is reliable anyway, the same.
-            reliability=zenoh.Reliability.RELIABLE if block else zenoh.Reliability.BEST_EFFORT,
+            # Reliable, not best effort: with best-effort streams a recorder frozen for seconds
+            # then failed to answer its status after SIGCONT in 2 of 4 runs of
+            # tests/test_recorder_faults.py (0 of 7 reliable); not yet understood.
+            reliability=zenoh.Reliability.RELIABLE,
             express=True,
         )
         self.source = session_id(session).encode()
