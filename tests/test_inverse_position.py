@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin  # type: ignore[import-untyped]
 import pytest
 from numpy.typing import NDArray
+from test_any_arm_kinematics import pinocchio_reference
 
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics
@@ -45,20 +46,7 @@ def arm(name: str) -> tuple[RobotModel, ChainKinematics]:
 
 def pinocchio_pose(model: RobotModel, q: Array) -> Array:
     """The tool's pose (4, 4) in the base frame at q, from Pinocchio."""
-    body = pin.buildModelFromXML(model.urdf_text)
-    data = body.createData()
-    values = {**model.locked_positions, **dict(zip(model.joint_names, q.tolist(), strict=True))}
-    x = pin.neutral(body)
-    for index in range(1, body.njoints):
-        joint, value = body.joints[index], values[body.names[index]]
-        if joint.nq == 2:  # continuous: (cos, sin)
-            x[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
-        else:
-            x[joint.idx_q] = value
-    pin.framesForwardKinematics(body, data, x)
-    base = data.oMf[body.getFrameId(model.base_link, pin.FrameType.BODY)].homogeneous
-    tool = data.oMf[body.getFrameId(model.tool_link, pin.FrameType.BODY)].homogeneous
-    pose: Array = np.linalg.inv(base) @ tool
+    pose: Array = pinocchio_reference(model, q[None]).poses[0]
     return pose
 
 
