@@ -36,7 +36,7 @@ from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import CLOCKS
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
-from velkin.sim.simulator import Simulator, robot_reply, wrong_length
+from velkin.sim.simulator import Simulator, robot_reply
 from velkin.transport.rpc import Service
 from velkin.transport.session import (
     ZenohOptions,
@@ -167,8 +167,7 @@ def configuration(text: str) -> tuple[float, ...]:
 
 def initial_configuration(model: RobotModel, q: tuple[float, ...]) -> tuple[float, ...]:
     """q, or StartupError when it does not fit the robot's joints or their limits."""
-    why = wrong_length(model, q, "--initial-q") or model.outside_limits(q)
-    if why is not None:
+    if (why := model.unfit_configuration(q, "--initial-q")) is not None:
         raise StartupError(why)
     return q
 

@@ -8,7 +8,7 @@ import math
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import cast
 
 import numpy as np
@@ -51,10 +51,7 @@ class Simulator:
         #: why the process runs at normal priority (None: under SCHED_FIFO); the service says
         self.rt_note: str | None = "not asked for (--rt-priority 0)"
         model = physics.model
-        why = wrong_length(model, config.initial_q, "initial_q") or model.outside_limits(
-            config.initial_q
-        )
-        if why is not None:
+        if (why := model.unfit_configuration(config.initial_q, "initial_q")) is not None:
             raise ValueError(why)
         physics.reset(config.initial_q, [0.0] * len(model.joints))
         self.state = self._measure()
@@ -81,9 +78,9 @@ class Simulator:
         not yet published (a wild or forged `seq`) is refused: its age would come out negative and
         pass every check. So is one whose vectors do not have an entry per chain joint."""
         model = self.physics.model
-        why = wrong_length(model, command.effort, "effort")
+        why = model.wrong_length(command.effort, "effort")
         if why is None and command.static_effort is not None:
-            why = wrong_length(model, command.static_effort, "static_effort")
+            why = model.wrong_length(command.static_effort, "static_effort")
         if why is not None:
             self.rejected(why)
             return
@@ -120,8 +117,8 @@ class Simulator:
             q = request.q if request.q is not None else self.state.position
             qdot = request.qdot if request.qdot is not None else self.state.velocity
             model = self.physics.model
-            why = wrong_length(model, q, "q") or wrong_length(model, qdot, "qdot")
-            if (why := why or model.outside_limits(q)) is not None:
+            why = model.unfit_configuration(q, "q") or model.wrong_length(qdot, "qdot")
+            if why is not None:
                 raise ServiceError(why)
             self.physics.reset(q, qdot)
             self.seq += 1
@@ -191,16 +188,6 @@ class Simulator:
                 rt_priority=self.config.rt_priority if self.rt_note is None else 0,
                 rt_note=self.rt_note,
             )
-
-
-def wrong_length(model: RobotModel, values: Sequence[float], what: str) -> str | None:
-    """Why `values` is not one entry per chain joint, or None when it is."""
-    if len(values) == len(model.joints):
-        return None
-    return (
-        f"{what} has {len(values)} entries, but {model.name} takes {len(model.joints)}, one per "
-        f"joint: {', '.join(model.joint_names)}"
-    )
 
 
 def robot_reply(

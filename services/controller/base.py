@@ -46,9 +46,6 @@ class Command:
 class CoreBase:
     """One control period at a time: the parts every law shares."""
 
-    #: Whether the limiters' names in references are "limit:joint" (the QP's) or bare (PID's).
-    law = "pid"
-
     def __init__(
         self, profile: Profile, model: RobotModel, dynamics: Dynamics, *, effort_valid_s: float
     ) -> None:

@@ -103,7 +103,7 @@ class ControllerHandlers:
 
     def end_effector_velocity(self, request: msg.EndEffectorVelocityCommand) -> msg.CommandReply:
         axes = request.axes()
-        if self.core.law == "pid" and (tuple(axes), request.frame) != (PID_AXES, "world"):
+        if self.core.profile.law == "pid" and (tuple(axes), request.frame) != (PID_AXES, "world"):
             raise ServiceError(
                 f"profile {self.core.profile.name} follows vx, vy, vz in the world frame, all "
                 "three: run the controller with --profile computed_torque for other rows or "
@@ -133,7 +133,7 @@ class ControllerHandlers:
                 raise ServiceError("no joint state yet: cannot hold a position that is not known")
             self.core.set_command("joint_position", here, None)
         elif request.mode == "end_effector_velocity":  # at rest, the orientation held
-            axes = PID_AXES if self.core.law == "pid" else msg.TWIST_AXES
+            axes = PID_AXES if self.core.profile.law == "pid" else msg.TWIST_AXES
             self.core.set_command(request.mode, [0.0] * len(axes), None, axes=axes)
         else:
             self.core.set_command(request.mode, self._zero, None)

@@ -162,8 +162,8 @@ def choose_profile(name: str, model: RobotModel) -> Profile:
     """The profile `--profile NAME` means on this robot: `auto` is the first profile tuned for
     it (velkin on rrbot), else computed_torque; a profile tuned for another robot is refused."""
     if name == AUTO:
-        tuned = [f() for f in PROFILES.values() if f().tuned_for is not None]
-        fits = [p for p in tuned if tuned_for_model(p, model)]
+        shipped = [make() for make in PROFILES.values()]
+        fits = [p for p in shipped if p.tuned_for is not None and tuned_for_model(p, model)]
         return sized_for(fits[0] if fits else computed_torque_profile(), model)
     profile = PROFILES[name]()
     if not tuned_for_model(profile, model):

@@ -18,7 +18,6 @@ Each period, from the joint state:
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -52,8 +51,6 @@ NULLSPACE_DAMPING = 0.1
 
 class TorqueCore(CoreBase):
     """One control period at a time of the computed-torque law, for any chain."""
-
-    law = "computed_torque"
 
     def __init__(
         self,
@@ -104,10 +101,10 @@ class TorqueCore(CoreBase):
         halted = command.timed_out(state.sim_time_s)
         scale: float | None = None
         unfollowed: list[float] | None = None
-        rows = jacobian
         if command.mode == "end_effector_velocity" and halted is None:
-            solution, rows = self._tool_reference(command, q, pose, jacobian, dt_s)
+            solution = self._tool_reference(command, q, pose, jacobian, dt_s)
             reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
+            sigma = solution.singular_values  # of the controlled rows, from the QP's own SVD
             unfollowed = [0.0] * 6
             for axis, value in zip(solution.axes, solution.residual, strict=True):
                 unfollowed[AXES.index(axis)] = float(value)
@@ -117,11 +114,11 @@ class TorqueCore(CoreBase):
             reference, limiters = limit_joint_velocity(
                 target, self.limits, q, self._reference, dt_s
             )
+            sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
         self._singular = SINGULAR in limiters
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
         twist = jacobian @ reference
-        sigma = np.linalg.svd(rows, compute_uv=False)
         return ControllerReference(
             seq=state.seq,
             stamp_ns=time.time_ns(),
@@ -134,7 +131,7 @@ class TorqueCore(CoreBase):
             scale=scale,
             unfollowed_twist=unfollowed,
             effort=list(self._effort),
-            manipulability=float(np.prod(sigma[: min(rows.shape)])),
+            manipulability=float(np.prod(sigma)),
             limiters=limiters,
             halted_because=halted,
         )
@@ -149,8 +146,8 @@ class TorqueCore(CoreBase):
 
     def _tool_reference(
         self, command: Command, q: Array, pose: Array, jacobian: Array, dt_s: float
-    ) -> tuple[Solution, Array]:
-        """The QP's solution, and the controlled rows of the Jacobian in the command's frame."""
+    ) -> Solution:
+        """The QP's solution for the command's rows, in its frame."""
         # One target while tool commands on the same rows and frame follow each other (a
         # teleoperator streaming twists): what a transition leaves is taken back, never kept.
         rows = (command.axes, command.frame)
@@ -185,7 +182,7 @@ class TorqueCore(CoreBase):
             for axis, value in zip(solution.axes, solution.residual, strict=True):
                 followed[AXES.index(axis)] -= value
         self._pose_target.advance(to_frame.T @ followed, dt_s)
-        return solution, framed[[AXES.index(a) for a in solution.axes]]
+        return solution
 
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
         """Computed torque toward `reference`, saturated, with conditional integration."""
@@ -193,13 +190,12 @@ class TorqueCore(CoreBase):
         ki, saturation = np.array(gains.ki), np.array(gains.saturation)
         error = self._reference - qdot
         integral = self._integral + error * dt_s
-        effort = self._model_effort(q, qdot, (reference - self._reference) / dt_s, error, integral)
+        acceleration = (reference - self._reference) / dt_s
+        effort = self._model_effort(q, qdot, acceleration, error, integral)
         winding = (np.abs(effort) > saturation) & (np.sign(effort) == np.sign(error)) & (ki > 0)
         if winding.any():  # hold those joints' integrals
             integral = np.where(winding, self._integral, integral)
-            effort = self._model_effort(
-                q, qdot, (reference - self._reference) / dt_s, error, integral
-            )
+            effort = self._model_effort(q, qdot, acceleration, error, integral)
         self._integral = integral
         if not np.all(np.isfinite(effort)):  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
@@ -221,10 +217,3 @@ class TorqueCore(CoreBase):
             q.tolist(), qdot.tolist(), (acceleration + feedback).tolist()
         )
         return np.array(inertial) + self.damping * qdot
-
-
-def uniform_acceleration_limits(model: RobotModel, value: float) -> tuple[float, ...]:
-    """One acceleration limit for every joint of the chain."""
-    if not (value > 0 and math.isfinite(value)):
-        raise ValueError(f"acceleration limit {value} must be finite and > 0")
-    return (float(value),) * len(model.joints)

@@ -10,7 +10,6 @@ import numpy as np
 
 from velkin.kinematics.conditioning import (
     Conditioning,
-    conditioning,
     damping_for,
     from_singular_values,
     row_indices,
@@ -112,7 +111,6 @@ def invert(task: VelocityTask, method: str) -> VelocityAnswer:
 def invert_qp(task: VelocityTask, bounds: Bounds) -> VelocityAnswer:
     """diffik.solve_qp per configuration: the largest share of the twist along its direction
     within the bounds, null-space motion where the chain is redundant."""
-    measure = conditioning(rows(task.jacobian, task.axes))
     solutions = []
     for index in range(len(task.q)):
         try:
@@ -130,6 +128,8 @@ def invert_qp(task: VelocityTask, bounds: Bounds) -> VelocityAnswer:
         except ValueError as error:
             raise ServiceError(f"qp: {error}") from None
         solutions.append(solve_qp(problem))
+    # the controlled rows' conditioning, from each solve's own SVD of them
+    measure = from_singular_values(np.array([s.singular_values for s in solutions]))
     sigma_min = measure.singular_values[:, -1]
     return VelocityAnswer(
         qdot=np.array([s.qdot for s in solutions]),

@@ -119,7 +119,12 @@ class Solution:
     residual: Array
     axes: tuple[str, ...]
     active: tuple[str, ...]
-    min_singular_value: float  # of the controlled rows; ~0 where their rank is lost
+    singular_values: Array  # of the controlled rows, largest first (the solver's own SVD)
+
+    @property
+    def min_singular_value(self) -> float:
+        """Of the controlled rows; ~0 where their rank is lost."""
+        return float(self.singular_values[-1])
 
 
 class QuadraticProgram(NamedTuple):
@@ -139,8 +144,12 @@ class _Inversion(NamedTuple):
     particular: Array  # p: J_c p is the reachable (least-squares, damped) part of v_c
     reachable: Array  # J_c p
     null: Array  # (N, N - rank) orthonormal, J_c null = 0; (N, 0) where unused
-    sigma_min: float
+    sigma: Array  # the controlled rows' singular values, largest first
     scale_cap: float
+
+    @property
+    def sigma_min(self) -> float:
+        return float(self.sigma[-1])
 
 
 def _invert(p: Problem, damping: float, threshold: float, *, null_space: bool) -> _Inversion:
@@ -165,7 +174,7 @@ def _invert(p: Problem, damping: float, threshold: float, *, null_space: bool) -
         cap = min(1.0, float(p.limits.velocity.min()) * float(ratio.min(initial=1.0)))
     null = vt[rank:].T if null_space else np.zeros((jc.shape[1], 0))
     reachable = u[:, :rank] @ (kept * coefficients)
-    return _Inversion(jc, vc, vt[:rank].T @ coefficients, reachable, null, sigma_min, cap)
+    return _Inversion(jc, vc, vt[:rank].T @ coefficients, reachable, null, sigma, cap)
 
 
 def _bounds(p: Problem) -> tuple[Array, Array, Array, Array]:
@@ -243,7 +252,7 @@ def _solve(p: Problem, inv: _Inversion) -> Solution:
     if inv.sigma_min < p.singular_threshold:
         active.append(SINGULAR)
     residual = scale * inv.vc - inv.jc @ qdot
-    return Solution(qdot, scale, residual, tuple(p.axes), tuple(active), inv.sigma_min)
+    return Solution(qdot, scale, residual, tuple(p.axes), tuple(active), inv.sigma)
 
 
 def solve_qp(problem: Problem) -> Solution:

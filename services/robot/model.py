@@ -123,6 +123,20 @@ class RobotModel:
         """Upper position limits, +inf where a joint has none."""
         return tuple(math.inf if j.upper is None else j.upper for j in self.joints)
 
+    def wrong_length(self, values: Sequence[float], what: str) -> str | None:
+        """Why `values` is not one entry per chain joint, or None when it is."""
+        if len(values) == len(self.joints):
+            return None
+        return (
+            f"{what} has {len(values)} entries, but {self.name} takes {len(self.joints)}, one "
+            f"per joint: {', '.join(self.joint_names)}"
+        )
+
+    def unfit_configuration(self, q: Sequence[float], what: str) -> str | None:
+        """Why q is not a configuration of the chain (its length, or a joint outside its
+        limits), or None when it is one."""
+        return self.wrong_length(q, what) or self.outside_limits(q)
+
     def outside_limits(self, q: Sequence[float]) -> str | None:
         """Why a configuration is outside the joints' position limits, or None when it is not."""
         for joint, value, low, high in zip(

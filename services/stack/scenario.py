@@ -171,13 +171,8 @@ def arm_home(
     """--home checked against the chain, or the robot's home."""
     if home is None:
         return choice.home()
-    if len(home) != len(model.joints):
-        raise ValueError(
-            f"--home has {len(home)} values; {model.name} has {len(model.joints)} joints: "
-            f"{', '.join(model.joint_names)}"
-        )
-    if (why := model.outside_limits(home)) is not None:
-        raise ValueError(f"--home: {why}")
+    if (why := model.unfit_configuration(home, "--home")) is not None:
+        raise ValueError(why)
     return home
 
 
