@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import time
 
+import msgspec
 import zenoh
 
 from velkin.process import StartupError
@@ -46,7 +47,7 @@ def check_same_robot(
         time.sleep(0.05)
     try:
         robot = call(session, namespace, ROBOT, RobotRequest(), timeout_s=max(wait_s, 2.0))
-    except (NoReply, RemoteError) as error:
+    except (NoReply, RemoteError, msgspec.DecodeError) as error:  # gone, refused, or not one
         log.warning("cannot ask the simulator for its robot (%s); not checked", error)
         return None
     names = [j.name for j in robot.joints]
