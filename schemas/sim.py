@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Literal, get_args
+from typing import Annotated, Literal, get_args
 
 import msgspec
 
 from velkin.schemas.base import (
+    MAX_JOINTS,
     Endpoint,
     JointVector,
     Message,
@@ -47,6 +48,40 @@ class EffortCommand(Message, kw_only=True):
     effort: JointVector
     static_effort: JointVector | None = None
     valid_s: PositiveSeconds | None = None
+
+
+#: A drive gain: finite and not negative (N m/rad or N/m; N m s/rad or N s/m).
+DriveGains = Annotated[
+    list[Annotated[float, msgspec.Meta(ge=0.0, le=1e6)]],
+    msgspec.Meta(min_length=1, max_length=MAX_JOINTS, description="one entry per chain joint"),
+]
+
+
+class DriveCommand(Message, kw_only=True):
+    """Setpoints and gains for the joint drives, from joint state `seq` on: what a real arm's
+    drives take (the MIT Cheetah and Unitree motor command, Franka's joint impedance). At every
+    physics step the simulator applies, per joint,
+
+        effort = tau_ff + kp (q_ref + qd_ref (t - t_seq) - q) + kd (qd_ref - qd)
+
+    clipped at the URDF's effort limits, t_seq the simulation time of state `seq`: the reference
+    moves on at qd_ref between commands, so that a late or lost command leaves the arm following
+    the last reference under the drive's own feedback. Once the command is older than `valid_s`
+    (or than the simulator's --hold-after-s, whichever is shorter) the simulator brakes the arm to
+    rest and holds it, until a newer command comes.
+
+    Units per joint: rad or m (q_ref), rad/s or m/s (qd_ref), N m or N (tau_ff), N m/rad or N/m
+    (kp), N m s/rad or N s/m (kd). kp = kd = 0 makes it a raw effort, as EffortCommand.
+    """
+
+    seq: int
+    stamp_ns: int
+    q_ref: JointVector
+    qd_ref: JointVector
+    tau_ff: JointVector
+    kp: DriveGains
+    kd: DriveGains
+    valid_s: PositiveSeconds
 
 
 class LatestStateRequest(Request, kw_only=True):
@@ -131,17 +166,20 @@ class SimStatus(Message, kw_only=True):
     jitter_p50_us: float  # realtime: lateness of period starts, over the last 10,000 periods
     jitter_p99_us: float
     holds: int  # how often the watchdog braked the arm
-    efforts_rejected: int  # undecodable, not from the live controller, or for a future state
+    efforts_rejected: int  # effort or drive commands: undecodable, not from the live controller,
+    # for a future state, or of the wrong length
+    drive_commands: int = 0
     rt_priority: int = 0  # the realtime loop's SCHED_FIFO priority; 0: normal scheduling
     rt_note: str | None = None  # why not, where it was asked for and refused (or not asked)
 
 
 JOINT_STATES = Topic("sim/joint_states", JointState)
 EFFORT = Topic("sim/effort", EffortCommand)
+DRIVE = Topic("sim/drive", DriveCommand)
 LATEST_STATE = Endpoint("sim/joint_states", LatestStateRequest, JointState)
 RESET = Endpoint("sim/reset", ResetRequest, ResetReply, actuates=True)
 ROBOT = Endpoint("sim/robot", RobotRequest, RobotReply)
 STATUS = Endpoint("sim/status", SimStatusRequest, SimStatus)
 
 ENDPOINTS = (LATEST_STATE, RESET, ROBOT, STATUS)
-TOPICS = (JOINT_STATES, EFFORT)
+TOPICS = (JOINT_STATES, EFFORT, DRIVE)

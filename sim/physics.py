@@ -1,6 +1,7 @@
 """pybullet, headless, with the URDF loaded for torque control: the physics behind `velkin sim`.
 
-The chain's joints take torques (or the watchdog's brake); every locked joint (a gripper's
+The chain's joints take torques, constant over a period or from the drives' law at every step
+(velkin.sim.drive), or the watchdog's brake; every locked joint (a gripper's
 fingers, a mimic joint, another branch: velkin.robot.chain) is reset to its lock position and held
 there by a position motor, so that the arm moves as the model that the kinematics and the
 controller's feed-forward use (velkin.robot.dynamics: the locked joints still at their positions).
@@ -23,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from velkin.robot.dynamics import PybulletClient
 from velkin.robot.model import RobotModel
 from velkin.sim.config import PHYSICS_STEP_S
+from velkin.sim.drive import DriveLaw
 
 Array = NDArray[np.float64]
 #: The position motor's force cap on a locked joint (N or N m): far above what the arm's motion
@@ -61,6 +63,7 @@ class Physics(PybulletClient):
         self.holding = False
         self.applied = np.zeros(len(self.joint_indices))
         self._forces = [0.0] * len(self.joint_indices)
+        self._law = DriveLaw.constant(self._forces)
         for link in range(-1, pybullet.getNumJoints(self.body, physicsClientId=self.client)):
             pybullet.changeDynamics(
                 self.body, link, linearDamping=0.0, angularDamping=0.0, physicsClientId=self.client
@@ -156,15 +159,21 @@ class Physics(PybulletClient):
         )
         return np.array([s[0] for s in states], dtype=np.float64)
 
+    def apply(self, law: DriveLaw) -> None:
+        """Drive the chain's joints by `law` from the next step on (the hold, if in force, is
+        released): a constant effort, or the drives' law evaluated at every (sub)step."""
+        if self.holding:
+            self._release()
+        self._law = law
+        if not law.needs_state:
+            self.applied = np.clip(law.tau_ff, -self.effort_limits, self.effort_limits)
+            self._forces = self.applied.tolist()
+
     def apply_effort(self, effort: ArrayLike) -> Array:
         """Set the chain's efforts for the next steps, clipped to the URDF's effort limits (a
         joint without one takes any)."""
-        if self.holding:
-            self._release()
-        clipped: Array = np.clip(np.asarray(effort, float), -self.effort_limits, self.effort_limits)
-        self.applied = clipped
-        self._forces = clipped.tolist()
-        return clipped
+        self.apply(DriveLaw.constant(np.asarray(effort, float).tolist()))
+        return self.applied
 
     def hold(self) -> None:
         """Brake every chain joint to rest and hold it where the hold began, each motor at its
@@ -184,9 +193,25 @@ class Physics(PybulletClient):
         )
         self.holding = True
 
-    def step(self, count: int = 1) -> None:
-        """Advance the physics by `count` steps under the efforts (or the hold) in force."""
-        for _ in range(count * self.substeps):
+    def step(self, count: int = 1, start_s: float = 0.0) -> None:
+        """Advance the physics by `count` steps under the law (or the hold) in force, from
+        simulation time start_s. A drive law is evaluated at every substep from the state there,
+        and `applied` is then the mean effort over the steps."""
+        law = self._law
+        driven = law.needs_state and not self.holding
+        substeps = count * self.substeps
+        substep_s = self.step_s / self.substeps
+        total = np.zeros(len(self.joint_indices))
+        for i in range(substeps):
+            if driven:
+                q, qdot = self.state()
+                forces = np.clip(
+                    law.effort(q, qdot, start_s + i * substep_s),
+                    -self.effort_limits,
+                    self.effort_limits,
+                )
+                total += forces
+                self._forces = forces.tolist()
             if not self.holding:  # pybullet applies a torque command for one step only
                 pybullet.setJointMotorControlArray(
                     self.body,
@@ -196,6 +221,8 @@ class Physics(PybulletClient):
                     physicsClientId=self.client,
                 )
             pybullet.stepSimulation(physicsClientId=self.client)
+        if driven:
+            self.applied = total / substeps
         if self.holding:
             states = pybullet.getJointStates(
                 self.body, self.joint_indices, physicsClientId=self.client

@@ -2,12 +2,15 @@
 
 Any serial arm of a URDF (--robot, --base, --tool, --package-path): its chain's joints take the
 efforts, every other movable joint (a gripper's fingers, a mimic joint) is held at its lock
-position. It publishes NS/sim/joint_states after every period and takes efforts on NS/sim/effort.
-  --clock realtime  periods are paced to the wall clock, and the latest effort applies. If no
-                    effort arrives for --hold-after-s (100 ms), or the latest answers a state older
-                    than that, the arm is held: every chain joint braked to rest by its motor
-                    (against gravity too), and the state says `held`.
-  --clock lockstep  period n runs only when the effort for joint state n has arrived, so that a
+position. It publishes NS/sim/joint_states after every period and takes, from the live controller,
+raw efforts on NS/sim/effort or drive commands on NS/sim/drive (setpoints and gains that it
+applies at every physics step, as a real arm's joint drives do: velkin.schemas.sim.DriveCommand).
+  --clock realtime  periods are paced to the wall clock, and the latest command applies. If no
+                    command arrives for --hold-after-s (100 ms), or the latest answers a state
+                    older than that (or than a drive command's valid_s), the arm is held: every
+                    chain joint braked to rest by its motor (against gravity too), and the state
+                    says `held`.
+  --clock lockstep  period n runs only when the command for joint state n has arrived, so that a
                     run is the same whatever the machine's load (the tests use this).
 Queryables: NS/sim/joint_states (the latest state), NS/sim/reset, NS/sim/robot, NS/sim/status.
 """
@@ -17,6 +20,8 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
+from collections.abc import Callable
+from typing import TypeVar
 
 import msgspec
 import zenoh
@@ -52,6 +57,7 @@ from velkin.transport.streams import (
 )
 
 log = logging.getLogger("velkin.sim")
+C = TypeVar("C", msg.EffortCommand, msg.DriveCommand)
 
 
 def describe(model: RobotModel) -> str:
@@ -82,18 +88,8 @@ def run(
         simulator = Simulator(physics, config, lambda state: publisher.put(encode(state)))
         simulator.rt_note = rt_note
 
-        controllers = LiveSources(session, namespace, "controller")  # efforts come from it alone
-
-        def on_effort(sample: zenoh.Sample) -> None:
-            if not controllers.admit(sample_source(sample), simulator.rejected):
-                return
-            try:
-                simulator.on_effort(decode(sample.payload.to_bytes(), msg.EffortCommand))
-            except msgspec.DecodeError as error:
-                simulator.rejected(f"one that does not decode: {error}")
-
         service = Service(session, namespace, "sim")
-        service.keep(session.declare_subscriber(msg.EFFORT.key_in(namespace), on_effort))
+        take_commands(session, namespace, service, simulator)
         service.serve(msg.LATEST_STATE, lambda _: simulator.state)  # one reference read
         service.serve(msg.RESET, simulator.reset)
         service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config, robot_flags))
@@ -108,6 +104,29 @@ def run(
         log.info("simulating, clock %s, period %.4g s", config.clock, config.period_s)
         simulator.run(stop)
         log_stop(simulator.status())
+
+
+def take_commands(
+    session: zenoh.Session, namespace: str, service: Service, simulator: Simulator
+) -> None:
+    """Subscribe the simulator to the live controller's efforts and drive commands."""
+    controllers = LiveSources(session, namespace, "controller")  # commands come from it alone
+
+    def taking(kind: type[C], take: Callable[[C], None]) -> Callable[[zenoh.Sample], None]:
+        def on_command(sample: zenoh.Sample) -> None:
+            if not controllers.admit(sample_source(sample), simulator.rejected):
+                return
+            try:
+                take(decode(sample.payload.to_bytes(), kind))
+            except msgspec.DecodeError as error:
+                simulator.rejected(f"one that does not decode: {error}")
+
+        return on_command
+
+    efforts = taking(msg.EffortCommand, simulator.on_effort)
+    drives = taking(msg.DriveCommand, simulator.on_drive)
+    service.keep(session.declare_subscriber(msg.EFFORT.key_in(namespace), efforts))
+    service.keep(session.declare_subscriber(msg.DRIVE.key_in(namespace), drives))
 
 
 def log_stop(status: msg.SimStatus) -> None:

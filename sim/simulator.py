@@ -4,11 +4,11 @@ watchdog. `sim/service.py` puts it on Zenoh."""
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -18,17 +18,30 @@ from velkin.robot.model import RobotModel
 from velkin.schemas import sim as msg
 from velkin.schemas.sim import JointKind
 from velkin.sim.config import PHYSICS_STEP_S, SimConfig
+from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
 from velkin.sim.physics import Physics
 from velkin.transport.rpc import ServiceError
 
 log = logging.getLogger("velkin.sim")
 
 
+@dataclass(frozen=True)
+class _Latest:
+    """The command in force: its law, the state it answers, when it came (monotonic), and what
+    applies once it is older than valid_s (None: the hold)."""
+
+    law: DriveLaw
+    seq: int
+    arrived_at: float
+    valid_s: float | None
+    fallback: DriveLaw | None
+
+
 class Simulator:
     """The physics, one period at a time, under one lock: efforts, resets and the clock all come
     from different threads (Zenoh callbacks and the realtime loop), and pybullet is not reentrant.
 
-    In lockstep the period runs in the callback that delivers its effort, so that a step costs
+    In lockstep the period runs in the callback that delivers its command, so that a step costs
     no thread hand-over; in realtime a loop on the main thread runs it at each deadline.
     """
 
@@ -41,12 +54,12 @@ class Simulator:
         self.seq = 0
         self.steps = 0
         self.lock = threading.Lock()
-        self._latest_effort: msg.EffortCommand | None = None
-        self._latest_effort_at = -math.inf  # monotonic time it arrived
+        self._latest: _Latest | None = None
         self.effort_commands = 0
+        self.drive_commands = 0
         self.late_periods = 0
         self.holds = 0
-        self.rejected = RateLimitedLog(log, "ignoring effort commands")
+        self.rejected = RateLimitedLog(log, "ignoring effort and drive commands")
         self.lateness_s: deque[float] = deque(maxlen=10_000)
         #: why the process runs at normal priority (None: under SCHED_FIFO); the service says
         self.rt_note: str | None = "not asked for (--rt-priority 0)"
@@ -74,9 +87,8 @@ class Simulator:
         )
 
     def on_effort(self, command: msg.EffortCommand) -> None:
-        """Take an effort command; in lockstep, run the period it answers. An effort for a state
-        not yet published (a wild or forged `seq`) is refused: its age would come out negative and
-        pass every check. So is one whose vectors do not have an entry per chain joint."""
+        """Take an effort command; in lockstep, run the period it answers. Past its valid_s its
+        static_effort applies (where it has one)."""
         model = self.physics.model
         why = model.wrong_length(command.effort, "effort")
         if why is None and command.static_effort is not None:
@@ -84,32 +96,65 @@ class Simulator:
         if why is not None:
             self.rejected(why)
             return
-        with self.lock:
-            if command.seq > self.seq:
-                self.rejected(f"an effort for state {command.seq}, newer than the {self.seq} sent")
-                return
-            self._latest_effort, self._latest_effort_at = command, time.monotonic()
-            self.effort_commands += 1
-            if self.config.clock == "lockstep" and command.seq == self.seq:
-                self._advance(command.effort)
+        static = command.static_effort
+        self._take(
+            command.seq,
+            DriveLaw.constant(command.effort),
+            valid_s=command.valid_s if static is not None else None,
+            fallback=None if static is None else DriveLaw.constant(static),
+        )
 
-    def _usable_effort(self) -> list[float] | None:
-        """The efforts to apply now: the latest command's, its static part once it is older than
-        its valid_s, and none (hold) once it answers a state older than hold_after_s or came
-        longer ago than that. An effort computed for where the arm was long ago is not safe."""
-        command, limit = self._latest_effort, self.config.hold_after_s
-        if command is None or time.monotonic() - self._latest_effort_at > limit:
+    def on_drive(self, command: msg.DriveCommand) -> None:
+        """Take a drive command; in lockstep, run the period it answers. Past its valid_s the
+        arm is held."""
+        model = self.physics.model
+        for field in DRIVE_VECTORS:
+            if (why := model.wrong_length(getattr(command, field), field)) is not None:
+                self.rejected(why)
+                return
+        with self.lock:
+            start_s = self.sim_time_s - (self.seq - command.seq) * self.config.period_s
+        self._take(
+            command.seq, DriveLaw.of(command, start_s), valid_s=command.valid_s, fallback=None
+        )
+
+    def on_command(self, command: msg.EffortCommand | msg.DriveCommand) -> None:
+        """Take either kind of command."""
+        if isinstance(command, msg.DriveCommand):
+            self.on_drive(command)
+        else:
+            self.on_effort(command)
+
+    def _take(
+        self, seq: int, law: DriveLaw, *, valid_s: float | None, fallback: DriveLaw | None
+    ) -> None:
+        """Make a command's law the one in force. A command for a state not yet published (a
+        wild or forged `seq`) is refused: its age would come out negative and pass every check."""
+        with self.lock:
+            if seq > self.seq:
+                self.rejected(f"a command for state {seq}, newer than the {self.seq} sent")
+                return
+            self._latest = _Latest(law, seq, time.monotonic(), valid_s, fallback)
+            if law.needs_state:
+                self.drive_commands += 1
+            else:
+                self.effort_commands += 1
+            if self.config.clock == "lockstep" and seq == self.seq:
+                self._advance(law)
+
+    def _usable_law(self) -> DriveLaw | None:
+        """The law to apply now: the latest command's, its fallback once it is older than its
+        valid_s, and none (hold) once it answers a state older than hold_after_s or came longer
+        ago than that. An effort computed for where the arm was long ago is not safe."""
+        latest, limit = self._latest, self.config.hold_after_s
+        if latest is None or time.monotonic() - latest.arrived_at > limit:
             return None
-        age_s = (self.seq - command.seq) * self.config.period_s
+        age_s = (self.seq - latest.seq) * self.config.period_s
         if age_s > limit:
             return None
-        if (
-            command.valid_s is not None
-            and command.static_effort is not None
-            and age_s > command.valid_s
-        ):
-            return command.static_effort
-        return command.effort
+        if latest.valid_s is not None and age_s > latest.valid_s:
+            return latest.fallback
+        return latest.law
 
     def reset(self, request: msg.ResetRequest) -> msg.ResetReply:
         """Teleport the arm (fields left out keep their values); the state right after."""
@@ -126,24 +171,27 @@ class Simulator:
             self.publish(self.state)
             return msg.ResetReply(state=self.state)
 
-    def _advance(self, effort: list[float] | None) -> None:
-        """Run one period under `effort` (None: hold the arm) and publish the state after it."""
-        if effort is None:
+    def _advance(self, law: DriveLaw | None) -> None:
+        """Run one period under `law` (None: hold the arm) and publish the state after it."""
+        if law is None:
             if not self.physics.holding:
                 self.holds += 1
-                log.warning(
-                    "no effort for %.0f ms: holding the arm", 1e3 * self.config.hold_after_s
-                )
+                log.warning("no usable effort or drive command: holding the arm")
                 self.physics.hold()
         else:
             if self.physics.holding:
-                log.info("efforts are back: releasing the hold")
-            self.physics.apply_effort(effort)
-        self.physics.step(self.config.steps_per_period)
+                log.info("commands are back: releasing the hold")
+            self.physics.apply(law)
+        self.physics.step(self.config.steps_per_period, self.sim_time_s)
         self.steps += self.config.steps_per_period
         self.seq += 1
         self.state = self._measure()
         self.publish(self.state)
+
+    def period(self) -> None:
+        """Run one realtime period under the command in force (or the hold)."""
+        with self.lock:
+            self._advance(self._usable_law())
 
     def run(self, stop: threading.Event) -> None:
         """Publish the first state, then run periods until `stop` is set."""
@@ -164,7 +212,7 @@ class Simulator:
                 self.lateness_s.append(lateness)
                 if lateness > self.config.period_s:
                     self.late_periods += 1
-                self._advance(self._usable_effort())
+            self.period()
             periods += 1
             if lateness > 0.1:  # fell far behind (suspended?): start the schedule afresh
                 started, periods = time.monotonic(), 0
@@ -180,6 +228,7 @@ class Simulator:
                 held=self.state.held,
                 periods=self.steps // self.config.steps_per_period,
                 effort_commands=self.effort_commands,
+                drive_commands=self.drive_commands,
                 late_periods=self.late_periods,
                 jitter_p50_us=float(np.percentile(lateness, 50) * 1e6),
                 jitter_p99_us=float(np.percentile(lateness, 99) * 1e6),

@@ -49,11 +49,11 @@ def test_switching_between_equivalent_commands_is_bumpless() -> None:
         loop.core.set_command("joint_velocity", (0.1, 0.1, 0.0), None)
         loop.run(1.0)
         state = loop.simulator.state
-        before = loop.efforts[-1].effort
+        before = loop.states[-1].effort  # what the last period applied
         equivalent = tool_velocity(state.position, [0.1, 0.1, 0.0])
         loop.core.set_command("end_effector_velocity", tuple(equivalent), None)
         loop.run(0.002)
-        jump = np.abs(np.array(loop.efforts[-2].effort) - before).max()
+        jump = np.abs(np.array(loop.states[-2].effort) - before).max()
         assert jump < 0.05, f"the effort jumped by {jump} N m on a mode switch"
         reference_jump = np.abs(
             np.array(loop.references[-2].joint_velocity) - [0.1, 0.1, 0.0]
@@ -135,4 +135,4 @@ def test_the_original_profile_runs_at_100_hz_and_sags() -> None:
         loop.run(2.0)
         assert len(loop.references) == 200
         assert loop.simulator.state.position[2] < 0.01, "no gravity term: joint 3 falls to its stop"
-        assert loop.efforts[-1].effort[2] == pytest.approx(9.8), "and is held there with 9.8 N"
+        assert loop.states[-1].effort[2] == pytest.approx(9.8), "and is held there with 9.8 N"

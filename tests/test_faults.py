@@ -103,7 +103,8 @@ def test_a_killed_controller_leaves_the_arm_held_and_a_new_one_takes_over(tmp_pa
         stack.start("controller", "controller")
         wait_for_services(session, up.namespace, ["controller"], timeout_s=30)
         collector.wait_for(lambda: not collector.states[-1].held, timeout_s=10)
-        first_new = next(e for e in collector.efforts if e.seq > held[-1].seq)
+        # what the new controller's first command applied (over the period after its state)
+        first_new = next(s for s in collector.states if s.seq > held[-1].seq and not s.held)
         jump = np.abs(np.array(first_new.effort) - holding_effort)
         print(
             "the new controller's first effort differs from the brake's by "
@@ -136,7 +137,7 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
         status = call(session, ns, control.STATUS, control.StatusRequest())
         assert status.state_fresh is False
         collector.collect()
-        efforts_while_gone = len(collector.efforts)
+        efforts_while_gone, states_while_gone = len(collector.efforts), len(collector.states)
         time.sleep(1.0)
         collector.collect()
         assert len(collector.efforts) == efforts_while_gone, (
@@ -148,10 +149,13 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
             lambda: collector.states[-1].seq > 100, timeout_s=30
         )  # a new run from seq 0
         restarted = [s for s in collector.states if s.sim_time_s < 0.2 and s.seq < 200]
-        first_efforts = [e for e in collector.efforts[efforts_while_gone:] if e.seq <= 3]
-        print(f"\nafter the restart the first efforts are {[e.effort for e in first_efforts[:2]]}")
-        assert first_efforts, "the new simulator's first states were answered"
-        assert all(abs(e.effort[2] - 9.81) < 0.5 for e in first_efforts), "gravity, no jump"
+        answers = [e for e in collector.efforts[efforts_while_gone:] if e.seq <= 3]
+        assert answers, "the new simulator's first states were answered"
+        new_run = collector.states[states_while_gone:]
+        applied = [s.effort for s in new_run if 1 <= s.seq <= 4]  # what those answers gave
+        print(f"\nafter the restart the first efforts are {applied[:2]}")
+        assert applied, "the new run's first states were collected"
+        assert all(abs(e[2] - 9.81) < 0.5 for e in applied), "gravity, no jump"
         assert call(session, ns, control.STATUS, control.StatusRequest()).state_fresh is True
         wait_sim_time(collector, 0.8)
         assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "and the command goes on"

@@ -49,13 +49,17 @@ def budget_used(bounds: GainBounds, name: str, gains: Gains, group: tuple[int, .
 
 
 def run_delayed(loop: Loop, seconds: float, delay: int) -> None:
-    """Run `loop` with each effort applied `delay` periods after the state it answers."""
-    pending: list[sim.EffortCommand] = []
+    """Run `loop` with each command applied `delay` periods after the state it answers."""
+    pending: list[sim.EffortCommand | sim.DriveCommand] = []
     for _ in range(round(seconds / loop.simulator.config.period_s)):
         state = loop.simulator.state
         pending.append(loop.core.update(state)[0])
         late = pending[max(len(pending) - 1 - delay, 0)]
-        loop.simulator.on_effort(msgspec.structs.replace(late, seq=state.seq))
+        if isinstance(late, sim.DriveCommand):  # its reference moved on meanwhile, as drives do
+            lag_s = (state.seq - late.seq) * loop.simulator.config.period_s
+            q_ref = [q + v * lag_s for q, v in zip(late.q_ref, late.qd_ref, strict=True)]
+            late = msgspec.structs.replace(late, q_ref=q_ref)
+        loop.simulator.on_command(msgspec.structs.replace(late, seq=state.seq))
 
 
 def test_the_bounds_for_rrbot_and_both_profiles_defaults_inside_them() -> None:
@@ -239,7 +243,9 @@ def test_stop_brings_the_arm_to_rest_whatever_gains_are_in_force(
         loop.run(1.0)
         drift_mm = 1e3 * abs(loop.simulator.state.position[2] - q3)
         lowest = min(s.position[2] for s in loop.states)
-        assert loop.efforts[-1].static_effort is not None, "a realtime simulator can hold it too"
+        last = loop.efforts[-1]
+        assert isinstance(last, sim.DriveCommand), "drive commands"
+        assert min(last.kd) > 0, "a realtime simulator's drives hold it too"
     print(f"\n{change}: |qdot| {speed:.2e} after 1.5 s of stop, then joint 3 moved {drift_mm} mm")
     assert speed < 1e-4
     assert drift_mm < 0.1

@@ -127,6 +127,7 @@ def test_deeply_nested_json_anywhere_stops_no_process_and_no_thread(
     for key, source in [
         (sim.JOINT_STATES.key_in(ns), simulator),  # past the source check: the decoder is hit
         (sim.EFFORT.key_in(ns), controller),
+        (sim.DRIVE.key_in(ns), controller),
         (control.REFERENCE.key_in(ns), controller),
         (f"{ns}/anything/else", None),
     ]:
@@ -143,7 +144,7 @@ def test_deeply_nested_json_anywhere_stops_no_process_and_no_thread(
     assert status.loop.states_rejected >= 1
     assert status.loop.states_rejected + status.loop.states_skipped >= len(POISON)
     assert status.state_fresh is True
-    assert call(session, ns, sim.STATUS, sim.SimStatusRequest()).efforts_rejected >= len(POISON)
+    assert call(session, ns, sim.STATUS, sim.SimStatusRequest()).efforts_rejected >= 2 * len(POISON)
     recorder = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
     time.sleep(1.5)  # the writer batches: what came since the attack is written within a second
     later = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
@@ -194,7 +195,7 @@ def test_garbage_on_the_effort_stream_costs_a_counted_line_a_second(
     ns = up.namespace
     log_path = next(c.log_path for c in stack.children if c.name == "sim")
     assert log_path is not None
-    lines_before = log_path.read_text().count("ignoring effort commands")
+    lines_before = log_path.read_text().count("ignoring effort and drive commands")
     before = call(session, ns, sim.STATUS, sim.SimStatusRequest()).efforts_rejected
     # Blocking, so that the whole flood arrives: the simulator is the one under test, not the link.
     publisher = session.declare_publisher(
@@ -209,7 +210,7 @@ def test_garbage_on_the_effort_stream_costs_a_counted_line_a_second(
         assert time.monotonic() < deadline, "every garbage message counted"
         time.sleep(0.1)
     counted_s = time.monotonic() - started  # the simulator logged within this time
-    lines = log_path.read_text().count("ignoring effort commands") - lines_before
+    lines = log_path.read_text().count("ignoring effort and drive commands") - lines_before
     assert 1 <= lines <= math.ceil(counted_s) + 1, f"{lines} lines for 2000 messages"
 
 

@@ -99,7 +99,7 @@ def test_every_channel_has_its_checked_in_schema(recorded: dict[str, Any]) -> No
     topics = {c.topic: summary.schemas.get(c.schema_id) for c in summary.channels.values()}
     for topic, kind in (
         ("/rrbot/sim/joint_states", sim.JointState),
-        ("/rrbot/sim/effort", sim.EffortCommand),
+        ("/rrbot/sim/drive", sim.DriveCommand),
         ("/rrbot/controller/reference", controller.ControllerReference),
         ("/rrbot/trace/kinematics/inverse_velocity", None),
     ):
@@ -257,7 +257,7 @@ def test_replay_publishes_the_run_again_in_order(
     assert done.wait(10)
     assert seqs == list(range(last + 1))
     counts = load_run(recorded["path"]).counts
-    assert sent == counts["/rrbot/sim/joint_states"] + counts["/rrbot/sim/effort"]  # sim/** only
+    assert sent == counts["/rrbot/sim/joint_states"] + counts["/rrbot/sim/drive"]  # sim/** only
 
 
 def test_replay_refuses_to_drive_a_live_arm(

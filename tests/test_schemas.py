@@ -46,7 +46,12 @@ def test_every_key_is_unique_and_below_its_service() -> None:
     keys = [e.key for e in ENDPOINTS]
     assert len(keys) == len(set(keys))
     assert all(e.key.startswith(f"{e.service}/") for e in ENDPOINTS)
-    assert {t.key for t in TOPICS} == {"sim/joint_states", "sim/effort", "controller/reference"}
+    assert {t.key for t in TOPICS} == {
+        "sim/joint_states",
+        "sim/effort",
+        "sim/drive",
+        "controller/reference",
+    }
 
 
 def test_keys_map_back_to_their_message_classes() -> None:

@@ -12,13 +12,19 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 from velkin.controller.counters import LoopCounters
+from velkin.controller.drive import drive_command, drive_gains, effective_inertia
 from velkin.controller.law import Gains, Vector, vector
 from velkin.controller.profiles import Profile
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
 from velkin.schemas.controller import ControllerReference, Frame, Mode
-from velkin.schemas.sim import EffortCommand, JointState
+from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
+
+Array = NDArray[np.float64]
 
 
 class KinematicsUnavailable(RuntimeError):
@@ -47,7 +53,13 @@ class CoreBase:
     """One control period at a time: the parts every law shares."""
 
     def __init__(
-        self, profile: Profile, model: RobotModel, dynamics: Dynamics, *, effort_valid_s: float
+        self,
+        profile: Profile,
+        model: RobotModel,
+        dynamics: Dynamics,
+        *,
+        effort_valid_s: float,
+        drive_valid_s: float,
     ) -> None:
         self.profile = profile
         self.gains: Gains = profile.gains
@@ -60,6 +72,7 @@ class CoreBase:
         self._effort: Vector = (0.0,) * len(model.joints)
         self._static_effort: Vector | None = None  # gravity at the last state: safe to hold
         self.effort_valid_s = effort_valid_s
+        self.drive_valid_s = drive_valid_s
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
 
@@ -115,8 +128,31 @@ class CoreBase:
         """One control update: reference and effort (stored in _effort), and what they came from."""
         raise NotImplementedError
 
-    def update(self, state: JointState) -> tuple[EffortCommand, ControllerReference | None]:
-        """Efforts for the period that starts at `state`; on a control tick, what they came from."""
+    def velocity_reference(self) -> Array:
+        """The joint velocities the last update asked for (rad/s or m/s)."""
+        raise NotImplementedError
+
+    def velocity_gains(self, inertia: Array) -> Array:
+        """The law's velocity gain per joint (N m s/rad or N s/m), given the joints' effective
+        inertias: what the drives damp the error from the reference with."""
+        raise NotImplementedError
+
+    def _drive(self, state: JointState) -> DriveCommand:
+        """The drive command that gives this period's effort at `state` (controller/drive.py)."""
+        inertia = effective_inertia(self.dynamics.mass_matrix(state.position))
+        return drive_command(
+            state,
+            np.array(self._effort, dtype=np.float64),
+            self.velocity_reference(),
+            drive_gains(self.velocity_gains(inertia), inertia),
+            valid_s=self.drive_valid_s,
+        )
+
+    def update(
+        self, state: JointState
+    ) -> tuple[EffortCommand | DriveCommand, ControllerReference | None]:
+        """The command for the period that starts at `state` (a drive command, or a raw effort
+        where the profile sends those); on a control tick, what it came from."""
         started = time.perf_counter()
         self.statistics.states_received += 1
         if not self._continuous(state) or state.held:
@@ -135,13 +171,17 @@ class CoreBase:
                 state, period_s if last is None else state.sim_time_s - last
             )
             self.last_reference = reference_message
+        command = self._drive(state) if self.profile.drive else self._effort_command(state)
         self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)
+        return command, reference_message
+
+    def _effort_command(self, state: JointState) -> EffortCommand:
+        """This period's raw effort, with the static part a late one falls back to."""
         static = self._static_effort
-        effort = EffortCommand(
+        return EffortCommand(
             seq=state.seq,
             stamp_ns=time.time_ns(),
             effort=list(self._effort),
             static_effort=None if static is None else list(static),
             valid_s=None if static is None else self.effort_valid_s,
         )
-        return effort, reference_message

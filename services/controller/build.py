@@ -46,6 +46,7 @@ def build_core(
     *,
     acceleration_limits: tuple[float, ...] | None = None,
     effort_valid_s: float = ControllerConfig.effort_valid_s,
+    drive_valid_s: float = ControllerConfig.drive_valid_s,
 ) -> CoreBase:
     """The core for the profile's law."""
     accelerations = acceleration_limits_for(profile, model, acceleration_limits)
@@ -56,6 +57,7 @@ def build_core(
             dynamics,
             acceleration_limits=accelerations,
             effort_valid_s=effort_valid_s,
+            drive_valid_s=drive_valid_s,
         )
     return ControllerCore(
         profile,
@@ -64,4 +66,5 @@ def build_core(
         inverse_velocity,
         acceleration_limits=accelerations,
         effort_valid_s=effort_valid_s,
+        drive_valid_s=drive_valid_s,
     )

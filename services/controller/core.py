@@ -14,6 +14,9 @@ import time
 from collections.abc import Callable, Sequence
 from typing import cast
 
+import numpy as np
+from numpy.typing import NDArray
+
 from velkin.controller.base import Command, CoreBase, KinematicsUnavailable
 from velkin.controller.law import PidState, Vector, feedforward_terms, pid_step, vector
 from velkin.controller.limits import (
@@ -34,6 +37,7 @@ from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import JointState
 
+Array = NDArray[np.float64]
 ZERO: Vector = (0.0, 0.0, 0.0)
 #: (q, tool velocity, method) -> joint velocities, through the kinematics service.
 InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
@@ -52,8 +56,15 @@ class ControllerCore(CoreBase):
         *,
         acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,
         effort_valid_s: float = ControllerConfig.effort_valid_s,
+        drive_valid_s: float = ControllerConfig.drive_valid_s,
     ) -> None:
-        super().__init__(profile, kinematics.model, dynamics, effort_valid_s=effort_valid_s)
+        super().__init__(
+            profile,
+            kinematics.model,
+            dynamics,
+            effort_valid_s=effort_valid_s,
+            drive_valid_s=drive_valid_s,
+        )
         self.kinematics = kinematics
         self.inverse_velocity = inverse_velocity
         model = kinematics.model
@@ -71,6 +82,13 @@ class ControllerCore(CoreBase):
     def singular(self) -> bool:
         last = self.last_reference
         return last is not None and last.manipulability < self.limits.slowdown_manipulability
+
+    def velocity_reference(self) -> Array:
+        return np.array(self._reference, dtype=np.float64)
+
+    def velocity_gains(self, inertia: Array) -> Array:  # noqa: ARG002 (its gains are per joint)
+        """The PID's proportional gain on the velocity error, per joint."""
+        return np.array(self.gains.kp, dtype=np.float64)
 
     def _restart_from(self, state: JointState) -> None:
         """Start afresh from a measured state, with nothing to jump from."""

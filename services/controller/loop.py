@@ -1,4 +1,5 @@
-"""The controller's loop on Zenoh: each joint state in, one effort out; a watchdog for silence."""
+"""The controller's loop on Zenoh: each joint state in, one command (a drive command or a raw
+effort) out; a watchdog for silence."""
 
 from __future__ import annotations
 
@@ -14,9 +15,10 @@ from velkin.controller.profiles import ControllerConfig
 from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
 from velkin.schemas.base import decode, encode
-from velkin.schemas.sim import EFFORT, JOINT_STATES, LATEST_STATE, JointState
+from velkin.schemas.sim import DRIVE, EFFORT, JOINT_STATES, LATEST_STATE, DriveCommand, JointState
 from velkin.transport.streams import (
     LiveSources,
+    StreamPublisher,
     declare_stream_publisher,
     reply_source,
     sample_source,
@@ -27,7 +29,7 @@ log = logging.getLogger("velkin.controller")
 
 
 class ControlLoop:
-    """Each joint state in, one effort command out, on a thread of its own.
+    """Each joint state in, one drive or effort command out, on a thread of its own.
 
     The states wait in a Zenoh FIFO channel; the loop takes the newest one and answers it, so that
     a controller that falls behind (a busy machine, a slow link) skips to the present instead of
@@ -48,7 +50,7 @@ class ControlLoop:
         self.fresh = False  # a joint state arrived within stale_after_s
         self.config = config
         self._last: JointState | None = None
-        self._last_effort: bytes | None = None
+        self._last_sent: tuple[StreamPublisher, bytes] | None = None  # the last command
         self._last_arrival = -float("inf")
         self.lock = threading.Lock()  # the loop thread and the watchdog both answer states
         self.skipped = 0
@@ -59,6 +61,7 @@ class ControlLoop:
         self.strangers = RateLimitedLog(log, "ignoring joint states not from the live simulator")
         self.other_robot = RateLimitedLog(log, "ignoring joint states of another chain")
         self.effort_publisher = declare_stream_publisher(session, EFFORT.key_in(namespace))
+        self.drive_publisher = declare_stream_publisher(session, DRIVE.key_in(namespace))
         self.reference_publisher = declare_stream_publisher(
             session, msg.REFERENCE.key_in(namespace)
         )
@@ -116,13 +119,17 @@ class ControlLoop:
         self.fresh = True
         last = self._last
         if last is not None and state.seq == last.seq and state.sim_time_s == last.sim_time_s:
-            if self._last_effort is not None:  # asked again: the simulator may still wait for it
-                self.effort_publisher.put(self._last_effort)
+            if self._last_sent is not None:  # asked again: the simulator may still wait for it
+                publisher, data = self._last_sent
+                publisher.put(data)
             return
         self._last = state
-        effort, reference = self.core.update(state)
-        self._last_effort = encode(effort)
-        self.effort_publisher.put(self._last_effort)
+        command, reference = self.core.update(state)
+        publisher = (
+            self.drive_publisher if isinstance(command, DriveCommand) else self.effort_publisher
+        )
+        self._last_sent = (publisher, encode(command))
+        publisher.put(self._last_sent[1])
         if reference is not None:
             self.reference_publisher.put(encode(reference))
 
@@ -147,8 +154,13 @@ class ControlLoop:
         the subscriber under it fails): it is a daemon, told to stop by `stop` and, at the latest,
         by the session closing under it.
         """
-        if not wait_for_subscribers([self.effort_publisher], self.config.simulator_wait_s):
-            log.warning("no simulator subscribes to %s yet", EFFORT.key_in(self.namespace))
+        publisher, topic = (
+            (self.drive_publisher, DRIVE)
+            if self.core.profile.drive
+            else (self.effort_publisher, EFFORT)
+        )
+        if not wait_for_subscribers([publisher], self.config.simulator_wait_s):
+            log.warning("no simulator subscribes to %s yet", topic.key_in(self.namespace))
         threading.Thread(
             target=self._answer_states, args=(stop,), name="control-loop", daemon=True
         ).start()

@@ -52,6 +52,9 @@ class Profile:
     #: The robot (a velkin.robot.catalog name) whose URDF its per-joint gains were tuned for;
     #: None: gains in 1/s that suit every arm.
     tuned_for: str | None = None
+    #: Send drive commands (setpoints and gains the simulator's drives apply at every physics
+    #: step, controller/drive.py); False: raw efforts, as the original did.
+    drive: bool = True
 
 
 def velkin_profile() -> Profile:
@@ -87,6 +90,7 @@ def original_profile() -> Profile:
         direct_position_pd=True,
         gravity_compensation=False,
         tuned_for="rrbot",
+        drive=False,
     )
 
 
@@ -185,10 +189,12 @@ class ControllerConfig:
     #: None: the profile's (velkin.controller.build.acceleration_limits_for)
     acceleration_limits: tuple[float, ...] | None = None
     effort_valid_s: float = 0.01  # a realtime simulator applies only static_effort after this
+    #: a drive command's valid_s: past it a realtime simulator brakes the arm and holds it
+    drive_valid_s: float = 0.1
     rt_priority: int = 0  # SCHED_FIFO priority of the loop thread (0: normal scheduling)
 
     def __post_init__(self) -> None:
-        for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s"):
+        for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s", "drive_valid_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} = {getattr(self, name)} must be > 0")
         if self.acceleration_limits is not None and not all(

@@ -2,9 +2,11 @@
 
 Each period it reads NS/sim/joint_states, forms a joint-velocity reference from its mode, keeps it
 within the joints' position, velocity and acceleration limits and away from singularities,
-computes efforts and publishes them on NS/sim/effort, with what they came from on
-NS/controller/reference. Commands: NS/controller/{joint_velocity, end_effector_velocity,
-joint_position, stop, mode, gains, status}.
+computes efforts and sends them as drive commands on NS/sim/drive (setpoints and gains that the
+simulator's joint drives apply at every physics step; --profile original sends raw efforts on
+NS/sim/effort, as the original did), with what they came from on NS/controller/reference.
+Commands: NS/controller/{joint_velocity, end_effector_velocity, joint_position, stop, mode,
+gains, status}.
 
 --profile auto (the default) is the profile tuned for the robot's URDF where there is one
 (velkin, on rrbot: PID on velocity error with feed-forward from the URDF, the tool mode through
@@ -87,6 +89,7 @@ def run(
             kinematics,
             acceleration_limits=config.acceleration_limits,
             effort_valid_s=config.effort_valid_s,
+            drive_valid_s=config.drive_valid_s,
         )
         loop = ControlLoop(session, namespace, core, config)
         loop.rt_note = rt_note
@@ -164,8 +167,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--effort-valid-s",
         type=float,
         default=ControllerConfig.effort_valid_s,
-        help="after this long a realtime simulator applies only gravity from an effort "
-        "(default: %(default)s)",
+        help="raw efforts (the original profile): after this long a realtime simulator applies "
+        "only their gravity part (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--drive-valid-s",
+        type=float,
+        default=ControllerConfig.drive_valid_s,
+        help="drive commands (every other profile): the simulator's drives follow the last one "
+        "this long, then brake the arm and hold it (default: %(default)s)",
     )
     parser.add_argument(
         "--kinematics-timeout-s",
@@ -206,6 +216,7 @@ def main(args: argparse.Namespace) -> int:
         if args.acceleration_limits is None
         else tuple(args.acceleration_limits),
         effort_valid_s=args.effort_valid_s,
+        drive_valid_s=args.drive_valid_s,
         rt_priority=args.rt_priority,
     )
     run(config, zenoh_options(args), stop_event_on_signals(), robot=choice)

@@ -60,8 +60,11 @@ class TorqueCore(CoreBase):
         *,
         acceleration_limits: tuple[float, ...],
         effort_valid_s: float,
+        drive_valid_s: float,
     ) -> None:
-        super().__init__(profile, model, dynamics, effort_valid_s=effort_valid_s)
+        super().__init__(
+            profile, model, dynamics, effort_valid_s=effort_valid_s, drive_valid_s=drive_valid_s
+        )
         count = len(model.joints)
         if len(acceleration_limits) != count:
             raise ValueError(
@@ -86,6 +89,13 @@ class TorqueCore(CoreBase):
 
     def singular(self) -> bool:
         return self._singular
+
+    def velocity_reference(self) -> Array:
+        return self._reference
+
+    def velocity_gains(self, inertia: Array) -> Array:
+        """Kv (1/s) times each joint's effective inertia: the law's M(q) Kv, joint by joint."""
+        return np.array(self.gains.kp, dtype=np.float64) * inertia
 
     def _restart_from(self, state: JointState) -> None:
         self._reference = np.array(state.velocity, dtype=np.float64)

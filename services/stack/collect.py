@@ -18,8 +18,8 @@ Progress = Callable[[str], None]
 
 
 class Collector:
-    """Every joint state and controller reference (and effort, if asked) published while it
-    listens, in order.
+    """Every joint state and controller reference (and command to the simulator, if asked)
+    published while it listens, in order.
 
     The samples wait in Zenoh FIFO channels and are taken in batches while waiting, so that
     watching a run costs the run as little as possible.
@@ -28,13 +28,15 @@ class Collector:
     def __init__(self, session: zenoh.Session, namespace: str, *, efforts: bool = False) -> None:
         self.states: list[sim.JointState] = []
         self.references: list[control.ControllerReference] = []
-        self.efforts: list[sim.EffortCommand] = []
+        #: the controller's commands: drive commands, or raw efforts (the original profile)
+        self.efforts: list[sim.EffortCommand | sim.DriveCommand] = []
         streams: list[tuple[str, type[Message], list[Any]]] = [
             (sim.JOINT_STATES.key_in(namespace), sim.JointState, self.states),
             (control.REFERENCE.key_in(namespace), control.ControllerReference, self.references),
         ]
         if efforts:
             streams.append((sim.EFFORT.key_in(namespace), sim.EffortCommand, self.efforts))
+            streams.append((sim.DRIVE.key_in(namespace), sim.DriveCommand, self.efforts))
         self._streams = [
             (session.declare_subscriber(key, zenoh.handlers.FifoChannel(1_000_000)), kind, into)
             for key, kind, into in streams

@@ -18,7 +18,7 @@ from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, default_kinematics
 from velkin.robot.model import RobotModel
 from velkin.schemas.controller import ControllerReference
-from velkin.schemas.sim import EffortCommand, JointState
+from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
@@ -49,7 +49,7 @@ class Loop:
     core: CoreBase
     kinematics: LibraryKinematics
     states: list[JointState] = field(default_factory=list)
-    efforts: list[EffortCommand] = field(default_factory=list)
+    efforts: list[EffortCommand | DriveCommand] = field(default_factory=list)
     references: list[ControllerReference] = field(default_factory=list)
 
     def run(self, seconds: float) -> None:
@@ -59,7 +59,7 @@ class Loop:
             self.efforts.append(effort)
             if reference is not None:
                 self.references.append(reference)
-            self.simulator.on_effort(effort)
+            self.simulator.on_command(effort)
 
 
 @contextmanager

@@ -1,0 +1,71 @@
+"""From a control law's effort to a drive command (velkin.schemas.sim.DriveCommand): the setpoints
+and gains that the joint drives (the simulator) apply at every physics step.
+
+The law's effort e was computed for one measured state (q, qdot). The command carries the law's
+joint-velocity reference r as qd_ref, q_ref = q, gains kp and kd from the dynamics model, and
+
+    tau_ff = e - kd (r - qdot)
+
+so that at the state it was computed for the drives give exactly e: in lockstep a run is the
+law's, to the last bit of the effort. Between commands, or while one is late, the drives go on
+following the reference from the state of each step: q_ref moves on at r, and an arm that falls
+behind or runs ahead is pulled back by kp and kd instead of getting a stale effort.
+
+The gains are the law's own velocity gain per joint (the PID's kp in N m s/rad; the computed-
+torque law's Kv in 1/s times the joint's inertia), with the position gain that makes the joint
+critically damped: kp = kd^2 / (4 m), m the joint's effective inertia at q, 1 / (M(q)^-1)_jj (what
+the joint moves when the others are free). With that inertia the drives' feedback on all joints
+together is no stiffer than kd / m on any one of them (the eigenvalues of M^-1 diag(m) are at most
+the number of joints), so that it stays stable at the 1 ms physics step.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from velkin.schemas.sim import DriveCommand, JointState
+
+Array = NDArray[np.float64]
+#: The largest gain or effort a message carries (velkin.schemas.base.Number, sim.DriveGains).
+LARGEST = 1e6
+
+
+def effective_inertia(mass_matrix: Array) -> Array:
+    """Each joint's inertia with the other joints free: 1 / (M^-1)_jj (kg m^2 or kg)."""
+    inverse = np.linalg.inv(mass_matrix)
+    result: Array = 1.0 / np.diag(inverse)
+    return result
+
+
+def drive_gains(velocity_gain: Array, inertia: Array) -> tuple[Array, Array]:
+    """(kp, kd): kd the velocity gain (N m s/rad or N s/m), kp = kd^2 / (4 m)."""
+    kd = np.clip(velocity_gain, 0.0, LARGEST)
+    kp = np.clip(kd * kd / (4.0 * inertia), 0.0, LARGEST)
+    return kp, kd
+
+
+def drive_command(
+    state: JointState,
+    effort: Array,
+    reference: Array,
+    gains: tuple[Array, Array],
+    *,
+    valid_s: float,
+) -> DriveCommand:
+    """The drive command that gives `effort` at `state` and follows `reference` from there."""
+    kp, kd = gains
+    velocity = np.array(state.velocity, dtype=np.float64)
+    tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST, LARGEST)
+    return DriveCommand(
+        seq=state.seq,
+        stamp_ns=time.time_ns(),
+        q_ref=list(state.position),
+        qd_ref=reference.tolist(),
+        tau_ff=tau_ff.tolist(),
+        kp=kp.tolist(),
+        kd=kd.tolist(),
+        valid_s=valid_s,
+    )

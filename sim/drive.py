@@ -1,0 +1,62 @@
+"""The joint drives' law: what the simulator applies at every physics step, standing for the drives
+of a real arm (velkin.schemas.sim.DriveCommand says the contract). Pure numpy: no pybullet.
+
+A raw effort (EffortCommand) is the same law with no gains: one constant effort, needing no state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from velkin.schemas import sim as msg
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DriveLaw:
+    """effort = tau_ff + kp (q_ref + qd_ref (t - start_s) - q) + kd (qd_ref - qd), per joint."""
+
+    tau_ff: Array
+    kp: Array | None = None  # None: no feedback (a raw effort)
+    kd: Array | None = None
+    q_ref: Array | None = None
+    qd_ref: Array | None = None
+    start_s: float = 0.0  # the simulation time at which q_ref holds
+
+    @classmethod
+    def constant(cls, effort: list[float]) -> DriveLaw:
+        """A raw effort, the same at every step."""
+        return cls(tau_ff=np.array(effort, dtype=np.float64))
+
+    @classmethod
+    def of(cls, command: msg.DriveCommand, start_s: float) -> DriveLaw:
+        """A drive command's law, its reference holding at `start_s` (the time of its state)."""
+        return cls(
+            tau_ff=np.array(command.tau_ff, dtype=np.float64),
+            kp=np.array(command.kp, dtype=np.float64),
+            kd=np.array(command.kd, dtype=np.float64),
+            q_ref=np.array(command.q_ref, dtype=np.float64),
+            qd_ref=np.array(command.qd_ref, dtype=np.float64),
+            start_s=start_s,
+        )
+
+    @property
+    def needs_state(self) -> bool:
+        """Whether the effort depends on the measured state (then it is computed every step)."""
+        return self.kp is not None
+
+    def effort(self, q: Array, qdot: Array, t_s: float) -> Array:
+        """The effort at simulation time t_s and state (q, qdot), before the effort limits."""
+        if self.kp is None or self.kd is None or self.q_ref is None or self.qd_ref is None:
+            return self.tau_ff
+        reference = self.q_ref + self.qd_ref * (t_s - self.start_s)
+        result: Array = self.tau_ff + self.kp * (reference - q) + self.kd * (self.qd_ref - qdot)
+        return result
+
+
+#: A drive command's per-joint vectors.
+DRIVE_VECTORS = ("q_ref", "qd_ref", "tau_ff", "kp", "kd")

@@ -1,0 +1,170 @@
+"""The joint-drive interface (velkin.schemas.sim.DriveCommand): the simulator applies the drives'
+law at every physics step, follows the last reference while commands are late, holds the arm past
+valid_s; the controller's drive commands give exactly the law's effort in lockstep."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import msgspec
+import numpy as np
+import pytest
+
+from velkin.controller.build import build_core
+from velkin.controller.drive import drive_gains, effective_inertia
+from velkin.controller.profiles import (
+    computed_torque_profile,
+    original_profile,
+    sized_for,
+    velkin_profile,
+)
+from velkin.robot.chain_kinematics import ChainKinematics
+from velkin.robot.dynamics import Dynamics
+from velkin.robot.selection import RobotChoice
+from velkin.schemas import sim
+from velkin.sim.config import SimConfig
+from velkin.sim.physics import Physics
+from velkin.sim.simulator import Simulator
+from velkin.stack.local_loop import LibraryKinematics, control_loop
+
+KV_PER_S = 50.0
+
+
+@pytest.mark.parametrize("robot", ["rrbot", "panda"])
+def test_drive_commands_give_the_laws_effort_exactly_in_lockstep(robot: str) -> None:
+    """The same run whether the controller sends drive commands or raw efforts."""
+    model = RobotChoice(robot).model()
+    base = velkin_profile() if robot == "rrbot" else sized_for(computed_torque_profile(), model)
+    runs = []
+    for drive in (True, False):
+        with control_loop(replace(base, drive=drive), model=model) as loop:
+            if robot == "rrbot":
+                loop.core.set_command("end_effector_velocity", (0.0, 0.2, 0.0), None)
+            else:
+                loop.core.set_command(
+                    "end_effector_velocity", (0.05, -0.05, 0.0), None, axes=("vx", "vy", "vz")
+                )
+            loop.run(1.0)
+            kinds = {type(command) for command in loop.efforts}
+            assert kinds == {sim.DriveCommand if drive else sim.EffortCommand}
+            runs.append(np.array([s.position + s.velocity + s.effort for s in loop.states]))
+    difference = float(np.abs(runs[0] - runs[1]).max())
+    print(f"\n{robot}: drive commands against raw efforts, largest difference {difference:.2e}")
+    assert difference < 1e-9
+
+
+def test_the_original_profile_sends_raw_efforts() -> None:
+    with control_loop(original_profile()) as loop:
+        loop.run(0.05)
+        assert all(isinstance(c, sim.EffortCommand) for c in loop.efforts)
+
+
+def panda_simulator() -> tuple[Simulator, Physics, Dynamics]:
+    """The panda's simulator on a realtime clock, its periods run by hand (simulator.period);
+    the wall-clock watchdog out of the way, so that a slow machine cannot trip it."""
+    choice = RobotChoice("panda")
+    model = choice.model()
+    physics, dynamics = Physics(model), Dynamics(model)
+    config = SimConfig(clock="realtime", initial_q=choice.home(), hold_after_s=10.0)
+    return Simulator(physics, config, lambda _: None), physics, dynamics
+
+
+TOOL_VELOCITY = (0.1, -0.1, 0.05)  # m/s
+
+
+@dataclass
+class Gap:
+    """What a gap in the commands did: the tool's largest speed error over it (mm/s), whether
+    the arm was held by its end, and 0.2 s later."""
+
+    error_mm_s: float
+    held_at_end: bool
+    held_later: bool
+    speed_later: float  # the fastest joint, 0.2 s after the gap (rad/s or m/s)
+    holds: int
+
+
+def command_gap(*, drive: bool, gap_s: float) -> Gap:
+    """The panda's tool moving at TOOL_VELOCITY under the computed-torque law for 0.5 s, then no
+    command for gap_s, then 0.2 s more."""
+    simulator, physics, dynamics = panda_simulator()
+    model = physics.model
+    kinematics = ChainKinematics(model)
+    with physics, dynamics:
+        profile = replace(sized_for(computed_torque_profile(), model), drive=drive)
+        core = build_core(profile, model, dynamics, LibraryKinematics())
+        core.set_command("end_effector_velocity", TOOL_VELOCITY, None, axes=("vx", "vy", "vz"))
+        for _ in range(500):
+            command, _ = core.update(simulator.state)
+            simulator.on_command(command)
+            simulator.period()
+        worst = 0.0
+        for _ in range(round(gap_s / simulator.config.period_s)):
+            simulator.period()
+            state = simulator.state
+            jacobian = kinematics.pose_and_jacobian(np.array(state.position))[1]
+            twist = jacobian @ np.array(state.velocity)
+            worst = max(worst, float(np.linalg.norm(twist[:3] - TOOL_VELOCITY)))
+        held_at_end = simulator.state.held
+        for _ in range(200):
+            simulator.period()
+        return Gap(
+            error_mm_s=1e3 * worst,
+            held_at_end=held_at_end,
+            held_later=simulator.state.held,
+            speed_later=float(np.abs(simulator.state.velocity).max()),
+            holds=simulator.status().holds,
+        )
+
+
+def test_a_lost_command_leaves_the_arm_following_the_last_reference_then_held() -> None:
+    """No command for 90 ms mid-motion: the drives go on following the last reference (a raw
+    effort falls back to gravity alone); past valid_s (0.1 s) the arm is brought to rest."""
+    drive, raw = command_gap(drive=True, gap_s=0.09), command_gap(drive=False, gap_s=0.09)
+    print(
+        f"\n90 ms without commands: tool speed error {drive.error_mm_s:.2f} mm/s under the "
+        f"drives, {raw.error_mm_s:.2f} mm/s on the last raw effort"
+    )
+    assert not drive.held_at_end, "within valid_s: no hold"
+    assert drive.error_mm_s < 5.0
+    assert drive.error_mm_s < raw.error_mm_s
+    assert drive.held_later, "past valid_s: held"
+    assert drive.speed_later < 1e-3, "at rest"
+    assert drive.holds == 1
+
+
+def one_command(simulator: Simulator, dynamics: Dynamics) -> sim.DriveCommand:
+    """A drive command holding the simulator's state: gravity fed forward, the gains of the
+    computed-torque law's Kv."""
+    state = simulator.state
+    inertia = effective_inertia(dynamics.mass_matrix(state.position))
+    kp, kd = drive_gains(KV_PER_S * inertia, inertia)
+    return sim.DriveCommand(
+        seq=state.seq,
+        stamp_ns=0,
+        q_ref=list(state.position),
+        qd_ref=[0.0] * len(state.position),
+        tau_ff=list(dynamics.gravity(state.position)),
+        kp=kp.tolist(),
+        kd=kd.tolist(),
+        valid_s=1.0,
+    )
+
+
+def test_drive_efforts_are_clipped_to_the_urdf_limits_and_bad_commands_are_refused() -> None:
+    simulator, physics, dynamics = panda_simulator()
+    with physics, dynamics:
+        command = one_command(simulator, dynamics)
+        wild = replace_fields(command, tau_ff=[1e5] * 7)
+        simulator.on_drive(wild)
+        simulator.period()
+        assert simulator.state.effort == pytest.approx(physics.model.effort_limits)
+        assert simulator.status().efforts_rejected == 0
+        simulator.on_drive(replace_fields(command, kd=[1.0] * 6))
+        simulator.on_drive(replace_fields(command, seq=simulator.state.seq + 5))
+        assert simulator.status().efforts_rejected == 2
+        assert simulator.status().drive_commands == 1, "neither replaced the command in force"
+
+
+def replace_fields(command: sim.DriveCommand, **changes: object) -> sim.DriveCommand:
+    return msgspec.structs.replace(command, **changes)
