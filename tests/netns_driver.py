@@ -46,7 +46,9 @@ def renew_commands(session: Any, namespace: str, stop: threading.Event) -> None:
 
 
 def phase_report(
-    states: list[sim.JointState], efforts: list[sim.EffortCommand], start_q3: float
+    states: list[sim.JointState],
+    efforts: list[sim.EffortCommand | sim.DriveCommand],
+    start_q3: float,
 ) -> dict[str, Any]:
     if not states:
         return {"states": 0}
