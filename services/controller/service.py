@@ -171,6 +171,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "only their gravity part (default: %(default)s)",
     )
     parser.add_argument(
+        "--raw-efforts",
+        action="store_true",
+        help="send raw efforts on NS/sim/effort instead of drive commands, as the original "
+        "profile always does (to compare the two)",
+    )
+    parser.add_argument(
         "--drive-valid-s",
         type=float,
         default=ControllerConfig.drive_valid_s,
@@ -203,6 +209,7 @@ def profile_from_args(args: argparse.Namespace, model: RobotModel) -> Profile:
         gains=gains,
         rate_hz=args.rate_hz or profile.rate_hz,
         feedforward=profile.feedforward and not args.no_feedforward,
+        drive=profile.drive and not args.raw_efforts,
     )
 
 

@@ -49,6 +49,7 @@ class UpConfig:
     profile: str = DEFAULT_PROFILE
     period_s: float = SimConfig.period_s
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
+    controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
     log_dir: Path | None = None
     record: Path | None = None  # also run a recorder writing here
     rrd: Path | None = None  # also run a viewer saving here
@@ -115,7 +116,15 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             "sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s), *robot, *rt
         )
         stack.start("kinematics", "kinematics", *robot, *rt)  # on the tool mode's path
-        stack.start("controller", "controller", "--profile", config.profile, *robot, *rt)
+        stack.start(
+            "controller",
+            "controller",
+            "--profile",
+            config.profile,
+            *robot,
+            *rt,
+            *config.controller_arguments,
+        )
         stack.wait_ready(session, list(SERVICES))
 
 
