@@ -54,13 +54,16 @@ def phase_report(
         return {"states": 0}
     q = np.array([s.position for s in states])
     qdot = np.array([s.velocity for s in states])
-    speed = np.linalg.norm(K.forward_velocity(q, qdot)[:, :3], axis=1)
+    velocity = K.forward_velocity(q, qdot)[:, :3]
+    speed = np.linalg.norm(velocity, axis=1)
+    error = np.linalg.norm(velocity - [0.0, -SPEED, 0.0], axis=1)
     seqs = np.array([s.seq for s in states])
     return {
         "states": len(states),
         "efforts_seen": len(efforts),
         "held_fraction": float(np.mean([s.held for s in states])),
         "max_tool_speed_m_s": float(speed.max()),
+        "rms_error_mm_s": float(1e3 * np.sqrt(np.mean(error**2))),
         "final_tool_speed_m_s": float(speed[-1]),
         "max_speed_ratio": float(np.max(np.abs(qdot) / np.array(K.model.velocity_limits))),
         "joint3_max_drop_mm": float(1e3 * (start_q3 - q[:, 2].min())),

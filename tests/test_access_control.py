@@ -150,7 +150,7 @@ def test_an_operator_commands_and_resets(secured: dict[str, ZenohOptions]) -> No
         call(session, "rrbot", control.STOP, control.StopRequest())
 
 
-def test_an_operator_cannot_publish_raw_efforts_or_joint_states(
+def test_an_operator_cannot_publish_drive_commands_efforts_or_joint_states(
     secured: dict[str, ZenohOptions],
 ) -> None:
     """Operators command through the controller's queryables; the actuation streams come only
@@ -160,9 +160,11 @@ def test_an_operator_cannot_publish_raw_efforts_or_joint_states(
         before = call(session, "rrbot", sim.STATUS, sim.SimStatusRequest())
         rejected = call(session, "rrbot", control.STATUS, control.StatusRequest()).loop
         efforts = session.declare_publisher(sim.EFFORT.key_in("rrbot"))
+        drives = session.declare_publisher(sim.DRIVE.key_in("rrbot"))
         states = session.declare_publisher(sim.JOINT_STATES.key_in("rrbot"))
         for _ in range(50):
             efforts.put(b"not even an effort")
+            drives.put(b"not even a drive command")
             states.put(b"not even a state")
         time.sleep(1.0)
         after = call(session, "rrbot", sim.STATUS, sim.SimStatusRequest())

@@ -29,7 +29,7 @@ from velkin.transport.rpc import NoReply, call, wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import declare_stream_publisher, wait_for_subscribers
 
-STREAMS = ("/rrbot/sim/joint_states", "/rrbot/sim/effort", "/rrbot/controller/reference")
+STREAMS = ("/rrbot/sim/joint_states", "/rrbot/sim/drive", "/rrbot/controller/reference")
 #: Past Zenoh's default lease (10 s): a recorder that announced it lost its links under the
 #: freeze and then never got the simulator's joint states again (2 runs in 3); the recorder's own
 #: 60 s lease keeps them.
