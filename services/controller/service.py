@@ -136,6 +136,30 @@ def _add_gain_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
+    """What the controller sends the simulator, and how long each command holds."""
+    parser.add_argument(
+        "--effort-valid-s",
+        type=float,
+        default=ControllerConfig.effort_valid_s,
+        help="raw efforts (the original profile): after this long a realtime simulator applies "
+        "only their gravity part (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--raw-efforts",
+        action="store_true",
+        help="send raw efforts on NS/sim/effort instead of drive commands, as the original "
+        "profile always does (to compare the two)",
+    )
+    parser.add_argument(
+        "--drive-valid-s",
+        type=float,
+        default=ControllerConfig.drive_valid_s,
+        help="drive commands (every other profile): the simulator's drives follow the last one "
+        "this long, then brake the arm and hold it (default: %(default)s)",
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
     parser.add_argument(
@@ -163,26 +187,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "joint (default: the profile's, 4,8,8 for velkin on rrbot, 10 per joint for "
         "computed_torque)",
     )
-    parser.add_argument(
-        "--effort-valid-s",
-        type=float,
-        default=ControllerConfig.effort_valid_s,
-        help="raw efforts (the original profile): after this long a realtime simulator applies "
-        "only their gravity part (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--raw-efforts",
-        action="store_true",
-        help="send raw efforts on NS/sim/effort instead of drive commands, as the original "
-        "profile always does (to compare the two)",
-    )
-    parser.add_argument(
-        "--drive-valid-s",
-        type=float,
-        default=ControllerConfig.drive_valid_s,
-        help="drive commands (every other profile): the simulator's drives follow the last one "
-        "this long, then brake the arm and hold it (default: %(default)s)",
-    )
+    _add_command_arguments(parser)
     parser.add_argument(
         "--kinematics-timeout-s",
         type=float,
