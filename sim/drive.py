@@ -33,7 +33,7 @@ class DriveLaw:
         return cls(tau_ff=np.array(effort, dtype=np.float64))
 
     @classmethod
-    def of(cls, command: msg.DriveCommand, start_s: float) -> DriveLaw:
+    def of(cls, command: msg.DriveCommand, start_s: float = 0.0) -> DriveLaw:
         """A drive command's law, its reference holding at `start_s` (the time of its state)."""
         return cls(
             tau_ff=np.array(command.tau_ff, dtype=np.float64),

@@ -8,7 +8,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import cast
 
 import numpy as np
@@ -112,11 +112,7 @@ class Simulator:
             if (why := model.wrong_length(getattr(command, field), field)) is not None:
                 self.rejected(why)
                 return
-        with self.lock:
-            start_s = self.sim_time_s - (self.seq - command.seq) * self.config.period_s
-        self._take(
-            command.seq, DriveLaw.of(command, start_s), valid_s=command.valid_s, fallback=None
-        )
+        self._take(command.seq, DriveLaw.of(command), valid_s=command.valid_s, fallback=None)
 
     def on_command(self, command: msg.EffortCommand | msg.DriveCommand) -> None:
         """Take either kind of command."""
@@ -128,12 +124,14 @@ class Simulator:
     def _take(
         self, seq: int, law: DriveLaw, *, valid_s: float | None, fallback: DriveLaw | None
     ) -> None:
-        """Make a command's law the one in force. A command for a state not yet published (a
-        wild or forged `seq`) is refused: its age would come out negative and pass every check."""
+        """Make a command's law the one in force, its reference holding at the time of state
+        `seq`. A command for a state not yet published (a wild or forged `seq`) is refused: its
+        age would come out negative and pass every check."""
         with self.lock:
             if seq > self.seq:
                 self.rejected(f"a command for state {seq}, newer than the {self.seq} sent")
                 return
+            law = replace(law, start_s=self.sim_time_s - (self.seq - seq) * self.config.period_s)
             self._latest = _Latest(law, seq, time.monotonic(), valid_s, fallback)
             if law.needs_state:
                 self.drive_commands += 1

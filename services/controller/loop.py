@@ -15,10 +15,9 @@ from velkin.controller.profiles import ControllerConfig
 from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
 from velkin.schemas.base import decode, encode
-from velkin.schemas.sim import DRIVE, EFFORT, JOINT_STATES, LATEST_STATE, DriveCommand, JointState
+from velkin.schemas.sim import DRIVE, EFFORT, JOINT_STATES, LATEST_STATE, JointState
 from velkin.transport.streams import (
     LiveSources,
-    StreamPublisher,
     declare_stream_publisher,
     reply_source,
     sample_source,
@@ -50,7 +49,7 @@ class ControlLoop:
         self.fresh = False  # a joint state arrived within stale_after_s
         self.config = config
         self._last: JointState | None = None
-        self._last_sent: tuple[StreamPublisher, bytes] | None = None  # the last command
+        self._last_command: bytes | None = None
         self._last_arrival = -float("inf")
         self.lock = threading.Lock()  # the loop thread and the watchdog both answer states
         self.skipped = 0
@@ -60,8 +59,11 @@ class ControlLoop:
         self.undecodable = RateLimitedLog(log, "ignoring joint states that do not decode")
         self.strangers = RateLimitedLog(log, "ignoring joint states not from the live simulator")
         self.other_robot = RateLimitedLog(log, "ignoring joint states of another chain")
-        self.effort_publisher = declare_stream_publisher(session, EFFORT.key_in(namespace))
-        self.drive_publisher = declare_stream_publisher(session, DRIVE.key_in(namespace))
+        #: drive commands, or raw efforts where the profile sends those (core.update's choice)
+        self.command_topic = DRIVE if core.profile.drive else EFFORT
+        self.command_publisher = declare_stream_publisher(
+            session, self.command_topic.key_in(namespace)
+        )
         self.reference_publisher = declare_stream_publisher(
             session, msg.REFERENCE.key_in(namespace)
         )
@@ -119,17 +121,13 @@ class ControlLoop:
         self.fresh = True
         last = self._last
         if last is not None and state.seq == last.seq and state.sim_time_s == last.sim_time_s:
-            if self._last_sent is not None:  # asked again: the simulator may still wait for it
-                publisher, data = self._last_sent
-                publisher.put(data)
+            if self._last_command is not None:  # asked again: the simulator may still wait
+                self.command_publisher.put(self._last_command)
             return
         self._last = state
         command, reference = self.core.update(state)
-        publisher = (
-            self.drive_publisher if isinstance(command, DriveCommand) else self.effort_publisher
-        )
-        self._last_sent = (publisher, encode(command))
-        publisher.put(self._last_sent[1])
+        self._last_command = encode(command)
+        self.command_publisher.put(self._last_command)
         if reference is not None:
             self.reference_publisher.put(encode(reference))
 
@@ -154,13 +152,10 @@ class ControlLoop:
         the subscriber under it fails): it is a daemon, told to stop by `stop` and, at the latest,
         by the session closing under it.
         """
-        publisher, topic = (
-            (self.drive_publisher, DRIVE)
-            if self.core.profile.drive
-            else (self.effort_publisher, EFFORT)
-        )
-        if not wait_for_subscribers([publisher], self.config.simulator_wait_s):
-            log.warning("no simulator subscribes to %s yet", topic.key_in(self.namespace))
+        if not wait_for_subscribers([self.command_publisher], self.config.simulator_wait_s):
+            log.warning(
+                "no simulator subscribes to %s yet", self.command_topic.key_in(self.namespace)
+            )
         threading.Thread(
             target=self._answer_states, args=(stop,), name="control-loop", daemon=True
         ).start()
