@@ -4,7 +4,7 @@
     python tests/netns_driver.py faults --connect tcp/127.0.0.1:7447 --plan PLAN.json
 
 `task3` runs the original's Task 3 across the hosts. `faults` keeps the tool moving at vy = -0.05
-m/s (commands renewed every 0.1 s with timeout_s = 0.3) through the phases of the plan, each a
+m/s (commands renewed every 0.1 s with timeout_s = 1.0) through the phases of the plan, each a
 list of shell commands that change the links, then a duration; it reports what the arm did in
 each phase.
 """
@@ -36,8 +36,13 @@ SPEED = 0.05  # toward -y: far from both singularities for the whole run
 
 
 def renew_commands(session: Any, namespace: str, stop: threading.Event) -> None:
-    """The operator: the same command again every 0.1 s, each good for 0.3 s."""
-    command = control.EndEffectorVelocityCommand(vx=0.0, vy=-SPEED, vz=0.0, timeout_s=0.3)
+    """The operator: the same command again every 0.1 s, each good for 1 s.
+
+    The commands are reliable queries: over a lossy link TCP retransmits them, at the earliest
+    after its 200 ms minimum timeout and then backing off. Good for 0.3 s, they ran out behind
+    retransmissions and stopped the tool now and then (RMS 6 mm/s at 10 % loss against 0.02 with
+    1 s), which measured the operator's dead-man, not the control loop."""
+    command = control.EndEffectorVelocityCommand(vx=0.0, vy=-SPEED, vz=0.0, timeout_s=1.0)
     while not stop.wait(0.1):
         try:
             call(session, namespace, control.END_EFFECTOR_VELOCITY, command, timeout_s=0.2)

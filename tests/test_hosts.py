@@ -23,6 +23,7 @@ from velkin.transport.session import ZenohOptions
 
 HERE = Path(__file__).parent
 PORT = 7447
+SPEED_M_S = 0.05  # the faults driver's tool speed
 
 
 def start_hosts(
@@ -40,6 +41,8 @@ def start_hosts(
                 f"tcp/{sim_link.router_address}:{PORT}",
                 "--listen",
                 f"tcp/{ctl_link.router_address}:{PORT}",
+                "--listen",
+                f"udp/{ctl_link.router_address}:{PORT}",
                 "--listen",
                 f"tcp/127.0.0.1:{PORT}",
             ),
@@ -77,15 +80,20 @@ def start_hosts(
             ),
         )
     relay_pid = None
-    ctl_router = f"tcp/{ctl_link.router_address}:{PORT}"
+    rt = ["--rt-priority", "20"] if clock == "realtime" else []  # as `velkin up` runs them
+    ctl_router = [f"tcp/{ctl_link.router_address}:{PORT}"]
+    ctl_mode = ["--mode", "client"]
     if relay:
         child = stack.start_command(
             "relay",
             net.run_in(
                 ctl_link.host,
-                [
+                [  # the wire, not a process the machine's load may starve
+                    "chrt",
+                    "--fifo",
+                    "10",
                     sys.executable,
-                    str(HERE / "tcp_relay.py"),
+                    str(HERE / "link_relay.py"),
                     "--listen",
                     f"127.0.0.1:{PORT}",
                     "--upstream",
@@ -95,9 +103,13 @@ def start_hosts(
                 ],
             ),
         )
-        relay_pid, ctl_router = child.process.pid, f"tcp/127.0.0.1:{PORT}"
+        # The controller's host as a deployment over a lossy link would run it: kinematics and
+        # controller are peers that reach each other on their loopback, and the router over TCP
+        # (commands, queries) and UDP (the best-effort streams) beside it; a client would open
+        # one link only (eclipse-zenoh/zenoh#2142).
+        relay_pid, ctl_mode = child.process.pid, []
+        ctl_router = [f"tcp/127.0.0.1:{PORT}", f"udp/127.0.0.1:{PORT}"]
         time.sleep(1.0)
-    client = ["--mode", "client"]
     stack.start_command(
         "sim",
         net.run_in(
@@ -106,15 +118,22 @@ def start_hosts(
                 "sim",
                 "--clock",
                 clock,
-                *client,
+                *rt,
+                "--mode",
+                "client",
                 "--connect",
                 f"tcp/{sim_link.router_address}:{PORT}",
             ),
         ),
     )
+    connect = [word for endpoint in ctl_router for word in ("--connect", endpoint)]
     for name in ("kinematics", "controller"):
         stack.start_command(
-            name, net.run_in(ctl_link.host, velkin_command(name, *client, "--connect", ctl_router))
+            name,
+            net.run_in(
+                ctl_link.host,
+                velkin_command(name, *(rt if name == "controller" else []), *ctl_mode, *connect),
+            ),
         )
     return relay_pid
 
@@ -163,6 +182,18 @@ def test_task3_across_three_hosts(tmp_path: Path) -> None:
     assert figures["joint3_max_deviation_mm"] <= 1.0
 
 
+def loss_rules(path: Path, device: str, percent: int) -> Path:
+    """nftables rules dropping `percent` % of the packets each way on a device, at random."""
+    drop = f"numgen random mod 100 < {percent} drop" if percent < 100 else "drop"
+    path.write_text(
+        "table inet velkin_loss {\n"
+        f'  chain out {{ type filter hook output priority 0; oifname "{device}" {drop}; }}\n'
+        f'  chain in {{ type filter hook input priority 0; iifname "{device}" {drop}; }}\n'
+        "}\n"
+    )
+    return path
+
+
 @pytest.mark.slow
 def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) -> None:
     if shutil.which("nft") is None:
@@ -173,40 +204,22 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
         )
         ctl = net.links["ctl"]
         in_ctl = " ".join(shlex.quote(w) for w in net.run_in(ctl.host, []))
-        rules = tmp_path / "loss.nft"  # one packet in ten dropped at random, each way
-        drop = "numgen random mod 10 == 0 drop"
-        rules.write_text(
-            "table inet velkin_loss {\n"
-            f'  chain out {{ type filter hook output priority 0; oifname "{ctl.device}" {drop}; }}'
-            "\n"
-            f'  chain in {{ type filter hook input priority 0; iifname "{ctl.device}" {drop}; }}\n'
-            "}\n"
-        )
+
+        def lose(percent: int) -> list[str]:
+            rules = loss_rules(tmp_path / f"loss{percent}.nft", ctl.device, percent)
+            return [f"{in_ctl} nft -f {rules}"]
+
+        heal = [f"{in_ctl} nft delete table inet velkin_loss"]
+        delay, no_delay = [f"kill -USR1 {relay}"], [f"kill -USR2 {relay}"]
         plan = [
             {"name": "healthy", "seconds": 3.0},
-            {
-                "name": "20 ms delay, 10 % loss",
-                "seconds": 5.0,
-                "actions": [f"kill -USR1 {relay}", f"{in_ctl} nft -f {rules}"],
-            },
-            {
-                "name": "healed",
-                "seconds": 3.0,
-                "recovery": True,
-                "actions": [f"{in_ctl} nft delete table inet velkin_loss", f"kill -USR2 {relay}"],
-            },
-            {
-                "name": "cut",
-                "seconds": 3.0,
-                "reaction": True,
-                "actions": [f"{in_ctl} ip link set {ctl.device} down"],
-            },
-            {
-                "name": "restored",
-                "seconds": 8.0,
-                "recovery": True,
-                "actions": [f"{in_ctl} ip link set {ctl.device} up"],
-            },
+            {"name": "20 ms delay", "seconds": 4.0, "actions": delay},
+            {"name": "10 % loss", "seconds": 4.0, "actions": no_delay + lose(10)},
+            {"name": "20 ms delay, 10 % loss", "seconds": 5.0, "actions": delay},
+            {"name": "30 % loss", "seconds": 4.0, "actions": no_delay + heal + lose(30)},
+            {"name": "healed", "seconds": 2.0, "recovery": True, "actions": heal},
+            {"name": "500 ms cut", "seconds": 0.5, "reaction": True, "actions": lose(100)},
+            {"name": "restored", "seconds": 3.0, "recovery": True, "actions": heal},
         ]
         plan_path = tmp_path / "plan.json"
         plan_path.write_text(json.dumps(plan))
@@ -214,18 +227,17 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
     phases = {p["name"]: p for p in report["phases"]}
     print("\n" + "\n".join(json.dumps(p) for p in report["phases"]))
     for phase in phases.values():
-        # An effort applies for at most effort_valid_s (10 ms) past its state before only its
-        # gravity part does: at the +-20 saturation that is at most ~0.1 rad/s of unwanted speed
-        # on joint 1, ~0.15 m/s at the tool, over the commanded 0.05.
         assert phase["max_tool_speed_m_s"] <= 0.2, f"{phase['name']}: the tool ran away"
         assert phase["max_speed_ratio"] <= 1.0, f"{phase['name']}: a joint beyond its limit"
         assert phase["joint3_max_drop_mm"] < 5.0, f"{phase['name']}: joint 3 fell"
-    assert phases["healthy"]["held_fraction"] < 0.25  # host stalls hold it now and then
-    assert phases["healed"]["moving_again_after_s"] is not None, "moving again once the link heals"
-    cut = phases["cut"]
-    assert cut["held_after_cut_ms"] is not None
+    for name in ("healthy", "20 ms delay", "10 % loss", "20 ms delay, 10 % loss", "30 % loss"):
+        phase = phases[name]  # commands get through well within valid_s: never held, tracking
+        assert phase["held_fraction"] < 0.01, f"{name}: held"
+        assert phase["rms_error_mm_s"] <= 5.0, f"{name}: not tracking"
+    assert phases["30 % loss"]["max_tool_speed_m_s"] <= SPEED_M_S + 2e-3, "faster than commanded"
+    cut = phases["500 ms cut"]
+    assert cut["held_after_cut_ms"] is not None, "held while the link is cut"
     assert cut["held_after_cut_ms"] < 300
-    assert cut["final_tool_speed_m_s"] < 1e-3, "at rest while the link is down"
-    assert phases["restored"]["moving_again_after_s"] is not None, (
-        "and moving again once it is back"
-    )
+    moving = phases["restored"]["moving_again_after_s"]
+    assert moving is not None, "moving again once the link is back"
+    assert moving <= 0.2

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +19,8 @@ from typing import Literal, cast, get_args
 import zenoh
 
 from velkin.schemas.base import DEFAULT_NAMESPACE, MAX_MESSAGE_BYTES
+
+log = logging.getLogger("velkin.transport")
 
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
@@ -82,6 +85,7 @@ class ZenohOptions:
             config.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
         self._secure(config)
         _limit_message_size(config)
+        _allow_a_udp_link_beside(config, mode)
         # Zenoh's largest transmit queue (16 batches, of 2 by default) for the priority velkin's
         # samples go at: the streams are express (a batch a message) and drop on a full queue;
         # with 2, a recorder that was a client of the router lost runs of joint states in most
@@ -131,6 +135,29 @@ def _limit_message_size(config: zenoh.Config) -> None:
     configured = json.loads(config.get_json(key) or "null")
     if not isinstance(configured, int) or configured > MAX_MESSAGE_BYTES:
         config.insert_json5(key, str(MAX_MESSAGE_BYTES))
+
+
+def _endpoints(config: zenoh.Config, key: str) -> list[str]:
+    value = json.loads(config.get_json(key) or "[]")
+    return [str(e) for e in value] if isinstance(value, list) else []
+
+
+def _allow_a_udp_link_beside(config: zenoh.Config, mode: ZenohMode) -> None:
+    """Two links to a peer where the endpoints mix UDP with TCP (or another reliable protocol),
+    e.g. `--connect tcp/R:7447 --connect udp/R:7447`: Zenoh then sends the best-effort streams over
+    the UDP link, where a lost datagram costs one sample, and the reliable commands and queries
+    over the TCP one. With Zenoh's default of one link, all of it takes the first endpoint."""
+    endpoints = _endpoints(config, "listen/endpoints") + _endpoints(config, "connect/endpoints")
+    protocols = {endpoint.split("/", 1)[0] for endpoint in endpoints}
+    if "udp" not in protocols or len(protocols) < 2:
+        return
+    if json.loads(config.get_json("transport/unicast/max_links") or "1") == 1:
+        config.insert_json5("transport/unicast/max_links", "2")
+    if mode == "client":
+        log.warning(
+            "a client opens one link only (eclipse-zenoh/zenoh#2142): run as a peer for the "
+            "streams to take UDP beside TCP"
+        )
 
 
 def _read(path: Path, what: str) -> str:

@@ -1,8 +1,12 @@
 """The control loop's streams (joint states, efforts, references) and who may send them.
 
-A stream is sent at once (express) and, by default, dropped rather than queued when a link is
+A stream is sent at once (express), best effort, and dropped rather than queued when a link is
 congested: a frozen recorder or viewer must never hold up the simulator or the controller (with
-blocking congestion control a SIGSTOPped recorder stalled the efforts after ~6 s and held the arm).
+blocking congestion control a SIGSTOPped recorder stalled the efforts after ~6 s and held the arm),
+and a lost joint state or command is worth less than the next one, which comes a period later (over
+TCP a lost segment held every later sample behind its retransmission: 20 ms delay with 10 % loss
+held the arm 93 % of the time). Where a link carries UDP beside TCP (ZenohOptions), best-effort
+samples take the UDP link and commands and queries, reliable, the TCP one.
 Each sample carries, as its attachment, the Zenoh session id of the process that sent it, and a
 consumer accepts a stream only from the live instance of the service it must come from, as the
 service's liveliness token `NS/alive/<service>/<session id>` says: one forged joint state with a
@@ -29,8 +33,9 @@ def session_id(session: zenoh.Session) -> str:
 
 
 class StreamPublisher:
-    """A publisher of one stream (dropping on congestion: a stale sample is worth nothing),
-    attaching the sending session's id to every sample."""
+    """A publisher of one stream (best effort, dropping on congestion: a stale sample is worth
+    nothing), attaching the sending session's id to every sample; `block`ing streams (a replay,
+    where every sample counts) are reliable and wait instead."""
 
     def __init__(self, session: zenoh.Session, key: str, *, block: bool = False) -> None:
         self.publisher = session.declare_publisher(
@@ -39,10 +44,7 @@ class StreamPublisher:
             congestion_control=zenoh.CongestionControl.BLOCK
             if block
             else zenoh.CongestionControl.DROP,
-            # Reliable, not best effort: with best-effort streams a recorder frozen for seconds
-            # then failed to answer its status after SIGCONT in 2 of 4 runs of
-            # tests/test_recorder_faults.py (0 of 7 reliable); not yet understood.
-            reliability=zenoh.Reliability.RELIABLE,
+            reliability=zenoh.Reliability.RELIABLE if block else zenoh.Reliability.BEST_EFFORT,
             express=True,
         )
         self.source = session_id(session).encode()

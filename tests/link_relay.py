@@ -1,8 +1,10 @@
-"""A TCP relay that can delay what it forwards: the 20 ms of a slow link, where netem is missing.
+"""A relay that can delay what it forwards, TCP and UDP: the 20 ms of a slow link, where netem is
+missing (this machine's kernel has no sch_netem).
 
-    python tests/tcp_relay.py --listen 127.0.0.1:7447 --upstream 10.77.2.1:7447 --delay-ms 20
+    python tests/link_relay.py --listen 127.0.0.1:7447 --upstream 10.77.2.1:7447 --delay-ms 20
 
-It forwards each direction of each connection in order, every chunk held for --delay-ms once
+It forwards each direction of each TCP connection in order, and each UDP datagram (one upstream
+socket per client address, as a NAT does), every chunk or datagram held for --delay-ms once
 SIGUSR1 has switched the delay on (SIGUSR2 switches it off). It prints "ready" when listening.
 """
 
@@ -12,6 +14,7 @@ import argparse
 import asyncio
 import signal
 import time
+from collections.abc import Callable
 
 
 class Relay:
@@ -58,6 +61,59 @@ class Relay:
         )
 
 
+class Datagrams(asyncio.DatagramProtocol):
+    """One end of the UDP relay: hands each datagram it receives to `forward`."""
+
+    def __init__(self, forward: Callable[[bytes, tuple[str, int]], None]) -> None:
+        self.forward = forward
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        self.forward(data, addr)
+
+
+class UdpRelay:
+    """Datagrams from each client to the upstream through a socket of its own, and back."""
+
+    def __init__(self, relay: Relay, loop: asyncio.AbstractEventLoop) -> None:
+        self.relay, self.loop = relay, loop
+        self.listener: asyncio.DatagramTransport | None = None
+        self.upstreams: dict[tuple[str, int], asyncio.DatagramTransport] = {}
+        self.opening: dict[tuple[str, int], list[bytes]] = {}
+
+    def later(self, send: Callable[[], None]) -> None:
+        if self.relay.delaying:
+            self.loop.call_later(self.relay.delay_s, send)
+        else:
+            send()
+
+    def from_client(self, data: bytes, client: tuple[str, int]) -> None:
+        if (upstream := self.upstreams.get(client)) is not None:
+            self.later(lambda: upstream.sendto(data))
+        elif client in self.opening:
+            self.opening[client].append(data)
+        else:
+            self.opening[client] = [data]
+            self.loop.create_task(self.open(client))
+
+    async def open(self, client: tuple[str, int]) -> None:
+        def back(data: bytes, _: tuple[str, int]) -> None:
+            listener = self.listener
+            if listener is not None:
+                self.later(lambda: listener.sendto(data, client))
+
+        upstream, _ = await self.loop.create_datagram_endpoint(
+            lambda: Datagrams(back), remote_addr=self.relay.upstream
+        )
+        self.upstreams[client] = upstream
+        for data in self.opening.pop(client):
+            self.later(lambda data=data: upstream.sendto(data))  # type: ignore[misc]
+
+    async def start(self, address: tuple[str, int]) -> None:
+        self.listener, _ = await self.loop.create_datagram_endpoint(
+            lambda: Datagrams(self.from_client), local_addr=address
+        )
+
+
 async def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--listen", required=True)
@@ -74,6 +130,7 @@ async def main() -> None:
     for signum in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(signum, stopped.set)
     server = await asyncio.start_server(relay.serve, host, int(port))
+    await UdpRelay(relay, loop).start((host, int(port)))
     print("ready", flush=True)
     async with server:
         await stopped.wait()
