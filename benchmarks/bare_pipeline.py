@@ -4,9 +4,9 @@ baseline of benchmarks/control_loop.py.
     python benchmarks/bare_pipeline.py sim|controller|kinematics --connect tcp/127.0.0.1:7447
 
 - sim: publishes a joint state (a real JointState's JSON) on NS/sim/joint_states, and the next
-  one each time an effort arrives on NS/sim/effort;
+  one each time a drive command arrives on NS/sim/drive;
 - controller: on each state, asks NS/kinematics/inverse_velocity (as the tool mode does every
-  period), then publishes an effort (a real EffortCommand's JSON) and a reference;
+  period), then publishes a drive command (a real DriveCommand's JSON) and a reference;
 - kinematics: answers that query with a canned reply of the real one's size.
 Each declares NS/alive/<role> when ready; the sim starts once the controller's token is up.
 """
@@ -16,15 +16,23 @@ from __future__ import annotations
 import argparse
 import threading
 import time
+from typing import Any
 
 import zenoh
 
 from velkin.process import stop_event_on_signals
 from velkin.schemas.base import alive_key, alive_pattern, encode
-from velkin.schemas.sim import EffortCommand, JointState
+from velkin.schemas.sim import DriveCommand, JointState
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 JSON = zenoh.Encoding.APPLICATION_JSON
+#: velkin's stream publishers' settings (velkin.transport.streams)
+STREAM: dict[str, Any] = {
+    "encoding": JSON,
+    "express": True,
+    "reliability": zenoh.Reliability.BEST_EFFORT,
+    "congestion_control": zenoh.CongestionControl.DROP,
+}
 STATE = encode(
     JointState(
         seq=123456,
@@ -36,13 +44,16 @@ STATE = encode(
         effort=[1.23456789, -2.3456789, 9.87654321],
     )
 )
-EFFORT = encode(
-    EffortCommand(
+DRIVE = encode(
+    DriveCommand(
         seq=123456,
         stamp_ns=time.time_ns(),
-        effort=[1.23456789, -2.3456789, 9.87654321],
-        static_effort=[0.0, 0.0, 9.81],
-        valid_s=0.01,
+        q_ref=[0.123456789, 1.23456789, 0.987654321],
+        qd_ref=[0.0123456789, -0.123456789, 0.000123456],
+        tau_ff=[1.23456789, -2.3456789, 9.87654321],
+        kp=[12.3456789, 23.456789, 98.7654321],
+        kd=[60.0, 20.0, 40.0],
+        valid_s=0.1,
     )
 )
 REPLY = b'{"qdot":[0.1234567,0.1234567,0.0],"condition_number":1.2345,"manipulability":0.5,' + (
@@ -51,8 +62,8 @@ REPLY = b'{"qdot":[0.1234567,0.1234567,0.0],"condition_number":1.2345,"manipulab
 
 
 def sim(session: zenoh.Session, ns: str, stop: threading.Event) -> list[object]:
-    publisher = session.declare_publisher(f"{ns}/sim/joint_states", encoding=JSON, express=True)
-    subscriber = session.declare_subscriber(f"{ns}/sim/effort", lambda _: publisher.put(STATE))
+    publisher = session.declare_publisher(f"{ns}/sim/joint_states", **STREAM)
+    subscriber = session.declare_subscriber(f"{ns}/sim/drive", lambda _: publisher.put(STATE))
     while not stop.is_set():  # start once the controller listens
         if list(session.liveliness().get(alive_pattern(ns, "controller"), timeout=0.5)):
             break
@@ -63,8 +74,8 @@ def sim(session: zenoh.Session, ns: str, stop: threading.Event) -> list[object]:
 
 def controller(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[object]:
     querier = session.declare_querier(f"{ns}/kinematics/inverse_velocity", timeout=1.0)
-    effort = session.declare_publisher(f"{ns}/sim/effort", encoding=JSON, express=True)
-    reference = session.declare_publisher(f"{ns}/controller/reference", encoding=JSON, express=True)
+    drive = session.declare_publisher(f"{ns}/sim/drive", **STREAM)
+    reference = session.declare_publisher(f"{ns}/controller/reference", **STREAM)
     states = session.declare_subscriber(
         f"{ns}/sim/joint_states", zenoh.handlers.FifoChannel(10_000)
     )
@@ -73,11 +84,11 @@ def controller(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[
         while True:
             states.recv()
             list(querier.get(payload=b'{"q":[0.1,1.2,1.0],"velocity":[0.0,0.05,0.0]}'))
-            effort.put(EFFORT)
+            drive.put(DRIVE)
             reference.put(STATE)
 
     threading.Thread(target=answer, daemon=True).start()
-    return [querier, effort, reference, states]
+    return [querier, drive, reference, states]
 
 
 def kinematics(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[object]:

@@ -11,7 +11,9 @@ The floor beside it is the same simulator and controller in one process, without
 Any arm: the same lockstep stack on --robot (default panda, computed-torque law, all six tool
 rows held) beside rrbot's in the same run (target: >= 0.8 of rrbot's steps/s).
 The bare pipeline beside them (benchmarks/bare_pipeline.py): the same three processes' message
-pattern (state, kinematics query, effort, reference) with no computation.
+pattern (state, kinematics query, drive command, reference) with no computation. A lockstep loop
+is serial, so its period is at least the bare pipeline's plus the work of one period (the floor's):
+the benchmark prints that bound beside the ratio.
 Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
 status gives jitter (how late each period started) and missed periods (over one period late).
 """
@@ -208,6 +210,7 @@ def main() -> int:
         print_json(result)
         return 0
     rates = lockstep["windows_steps_per_s"]
+    bound = 1.0 / (1.0 / bare["median_steps_per_s"] + 1.0 / floor)
     print_table(
         "Lockstep across processes, tool mode (target: >= 1000 steps/s)",
         [
@@ -224,6 +227,12 @@ def main() -> int:
                 f"{lockstep['median_steps_per_s'] / bare['median_steps_per_s']:.3f} "
                 "(target >= 0.85), with recorder and viewer "
                 f"{observed['median_steps_per_s'] / bare['median_steps_per_s']:.3f} (>= 0.75)",
+            ),
+            (
+                "bound: the bare messaging plus velkin's work in one process",
+                f"{bound:.0f} steps/s, velkin / bare at most "
+                f"{bound / bare['median_steps_per_s']:.3f} (a serial loop's period"
+                " is at least both)",
             ),
             (
                 "with recorder and viewer attached",

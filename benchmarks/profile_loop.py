@@ -32,10 +32,16 @@ from velkin.transport.session import open_session
 PROFILED = ("sim", "controller", "kinematics")
 
 
-def record(pid: int, seconds: float, out: Path, fmt: str) -> subprocess.Popen[bytes]:
+def py_spy() -> str | None:
+    """py-spy on the PATH, or beside this Python (a virtual environment's bin/)."""
+    beside = Path(sys.executable).with_name("py-spy")
+    return shutil.which("py-spy") or (str(beside) if beside.exists() else None)
+
+
+def record(spy: str, pid: int, seconds: float, out: Path, fmt: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [
-            "py-spy",
+            spy,
             "record",
             "--pid",
             str(pid),
@@ -76,7 +82,7 @@ def main() -> int:
     parser.add_argument("--top", type=int, default=12, help="functions shown per process")
     parser.add_argument("--output", type=Path, help="where the flame graphs go (default: a temp)")
     args = parser.parse_args()
-    if shutil.which("py-spy") is None:
+    if (spy := py_spy()) is None:
         print("py-spy is not installed: pip install py-spy", file=sys.stderr)
         return 2
     out = args.output or Path(tempfile.mkdtemp(prefix="velkin-profile-"))
@@ -94,13 +100,13 @@ def main() -> int:
             command = control.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0)
             call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)
             time.sleep(1.0)
-            spies = [
-                record(pid, args.seconds, out / f"{name}.{ext}", fmt)
+            samplers = [
+                record(spy, pid, args.seconds, out / f"{name}.{ext}", fmt)
                 for name, pid in pids.items()
                 for ext, fmt in (("txt", "raw"), ("svg", "flamegraph"))
             ]
-            for spy in spies:
-                spy.wait(timeout=args.seconds + 60)
+            for sampler in samplers:
+                sampler.wait(timeout=args.seconds + 60)
     for name in pids:
         collapsed = out / f"{name}.txt"
         if not collapsed.exists():
