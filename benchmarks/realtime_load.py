@@ -1,13 +1,14 @@
 """Realtime Task 3 on a busy machine, with and without real-time scheduling of the loop threads.
 
-    python benchmarks/realtime_load.py [--busy 2] [--json]
+    python benchmarks/realtime_load.py [--busy 2] [--clients 0] [--json]
 
 Each run: `velkin up --clock realtime` (router, simulator, kinematics, controller), --busy plain
-`while True: pass` processes sharing the cores, then Task 3 (vy = 0.2 m/s from rest, as `velkin
-scenario`). Once with normal scheduling, once with `--rt-priority 20` (SCHED_FIFO for the
-simulator's and the controller's loop threads; this machine allows it to root). Beside each, an
-empty loop paced at 1 kHz under the same load (benchmarks/pacing_baseline.py) shows what the
-machine itself allows.
+`while True: pass` processes sharing the cores, --clients processes each asking the kinematics
+service 100 times a second (tests/load_client.py, as the load test's clients), then Task 3 (vy =
+0.2 m/s from rest, as `velkin scenario`). Once with normal scheduling, once with
+`--rt-priority 20` (SCHED_FIFO for the simulator's and the controller's loop threads; this
+machine allows it to root). Beside each, an empty loop paced at 1 kHz under the same load
+(benchmarks/pacing_baseline.py) shows what the machine itself allows.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -50,7 +52,20 @@ def paced_baseline(seconds: float) -> dict[str, Any]:
     return parsed
 
 
-def run_once(rt_priority: int, busy: int, logs: Path) -> dict[str, Any]:
+def load_clients(count: int, config: UpConfig) -> list[subprocess.Popen[bytes]]:
+    script = Path(__file__).parent.parent / "tests" / "load_client.py"
+    flags = ["--queries", "1000000", "--rate-hz", "100", *config.options.to_flags()]
+    return [
+        subprocess.Popen(
+            [sys.executable, str(script), *flags],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        for _ in range(count)
+    ]
+
+
+def run_once(rt_priority: int, busy: int, clients: int, logs: Path) -> dict[str, Any]:
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         clock="realtime",
@@ -61,7 +76,9 @@ def run_once(rt_priority: int, busy: int, logs: Path) -> dict[str, Any]:
     try:
         with Stack(config.options, log_dir=config.log_dir) as stack:
             start_stack(config, stack)
+            hogs += load_clients(clients, config)
             with open_session(config.options) as session:
+                time.sleep(2.0 if clients else 0.0)  # the clients up and asking
                 before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
                 figures = run_task3(session, config.namespace, ScenarioConfig(max_run_s=6.0))
                 after = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
@@ -92,11 +109,15 @@ def main() -> int:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--busy", type=int, default=2, help="busy processes (default: 2)")
+    parser.add_argument(
+        "--clients", type=int, default=0, help="kinematics clients at 100 Hz each (default: 0)"
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as logs:
         runs = {
-            name: run_once(rt, args.busy, Path(logs)) for name, rt in (("normal", 0), ("rt", 20))
+            name: run_once(rt, args.busy, args.clients, Path(logs))
+            for name, rt in (("normal", 0), ("rt", 20))
         }
     if args.json:
         print_json(runs)
@@ -114,7 +135,11 @@ def main() -> int:
                 f"holds {run['holds']}",
             )
         )
-    print_table(f"Realtime Task 3 with {args.busy} busy processes on the cores", rows)
+    print_table(
+        f"Realtime Task 3 with {args.busy} busy processes on the cores and {args.clients} "
+        "kinematics clients at 100 Hz",
+        rows,
+    )
     return 0
 
 
