@@ -114,11 +114,19 @@ class CoreBase:
     # -- one period (one thread at a time) ----------------------------------------------------
 
     def _continuous(self, state: JointState) -> bool:
-        """Whether this state follows the last one (not a reset, a restart or the first)."""
+        """Whether this state follows the last one (not a reset, a restart or the first).
+
+        Under drive commands a gap shorter than their valid_s is no break: the drives went on
+        following the last reference (past it the simulator holds the arm, and says `held`).
+        Restarting from the measured state after every 5 skipped periods, as for raw efforts,
+        jolted the reference on a controller that skipped states (a loaded host, a slow link):
+        each restart ramped it again from the measured velocity, with a feed-forward kick of up
+        to 16 N m, and the tool swung up to 0.36 m/s at 0.05 commanded."""
         last = self._last_state
         if last is None or state.sim_time_s <= last.sim_time_s:
             return False
-        return state.sim_time_s - last.sim_time_s < 5.0 / self.profile.rate_hz + 1e-9
+        restart_s = self.drive_valid_s if self.profile.drive else 5.0 / self.profile.rate_hz
+        return state.sim_time_s - last.sim_time_s < restart_s + 1e-9
 
     def _restart_from(self, state: JointState) -> None:
         """Start afresh from a measured state, with nothing to jump from."""
