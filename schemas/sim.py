@@ -62,16 +62,21 @@ class DriveCommand(Message, kw_only=True):
     drives take (the MIT Cheetah and Unitree motor command, Franka's joint impedance). At every
     physics step the simulator applies, per joint,
 
-        effort = tau_ff + kp (q_ref + qd_ref (t - t_seq) - q) + kd (qd_ref - qd)
+        effort = tau_ff + kp (q_ref + qd_ref T + qdd_ref T^2 / 2 - q) + kd (qd_ref + qdd_ref T - qd)
 
-    clipped at the URDF's effort limits, t_seq the simulation time of state `seq`: the reference
-    moves on at qd_ref between commands, so that a late or lost command leaves the arm following
-    the last reference under the drive's own feedback. Once the command is older than `valid_s`
+    clipped at the URDF's effort limits, T = t - t_seq, t_seq the simulation time of state `seq`:
+    the reference moves on at qd_ref, accelerating at qdd_ref (zero when left out), between
+    commands, so that a late or lost command leaves the arm following the last reference under
+    the drive's own feedback. A controller whose tau_ff holds the reference's acceleration
+    (M qdd_ref) sends qdd_ref too: with a constant qd_ref, that force applied past its period ran
+    the arm ahead of the reference (a tool commanded at 50 mm/s reached 113 mm/s while each
+    command lived 16 ms). Once the command is older than `valid_s`
     (or than the simulator's --hold-after-s, whichever is shorter) the simulator brakes the arm to
     rest and holds it, until a newer command comes.
 
-    Units per joint: rad or m (q_ref), rad/s or m/s (qd_ref), N m or N (tau_ff), N m/rad or N/m
-    (kp), N m s/rad or N s/m (kd). kp = kd = 0 makes it a raw effort, as EffortCommand.
+    Units per joint: rad or m (q_ref), rad/s or m/s (qd_ref), rad/s^2 or m/s^2 (qdd_ref), N m or
+    N (tau_ff), N m/rad or N/m (kp), N m s/rad or N s/m (kd). kp = kd = 0 makes it a raw effort,
+    as EffortCommand.
     """
 
     seq: int
@@ -82,6 +87,7 @@ class DriveCommand(Message, kw_only=True):
     kp: DriveGains
     kd: DriveGains
     valid_s: PositiveSeconds
+    qdd_ref: JointVector | None = None
 
 
 class LatestStateRequest(Request, kw_only=True):

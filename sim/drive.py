@@ -18,13 +18,15 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class DriveLaw:
-    """effort = tau_ff + kp (q_ref + qd_ref (t - start_s) - q) + kd (qd_ref - qd), per joint."""
+    """effort = tau_ff + kp (q_ref + qd_ref T + qdd_ref T^2/2 - q) + kd (qd_ref + qdd_ref T - qd),
+    per joint, T = t - start_s."""
 
     tau_ff: Array
     kp: Array | None = None  # None: no feedback (a raw effort)
     kd: Array | None = None
     q_ref: Array | None = None
     qd_ref: Array | None = None
+    qdd_ref: Array | None = None  # None: a reference at constant velocity
     start_s: float = 0.0  # the simulation time at which q_ref holds
 
     @classmethod
@@ -41,6 +43,7 @@ class DriveLaw:
             kd=np.array(command.kd, dtype=np.float64),
             q_ref=np.array(command.q_ref, dtype=np.float64),
             qd_ref=np.array(command.qd_ref, dtype=np.float64),
+            qdd_ref=None if command.qdd_ref is None else np.array(command.qdd_ref, np.float64),
             start_s=start_s,
         )
 
@@ -53,10 +56,14 @@ class DriveLaw:
         """The effort at simulation time t_s and state (q, qdot), before the effort limits."""
         if self.kp is None or self.kd is None or self.q_ref is None or self.qd_ref is None:
             return self.tau_ff
-        reference = self.q_ref + self.qd_ref * (t_s - self.start_s)
-        result: Array = self.tau_ff + self.kp * (reference - q) + self.kd * (self.qd_ref - qdot)
+        elapsed_s = t_s - self.start_s
+        position, velocity = self.q_ref + self.qd_ref * elapsed_s, self.qd_ref
+        if self.qdd_ref is not None:
+            position = position + 0.5 * self.qdd_ref * elapsed_s**2
+            velocity = velocity + self.qdd_ref * elapsed_s
+        result: Array = self.tau_ff + self.kp * (position - q) + self.kd * (velocity - qdot)
         return result
 
 
 #: A drive command's per-joint vectors.
-DRIVE_VECTORS = ("q_ref", "qd_ref", "tau_ff", "kp", "kd")
+DRIVE_VECTORS = ("q_ref", "qd_ref", "qdd_ref", "tau_ff", "kp", "kd")

@@ -109,7 +109,8 @@ class Simulator:
         arm is held."""
         model = self.physics.model
         for field in DRIVE_VECTORS:
-            if (why := model.wrong_length(getattr(command, field), field)) is not None:
+            values = getattr(command, field)
+            if values is not None and (why := model.wrong_length(values, field)) is not None:
                 self.rejected(why)
                 return
         self._take(command.seq, DriveLaw.of(command), valid_s=command.valid_s, fallback=None)

@@ -73,6 +73,8 @@ class CoreBase:
         self._static_effort: Vector | None = None  # gravity at the last state: safe to hold
         self.effort_valid_s = effort_valid_s
         self.drive_valid_s = drive_valid_s
+        #: how fast the velocity reference changed over the last period (the drives' qdd_ref)
+        self._reference_acceleration = np.zeros(len(model.joints))
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
 
@@ -154,6 +156,7 @@ class CoreBase:
             self.velocity_reference(),
             drive_gains(self.velocity_gains(inertia), inertia),
             valid_s=self.drive_valid_s,
+            acceleration=self._reference_acceleration,
         )
 
     def update(
@@ -175,9 +178,10 @@ class CoreBase:
         reference_message = None
         if last is None or state.sim_time_s - last >= period_s - 1e-9:
             self._last_update_s = state.sim_time_s
-            reference_message = self._control(
-                state, period_s if last is None else state.sim_time_s - last
-            )
+            dt_s = period_s if last is None else state.sim_time_s - last
+            before = self.velocity_reference()
+            reference_message = self._control(state, dt_s)
+            self._reference_acceleration = (self.velocity_reference() - before) / dt_s
             self.last_reference = reference_message
         command = self._drive(state) if self.profile.drive else self._effort_command(state)
         self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)

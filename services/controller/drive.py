@@ -2,7 +2,9 @@
 and gains that the joint drives (the simulator) apply at every physics step.
 
 The law's effort e was computed for one measured state (q, qdot). The command carries the law's
-joint-velocity reference r as qd_ref, q_ref = q, gains kp and kd from the dynamics model, and
+joint-velocity reference r as qd_ref, its rate of change over the last period as qdd_ref (the
+law's feed-forward holds the force of that acceleration), q_ref = q, gains kp and kd from the
+dynamics model, and
 
     tau_ff = e - kd (r - qdot)
 
@@ -54,8 +56,10 @@ def drive_command(
     gains: tuple[Array, Array],
     *,
     valid_s: float,
+    acceleration: Array | None = None,
 ) -> DriveCommand:
-    """The drive command that gives `effort` at `state` and follows `reference` from there."""
+    """The drive command that gives `effort` at `state` and follows `reference` from there,
+    accelerating at `acceleration` (the reference's, whose force the law's effort holds)."""
     kp, kd = gains
     velocity = np.array(state.velocity, dtype=np.float64)
     tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST, LARGEST)
@@ -68,4 +72,5 @@ def drive_command(
         kp=kp.tolist(),
         kd=kd.tolist(),
         valid_s=valid_s,
+        qdd_ref=None if acceleration is None else acceleration.tolist(),
     )
