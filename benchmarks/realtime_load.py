@@ -7,8 +7,9 @@ Each run: `velkin up --clock realtime` (router, simulator, kinematics, controlle
 service 100 times a second (tests/load_client.py, as the load test's clients), then Task 3 (vy =
 0.2 m/s from rest, as `velkin scenario`). Once with normal scheduling, once with
 `--rt-priority 20` (SCHED_FIFO for the simulator's and the controller's loop threads; this
-machine allows it to root). Beside each, an empty loop paced at 1 kHz under the same load
-(benchmarks/pacing_baseline.py) shows what the machine itself allows.
+machine allows it to root). Beside each, an empty loop paced at 1 kHz under the same load (the
+stack idle, the busy processes and clients still at work; benchmarks/pacing_baseline.py) shows
+what the machine itself allows. A run whose stack stops answering is reported as such.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from velkin.stack.figures import ScenarioConfig
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.scenario import run_task3
 from velkin.stack.up import UpConfig, start_stack
-from velkin.transport.rpc import call
+from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import open_session
 
 BUSY = "while True: pass"
@@ -79,10 +80,13 @@ def run_once(rt_priority: int, busy: int, clients: int, logs: Path) -> dict[str,
             hogs += load_clients(clients, config)
             with open_session(config.options) as session:
                 time.sleep(2.0 if clients else 0.0)  # the clients up and asking
-                before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
-                figures = run_task3(session, config.namespace, ScenarioConfig(max_run_s=6.0))
-                after = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
-        baseline = paced_baseline(5.0)
+                try:
+                    before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
+                    figures = run_task3(session, config.namespace, ScenarioConfig(max_run_s=6.0))
+                    after = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
+                except NoReply as error:  # a starved stack: that is the figure
+                    return {"rt_priority": rt_priority, "error": str(error)}
+            baseline = paced_baseline(5.0)  # under the same load: the stack and the others
     finally:
         for hog in hogs:
             hog.kill()
@@ -124,6 +128,9 @@ def main() -> int:
         return 0
     rows = []
     for name, run in runs.items():
+        if "error" in run:
+            rows.append((f"{name} (rt_priority {run['rt_priority']})", f"failed: {run['error']}"))
+            continue
         rows.append(
             (
                 f"{name} (rt_priority {run['rt_priority']})",

@@ -37,6 +37,8 @@ from velkin.transport.streams import alive_tokens
 
 log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
+#: The error payload Zenoh itself answers a query with when its timeout runs out.
+ZENOH_TIMEOUT = b"Timeout"
 Q = TypeVar("Q", bound=Request)
 R = TypeVar("R", bound=Message)
 TRACE_REQUEST_LIMIT_BYTES = 64 * 1024  # larger requests and replies are traced by size only
@@ -199,7 +201,9 @@ class Service:
 def call_raw(
     session: zenoh.Session, key: str, payload: bytes, *, timeout_s: float
 ) -> tuple[bool, bytes]:
-    """Send a payload to a queryable: (ok, reply body). Raises NoReply when nothing answers.
+    """Send a payload to a queryable: (ok, reply body). Raises NoReply when nothing answers, or
+    nothing in time (Zenoh's own timeout error, from this session or a router on the way, is not
+    the service's: every velkin error reply is a JSON ErrorReply).
 
     A session that has just opened may not know the route to a queryable yet, and then its query
     ends at once with no reply; it is sent again until the timeout. Every velkin queryable answers
@@ -210,6 +214,11 @@ def call_raw(
         for reply in session.get(key, payload=payload, encoding=JSON, timeout=remaining):
             if reply.ok is not None:
                 return True, reply.ok.payload.to_bytes()
+            if reply.err is not None and reply.err.payload.to_bytes() == ZENOH_TIMEOUT:
+                raise NoReply(
+                    f"{key} did not answer within {timeout_s} s (the query reached it; it is "
+                    "slow or the link is)"
+                )
             if reply.err is not None:
                 return False, reply.err.payload.to_bytes()
         time.sleep(min(0.05, max(deadline - time.monotonic(), 0.0)))
