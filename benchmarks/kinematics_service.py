@@ -22,7 +22,9 @@ import zenoh
 from stats import latency_summary, print_json, print_table
 
 from velkin.robot.kinematics import default_kinematics
+from velkin.schemas.base import decode
 from velkin.schemas.kinematics import INVERSE_VELOCITY
+from velkin.schemas.trace import ServiceCall
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
@@ -37,6 +39,14 @@ def round_trips(session: zenoh.Session, namespace: str, queries: int) -> dict[st
         "echo": session.declare_querier(f"{namespace}/echo/echo", timeout=2.0),
     }
     samples: dict[str, list[float]] = {name: [] for name in queriers}
+    samples["compute"] = []  # the service's own time per query, from its trace
+    tracer = session.declare_subscriber(
+        INVERSE_VELOCITY.trace_key_in(namespace),
+        lambda sample: samples["compute"].append(
+            decode(sample.payload.to_bytes(), ServiceCall).compute_s
+        ),
+    )
+    time.sleep(0.5)  # the service learns of the trace's subscriber
     order = list(queriers)
     for i in range(queries + 500):
         for name in order if i % 2 else reversed(order):
@@ -47,6 +57,7 @@ def round_trips(session: zenoh.Session, namespace: str, queries: int) -> dict[st
                 raise RuntimeError(f"{name} did not answer")
             if i >= 500:  # the first 500 warm both paths up
                 samples[name].append(elapsed)
+    del tracer  # undeclared as it goes
     return samples
 
 
@@ -114,14 +125,16 @@ def main() -> int:
         "bare_echo": echo,
         "ratio_median": service["median_us"] / echo["median_us"],
         "ratio_p99": service["p99_us"] / echo["p99_us"],
+        "service_compute": latency_summary(samples["compute"]),
         "jacobians": throughput,
         "batch_over_loop": throughput["batch_per_s"] / throughput["plain_loop_per_s"],
     }
     if args.json:
         print_json(result)
         return 0
+    compute = result["service_compute"]
     print_table(
-        f"Round trip over Zenoh, {args.queries} interleaved queries each (target: ratio <= 1.3)",
+        f"Round trip over Zenoh, {args.queries} interleaved queries each (target: ratio <= 1.2)",
         [
             (
                 "kinematics/inverse_velocity",
@@ -134,6 +147,11 @@ def main() -> int:
             (
                 "ratio service / echo",
                 f"median {result['ratio_median']:.2f}, p99 {result['ratio_p99']:.2f}",
+            ),
+            (
+                "the service's own time (decode, solve, encode: its trace's compute_s)",
+                f"median {compute['median_us']:.0f} us: the echo plus that is a ratio of "
+                f"{(echo['median_us'] + compute['median_us']) / echo['median_us']:.2f}",
             ),
         ],
     )
