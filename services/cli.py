@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from velkin import __version__
-from velkin.process import StartupError
+from velkin.process import StartupError, die_with_parent
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -71,6 +71,7 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    die_with_parent()
     words = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(words).parse_args(words)
     try:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import logging
 import math
 import os
@@ -194,3 +195,30 @@ def take_realtime_priority(priority: int, logger: logging.Logger) -> str | None:
         return why
     logger.info("under SCHED_FIFO at priority %d", priority)
     return None
+
+
+#: Set by velkin.stack.launch in each child it starts: the pid the child must not outlive.
+PARENT_PID_ENV = "VELKIN_PARENT_PID"
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent() -> None:
+    """Under a velkin parent (PARENT_PID_ENV), ask Linux for SIGTERM when the parent goes, however
+    it goes (SIGKILL, a closed terminal's SIGHUP): a killed `velkin up` left its router,
+    simulator, kinematics and controller running under PID 1. If the parent is gone already,
+    leave now. Elsewhere than Linux, or without the variable, nothing happens.
+
+    Linux signals the death of the parent thread that started the child: velkin starts its
+    children from the main thread."""
+    expected = os.environ.pop(PARENT_PID_ENV, None)
+    if expected is None or not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != int(expected):  # gone before the prctl, or behind a wrapper process
+        try:
+            os.kill(int(expected), 0)
+        except ProcessLookupError:
+            raise SystemExit(
+                f"velkin: the process that started this one ({expected}) is gone"
+            ) from None

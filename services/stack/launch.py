@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import signal
 import socket
 import subprocess
@@ -20,7 +21,7 @@ from typing import IO
 
 import zenoh
 
-from velkin.process import Closable
+from velkin.process import PARENT_PID_ENV, Closable
 from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions
 
@@ -100,6 +101,7 @@ class Stack(Closable):
             stdout=log_file,
             stderr=log_file,
             start_new_session=True,
+            env={**os.environ, PARENT_PID_ENV: str(os.getpid())},  # it dies with this process
         )
         child = Child(name, process, log_path, log_file)
         self.children.append(child)

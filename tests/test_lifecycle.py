@@ -1,0 +1,70 @@
+"""A stack's processes die with the process that started them, however it dies."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from velkin.stack.launch import free_loopback_port, velkin_command
+
+
+def children(pid: int) -> list[int]:
+    """The direct children of a process (Linux /proc)."""
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(word) for word in path.read_text().split()] if path.exists() else []
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    status = Path(f"/proc/{pid}/stat")
+    return status.exists() and status.read_text().split(")")[-1].split()[0] != "Z"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGHUP])
+def test_a_killed_up_takes_its_router_and_services_with_it(
+    tmp_path: Path, signum: signal.Signals
+) -> None:
+    up = subprocess.Popen(
+        velkin_command(
+            "up",
+            "--listen",
+            f"tcp/127.0.0.1:{free_loopback_port()}",
+            "--clock",
+            "lockstep",
+            "--log-dir",
+            str(tmp_path),
+        ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    started: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while len(started) < 4:  # router, sim, kinematics, controller
+            assert time.monotonic() < deadline, f"up started {started} only"
+            assert up.poll() is None, "velkin up exited early"
+            started = children(up.pid)
+            time.sleep(0.2)
+        time.sleep(1.0)
+        up.send_signal(signum)
+        up.wait(timeout=30)
+        deadline = time.monotonic() + 20
+        while any(alive(pid) for pid in started) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = [pid for pid in started if alive(pid)]
+        assert not left, f"still running after {signum.name} of velkin up: {left}"
+    finally:
+        for pid in [up.pid, *started]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        up.wait(timeout=30)
