@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from typing import Any
 
@@ -23,36 +24,63 @@ from velkin.transport.rpc import NoReply, call_raw, error_text, wait_for_service
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
 
-def _value(text: str) -> Any:
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def _value(field: str, text: str) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError:
         pass
     if "," in text:
         parts = text.split(",")
-        try:
-            return [float(part) for part in parts]
-        except ValueError:
+        numbers = [_number(part) for part in parts]
+        if all(n is None for n in numbers):
             return parts  # words: axes=vx,vy,vz
+        if bad := next((p for p, n in zip(parts, numbers, strict=True) if n is None), None):
+            raise ValueError(f"{field}: {bad.strip()!r} is not a number (in {text!r})")
+        return numbers
     return text
+
+
+def _check_finite(value: Any, where: str) -> None:
+    """JSON has no NaN or infinity (Python's json would send them as NaN and Infinity, which
+    no JSON parser takes): refuse them here, naming the field."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{where}: {value} is not a finite number (JSON has no NaN or infinity)")
+    if isinstance(value, list):
+        for i, item in enumerate(value):
+            _check_finite(item, f"{where}[{i}]")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            _check_finite(item, f"{where}.{key}" if where else str(key))
 
 
 def request_body(arguments: list[str]) -> bytes:
     """The JSON request from the command line's words."""
     if len(arguments) == 1 and arguments[0].lstrip().startswith("{"):
-        return arguments[0].encode()
-    body: dict[str, Any] = {}
+        body: Any = json.loads(arguments[0])
+        _check_finite(body, "")
+        return json.dumps(body).encode()
+    body = {}
     for argument in arguments:
         field, sep, text = argument.partition("=")
         if not sep or not field:
             raise ValueError(f"{argument!r} is neither FIELD=VALUE nor a JSON object")
-        body[field] = _value(text)
+        body[field] = _value(field, text)
+    _check_finite(body, "")
     return json.dumps(body).encode()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("key", help="the queryable below the namespace, e.g. kinematics/jacobian")
-    parser.add_argument("body", nargs="*", help="FIELD=VALUE pairs, or one JSON object")
+    parser.add_argument(
+        "body", nargs="*", default=[], help="FIELD=VALUE pairs, or one JSON object (optional)"
+    )
     parser.add_argument(
         "--timeout-s", type=float, default=5.0, help="seconds to wait (default: %(default)s)"
     )

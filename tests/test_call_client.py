@@ -1,0 +1,57 @@
+"""`velkin call`'s command line: what it refuses before sending, in one line naming the field."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+
+import pytest
+
+from velkin.stack.call import request_body
+from velkin.stack.launch import velkin_command
+
+
+@pytest.mark.parametrize(
+    ("words", "message"),
+    [
+        (["q=NaN,1,1"], "q[0]: nan is not a finite number"),
+        (["q=1e400,1,1"], "q[0]: inf is not a finite number"),
+        (["q=[1, 1e999, 0]"], "q[1]: inf is not a finite number"),
+        (['{"q": [0, NaN, 1]}'], "q[1]: nan is not a finite number"),
+        (["q=0.3,abc,1.0"], "q: 'abc' is not a number (in '0.3,abc,1.0')"),
+        (["q"], "'q' is neither FIELD=VALUE nor a JSON object"),
+    ],
+)
+def test_a_body_json_cannot_carry_is_refused_naming_the_field(
+    words: list[str], message: str
+) -> None:
+    with pytest.raises(ValueError, match="^" + re.escape(message)):
+        request_body(words)
+
+
+def test_numbers_and_words_still_make_the_body() -> None:
+    body = json.loads(request_body(["q=0.3,1.2,1", "axes=vx,vy", "method=exact", "n=2"]))
+    assert body == {"q": [0.3, 1.2, 1.0], "axes": ["vx", "vy"], "method": "exact", "n": 2}
+    assert json.loads(request_body([])) == {}
+
+
+def test_the_command_says_it_in_one_line_and_exits_2() -> None:
+    result = subprocess.run(
+        velkin_command("call", "kinematics/jacobian", "q=NaN,1,1"),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 2
+    errors = [line for line in result.stderr.splitlines() if line.startswith("velkin call")]
+    assert errors == ["velkin call: q[0]: nan is not a finite number (JSON has no NaN or infinity)"]
+
+
+def test_with_no_arguments_only_the_key_is_required() -> None:
+    result = subprocess.run(
+        velkin_command("call"), capture_output=True, text=True, timeout=60, check=False
+    )
+    assert result.returncode == 2
+    assert "the following arguments are required: key\n" in result.stderr
