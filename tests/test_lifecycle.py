@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import socket
 import subprocess
 import time
 from pathlib import Path
@@ -68,3 +69,29 @@ def test_a_killed_up_takes_its_router_and_services_with_it(
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
         up.wait(timeout=30)
+
+
+@pytest.mark.parametrize("command", ["up", "router"])
+def test_a_taken_port_is_one_line_and_nothing_starts(tmp_path: Path, command: str) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        result = subprocess.run(
+            velkin_command(command, "--listen", endpoint, "--log-dir", str(tmp_path))
+            if command == "up"
+            else velkin_command(command, "--listen", endpoint),
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+    assert result.returncode == 2
+    said = [line for line in result.stderr.splitlines() if line.startswith("velkin")]
+    assert said == [
+        f"velkin {command}: {endpoint} is taken (Address already in use): another router or "
+        f"stack listens there; stop it, or choose another port (--listen "
+        f"tcp/127.0.0.1:{int(endpoint.rpartition(':')[2]) + 1})"
+    ]
+    assert "Traceback" not in result.stderr
+    assert not list(tmp_path.glob("*.log")), "nothing was started"

@@ -21,7 +21,7 @@ from typing import IO
 
 import zenoh
 
-from velkin.process import PARENT_PID_ENV, Closable
+from velkin.process import PARENT_PID_ENV, Closable, StartupError
 from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions
 
@@ -44,6 +44,29 @@ def connect_endpoint_for(listen: str) -> str:
     if host in ("0.0.0.0", "[::]", ""):
         host = "127.0.0.1"
     return f"{protocol}/{host}:{port}"
+
+
+def check_free(listen: str) -> None:
+    """Raise StartupError if something already listens on a router's endpoint (a second `velkin
+    up` on a taken port printed a router traceback, started its services anyway and reported
+    the first stack's tokens as its own)."""
+    protocol, _, address = listen.partition("/")
+    host, _, port = address.split("?")[0].split("#")[0].rpartition(":")
+    kinds = {"tcp": socket.SOCK_STREAM, "udp": socket.SOCK_DGRAM}
+    if protocol not in kinds or not port.isdigit() or port == "0":
+        return  # another protocol, or a free port: Zenoh says what goes wrong
+    host = host.strip("[]") or "0.0.0.0"
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, kinds[protocol]) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, int(port)))
+        except OSError as error:
+            raise StartupError(
+                f"{listen} is taken ({error.strerror}): another router or stack listens there; "
+                "stop it, or choose another port (--listen "
+                f"{protocol}/{host}:{int(port) + 1})"
+            ) from None
 
 
 def velkin_command(subcommand: str, *arguments: str) -> list[str]:
@@ -110,6 +133,7 @@ class Stack(Closable):
 
     def start_router(self, listen: str, *arguments: str) -> Child:
         """Start `velkin router` on `listen` and wait until it accepts this stack's processes."""
+        check_free(listen)
         child = self.start("router", "router", "--listen", listen, *arguments, zenoh_flags=False)
         wait_for_router(connect_endpoint_for(listen), child=child, options=self.options)
         return child

@@ -16,10 +16,12 @@ import threading
 from dataclasses import replace
 
 from velkin.process import setup_logging, stop_event_on_signals
+from velkin.stack.launch import check_free
 from velkin.transport.session import (
     ZenohOptions,
     add_router_security_arguments,
     add_zenoh_arguments,
+    default_listen,
     open_session,
     zenoh_options,
 )
@@ -49,5 +51,7 @@ def main(args: argparse.Namespace) -> int:
     )
     if options.mode is None:
         options = replace(options, mode="router")
+    for endpoint in options.listen or tuple(default_listen("router")):
+        check_free(endpoint)  # one line, not Zenoh's traceback
     run(options, stop_event_on_signals())
     return 0
