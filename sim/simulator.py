@@ -174,8 +174,11 @@ class Simulator:
         """Run one period under `law` (None: hold the arm) and publish the state after it."""
         if law is None:
             if not self.physics.holding:
-                self.holds += 1
-                log.warning("no usable effort or drive command: holding the arm")
+                if self._latest is None:  # the start, before any command: not a fault
+                    log.info("holding the arm until the first command")
+                else:
+                    self.holds += 1
+                    log.warning("no usable effort or drive command: holding the arm")
                 self.physics.hold()
         else:
             if self.physics.holding:

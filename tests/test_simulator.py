@@ -128,7 +128,7 @@ def test_realtime_holds_the_arm_when_efforts_stop_and_releases_it_when_they_retu
             height = simulator.state.position[2]
             assert until(lambda: not simulator.state.held, feeding=True), "efforts release it"
             assert until(lambda: simulator.state.held, feeding=False), "held again when they stop"
-            assert simulator.holds >= 2
+            assert simulator.holds == 1, "the hold before the first effort is not counted"
             assert simulator.state.position[2] == pytest.approx(height, abs=1e-3)
         finally:
             stop.set()
