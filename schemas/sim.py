@@ -171,7 +171,7 @@ class SimStatus(Message, kw_only=True):
     late_periods: int  # realtime: periods that began more than one period late
     jitter_p50_us: float  # realtime: lateness of period starts, over the last 10,000 periods
     jitter_p99_us: float
-    holds: int  # how often the watchdog braked the arm
+    holds: int  # how often the watchdog braked the arm once commands had come (not the start)
     efforts_rejected: int  # effort or drive commands: undecodable, not from the live controller,
     # for a future state, or of the wrong length
     drive_commands: int = 0
