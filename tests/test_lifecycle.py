@@ -95,3 +95,40 @@ def test_a_taken_port_is_one_line_and_nothing_starts(tmp_path: Path, command: st
     ]
     assert "Traceback" not in result.stderr
     assert not list(tmp_path.glob("*.log")), "nothing was started"
+
+
+def test_the_hint_up_prints_works_as_printed_under_its_namespace(tmp_path: Path) -> None:
+    log_path = tmp_path / "up.log"
+    with log_path.open("wb") as log:
+        up = subprocess.Popen(
+            velkin_command(
+                "up",
+                "--listen",
+                f"tcp/127.0.0.1:{free_loopback_port()}",
+                "--clock",
+                "lockstep",
+                "--namespace",
+                "lab1",
+                "--log-dir",
+                str(tmp_path),
+            ),
+            stdout=log,
+            stderr=log,
+        )
+    try:
+        deadline, hint = time.monotonic() + 120, None
+        while hint is None:
+            assert time.monotonic() < deadline, log_path.read_text()
+            assert up.poll() is None, log_path.read_text()
+            ready = [line for line in log_path.read_text().splitlines() if "stack ready" in line]
+            hint = ready[0].partition("try: ")[2].split() if ready else None
+            time.sleep(0.2)
+        assert hint[:2] == ["velkin", "call"]
+        assert "--namespace" in hint
+        words = velkin_command(*hint[1:])  # as printed, with this interpreter's velkin
+        result = subprocess.run(words, capture_output=True, text=True, timeout=60, check=False)
+        assert result.returncode == 0, result.stderr
+        assert '"state_fresh": true' in result.stdout
+    finally:
+        up.send_signal(signal.SIGINT)
+        up.wait(timeout=60)

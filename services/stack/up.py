@@ -128,18 +128,27 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         stack.wait_ready(session, list(SERVICES))
 
 
+def status_hint(config: UpConfig) -> list[str]:
+    """The `velkin call` that asks this stack's controller for its status, as a user types it
+    (with the stack's namespace: without it the hint asked another namespace and failed)."""
+    words = ["velkin", "call", "controller/status"]
+    words += ["--connect", connect_endpoint_for(config.listen)]
+    if config.namespace != DEFAULT_NAMESPACE:
+        words += ["--namespace", config.namespace]
+    return words
+
+
 def run(config: UpConfig, stop: threading.Event) -> int:
     """Run the stack until `stop` is set or one of its processes dies."""
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
         log.info(
-            "stack ready under %s/ (router %s, clock %s, profile %s); try: velkin call "
-            "controller/status --connect %s",
+            "stack ready under %s/ (router %s, clock %s, profile %s); try: %s",
             config.namespace,
             config.listen,
             config.clock,
             config.profile,
-            connect_endpoint_for(config.listen),
+            " ".join(status_hint(config)),
         )
         while not stop.wait(0.5):
             dead = [c for c in stack.children if not c.running()]
