@@ -32,6 +32,10 @@ class JointState(Message, kw_only=True):
     velocity: JointVector
     effort: JointVector  # what was applied over the period that ended here
     held: bool = False  # the simulator's own brake holds the arm: no effort command arrived in time
+    #: Resets since the simulator started: every state from a reset on carries the next one. A
+    #: reset does not move sim_time_s, so the state before it and the one after it share a time;
+    #: a consumer measuring from a reset keeps the states of its epoch (its seq on).
+    epoch: int = 0
 
 
 class EffortCommand(Message, kw_only=True):

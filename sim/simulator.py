@@ -52,6 +52,7 @@ class Simulator:
         self.config = config
         self.publish = publish
         self.seq = 0
+        self.epoch = 0  # resets so far (JointState.epoch)
         self.steps = 0
         self.lock = threading.Lock()
         self._latest: _Latest | None = None
@@ -84,6 +85,7 @@ class Simulator:
             velocity=qdot.tolist(),
             effort=self.physics.applied.tolist(),
             held=self.physics.holding,
+            epoch=self.epoch,
         )
 
     def on_effort(self, command: msg.EffortCommand) -> None:
@@ -166,6 +168,7 @@ class Simulator:
                 raise ServiceError(why)
             self.physics.reset(q, qdot)
             self.seq += 1
+            self.epoch += 1
             self.state = self._measure()
             self.publish(self.state)
             return msg.ResetReply(state=self.state)

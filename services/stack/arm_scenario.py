@@ -13,7 +13,7 @@ from velkin.robot.model import RobotModel
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
-from velkin.stack.collect import Collector, Progress, at_rest
+from velkin.stack.collect import Collector, Progress, at_rest, since_reset
 from velkin.transport.rpc import call, wait_for_services
 
 
@@ -73,8 +73,7 @@ def run_arm_scenario(
     gains = call(session, namespace, control.GAINS, control.GainsRequest())
     collector.collect()
     return arm_figures(
-        [s for s in collector.states if s.sim_time_s >= start],
-        [r for r in collector.references if r.sim_time_s >= start],
+        *since_reset(collector, reset.state),
         model=model,
         profile=gains.profile,
         settle_s=config.settle_s,

@@ -82,3 +82,14 @@ def at_rest(
         if max(abs(v) for v in state.velocity) >= rest_speed:
             return False
     return False
+
+
+def since_reset(
+    collector: Collector, reset: sim.JointState
+) -> tuple[list[sim.JointState], list[control.ControllerReference]]:
+    """The states and references from a reset on: its epoch's, from its seq. A reset leaves
+    sim_time_s as it was, so cutting by time kept the state before the reset too, and `velkin
+    scenario` after a joint-position command measured 700 mm of joint-3 deviation."""
+    states = [s for s in collector.states if s.epoch == reset.epoch and s.seq >= reset.seq]
+    references = [r for r in collector.references if r.seq >= reset.seq]
+    return states, references

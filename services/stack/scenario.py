@@ -34,7 +34,7 @@ from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.arm_figures import ArmFigures
 from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
-from velkin.stack.collect import Collector, Progress, at_rest
+from velkin.stack.collect import Collector, Progress, at_rest, since_reset
 from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
 from velkin.transport.rpc import call, wait_for_services
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -109,8 +109,7 @@ def run_task3(
     gains = call(session, namespace, control.GAINS, control.GainsRequest())
     call(session, namespace, control.STOP, control.StopRequest())
     collector.collect()
-    states = [s for s in collector.states if s.sim_time_s >= start]
-    references = [r for r in collector.references if r.sim_time_s >= start]
+    states, references = since_reset(collector, reset.state)
     model = default_kinematics().model
     limits = Limits(
         lower=model.position_lower,

@@ -1,0 +1,41 @@
+"""A reset is unambiguous in the stream: the states from it on carry a new epoch, and the scenario
+measures from it alone (it measured 700 mm of joint-3 deviation after a joint-position command,
+keeping the state before the reset, which shares the reset's sim_time_s)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from stacks import start_up_stack
+
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.stack.figures import ScenarioConfig
+from velkin.stack.scenario import run_task3
+from velkin.transport.rpc import call
+from velkin.transport.session import ZenohOptions, open_session
+
+
+def test_task3_after_a_joint_position_command_measures_from_the_reset(tmp_path: Path) -> None:
+    stack, up = start_up_stack(tmp_path)
+    options = ZenohOptions(namespace=up.namespace, connect=up.options.connect)
+    with stack, open_session(options) as session:
+        ns = up.namespace
+        call(
+            session,
+            ns,
+            control.JOINT_POSITION,
+            control.JointPositionCommand(q1=0.5, q2=1.0, q3=1.7),
+        )
+        before = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        deadline = time.monotonic() + 60
+        while before.sim_time_s < 1.0 or abs(before.position[2] - 1.7) > 0.01:
+            assert time.monotonic() < deadline, "joint 3 goes to 1.7"
+            time.sleep(0.1)
+            before = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        figures = run_task3(session, ns, ScenarioConfig())
+        after = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+    assert after.epoch == before.epoch + 1, "the scenario's reset began a new epoch"
+    assert figures.joint3_max_deviation_mm <= 1.0, "measured from the reset, not from before it"
+    assert figures.rms_error_y_mm_s <= 1.0
