@@ -23,6 +23,9 @@ class SimConfig:
     initial_q: tuple[float, ...] = START_POSITION
     subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
     rt_priority: int = 0  # realtime: SCHED_FIFO priority of the loop thread (0: normal)
+    #: lockstep: the most simulated seconds per wall second (None: as fast as the commands come).
+    #: An idle lockstep stack otherwise races ahead (1.3 cores, 44 MB of MCAP in 5 idle minutes).
+    max_rtf: float | None = None
 
     def __post_init__(self) -> None:
         steps = self.period_s / PHYSICS_STEP_S
@@ -33,6 +36,8 @@ class SimConfig:
             )
         if self.hold_after_s <= 0:
             raise ValueError(f"hold_after_s = {self.hold_after_s} must be > 0")
+        if self.max_rtf is not None and not self.max_rtf > 0:
+            raise ValueError(f"max_rtf = {self.max_rtf} must be > 0")
         if self.subscriber_wait_s < 0:
             raise ValueError(f"subscriber_wait_s = {self.subscriber_wait_s} must be >= 0")
 

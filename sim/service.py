@@ -159,6 +159,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="realtime: hold the arm when no effort came for this long (default: %(default)s)",
     )
     parser.add_argument(
+        "--max-rtf",
+        type=float,
+        metavar="FACTOR",
+        help="lockstep: at most FACTOR simulated seconds per wall second (1: no faster than "
+        "real time, for interactive use; default: as fast as the controller answers)",
+    )
+    parser.add_argument(
         "--initial-q",
         type=configuration,
         metavar="Q1,Q2,...",
@@ -202,6 +209,7 @@ def main(args: argparse.Namespace) -> int:
         initial_q=initial_configuration(model, args.initial_q or choice.home()),
         subscriber_wait_s=args.subscriber_wait_s,
         rt_priority=args.rt_priority,
+        max_rtf=args.max_rtf,
     )
     run(
         config,

@@ -53,6 +53,7 @@ class Simulator:
         self.publish = publish
         self.seq = 0
         self.epoch = 0  # resets so far (JointState.epoch)
+        self._paced_from: tuple[float, float] | None = None  # max_rtf: (wall, sim) it counts from
         self.steps = 0
         self.lock = threading.Lock()
         self._latest: _Latest | None = None
@@ -141,6 +142,7 @@ class Simulator:
             else:
                 self.effort_commands += 1
             if self.config.clock == "lockstep" and seq == self.seq:
+                self._pace()
                 self._advance(law)
 
     def _usable_law(self) -> DriveLaw | None:
@@ -192,6 +194,23 @@ class Simulator:
         self.seq += 1
         self.state = self._measure()
         self.publish(self.state)
+
+    def _pace(self) -> None:
+        """Lockstep under max_rtf: wait until the wall clock allows the next period. A run that
+        falls behind (a slow machine, a stall) starts pacing afresh instead of rushing to catch
+        up."""
+        rtf = self.config.max_rtf
+        if rtf is None:
+            return
+        now = time.monotonic()
+        if self._paced_from is None:
+            self._paced_from = (now, self.sim_time_s)
+        wall_0, sim_0 = self._paced_from
+        due = wall_0 + (self.sim_time_s + self.config.period_s - sim_0) / rtf
+        if due - now > 0:
+            time.sleep(due - now)
+        elif now - due > 0.1:
+            self._paced_from = (now, self.sim_time_s)
 
     def period(self) -> None:
         """Run one realtime period under the command in force (or the hold)."""

@@ -11,8 +11,13 @@ import time
 from pathlib import Path
 
 import pytest
+from stacks import start_configured_stack
 
+from velkin.schemas import sim
 from velkin.stack.launch import free_loopback_port, velkin_command
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
 
 
 def children(pid: int) -> list[int]:
@@ -132,3 +137,24 @@ def test_the_hint_up_prints_works_as_printed_under_its_namespace(tmp_path: Path)
     finally:
         up.send_signal(signal.SIGINT)
         up.wait(timeout=60)
+
+
+def test_an_idle_lockstep_stack_under_max_rtf_1_simulates_no_faster_than_real_time(
+    tmp_path: Path,
+) -> None:
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock="lockstep",
+        max_rtf=1.0,
+        log_dir=tmp_path,
+    )
+    stack, _ = start_configured_stack(config)
+    with stack, open_session(config.options) as session:
+        started = time.monotonic()  # the first state is at most a period older than this
+        first = call(session, config.namespace, sim.LATEST_STATE, sim.LatestStateRequest())
+        time.sleep(2.0)
+        last = call(session, config.namespace, sim.LATEST_STATE, sim.LatestStateRequest())
+        wall_s = time.monotonic() - started  # and the last one no newer than this
+    simulated_s = last.sim_time_s - first.sim_time_s
+    assert simulated_s > 0.1, "it runs"
+    assert simulated_s <= wall_s + 2 * config.period_s

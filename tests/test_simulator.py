@@ -94,6 +94,27 @@ def test_lockstep_runs_a_period_only_for_the_effort_of_the_current_state() -> No
         assert simulator.status().efforts_rejected == 1
 
 
+def test_lockstep_under_max_rtf_runs_no_faster_than_that_factor_of_real_time() -> None:
+    """Commands as fast as they come, 300 periods of 1 ms at max_rtf 2: at least 0.15 s of wall
+    time (a loaded machine only makes it longer)."""
+
+    def wall_s(max_rtf: float) -> float:
+        physics = Physics()
+        published: list[JointState] = []
+        config = SimConfig(clock="lockstep", max_rtf=max_rtf)
+        simulator = Simulator(physics, config, published.append)
+        with physics:
+            simulator.on_effort(effort(0, (0.0, 0.0, 9.81)))  # pacing counts from the first
+            started = time.monotonic()
+            for _ in range(300):
+                simulator.on_effort(effort(simulator.seq, (0.0, 0.0, 9.81)))
+            return time.monotonic() - started
+
+    assert wall_s(2.0) >= 0.15 * 0.999
+    with pytest.raises(ValueError, match="max_rtf"):
+        SimConfig(clock="lockstep", max_rtf=0.0)
+
+
 def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
     simulator, published, physics = make_simulator()
     with physics:

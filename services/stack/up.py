@@ -48,6 +48,7 @@ class UpConfig:
     clock: Clock = SimConfig.clock
     profile: str = DEFAULT_PROFILE
     period_s: float = SimConfig.period_s
+    max_rtf: float | None = SimConfig.max_rtf  # lockstep: the simulator's speed cap
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
     controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
     log_dir: Path | None = None
@@ -113,7 +114,15 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         robot = config.robot_arguments
         rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority else []
         stack.start(
-            "sim", "sim", "--clock", config.clock, "--period-s", str(config.period_s), *robot, *rt
+            "sim",
+            "sim",
+            "--clock",
+            config.clock,
+            "--period-s",
+            str(config.period_s),
+            *([] if config.max_rtf is None else ["--max-rtf", str(config.max_rtf)]),
+            *robot,
+            *rt,
         )
         stack.start("kinematics", "kinematics", *robot, *rt)  # on the tool mode's path
         stack.start(
@@ -187,6 +196,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=UpConfig.period_s,
         help="control period (default: %(default)s)",
     )
+    parser.add_argument(
+        "--max-rtf",
+        type=float,
+        metavar="FACTOR",
+        help="lockstep: at most FACTOR simulated seconds per wall second (1 for interactive "
+        "use: an idle lockstep stack otherwise runs as fast as it can, recording as it goes)",
+    )
     add_rt_priority_argument(
         parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
     )
@@ -206,6 +222,7 @@ def main(args: argparse.Namespace) -> int:
         clock=args.clock,
         profile=args.profile,
         period_s=args.period_s,
+        max_rtf=args.max_rtf,
         rt_priority=args.rt_priority,
         log_dir=args.log_dir,
         record=args.record,
