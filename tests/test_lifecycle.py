@@ -39,35 +39,37 @@ def alive(pid: int) -> bool:
 def test_a_killed_up_takes_its_router_and_services_with_it(
     tmp_path: Path, signum: signal.Signals
 ) -> None:
-    up = subprocess.Popen(
-        velkin_command(
-            "up",
-            "--listen",
-            f"tcp/127.0.0.1:{free_loopback_port()}",
-            "--clock",
-            "lockstep",
-            "--log-dir",
-            str(tmp_path),
-        ),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    said_path = tmp_path / "up.out"
+    with said_path.open("wb") as said:
+        up = subprocess.Popen(
+            velkin_command(
+                "up",
+                "--listen",
+                f"tcp/127.0.0.1:{free_loopback_port()}",
+                "--clock",
+                "lockstep",
+                "--log-dir",
+                str(tmp_path),
+            ),
+            stdout=said,
+            stderr=said,
+            start_new_session=True,
+        )
     started: list[int] = []
     try:
         deadline = time.monotonic() + 120
-        while len(started) < 4:  # router, sim, kinematics, controller
-            assert time.monotonic() < deadline, f"up started {started} only"
-            assert up.poll() is None, "velkin up exited early"
-            started = children(up.pid)
+        while "stack ready" not in said_path.read_text():
+            assert time.monotonic() < deadline, "the stack starts"
+            assert up.poll() is None, said_path.read_text()
             time.sleep(0.2)
-        time.sleep(1.0)
+        started = children(up.pid)
+        assert len(started) == 4, "router, sim, kinematics, controller"
         up.send_signal(signum)
         up.wait(timeout=30)
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 30
         while any(alive(pid) for pid in started) and time.monotonic() < deadline:
             time.sleep(0.1)
-        left = [pid for pid in started if alive(pid)]
+        left = {pid: " ".join(cmdline(pid)[2:5]) for pid in started if alive(pid)}
         assert not left, f"still running after {signum.name} of velkin up: {left}"
     finally:
         for pid in [up.pid, *started]:
@@ -158,3 +160,61 @@ def test_an_idle_lockstep_stack_under_max_rtf_1_simulates_no_faster_than_real_ti
     simulated_s = last.sim_time_s - first.sim_time_s
     assert simulated_s > 0.1, "it runs"
     assert simulated_s <= wall_s + 2 * config.period_s
+
+
+def cmdline(pid: int) -> list[str]:
+    path = Path(f"/proc/{pid}/cmdline")
+    return path.read_bytes().decode().split("\0") if path.exists() else []
+
+
+def test_up_starts_a_service_that_exits_again_and_the_rest_runs_on(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    said_path = tmp_path / "up.out"
+    seen: set[int] = set()
+    with said_path.open("wb") as said:
+        up = subprocess.Popen(
+            velkin_command(
+                "up", "--listen", endpoint, "--clock", "lockstep", "--log-dir", str(tmp_path)
+            ),
+            stdout=said,
+            stderr=said,
+        )
+
+    def kinematics_pid() -> int | None:
+        seen.update(children(up.pid))
+        pids = [p for p in children(up.pid) if "kinematics" in cmdline(p)]
+        return pids[0] if pids else None
+
+    try:
+        deadline = time.monotonic() + 120
+        while "stack ready" not in said_path.read_text():
+            assert time.monotonic() < deadline, "the stack starts"
+            assert up.poll() is None, said_path.read_text()
+            time.sleep(0.2)
+        first = kinematics_pid()
+        assert first is not None
+        others = set(children(up.pid)) - {first}
+        os.kill(first, signal.SIGTERM)
+        deadline = time.monotonic() + 60
+        while kinematics_pid() in (None, first):
+            assert up.poll() is None, "up runs on"
+            assert time.monotonic() < deadline, "kinematics starts again"
+            time.sleep(0.2)
+        assert others <= set(children(up.pid)), "the rest ran on, untouched"
+        result = subprocess.run(
+            velkin_command("call", "kinematics/jacobian", "q=0.3,1.2,1.0", "--connect", endpoint),
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+        )
+        assert result.returncode == 0, result.stderr
+        log = said_path.read_text()
+        assert "kinematics exited with 0" in log
+        assert "starting it again" in log
+    finally:
+        up.send_signal(signal.SIGINT)
+        up.wait(timeout=60)
+        for pid in seen:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)

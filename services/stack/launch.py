@@ -82,6 +82,8 @@ class Child:
     process: subprocess.Popen[bytes]
     log_path: Path | None = None
     log_file: IO[bytes] | None = field(default=None, repr=False)
+    command: list[str] = field(default_factory=list)  # what started it, to start it again
+    started_at: float = field(default_factory=time.monotonic)
 
     def running(self) -> bool:
         return self.process.poll() is None
@@ -126,10 +128,21 @@ class Stack(Closable):
             start_new_session=True,
             env={**os.environ, PARENT_PID_ENV: str(os.getpid())},  # it dies with this process
         )
-        child = Child(name, process, log_path, log_file)
+        child = Child(name, process, log_path, log_file, list(command))
         self.children.append(child)
         log.info("started %s (pid %d)", name, process.pid)
         return child
+
+    def restart(self, child: Child) -> Child:
+        """Start an exited child again with its command, in its place (so that the stack still
+        stops last started first), its log appended to."""
+        if child.log_file is not None:
+            child.log_file.close()
+        place = self.children.index(child)
+        again = self.start_command(child.name, child.command)
+        self.children.pop()
+        self.children[place] = again
+        return again
 
     def start_router(self, listen: str, *arguments: str) -> Child:
         """Start `velkin router` on `listen` and wait until it accepts this stack's processes."""

@@ -24,6 +24,7 @@ from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.sim import CLOCKS, Clock
 from velkin.sim.config import SimConfig
 from velkin.stack.launch import Stack, connect_endpoint_for
+from velkin.stack.supervise import Supervisor
 from velkin.transport.session import (
     DEFAULT_ROUTER_ENDPOINT,
     ZenohOptions,
@@ -148,7 +149,8 @@ def status_hint(config: UpConfig) -> list[str]:
 
 
 def run(config: UpConfig, stop: threading.Event) -> int:
-    """Run the stack until `stop` is set or one of its processes dies."""
+    """Run the stack until `stop` is set: a service that exits starts again (supervise.py); an
+    observer that exits stops the stack."""
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
         log.info(
@@ -159,13 +161,10 @@ def run(config: UpConfig, stop: threading.Event) -> int:
             config.profile,
             " ".join(status_hint(config)),
         )
-        while not stop.wait(0.5):
-            dead = [c for c in stack.children if not c.running()]
-            if dead:
-                log.error("stopping the stack: %s", stack.describe_failures())
-                return 1
-        log.info("stopping the stack")
-    return 0
+        code = Supervisor(stack, ("router", *SERVICES)).run(stop)
+        if code == 0:
+            log.info("stopping the stack")
+    return code
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
