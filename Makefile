@@ -6,18 +6,20 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
+# setuptools' notices (the strict editable install's banner) are UserWarnings: not ours to act on.
+QUIET  := PYTHONWARNINGS=ignore::UserWarning
 
 .PHONY: demo test setup lint types pytest schemas bench clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip setuptools wheel
-	$(BIN)/python -m pip install --quiet -e '.[dev]' --config-settings editable_mode=strict
+	$(QUIET) $(BIN)/python -m pip install --quiet -e '.[dev]' --config-settings editable_mode=strict
 	touch $@
 
 # A strict editable install links each module into build/; relinking picks up new modules.
 setup: $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e . --config-settings editable_mode=strict
+	$(QUIET) $(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e . --config-settings editable_mode=strict
 
 demo: setup
 	$(BIN)/velkin demo
