@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from velkin.stack.call import request_body
+from velkin.stack.call import pretty, request_body
 from velkin.stack.launch import velkin_command
 
 
@@ -55,3 +55,12 @@ def test_with_no_arguments_only_the_key_is_required() -> None:
     )
     assert result.returncode == 2
     assert "the following arguments are required: key\n" in result.stderr
+
+
+def test_replies_print_a_matrix_a_row_a_line_and_stay_json() -> None:
+    reply = {"jacobian": [[0.1 * i, -0.2, 1e-3] for i in range(6)], "q": [0.3, 1.2, 1.0], "e": {}}
+    text = pretty(reply)
+    assert json.loads(text) == reply
+    lines = text.splitlines()
+    assert len(lines) == 12  # {, "jacobian": [, 6 rows, ], "q": [...], "e": {}, }
+    assert lines[2].strip() == "[0.0, -0.2, 0.001],"

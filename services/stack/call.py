@@ -76,6 +76,22 @@ def request_body(arguments: list[str]) -> bytes:
     return json.dumps(body).encode()
 
 
+def _scalar(value: Any) -> bool:
+    return not isinstance(value, dict | list)
+
+
+def pretty(value: Any, indent: str = "") -> str:
+    """JSON as a person reads it: an object a key a line, a list of numbers on one line, a
+    matrix a row a line (a 6x3 Jacobian took 38 lines with json's indent)."""
+    inner = indent + "  "
+    if isinstance(value, dict) and value:
+        items = [f"{inner}{json.dumps(k)}: {pretty(v, inner)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + f"\n{indent}}}"
+    if isinstance(value, list) and value and not all(_scalar(v) for v in value):
+        return "[\n" + ",\n".join(inner + pretty(v, inner) for v in value) + f"\n{indent}]"
+    return json.dumps(value, separators=(", ", ": "))
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("key", help="the queryable below the namespace, e.g. kinematics/jacobian")
     parser.add_argument(
@@ -104,5 +120,5 @@ def main(args: argparse.Namespace) -> int:
     if not ok:
         print(f"error: {error_text(reply)}", file=sys.stderr)
         return 1
-    print(json.dumps(json.loads(reply), indent=2))
+    print(pretty(json.loads(reply)))
     return 0
