@@ -55,6 +55,15 @@ MAX_MESSAGE_BYTES = 16 * MAX_REQUEST_BYTES
 #: Any number a request may carry: finite (JSON has no NaN or infinity) and at most 1e6 in size,
 #: so that no arithmetic on it overflows to an infinity.
 Number = Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]
+#: A wall-clock stamp. It is above 2**53, where doubles no longer hold every integer.
+StampNs = Annotated[
+    int,
+    msgspec.Meta(
+        description="wall clock, ns since the Unix epoch; above 2**53, so a reader that parses "
+        "JSON numbers as doubles (JavaScript: Foxglove, browsers) gets it ~100 ns off: parse it "
+        "as a big integer, or order by seq and sim_time_s"
+    ),
+]
 Vector3 = Annotated[list[Number], msgspec.Meta(min_length=3, max_length=3)]
 Vector4 = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
 Vector6 = Annotated[list[float], msgspec.Meta(min_length=6, max_length=6)]

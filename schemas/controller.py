@@ -19,6 +19,7 @@ from velkin.schemas.base import (
     Number,
     PositiveSeconds,
     Request,
+    StampNs,
     Topic,
     Vector3,
     Vector6,
@@ -244,7 +245,7 @@ class ControllerReference(Message, kw_only=True):
     """Each control period: what the controller asked for and what it sent."""
 
     seq: int  # the joint state it answers
-    stamp_ns: int
+    stamp_ns: StampNs
     sim_time_s: float
     mode: Mode
     command: list[float]  # the mode's command: joint or tool velocity, or joint positions

@@ -13,6 +13,7 @@ from velkin.schemas.base import (
     Message,
     PositiveSeconds,
     Request,
+    StampNs,
     Topic,
 )
 
@@ -25,7 +26,7 @@ class JointState(Message, kw_only=True):
     as sensor_msgs/JointState (rad or m; rad/s or m/s; N m or N)."""
 
     seq: int
-    stamp_ns: int  # wall clock (Unix epoch) when the state was taken
+    stamp_ns: StampNs  # wall clock (Unix epoch) when the state was taken
     sim_time_s: float
     name: list[str] = msgspec.field(default_factory=list)  # the chain's joints, base to tool
     position: JointVector
@@ -48,7 +49,7 @@ class EffortCommand(Message, kw_only=True):
     """
 
     seq: int
-    stamp_ns: int
+    stamp_ns: StampNs
     effort: JointVector
     static_effort: JointVector | None = None
     valid_s: PositiveSeconds | None = None
@@ -84,7 +85,7 @@ class DriveCommand(Message, kw_only=True):
     """
 
     seq: int
-    stamp_ns: int
+    stamp_ns: StampNs
     q_ref: JointVector
     qd_ref: JointVector
     tau_ff: JointVector

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import msgspec
 
-from velkin.schemas.base import Endpoint, Message, Request
+from velkin.schemas.base import Endpoint, Message, Request, StampNs
 
 
 class ServiceCall(Message, kw_only=True):
     """One query a service answered: who asked what, what came back, and how long it took."""
 
     seq: int
-    stamp_ns: int  # when the reply was sent
+    stamp_ns: StampNs  # when the reply was sent
     service: str
     query: str
     request: msgspec.Raw  # the request as sent, when it was JSON; else a string describing it

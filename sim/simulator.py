@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from typing import cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from velkin.process import RateLimitedLog
 from velkin.robot.model import RobotModel
@@ -76,7 +77,7 @@ class Simulator:
         return self.steps * self.physics.step_s
 
     def _measure(self) -> msg.JointState:
-        q, qdot = self.physics.state()
+        q, qdot = (flush_tiny(v) for v in self.physics.state())
         return msg.JointState(
             seq=self.seq,
             stamp_ns=time.time_ns(),
@@ -84,7 +85,7 @@ class Simulator:
             name=self.physics.model.joint_names,
             position=q.tolist(),
             velocity=qdot.tolist(),
-            effort=self.physics.applied.tolist(),
+            effort=flush_tiny(self.physics.applied).tolist(),
             held=self.physics.holding,
             epoch=self.epoch,
         )
@@ -296,3 +297,15 @@ def robot_reply(
         urdf=model.urdf_text,
         robot_flags=list(robot_flags or []),
     )
+
+
+#: Below this a value goes out as 0: pybullet leaves denormals (-2.5e-323) in velocities at rest,
+#: which some JSON readers refuse and every plot scales to.
+TINY = 1e-300
+
+
+def flush_tiny(values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """values with every magnitude below TINY made 0."""
+    flushed: NDArray[np.float64] = np.where(np.abs(values) < TINY, 0.0, values)
+    return flushed
+

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import msgspec
 import pytest
@@ -102,3 +103,25 @@ def test_defaults_and_round_trip() -> None:
         effort=[0, 0, 9.81],
     )
     assert json.loads(encode(state))["held"] is False
+
+
+def test_every_wall_clock_stamp_warns_javascript_readers_of_its_size() -> None:
+    """stamp_ns (~1.8e18) is above 2**53: a double holds it only to ~100 ns."""
+    found = 0
+
+    def walk(node: object) -> None:
+        nonlocal found
+        if isinstance(node, dict):
+            stamp = node.get("properties", {}).get("stamp_ns")
+            if stamp is not None:
+                found += 1
+                assert "2**53" in stamp.get("description", ""), stamp
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+
+    for path in sorted((Path(__file__).parent.parent / "schemas" / "json").glob("*.json")):
+        walk(json.loads(path.read_text()))
+    assert found >= 5

@@ -110,9 +110,19 @@ def test_lockstep_under_max_rtf_runs_no_faster_than_that_factor_of_real_time() -
                 simulator.on_effort(effort(simulator.seq, (0.0, 0.0, 9.81)))
             return time.monotonic() - started
 
-    assert wall_s(2.0) >= 0.15 * 0.999
+    assert wall_s(2.0) >= 0.145  # 0.150 less the first period, paced before `started`
     with pytest.raises(ValueError, match="max_rtf"):
         SimConfig(clock="lockstep", max_rtf=0.0)
+
+
+def test_a_state_carries_no_denormals() -> None:
+    """pybullet leaves values like -2.5e-323 in velocities at rest: they go out as 0."""
+    simulator, _, physics = make_simulator()
+    with physics:
+        physics.reset([0.0, 1.5, 1.0], [-2.5e-323, 5e-324, 1e-310])
+        state = simulator.reset(ResetRequest()).state
+    assert state.velocity == [0.0, 0.0, 0.0]
+    assert all(v == 0.0 or abs(v) >= 1e-300 for v in [*state.position, *state.effort])
 
 
 def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
