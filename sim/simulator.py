@@ -308,4 +308,3 @@ def flush_tiny(values: NDArray[np.float64]) -> NDArray[np.float64]:
     """values with every magnitude below TINY made 0."""
     flushed: NDArray[np.float64] = np.where(np.abs(values) < TINY, 0.0, values)
     return flushed
-
