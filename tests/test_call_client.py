@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 import re
 import subprocess
+import time
 
 import pytest
 
 from velkin.stack.call import pretty, request_body
-from velkin.stack.launch import velkin_command
+from velkin.stack.launch import free_loopback_port, velkin_command
 
 
 @pytest.mark.parametrize(
@@ -64,3 +65,40 @@ def test_replies_print_a_matrix_a_row_a_line_and_stay_json() -> None:
     lines = text.splitlines()
     assert len(lines) == 12  # {, "jacobian": [, 6 rows, ], "q": [...], "e": {}, }
     assert lines[2].strip() == "[0.0, -0.2, 0.001],"
+
+
+def run_call(*words: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        velkin_command("call", *words), capture_output=True, text=True, timeout=60, check=False
+    )
+
+
+def said(result: subprocess.CompletedProcess[str]) -> list[str]:
+    return [line for line in result.stderr.splitlines() if line.startswith("velkin call")]
+
+
+def test_a_key_no_service_answers_is_refused_at_once_with_a_guess() -> None:
+    started = time.monotonic()
+    result = run_call("kinematics/jacobain", "q=0.3,1.2,1")
+    assert result.returncode == 2
+    assert time.monotonic() - started < 30, "no waiting for a timeout"
+    [line] = said(result)
+    assert "no velkin service answers kinematics/jacobain; did you mean kinematics/jacobian?" in (
+        line
+    )
+    assert "kinematics answers kinematics/forward_position" in line
+
+
+def test_with_no_router_it_says_so_in_one_line() -> None:
+    nowhere = f"tcp/127.0.0.1:{free_loopback_port()}"
+    as_client = run_call("controller/status", "--mode", "client", "--connect", nowhere)
+    assert as_client.returncode == 3
+    assert said(as_client) == [
+        f"velkin call: cannot open a Zenoh session as a client: nothing listens at {nowhere}: "
+        "start `velkin router` or `velkin up`"
+    ]
+    assert "Traceback" not in as_client.stderr
+    as_peer = run_call("controller/status", "--connect", nowhere, "--timeout-s", "1")
+    assert as_peer.returncode == 3
+    [line] = said(as_peer)
+    assert line.endswith(f"nothing was reached at {nowhere}: start `velkin router` or `velkin up`")

@@ -15,13 +15,24 @@ It exits 0 on a reply, 1 on an error reply (printed to stderr), 3 when nothing a
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import math
 import sys
 from typing import Any
 
+import zenoh
+
+from velkin.process import StartupError
+from velkin.schemas import ENDPOINTS
 from velkin.transport.rpc import NoReply, call_raw, error_text, wait_for_services
-from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.session import (
+    DEFAULT_ROUTER_ENDPOINT,
+    ZenohOptions,
+    add_zenoh_arguments,
+    open_session,
+    zenoh_options,
+)
 
 
 def _number(text: str) -> float | None:
@@ -103,10 +114,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+def check_key(key: str) -> None:
+    """Refuse at once a key no velkin service answers, saying what it may have meant and which
+    keys its service has (a typo waited the whole timeout, then asked whether the service ran)."""
+    known = [endpoint.key for endpoint in ENDPOINTS]
+    if key in known:
+        return
+    service = key.split("/", maxsplit=1)[0]
+    guess = difflib.get_close_matches(key, known, n=1)
+    hint = f"did you mean {guess[0]}? " if guess else ""
+    same = [k for k in known if k.split("/")[0] == service]
+    keys = f"{service} answers {', '.join(same)}" if same else f"the keys: {', '.join(known)}"
+    raise ValueError(f"no velkin service answers {key}; {hint}{keys}")
+
+
+def not_reached(session: zenoh.Session, options: ZenohOptions) -> str:
+    """Why nothing answered when this session reached no router and no peer at all."""
+    if list(session.info.routers_zid()) or list(session.info.peers_zid()):
+        return ""
+    where = ", ".join(options.connect) or DEFAULT_ROUTER_ENDPOINT
+    return f"; nothing was reached at {where}: start `velkin router` or `velkin up`"
+
+
 def main(args: argparse.Namespace) -> int:
     options = zenoh_options(args)
+    check_key(args.key)
     body = request_body(args.body)
-    with open_session(options) as session:
+    try:
+        session = open_session(options)
+    except StartupError as error:  # a client that reaches no router: nothing answers
+        print(f"velkin call: {error}", file=sys.stderr)
+        return 3
+    with session:
         try:
             wait_for_services(
                 session, options.namespace, [args.key.split("/")[0]], timeout_s=args.timeout_s
@@ -115,7 +154,7 @@ def main(args: argparse.Namespace) -> int:
                 session, f"{options.namespace}/{args.key}", body, timeout_s=args.timeout_s
             )
         except (NoReply, TimeoutError) as error:
-            print(f"velkin call: {error}", file=sys.stderr)
+            print(f"velkin call: {error}{not_reached(session, options)}", file=sys.stderr)
             return 3
     if not ok:
         print(f"error: {error_text(reply)}", file=sys.stderr)

@@ -18,6 +18,7 @@ from typing import Literal, cast, get_args
 
 import zenoh
 
+from velkin.process import StartupError
 from velkin.schemas.base import DEFAULT_NAMESPACE, MAX_MESSAGE_BYTES
 
 log = logging.getLogger("velkin.transport")
@@ -269,5 +270,16 @@ def zenoh_options(args: argparse.Namespace) -> ZenohOptions:
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:
-    """Open the process's one Zenoh session; use it in a `with` block."""
-    return zenoh.open(options.config())
+    """Open the process's one Zenoh session; use it in a `with` block. A client that reaches
+    no router cannot open one: StartupError says so in one line (it was a 14-line traceback)."""
+    try:
+        return zenoh.open(options.config())
+    except zenoh.ZError as error:
+        mode = options.resolved_mode()
+        where = ", ".join(options.connect) or ", ".join(default_connect(mode))
+        reason = (
+            f"nothing listens at {where}: start `velkin router` or `velkin up`"
+            if mode == "client"
+            else str(error)
+        )
+        raise StartupError(f"cannot open a Zenoh session as a {mode}: {reason}") from None
