@@ -12,12 +12,16 @@ from typing import Any
 
 import msgspec
 
-from velkin.schemas import controller, kinematics, sim, trace
+from velkin.schemas import controller, kinematics, lifecycle, sim, trace
 from velkin.schemas.base import Endpoint, ErrorReply, Message, Topic
 from velkin.schemas.trace import ServiceCall
 
 ENDPOINTS: tuple[Endpoint[Any, Any], ...] = (
-    kinematics.ENDPOINTS + sim.ENDPOINTS + controller.ENDPOINTS + trace.ENDPOINTS
+    kinematics.ENDPOINTS
+    + sim.ENDPOINTS
+    + controller.ENDPOINTS
+    + trace.ENDPOINTS
+    + lifecycle.ENDPOINTS
 )
 TOPICS: tuple[Topic[Any], ...] = sim.TOPICS + controller.TOPICS
 

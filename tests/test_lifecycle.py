@@ -218,3 +218,49 @@ def test_up_starts_a_service_that_exits_again_and_the_rest_runs_on(tmp_path: Pat
         for pid in seen:
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGKILL)
+
+
+def test_ps_lists_the_stack_and_down_stops_it(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    said_path = tmp_path / "up.out"
+    with said_path.open("wb") as said:
+        up = subprocess.Popen(
+            velkin_command(
+                "up", "--listen", endpoint, "--clock", "lockstep", "--namespace", "lab2"
+            ),
+            stdout=said,
+            stderr=said,
+        )
+    started: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while "stack ready" not in said_path.read_text():
+            assert time.monotonic() < deadline, "the stack starts"
+            assert up.poll() is None, said_path.read_text()
+            time.sleep(0.2)
+        started = children(up.pid)
+        flags = ("--namespace", "lab2", "--connect", endpoint)
+        ps = subprocess.run(
+            velkin_command("ps", *flags), capture_output=True, text=True, timeout=60, check=False
+        )
+        assert ps.returncode == 0, ps.stderr
+        rows = {line.split()[0]: line.split() for line in ps.stdout.splitlines()[1:]}
+        assert set(rows) == {"up", "sim", "kinematics", "controller"}
+        assert int(rows["up"][1]) == up.pid
+        assert {int(rows[name][1]) for name in ("sim", "kinematics", "controller")} <= set(started)
+        down = subprocess.run(
+            velkin_command("down", *flags), capture_output=True, text=True, timeout=90, check=False
+        )
+        assert down.returncode == 0, down.stderr
+        assert "stopping controller, kinematics, sim, router under lab2/" in down.stdout
+        assert up.wait(timeout=60) == 0
+        assert not [pid for pid in started if alive(pid)], "every process stopped"
+        again = subprocess.run(
+            velkin_command("down", *flags), capture_output=True, text=True, timeout=90, check=False
+        )
+        assert again.returncode == 3
+    finally:
+        for pid in [up.pid, *started]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        up.wait(timeout=30)

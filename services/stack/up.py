@@ -12,6 +12,8 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import zenoh
+
 from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES
 from velkin.process import (
     SUGGESTED_RT_PRIORITY,
@@ -21,10 +23,12 @@ from velkin.process import (
 )
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas.base import DEFAULT_NAMESPACE
+from velkin.schemas.lifecycle import DOWN, DownReply, DownRequest
 from velkin.schemas.sim import CLOCKS, Clock
 from velkin.sim.config import SimConfig
 from velkin.stack.launch import Stack, connect_endpoint_for
 from velkin.stack.supervise import Supervisor
+from velkin.transport.rpc import Service
 from velkin.transport.session import (
     DEFAULT_ROUTER_ENDPOINT,
     ZenohOptions,
@@ -153,17 +157,40 @@ def run(config: UpConfig, stop: threading.Event) -> int:
     observer that exits stops the stack."""
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
-        log.info(
-            "stack ready under %s/ (router %s, clock %s, profile %s); try: %s",
-            config.namespace,
-            config.listen,
-            config.clock,
-            config.profile,
-            " ".join(status_hint(config)),
-        )
-        code = Supervisor(stack, ("router", *SERVICES)).run(stop)
-        if code == 0:
-            log.info("stopping the stack")
+        with open_zenoh_session(config.options) as session:
+            serve_down(session, config.namespace, stack, stop)
+            return supervise(config, stack, stop)
+
+
+def serve_down(
+    session: zenoh.Session, namespace: str, stack: Stack, stop: threading.Event
+) -> Service:
+    """`NS/up/down` (velkin down) stops this stack; `NS/up/process` says which process it is."""
+    service = Service(session, namespace, "up")
+
+    def down(_: DownRequest) -> DownReply:
+        log.info("asked to stop (velkin down)")
+        stop.set()
+        return DownReply(stopping=[child.name for child in reversed(stack.children)])
+
+    service.serve(DOWN, down)
+    service.ready()
+    return service
+
+
+def supervise(config: UpConfig, stack: Stack, stop: threading.Event) -> int:
+    """Say the stack is ready, then keep it running until `stop` (supervise.py)."""
+    log.info(
+        "stack ready under %s/ (router %s, clock %s, profile %s); try: %s",
+        config.namespace,
+        config.listen,
+        config.clock,
+        config.profile,
+        " ".join(status_hint(config)),
+    )
+    code = Supervisor(stack, ("router", *SERVICES)).run(stop)
+    if code == 0:
+        log.info("stopping the stack")
     return code
 
 

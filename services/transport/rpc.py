@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import itertools
 import logging
+import os
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -32,6 +34,7 @@ from velkin.schemas.base import (
     encode,
     is_json,
 )
+from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.schemas.trace import ServiceCall
 from velkin.transport.streams import alive_tokens
 
@@ -98,6 +101,7 @@ class Service:
         self._sequence = itertools.count()
         self._token: zenoh.LivelinessToken | None = None
         self.calls_served = 0
+        self._started_ns, self._started_s = time.time_ns(), time.monotonic()
         self._lock = threading.Lock()
         self._background = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"{name}-batch")
         if unique and (others := self.other_instances()):  # before serving anything
@@ -174,7 +178,9 @@ class Service:
     def ready(self) -> None:
         """Declare the liveliness token NS/alive/<name>/<session id>: clients wait on it, and
         streams from this process are accepted by it. (A unique service has refused to start,
-        when it was made, while another instance held its token.)"""
+        when it was made, while another instance held its token.) It answers
+        `<name>/process` (velkin ps) from here on."""
+        self.serve(process_endpoint(self.name), lambda _: self.process_info())
         key = alive_key(self.namespace, self.name, self.session_id)
         self._token = self.session.liveliness().declare_token(key)
         log.info(
@@ -183,6 +189,18 @@ class Service:
             self.namespace,
             self.name,
             self.session_id,
+        )
+
+    def process_info(self) -> ProcessInfo:
+        """Which process this service is, and for how long it has run."""
+        return ProcessInfo(
+            service=self.name,
+            session=self.session_id,
+            pid=os.getpid(),
+            host=socket.gethostname(),
+            started_ns=self._started_ns,
+            uptime_s=time.monotonic() - self._started_s,
+            calls_served=self.calls_served,
         )
 
     def other_instances(self, *, within_s: float = 0.5) -> list[str]:
