@@ -3,6 +3,8 @@ stack started with `velkin up` is stopped from elsewhere (`up/down`)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from velkin.schemas.base import Endpoint, Message, Request, StampNs
 
 #: Every service that answers `<service>/process`; `up` is the supervisor `velkin up` runs.
@@ -40,4 +42,7 @@ def process_endpoint(service: str) -> Endpoint[ProcessRequest, ProcessInfo]:
 
 
 DOWN = Endpoint("up/down", DownRequest, DownReply, actuates=True)
-ENDPOINTS = (DOWN, *(process_endpoint(service) for service in PROCESS_SERVICES))
+ENDPOINTS: tuple[Endpoint[Any, Any], ...] = (
+    DOWN,
+    *(process_endpoint(service) for service in PROCESS_SERVICES),
+)

@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import pytest
 import rerun as rr
@@ -28,6 +29,7 @@ from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller, sim
 from velkin.schemas.base import encode
+from velkin.schemas.trace import ServiceCall
 from velkin.sim.config import SimConfig
 from velkin.sim.simulator import robot_reply
 from velkin.stack.launch import free_loopback_port, velkin_command
@@ -419,3 +421,40 @@ def test_the_plots_of_a_panda_run_have_a_panel_per_joint_and_the_angular_rows(
         "tracking_error.png": round(3 * panel_px),
         "efforts.png": round(7 * panel_px),
     }
+
+
+def test_service_calls_are_on_the_sim_time_timeline_too(tmp_path: Path) -> None:
+    """The view opens on sim_time: a call is logged there at the simulation time of the last
+    state before it (on wall_time alone, the service-calls view was empty there)."""
+    model = PANDA.model()
+    states, _ = panda_messages(model)
+    states = states[:100]
+    calls = [
+        ServiceCall(
+            seq=k,
+            stamp_ns=states[10 * k + 5].stamp_ns + 1,
+            service="controller",
+            query="status",
+            request=msgspec.Raw(b"{}"),
+            reply=msgspec.Raw(b'{"mode": "stop"}'),
+            error=None,
+            duration_s=1e-4,
+        )
+        for k in range(5)
+    ]
+    messages: list[tuple[str, Any]] = [("sim/joint_states", s) for s in states]
+    messages += [("trace/controller/status", c) for c in calls]
+    recording = tmp_path / "calls.mcap"
+    write_recording(recording, model, messages)
+    rrd = tmp_path / "calls.rrd"
+    convert(recording, ViewerConfig(robot=PANDA, save=rrd))
+    batches = entity_batches(rrd)["/services"]
+    assert all("sim_time" in batch.schema.names for batch in batches)
+    logged = sorted(
+        t for batch in batches for t in batch.column("sim_time").cast("int64").to_pylist()
+    )
+    assert len(logged) == len(calls)
+    window_s = 0.05  # convert's: a call is placed at the last state of its window
+    for call_at, call in zip(logged, calls, strict=True):
+        before = max(s.sim_time_s for s in states if s.stamp_ns < call.stamp_ns)
+        assert before - 1e-9 <= call_at * 1e-9 <= before + window_s

@@ -81,6 +81,7 @@ class RerunLogger:
         self.arm = ArmView(model or load_robot(), package_path=package_path)
         self.joints = self.arm.model.joint_names
         self.tool_at: list[float] | None = None  # where the tool was at the last state
+        self.sim_time_s: float | None = None  # the last state's, the sim_time of later calls
         self._path: list[list[float]] = []
         self._next_path_s = -float("inf")
         self.states_logged = self.references_logged = self.calls_logged = 0
@@ -146,6 +147,7 @@ class RerunLogger:
         self._scalars(f"{plots.TOOL_ANGULAR_VELOCITY}/actual", times, twists[:, 3:])
         self._scalars(plots.EFFORT, times, np.array([s.effort for s in states]))
         self._extend_path(states, self.arm.tool_positions(q))
+        self.sim_time_s = states[-1].sim_time_s
         self.states_logged += len(states)
 
     def _extend_path(self, states: Sequence[JointState], positions: np.ndarray) -> None:
@@ -206,7 +208,9 @@ class RerunLogger:
         self.references_logged += len(references)
 
     def log_calls(self, calls: Sequence[ServiceCall]) -> None:
-        """Each answered service call as a line of the text log."""
+        """Each answered service call as a line of the text log, on wall_time and, at the
+        simulation time of the last state logged before it, on sim_time (on wall_time alone,
+        the service-calls view was empty on the timeline the view opens on)."""
         if not calls:
             return
         text = [
@@ -220,8 +224,11 @@ class RerunLogger:
             for c in calls
         ]
         levels = [rr.TextLogLevel.ERROR if c.error else rr.TextLogLevel.INFO for c in calls]
+        indexes = _times(calls)
+        if self.sim_time_s is not None:  # on the view's own timeline too (it opens on sim_time)
+            indexes.append(rr.TimeColumn("sim_time", duration=[self.sim_time_s] * len(calls)))
         self.recording.send_columns(
-            "services", indexes=_times(calls), columns=rr.TextLog.columns(text=text, level=levels)
+            "services", indexes=indexes, columns=rr.TextLog.columns(text=text, level=levels)
         )
         self.calls_logged += len(calls)
 

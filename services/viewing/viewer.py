@@ -92,9 +92,9 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
     recording = open_recording(config, recording_id=str(recording_path))
     logger = RerunLogger(recording, model, package_path=config.robot.package_path)
     logger.log_static()
-    states, references = run.states, run.references
+    states, references, calls = run.states, run.references, run.calls
     start = states[0].sim_time_s if states else 0.0
-    i = j = 0
+    i = j = k = 0
     while i < len(states):
         end = start + window_s
         batch = []
@@ -107,9 +107,14 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
             refs.append(references[j])
             j += 1
         logger.log_references(refs)
+        answered = []  # the calls up to the window's last state, at its simulation time
+        while batch and k < len(calls) and calls[k].stamp_ns <= batch[-1].stamp_ns:
+            answered.append(calls[k])
+            k += 1
+        logger.log_calls(answered)
         start = end
     logger.log_references(references[j:])
-    logger.log_calls(run.calls)
+    logger.log_calls(calls[k:])
     recording.flush()
     recording.disconnect()
     return run
