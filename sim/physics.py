@@ -148,9 +148,12 @@ class Physics(PybulletClient):
             self.hold()
 
     def state(self) -> tuple[Array, Array]:
-        """The chain's joint positions and velocities."""
+        """The chain's joint positions and velocities (no denormals: flush_tiny)."""
         states = pybullet.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        return (
+            flush_tiny(np.array([s[0] for s in states])),
+            flush_tiny(np.array([s[1] for s in states])),
+        )
 
     def locked_state(self) -> Array:
         """The locked joints' positions, in the order of `locked_indices`."""
@@ -228,3 +231,14 @@ class Physics(PybulletClient):
                 self.body, self.joint_indices, physicsClientId=self.client
             )
             self.applied = np.array([s[3] for s in states])
+
+
+#: Below this a value goes out as 0: pybullet leaves denormals (-2.5e-323) in velocities at rest,
+#: which some JSON readers refuse and every plot scales to.
+TINY = 1e-300
+
+
+def flush_tiny(values: Array) -> Array:
+    """values with every magnitude below TINY made 0."""
+    flushed: Array = np.where(np.abs(values) < TINY, 0.0, values)
+    return flushed

@@ -12,7 +12,6 @@ from dataclasses import dataclass, replace
 from typing import cast
 
 import numpy as np
-from numpy.typing import NDArray
 
 from velkin.process import RateLimitedLog
 from velkin.robot.model import RobotModel
@@ -20,7 +19,8 @@ from velkin.schemas import sim as msg
 from velkin.schemas.sim import JointKind
 from velkin.sim.config import PHYSICS_STEP_S, SimConfig
 from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
-from velkin.sim.physics import Physics
+from velkin.sim.pacing import Pacer
+from velkin.sim.physics import Physics, flush_tiny
 from velkin.transport.rpc import ServiceError
 
 log = logging.getLogger("velkin.sim")
@@ -54,7 +54,7 @@ class Simulator:
         self.publish = publish
         self.seq = 0
         self.epoch = 0  # resets so far (JointState.epoch)
-        self._paced_from: tuple[float, float] | None = None  # max_rtf: (wall, sim) it counts from
+        self.pacer = Pacer(config.max_rtf, config.period_s)  # lockstep's --max-rtf
         self.steps = 0
         self.lock = threading.Lock()
         self._latest: _Latest | None = None
@@ -77,7 +77,7 @@ class Simulator:
         return self.steps * self.physics.step_s
 
     def _measure(self) -> msg.JointState:
-        q, qdot = (flush_tiny(v) for v in self.physics.state())
+        q, qdot = self.physics.state()
         return msg.JointState(
             seq=self.seq,
             stamp_ns=time.time_ns(),
@@ -85,7 +85,7 @@ class Simulator:
             name=self.physics.model.joint_names,
             position=q.tolist(),
             velocity=qdot.tolist(),
-            effort=flush_tiny(self.physics.applied).tolist(),
+            effort=flush_tiny(self.physics.applied).tolist(),  # no denormals out
             held=self.physics.holding,
             epoch=self.epoch,
         )
@@ -143,7 +143,7 @@ class Simulator:
             else:
                 self.effort_commands += 1
             if self.config.clock == "lockstep" and seq == self.seq:
-                self._pace()
+                self.pacer.wait(self.sim_time_s)
                 self._advance(law)
 
     def _usable_law(self) -> DriveLaw | None:
@@ -195,23 +195,6 @@ class Simulator:
         self.seq += 1
         self.state = self._measure()
         self.publish(self.state)
-
-    def _pace(self) -> None:
-        """Lockstep under max_rtf: wait until the wall clock allows the next period. A run that
-        falls behind (a slow machine, a stall) starts pacing afresh instead of rushing to catch
-        up."""
-        rtf = self.config.max_rtf
-        if rtf is None:
-            return
-        now = time.monotonic()
-        if self._paced_from is None:
-            self._paced_from = (now, self.sim_time_s)
-        wall_0, sim_0 = self._paced_from
-        due = wall_0 + (self.sim_time_s + self.config.period_s - sim_0) / rtf
-        if due - now > 0:
-            time.sleep(due - now)
-        elif now - due > 0.1:
-            self._paced_from = (now, self.sim_time_s)
 
     def period(self) -> None:
         """Run one realtime period under the command in force (or the hold)."""
@@ -297,14 +280,3 @@ def robot_reply(
         urdf=model.urdf_text,
         robot_flags=list(robot_flags or []),
     )
-
-
-#: Below this a value goes out as 0: pybullet leaves denormals (-2.5e-323) in velocities at rest,
-#: which some JSON readers refuse and every plot scales to.
-TINY = 1e-300
-
-
-def flush_tiny(values: NDArray[np.float64]) -> NDArray[np.float64]:
-    """values with every magnitude below TINY made 0."""
-    flushed: NDArray[np.float64] = np.where(np.abs(values) < TINY, 0.0, values)
-    return flushed

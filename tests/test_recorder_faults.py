@@ -174,12 +174,24 @@ def caught_up(
     session: zenoh.Session, ns: str, seq: int, *, timeout_s: float = 120.0
 ) -> RecorderStatus:
     """The recorder's status once it has written the joint state `seq` (it drains what the
-    freeze left waiting at its own pace, which a loaded machine slows)."""
+    freeze left waiting at its own pace, which a loaded machine slows). While it drains, a
+    status query can go unanswered for 10 s (seen once in a full run with best-effort streams,
+    where the query waits behind the backlog on the recorder's link): asked again until the
+    deadline, and counted."""
     topic, deadline = topic_for_key(sim.JOINT_STATES.key_in(ns)), time.monotonic() + timeout_s
-    while (status := recorder_status(session, ns, timeout_s=10.0)).latest_seq.get(topic, -1) < seq:
+    unanswered = 0
+    while True:
+        try:
+            status = recorder_status(session, ns, timeout_s=10.0)
+        except NoReply:
+            unanswered += 1
+            assert time.monotonic() < deadline, "the recorder never answered again"
+            continue
+        if status.latest_seq.get(topic, -1) >= seq:
+            print(f"\nstatus queries unanswered while it caught up: {unanswered}")
+            return status
         assert time.monotonic() < deadline, f"the recorder never caught up: {status}"
         time.sleep(0.2)
-    return status
 
 
 def recorder_alive(session: zenoh.Session, ns: str) -> bool:
