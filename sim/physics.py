@@ -148,12 +148,9 @@ class Physics(PybulletClient):
             self.hold()
 
     def state(self) -> tuple[Array, Array]:
-        """The chain's joint positions and velocities (no denormals: flush_tiny)."""
+        """The chain's joint positions and velocities."""
         states = pybullet.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
-        return (
-            flush_tiny(np.array([s[0] for s in states])),
-            flush_tiny(np.array([s[1] for s in states])),
-        )
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def locked_state(self) -> Array:
         """The locked joints' positions, in the order of `locked_indices`."""

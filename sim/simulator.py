@@ -77,7 +77,7 @@ class Simulator:
         return self.steps * self.physics.step_s
 
     def _measure(self) -> msg.JointState:
-        q, qdot = self.physics.state()
+        q, qdot = (flush_tiny(v) for v in self.physics.state())  # no denormals out
         return msg.JointState(
             seq=self.seq,
             stamp_ns=time.time_ns(),
@@ -85,7 +85,7 @@ class Simulator:
             name=self.physics.model.joint_names,
             position=q.tolist(),
             velocity=qdot.tolist(),
-            effort=flush_tiny(self.physics.applied).tolist(),  # no denormals out
+            effort=flush_tiny(self.physics.applied).tolist(),
             held=self.physics.holding,
             epoch=self.epoch,
         )

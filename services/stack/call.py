@@ -27,7 +27,7 @@ from velkin.process import StartupError
 from velkin.schemas import ENDPOINTS
 from velkin.transport.rpc import NoReply, call_raw, error_text, wait_for_services
 from velkin.transport.session import (
-    DEFAULT_ROUTER_ENDPOINT,
+    START_A_ROUTER,
     ZenohOptions,
     add_zenoh_arguments,
     open_session,
@@ -132,8 +132,7 @@ def not_reached(session: zenoh.Session, options: ZenohOptions) -> str:
     """Why nothing answered when this session reached no router and no peer at all."""
     if list(session.info.routers_zid()) or list(session.info.peers_zid()):
         return ""
-    where = ", ".join(options.connect) or DEFAULT_ROUTER_ENDPOINT
-    return f"; nothing was reached at {where}: start `velkin router` or `velkin up`"
+    return f"; nothing was reached at {options.reaches()}: {START_A_ROUTER}"
 
 
 def main(args: argparse.Namespace) -> int:

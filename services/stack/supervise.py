@@ -31,7 +31,6 @@ class Supervisor:
         self.stack, self.restartable = stack, restartable
         self.failures: dict[str, int] = {}  # restarts in a row, by name
         self.due: dict[str, float] = {}  # when each exited child starts again
-        self.restarts = 0
 
     def _exited(self, child: Child) -> bool:
         """Schedule the restart of an exited child; False when the stack must stop instead."""
@@ -64,7 +63,6 @@ class Supervisor:
                 child = next(c for c in self.stack.children if c.name == name)
                 again = self.stack.restart(child)
                 del self.due[name]
-                self.restarts += 1
                 log.info("started %s again (pid %d)", name, again.process.pid)
         return True
 

@@ -25,6 +25,7 @@ log = logging.getLogger("velkin.transport")
 
 DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
+START_A_ROUTER = "start `velkin router` or `velkin up`"
 TX_QUEUE_BATCHES = 16
 OBSERVER_LEASE_S = 60.0
 ZenohMode = Literal["peer", "client", "router"]
@@ -68,6 +69,10 @@ class ZenohOptions:
             mode = json.loads(_file_config(self.config_file).get_json("mode") or '"peer"')
             return cast(ZenohMode, mode or "peer")
         return "peer"
+
+    def reaches(self) -> str:
+        """Where this session connects, as a user reads it (the flags', else its mode's default)."""
+        return ", ".join(self.connect or default_connect(self.resolved_mode()))
 
     def config(self) -> zenoh.Config:
         """The zenoh.Config these options describe."""
@@ -276,9 +281,8 @@ def open_session(options: ZenohOptions) -> zenoh.Session:
         return zenoh.open(options.config())
     except zenoh.ZError as error:
         mode = options.resolved_mode()
-        where = ", ".join(options.connect) or ", ".join(default_connect(mode))
         reason = (
-            f"nothing listens at {where}: start `velkin router` or `velkin up`"
+            f"nothing listens at {options.reaches()}: {START_A_ROUTER}"
             if mode == "client"
             else str(error)
         )
