@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import time
 
-#: Behind schedule by more than this (a slow machine, a stall), pacing starts afresh instead of
-#: rushing to catch up.
-RESTART_AFTER_S = 0.1
-
 
 class Pacer:
-    """Holds each lockstep period until the wall clock allows it."""
+    """Holds each lockstep period until the wall clock allows it.
+
+    A run that falls behind (a slow machine, a stall) counts afresh from where it is, never
+    rushing to catch up: over any stretch of wall time the simulation moves on at most
+    max_rtf times as far, plus a period. (Catching up on a lag under 0.1 s let a stack at
+    max_rtf 1 simulate 2.010 s in 2.004 s of wall time.)"""
 
     def __init__(self, max_rtf: float | None, period_s: float) -> None:
         self.max_rtf, self.period_s = max_rtf, period_s
@@ -29,5 +30,5 @@ class Pacer:
         due = wall_0 + (sim_time_s + self.period_s - sim_0) / self.max_rtf
         if due > now:
             time.sleep(due - now)
-        elif now - due > RESTART_AFTER_S:
-            self._origin = (now, sim_time_s)
+        else:  # late: due now, and the schedule counts from here
+            self._origin = (now - self.period_s / self.max_rtf, sim_time_s)
