@@ -4,15 +4,23 @@ asking their queryables."""
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 from typing import Any
 
 import zenoh
 
 from velkin.schemas.sim import Clock
-from velkin.stack.launch import Stack, free_loopback_port, stop_process
+from velkin.stack.launch import Stack, free_loopback_port, stop_process, velkin_command
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call_raw
+
+
+def run_velkin(*words: str, timeout_s: float = 90.0) -> subprocess.CompletedProcess[str]:
+    """`velkin WORDS...` as a user runs it, to its end, its output captured as text."""
+    return subprocess.run(
+        velkin_command(*words), capture_output=True, text=True, timeout=timeout_s, check=False
+    )
 
 
 def start_up_stack(

@@ -8,9 +8,18 @@ import subprocess
 import time
 
 import pytest
+from stacks import run_velkin
 
 from velkin.stack.call import pretty, request_body
-from velkin.stack.launch import free_loopback_port, velkin_command
+from velkin.stack.launch import free_loopback_port
+
+
+def run_call(*words: str) -> subprocess.CompletedProcess[str]:
+    return run_velkin("call", *words)
+
+
+def said(result: subprocess.CompletedProcess[str]) -> list[str]:
+    return [line for line in result.stderr.splitlines() if line.startswith("velkin call")]
 
 
 @pytest.mark.parametrize(
@@ -38,22 +47,15 @@ def test_numbers_and_words_still_make_the_body() -> None:
 
 
 def test_the_command_says_it_in_one_line_and_exits_2() -> None:
-    result = subprocess.run(
-        velkin_command("call", "kinematics/jacobian", "q=NaN,1,1"),
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    result = run_call("kinematics/jacobian", "q=NaN,1,1")
     assert result.returncode == 2
-    errors = [line for line in result.stderr.splitlines() if line.startswith("velkin call")]
-    assert errors == ["velkin call: q[0]: nan is not a finite number (JSON has no NaN or infinity)"]
+    assert said(result) == [
+        "velkin call: q[0]: nan is not a finite number (JSON has no NaN or infinity)"
+    ]
 
 
 def test_with_no_arguments_only_the_key_is_required() -> None:
-    result = subprocess.run(
-        velkin_command("call"), capture_output=True, text=True, timeout=60, check=False
-    )
+    result = run_call()
     assert result.returncode == 2
     assert "the following arguments are required: key\n" in result.stderr
 
@@ -65,16 +67,6 @@ def test_replies_print_a_matrix_a_row_a_line_and_stay_json() -> None:
     lines = text.splitlines()
     assert len(lines) == 12  # {, "jacobian": [, 6 rows, ], "q": [...], "e": {}, }
     assert lines[2].strip() == "[0.0, -0.2, 0.001],"
-
-
-def run_call(*words: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        velkin_command("call", *words), capture_output=True, text=True, timeout=60, check=False
-    )
-
-
-def said(result: subprocess.CompletedProcess[str]) -> list[str]:
-    return [line for line in result.stderr.splitlines() if line.startswith("velkin call")]
 
 
 def test_a_key_no_service_answers_is_refused_at_once_with_a_guess() -> None:

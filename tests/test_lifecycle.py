@@ -1,4 +1,5 @@
-"""A stack's processes die with the process that started them, however it dies."""
+"""A stack's lifecycle as a user lives it: processes that die with the `velkin up` that started
+them, a taken port, the printed hint, supervision, the speed cap, `velkin ps` and `velkin down`."""
 
 from __future__ import annotations
 
@@ -8,10 +9,12 @@ import signal
 import socket
 import subprocess
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from stacks import start_configured_stack
+from stacks import run_velkin, start_configured_stack
 
 from velkin.schemas import sim
 from velkin.stack.launch import free_loopback_port, velkin_command
@@ -26,6 +29,11 @@ def children(pid: int) -> list[int]:
     return [int(word) for word in path.read_text().split()] if path.exists() else []
 
 
+def cmdline(pid: int) -> list[str]:
+    path = Path(f"/proc/{pid}/cmdline")
+    return path.read_bytes().decode().split("\0") if path.exists() else []
+
+
 def alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -35,47 +43,72 @@ def alive(pid: int) -> bool:
     return status.exists() and status.read_text().split(")")[-1].split()[0] != "Z"
 
 
+@dataclass
+class BackgroundUp:
+    """A `velkin up` started as a user starts it in the background, its output in `said`."""
+
+    process: subprocess.Popen[bytes]
+    said: Path
+    endpoint: str
+    seen: set[int] = field(default_factory=set)  # every child it has had, to clean up
+
+    def children(self) -> list[int]:
+        now = children(self.process.pid)
+        self.seen.update(now)
+        return now
+
+    def log(self) -> str:
+        return self.said.read_text()
+
+
+@contextlib.contextmanager
+def background_up(tmp_path: Path, *flags: str) -> Iterator[BackgroundUp]:
+    """`velkin up --listen (a free port) --clock lockstep FLAGS`, once it says the stack is ready.
+    On the way out: SIGINT if it still runs, then SIGKILL of it and of every child it had."""
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    said = tmp_path / "up.out"
+    with said.open("wb") as out:
+        process = subprocess.Popen(
+            velkin_command("up", "--listen", endpoint, "--clock", "lockstep", *flags),
+            stdout=out,
+            stderr=out,
+            start_new_session=True,
+        )
+    up = BackgroundUp(process, said, endpoint)
+    try:
+        deadline = time.monotonic() + 120
+        while "stack ready" not in up.log():
+            assert time.monotonic() < deadline, "the stack starts"
+            assert process.poll() is None, up.log()
+            time.sleep(0.2)
+        up.children()
+        yield up
+    finally:
+        up.children()
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(timeout=60)
+        for pid in [process.pid, *up.seen]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        process.wait(timeout=30)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGHUP])
 def test_a_killed_up_takes_its_router_and_services_with_it(
     tmp_path: Path, signum: signal.Signals
 ) -> None:
-    said_path = tmp_path / "up.out"
-    with said_path.open("wb") as said:
-        up = subprocess.Popen(
-            velkin_command(
-                "up",
-                "--listen",
-                f"tcp/127.0.0.1:{free_loopback_port()}",
-                "--clock",
-                "lockstep",
-                "--log-dir",
-                str(tmp_path),
-            ),
-            stdout=said,
-            stderr=said,
-            start_new_session=True,
-        )
-    started: list[int] = []
-    try:
-        deadline = time.monotonic() + 120
-        while "stack ready" not in said_path.read_text():
-            assert time.monotonic() < deadline, "the stack starts"
-            assert up.poll() is None, said_path.read_text()
-            time.sleep(0.2)
-        started = children(up.pid)
+    with background_up(tmp_path, "--log-dir", str(tmp_path)) as up:
+        started = up.children()
         assert len(started) == 4, "router, sim, kinematics, controller"
-        up.send_signal(signum)
-        up.wait(timeout=30)
+        up.process.send_signal(signum)
+        up.process.wait(timeout=30)
         deadline = time.monotonic() + 30
         while any(alive(pid) for pid in started) and time.monotonic() < deadline:
             time.sleep(0.1)
         left = {pid: " ".join(cmdline(pid)[2:5]) for pid in started if alive(pid)}
         assert not left, f"still running after {signum.name} of velkin up: {left}"
-    finally:
-        for pid in [up.pid, *started]:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        up.wait(timeout=30)
 
 
 @pytest.mark.parametrize("command", ["up", "router"])
@@ -84,15 +117,8 @@ def test_a_taken_port_is_one_line_and_nothing_starts(tmp_path: Path, command: st
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
-        result = subprocess.run(
-            velkin_command(command, "--listen", endpoint, "--log-dir", str(tmp_path))
-            if command == "up"
-            else velkin_command(command, "--listen", endpoint),
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=False,
-        )
+        log_dir = ["--log-dir", str(tmp_path)] if command == "up" else []
+        result = run_velkin(command, "--listen", endpoint, *log_dir, timeout_s=120)
     assert result.returncode == 2
     said = [line for line in result.stderr.splitlines() if line.startswith("velkin")]
     assert said == [
@@ -105,40 +131,14 @@ def test_a_taken_port_is_one_line_and_nothing_starts(tmp_path: Path, command: st
 
 
 def test_the_hint_up_prints_works_as_printed_under_its_namespace(tmp_path: Path) -> None:
-    log_path = tmp_path / "up.log"
-    with log_path.open("wb") as log:
-        up = subprocess.Popen(
-            velkin_command(
-                "up",
-                "--listen",
-                f"tcp/127.0.0.1:{free_loopback_port()}",
-                "--clock",
-                "lockstep",
-                "--namespace",
-                "lab1",
-                "--log-dir",
-                str(tmp_path),
-            ),
-            stdout=log,
-            stderr=log,
-        )
-    try:
-        deadline, hint = time.monotonic() + 120, None
-        while hint is None:
-            assert time.monotonic() < deadline, log_path.read_text()
-            assert up.poll() is None, log_path.read_text()
-            ready = [line for line in log_path.read_text().splitlines() if "stack ready" in line]
-            hint = ready[0].partition("try: ")[2].split() if ready else None
-            time.sleep(0.2)
+    with background_up(tmp_path, "--namespace", "lab1", "--log-dir", str(tmp_path)) as up:
+        ready = [line for line in up.log().splitlines() if "stack ready" in line]
+        hint = ready[0].partition("try: ")[2].split()
         assert hint[:2] == ["velkin", "call"]
         assert "--namespace" in hint
-        words = velkin_command(*hint[1:])  # as printed, with this interpreter's velkin
-        result = subprocess.run(words, capture_output=True, text=True, timeout=60, check=False)
+        result = run_velkin(*hint[1:])  # as printed, with this interpreter's velkin
         assert result.returncode == 0, result.stderr
         assert '"state_fresh": true' in result.stdout
-    finally:
-        up.send_signal(signal.SIGINT)
-        up.wait(timeout=60)
 
 
 def test_an_idle_lockstep_stack_under_max_rtf_1_simulates_no_faster_than_real_time(
@@ -162,105 +162,44 @@ def test_an_idle_lockstep_stack_under_max_rtf_1_simulates_no_faster_than_real_ti
     assert simulated_s <= wall_s + 2 * config.period_s
 
 
-def cmdline(pid: int) -> list[str]:
-    path = Path(f"/proc/{pid}/cmdline")
-    return path.read_bytes().decode().split("\0") if path.exists() else []
-
-
 def test_up_starts_a_service_that_exits_again_and_the_rest_runs_on(tmp_path: Path) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
-    said_path = tmp_path / "up.out"
-    seen: set[int] = set()
-    with said_path.open("wb") as said:
-        up = subprocess.Popen(
-            velkin_command(
-                "up", "--listen", endpoint, "--clock", "lockstep", "--log-dir", str(tmp_path)
-            ),
-            stdout=said,
-            stderr=said,
-        )
+    with background_up(tmp_path, "--log-dir", str(tmp_path)) as up:
 
-    def kinematics_pid() -> int | None:
-        seen.update(children(up.pid))
-        pids = [p for p in children(up.pid) if "kinematics" in cmdline(p)]
-        return pids[0] if pids else None
+        def kinematics_pid() -> int | None:
+            pids = [p for p in up.children() if "kinematics" in cmdline(p)]
+            return pids[0] if pids else None
 
-    try:
-        deadline = time.monotonic() + 120
-        while "stack ready" not in said_path.read_text():
-            assert time.monotonic() < deadline, "the stack starts"
-            assert up.poll() is None, said_path.read_text()
-            time.sleep(0.2)
         first = kinematics_pid()
         assert first is not None
-        others = set(children(up.pid)) - {first}
+        others = set(up.children()) - {first}
         os.kill(first, signal.SIGTERM)
         deadline = time.monotonic() + 60
         while kinematics_pid() in (None, first):
-            assert up.poll() is None, "up runs on"
+            assert up.process.poll() is None, "up runs on"
             assert time.monotonic() < deadline, "kinematics starts again"
             time.sleep(0.2)
-        assert others <= set(children(up.pid)), "the rest ran on, untouched"
-        result = subprocess.run(
-            velkin_command("call", "kinematics/jacobian", "q=0.3,1.2,1.0", "--connect", endpoint),
-            capture_output=True,
-            text=True,
-            timeout=60,
-            check=False,
+        assert others <= set(up.children()), "the rest ran on, untouched"
+        result = run_velkin(
+            "call", "kinematics/jacobian", "q=0.3,1.2,1.0", "--connect", up.endpoint
         )
         assert result.returncode == 0, result.stderr
-        log = said_path.read_text()
-        assert "kinematics exited with 0" in log
-        assert "starting it again" in log
-    finally:
-        up.send_signal(signal.SIGINT)
-        up.wait(timeout=60)
-        for pid in seen:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
+        assert "kinematics exited with 0" in up.log()
+        assert "starting it again" in up.log()
 
 
 def test_ps_lists_the_stack_and_down_stops_it(tmp_path: Path) -> None:
-    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
-    said_path = tmp_path / "up.out"
-    with said_path.open("wb") as said:
-        up = subprocess.Popen(
-            velkin_command(
-                "up", "--listen", endpoint, "--clock", "lockstep", "--namespace", "lab2"
-            ),
-            stdout=said,
-            stderr=said,
-        )
-    started: list[int] = []
-    try:
-        deadline = time.monotonic() + 120
-        while "stack ready" not in said_path.read_text():
-            assert time.monotonic() < deadline, "the stack starts"
-            assert up.poll() is None, said_path.read_text()
-            time.sleep(0.2)
-        started = children(up.pid)
-        flags = ("--namespace", "lab2", "--connect", endpoint)
-        ps = subprocess.run(
-            velkin_command("ps", *flags), capture_output=True, text=True, timeout=60, check=False
-        )
+    with background_up(tmp_path, "--namespace", "lab2") as up:
+        started = up.children()
+        flags = ("--namespace", "lab2", "--connect", up.endpoint)
+        ps = run_velkin("ps", *flags)
         assert ps.returncode == 0, ps.stderr
         rows = {line.split()[0]: line.split() for line in ps.stdout.splitlines()[1:]}
         assert set(rows) == {"up", "sim", "kinematics", "controller"}
-        assert int(rows["up"][1]) == up.pid
+        assert int(rows["up"][1]) == up.process.pid
         assert {int(rows[name][1]) for name in ("sim", "kinematics", "controller")} <= set(started)
-        down = subprocess.run(
-            velkin_command("down", *flags), capture_output=True, text=True, timeout=90, check=False
-        )
+        down = run_velkin("down", *flags)
         assert down.returncode == 0, down.stderr
         assert "stopping controller, kinematics, sim, router under lab2/" in down.stdout
-        assert up.wait(timeout=60) == 0
+        assert up.process.wait(timeout=60) == 0
         assert not [pid for pid in started if alive(pid)], "every process stopped"
-        again = subprocess.run(
-            velkin_command("down", *flags), capture_output=True, text=True, timeout=90, check=False
-        )
-        assert again.returncode == 3
-    finally:
-        for pid in [up.pid, *started]:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        up.wait(timeout=30)
+        assert run_velkin("down", *flags).returncode == 3
