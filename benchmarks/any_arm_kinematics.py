@@ -33,8 +33,8 @@ from velkin.schemas.base import decode
 from velkin.schemas.kinematics import INVERSE_VELOCITY
 from velkin.schemas.trace import ServiceCall
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import wait_for_services
 
 TWIST = [0.0, 0.05, 0.0, 0.0, 0.0, 0.1]
 

@@ -40,8 +40,9 @@ from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.local_loop import control_loop
 from velkin.stack.up import UpConfig, start_stack
-from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import wait_for_services
 
 VELOCITY = (0.0, 0.05, 0.0)
 

@@ -30,9 +30,9 @@ from velkin.schemas.base import encode
 from velkin.schemas.sim import JOINT_STATES, JointState
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import Stack, free_loopback_port, stop_process
-from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, open_session
-from velkin.transport.streams import declare_stream_publisher
+from velkin.transport.streams import declare_stream_publisher, wait_for_services
 
 
 def publish(session: zenoh.Session, namespace: str, messages: int) -> float:

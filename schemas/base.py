@@ -16,11 +16,16 @@ import msgspec
 DEFAULT_NAMESPACE = "rrbot"
 
 
-def alive_key(namespace: str, service: str, session_id: str | None = None) -> str:
+def alive_key(
+    namespace: str, service: str, session_id: str | None = None, run_id: str | None = None
+) -> str:
     """The liveliness token a service declares when it is ready:
-    `NS/alive/<service>/<session id>` (the session id tells instances apart)."""
+    `NS/alive/<service>/<session id>[/<run id>]` (the session id tells instances apart; the run
+    id, which stack started the process: `velkin up` waits for its own processes' tokens)."""
     key = f"{namespace}/alive/{service}"
-    return key if session_id is None else f"{key}/{session_id}"
+    if session_id is None:
+        return key
+    return f"{key}/{session_id}" if run_id is None else f"{key}/{session_id}/{run_id}"
 
 
 def alive_pattern(namespace: str, service: str = "*") -> str:
@@ -32,6 +37,12 @@ def parse_alive_key(key: str, namespace: str) -> tuple[str, str | None]:
     """(service, session id or None) of a liveliness token under `namespace`."""
     chunks = key.removeprefix(f"{namespace}/alive/").split("/")
     return chunks[0], chunks[1] if len(chunks) > 1 else None
+
+
+def run_of_alive_key(key: str, namespace: str) -> str | None:
+    """The run id of a liveliness token under `namespace`, or None when it names none."""
+    chunks = key.removeprefix(f"{namespace}/alive/").split("/")
+    return chunks[2] if len(chunks) > 2 else None
 
 
 def trace_prefix(namespace: str) -> str:

@@ -20,6 +20,7 @@ class ProcessInfo(Message, kw_only=True):
 
     service: str
     session: str  # its Zenoh session id, as in its liveliness token
+    run: str | None = None  # the id of the stack (velkin up, demo) that started it, if one did
     pid: int
     host: str
     started_ns: StampNs

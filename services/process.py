@@ -199,6 +199,16 @@ def take_realtime_priority(priority: int, logger: logging.Logger) -> str | None:
 
 #: Set by velkin.stack.launch in each child it starts: the pid the child must not outlive.
 PARENT_PID_ENV = "VELKIN_PARENT_PID"
+#: Set by velkin.stack.launch in each child it starts: which stack started it (its services'
+#: liveliness tokens carry it, so that a stack's "ready" means its own processes are).
+RUN_ID_ENV = "VELKIN_RUN_ID"
+
+
+def run_id() -> str | None:
+    """The id of the stack that started this process, or None when none did."""
+    return os.environ.get(RUN_ID_ENV) or None
+
+
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 

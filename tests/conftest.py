@@ -11,8 +11,8 @@ from stacks import start_up_stack
 
 from velkin.stack.launch import free_loopback_port
 from velkin.stack.up import UpConfig
-from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
 
 
 def loopback_config(

@@ -11,8 +11,8 @@ import random
 import time
 
 from velkin.schemas.kinematics import INVERSE_VELOCITY
-from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.streams import wait_for_services
 
 
 def main() -> None:

@@ -28,8 +28,9 @@ from velkin.schemas import sim
 from velkin.stack.collect import Collector
 from velkin.stack.figures import ScenarioConfig
 from velkin.stack.scenario import run_task3
-from velkin.transport.rpc import NoReply, RemoteError, call, wait_for_services
+from velkin.transport.rpc import NoReply, RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.streams import wait_for_services
 
 K = default_kinematics()
 SPEED = 0.05  # toward -y: far from both singularities for the whole run

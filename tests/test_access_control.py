@@ -25,8 +25,9 @@ from velkin.schemas import kinematics, sim
 from velkin.schemas.base import decode
 from velkin.stack.launch import Stack, free_loopback_port, wait_for_router
 from velkin.stack.up import UpConfig, start_stack
-from velkin.transport.rpc import NoReply, call, wait_for_services
+from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import wait_for_services
 
 ACL = Path(__file__).resolve().parents[1] / "docker" / "zenoh" / "access-control.json5"
 

@@ -26,9 +26,8 @@ from velkin.schemas.sim import ROBOT, RobotReply
 from velkin.sim.config import SimConfig
 from velkin.sim.simulator import robot_reply as simulator_robot_reply
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
-from velkin.transport.streams import session_id
+from velkin.transport.streams import session_id, wait_for_services
 
 Array = NDArray[np.float64]
 ROBOTS = ("panda", "iiwa")
@@ -257,8 +256,16 @@ OTHER_BAD_REQUESTS = [
     ("inverse_velocity", {"q": [0.1] * 7, "velocity": [0] * 3, "twist": [0] * 6}, "exactly one"),
     ("inverse_velocity", {"q": [0.1] * 7}, "exactly one"),
     ("inverse_velocity", {"q": [0.0] * 7, "twist": [0.1] + [0] * 5, "method": "exact"}, "singular"),
-    ("inverse_velocity", {"q": [0.1] * 7, "velocity": [0] * 3, "axes": ["vq"]}, "Invalid enum"),
-    ("inverse_velocity", {"q": [0.1] * 7, "velocity": [0] * 3, "axes": []}, "length >= 1"),
+    (
+        "inverse_velocity",
+        {"q": [0.1] * 7, "velocity": [0] * 3, "axes": ["vq"]},
+        "`axes[0]` cannot be 'vq'",
+    ),
+    (
+        "inverse_velocity",
+        {"q": [0.1] * 7, "velocity": [0] * 3, "axes": []},
+        "`axes` must have at least 1 entry",
+    ),
     ("inverse_velocity", {"q": [[0.1] * 7] * 2, "velocity": [[0] * 3] * 3}, "3 rows, q has 2"),
     (
         "inverse_position",

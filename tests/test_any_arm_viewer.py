@@ -33,9 +33,10 @@ from velkin.schemas.trace import ServiceCall
 from velkin.sim.config import SimConfig
 from velkin.sim.simulator import robot_reply
 from velkin.stack.launch import free_loopback_port, velkin_command
-from velkin.transport.rpc import Service, wait_for_services
+from velkin.transport.rpc import Service
 from velkin.transport.same_robot import OtherRobot
 from velkin.transport.session import ZenohOptions
+from velkin.transport.streams import wait_for_services
 from velkin.viewing.plot import plot_run
 from velkin.viewing.rerun_log import RerunLogger
 from velkin.viewing.viewer import ViewerConfig, convert, run
@@ -418,8 +419,10 @@ def test_the_plots_of_a_panda_run_have_a_panel_per_joint_and_the_angular_rows(
     assert heights == {
         "joint_velocities.png": round(7 * panel_px),
         "tool_velocity.png": round(6 * panel_px),  # vx..wz: the references had angular rows
-        "tracking_error.png": round(3 * panel_px),
+        "tracking_error.png": round(3 * panel_px),  # tool mm/s, tool mrad/s, joints mrad/s
         "efforts.png": round(7 * panel_px),
+        "manipulability.png": round(1 * panel_px),
+        "limiters.png": round(2 * panel_px),
     }
 
 
@@ -458,3 +461,66 @@ def test_service_calls_are_on_the_sim_time_timeline_too(tmp_path: Path) -> None:
     for call_at, call in zip(logged, calls, strict=True):
         before = max(s.sim_time_s for s in states if s.stamp_ns < call.stamp_ns)
         assert before - 1e-9 <= call_at * 1e-9 <= before + window_s
+
+
+def _hue_and_lightness(rgba: int) -> tuple[float, float]:
+    import colorsys
+
+    r, g, b = ((rgba >> shift) & 0xFF for shift in (24, 16, 8))
+    hue, lightness, _ = colorsys.rgb_to_hls(r / 255, g / 255, b / 255)
+    return hue, lightness
+
+
+@pytest.mark.parametrize("entity", ["joint_velocity", "tool_velocity", "tool_angular_velocity"])
+def test_a_reference_and_its_actual_share_a_hue_the_reference_lighter_and_wider(
+    panda_view: dict[str, Any], entity: str
+) -> None:
+    """Told apart where they coincide, and never taken for another series (the reference was
+    orange and every actual blue; the tool's series had Rerun's unrelated colours)."""
+    entities = panda_view["entities"]
+    actual = column(entities[f"/plots/{entity}/actual"], "SeriesLines:colors")[0]
+    reference = column(entities[f"/plots/{entity}/reference"], "SeriesLines:colors")[0]
+    assert len(actual) == len(reference) >= 3
+    hues = []
+    for mine, its in zip(actual, reference, strict=True):
+        (hue, light), (reference_hue, reference_light) = map(_hue_and_lightness, (mine, its))
+        assert reference_hue == pytest.approx(hue, abs=0.02)
+        assert reference_light > light + 0.1
+        hues.append(hue)
+    assert len({round(h, 2) for h in hues}) == len(hues), "each series its own hue"
+    widths = [
+        column(entities[f"/plots/{entity}/{kind}"], "SeriesLines:widths")[0][0]
+        for kind in ("actual", "reference")
+    ]
+    assert widths[1] > widths[0]
+
+
+@pytest.mark.parametrize("robot", ["rrbot", "panda", "iiwa", "xarm6"])
+def test_the_arm_view_opens_on_the_whole_workspace_over_a_dark_background(robot: str) -> None:
+    """The camera crops no reachable point (sampled anew here, not the view's own samples):
+    each lies within 30 degrees of the view's axis, inside a 60 degree field of view."""
+    import rerun.blueprint as rrb
+
+    from velkin.viewing import blueprint
+    from velkin.viewing.arm import ArmView
+
+    model = RobotChoice(robot).model()
+    view = ArmView(model)
+    eye: Any = blueprint.camera(*view.workspace())
+    position = np.array(eye.position.as_arrow_array().to_pylist()[0])
+    target = np.array(eye.look_target.as_arrow_array().to_pylist()[0])
+    lower = np.maximum(np.array(model.position_lower), -np.pi)
+    upper = np.minimum(np.array(model.position_upper), np.pi)
+    q = np.random.default_rng(7).uniform(lower, upper, (400, len(lower)))
+    points = view.tool_positions(q)
+    axis = (target - position) / np.linalg.norm(target - position)
+    rays = (points - position) / np.linalg.norm(points - position, axis=1)[:, None]
+    assert np.degrees(np.arccos(np.clip(rays @ axis, -1, 1))).max() < 30.0
+    layout = blueprint.blueprint(view.robot_entity, model.joint_names, eye)
+    root: Any = layout.root_container
+    arm: Any = next(iter(next(iter(root.contents)).contents))
+    assert isinstance(arm, rrb.Spatial3DView)
+    background: Any = arm.properties["Background"]
+    rgba = background.color.as_arrow_array().to_pylist()[0]
+    assert max((rgba >> 24) & 0xFF, (rgba >> 16) & 0xFF, (rgba >> 8) & 0xFF) < 100
+    assert arm.properties["EyeControls3D"] is eye

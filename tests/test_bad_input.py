@@ -19,8 +19,9 @@ from stacks import ask, start_observed_stack
 from velkin.schemas import ENDPOINTS
 from velkin.schemas.base import Endpoint
 from velkin.stack.up import UpConfig
-from velkin.transport.rpc import NoReply, wait_for_services
+from velkin.transport.rpc import NoReply
 from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
 
 SERVICES = ["sim", "kinematics", "controller", "recorder", "viewer"]
 NORMAL_REPLY_S = 1.0  # every answer here takes a few milliseconds; a stuck one takes the timeout

@@ -17,8 +17,9 @@ from velkin.schemas import sim
 from velkin.stack.collect import Collector
 from velkin.stack.launch import Stack
 from velkin.stack.up import UpConfig
-from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.rpc import call
 from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
 
 K = default_kinematics()
 

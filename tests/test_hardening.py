@@ -38,8 +38,9 @@ from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import Stack, velkin_command
 from velkin.stack.local_loop import LibraryKinematics
 from velkin.stack.up import UpConfig
-from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.rpc import call
 from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
 
 START = [0.0, 1.5707963267948966, 1.0]
 

@@ -11,8 +11,8 @@ from pathlib import Path
 from stacks import ask
 
 from velkin.stack.launch import Stack, free_loopback_port, stop_process, velkin_command
-from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import wait_for_services
 
 
 def test_kinematics_process_answers_and_exits_cleanly_on_sigint(tmp_path: Path) -> None:

@@ -18,8 +18,7 @@ from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.base import alive_key, decode, encode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.schemas.trace import ServiceCall
-from velkin.transport.rpc import wait_for_services
-from velkin.transport.streams import session_id
+from velkin.transport.streams import session_id, wait_for_services
 
 Sessions = tuple[zenoh.Session, zenoh.Session]
 
@@ -153,14 +152,22 @@ def test_without_q_it_asks_the_simulator_for_its_latest_state(
 
 BAD_REQUESTS = [
     ("jacobian", b"not json", "not valid JSON"),
-    ("jacobian", b"[1, 2, 3]", "Expected `object`"),
+    ("jacobian", b"[1, 2, 3]", "the request must be an object, not an array"),
     ("jacobian", b'{"q": [1, 2]}', "`q` must be"),
-    ("jacobian", b'{"q": "0,1,2"}', "got `str`"),
+    ("jacobian", b'{"q": "0,1,2"}', "`q` must be an array or null, not a string"),
     ("jacobian", b'{"q": [NaN, 1, 2]}', "not valid JSON"),
     ("jacobian", b'{"q": [1e999, 1, 2]}', "out of range"),
     ("jacobian", b'{"q": [Infinity, 1, 2]}', "not valid JSON"),
-    ("jacobian", b'{"qq": [0, 1, 2]}', "unknown field `qq`"),
-    ("forward_velocity", b'{"q": [0, 1, 2]}', "missing required field `qdot`"),
+    (
+        "jacobian",
+        b'{"qq": [0, 1, 2]}',
+        "unknown field `qq`: did you mean `q`? This request takes: q,",
+    ),
+    (
+        "forward_velocity",
+        b'{"q": [0, 1, 2]}',
+        "missing required field `qdot` (this request takes: q, qdot",
+    ),
     (
         "forward_velocity",
         b'{"q": [[0, 1, 2], [0, 1, 2]], "qdot": [[0, 0, 0]] }',
@@ -174,10 +181,14 @@ BAD_REQUESTS = [
     (
         "inverse_velocity",
         b'{"q": [0, 1, 1], "velocity": [0, 0.2, 0], "method": "magic"}',
-        "Invalid enum value 'magic'",
+        "`method` cannot be 'magic': it must be one of damped, exact, qp",
     ),
     ("jacobian", b'{"q": [1, 2, 3, 4]}', "one per joint (joint1, joint2, joint3)"),
-    ("jacobian", b'{"q": [0, 1, 2], "axes": ["vz", "vv"]}', "Invalid enum value 'vv'"),
+    (
+        "jacobian",
+        b'{"q": [0, 1, 2], "axes": ["vz", "vv"]}',
+        "`axes[1]` cannot be 'vv': it must be one of vx, vy, vz, wx, wy, wz",
+    ),
     (
         "inverse_velocity",
         b'{"q": [0, 1, 1], "velocity": [0, 0.2, 0], "twist": [0, 0, 0, 0, 0, 0]}',

@@ -14,13 +14,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
+import zenoh
 from stacks import run_velkin, start_configured_stack
 
 from velkin.schemas import sim
+from velkin.schemas.base import alive_key
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
 
 
 def children(pid: int) -> list[int]:
@@ -197,9 +200,30 @@ def test_ps_lists_the_stack_and_down_stops_it(tmp_path: Path) -> None:
         assert set(rows) == {"up", "sim", "kinematics", "controller"}
         assert int(rows["up"][1]) == up.process.pid
         assert {int(rows[name][1]) for name in ("sim", "kinematics", "controller")} <= set(started)
+        (run,) = {row[-1] for row in rows.values()}  # every process names the one stack's run
+        assert len(run) == 8
         down = run_velkin("down", *flags)
         assert down.returncode == 0, down.stderr
         assert "stopping controller, kinematics, sim, router under lab2/" in down.stdout
         assert up.process.wait(timeout=60) == 0
         assert not [pid for pid in started if alive(pid)], "every process stopped"
         assert run_velkin("down", *flags).returncode == 3
+
+
+def test_a_stack_is_ready_on_its_own_processes_tokens_not_anothers(
+    session_pair: tuple[zenoh.Session, zenoh.Session], namespace: str
+) -> None:
+    """Another stack's services under the namespace (tokens naming another run) do not make this
+    one ready: `velkin up` had logged "stack ready" on the first stack's tokens."""
+    server, client = session_pair
+    zid = str(server.info.zid())
+    other = server.liveliness().declare_token(alive_key(namespace, "sim", zid, "0ther000"))
+    try:
+        wait_for_services(client, namespace, ["sim"], timeout_s=5)  # any run: it is up
+        with pytest.raises(TimeoutError, match="sim not ready"):
+            wait_for_services(client, namespace, ["sim"], timeout_s=1, run="mine0000")
+        mine = server.liveliness().declare_token(alive_key(namespace, "sim", zid, "mine0000"))
+        wait_for_services(client, namespace, ["sim"], timeout_s=5, run="mine0000")
+        mine.undeclare()
+    finally:
+        other.undeclare()

@@ -15,8 +15,8 @@ from stacks import ask, start_configured_stack
 from velkin.process import take_realtime_priority
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
-from velkin.transport.rpc import wait_for_services
 from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("test")
 

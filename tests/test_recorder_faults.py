@@ -25,9 +25,13 @@ from velkin.schemas import sim
 from velkin.schemas.base import alive_pattern
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus, RecorderStatusRequest
 from velkin.stack.launch import Child, Stack, free_loopback_port
-from velkin.transport.rpc import NoReply, call, wait_for_services
+from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import ZenohOptions, open_session
-from velkin.transport.streams import declare_stream_publisher, wait_for_subscribers
+from velkin.transport.streams import (
+    declare_stream_publisher,
+    wait_for_services,
+    wait_for_subscribers,
+)
 
 STREAMS = ("/rrbot/sim/joint_states", "/rrbot/sim/drive", "/rrbot/controller/reference")
 #: Past Zenoh's default lease (10 s): a recorder that announced it lost its links under the

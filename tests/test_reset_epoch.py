@@ -39,3 +39,39 @@ def test_task3_after_a_joint_position_command_measures_from_the_reset(tmp_path: 
     assert after.epoch == before.epoch + 1, "the scenario's reset began a new epoch"
     assert figures.joint3_max_deviation_mm <= 1.0, "measured from the reset, not from before it"
     assert figures.rms_error_y_mm_s <= 1.0
+
+
+def test_the_viewer_s_tool_path_starts_anew_at_a_reset(tmp_path: Path) -> None:
+    """The path is of the tool's motion: no line from where the tool was to where the reset put
+    it. Real states of the real simulator, logged by the viewer's logger to an .rrd read back."""
+    import numpy as np
+    import rerun as rr
+    from test_any_arm_viewer import column, entity_batches
+
+    from velkin.robot.model import load_robot
+    from velkin.stack.local_loop import control_loop
+    from velkin.viewing.rerun_log import RerunLogger
+
+    with control_loop() as loop:
+        loop.core.set_command("joint_velocity", (0.5, -0.5, 0.0), None)
+        loop.run(1.0)
+        before = len(loop.states)
+        loop.simulator.reset(sim.ResetRequest(q=[0.3, 0.2, 1.2]))
+        loop.run(0.5)
+        states = loop.states
+    assert {s.epoch for s in states[before:]} == {states[-1].epoch} != {states[0].epoch}
+    rrd = tmp_path / "reset.rrd"
+    recording = rr.RecordingStream("velkin")
+    recording.save(str(rrd))
+    logger = RerunLogger(recording, load_robot())
+    logger.log_static()
+    logger.log_states(states[: before + 10])  # a batch across the reset
+    logger.log_states(states[before + 10 :])
+    recording.flush()
+    recording.disconnect()
+    strips = column(entity_batches(rrd)["/world/tool_path"], "LineStrips3D:strips")
+    last = np.array(strips[-1][0])
+    after = logger.arm.tool_positions(np.array([s.position for s in states[before:]]))
+    distances = np.linalg.norm(last[:, None, :] - after[None, :, :], axis=2).min(axis=1)
+    assert distances.max() < 1e-6, "every point of the path is of the tool after the reset"
+    assert len(last) >= 40

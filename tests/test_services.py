@@ -50,24 +50,32 @@ def test_latest_state_and_status_answer(
         (
             "controller/joint_velocity",
             {"vq1": 0, "vq2": 0, "vq3": 0, "timeout_s": -1},
-            "> 0.0 - at `$.timeout_s`",
+            "`timeout_s` must be a number more than 0.0",
         ),
-        ("controller/end_effector_velocity", {"vx": "fast", "vy": 0, "vz": 0}, "got `str`"),
+        (
+            "controller/end_effector_velocity",
+            {"vx": "fast", "vy": 0, "vz": 0},
+            "`vx` must be a number or null, not a string",
+        ),
         (
             "controller/joint_position",
             {"q1": 0, "q2": 0, "q3": 2.5},
             "joint3 = 2.5 is outside its limits",
         ),
-        ("controller/mode", {"mode": "dance"}, "Invalid enum value 'dance'"),
+        (
+            "controller/mode",
+            {"mode": "dance"},
+            "`mode` cannot be 'dance': it must be one of end_effector_velocity, joint_position,",
+        ),
         ("controller/gains", {"kp": [1, 2]}, "kp has 2 entries; this robot has 3 joints"),
-        ("controller/gains", {"kp": [-1, 2, 3]}, "Expected `float` >= 0.0 - at `$.kp[0]`"),
+        ("controller/gains", {"kp": [-1, 2, 3]}, "`kp[0]` must be a number at least 0.0"),
         (
             "controller/gains",
             {"saturation": [0, 2, 3]},
-            "Expected `float` > 0.0 - at `$.saturation[0]`",
+            "`saturation[0]` must be a number more than 0.0",
         ),
         ("controller/stop", b"\x00\x01", "not valid JSON"),
-        ("controller/status", {"verbose": True}, "unknown field `verbose`"),
+        ("controller/status", {"verbose": True}, "unknown field `verbose`. This request takes no"),
     ],
 )
 def test_bad_requests_get_an_error_and_change_nothing(

@@ -46,8 +46,9 @@ from velkin.recording.sink import DEFAULT_QUEUE_LIMIT_BYTES, McapSink
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus
-from velkin.transport.rpc import NoReply, RemoteError, Service, call, wait_for_services
+from velkin.transport.rpc import NoReply, RemoteError, Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("velkin.recorder")
 MIB = 1 << 20

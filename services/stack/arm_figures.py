@@ -83,6 +83,10 @@ class ArmFigures:
     states: int
     limiters_seen: list[str] = field(default_factory=list)
 
+    def rms_windows_s(self) -> list[tuple[float, float]]:
+        """Each segment's RMS window, in simulation seconds (for the plots)."""
+        return [segment.window_s for segment in self.segments]
+
     def table(self) -> str:
         """The figures as aligned lines."""
         rows = [

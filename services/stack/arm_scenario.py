@@ -14,7 +14,8 @@ from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
 from velkin.stack.collect import Collector, Progress, at_rest, since_reset
-from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.rpc import call
+from velkin.transport.streams import wait_for_services
 
 
 @dataclass(frozen=True)

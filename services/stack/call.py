@@ -25,7 +25,7 @@ import zenoh
 
 from velkin.process import StartupError
 from velkin.schemas import ENDPOINTS
-from velkin.transport.rpc import NoReply, call_raw, error_text, wait_for_services
+from velkin.transport.rpc import NoReply, call_raw, error_text
 from velkin.transport.session import (
     START_A_ROUTER,
     ZenohOptions,
@@ -33,6 +33,7 @@ from velkin.transport.session import (
     open_session,
     zenoh_options,
 )
+from velkin.transport.streams import wait_for_services
 
 
 def _number(text: str) -> float | None:

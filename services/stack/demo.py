@@ -108,7 +108,9 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
         say("stopping the stack")
         codes = stack.stop()
     say("plotting")
-    plots = plot_run(load_run(recording), out, model=config.robot.model())
+    plots = plot_run(
+        load_run(recording), out, model=config.robot.model(), windows=figures.rms_windows_s()
+    )
     summary = {
         "scenario": "arm" if isinstance(figures, ArmFigures) else "task3",
         "table": figures.table(),

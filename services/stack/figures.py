@@ -53,11 +53,15 @@ class Task3Figures:
     seq_gaps: int
     run_s: float = field(default=0.0)
 
+    def rms_windows_s(self) -> list[tuple[float, float]]:
+        """The window the RMS figures were taken over, in simulation seconds (for the plots)."""
+        return [(self.window_start_s, self.window_end_s)]
+
     def table(self) -> str:
         """The figures as aligned lines."""
         rows = [
             ("profile", self.profile),
-            ("window (s after start)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
+            ("window (simulation s)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
             ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
             ("vy RMS error (mm/s)", f"{self.rms_error_y_mm_s:.3f}"),
             ("speed at rest before command (mm/s)", f"{self.rest_max_speed_mm_s:.4f}"),
@@ -102,8 +106,8 @@ def task3_figures(
     return Task3Figures(
         profile=profile,
         command_time_s=float(command_time),
-        window_start_s=float(command_time + config.settle_s - t[0]),
-        window_end_s=float(window_end - t[0]),
+        window_start_s=float(command_time + config.settle_s),
+        window_end_s=float(window_end),
         rms_error_x_mm_s=_rms_mm_s(error[:, 0]),
         rms_error_y_mm_s=_rms_mm_s(error[:, 1]),
         rms_error_mm_s=_rms_mm_s(np.linalg.norm(error, axis=1)),

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -21,9 +22,9 @@ from typing import IO
 
 import zenoh
 
-from velkin.process import PARENT_PID_ENV, Closable, StartupError
-from velkin.transport.rpc import wait_for_services
+from velkin.process import PARENT_PID_ENV, RUN_ID_ENV, Closable, StartupError
 from velkin.transport.session import ZenohOptions
+from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("velkin.launch")
 
@@ -108,6 +109,9 @@ class Stack(Closable):
         self.options = options
         self.log_dir = log_dir
         self.children: list[Child] = []
+        #: In each child's environment and so in its services' liveliness tokens: this stack's
+        #: "ready" is its own processes', not another stack's under the same namespace.
+        self.run_id = secrets.token_hex(4)
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
 
@@ -126,7 +130,11 @@ class Stack(Closable):
             stdout=log_file,
             stderr=log_file,
             start_new_session=True,
-            env={**os.environ, PARENT_PID_ENV: str(os.getpid())},  # it dies with this process
+            env={  # it dies with this process, and names this stack in its tokens
+                **os.environ,
+                PARENT_PID_ENV: str(os.getpid()),
+                RUN_ID_ENV: self.run_id,
+            },
         )
         child = Child(name, process, log_path, log_file, list(command))
         self.children.append(child)
@@ -156,7 +164,9 @@ class Stack(Closable):
     ) -> None:
         """Block until each service's liveliness token is up, or raise naming what failed."""
         try:
-            wait_for_services(session, self.options.namespace, services, timeout_s=timeout_s)
+            wait_for_services(
+                session, self.options.namespace, services, timeout_s=timeout_s, run=self.run_id
+            )
         except TimeoutError as error:
             raise RuntimeError(f"{error}; {self.describe_failures()}") from None
 

@@ -1,5 +1,6 @@
 """`velkin ps`: what runs under a namespace, from the services' liveliness tokens and their
-`<service>/process` replies: service, pid, host, uptime, queries answered, session.
+`<service>/process` replies: service, pid, host, uptime, queries answered, session, and the run
+id of the stack that started it (`velkin up`, `velkin demo`; "-" for a process started alone).
 
     velkin ps [--namespace NS] [--connect ENDPOINT]
 
@@ -27,7 +28,7 @@ from velkin.transport.session import (
 from velkin.transport.streams import alive_tokens, reply_source
 
 SETTLE_S = 0.5
-COLUMNS = ("SERVICE", "PID", "HOST", "UPTIME", "CALLS", "SESSION")
+COLUMNS = ("SERVICE", "PID", "HOST", "UPTIME", "CALLS", "SESSION", "RUN")
 
 
 def process_infos(
@@ -71,7 +72,7 @@ def running(options: ZenohOptions, timeout_s: float) -> list[tuple[str, ...]]:
     for service, source in sorted(tokens, key=lambda t: (t[0], t[1] or "")):
         found = infos.get(source or "")
         if found is None:
-            rows.append((service, "?", "?", "?", "?", source or "?"))
+            rows.append((service, "?", "?", "?", "?", source or "?", "?"))
         else:
             rows.append(
                 (
@@ -81,6 +82,7 @@ def running(options: ZenohOptions, timeout_s: float) -> list[tuple[str, ...]]:
                     f"{found.uptime_s:.0f} s",
                     str(found.calls_served),
                     found.session[:8],
+                    found.run or "-",
                 )
             )
     return rows

@@ -36,8 +36,9 @@ from velkin.stack.arm_figures import ArmFigures
 from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.stack.collect import Collector, Progress, at_rest, since_reset
 from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
-from velkin.transport.rpc import call, wait_for_services
+from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.streams import wait_for_services
 
 
 def _command_velocity(

@@ -166,7 +166,7 @@ def serve_down(
     session: zenoh.Session, namespace: str, stack: Stack, stop: threading.Event
 ) -> Service:
     """`NS/up/down` (velkin down) stops this stack; `NS/up/process` says which process it is."""
-    service = Service(session, namespace, "up")
+    service = Service(session, namespace, "up", run=stack.run_id)
 
     def down(_: DownRequest) -> DownReply:
         log.info("asked to stop (velkin down)")

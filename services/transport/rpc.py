@@ -14,14 +14,14 @@ import os
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
 import msgspec
 import zenoh
 
-from velkin.process import StartupError
+from velkin.process import StartupError, run_id
 from velkin.schemas.base import (
     MAX_REQUEST_BYTES,
     Endpoint,
@@ -29,13 +29,13 @@ from velkin.schemas.base import (
     Message,
     Request,
     alive_key,
-    alive_pattern,
     decode,
     encode,
     is_json,
 )
 from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.schemas.trace import ServiceCall
+from velkin.transport.request_errors import explain
 from velkin.transport.streams import alive_tokens
 
 log = logging.getLogger(__name__)
@@ -72,7 +72,7 @@ def decode_request(data: bytes, kind: type[Q]) -> Q:
     try:
         return decode(data or b"{}", kind)
     except msgspec.ValidationError as error:
-        raise ServiceError(f"invalid request: {error}") from None
+        raise ServiceError(f"invalid request: {explain(error, kind)}") from None
     except msgspec.DecodeError as error:
         raise ServiceError(
             f"request is not valid JSON (NaN and Infinity are not JSON numbers): {error}"
@@ -91,12 +91,19 @@ class Service:
     """The queryables of one service process, and its liveliness token."""
 
     def __init__(
-        self, session: zenoh.Session, namespace: str, name: str, *, unique: bool = True
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        name: str,
+        *,
+        unique: bool = True,
+        run: str | None = None,
     ) -> None:
         self.session = session
         self.namespace = namespace
         self.name = name
         self.session_id = str(session.info.zid())
+        self.run_id = run or run_id()  # the stack that started this process, if one did
         self._declared: list[Any] = []
         self._sequence = itertools.count()
         self._token: zenoh.LivelinessToken | None = None
@@ -176,12 +183,13 @@ class Service:
         self._declared.append(declared)
 
     def ready(self) -> None:
-        """Declare the liveliness token NS/alive/<name>/<session id>: clients wait on it, and
+        """Declare the liveliness token NS/alive/<name>/<session id>[/<run id>]: clients (and
+        the stack that started this process) wait on it, and
         streams from this process are accepted by it. (A unique service has refused to start,
         when it was made, while another instance held its token.) It answers
         `<name>/process` (velkin ps) from here on."""
         self.serve(process_endpoint(self.name), lambda _: self.process_info())
-        key = alive_key(self.namespace, self.name, self.session_id)
+        key = alive_key(self.namespace, self.name, self.session_id, self.run_id)
         self._token = self.session.liveliness().declare_token(key)
         log.info(
             "%s ready at %s/%s/** (session %s)",
@@ -196,6 +204,7 @@ class Service:
         return ProcessInfo(
             service=self.name,
             session=self.session_id,
+            run=self.run_id,
             pid=os.getpid(),
             host=socket.gethostname(),
             started_ns=self._started_ns,
@@ -264,21 +273,3 @@ def call(
     if not ok:
         raise RemoteError(error_text(body))
     return decode(body, endpoint.reply)
-
-
-def wait_for_services(
-    session: zenoh.Session, namespace: str, services: Iterable[str], *, timeout_s: float
-) -> None:
-    """Block until every service has declared its liveliness token, or raise TimeoutError."""
-    missing = set(services)
-    deadline = time.monotonic() + timeout_s
-    while missing:
-        missing -= {service for service, _ in alive_tokens(session, namespace, timeout_s=0.5)}
-        if not missing:
-            return
-        if time.monotonic() > deadline:
-            raise TimeoutError(
-                f"{', '.join(sorted(missing))} not ready under {alive_pattern(namespace)} "
-                f"after {timeout_s} s"
-            )
-        time.sleep(0.05)

@@ -24,7 +24,7 @@ from typing import Any
 import zenoh
 
 from velkin.process import RateLimitedLog
-from velkin.schemas.base import alive_pattern, parse_alive_key
+from velkin.schemas.base import alive_pattern, parse_alive_key, run_of_alive_key
 
 
 def session_id(session: zenoh.Session) -> str:
@@ -103,10 +103,21 @@ def alive_tokens(
     """The liveliness tokens up now under the namespace (one service's, or all): (service,
     session id or None) each."""
     return [
-        parse_alive_key(str(reply.ok.key_expr), namespace)
+        (name, source) for name, source, _ in alive_runs(session, namespace, service, timeout_s)
+    ]
+
+
+def alive_runs(
+    session: zenoh.Session, namespace: str, service: str = "*", timeout_s: float = 0.5
+) -> list[tuple[str, str | None, str | None]]:
+    """The liveliness tokens up now: (service, session id, run id) each, None for what a
+    token does not name."""
+    keys = [
+        str(reply.ok.key_expr)
         for reply in session.liveliness().get(alive_pattern(namespace, service), timeout=timeout_s)
         if reply.ok is not None
     ]
+    return [(*parse_alive_key(key, namespace), run_of_alive_key(key, namespace)) for key in keys]
 
 
 class LiveSources:
@@ -156,3 +167,32 @@ class LiveSources:
     def live(self) -> list[str]:
         with self._lock:
             return sorted(self._live)
+
+
+def wait_for_services(
+    session: zenoh.Session,
+    namespace: str,
+    services: Iterable[str],
+    *,
+    timeout_s: float,
+    run: str | None = None,
+) -> None:
+    """Block until every service has declared its liveliness token (of the stack `run`, when
+    given: another stack's processes under the namespace are not this one's), or raise
+    TimeoutError."""
+    missing = set(services)
+    deadline = time.monotonic() + timeout_s
+    while missing:
+        missing -= {
+            service
+            for service, _, token_run in alive_runs(session, namespace, timeout_s=0.5)
+            if run is None or token_run == run
+        }
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(
+                f"{', '.join(sorted(missing))} not ready under {alive_pattern(namespace)} "
+                f"after {timeout_s} s"
+            )
+        time.sleep(0.05)

@@ -27,6 +27,8 @@ from velkin.robot.model import RobotModel
 Array = NDArray[np.float64]
 TOOL_ENTITY = "world/tool"
 TOOL_AXIS_LENGTH_M = 0.2
+WORKSPACE_SAMPLES = 512  # configurations sampled for the camera's view of the workspace
+UNLIMITED_RAD = np.pi  # the range sampled of a joint without limits
 
 
 def urdf_tree(model: RobotModel, package_path: str | None = None) -> rr.urdf.UrdfTree:
@@ -90,3 +92,18 @@ class ArmView:
         """The tool's twist (M, 6), vx, vy, vz, wx, wy, wz, in the base link's axes: J(q) qdot."""
         twists: Array = np.einsum("mij,mj->mi", self.kinematics.jacobian(q), qdot)
         return twists
+
+    def workspace(self) -> tuple[Array, float]:
+        """The centre and radius (m) of a sphere holding the base and every joint and tool
+        position of configurations sampled within the joint limits (a fixed seed: the same view
+        each run). The camera is set to see it whole."""
+        lower = np.maximum(np.array(self.model.position_lower), -UNLIMITED_RAD)
+        upper = np.minimum(np.array(self.model.position_upper), UNLIMITED_RAD)
+        q = np.random.default_rng(0).uniform(lower, upper, (WORKSPACE_SAMPLES, len(lower)))
+        frames = self.kinematics.frames(q)
+        points = np.concatenate(
+            [np.zeros((1, 3)), frames.origins.reshape(-1, 3), frames.world_from_tool[:, :3, 3]]
+        )
+        low, high = points.min(axis=0), points.max(axis=0)
+        centre = (low + high) / 2
+        return centre, float(np.max(np.linalg.norm(points - centre, axis=1)))

@@ -4,14 +4,18 @@ position, effort: a tab each) over the tool's linear and angular velocity and th
 
 A joint's plot shows its own series of an entity that holds every joint's (one column each):
 the view overrides which series are visible, so the data is logged once, in a few columns. Its
-legend would list every joint's series, so it has none: the reference is orange, the actual
-blue (velkin.viewing.rerun_log's colours). The time panel starts on simulation time.
+legend would list every joint's series, so it has none: each joint has its hue, the actual in
+the full colour and the reference lighter and wider (velkin.viewing.colours, as in the PNGs). The
+time panel starts on simulation time. The 3D view looks at the arm's whole workspace (the
+camera is placed from velkin.viewing.arm.ArmView.workspace) over a dark background, on which
+pale URDF geometry and the tool path stand out in the native and the web viewer alike.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
@@ -24,6 +28,22 @@ TOOL_ANGULAR_VELOCITY = "plots/tool_angular_velocity"  # rad/s: /actual and /ref
 MANIPULABILITY = "plots/manipulability"
 LIMITERS = "plots/limiters"
 SCALE = "plots/scale"
+BACKGROUND = (38, 42, 48)  # of the 3D view: dark, for pale geometry
+GRID = (110, 118, 128)
+CAMERA_DISTANCE = 2.4  # workspace radii from its centre: the whole sphere in a 60 degree view
+CAMERA_DIRECTION = (1.0, -1.2, 0.7)  # from the centre, in the base frame (z up)
+
+
+def camera(centre: Sequence[float] | np.ndarray, radius_m: float) -> rrb.EyeControls3D:
+    """An orbiting eye on the centre of a workspace sphere, far enough to see it whole."""
+    direction = np.array(CAMERA_DIRECTION) / np.linalg.norm(CAMERA_DIRECTION)
+    target = np.array(centre, dtype=float)
+    return rrb.EyeControls3D(
+        kind=rrb.Eye3DKind.Orbital,
+        position=(target + CAMERA_DISTANCE * radius_m * direction).tolist(),
+        look_target=target.tolist(),
+        eye_up=[0.0, 0.0, 1.0],
+    )
 
 
 def _only(index: int, count: int) -> rr.SeriesLines:
@@ -45,27 +65,36 @@ def _per_joint(name: str, origin: str, entities: Sequence[str], joints: Sequence
     return rrb.Grid(*views, name=name, grid_columns=min(len(joints), 4))
 
 
-def blueprint(robot_entity: str, joints: Sequence[str]) -> rrb.Blueprint:
-    """The arm (geometry under robot_entity) and the plots of a chain with these joints."""
+def _arm(robot_entity: str, eye: rrb.EyeControls3D | None) -> rrb.Spatial3DView:
+    """The arm's visual geometry (not its collision shapes), the tool and its path."""
+    return rrb.Spatial3DView(
+        name="arm",
+        origin="/",
+        contents=["/**", "- /plots/**", "- /services/**"],
+        overrides={f"{robot_entity}/collision_geometries": rrb.EntityBehavior(visible=False)},
+        background=rrb.Background(kind=rrb.BackgroundKind.SolidColor, color=BACKGROUND),
+        line_grid=rrb.LineGrid3D(visible=True, color=GRID),
+        eye_controls=eye,
+    )
+
+
+def blueprint(
+    robot_entity: str, joints: Sequence[str], eye: rrb.EyeControls3D | None = None
+) -> rrb.Blueprint:
+    """The arm (geometry under robot_entity, seen from `eye`) and the plots of a chain with these
+    joints."""
     velocity = [f"{JOINT_VELOCITY}/actual", f"{JOINT_VELOCITY}/reference"]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(
-                    name="arm",
-                    origin="/",
-                    contents=["/**", "- /plots/**", "- /services/**"],
-                    overrides={
-                        f"{robot_entity}/collision_geometries": rrb.EntityBehavior(visible=False)
-                    },
-                ),
+                _arm(robot_entity, eye),
                 rrb.TextLogView(name="service calls", origin="/services"),
                 row_shares=[3, 1],
             ),
             rrb.Vertical(
                 rrb.Tabs(
                     _per_joint(
-                        "joint velocity: reference (orange) vs actual (blue)",
+                        "joint velocity: reference (light) vs actual",
                         JOINT_VELOCITY,
                         velocity,
                         joints,

@@ -20,6 +20,7 @@ from velkin.schemas.sim import JointState
 from velkin.schemas.trace import ServiceCall
 from velkin.viewing import blueprint as plots
 from velkin.viewing.arm import ArmView
+from velkin.viewing.colours import actual_rgb, reference_rgb
 from velkin.viewing.recorded import reference_of_chain, state_of_chain
 
 log = logging.getLogger("velkin.viewer")
@@ -29,7 +30,7 @@ AXES = ("x", "y", "z")
 PATH_STEP_S = 0.01
 PATH_POINTS = 3000
 TEXT_CHARS = 120  # of each request and reply in the text log
-ACTUAL, REFERENCE = [0, 114, 189], [230, 120, 20]  # the colours of a joint's two lines
+ACTUAL_WIDTH, REFERENCE_WIDTH = 1.0, 2.5  # of a series' lines: the reference shows beneath
 
 
 def _times(
@@ -63,6 +64,33 @@ def _limiter_rows(references: Sequence[ControllerReference]) -> np.ndarray:
     return np.array(rows)
 
 
+def _series_names(joints: Sequence[str]) -> dict[str, list[str]]:
+    """Each plot entity's series names, a column each."""
+    names = {
+        plots.JOINT_POSITION: list(joints),
+        plots.EFFORT: list(joints),
+        plots.MANIPULABILITY: ["w"],
+        plots.SCALE: ["scale"],
+        plots.LIMITERS: list(LIMITERS),
+    }
+    for entity, series in (
+        (plots.JOINT_VELOCITY, list(joints)),
+        (plots.TOOL_VELOCITY, [f"v{a}" for a in AXES]),
+        (plots.TOOL_ANGULAR_VELOCITY, [f"w{a}" for a in AXES]),
+    ):
+        for kind in ("actual", "reference"):
+            names[f"{entity}/{kind}"] = [f"{s} {kind}" for s in series]
+    return names
+
+
+def _paired_lines(entity: str, names: list[str]) -> rr.SeriesLines:
+    """Series i in hue i; a reference lighter and wider than its actual, so that both show."""
+    reference = entity.endswith("/reference")
+    colours = [(reference_rgb if reference else actual_rgb)(i) for i in range(len(names))]
+    width = REFERENCE_WIDTH if reference else ACTUAL_WIDTH
+    return rr.SeriesLines(names=names, colors=colours, widths=[width] * len(names))
+
+
 class RerunLogger:
     """Logs velkin's messages about one chain to one RecordingStream, in batches, from one thread.
 
@@ -83,6 +111,7 @@ class RerunLogger:
         self.tool_at: list[float] | None = None  # where the tool was at the last state
         self.sim_time_s: float | None = None  # the last state's, the sim_time of later calls
         self._path: list[list[float]] = []
+        self._path_epoch: int | None = None  # the simulation's epoch the path is of
         self._next_path_s = -float("inf")
         self.states_logged = self.references_logged = self.calls_logged = 0
         self.ignored_states = RateLimitedLog(log, "ignoring joint states of another chain")
@@ -95,29 +124,13 @@ class RerunLogger:
 
     def log_static(self) -> None:
         """The arm from its URDF, the tool's frames, the series' names and the blueprint."""
-        self.recording.send_blueprint(plots.blueprint(self.arm.robot_entity, self.joints))
+        eye = plots.camera(*self.arm.workspace())
+        self.recording.send_blueprint(plots.blueprint(self.arm.robot_entity, self.joints, eye))
         self.arm.log_static(self.recording)
         for entity in ("world/tool_path", "world/commanded_velocity"):
             self.recording.log(entity, rr.CoordinateFrame(self.arm.model.base_link), static=True)
-        joints, count = self.joints, len(self.joints)
-        for entity, names, colors in (
-            (plots.JOINT_POSITION, list(joints), None),
-            (f"{plots.JOINT_VELOCITY}/actual", [f"{j} actual" for j in joints], [ACTUAL] * count),
-            (
-                f"{plots.JOINT_VELOCITY}/reference",
-                [f"{j} reference" for j in joints],
-                [REFERENCE] * count,
-            ),
-            (plots.EFFORT, list(joints), None),
-            (f"{plots.TOOL_VELOCITY}/actual", [f"v{a} actual" for a in AXES], None),
-            (f"{plots.TOOL_VELOCITY}/reference", [f"v{a} reference" for a in AXES], None),
-            (f"{plots.TOOL_ANGULAR_VELOCITY}/actual", [f"w{a} actual" for a in AXES], None),
-            (f"{plots.TOOL_ANGULAR_VELOCITY}/reference", [f"w{a} reference" for a in AXES], None),
-            (plots.MANIPULABILITY, ["w"], None),
-            (plots.SCALE, ["scale"], None),
-            (plots.LIMITERS, list(LIMITERS), None),
-        ):
-            self.recording.log(entity, rr.SeriesLines(names=names, colors=colors), static=True)
+        for entity, names in _series_names(self.joints).items():
+            self.recording.log(entity, _paired_lines(entity, names), static=True)
 
     def _accepted_states(self, states: Sequence[JointState]) -> list[JointState]:
         accepted = []
@@ -151,8 +164,13 @@ class RerunLogger:
         self.states_logged += len(states)
 
     def _extend_path(self, states: Sequence[JointState], positions: np.ndarray) -> None:
-        """The path, a point every PATH_STEP_S of simulation time and the last PATH_POINTS."""
+        """The path, a point every PATH_STEP_S of simulation time and the last PATH_POINTS; a
+        reset (a new epoch) starts it anew, where the reset put the tool (a line from where the
+        tool was to where it was put would be no path the tool took)."""
         for state, point in zip(states, positions.tolist(), strict=True):
+            if state.epoch != self._path_epoch:
+                self._path, self._path_epoch = [], state.epoch
+                self._next_path_s = -float("inf")
             if state.sim_time_s >= self._next_path_s:
                 self._path.append(point)
                 self._next_path_s = state.sim_time_s + PATH_STEP_S
