@@ -130,6 +130,24 @@ class Request(Message, kw_only=True, forbid_unknown_fields=True):
     """Base of every request: an unknown field (a typo) is an error, never silently ignored."""
 
 
+#: When a command or reset is to take effect, in simulation seconds.
+AtSimTime = Annotated[
+    float,
+    msgspec.Meta(
+        ge=0.0,
+        le=1e9,
+        description="simulation time (s) to take effect at: the first control period that "
+        "begins at or after it; now (the next period) when left out",
+    ),
+]
+
+
+class Scheduled(Request, kw_only=True):
+    """Base of every request that changes what the arm does: it may name when."""
+
+    at_sim_time_s: AtSimTime | None = None
+
+
 class ErrorReply(Message, kw_only=True):
     """The body of every error reply."""
 

@@ -19,6 +19,7 @@ from velkin.schemas.base import (
     Number,
     PositiveSeconds,
     Request,
+    Scheduled,
     StampNs,
     Topic,
     Vector3,
@@ -63,7 +64,7 @@ def _one_form(field: str, named: dict[str, float | None], vector: list[float] | 
         )
 
 
-class JointVelocityCommand(Request, kw_only=True):
+class JointVelocityCommand(Scheduled, kw_only=True):
     """Joint velocities (rad/s or m/s): `velocity`, one per joint in the robot's joint order, or
     for a 3-joint arm the original's vq1, vq2, vq3. Without timeout_s it persists until replaced.
     """
@@ -81,7 +82,7 @@ class JointVelocityCommand(Request, kw_only=True):
         return list(self.velocity or (self.vq1, self.vq2, self.vq3))  # type: ignore[arg-type]
 
 
-class JointPositionCommand(Request, kw_only=True):
+class JointPositionCommand(Scheduled, kw_only=True):
     """Joint positions to go to and hold (rad or m): `position`, or for a 3-joint arm q1, q2, q3."""
 
     position: JointVector | None = None
@@ -101,7 +102,7 @@ TWIST_AXES = ("vx", "vy", "vz", "wx", "wy", "wz")
 Frame = Literal["world", "tool"]
 
 
-class EndEffectorVelocityCommand(Request, kw_only=True):
+class EndEffectorVelocityCommand(Scheduled, kw_only=True):
     """Tool velocity: the rows named are controlled, the rows left out are free (so {vx, vy, vz}
     leaves the orientation free, and wx = wy = wz = 0 holds it). Linear rows in m/s, angular in
     rad/s, about the tool frame's origin, in the world frame's axes or the tool's own. Without
@@ -129,13 +130,13 @@ class EndEffectorVelocityCommand(Request, kw_only=True):
         return [float(getattr(self, axis) or 0.0) for axis in TWIST_AXES]
 
 
-class ModeRequest(Request, kw_only=True):
+class ModeRequest(Scheduled, kw_only=True):
     """Switch mode (the original's switch_eff): velocity modes start at 0, joint_position holds."""
 
     mode: Mode
 
 
-class StopRequest(Request, kw_only=True):
+class StopRequest(Scheduled, kw_only=True):
     """Bring the arm to rest and hold it there."""
 
 
@@ -148,6 +149,10 @@ class CommandReply(Message, kw_only=True):
     axes: list[str] | None = None  # a tool mode's controlled rows
     frame: Frame | None = None  # a tool mode's frame
     timeout_s: float | None = None
+    #: this command's number (commands and gains changes count alike): each reference carries
+    #: the number of the last one in force, so that when it took effect can be read there
+    command_id: int = 0
+    at_sim_time_s: float | None = None  # when it was asked to take effect (None: the next period)
 
 
 #: A gain as any robot may take it: finite and not negative. How large it may be on this robot,
@@ -161,7 +166,7 @@ Saturations = Annotated[
 ]
 
 
-class GainsRequest(Request, kw_only=True):
+class GainsRequest(Scheduled, kw_only=True):
     """Read the gains ({}), or set any subset of them: all within the robot's bounds, or none."""
 
     kp: Gains | None = None
@@ -182,7 +187,7 @@ class GainsRequest(Request, kw_only=True):
 
 
 class GainsReply(Message, kw_only=True):
-    """The gains in force."""
+    """The gains in force (after a change: the gains it puts in force, from its period on)."""
 
     profile: str
     law: Literal["pid", "computed_torque"]  # computed_torque: kp in 1/s, ki in 1/s^2, per joint
@@ -194,6 +199,7 @@ class GainsReply(Message, kw_only=True):
     derivative_cutoff_hz: float
     feedforward: bool
     rate_hz: float
+    command_id: int | None = None  # a change's number, as a command's (None: a read)
 
 
 class StatusRequest(Request, kw_only=True):
@@ -239,6 +245,9 @@ class StatusReply(Message, kw_only=True):
     limiters: list[str]
     halted_because: str | None
     loop: LoopStatistics
+    command_id: int = 0  # the last command or gains change in force
+    command_since_s: float | None = None  # the simulation time it took effect
+    pending_commands: int = 0  # taken, waiting for their at_sim_time_s
 
 
 class ControllerReference(Message, kw_only=True):
@@ -263,6 +272,7 @@ class ControllerReference(Message, kw_only=True):
     #: scaling
     limiters: list[str]
     halted_because: str | None = None  # why the mode's target is zero (a timeout, no kinematics)
+    command_id: int = 0  # the last command or gains change in force (CommandReply.command_id)
 
 
 JOINT_VELOCITY = Endpoint(

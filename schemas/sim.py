@@ -13,6 +13,7 @@ from velkin.schemas.base import (
     Message,
     PositiveSeconds,
     Request,
+    Scheduled,
     StampNs,
     Topic,
 )
@@ -99,17 +100,36 @@ class LatestStateRequest(Request, kw_only=True):
     """Ask for the latest joint state."""
 
 
-class ResetRequest(Request, kw_only=True):
-    """Teleport the arm; a field left out keeps its current value."""
+class ResetRequest(Scheduled, kw_only=True):
+    """Teleport the arm; a field left out keeps its current value. With at_sim_time_s ahead of
+    the simulation, the reset replaces the state at the first period boundary at or after it."""
 
     q: JointVector | None = None
     qdot: JointVector | None = None
 
 
 class ResetReply(Message, kw_only=True):
-    """The state right after the reset."""
+    """The state right after the reset (None for one scheduled ahead: at_sim_time_s says when)."""
 
-    state: JointState
+    state: JointState | None
+    at_sim_time_s: float | None = None
+
+
+class RunRequest(Request, kw_only=True):
+    """Lockstep: run until the simulation reaches until_s and stand there (the state at that
+    time published and answered, no step further); null runs on without a bound."""
+
+    until_s: (
+        Annotated[float, msgspec.Meta(ge=0.0, le=1e9, description="simulation time, s")] | None
+    ) = None
+
+
+class RunReply(Message, kw_only=True):
+    """Where the simulation is, and the bound it now runs to."""
+
+    sim_time_s: float
+    until_s: float | None
+    standing: bool  # at the bound, its last state answered: nothing moves until the next run
 
 
 class RobotRequest(Request, kw_only=True):
@@ -182,6 +202,8 @@ class SimStatus(Message, kw_only=True):
     drive_commands: int = 0
     rt_priority: int = 0  # the realtime loop's SCHED_FIFO priority; 0: normal scheduling
     rt_note: str | None = None  # why not, where it was asked for and refused (or not asked)
+    until_s: float | None = None  # lockstep: the bound it runs to (sim/run), None for none
+    standing: bool = False  # lockstep: at that bound, its last state answered
 
 
 JOINT_STATES = Topic("sim/joint_states", JointState)
@@ -191,6 +213,7 @@ LATEST_STATE = Endpoint("sim/joint_states", LatestStateRequest, JointState)
 RESET = Endpoint("sim/reset", ResetRequest, ResetReply, actuates=True)
 ROBOT = Endpoint("sim/robot", RobotRequest, RobotReply)
 STATUS = Endpoint("sim/status", SimStatusRequest, SimStatus)
+RUN = Endpoint("sim/run", RunRequest, RunReply, actuates=True)
 
-ENDPOINTS = (LATEST_STATE, RESET, ROBOT, STATUS)
+ENDPOINTS = (LATEST_STATE, RESET, ROBOT, STATUS, RUN)
 TOPICS = (JOINT_STATES, EFFORT, DRIVE)

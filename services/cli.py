@@ -39,6 +39,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "publish a recording back onto Zenoh in its original timing",
     ),
     "plot": ("velkin.viewing.plot", "draw PNG figures of a recorded run"),
+    "resim": ("velkin.stack.resim", "run a recording's inputs again, and compare the runs"),
     "call": ("velkin.stack.call", "send one request to a velkin queryable and print the reply"),
     "ps": ("velkin.stack.ps", "list what runs under a namespace: service, pid, host, uptime"),
     "down": ("velkin.stack.down", "stop a stack that `velkin up` runs under a namespace"),

@@ -26,6 +26,9 @@ class SimConfig:
     #: lockstep: the most simulated seconds per wall second (None: as fast as the commands come).
     #: An idle lockstep stack otherwise races ahead (1.3 cores, 44 MB of MCAP in 5 idle minutes).
     max_rtf: float | None = None
+    #: lockstep: stand at this simulation time until sim/run moves the bound on (None: no
+    #: bound). 0 starts the run standing at its first state, for a script to drive.
+    until_s: float | None = None
 
     def __post_init__(self) -> None:
         steps = self.period_s / PHYSICS_STEP_S
@@ -38,6 +41,8 @@ class SimConfig:
             raise ValueError(f"hold_after_s = {self.hold_after_s} must be > 0")
         if self.max_rtf is not None and not self.max_rtf > 0:
             raise ValueError(f"max_rtf = {self.max_rtf} must be > 0")
+        if self.until_s is not None and (self.clock != "lockstep" or self.until_s < 0):
+            raise ValueError(f"until_s = {self.until_s} needs the lockstep clock and >= 0")
         if self.subscriber_wait_s < 0:
             raise ValueError(f"subscriber_wait_s = {self.subscriber_wait_s} must be >= 0")
 

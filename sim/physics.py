@@ -146,6 +146,11 @@ class Physics(PybulletClient):
         self._lock()
         if self.holding:
             self.hold()
+        #: what the state says the joints were given: the efforts that hold the arm still where
+        #: it was put, not the last ones before (a history a reset must not carry on: a PID that
+        #: restarts from the effort measured starts from holding the arm)
+        holding = np.array(self.gravity(np.asarray(q, dtype=float).tolist()))
+        self.applied = np.clip(holding, -self.effort_limits, self.effort_limits)
 
     def state(self) -> tuple[Array, Array]:
         """The chain's joint positions and velocities."""

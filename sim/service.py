@@ -12,7 +12,10 @@ applies at every physics step, as a real arm's joint drives do: velkin.schemas.s
                     says `held`.
   --clock lockstep  period n runs only when the command for joint state n has arrived, so that a
                     run is the same whatever the machine's load (the tests use this).
-Queryables: NS/sim/joint_states (the latest state), NS/sim/reset, NS/sim/robot, NS/sim/status.
+  --until-s T       (lockstep) stand at simulation time T, the state there published and
+                    answered, until NS/sim/run {"until_s": T2} moves the bound on (null: none).
+Queryables: NS/sim/joint_states (the latest state), NS/sim/reset, NS/sim/robot, NS/sim/status,
+NS/sim/run.
 """
 
 from __future__ import annotations
@@ -41,7 +44,8 @@ from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import CLOCKS
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
-from velkin.sim.simulator import Simulator, robot_reply
+from velkin.sim.robot_info import describe, robot_reply
+from velkin.sim.simulator import Simulator
 from velkin.transport.rpc import Service
 from velkin.transport.session import (
     ZenohOptions,
@@ -58,15 +62,6 @@ from velkin.transport.streams import (
 
 log = logging.getLogger("velkin.sim")
 C = TypeVar("C", msg.EffortCommand, msg.DriveCommand)
-
-
-def describe(model: RobotModel) -> str:
-    """One line naming the robot, its chain and its locked joints."""
-    locked = ", ".join(f"{j.name} at {j.position:g} ({j.reason})" for j in model.locked)
-    return (
-        f"robot {model.name}: {len(model.joints)} joints ({', '.join(model.joint_names)}), "
-        f"base {model.base_link}, tool {model.tool_link}, locked: {locked or 'none'}"
-    )
 
 
 def run(
@@ -94,6 +89,7 @@ def run(
         service.serve(msg.RESET, simulator.reset)
         service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config, robot_flags))
         service.serve(msg.STATUS, lambda _: simulator.status())
+        service.serve(msg.RUN, simulator.run_until)
         service.ready()
         if not wait_for_subscribers([publisher], config.subscriber_wait_s):
             log.warning(
@@ -158,13 +154,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=SimConfig.hold_after_s,
         help="realtime: hold the arm when no effort came for this long (default: %(default)s)",
     )
-    parser.add_argument(
-        "--max-rtf",
-        type=float,
-        metavar="FACTOR",
-        help="lockstep: at most FACTOR simulated seconds per wall second (1: no faster than "
-        "real time, for interactive use; default: as fast as the controller answers)",
-    )
+    add_lockstep_arguments(parser)
     parser.add_argument(
         "--initial-q",
         type=configuration,
@@ -183,6 +173,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
     add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
+
+
+def add_lockstep_arguments(parser: argparse.ArgumentParser) -> None:
+    """How fast a lockstep run may go, and where it stands."""
+    parser.add_argument(
+        "--max-rtf",
+        type=float,
+        metavar="FACTOR",
+        help="lockstep: at most FACTOR simulated seconds per wall second (1: no faster than "
+        "real time, for interactive use; default: as fast as the controller answers)",
+    )
+    parser.add_argument(
+        "--until-s",
+        type=float,
+        metavar="T",
+        help="lockstep: stand at simulation time T until sim/run moves the bound on (0: start "
+        "standing at the first state, for a script to drive; default: no bound)",
+    )
 
 
 def configuration(text: str) -> tuple[float, ...]:
@@ -210,6 +218,7 @@ def main(args: argparse.Namespace) -> int:
         subscriber_wait_s=args.subscriber_wait_s,
         rt_priority=args.rt_priority,
         max_rtf=args.max_rtf,
+        until_s=args.until_s,
     )
     run(
         config,

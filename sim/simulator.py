@@ -4,20 +4,18 @@ watchdog. `sim/service.py` puts it on Zenoh."""
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import cast
 
 import numpy as np
 
 from velkin.process import RateLimitedLog
-from velkin.robot.model import RobotModel
 from velkin.schemas import sim as msg
-from velkin.schemas.sim import JointKind
-from velkin.sim.config import PHYSICS_STEP_S, SimConfig
+from velkin.sim.config import SimConfig
 from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
 from velkin.sim.pacing import Pacer
 from velkin.sim.physics import Physics, flush_tiny
@@ -43,7 +41,10 @@ class Simulator:
     from different threads (Zenoh callbacks and the realtime loop), and pybullet is not reentrant.
 
     In lockstep the period runs in the callback that delivers its command, so that a step costs
-    no thread hand-over; in realtime a loop on the main thread runs it at each deadline.
+    no thread hand-over; in realtime a loop on the main thread runs it at each deadline. A
+    lockstep run may be bounded (sim/run, SimConfig.until_s): it steps no further than the bound,
+    and stands there, its last state published and answered, until the bound moves on, so that
+    a script issues commands at exact simulation times however fast the machine is.
     """
 
     def __init__(
@@ -58,6 +59,8 @@ class Simulator:
         self.steps = 0
         self.lock = threading.Lock()
         self._latest: _Latest | None = None
+        self.until_steps = None if config.until_s is None else self._steps_at(config.until_s)
+        self._reset_due: tuple[int, msg.ResetRequest] | None = None  # a reset scheduled ahead
         self.effort_commands = 0
         self.drive_commands = 0
         self.late_periods = 0
@@ -75,6 +78,37 @@ class Simulator:
     @property
     def sim_time_s(self) -> float:
         return self.steps * self.physics.step_s
+
+    def _steps_at(self, time_s: float) -> int:
+        """The physics steps to the first period boundary at or after `time_s`."""
+        per = self.config.steps_per_period
+        return per * math.ceil(time_s / self.physics.step_s / per - 1e-9)
+
+    def _may_step(self) -> bool:
+        """Whether a period may run: a bounded lockstep run stands at its bound."""
+        bound = self.until_steps
+        return bound is None or self.steps + self.config.steps_per_period <= bound
+
+    def _standing(self) -> bool:
+        """At the bound, the last state answered."""
+        answered = self._latest is not None and self._latest.seq == self.seq
+        return answered and not self._may_step()
+
+    def run_until(self, request: msg.RunRequest) -> msg.RunReply:
+        """Lockstep: move the bound (None: no bound); run on at once if the last state's
+        command is in and the bound lets it."""
+        if self.config.clock != "lockstep":
+            raise ServiceError("sim/run bounds a lockstep run; this simulator runs in realtime")
+        with self.lock:
+            until = request.until_s
+            self.until_steps = None if until is None else self._steps_at(until)
+            latest = self._latest
+            if latest is not None and latest.seq == self.seq and self._may_step():
+                self.pacer.wait(self.sim_time_s)
+                self._advance(latest.law)
+            return msg.RunReply(
+                sim_time_s=self.sim_time_s, until_s=until, standing=self._standing()
+            )
 
     def _measure(self) -> msg.JointState:
         q, qdot = (flush_tiny(v) for v in self.physics.state())  # no denormals out
@@ -142,7 +176,7 @@ class Simulator:
                 self.drive_commands += 1
             else:
                 self.effort_commands += 1
-            if self.config.clock == "lockstep" and seq == self.seq:
+            if self.config.clock == "lockstep" and seq == self.seq and self._may_step():
                 self.pacer.wait(self.sim_time_s)
                 self._advance(law)
 
@@ -161,20 +195,32 @@ class Simulator:
         return latest.law
 
     def reset(self, request: msg.ResetRequest) -> msg.ResetReply:
-        """Teleport the arm (fields left out keep their values); the state right after."""
+        """Teleport the arm (fields left out keep their values); the state right after. One
+        with at_sim_time_s ahead of the simulation replaces the state at the first period
+        boundary at or after it (its reply has no state yet)."""
         with self.lock:
-            q = request.q if request.q is not None else self.state.position
-            qdot = request.qdot if request.qdot is not None else self.state.velocity
-            model = self.physics.model
-            why = model.unfit_configuration(q, "q") or model.wrong_length(qdot, "qdot")
-            if why is not None:
-                raise ServiceError(why)
-            self.physics.reset(q, qdot)
+            self._reset_arm(request, check_only=True)
+            at = request.at_sim_time_s
+            if at is not None and self._steps_at(at) > self.steps:
+                self._reset_due = (self._steps_at(at), request)
+                return msg.ResetReply(state=None, at_sim_time_s=at)
+            self._reset_arm(request)
             self.seq += 1
-            self.epoch += 1
             self.state = self._measure()
             self.publish(self.state)
-            return msg.ResetReply(state=self.state)
+            return msg.ResetReply(state=self.state, at_sim_time_s=at)
+
+    def _reset_arm(self, request: msg.ResetRequest, *, check_only: bool = False) -> None:
+        """Put the arm where the reset says (a new epoch), or raise ServiceError saying why not."""
+        q = request.q if request.q is not None else self.state.position
+        qdot = request.qdot if request.qdot is not None else self.state.velocity
+        model = self.physics.model
+        why = model.unfit_configuration(q, "q") or model.wrong_length(qdot, "qdot")
+        if why is not None:
+            raise ServiceError(why)
+        if not check_only:
+            self.physics.reset(q, qdot)
+            self.epoch += 1
 
     def _advance(self, law: DriveLaw | None) -> None:
         """Run one period under `law` (None: hold the arm) and publish the state after it."""
@@ -192,6 +238,9 @@ class Simulator:
             self.physics.apply(law)
         self.physics.step(self.config.steps_per_period, self.sim_time_s)
         self.steps += self.config.steps_per_period
+        if self._reset_due is not None and self.steps >= self._reset_due[0]:
+            self._reset_arm(self._reset_due[1])  # the reset replaces the state at its time
+            self._reset_due = None
         self.seq += 1
         self.state = self._measure()
         self.publish(self.state)
@@ -244,39 +293,8 @@ class Simulator:
                 efforts_rejected=self.rejected.count,
                 rt_priority=self.config.rt_priority if self.rt_note is None else 0,
                 rt_note=self.rt_note,
+                until_s=None
+                if self.until_steps is None
+                else self.until_steps * self.physics.step_s,
+                standing=self._standing(),
             )
-
-
-def robot_reply(
-    model: RobotModel, config: SimConfig, robot_flags: list[str] | None = None
-) -> msg.RobotReply:
-    """The robot's description, from the URDF (and the flags that chose it)."""
-    return msg.RobotReply(
-        name=model.name,
-        joints=[
-            msg.JointInfo(
-                name=j.name,
-                type=cast(JointKind, j.type),  # actuated joints are never "fixed"
-                lower=j.lower,
-                upper=j.upper,
-                velocity_limit=j.velocity_limit,
-                effort_limit=j.effort_limit,
-                damping=j.damping,
-            )
-            for j in model.joints
-        ],
-        base_link=model.base_link,
-        tool_link=model.tool_link,
-        locked=[
-            msg.LockedJointInfo(
-                name=j.name, type=cast(JointKind, j.type), position=j.position, reason=j.reason
-            )
-            for j in model.locked
-        ],
-        urdf_sha256=model.urdf_sha256,
-        clock=config.clock,
-        period_s=config.period_s,
-        physics_step_s=PHYSICS_STEP_S,
-        urdf=model.urdf_text,
-        robot_flags=list(robot_flags or []),
-    )

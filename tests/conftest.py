@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import zenoh
 from stacks import start_up_stack
 
-from velkin.stack.launch import free_loopback_port
+from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.session import open_session
 from velkin.transport.streams import wait_for_services
@@ -60,3 +63,24 @@ def stack_session(lockstep_stack: UpConfig) -> Iterator[zenoh.Session]:
             session, lockstep_stack.namespace, ["sim", "kinematics", "controller"], timeout_s=30
         )
         yield session
+
+
+@pytest.fixture(scope="session")
+def demo_runs(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> list[tuple[Path, subprocess.CompletedProcess[str]]]:
+    """Two `velkin demo` runs (lockstep, Task 3), one after the other, as a user starts them:
+    each one's output folder and what the command printed."""
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path_factory.mktemp("demo") / name
+        result = subprocess.run(
+            velkin_command("demo", "--output-dir", str(out), "--max-run-s", "6"),
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+            env={**os.environ, "CI": "true"},
+        )
+        runs.append((out, result))
+    return runs

@@ -147,6 +147,7 @@ def test_an_operator_commands_and_resets(secured: dict[str, ZenohOptions]) -> No
         assert reply.accepted
         assert reply.mode == "joint_velocity"
         reset = call(session, "rrbot", sim.RESET, sim.ResetRequest(q=[0.5, 1.0, 1.5]))
+        assert reset.state is not None
         assert reset.state.position == pytest.approx([0.5, 1.0, 1.5])
         call(session, "rrbot", control.STOP, control.StopRequest())
 

@@ -54,7 +54,7 @@ def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
     assert json.loads(metadata["joints"]) == model.joint_names
     assert json.loads(metadata["robot_flags"]) == ["--robot", "panda"]
     for path in summary["files"]["plots"]:
-        assert matplotlib.image.imread(path).shape[0] > 400
+        assert matplotlib.image.imread(path).shape[0] >= 286  # a panel at least (110 dpi)
     live = RrdReader(out / "run.rrd").store().summary()
     assert "/transforms/panda_joint7 " in live
     assert "/plots/tool_angular_velocity/actual " in live
@@ -66,3 +66,7 @@ def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
     plotted = velkin("plot", str(out / "run.mcap"), "--output-dir", str(tmp_path / "plots"))
     assert plotted.returncode == 0, plotted.stderr[-3000:]
     assert len(list((tmp_path / "plots").glob("*.png"))) == len(summary["files"]["plots"])
+    # and re-run from the recording alone: the same computed-torque run, to the last bit
+    again = velkin("resim", str(out / "run.mcap"), "--output-dir", str(tmp_path / "resim"))
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "largest difference: 0; identical" in again.stdout

@@ -24,7 +24,7 @@ from velkin.robot.model import RobotModel
 from velkin.schemas.base import alive_key, encode
 from velkin.schemas.sim import ROBOT, RobotReply
 from velkin.sim.config import SimConfig
-from velkin.sim.simulator import robot_reply as simulator_robot_reply
+from velkin.sim.robot_info import robot_reply as simulator_robot_reply
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import session_id, wait_for_services

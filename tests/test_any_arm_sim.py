@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import pybullet
 import pybullet_data
@@ -137,7 +138,7 @@ def test_a_reset_of_the_wrong_length_is_an_error_naming_the_joints(
     simulator, _ = panda_simulator
     before = simulator.state
     with pytest.raises(ServiceError, match=rf"{field} has 3 entries, but panda takes 7") as error:
-        simulator.reset(sim.ResetRequest(**{field: [0.0, 0.0, 0.0]}))
+        simulator.reset(msgspec.convert({field: [0.0, 0.0, 0.0]}, sim.ResetRequest))
     assert "panda_joint1, panda_joint2" in str(error.value)
     assert simulator.state == before
 

@@ -31,7 +31,7 @@ from velkin.schemas import controller, sim
 from velkin.schemas.base import encode
 from velkin.schemas.trace import ServiceCall
 from velkin.sim.config import SimConfig
-from velkin.sim.simulator import robot_reply
+from velkin.sim.robot_info import robot_reply
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import OtherRobot

@@ -1,9 +1,9 @@
-"""`velkin demo` end to end, as a user runs it: every file it promises, and a live Rerun view."""
+"""`velkin demo` end to end, as a user runs it: every file it promises, and a live Rerun view.
+(The run is conftest's `demo_runs`, which tests/test_resim.py compares with a second one.)"""
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -12,20 +12,12 @@ import pytest
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
-from velkin.stack.launch import velkin_command
-
 
 @pytest.mark.slow
-def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
-    result = subprocess.run(
-        velkin_command("demo", "--output-dir", str(out), "--max-run-s", "6"),
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-        env={**os.environ, "CI": "true"},
-    )
+def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
+    demo_runs: list[tuple[Path, subprocess.CompletedProcess[str]]],
+) -> None:
+    out, result = demo_runs[0]
     assert result.returncode == 0, result.stderr[-3000:]
     assert "vy RMS error (mm/s)" in result.stdout
     assert f"rerun {out / 'run.rrd'}" in result.stdout
@@ -44,7 +36,7 @@ def test_the_demo_runs_task3_and_leaves_every_file_it_promises(tmp_path: Path) -
     assert counts["/rrbot/controller/reference"] > 4000
     with (out / "run.mcap").open("rb") as stream:
         assert make_reader(stream).get_summary() is not None
-    for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts"):
+    for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts", "limiters"):
         assert matplotlib.image.imread(out / f"{name}.png").shape[0] > 400
     # the live viewer's file: every joint state it saw, with the arm and the plots
     store = RrdReader(out / "run.rrd").store().summary()

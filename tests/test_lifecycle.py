@@ -217,13 +217,9 @@ def test_a_stack_is_ready_on_its_own_processes_tokens_not_anothers(
     one ready: `velkin up` had logged "stack ready" on the first stack's tokens."""
     server, client = session_pair
     zid = str(server.info.zid())
-    other = server.liveliness().declare_token(alive_key(namespace, "sim", zid, "0ther000"))
-    try:
-        wait_for_services(client, namespace, ["sim"], timeout_s=5)  # any run: it is up
-        with pytest.raises(TimeoutError, match="sim not ready"):
-            wait_for_services(client, namespace, ["sim"], timeout_s=1, run="mine0000")
-        mine = server.liveliness().declare_token(alive_key(namespace, "sim", zid, "mine0000"))
-        wait_for_services(client, namespace, ["sim"], timeout_s=5, run="mine0000")
-        mine.undeclare()
-    finally:
-        other.undeclare()
+    tokens = [server.liveliness().declare_token(alive_key(namespace, "sim", zid, "0ther000"))]
+    wait_for_services(client, namespace, ["sim"], timeout_s=5)  # any run: it is up
+    with pytest.raises(TimeoutError, match="sim not ready"):
+        wait_for_services(client, namespace, ["sim"], timeout_s=1, run="mine0000")
+    tokens.append(server.liveliness().declare_token(alive_key(namespace, "sim", zid, "mine0000")))
+    wait_for_services(client, namespace, ["sim"], timeout_s=5, run="mine0000")

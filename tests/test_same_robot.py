@@ -9,7 +9,7 @@ from velkin.robot.catalog import load_model
 from velkin.schemas.base import alive_key, encode
 from velkin.schemas.sim import ROBOT
 from velkin.sim.config import SimConfig
-from velkin.sim.simulator import robot_reply
+from velkin.sim.robot_info import robot_reply
 from velkin.stack.launch import free_loopback_port
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.streams import session_id

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 import zenoh
 from stacks import ask
@@ -104,6 +106,8 @@ def test_commands_are_taken_and_reported(
         {"vq1": 0.1, "vq2": 0, "vq3": 0, "timeout_s": 0.5},
     )
     assert ok
+    assert isinstance(reply["command_id"], int)
+    assert reply["command_id"] > 0
     assert reply == {
         "accepted": True,
         "mode": "joint_velocity",
@@ -111,6 +115,8 @@ def test_commands_are_taken_and_reported(
         "axes": None,  # a tool mode's rows and frame
         "frame": None,
         "timeout_s": 0.5,
+        "command_id": reply["command_id"],  # in force from the next control update on
+        "at_sim_time_s": None,
     }
     ok, before = ask(stack_session, ns, "sim/joint_states", {})
     assert ok
@@ -119,15 +125,23 @@ def test_commands_are_taken_and_reported(
     assert reply["accepted"] is True
     assert reply["mode"] == "joint_position"
     assert reply["timeout_s"] is None
-    ok, status = ask(stack_session, ns, "controller/status", {})
-    assert ok
+    deadline = time.monotonic() + 10
+    while True:  # the command is in force from the loop's next update on
+        ok, status = ask(stack_session, ns, "controller/status", {})
+        assert ok
+        if status["command_id"] >= reply["command_id"] or time.monotonic() > deadline:
+            break
+        time.sleep(0.01)
+    assert status["command_id"] == reply["command_id"]
+    assert status["command_since_s"] > before["sim_time_s"]
     assert status["mode"] == "joint_position"
-    assert status["command"] == reply["command"], "it keeps the position it took"
-    # It holds where it is: the position it measured when the mode changed, which is no further
-    # from the state just before than joint 1 (at 0.1 rad/s, with room for overshoot) turns in
-    # the simulation time between that state (or the one before it) and the status.
+    # It holds where it is: the position it measured when the switch took effect (the reply's,
+    # when the request came), which is no further from the state just before than joint 1 (at
+    # 0.1 rad/s, with room for overshoot) turns in the simulation time between that state (or
+    # the one before it) and the status.
     turned = 0.15 * (status["sim_time_s"] - before["sim_time_s"] + 0.001)
     assert reply["command"] == pytest.approx(before["position"], abs=turned)
+    assert status["command"] == pytest.approx(before["position"], abs=turned)
     assert status["state_fresh"] is True
     assert status["kinematics_available"] is True
     assert status["loop"]["updates"] > 0
@@ -146,6 +160,8 @@ def test_gains_are_read_and_set(stack_session: zenoh.Session, lockstep_stack: Up
     assert ok
     assert changed["ki"] == [1.0, 1.0, 1.0]
     assert changed["kp"] == gains["kp"]
+    assert gains["command_id"] is None  # a read
     ok, restored = ask(stack_session, ns, "controller/gains", {"ki": [0.0, 0.0, 0.0]})
     assert ok
-    assert restored == gains
+    assert restored["command_id"] == changed["command_id"] + 1
+    assert restored == {**gains, "command_id": restored["command_id"]}

@@ -121,6 +121,7 @@ def test_a_state_carries_no_denormals() -> None:
     with physics:
         physics.reset([0.0, 1.5, 1.0], [-2.5e-323, 5e-324, 1e-310])
         state = simulator.reset(ResetRequest()).state
+    assert state is not None
     assert state.velocity == [0.0, 0.0, 0.0]
     assert all(v == 0.0 or abs(v) >= 1e-300 for v in [*state.position, *state.effort])
 
@@ -129,6 +130,7 @@ def test_reset_teleports_and_refuses_positions_outside_the_limits() -> None:
     simulator, published, physics = make_simulator()
     with physics:
         reply = simulator.reset(ResetRequest(q=[0.5, -0.5, 2.0]))
+        assert reply.state is not None
         assert reply.state.position == pytest.approx([0.5, -0.5, 2.0])
         assert published[-1] == reply.state
         with pytest.raises(ServiceError, match=r"joint3 = 2.5 is outside its limits"):

@@ -165,6 +165,7 @@ def test_over_the_real_processes_no_joint_exceeds_its_limit(tmp_path: Path) -> N
             control.JOINT_VELOCITY,
             control.JointVelocityCommand(vq1=-2.0, vq2=-2.0, vq3=0.0),
         )
+        assert reset.state is not None
         start = reset.state.sim_time_s
         collector.wait_for(lambda: collector.sim_time_s > start + 2.0, timeout_s=60)
         call(session, ns, control.STOP, control.StopRequest())

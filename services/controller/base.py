@@ -2,14 +2,19 @@
 restarts after a gap, and the effort message. A law (core.py's PID, torque.py's computed torque)
 says how a state becomes a reference and an effort.
 
-Commands and gains are immutable records replaced whole by other threads; a period reads each
-once.
+Commands and gains are immutable records replaced whole; a period reads each once. The
+queryables (handlers.py) submit them, numbered, and the loop puts them in force at the first
+control update that begins at or after their at_sim_time_s (the next one when they name none):
+so when a command took effect is a simulation time, the same in every run of the same inputs,
+and each reference names the last command in force (`command_id`).
 """
 
 from __future__ import annotations
 
+import itertools
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +34,15 @@ Array = NDArray[np.float64]
 
 class KinematicsUnavailable(RuntimeError):
     """The kinematics service cannot answer (gone, silent or in error); the text says which."""
+
+
+@dataclass(frozen=True)
+class Submitted:
+    """A command or gains change waiting for its control update."""
+
+    command_id: int
+    at_sim_time_s: float | None
+    apply: Callable[[], object]
 
 
 @dataclass(frozen=True)
@@ -77,6 +91,11 @@ class CoreBase:
         self._reference_acceleration = np.zeros(len(model.joints))
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
+        self.command_id = 0  # the last submitted command or gains change in force
+        self.command_since_s: float | None = None  # the simulation time it took effect
+        self._ids = itertools.count(1)
+        self._submitted: list[Submitted] = []
+        self._submitted_lock = threading.Lock()
 
     @property
     def joint_names(self) -> list[str]:
@@ -98,6 +117,33 @@ class CoreBase:
         issued = state.sim_time_s if state else 0.0
         self.command = Command(mode, vector(values), timeout_s, issued, tuple(axes), frame)
         return self.command
+
+    def submit(self, apply: Callable[[], object], at_sim_time_s: float | None = None) -> int:
+        """Queue a command or gains change (any thread) for the first control update at or after
+        at_sim_time_s (the next, when None); its number."""
+        with self._submitted_lock:
+            command_id = next(self._ids)
+            self._submitted.append(Submitted(command_id, at_sim_time_s, apply))
+        return command_id
+
+    @property
+    def pending(self) -> int:
+        """Submitted commands not yet in force."""
+        with self._submitted_lock:
+            return len(self._submitted)
+
+    def _apply_due(self, state: JointState) -> None:
+        """Put in force, in the order they came, the submitted commands due at this update."""
+        with self._submitted_lock:
+            due = [
+                s
+                for s in self._submitted
+                if s.at_sim_time_s is None or s.at_sim_time_s <= state.sim_time_s + 1e-9
+            ]
+            self._submitted = [s for s in self._submitted if s not in due]
+        for submitted in due:
+            submitted.apply()
+            self.command_id, self.command_since_s = submitted.command_id, state.sim_time_s
 
     def measured_position(self) -> Vector | None:
         """The latest measured joint positions, None before the first joint state."""
@@ -125,7 +171,7 @@ class CoreBase:
         each restart ramped it again from the measured velocity, with a feed-forward kick of up
         to 16 N m, and the tool swung up to 0.36 m/s at 0.05 commanded."""
         last = self._last_state
-        if last is None or state.sim_time_s <= last.sim_time_s:
+        if last is None or state.epoch != last.epoch or state.sim_time_s <= last.sim_time_s:
             return False
         restart_s = self.drive_valid_s if self.profile.drive else 5.0 / self.profile.rate_hz
         return state.sim_time_s - last.sim_time_s < restart_s + 1e-9
@@ -172,12 +218,14 @@ class CoreBase:
             # efforts apply again, instead of pushing to catch up with where it would have been.
             self._restart_from(state)
             self._last_update_s = None
+            self._reference_acceleration = np.zeros(len(self.model.joints))
         self._last_state = state
         period_s = 1.0 / self.profile.rate_hz
         last = self._last_update_s
         reference_message = None
         if last is None or state.sim_time_s - last >= period_s - 1e-9:
             self._last_update_s = state.sim_time_s
+            self._apply_due(state)
             dt_s = period_s if last is None else state.sim_time_s - last
             before = self.velocity_reference()
             reference_message = self._control(state, dt_s)

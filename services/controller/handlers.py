@@ -1,7 +1,11 @@
-"""The controller's queryables: commands, gains and status; each validated, then applied whole."""
+"""The controller's queryables: commands, gains and status. Each command or gains change is
+validated when it comes (an error reply says what is wrong), then submitted whole to the loop,
+which puts it in force at the first control update at or after its at_sim_time_s
+(velkin.controller.base.CoreBase.submit); the reply names it by its number."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -13,6 +17,7 @@ from velkin.controller.client import KinematicsClient
 from velkin.controller.core import ControllerCore
 from velkin.controller.law import Gains
 from velkin.schemas import controller as msg
+from velkin.schemas.base import Scheduled
 from velkin.transport.rpc import ServiceError
 
 #: The tool rows and frame the PID law follows (through the kinematics service's inverse).
@@ -69,17 +74,38 @@ class ControllerHandlers:
         )
         if complaints := self.bounds.violations(core.gains):  # as given on the command line
             raise ValueError(f"unsafe gains for this robot: {'; '.join(complaints)}")
+        #: the gains once every submitted change is in force: the next change builds on them
+        self._promised: tuple[Gains, bool] = (core.gains, core.feedforward)
 
-    def _reply(self) -> msg.CommandReply:
-        command = self.core.command
-        tool = command.mode == "end_effector_velocity"
+    def _submit(
+        self,
+        request: Scheduled,
+        mode: msg.Mode,
+        values: Sequence[float],
+        timeout_s: float | None = None,
+        *,
+        axes: Sequence[str] = (),
+        frame: msg.Frame = "world",
+        apply: Callable[[], object] | None = None,
+    ) -> msg.CommandReply:
+        """Submit a checked command for its control update (`apply` puts it in force, when it
+        is more than these values); the reply naming it."""
+        core, values = self.core, list(values)
+        at = request.at_sim_time_s
+        command_id = core.submit(
+            apply or (lambda: core.set_command(mode, values, timeout_s, axes=axes, frame=frame)),
+            at,
+        )
+        tool = mode == "end_effector_velocity"
         return msg.CommandReply(
             accepted=True,
-            mode=command.mode,
-            command=list(command.values),
-            axes=list(command.axes) if tool else None,
-            frame=command.frame if tool else None,
-            timeout_s=command.timeout_s,
+            mode=mode,
+            command=values,
+            axes=list(axes) if tool else None,
+            frame=frame if tool else None,
+            timeout_s=timeout_s,
+            command_id=command_id,
+            at_sim_time_s=at,
         )
 
     def _joint_vector(self, name: str, values: list[float]) -> list[float]:
@@ -98,8 +124,7 @@ class ControllerHandlers:
 
     def joint_velocity(self, request: msg.JointVelocityCommand) -> msg.CommandReply:
         values = self._joint_vector("velocity", request.values())
-        self.core.set_command("joint_velocity", values, request.timeout_s)
-        return self._reply()
+        return self._submit(request, "joint_velocity", values, request.timeout_s)
 
     def end_effector_velocity(self, request: msg.EndEffectorVelocityCommand) -> msg.CommandReply:
         axes = request.axes()
@@ -110,34 +135,37 @@ class ControllerHandlers:
                 "the tool frame"
             )
         values = [float(getattr(request, axis)) for axis in axes]
-        self.core.set_command(
-            "end_effector_velocity", values, request.timeout_s, axes=axes, frame=request.frame
-        )
-        return self._reply()
+        return self._submit(
+            request, "end_effector_velocity", values, request.timeout_s, axes=axes,
+            frame=request.frame,
+        )  # fmt: skip
 
     def joint_position(self, request: msg.JointPositionCommand) -> msg.CommandReply:
         target = self._joint_vector("position", request.values())
         if (why := self.core.model.outside_limits(target)) is not None:
             raise ServiceError(why)
-        self.core.set_command("joint_position", target, None)
-        return self._reply()
+        return self._submit(request, "joint_position", target)
 
-    def stop(self, _request: msg.StopRequest) -> msg.CommandReply:
-        self.core.set_command("stop", self._zero, None)
-        return self._reply()
+    def stop(self, request: msg.StopRequest) -> msg.CommandReply:
+        return self._submit(request, "stop", self._zero)
 
     def mode(self, request: msg.ModeRequest) -> msg.CommandReply:
+        """Switch mode at rest. joint_position holds where the arm is when the switch takes
+        effect (the reply says where it was when the request came)."""
+        core = self.core
         if request.mode == "joint_position":
-            here = self.core.measured_position()
+            here = core.measured_position()
             if here is None:
                 raise ServiceError("no joint state yet: cannot hold a position that is not known")
-            self.core.set_command("joint_position", here, None)
-        elif request.mode == "end_effector_velocity":  # at rest, the orientation held
-            axes = PID_AXES if self.core.profile.law == "pid" else msg.TWIST_AXES
-            self.core.set_command(request.mode, [0.0] * len(axes), None, axes=axes)
-        else:
-            self.core.set_command(request.mode, self._zero, None)
-        return self._reply()
+
+            def hold_there() -> None:
+                core.set_command("joint_position", core.measured_position() or here, None)
+
+            return self._submit(request, "joint_position", here, apply=hold_there)
+        if request.mode == "end_effector_velocity":  # at rest, the orientation held
+            axes = PID_AXES if core.profile.law == "pid" else msg.TWIST_AXES
+            return self._submit(request, request.mode, [0.0] * len(axes), axes=axes)
+        return self._submit(request, request.mode, self._zero)
 
     def gains(self, request: msg.GainsRequest) -> msg.GainsReply:
         """Set any subset of the gains, all of them within the bounds or none (GainBounds).
@@ -151,21 +179,37 @@ class ControllerHandlers:
             for name, vector in values.items()
             if vector is not None
         }
-        candidate = self.core.gains.with_values(**changed) if changed else self.core.gains
-        if complaints := self.bounds.violations(candidate, self.core.gains):
+        promised, feedforward = self._promised
+        if not changed and request.feedforward is None:  # a read
+            return gains_reply(self.core, promised, feedforward)
+        candidate = promised.with_values(**changed) if changed else promised
+        if complaints := self.bounds.violations(candidate, promised):
             raise ServiceError("; ".join(complaints))
-        self.core.gains = candidate
         if request.feedforward is not None:
-            self.core.feedforward = request.feedforward
-        return gains_reply(self.core)
+            feedforward = request.feedforward
+        self._promised = (candidate, feedforward)
+        core = self.core
+
+        def put_in_force() -> None:
+            core.gains, core.feedforward = candidate, feedforward
+
+        command_id = core.submit(put_in_force, request.at_sim_time_s)
+        return gains_reply(core, candidate, feedforward, command_id=command_id)
 
     def status(self, _request: msg.StatusRequest) -> msg.StatusReply:
         available = self.kinematics is not None and self.kinematics.available
         return status_reply(self.core, self.loop, kinematics_available=available)
 
 
-def gains_reply(core: CoreBase) -> msg.GainsReply:
-    gains: Gains = core.gains
+def gains_reply(
+    core: CoreBase,
+    gains: Gains | None = None,
+    feedforward: bool | None = None,
+    *,
+    command_id: int | None = None,
+) -> msg.GainsReply:
+    """The gains in force, or those given (a change's, once in force)."""
+    gains = gains or core.gains
     return msg.GainsReply(
         profile=core.profile.name,
         law=core.profile.law,
@@ -175,8 +219,9 @@ def gains_reply(core: CoreBase) -> msg.GainsReply:
         saturation=list(gains.saturation),
         deadband=list(gains.deadband),
         derivative_cutoff_hz=gains.derivative_cutoff_hz,
-        feedforward=core.feedforward,
+        feedforward=core.feedforward if feedforward is None else feedforward,
         rate_hz=core.profile.rate_hz,
+        command_id=command_id,
     )
 
 
@@ -222,4 +267,7 @@ def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) 
             rt_priority=loop.rt_priority,
             rt_note=loop.rt_note,
         ),
+        command_id=core.command_id,
+        command_since_s=core.command_since_s,
+        pending_commands=core.pending,
     )

@@ -178,6 +178,9 @@ def choose_profile(name: str, model: RobotModel) -> Profile:
     return sized_for(profile, model)
 
 
+LOCKSTEP_KINEMATICS_TIMEOUT_S = 30.0
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """How the controller runs."""
@@ -192,6 +195,17 @@ class ControllerConfig:
     #: a drive command's valid_s: past it a realtime simulator brakes the arm and holds it
     drive_valid_s: float = 0.1
     rt_priority: int = 0  # SCHED_FIFO priority of the loop thread (0: normal scheduling)
+
+    def kinematics_timeout(self, lockstep: bool) -> float:
+        """How long a period waits for the kinematics service. In lockstep nothing may hang on
+        the wall clock: a 0.1 s timeout that a loaded machine once hit halted a run that the
+        same inputs had not halted before. A service that is gone still fails at once (its
+        liveliness token is gone)."""
+        return (
+            max(self.kinematics_timeout_s, LOCKSTEP_KINEMATICS_TIMEOUT_S)
+            if lockstep
+            else (self.kinematics_timeout_s)
+        )
 
     def __post_init__(self) -> None:
         for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s", "drive_valid_s"):

@@ -73,7 +73,7 @@ def run(
     model = choice.model()
     rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
     with Dynamics(model, choice.package_path) as dynamics, open_session(options) as session:
-        check_same_robot(
+        simulator = check_same_robot(
             session,
             namespace,
             urdf_sha256=model.urdf_sha256,
@@ -81,7 +81,8 @@ def run(
             who="the controller",
             wait_s=config.simulator_wait_s,
         )
-        kinematics = KinematicsClient(session, namespace, config.kinematics_timeout_s)
+        lockstep = simulator is not None and simulator.clock == "lockstep"
+        kinematics = KinematicsClient(session, namespace, config.kinematics_timeout(lockstep))
         core = build_core(
             config.profile,
             model,

@@ -131,6 +131,7 @@ class TorqueCore(CoreBase):
         twist = jacobian @ reference
         return ControllerReference(
             seq=state.seq,
+            command_id=self.command_id,
             stamp_ns=time.time_ns(),
             sim_time_s=state.sim_time_s,
             mode=command.mode,

@@ -66,16 +66,6 @@ class PybulletClient(Closable):
         values[self.chain_dofs] = chain_values
         return values.tolist()
 
-    def close(self) -> None:
-        if self.client is not None:
-            pybullet.disconnect(physicsClientId=self.client)
-            self.client = None
-
-
-class Dynamics(PybulletClient):
-    """Inverse dynamics of the URDF: M(q) qddot + C(q, qdot) qdot + g(q) (joint damping apart),
-    over the chain's joints, the locked ones held still."""
-
     def inverse_dynamics(
         self, q: Sequence[float], qdot: Sequence[float], qddot: Sequence[float]
     ) -> tuple[float, ...]:
@@ -93,6 +83,16 @@ class Dynamics(PybulletClient):
         """The efforts that hold the arm still at q."""
         zero = [0.0] * len(self.joint_indices)
         return self.inverse_dynamics(q, zero, zero)
+
+    def close(self) -> None:
+        if self.client is not None:
+            pybullet.disconnect(physicsClientId=self.client)
+            self.client = None
+
+
+class Dynamics(PybulletClient):
+    """Inverse dynamics of the URDF: M(q) qddot + C(q, qdot) qdot + g(q) (joint damping apart),
+    over the chain's joints, the locked ones held still."""
 
     def mass_matrix(self, q: Sequence[float]) -> Array:
         """M(q) of the chain's joints."""

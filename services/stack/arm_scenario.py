@@ -14,6 +14,7 @@ from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
 from velkin.stack.collect import Collector, Progress, at_rest, since_reset
+from velkin.stack.sim_clock import STEP_S, SimClock
 from velkin.transport.rpc import call
 from velkin.transport.streams import wait_for_services
 
@@ -32,10 +33,6 @@ class ArmScenarioConfig:
     wall_timeout_s: float = 300.0  # a stack that stops answering fails the run
 
 
-def _until(collector: Collector, sim_time_s: float, timeout_s: float) -> None:
-    collector.wait_for(lambda: collector.sim_time_s >= sim_time_s, timeout_s=timeout_s)
-
-
 def run_arm_scenario(
     session: zenoh.Session,
     namespace: str,
@@ -48,33 +45,33 @@ def run_arm_scenario(
     say = progress or (lambda _text: None)
     wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
     collector = Collector(session, namespace)
+    clock = SimClock(session, namespace, collector, timeout_s=config.wall_timeout_s)
+    clock.stand()
     call(session, namespace, control.STOP, control.StopRequest())
     zeros = [0.0] * len(config.home)
-    reset = call(session, namespace, sim.RESET, sim.ResetRequest(q=list(config.home), qdot=zeros))
-    start = reset.state.sim_time_s
+    reset = clock.reset(sim.ResetRequest(q=list(config.home), qdot=zeros))
+    start = reset.sim_time_s
     say(f"reset {model.name} to its home q = {[round(v, 4) for v in config.home]}")
-    _until(collector, start + config.rest_before_s, config.wall_timeout_s)
+    commanded = clock.advance_to(start + config.rest_before_s)
     for segment in config.segments:
         vx, vy, vz, wx, wy, wz = segment.twist
         command = control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz, wx=wx, wy=wy, wz=wz)
         call(session, namespace, control.END_EFFECTOR_VELOCITY, command)
-        commanded = collector.sim_time_s
         say(f"{segment.name} for {segment.duration_s} s from t = {commanded - start:.3f} s")
-        _until(collector, commanded + segment.duration_s, config.wall_timeout_s)
+        commanded = clock.advance_to(commanded + segment.duration_s)
     call(session, namespace, control.STOP, control.StopRequest())
-    stopped = collector.sim_time_s
-    collector.wait_for(
-        lambda: (
-            collector.sim_time_s >= stopped + config.stop_within_s
-            or at_rest(collector.states, config.rest_speed, config.rest_hold_s, since_s=stopped)
-        ),
-        timeout_s=config.wall_timeout_s,
-    )
+    stopped = commanded
+    while not (
+        clock.now_s >= stopped + config.stop_within_s
+        or at_rest(collector.states, config.rest_speed, config.rest_hold_s, since_s=stopped)
+    ):
+        clock.advance_to(clock.now_s + STEP_S)
     status = call(session, namespace, control.STATUS, control.StatusRequest())
     gains = call(session, namespace, control.GAINS, control.GainsRequest())
+    clock.release()
     collector.collect()
     return arm_figures(
-        *since_reset(collector, reset.state),
+        *since_reset(collector, reset),
         model=model,
         profile=gains.profile,
         settle_s=config.settle_s,

@@ -79,23 +79,30 @@ def _run_scenario(
     return run_task3(session, namespace, config.scenario, progress=say)
 
 
-def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
-    """Run the demo; the summary it also writes to summary.json."""
+def _stack_config(config: DemoConfig) -> UpConfig:
+    """The demo's stack: recorded and viewed; in lockstep, standing at t = 0 for the scenario
+    to drive every step (velkin.stack.sim_clock)."""
     out = config.output_dir
-    out.mkdir(parents=True, exist_ok=True)
-    recording, view = out / "run.mcap", out / "run.rrd"
-    law = choose_profile(config.profile, config.robot.model()).law  # one that does not fit: here
-    up = UpConfig(
+    return UpConfig(
         listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=config.robot,
         clock=config.clock,
         profile=config.profile,
+        until_s=0.0 if config.clock == "lockstep" else None,
         log_dir=out / "logs",
-        record=recording,
-        rrd=view,
+        record=out / "run.mcap",
+        rrd=out / "run.rrd",
         spawn_viewer=config.spawn,
     )
-    namespace = up.namespace
+
+
+def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
+    """Run the demo; the summary it also writes to summary.json."""
+    out = config.output_dir
+    out.mkdir(parents=True, exist_ok=True)
+    law = choose_profile(config.profile, config.robot.model()).law  # one that does not fit: here
+    up = _stack_config(config)
+    recording, view, namespace = out / "run.mcap", out / "run.rrd", up.namespace
     with Stack(up.options, log_dir=up.log_dir) as stack:
         say(f"starting router, recorder, viewer, simulator, kinematics, controller on {up.listen}")
         start_stack(up, stack)

@@ -36,26 +36,10 @@ from velkin.stack.arm_figures import ArmFigures
 from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.stack.collect import Collector, Progress, at_rest, since_reset
 from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
+from velkin.stack.sim_clock import STEP_S, SimClock
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import wait_for_services
-
-
-def _command_velocity(
-    session: zenoh.Session,
-    namespace: str,
-    velocity: tuple[float, ...],
-    collector: Collector,
-) -> float:
-    """Command the tool's velocity; the simulation time it was commanded at."""
-    vx, vy, vz = velocity
-    call(
-        session,
-        namespace,
-        control.END_EFFECTOR_VELOCITY,
-        control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz),
-    )
-    return collector.sim_time_s
 
 
 def _finished_after(
@@ -89,28 +73,29 @@ def run_task3(
     say = progress or (lambda _text: None)
     wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
     collector = Collector(session, namespace)
+    clock = SimClock(session, namespace, collector, timeout_s=config.wall_timeout_s)
+    clock.stand()
     call(session, namespace, control.STOP, control.StopRequest())
-    reset = call(
-        session, namespace, sim.RESET, sim.ResetRequest(q=list(config.start_q), qdot=[0.0] * 3)
-    )
-    start = reset.state.sim_time_s
+    reset = clock.reset(sim.ResetRequest(q=list(config.start_q), qdot=[0.0] * 3))
+    start = reset.sim_time_s
     say(
         f"reset to q = {list(config.start_q)} at t = {start:.3f} s, "
         f"resting {config.rest_before_s} s"
     )
-    collector.wait_for(
-        lambda: collector.sim_time_s >= start + config.rest_before_s,
-        timeout_s=config.wall_timeout_s,
-    )
-    commanded = _command_velocity(session, namespace, config.velocity, collector)
+    commanded = clock.advance_to(start + config.rest_before_s)
+    vx, vy, vz = config.velocity
+    command = control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz)
+    call(session, namespace, control.END_EFFECTOR_VELOCITY, command)
     say(f"commanded v = {list(config.velocity)} m/s at t = {commanded:.3f} s")
     finished = _finished_after(commanded, collector, config, say)
-    collector.wait_for(finished, timeout_s=config.wall_timeout_s)
+    while not finished():
+        clock.advance_to(clock.now_s + STEP_S)
     status = call(session, namespace, control.STATUS, control.StatusRequest())
     gains = call(session, namespace, control.GAINS, control.GainsRequest())
     call(session, namespace, control.STOP, control.StopRequest())
+    clock.release()
     collector.collect()
-    states, references = since_reset(collector, reset.state)
+    states, references = since_reset(collector, reset)
     model = default_kinematics().model
     limits = Limits(
         lower=model.position_lower,

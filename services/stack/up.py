@@ -54,6 +54,7 @@ class UpConfig:
     profile: str = DEFAULT_PROFILE
     period_s: float = SimConfig.period_s
     max_rtf: float | None = SimConfig.max_rtf  # lockstep: the simulator's speed cap
+    until_s: float | None = SimConfig.until_s  # lockstep: where the simulator stands (sim/run)
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
     controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
     log_dir: Path | None = None
@@ -126,6 +127,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             "--period-s",
             str(config.period_s),
             *([] if config.max_rtf is None else ["--max-rtf", str(config.max_rtf)]),
+            *([] if config.until_s is None else ["--until-s", repr(config.until_s)]),
             *robot,
             *rt,
         )
@@ -229,6 +231,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="lockstep: at most FACTOR simulated seconds per wall second (1 for interactive "
         "use: an idle lockstep stack otherwise runs as fast as it can, recording as it goes)",
     )
+    parser.add_argument(
+        "--until-s",
+        type=float,
+        metavar="T",
+        help="lockstep: the simulator stands at simulation time T until sim/run moves the bound "
+        "on (0: start standing, for a script to drive each step; default: no bound)",
+    )
     add_rt_priority_argument(
         parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
     )
@@ -249,6 +258,7 @@ def main(args: argparse.Namespace) -> int:
         profile=args.profile,
         period_s=args.period_s,
         max_rtf=args.max_rtf,
+        until_s=args.until_s,
         rt_priority=args.rt_priority,
         log_dir=args.log_dir,
         record=args.record,

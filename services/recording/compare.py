@@ -1,0 +1,135 @@
+"""How two recordings of a run differ, stream by stream: joint states, the commands to the
+simulator and the controller's references, each message matched with the other recording's of
+the same seq (the state it is of, or answers), wall-clock stamps left out.
+
+Every number of a matched pair is compared (nested fields too: `position[1]`, `qd_ref[0]`), and
+every other value (a mode, the limiters) must be equal. Two lockstep runs of the same inputs on
+the same code differ by 0 (tests/test_resim.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, cast
+
+from velkin.recording.mcap_io import read_messages, recorded_namespace, topic_for_key
+from velkin.schemas import controller, sim
+
+#: The streams a deterministic run repeats, by their key below the namespace.
+COMPARED = (
+    sim.JOINT_STATES.key,
+    sim.DRIVE.key,
+    sim.EFFORT.key,
+    controller.REFERENCE.key,
+)
+WALL_CLOCK_FIELDS = frozenset({"stamp_ns"})
+
+
+@dataclass(frozen=True)
+class StreamDifference:
+    """How one stream of run B differs from run A's."""
+
+    stream: str
+    messages_a: int
+    messages_b: int
+    matched: int  # messages of the same seq in both
+    largest: float  # the largest absolute difference of any number of a matched pair
+    largest_at: str  # where: "seq 6008 position[1]" ("" when none differs)
+    differing: int  # matched pairs that differ in anything (a number or another value)
+    first_differing_seq: int | None
+
+    @property
+    def identical(self) -> bool:
+        """Every message of each run matched, and no difference at all."""
+        return self.differing == 0 and self.matched == self.messages_a == self.messages_b
+
+
+def _stream(path: Path, key: str) -> dict[int, dict[str, Any]]:
+    """One stream's messages by seq, decoded as JSON, wall-clock stamps dropped."""
+    topic = topic_for_key(f"{recorded_namespace(path)}/{key}")
+    found: dict[int, dict[str, Any]] = {}
+    for message in read_messages(path):
+        if message.topic == topic:
+            body = json.loads(message.data)
+            if isinstance(body, dict) and isinstance(body.get("seq"), int):
+                found[body["seq"]] = {k: v for k, v in body.items() if k not in WALL_CLOCK_FIELDS}
+    return found
+
+
+def _leaves(value: Any, path: str = "") -> Iterator[tuple[str, Any]]:
+    """(path, value) of every leaf of a JSON value: `position[1]`, `twist.linear[0]`."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from _leaves(item, f"{path}.{key}" if path else key)
+    elif isinstance(value, list) and value and all(isinstance(v, int | float) for v in value):
+        for i, item in enumerate(value):
+            yield f"{path}[{i}]", item
+    else:
+        yield path, value
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _pair_difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, str, bool]:
+    """The largest numeric difference of two messages, where, and whether they differ at all."""
+    leaves_b = dict(_leaves(b))
+    largest, where, differs = 0.0, "", set(dict(_leaves(a))) != set(leaves_b)
+    for path, value in _leaves(a):
+        other = leaves_b.get(path)
+        if _number(value) and _number(other):
+            gap = abs(float(value) - float(cast(float, other)))
+            if gap > largest or (math.isnan(gap) and not math.isnan(largest)):
+                largest, where = gap, path
+            differs = differs or gap != 0.0
+        elif value != other:
+            differs = True
+    return largest, where, differs
+
+
+def compare_stream(a: Path, b: Path, key: str) -> StreamDifference:
+    """How stream `key` of recording b differs from a's."""
+    first, second = _stream(a, key), _stream(b, key)
+    largest, largest_at, differing, first_seq = 0.0, "", 0, None
+    for seq in sorted(set(first) & set(second)):
+        gap, where, differs = _pair_difference(first[seq], second[seq])
+        if differs:
+            differing += 1
+            first_seq = seq if first_seq is None else first_seq
+        if gap > largest:
+            largest, largest_at = gap, f"seq {seq} {where}"
+    matched = len(set(first) & set(second))
+    return StreamDifference(
+        key, len(first), len(second), matched, largest, largest_at, differing, first_seq
+    )
+
+
+def compare_recordings(a: Path, b: Path) -> list[StreamDifference]:
+    """Each compared stream that either recording holds."""
+    differences = [compare_stream(a, b, key) for key in COMPARED]
+    return [d for d in differences if d.messages_a or d.messages_b]
+
+
+def table(differences: list[StreamDifference]) -> str:
+    """The differences as a table, one stream a line."""
+    rows = [("stream", "messages A", "messages B", "matched", "largest difference", "differing")]
+    for d in differences:
+        where = f" ({d.largest_at})" if d.largest_at else ""
+        rows.append(
+            (
+                d.stream,
+                str(d.messages_a),
+                str(d.messages_b),
+                str(d.matched),
+                f"{d.largest:.3g}{where}",
+                str(d.differing)
+                + ("" if d.first_differing_seq is None else f" from seq {d.first_differing_seq}"),
+            )
+        )
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows)

@@ -1,0 +1,108 @@
+"""The inputs of a recorded run, and where each took effect: every command and gains change the
+controller took (its trace, with the reply's command_id) and every reset (a new epoch in the
+joint states). A command took effect at the first reference that names its command_id, a reset
+at the first state of its epoch; `velkin resim` gives each again at that same state.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from velkin.recording.mcap_io import Run, load_run
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.schemas.base import Endpoint, Scheduled, decode
+
+RESET, COMMAND = 1, 0  # at the same state, a command is given before a reset: it came first
+COMMANDS: dict[str, Endpoint[Any, Any]] = {e.key: e for e in control.ENDPOINTS if e.actuates}
+
+
+@dataclass(frozen=True)
+class Input:
+    """One input of a recorded run, and where it took effect."""
+
+    seq: int  # the state it took effect at
+    order: int  # COMMAND or RESET: their order at the same state
+    key: str  # the endpoint's key below the namespace
+    request: Scheduled
+    stand_s: float  # the simulation time to stand at before giving it (the state before)
+    sim_time_s: float  # the simulation time it took effect at
+
+    def describe(self) -> str:
+        body = msgspec.json.encode(self.request).decode()
+        return f"t = {self.sim_time_s:.3f} s (state {self.seq}): {self.key} {body}"
+
+
+def _command_inputs(run: Run, period_s: float) -> tuple[list[Input], list[str]]:
+    """The controller's commands and gains changes, where each took effect; and those that
+    never did (the recording ended first) or cannot be placed."""
+    times = {s.seq: s.sim_time_s for s in run.states}
+    taken: list[Input] = []
+    missed: list[str] = []
+    references = sorted(run.references, key=lambda r: r.seq)
+    for call in sorted(run.calls, key=lambda c: c.stamp_ns):
+        key = f"{call.service}/{call.query}"
+        endpoint = COMMANDS.get(key)
+        if endpoint is None or call.error is not None:
+            continue
+        command_id = msgspec.json.decode(bytes(call.reply)).get("command_id")
+        if command_id is None:  # a read of the gains
+            continue
+        request = msgspec.structs.replace(
+            decode(bytes(call.request) or b"{}", endpoint.request), at_sim_time_s=None
+        )
+        first = next((r for r in references if r.command_id >= command_id), None)
+        if first is None:
+            missed.append(f"{key} (command {command_id}) never took effect in the recording")
+            continue
+        stand = times.get(first.seq - 1, first.sim_time_s - period_s)
+        taken.append(Input(first.seq, COMMAND, key, request, stand, first.sim_time_s))
+    return taken, missed
+
+
+def _reset_inputs(run: Run) -> list[Input]:
+    """Each reset: the first state of a new epoch, put back as it was."""
+    states = sorted(run.states, key=lambda s: s.seq)
+    resets = []
+    for before, state in itertools.pairwise(states):
+        if state.epoch == before.epoch:
+            continue
+        scheduled = state.sim_time_s > before.sim_time_s + 1e-12  # it replaced a period's state
+        request = sim.ResetRequest(
+            q=state.position,
+            qdot=state.velocity,
+            at_sim_time_s=state.sim_time_s if scheduled else None,
+        )
+        resets.append(
+            Input(state.seq, RESET, sim.RESET.key, request, before.sim_time_s, state.sim_time_s)
+        )
+    return resets
+
+
+def recorded_inputs(run: Run, period_s: float) -> tuple[list[Input], list[str]]:
+    """Every input of a recorded run in the order it took effect; and what could not be placed."""
+    commands, missed = _command_inputs(run, period_s)
+    inputs = sorted(commands + _reset_inputs(run), key=lambda i: (i.seq, i.order))
+    return inputs, missed
+
+
+def recording(path: Path) -> Run:
+    """A recording to re-run, or ValueError saying why it cannot be."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist")
+    run = load_run(path)
+    if run.metadata.get("clock") is None:
+        raise ValueError(f"{path} has no run metadata (velkin.run): its robot is not known")
+    if run.calls and not any(r.command_id for r in run.references):
+        commands = [c for c in run.calls if f"{c.service}/{c.query}" in COMMANDS and not c.error]
+        if commands:
+            raise ValueError(
+                f"{path} was recorded by a velkin whose references name no command_id: when "
+                "its commands took effect is not known"
+            )
+    return run

@@ -1,0 +1,187 @@
+"""`velkin resim RUN.mcap`: run a recording's inputs again in a fresh lockstep stack, and say
+how the new run differs from the recorded one.
+
+    velkin resim runs/X/run.mcap                       # the same controller: 0 difference
+    velkin resim runs/X/run.mcap --profile original    # another one: both runs side by side
+
+The inputs (velkin.recording.inputs) are every command and gains change the controller took and
+every reset, each at the state it took effect at. The stack (the recording's robot, profile and
+gains, or those given) starts standing at t = 0 and is run to just before each input
+(velkin.stack.sim_clock), so that it takes effect at the same period however fast the machine
+is; a recording of a realtime run re-runs at the simulation times its commands took effect. The
+new run is recorded (`--output`) and compared stream by stream (velkin.recording.compare). The
+same controller on the same code must give a largest difference of 0: resim exits 1 when it does
+not (a recording of a realtime run differs where its timing did, and exits 0). With --profile, --gains or --robot it prints both runs' figures side by side and leaves
+overlay plots (velkin.stack.resim_report).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import zenoh
+
+from velkin.controller.profiles import PROFILES
+from velkin.process import numbers, setup_logging
+from velkin.recording.compare import StreamDifference, compare_recordings, table
+from velkin.recording.inputs import COMMANDS, Input, recorded_inputs, recording
+from velkin.recording.mcap_io import run_metadata
+from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice, robot_given
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.stack.collect import Collector
+from velkin.stack.launch import Stack, free_loopback_port
+from velkin.stack.sim_clock import SimClock
+from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
+from velkin.viewing.recorded import recorded_choice
+
+log = logging.getLogger("velkin.resim")
+GAIN_FIELDS = ("kp", "ki", "kd", "saturation", "deadband")
+
+
+@dataclass(frozen=True)
+class ResimConfig:
+    """What to re-run, and under which controller (None: the recording's)."""
+
+    recording: Path
+    output_dir: Path
+    output: Path | None = None  # the new recording (default: output_dir/run.mcap)
+    profile: str | None = None
+    gains: dict[str, list[float]] = field(default_factory=dict)
+    robot: RobotChoice | None = None
+
+    @property
+    def new_recording(self) -> Path:
+        return self.output or self.output_dir / "run.mcap"
+
+    @property
+    def same_controller(self) -> bool:
+        return self.profile is None and not self.gains and self.robot is None
+
+
+def _recorded_gains(metadata: dict[str, str], given: dict[str, list[float]]) -> dict[str, Any]:
+    """The gains to start from: those given, else the recording's (at its start)."""
+    if given:
+        return dict(given)
+    recorded = msgspec.json.decode(metadata.get("gains", "{}"))
+    return {name: recorded[name] for name in (*GAIN_FIELDS, "feedforward") if name in recorded}
+
+
+def _set_gains(session: zenoh.Session, namespace: str, wanted: dict[str, Any]) -> None:
+    """Put the gains in force where they differ from the controller's (before the first input)."""
+    now = msgspec.structs.asdict(call(session, namespace, control.GAINS, control.GainsRequest()))
+    changed = {name: value for name, value in wanted.items() if now.get(name) != value}
+    if changed:
+        log.info("gains as in the recording: %s", changed)
+        call(session, namespace, control.GAINS, control.GainsRequest(**changed))
+
+
+def give(session: zenoh.Session, namespace: str, clock: SimClock, item: Input) -> None:
+    """Stand just before an input, then give it."""
+    clock.advance_to(item.stand_s)
+    if isinstance(item.request, sim.ResetRequest) and item.request.at_sim_time_s is None:
+        clock.reset(item.request)
+    elif isinstance(item.request, sim.ResetRequest):
+        call(session, namespace, sim.RESET, item.request)  # it replaces a period's state
+    else:
+        call(session, namespace, COMMANDS[item.key], item.request)
+
+
+def _stack_config(config: ResimConfig, metadata: dict[str, str], namespace: str) -> UpConfig:
+    return UpConfig(
+        namespace=namespace,
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        robot=recorded_choice(metadata, config.robot),
+        clock="lockstep",
+        profile=config.profile or metadata.get("profile", "auto"),
+        period_s=float(metadata.get("period_s", "0.001")),
+        until_s=0.0,
+        log_dir=config.output_dir / "logs",
+        record=config.new_recording,
+    )
+
+
+def resim(config: ResimConfig, *, say: Any = print) -> list[StreamDifference]:
+    """Re-run the recording's inputs; how the new run's streams differ from the recorded ones."""
+    run = recording(config.recording)
+    up = _stack_config(config, run.metadata, run.namespace)
+    inputs, missed = recorded_inputs(run, up.period_s)
+    for note in missed:
+        say(f"left out: {note}")
+    end_s = max(s.sim_time_s for s in run.states)
+    say(f"{len(inputs)} inputs to t = {end_s:.3f} s, on {up.robot.robot}, profile {up.profile}")
+    config.output_dir.mkdir(parents=True, exist_ok=True)
+    with Stack(up.options, log_dir=up.log_dir) as stack:
+        start_stack(up, stack)
+        with open_session(up.options) as session:
+            clock = SimClock(session, up.namespace, Collector(session, up.namespace))
+            clock.advance_to(0.0)
+            if config.profile is None or config.gains:
+                _set_gains(session, up.namespace, _recorded_gains(run.metadata, config.gains))
+            for item in inputs:
+                say(item.describe())
+                give(session, up.namespace, clock, item)
+            clock.advance_to(end_s)
+        stack.stop()
+    return compare_recordings(config.recording, config.new_recording)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recording", type=Path, help="the MCAP file of a run to re-run")
+    parser.add_argument(
+        "--output-dir", type=Path, help="where the files go (default: runs/resim-<timestamp>/)"
+    )
+    parser.add_argument("--output", type=Path, metavar="FILE.mcap", help="the new run's recording")
+    parser.add_argument(
+        "--profile",
+        choices=list(PROFILES),
+        help="run another controller (default: the recording's)",
+    )
+    for name in GAIN_FIELDS:
+        parser.add_argument(
+            f"--{name}",
+            type=numbers(),
+            metavar="V1,..,VN",
+            help=f"start from these {name} gains, one per joint (default: the recording's)",
+        )
+    add_robot_arguments(parser)
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("resim")
+    output_dir = args.output_dir or Path("runs") / datetime.now().strftime("resim-%Y%m%d-%H%M%S")
+    gains = {name: list(getattr(args, name)) for name in GAIN_FIELDS if getattr(args, name)}
+    config = ResimConfig(
+        recording=args.recording,
+        output_dir=output_dir,
+        output=args.output,
+        profile=args.profile,
+        gains=gains,
+        robot=robot_choice(args) if robot_given(args) else None,
+    )
+    differences = resim(config, say=lambda text: print(f"velkin resim: {text}", flush=True))
+    print(table(differences))
+    largest = max((d.largest for d in differences), default=0.0)
+    identical = all(d.identical for d in differences)
+    print(f"largest difference: {largest:.3g}; {'identical' if identical else 'they differ'}")
+    print(f"new recording: {config.new_recording}")
+    realtime = run_metadata(config.recording).get("clock") == "realtime"
+    if realtime:
+        print(
+            "the recording ran on the realtime clock: its commands took effect at the same "
+            "periods here, and its states differ where its timing did (late periods, holds)"
+        )
+    if not config.same_controller:
+        from velkin.stack.resim_report import side_by_side
+
+        print(side_by_side(config.recording, config.new_recording, config.output_dir))
+        return 0
+    return 0 if identical or realtime else 1
