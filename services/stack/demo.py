@@ -32,8 +32,10 @@ from velkin.schemas import sim
 from velkin.schemas.sim import CLOCKS, Clock
 from velkin.stack.arm_figures import ArmFigures
 from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
-from velkin.stack.figures import ScenarioConfig, Task3Figures
+from velkin.stack.figures import ScenarioConfig
 from velkin.stack.launch import Stack, free_loopback_port
+from velkin.stack.part1 import run_part1
+from velkin.stack.part2 import Part2Config, run_part2
 from velkin.stack.scenario import run_task3
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
@@ -54,6 +56,7 @@ class DemoConfig:
     spawn: bool = False
     listen: str | None = None  # None: a free loopback port
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    part: int = 3  # of the original project: 1 kinematics, 2 joint positions, 3 velocities
 
 
 def channel_counts(recording: Path) -> dict[str, int]:
@@ -66,11 +69,19 @@ def channel_counts(recording: Path) -> dict[str, int]:
     return {summary.channels[i].topic: counts[i] for i in sorted(summary.channels)}
 
 
-def _run_scenario(
-    session: zenoh.Session, config: DemoConfig, law: str, say: Any
-) -> Task3Figures | ArmFigures:
-    """The arm scenario under the computed-torque law, else the original's Task 3."""
+def _run_scenario(session: zenoh.Session, config: DemoConfig, law: str, say: Any) -> Any:
+    """Part 1 or 2 when asked; else the arm scenario under the computed-torque law, or the
+    original's Task 3."""
     namespace = UpConfig().namespace
+    model, home = config.robot.model(), config.robot.home()
+    if config.part == 1:
+        say(f"running Part 1 (kinematics) on {config.robot.robot}")
+        return run_part1(session, namespace, model, home)
+    if config.part == 2:
+        say(f"running Part 2 (joint positions) on {config.robot.robot} ({config.clock} clock)")
+        return run_part2(
+            session, namespace, model, Part2Config(home=home), config.output_dir, progress=say
+        )
     name = "the arm scenario" if law == "computed_torque" else "Task 3"
     say(f"running {name} on {config.robot.robot} ({config.clock} clock)")
     if law == "computed_torque":
@@ -115,11 +126,16 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
         say("stopping the stack")
         codes = stack.stop()
     say("plotting")
-    plots = plot_run(
-        load_run(recording), out, model=config.robot.model(), windows=figures.rms_windows_s()
+    windows = figures.rms_windows_s() if hasattr(figures, "rms_windows_s") else []
+    plots = (
+        []
+        if config.part == 1
+        else plot_run(load_run(recording), out, model=config.robot.model(), windows=windows)
     )
     summary = {
-        "scenario": "arm" if isinstance(figures, ArmFigures) else "task3",
+        "scenario": {1: "part1", 2: "part2"}.get(
+            config.part, "arm" if isinstance(figures, ArmFigures) else "task3"
+        ),
         "table": figures.table(),
         "figures": asdict(figures),
         "control_rate_hz": (after.periods - before.periods) / elapsed,
@@ -183,6 +199,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the simulator's clock (default: %(default)s, the same run on any machine)",
     )
     parser.add_argument(
+        "--part",
+        type=int,
+        choices=(1, 2, 3),
+        default=DemoConfig.part,
+        help="which part of the original project: 1 forward and inverse kinematics, 2 "
+        "joint-position steps, 3 (default) Task 3's tool velocity, or the arm scenario",
+    )
+    parser.add_argument(
         "--spawn", action="store_true", help="also open a Rerun viewer (needs a display)"
     )
     parser.add_argument(
@@ -209,6 +233,7 @@ def main(args: argparse.Namespace) -> int:
         spawn=args.spawn,
         listen=args.listen,
         scenario=ScenarioConfig(max_run_s=args.max_run_s),
+        part=args.part,
     )
     summary = run_demo(config, say=lambda text: print(f"velkin demo: {text}", flush=True))
     print(report(summary))

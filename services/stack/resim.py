@@ -11,8 +11,9 @@ gains, or those given) starts standing at t = 0 and is run to just before each i
 is; a recording of a realtime run re-runs at the simulation times its commands took effect. The
 new run is recorded (`--output`) and compared stream by stream (velkin.recording.compare). The
 same controller on the same code must give a largest difference of 0: resim exits 1 when it does
-not (a recording of a realtime run differs where its timing did, and exits 0). With --profile, --gains or --robot it prints both runs' figures side by side and leaves
-overlay plots (velkin.stack.resim_report).
+not (a recording of a realtime run differs where its timing did, and exits 0). With --profile,
+the gain flags or --robot it prints both runs' figures side by side and leaves an overlay plot
+(velkin.stack.resim_report).
 """
 
 from __future__ import annotations

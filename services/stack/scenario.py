@@ -1,13 +1,20 @@
-"""`velkin scenario`: a scenario against a running stack, and its figures.
+"""`velkin scenario [NAME]`: a scenario against a running stack, and its figures.
 
---scenario arm (any arm; the default where the controller runs the computed_torque law): from
+part1 (any arm; the original's Part 1, velkin.stack.part1): three forward-kinematics poses and
+three inverse-kinematics calls on the kinematics service, each solution put back through FK.
+
+part2 (any arm; the original's Part 2, velkin.stack.part2): a joint-position reference per joint
+in turn, each held --hold-s (10 s); the response every 0.01 s in part2.csv, a plot of reference
+against actual per joint, and each step's rise, overshoot, settling and steady-state error.
+
+arm (any arm; the default where the controller runs the computed_torque law): from
 rest at --home (default: the robot's home, velkin.robot.home says how it is chosen), the tool
 moves at 0.05 m/s along +y for 2 s holding its orientation, then along -z for 2 s, then turns at
 wz = 0.3 rad/s for 2 s in place, then stops. Figures: linear (mm/s) and angular (mrad/s) RMS
 error of the tool twist, orientation and position drift, the smallest joint-limit margin, how
 the run ended.
 
---scenario task3 (the default where the controller runs a profile tuned for this robot: velkin
+task3 (the default where the controller runs a profile tuned for this robot: velkin
 on rrbot): the original project's Task 3. From rest at --start-q, command the tool to move at
 --velocity (default vy = 0.2 m/s) and keep it until the arm comes to rest at full stretch (or
 --max-run-s passes). Every joint state and every controller reference is collected, and the
@@ -22,6 +29,8 @@ import argparse
 import json
 from collections.abc import Callable
 from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
 
 import zenoh
 
@@ -36,6 +45,8 @@ from velkin.stack.arm_figures import ArmFigures
 from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.stack.collect import Collector, Progress, at_rest, since_reset
 from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
+from velkin.stack.part1 import run_part1
+from velkin.stack.part2 import Part2Config, run_part2
 from velkin.stack.sim_clock import STEP_S, SimClock
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -108,17 +119,35 @@ def run_task3(
     )
 
 
-SCENARIOS = ("auto", "task3", "arm")
+SCENARIOS = ("auto", "task3", "arm", "part1", "part2")
+
+
+def add_part2_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--hold-s",
+        type=float,
+        default=Part2Config.hold_s,
+        help="part2: how long each reference is held (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--output-dir",
+        type=Path,
+        help="part2: where part2.csv and the plot go (default: runs/part2-<timestamp>/)",
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--scenario",
+        "name",
+        nargs="?",
         choices=SCENARIOS,
         default="auto",
         help="auto (default): task3 where the controller runs a profile tuned for this robot, "
-        "arm where it runs computed_torque",
+        "arm where it runs computed_torque; part1: forward and inverse kinematics checked; "
+        "part2: joint-position steps, their response and figures",
     )
+    add_part2_arguments(parser)
+    parser.add_argument("--scenario", choices=SCENARIOS, help=argparse.SUPPRESS)  # the old flag
     add_robot_arguments(parser)
     parser.add_argument(
         "--home",
@@ -167,7 +196,24 @@ def main(args: argparse.Namespace) -> int:
     model = choice.model()
     figures: Task3Figures | ArmFigures
     with open_session(options) as session:
-        scenario = args.scenario
+        scenario = args.scenario or args.name
+        if scenario in ("part1", "part2"):
+            home = arm_home(choice, model, args.home)
+            part = (
+                run_part1(session, options.namespace, model, home)
+                if scenario == "part1"
+                else run_part2(
+                    session,
+                    options.namespace,
+                    model,
+                    Part2Config(home=home, hold_s=args.hold_s),
+                    args.output_dir
+                    or Path("runs") / datetime.now().strftime("part2-%Y%m%d-%H%M%S"),
+                    progress=print,
+                )
+            )
+            print(json.dumps(asdict(part), indent=2) if args.json else part.table())
+            return 0
         if scenario == "auto":
             wait_for_services(session, options.namespace, ["controller"], timeout_s=30.0)
             gains = call(session, options.namespace, control.GAINS, control.GainsRequest())

@@ -1,0 +1,60 @@
+"""The original's Part 2 on a running lockstep stack, as a user runs it (`velkin scenario part2`):
+a joint-position reference per joint, the response every 0.01 s in a CSV read back here, the
+plot, and the step figures; velkin's profile holds joint 3 to 0.1 mm where the original sagged."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+from stacks import run_velkin
+
+from velkin.robot.model import load_robot
+from velkin.stack.part2 import references
+from velkin.stack.up import UpConfig
+
+HOLD_S = 4.0  # the last second of each step within 0.1 mm (it is 0.0000 at 10 s)
+HOME = (0.0, math.pi / 2, 1.0)
+
+
+def test_part2_steps_every_joint_and_leaves_its_response(
+    lockstep_stack: UpConfig, tmp_path: Path
+) -> None:
+    flags = (
+        "--namespace",
+        lockstep_stack.namespace,
+        "--connect",
+        lockstep_stack.options.connect[0],
+    )
+    result = run_velkin(
+        "scenario", "part2", "--hold-s", str(HOLD_S), "--output-dir", str(tmp_path), "--json",
+        *flags, timeout_s=300,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures = json.loads(result.stdout[result.stdout.index("{") :])
+    model = load_robot()
+    steps = figures["steps"]
+    assert [s["joint"] for s in steps] == model.joint_names
+    wanted = references(model, HOME)
+    for k, step in enumerate(steps):
+        assert step["target"] == wanted[k][k]
+        assert abs(step["target"] - step["start"]) > 0.1  # each reference moves its joint
+        assert 0.0 < step["rise_s"] < step["settling_s"] < HOLD_S
+        assert step["overshoot_percent"] < 5.0
+    assert steps[2]["unit"] == "m"
+    assert steps[2]["steady_state_error"] <= 1e-4  # 0.1 mm: gravity held
+    with (tmp_path / "part2.csv").open() as stream:
+        rows = list(csv.reader(stream))
+    assert rows[0] == ["time_s", "joint1_reference_rad", "joint1_rad", "joint2_reference_rad",
+                       "joint2_rad", "joint3_reference_m", "joint3_m"]  # fmt: skip
+    table = np.array(rows[1:], dtype=float)
+    assert np.allclose(np.diff(table[:, 0]), 0.01)
+    assert table[-1, 0] >= 3 * HOLD_S
+    np.testing.assert_allclose(table[-1, 1::2], wanted[-1])  # the last reference in force
+    np.testing.assert_allclose(table[-1, 2::2], wanted[-1], atol=2e-3)  # and reached
+    image = matplotlib.image.imread(tmp_path / "part2_positions.png")
+    assert image.shape[0] >= 3 * 286
