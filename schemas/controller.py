@@ -25,6 +25,7 @@ from velkin.schemas.base import (
     Vector3,
     Vector6,
 )
+from velkin.schemas.tool import TOOL
 
 #: The names of the limiters a reference can pass through, as the status and references list them.
 SINGULARITY = "singularity"
@@ -291,4 +292,4 @@ STATUS = Endpoint("controller/status", StatusRequest, StatusReply)
 REFERENCE = Topic("controller/reference", ControllerReference)
 
 ENDPOINTS = (JOINT_VELOCITY, END_EFFECTOR_VELOCITY, JOINT_POSITION, STOP, MODE, GAINS, STATUS)
-TOPICS = (REFERENCE,)
+TOPICS = (REFERENCE, TOOL)

@@ -34,6 +34,7 @@ def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
     counts = summary["messages_per_channel"]
     assert counts["/rrbot/sim/joint_states"] > 4000
     assert counts["/rrbot/controller/reference"] > 4000
+    assert counts["/rrbot/controller/tool"] == counts["/rrbot/controller/reference"]
     with (out / "run.mcap").open("rb") as stream:
         assert make_reader(stream).get_summary() is not None
     for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts", "limiters"):

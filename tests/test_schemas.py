@@ -52,6 +52,7 @@ def test_every_key_is_unique_and_below_its_service() -> None:
         "sim/effort",
         "sim/drive",
         "controller/reference",
+        "controller/tool",
     }
 
 

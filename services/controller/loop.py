@@ -12,10 +12,12 @@ import zenoh
 
 from velkin.controller.base import CoreBase
 from velkin.controller.profiles import ControllerConfig
+from velkin.controller.tool_stream import ToolStream
 from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
 from velkin.schemas.base import decode, encode
 from velkin.schemas.sim import DRIVE, EFFORT, JOINT_STATES, LATEST_STATE, JointState
+from velkin.schemas.tool import TOOL
 from velkin.transport.streams import (
     LiveSources,
     declare_stream_publisher,
@@ -67,6 +69,8 @@ class ControlLoop:
         self.reference_publisher = declare_stream_publisher(
             session, msg.REFERENCE.key_in(namespace)
         )
+        self.tool = ToolStream(core)
+        self.tool_publisher = declare_stream_publisher(session, TOOL.key_in(namespace))
         self.states = session.declare_subscriber(
             JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(10_000)
         )
@@ -130,6 +134,7 @@ class ControlLoop:
         self.command_publisher.put(self._last_command)
         if reference is not None:
             self.reference_publisher.put(encode(reference))
+            self.tool_publisher.put(encode(self.tool.at(state, reference)))
 
     def _answer_states(self, stop: threading.Event) -> None:
         try:

@@ -1,0 +1,46 @@
+"""NS/controller/tool: the tool's pose and measured twist at each control update, and the tool
+command in force (velkin.schemas.tool.ToolState). Computed after the period's command is sent,
+so that it never delays control."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from velkin.controller.base import CoreBase
+from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
+from velkin.schemas.controller import TWIST_AXES, ControllerReference
+from velkin.schemas.sim import JointState
+from velkin.schemas.tool import ToolState
+
+
+class ToolStream:
+    """The tool's state of a chain, one joint state at a time."""
+
+    def __init__(self, core: CoreBase) -> None:
+        self.core = core
+        self.kinematics = ChainKinematics(core.model)
+
+    def at(self, state: JointState, reference: ControllerReference) -> ToolState:
+        """The tool at `state`, under the command `reference` was computed for."""
+        q = np.array(state.position, dtype=np.float64)
+        pose, jacobian = self.kinematics.pose_and_jacobian(q)
+        twist = jacobian @ np.array(state.velocity, dtype=np.float64)
+        command = self.core.command
+        commanded = axes = None
+        if command.mode == "end_effector_velocity":
+            rows = dict(zip(command.axes, command.values, strict=True))
+            commanded = [float(rows.get(axis, 0.0)) for axis in TWIST_AXES]
+            axes = list(command.axes)
+        return ToolState(
+            seq=state.seq,
+            stamp_ns=time.time_ns(),
+            sim_time_s=state.sim_time_s,
+            position=pose[:3, 3].tolist(),
+            orientation=quaternion_from_matrix(pose[:3, :3]).tolist(),
+            twist=twist.tolist(),
+            commanded_twist=commanded,
+            commanded_axes=axes,
+            command_id=reference.command_id,
+        )
