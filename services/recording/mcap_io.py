@@ -81,10 +81,29 @@ class Recorded:
     data: bytes
 
 
+def stream_messages(path: Path) -> Iterator[Recorded]:
+    """Every message of an MCAP file in the file's order, record by record: one chunk at a time
+    in memory, whatever the file's size (an indexed reader's memory grew with it)."""
+    topics: dict[int, str] = {}
+    with path.open("rb") as stream:
+        for record in StreamReader(stream, skip_magic=False).records:
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message) and record.channel_id in topics:
+                yield Recorded(
+                    topics[record.channel_id],
+                    record.log_time,
+                    record.publish_time,
+                    record.sequence,
+                    record.data,
+                )
+
+
 def read_messages(path: Path) -> Iterator[Recorded]:
     """Every message of a finished MCAP file, in log-time order."""
     with path.open("rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+        reader = make_reader(stream)
+        for _, channel, message in reader.iter_messages(log_time_order=True):
             yield Recorded(
                 channel.topic,
                 message.log_time,
