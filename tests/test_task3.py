@@ -38,6 +38,8 @@ def test_tool_velocity_tracks_within_1_mm_s_where_the_original_was_off_by_15(
     )
     assert velkin_figures.rms_error_x_mm_s <= 1.0
     assert velkin_figures.rms_error_y_mm_s <= 1.0
+    assert velkin_figures.path_deviation_max_mm <= 0.05  # kept to its straight line
+    assert velkin_figures.path_deviation_rms_mm <= 0.01
 
 
 def test_at_rest_before_the_command_there_is_no_chattering(velkin_figures: Task3Figures) -> None:
@@ -69,5 +71,6 @@ def test_the_original_profile_runs_the_same_scenario_and_does_worse(
     original = run_on_new_stack(tmp_path, "original", ScenarioConfig(max_run_s=5.0))
     assert original.profile == "original"
     assert original.rms_error_y_mm_s > 10 * velkin_figures.rms_error_y_mm_s
+    assert original.path_deviation_max_mm > 10 * velkin_figures.path_deviation_max_mm
     assert original.joint3_max_deviation_mm > 100, "no gravity term: it sags to its stop"
     assert original.rest_max_speed_mm_s > velkin_figures.rest_max_speed_mm_s

@@ -32,6 +32,7 @@ from velkin.controller.profiles import (
     Profile,
     position_mode,
 )
+from velkin.controller.tool_tracking import LINEAR, PoseTarget
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference
@@ -78,6 +79,9 @@ class ControllerCore(CoreBase):
         self.effort_limits = model.effort_limits
         self._pid = PidState.zero()
         self._reference = ZERO
+        self._line: PoseTarget | None = None  # tool mode: where the command says the tool is
+        self._line_for: Command | None = None  # the command that line is of
+        self._correction = np.zeros(3)  # this period's pull back onto the line, m/s
 
     def singular(self) -> bool:
         last = self.last_reference
@@ -95,6 +99,31 @@ class ControllerCore(CoreBase):
         self._pid = PidState.zero(effort=state.effort)
         self._reference = vector(state.velocity) if self.profile.limiters else ZERO
         self._effort = vector(state.effort)
+        self._line = None
+
+    def _onto_the_line(self, state: JointState, command: Command) -> Array:
+        """The tool velocity that takes the tool back onto its command's line (m/s): the pose
+        gain times where the line says the tool is, less where it is. A new command starts its
+        line where the tool is."""
+        gain = self.profile.pose_gain_per_s
+        if gain <= 0.0:
+            return np.zeros(3)
+        _, pose = self.kinematics.forward_position(state.position)
+        if self._line is None or self._line_for is not command:
+            self._line, self._line_for = PoseTarget.start(pose, LINEAR), command
+        self._correction = gain * self._line.error(pose)[:3]
+        return self._correction
+
+    def _advance_line(self, command: Command, tool_reference: Sequence[float], dt_s: float) -> None:
+        """Move the line's point by the share of the command the reference follows (less the
+        pull back): a slowed command (a singularity near) does not wind the line up."""
+        if self._line is None or self._line_for is not command:
+            return
+        asked = np.array(command.values, dtype=np.float64)
+        norm = float(asked @ asked)
+        followed = np.array(tool_reference) - self._correction
+        share = min(max(float(followed @ asked) / norm, 0.0), 1.0) if norm > 0 else 0.0
+        self._line.advance(np.concatenate((share * asked, np.zeros(3))), dt_s)
 
     def _target(
         self, state: JointState, command: Command
@@ -107,7 +136,8 @@ class ControllerCore(CoreBase):
         if command.mode == "end_effector_velocity":
             try:
                 method = cast(InverseMethod, self.profile.inverse_method)  # PID profiles: no qp
-                qdot = self.inverse_velocity(state.position, list(command.values), method)
+                velocity = np.array(command.values) + self._onto_the_line(state, command)
+                qdot = self.inverse_velocity(state.position, velocity.tolist(), method)
             except KinematicsUnavailable as error:
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None
@@ -140,6 +170,8 @@ class ControllerCore(CoreBase):
         tool_reference = (
             list(self.kinematics.forward_velocity(q, reference)[:3].tolist()) if tool_mode else None
         )
+        if tool_reference is not None and halted is None:
+            self._advance_line(command, tool_reference, dt_s)
         return ControllerReference(
             seq=state.seq,
             command_id=self.command_id,

@@ -8,6 +8,7 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 from velkin.controller.law import Gains, Vector, position_pd_effort
+from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.catalog import load_model
 from velkin.robot.model import RobotModel
 from velkin.schemas.sim import JointState
@@ -55,6 +56,10 @@ class Profile:
     #: Send drive commands (setpoints and gains the simulator's drives apply at every physics
     #: step, controller/drive.py); False: raw efforts, as the original did.
     drive: bool = True
+    #: 1/s: tool modes take a tool's deviation from the path its command integrates to back at
+    #: this rate (velkin.controller.tool_tracking), so that it follows the straight line it was
+    #: told to and not only its speed; 0: velocity alone (the original)
+    pose_gain_per_s: float = POSE_GAIN_PER_S
 
 
 def velkin_profile() -> Profile:
@@ -91,6 +96,7 @@ def original_profile() -> Profile:
         gravity_compensation=False,
         tuned_for="rrbot",
         drive=False,
+        pose_gain_per_s=0.0,
     )
 
 

@@ -147,6 +147,14 @@ def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
         "only their gravity part (default: %(default)s)",
     )
     parser.add_argument(
+        "--pose-gain-per-s",
+        type=float,
+        metavar="K",
+        help="tool modes: take the tool's deviation from its command's straight line back at "
+        "K per second (default: the profile's, 10; 0: follow the velocity alone, as the "
+        "original did)",
+    )
+    parser.add_argument(
         "--raw-efforts",
         action="store_true",
         help="send raw efforts on NS/sim/effort instead of drive commands, as the original "
@@ -216,6 +224,9 @@ def profile_from_args(args: argparse.Namespace, model: RobotModel) -> Profile:
         rate_hz=args.rate_hz or profile.rate_hz,
         feedforward=profile.feedforward and not args.no_feedforward,
         drive=profile.drive and not args.raw_efforts,
+        pose_gain_per_s=profile.pose_gain_per_s
+        if args.pose_gain_per_s is None
+        else args.pose_gain_per_s,
     )
 
 

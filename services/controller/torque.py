@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from velkin.controller.base import Command, CoreBase
 from velkin.controller.law import vector
 from velkin.controller.profiles import Profile
-from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
+from velkin.controller.tool_tracking import PoseTarget, frame_rotation
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.diffik import (
     AXES,
@@ -169,7 +169,7 @@ class TorqueCore(CoreBase):
         twist = np.zeros(6)
         for axis, value in zip(command.axes, command.values, strict=True):
             twist[AXES.index(axis)] = value
-        correction = to_frame @ (POSE_GAIN_PER_S * self._pose_target.error(pose))
+        correction = to_frame @ (self.profile.pose_gain_per_s * self._pose_target.error(pose))
         framed = to_frame @ jacobian
         solution = solve_qp(
             Problem(

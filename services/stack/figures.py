@@ -52,6 +52,10 @@ class Task3Figures:
     states: int
     seq_gaps: int
     run_s: float = field(default=0.0)
+    #: how far the tool strays from the straight line it was told to follow (through where it
+    #: was at the command, along the commanded velocity), from the command to the window's end
+    path_deviation_max_mm: float = math.nan
+    path_deviation_rms_mm: float = math.nan
 
     def rms_windows_s(self) -> list[tuple[float, float]]:
         """The window the RMS figures were taken over, in simulation seconds (for the plots)."""
@@ -64,6 +68,10 @@ class Task3Figures:
             ("window (simulation s)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
             ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
             ("vy RMS error (mm/s)", f"{self.rms_error_y_mm_s:.3f}"),
+            (
+                "path deviation max / RMS (mm)",
+                f"{self.path_deviation_max_mm:.4f} / {self.path_deviation_rms_mm:.4f}",
+            ),
             ("speed at rest before command (mm/s)", f"{self.rest_max_speed_mm_s:.4f}"),
             ("joint 3 max deviation (mm)", f"{self.joint3_max_deviation_mm:.4f}"),
             ("max |qdot| / limit", f"{self.max_joint_speed_ratio:.3f}"),
@@ -89,9 +97,8 @@ def task3_figures(
     """The figures of a run, from the messages it published (a pure function: tests call it)."""
     kinematics = kinematics or default_kinematics()
     command_time = next(r.sim_time_s for r in references if r.mode == "end_effector_velocity")
-    t = np.array([s.sim_time_s for s in states])
-    q = np.array([s.position for s in states])
-    qdot = np.array([s.velocity for s in states])
+    t, seqs = np.array([s.sim_time_s for s in states]), np.array([s.seq for s in states])
+    q, qdot = np.array([s.position for s in states]), np.array([s.velocity for s in states])
     tool = kinematics.forward_velocity(q, qdot)[:, :3]
     w = kinematics.manipulability(q)
     after = t >= command_time
@@ -100,8 +107,10 @@ def task3_figures(
     window = (t >= command_time + config.settle_s) & (t < window_end)
     error = tool[window] - np.array(config.velocity)
     rest = (t >= command_time - config.rest_before_s + 0.2) & (t < command_time)
-    at_command = q[np.searchsorted(t, command_time)]
-    seqs = np.array([s.seq for s in states])
+    at_command_q = q[np.searchsorted(t, command_time)]
+    deviation_mm = _path_deviation_mm(
+        kinematics.forward_position(q)[0], t, (command_time, window_end), config.velocity
+    )
     final_speeds = np.abs(qdot[-1])
     return Task3Figures(
         profile=profile,
@@ -111,10 +120,8 @@ def task3_figures(
         rms_error_x_mm_s=_rms_mm_s(error[:, 0]),
         rms_error_y_mm_s=_rms_mm_s(error[:, 1]),
         rms_error_mm_s=_rms_mm_s(np.linalg.norm(error, axis=1)),
-        rest_max_speed_mm_s=float(np.max(np.linalg.norm(tool[rest], axis=1)) * 1e3)
-        if rest.any()
-        else math.nan,
-        joint3_max_deviation_mm=float(np.max(np.abs(q[:, 2] - at_command[2])) * 1e3),
+        rest_max_speed_mm_s=_max_mm(np.linalg.norm(tool[rest], axis=1)),
+        joint3_max_deviation_mm=float(np.max(np.abs(q[:, 2] - at_command_q[2])) * 1e3),
         max_joint_speed_ratio=float(np.max(np.abs(qdot) / np.array(limits.velocity))),
         came_to_rest=bool(np.all(final_speeds < config.rest_speed)),
         final_manipulability=float(w[-1]),
@@ -124,7 +131,33 @@ def task3_figures(
         states=len(states),
         seq_gaps=int(np.sum(np.diff(seqs) != 1)),
         run_s=float(t[-1] - command_time),
+        path_deviation_max_mm=deviation_mm[0],
+        path_deviation_rms_mm=deviation_mm[1],
     )
+
+
+def _path_deviation_mm(
+    positions: NDArray[np.float64],
+    t: NDArray[np.float64],
+    span_s: tuple[float, float],
+    velocity: tuple[float, ...],
+) -> tuple[float, float]:
+    """Max and RMS distance (mm) of the tool from the line through where it was at span_s[0]
+    along `velocity`, over span_s (the command to the window's end)."""
+    direction = np.array(velocity, dtype=np.float64)
+    window = (t >= span_s[0]) & (t < span_s[1])
+    if not np.linalg.norm(direction) > 0 or not window.any():
+        return math.nan, math.nan
+    direction /= np.linalg.norm(direction)
+    offsets = positions[window] - positions[min(int(np.searchsorted(t, span_s[0])), len(t) - 1)]
+    along = offsets @ direction
+    distance = np.linalg.norm(offsets - along[:, None] * direction, axis=1)
+    return float(np.max(distance)) * 1e3, float(np.sqrt(np.mean(distance**2))) * 1e3
+
+
+def _max_mm(values: NDArray[np.float64]) -> float:
+    """The largest of values in m (or m/s), in mm; NaN for none."""
+    return float(np.max(values)) * 1e3 if values.size else math.nan
 
 
 def _rms_mm_s(values: NDArray[np.float64]) -> float:
