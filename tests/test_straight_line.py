@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from velkin.controller.profiles import original_profile, velkin_profile
+from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.kinematics import default_kinematics
 from velkin.stack.local_loop import Loop, control_loop
 
@@ -34,8 +35,7 @@ def task3(pose_gain_per_s: float) -> np.ndarray:
 
 
 def test_the_tool_keeps_to_its_line_with_the_pose_gain_and_strays_without() -> None:
-    kept, strayed = task3(velkin_profile().pose_gain_per_s), task3(0.0)
-    assert velkin_profile().pose_gain_per_s > 0
+    kept, strayed = task3(POSE_GAIN_PER_S), task3(0.0)
     assert original_profile().pose_gain_per_s == 0  # the original followed the speed alone
     assert kept.max() < 0.05  # the start's transient, taken back within 0.3 s
     assert np.sqrt(np.mean(kept**2)) < 0.01
@@ -44,7 +44,7 @@ def test_the_tool_keeps_to_its_line_with_the_pose_gain_and_strays_without() -> N
 
 
 def test_a_new_command_starts_its_line_where_the_tool_is() -> None:
-    with control_loop() as loop:
+    with control_loop(replace(velkin_profile(), pose_gain_per_s=POSE_GAIN_PER_S)) as loop:
         loop.run(0.2)
         loop.core.set_command("end_effector_velocity", (0.0, 0.1, 0.0), None)
         loop.run(0.6)

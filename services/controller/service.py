@@ -151,8 +151,8 @@ def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="K",
         help="tool modes: take the tool's deviation from its command's straight line back at "
-        "K per second (default: the profile's, 10; 0: follow the velocity alone, as the "
-        "original did)",
+        "K per second (default: the profile's: 10 for computed_torque; 0, the velocity alone, "
+        "for velkin and original)",
     )
     parser.add_argument(
         "--raw-efforts",

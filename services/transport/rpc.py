@@ -36,7 +36,7 @@ from velkin.schemas.base import (
 from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.schemas.trace import ServiceCall
 from velkin.transport.request_errors import explain
-from velkin.transport.streams import alive_tokens
+from velkin.transport.streams import LIVELINESS, alive_tokens
 
 log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -190,7 +190,8 @@ class Service:
         `<name>/process` (velkin ps) from here on."""
         self.serve(process_endpoint(self.name), lambda _: self.process_info())
         key = alive_key(self.namespace, self.name, self.session_id, self.run_id)
-        self._token = self.session.liveliness().declare_token(key)
+        with LIVELINESS:
+            self._token = self.session.liveliness().declare_token(key)
         log.info(
             "%s ready at %s/%s/** (session %s)",
             self.name,

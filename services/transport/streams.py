@@ -97,6 +97,13 @@ def reply_source(reply: zenoh.Reply) -> str | None:
     return None if replier is None else str(replier.zid)
 
 
+#: One thread at a time reaches a session's liveliness: zenoh-python once refused the recorder's
+#: liveliness query while another of its threads used the session ("RuntimeError: Already
+#: mutably borrowed", in tests/test_recorder_faults.py), and the thread that asked died with
+#: the process (exit 70).
+LIVELINESS = threading.Lock()
+
+
 def alive_tokens(
     session: zenoh.Session, namespace: str, service: str = "*", *, timeout_s: float
 ) -> list[tuple[str, str | None]]:
@@ -112,11 +119,9 @@ def alive_runs(
 ) -> list[tuple[str, str | None, str | None]]:
     """The liveliness tokens up now: (service, session id, run id) each, None for what a
     token does not name."""
-    keys = [
-        str(reply.ok.key_expr)
-        for reply in session.liveliness().get(alive_pattern(namespace, service), timeout=timeout_s)
-        if reply.ok is not None
-    ]
+    with LIVELINESS:
+        replies = session.liveliness().get(alive_pattern(namespace, service), timeout=timeout_s)
+    keys = [str(reply.ok.key_expr) for reply in replies if reply.ok is not None]
     return [(*parse_alive_key(key, namespace), run_of_alive_key(key, namespace)) for key in keys]
 
 
@@ -127,9 +132,10 @@ class LiveSources:
         self.namespace, self.service = namespace, service
         self._live: set[str] = set()
         self._lock = threading.Lock()
-        self._subscriber = session.liveliness().declare_subscriber(
-            alive_pattern(namespace, service), self._on_token, history=True
-        )
+        with LIVELINESS:
+            self._subscriber = session.liveliness().declare_subscriber(
+                alive_pattern(namespace, service), self._on_token, history=True
+            )
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         service, source = parse_alive_key(str(sample.key_expr), self.namespace)
