@@ -1,5 +1,8 @@
 """Messages of the controller (`velkin controller`), under `NS/controller/`.
 
+Long because it is the controller's whole wire contract, one place to read it: each query's
+request and reply, and the reference it publishes.
+
 Joint vectors have one entry per chain joint, in the order of the robot's joint names
 (NS/sim/robot); for a 3-joint arm the commands also take the original project's field names
 (vq1.., q1..), and vx, vy, vz are the original's tool velocity.
@@ -251,6 +254,17 @@ class StatusReply(Message, kw_only=True):
     pending_commands: int = 0  # taken, waiting for their at_sim_time_s
 
 
+class PidTerms(Message, kw_only=True):
+    """What the PID's output was made of, per joint (N m or N): the proportional, integral and
+    derivative terms on the velocity error, and the model's feed-forward (the effort is their
+    sum, saturated; inside the deadband the previous effort is held instead)."""
+
+    p: JointVector
+    i: JointVector
+    d: JointVector
+    feedforward: JointVector
+
+
 class ControllerReference(Message, kw_only=True):
     """Each control period: what the controller asked for and what it sent."""
 
@@ -274,6 +288,9 @@ class ControllerReference(Message, kw_only=True):
     limiters: list[str]
     halted_because: str | None = None  # why the mode's target is zero (a timeout, no kinematics)
     command_id: int = 0  # the last command or gains change in force (CommandReply.command_id)
+    #: the PID profiles: what the effort was made of (None where a position PD or the
+    #: computed-torque law gave it): the tuning bench's view (velkin scenario step)
+    terms: PidTerms | None = None
 
 
 JOINT_VELOCITY = Endpoint(

@@ -22,7 +22,10 @@ def off_the_line_mm(loop: Loop, since: int, velocity: tuple[float, float, float]
     positions = K.forward_position(q)[0]
     direction = np.array(velocity) / np.linalg.norm(velocity)
     offsets = positions - positions[0]
-    return 1e3 * np.linalg.norm(offsets - (offsets @ direction)[:, None] * direction, axis=1)
+    distance: np.ndarray = np.linalg.norm(
+        offsets - (offsets @ direction)[:, None] * direction, axis=1
+    )
+    return 1e3 * distance
 
 
 def task3(pose_gain_per_s: float) -> np.ndarray:

@@ -35,7 +35,7 @@ from velkin.controller.profiles import (
 from velkin.controller.tool_tracking import LINEAR, PoseTarget
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
-from velkin.schemas.controller import ControllerReference
+from velkin.schemas.controller import ControllerReference, PidTerms
 from velkin.schemas.sim import JointState
 
 Array = NDArray[np.float64]
@@ -82,6 +82,7 @@ class ControllerCore(CoreBase):
         self._line: PoseTarget | None = None  # tool mode: where the command says the tool is
         self._line_for: Command | None = None  # the command that line is of
         self._correction = np.zeros(3)  # this period's pull back onto the line, m/s
+        self._terms: PidTerms | None = None  # what the last effort was made of
 
     def singular(self) -> bool:
         last = self.last_reference
@@ -185,6 +186,7 @@ class ControllerCore(CoreBase):
             manipulability=manipulability,
             limiters=limiters,
             halted_because=halted,
+            terms=self._terms,
         )
 
     def _safe_reference(
@@ -214,6 +216,18 @@ class ControllerCore(CoreBase):
                 previous=self._reference,
                 ceilings=(self.gains.saturation, self.effort_limits),
             ),
+        )
+
+    def _pid_terms(
+        self, reference: Vector, velocity: Sequence[float], feedforward: Sequence[float]
+    ) -> PidTerms:
+        """What this period's PID output was made of (its state already stepped)."""
+        gains, pid = self.gains, self._pid
+        return PidTerms(
+            p=[k * (r - v) for k, r, v in zip(gains.kp, reference, velocity, strict=True)],
+            i=[k * s for k, s in zip(gains.ki, pid.integral, strict=True)],
+            d=[-k * r for k, r in zip(gains.kd, pid.filtered_rate, strict=True)],
+            feedforward=list(feedforward),
         )
 
     def _effort_for(
@@ -250,10 +264,12 @@ class ControllerCore(CoreBase):
             reference_acceleration=acceleration if self.feedforward else None,
             hold_in_deadband=not braking,
         )
+        self._terms = self._pid_terms(reference, state.velocity, feedforward)
         if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
             effort = self._effort
         if effort_override is not None:
+            self._terms = None
             effort = vector(
                 min(max(e, -s), s)
                 for e, s in zip(effort_override, self.gains.saturation, strict=True)

@@ -48,6 +48,8 @@ from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
 from velkin.stack.part1 import run_part1
 from velkin.stack.part2 import Part2Config, run_part2
 from velkin.stack.sim_clock import STEP_S, SimClock
+from velkin.stack.step import StepConfig, run_step
+from velkin.stack.step import table as step_table
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import wait_for_services
@@ -119,20 +121,29 @@ def run_task3(
     )
 
 
-SCENARIOS = ("auto", "task3", "arm", "part1", "part2")
+SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
 
 
 def add_part2_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--hold-s",
         type=float,
-        default=Part2Config.hold_s,
-        help="part2: how long each reference is held (default: %(default)s)",
+        help=f"part2, step: how long each reference is held (default: {Part2Config.hold_s} s "
+        f"for part2, {StepConfig.hold_s} s for step)",
     )
     parser.add_argument(
         "--output-dir",
         type=Path,
-        help="part2: where part2.csv and the plot go (default: runs/part2-<timestamp>/)",
+        help="part2, step: where the CSV and plots go (default: runs/<name>-<timestamp>/)",
+    )
+    parser.add_argument("--joint", help="step: the joint to step, by name (default: the first)")
+    parser.add_argument(
+        "--amplitude", type=float, default=0.1, help="step: rad or m, or per s (default: 0.1)"
+    )
+    parser.add_argument(
+        "--velocity-step",
+        action="store_true",
+        help="step: a step of the joint's velocity reference instead of its position",
     )
 
 
@@ -190,6 +201,42 @@ def arm_home(
     return home
 
 
+def _run_part(
+    session: zenoh.Session,
+    namespace: str,
+    scenario: str,
+    *,
+    model: RobotModel,
+    choice: RobotChoice,
+    args: argparse.Namespace,
+) -> int:
+    """Part 1, Part 2 or a step, with its figures printed."""
+    home = arm_home(choice, model, args.home)
+    out = args.output_dir or Path("runs") / datetime.now().strftime(f"{scenario}-%Y%m%d-%H%M%S")
+    if scenario == "step":
+        if args.joint is not None and args.joint not in model.joint_names:
+            raise ValueError(f"--joint {args.joint}: {model.name}'s are {model.joint_names}")
+        joint = model.joint_names.index(args.joint) if args.joint else 0
+        config = StepConfig(home, joint, args.amplitude, args.velocity_step, args.hold_s or 3.0)
+        figures, plot = run_step(session, namespace, model, config, out, progress=print)
+        print(json.dumps(asdict(figures), indent=2) if args.json else step_table(figures, plot))
+        return 0
+    part = (
+        run_part1(session, namespace, model, home)
+        if scenario == "part1"
+        else run_part2(
+            session,
+            namespace,
+            model,
+            Part2Config(home=home, hold_s=args.hold_s or Part2Config.hold_s),
+            out,
+            progress=print,
+        )
+    )
+    print(json.dumps(asdict(part), indent=2) if args.json else part.table())
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     options: ZenohOptions = zenoh_options(args)
     choice = robot_choice(args)
@@ -197,23 +244,10 @@ def main(args: argparse.Namespace) -> int:
     figures: Task3Figures | ArmFigures
     with open_session(options) as session:
         scenario = args.scenario or args.name
-        if scenario in ("part1", "part2"):
-            home = arm_home(choice, model, args.home)
-            part = (
-                run_part1(session, options.namespace, model, home)
-                if scenario == "part1"
-                else run_part2(
-                    session,
-                    options.namespace,
-                    model,
-                    Part2Config(home=home, hold_s=args.hold_s),
-                    args.output_dir
-                    or Path("runs") / datetime.now().strftime("part2-%Y%m%d-%H%M%S"),
-                    progress=print,
-                )
+        if scenario in ("part1", "part2", "step"):
+            return _run_part(
+                session, options.namespace, scenario, model=model, choice=choice, args=args
             )
-            print(json.dumps(asdict(part), indent=2) if args.json else part.table())
-            return 0
         if scenario == "auto":
             wait_for_services(session, options.namespace, ["controller"], timeout_s=30.0)
             gains = call(session, options.namespace, control.GAINS, control.GainsRequest())
