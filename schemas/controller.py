@@ -26,6 +26,7 @@ from velkin.schemas.base import (
     StampNs,
     Topic,
     Vector3,
+    Vector4,
     Vector6,
 )
 from velkin.schemas.tool import TOOL
@@ -132,6 +133,16 @@ class EndEffectorVelocityCommand(Scheduled, kw_only=True):
     def twist(self) -> list[float]:
         """All six rows, 0 where free."""
         return [float(getattr(self, axis) or 0.0) for axis in TWIST_AXES]
+
+
+class EndEffectorPoseCommand(Scheduled, kw_only=True):
+    """Go to a tool position (and, on the computed-torque law, an orientation, quaternion x, y,
+    z, w) along the straight line from where the tool is, at `speed` m/s, then hold it there.
+    Without an orientation, computed torque holds the one the tool has."""
+
+    position: Vector3
+    orientation: Vector4 | None = None
+    speed: Annotated[float, msgspec.Meta(gt=0.0, le=10.0, description="m/s")] = 0.05
 
 
 class ModeRequest(Scheduled, kw_only=True):
@@ -303,10 +314,22 @@ JOINT_POSITION = Endpoint(
     "controller/joint_position", JointPositionCommand, CommandReply, actuates=True
 )
 STOP = Endpoint("controller/stop", StopRequest, CommandReply, actuates=True)
+END_EFFECTOR_POSE = Endpoint(
+    "controller/end_effector_pose", EndEffectorPoseCommand, CommandReply, actuates=True
+)
 MODE = Endpoint("controller/mode", ModeRequest, CommandReply, actuates=True)
 GAINS = Endpoint("controller/gains", GainsRequest, GainsReply, actuates=True)
 STATUS = Endpoint("controller/status", StatusRequest, StatusReply)
 REFERENCE = Topic("controller/reference", ControllerReference)
 
-ENDPOINTS = (JOINT_VELOCITY, END_EFFECTOR_VELOCITY, JOINT_POSITION, STOP, MODE, GAINS, STATUS)
+ENDPOINTS = (
+    JOINT_VELOCITY,
+    END_EFFECTOR_VELOCITY,
+    END_EFFECTOR_POSE,
+    JOINT_POSITION,
+    STOP,
+    MODE,
+    GAINS,
+    STATUS,
+)
 TOPICS = (REFERENCE, TOOL)

@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from velkin.controller.handlers import ControllerHandlers, IdleLoop, status_reply
+from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.profiles import choose_profile
+from velkin.controller.replies import IdleLoop, status_reply
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel

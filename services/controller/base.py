@@ -24,6 +24,7 @@ from velkin.controller.counters import LoopCounters
 from velkin.controller.drive import drive_command, drive_gains, effective_inertia
 from velkin.controller.law import Gains, Vector, vector
 from velkin.controller.profiles import Profile
+from velkin.controller.tool_goal import ToolGoal
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
 from velkin.schemas.controller import ControllerReference, Frame, Mode
@@ -55,6 +56,7 @@ class Command:
     issued_at_s: float = 0.0  # simulation time when it was taken on
     axes: tuple[str, ...] = ()  # a tool mode's rows, in the order of `values`
     frame: Frame = "world"
+    goal: ToolGoal | None = None  # end_effector_pose: the line to go along, then hold
 
     def timed_out(self, sim_time_s: float) -> str | None:
         """Why the command no longer holds, or None while it does."""
@@ -111,12 +113,17 @@ class CoreBase:
         *,
         axes: Sequence[str] = (),
         frame: Frame = "world",
+        goal: ToolGoal | None = None,
     ) -> Command:
         """Take on a command; the reference moves there from where it is (bumpless)."""
         state = self._last_state
         issued = state.sim_time_s if state else 0.0
-        self.command = Command(mode, vector(values), timeout_s, issued, tuple(axes), frame)
+        self.command = Command(mode, vector(values), timeout_s, issued, tuple(axes), frame, goal)
         return self.command
+
+    def tool_pose(self, q: Sequence[float]) -> Array:
+        """world_from_tool (4, 4) at q."""
+        raise NotImplementedError
 
     def submit(self, apply: Callable[[], object], at_sim_time_s: float | None = None) -> int:
         """Queue a command or gains change (any thread) for the first control update at or after

@@ -32,7 +32,8 @@ from velkin.controller.profiles import (
     Profile,
     position_mode,
 )
-from velkin.controller.tool_tracking import LINEAR, PoseTarget
+from velkin.controller.tool_goal import ToolGoal
+from velkin.controller.tool_tracking import LINEAR, POSE_GAIN_PER_S, PoseTarget
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference, PidTerms
@@ -84,6 +85,10 @@ class ControllerCore(CoreBase):
         self._correction = np.zeros(3)  # this period's pull back onto the line, m/s
         self._terms: PidTerms | None = None  # what the last effort was made of
 
+    def tool_pose(self, q: Sequence[float]) -> Array:
+        pose: Array = self.kinematics.forward_position(q)[1]
+        return pose
+
     def singular(self) -> bool:
         last = self.last_reference
         return last is not None and last.manipulability < self.limits.slowdown_manipulability
@@ -115,6 +120,14 @@ class ControllerCore(CoreBase):
         self._correction = gain * self._line.error(pose)[:3]
         return self._correction
 
+    def _toward_goal(self, state: JointState, goal: ToolGoal) -> Array:
+        """The goal's velocity and the pull onto its point (its own gain: the goal must be
+        held whatever the profile's line gain)."""
+        position = self.kinematics.forward_position(state.position)[0]
+        pull = POSE_GAIN_PER_S * (goal.point(state.sim_time_s) - position)
+        velocity: Array = goal.twist(state.sim_time_s)[:3] + pull
+        return velocity
+
     def _advance_line(self, command: Command, tool_reference: Sequence[float], dt_s: float) -> None:
         """Move the line's point by the share of the command the reference follows (less the
         pull back): a slowed command (a singularity near) does not wind the line up."""
@@ -137,7 +150,11 @@ class ControllerCore(CoreBase):
         if command.mode == "end_effector_velocity":
             try:
                 method = cast(InverseMethod, self.profile.inverse_method)  # PID profiles: no qp
-                velocity = np.array(command.values) + self._onto_the_line(state, command)
+                velocity = (
+                    self._toward_goal(state, command.goal)
+                    if command.goal is not None
+                    else np.array(command.values) + self._onto_the_line(state, command)
+                )
                 qdot = self.inverse_velocity(state.position, velocity.tolist(), method)
             except KinematicsUnavailable as error:
                 self.statistics.kinematics_failures += 1

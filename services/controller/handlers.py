@@ -6,8 +6,6 @@ which puts it in force at the first control update at or after its at_sim_time_s
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -16,42 +14,14 @@ from velkin.controller.bounds import BOUNDED, GainBounds, TorqueGainBounds
 from velkin.controller.client import KinematicsClient
 from velkin.controller.core import ControllerCore
 from velkin.controller.law import Gains
+from velkin.controller.replies import IdleLoop, LoopView, gains_reply, status_reply
+from velkin.controller.tool_goal import ToolGoal
 from velkin.schemas import controller as msg
 from velkin.schemas.base import Scheduled
 from velkin.transport.rpc import ServiceError
 
 #: The tool rows and frame the PID law follows (through the kinematics service's inverse).
 PID_AXES = ("vx", "vy", "vz")
-
-
-class LoopView(Protocol):
-    """What the status reports of the loop that feeds the core."""
-
-    @property
-    def fresh(self) -> bool: ...  # a joint state arrived within stale_after_s
-
-    @property
-    def skipped(self) -> int: ...  # states passed over to answer a newer one
-
-    @property
-    def rejected(self) -> int: ...  # states ignored: undecodable, or not from the live simulator
-
-    @property
-    def rt_priority(self) -> int: ...  # the loop thread's SCHED_FIFO priority, 0 when none
-
-    @property
-    def rt_note(self) -> str | None: ...  # why it runs at normal priority, if it does
-
-
-@dataclass
-class IdleLoop:
-    """No loop (a core driven directly, as in tests)."""
-
-    fresh: bool = False
-    skipped: int = 0
-    rejected: int = 0
-    rt_priority: int = 0
-    rt_note: str | None = "no loop"
 
 
 class ControllerHandlers:
@@ -140,6 +110,36 @@ class ControllerHandlers:
             frame=request.frame,
         )  # fmt: skip
 
+    def end_effector_pose(self, request: msg.EndEffectorPoseCommand) -> msg.CommandReply:
+        """Go to a tool position (orientation) along a straight line, then hold it: a tool mode
+        whose velocity the goal gives each period (velkin.controller.tool_goal)."""
+        core, pid = self.core, self.core.profile.law == "pid"
+        if pid and request.orientation is not None:
+            raise ServiceError(
+                f"profile {core.profile.name} follows the tool's position alone: run the "
+                "controller with --profile computed_torque to give an orientation"
+            )
+        if isinstance(core, ControllerCore):
+            _, count = core.kinematics.inverse_position(request.position)
+            if int(np.atleast_1d(count)[0]) == 0:
+                reach = core.kinematics.reach_error(np.array(request.position))
+                raise ServiceError(f"position {request.position} is {reach}")
+        if core.last_state is None:
+            raise ServiceError("no joint state yet: where the line starts is not known")
+        axes = PID_AXES if pid else msg.TWIST_AXES
+        mode: msg.Mode = "end_effector_velocity"  # a tool mode, its velocity the goal's
+
+        def go() -> None:
+            state = core.last_state
+            assert state is not None  # the loop has one at any control update
+            goal = ToolGoal.toward(
+                core.tool_pose(state.position), request.position, request.orientation,
+                request.speed, state.sim_time_s,
+            )  # fmt: skip
+            core.set_command(mode, [0.0] * len(axes), None, axes=axes, goal=goal)
+
+        return self._submit(request, mode, [0.0] * len(axes), axes=axes, apply=go)
+
     def joint_position(self, request: msg.JointPositionCommand) -> msg.CommandReply:
         target = self._joint_vector("position", request.values())
         if (why := self.core.model.outside_limits(target)) is not None:
@@ -199,75 +199,3 @@ class ControllerHandlers:
     def status(self, _request: msg.StatusRequest) -> msg.StatusReply:
         available = self.kinematics is not None and self.kinematics.available
         return status_reply(self.core, self.loop, kinematics_available=available)
-
-
-def gains_reply(
-    core: CoreBase,
-    gains: Gains | None = None,
-    feedforward: bool | None = None,
-    *,
-    command_id: int | None = None,
-) -> msg.GainsReply:
-    """The gains in force, or those given (a change's, once in force)."""
-    gains = gains or core.gains
-    return msg.GainsReply(
-        profile=core.profile.name,
-        law=core.profile.law,
-        kp=list(gains.kp),
-        ki=list(gains.ki),
-        kd=list(gains.kd),
-        saturation=list(gains.saturation),
-        deadband=list(gains.deadband),
-        derivative_cutoff_hz=gains.derivative_cutoff_hz,
-        feedforward=core.feedforward if feedforward is None else feedforward,
-        rate_hz=core.profile.rate_hz,
-        command_id=command_id,
-    )
-
-
-def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) -> msg.StatusReply:
-    """What the controller is doing, from its last update and the latest state."""
-    last, state, command = core.last_reference, core.last_state, core.command
-    counters = core.statistics
-    zeros = [0.0] * len(core.joint_names)
-    compute = np.array(counters.compute_times_s() or [0.0])
-    manipulability = None if last is None else last.manipulability
-    return msg.StatusReply(
-        profile=core.profile.name,
-        mode=command.mode,
-        command=list(command.values),
-        command_timeout_s=command.timeout_s,
-        state_fresh=loop.fresh,
-        kinematics_available=kinematics_available,
-        seq=None if state is None else state.seq,
-        sim_time_s=None if state is None else state.sim_time_s,
-        joint_names=core.joint_names,
-        position=None if state is None else state.position,
-        velocity=None if state is None else state.velocity,
-        reference_joint_velocity=zeros if last is None else last.joint_velocity,
-        reference_end_effector_velocity=None if last is None else last.end_effector_velocity,
-        reference_end_effector_angular_velocity=None
-        if last is None
-        else last.end_effector_angular_velocity,
-        effort=zeros if last is None else last.effort,
-        manipulability=manipulability,
-        singular=core.singular(),
-        limiters=[] if last is None else last.limiters,
-        halted_because=None if last is None else last.halted_because,
-        loop=msg.LoopStatistics(
-            updates=counters.updates,
-            states_received=counters.states_received,
-            states_skipped=loop.skipped,
-            states_rejected=loop.rejected,
-            rate_hz=counters.rate_hz(),
-            compute_median_us=float(np.median(compute) * 1e6),
-            compute_max_us=float(compute.max() * 1e6),
-            kinematics_failures=counters.kinematics_failures,
-            nonfinite_efforts=counters.nonfinite_efforts,
-            rt_priority=loop.rt_priority,
-            rt_note=loop.rt_note,
-        ),
-        command_id=core.command_id,
-        command_since_s=core.command_since_s,
-        pending_commands=core.pending,
-    )

@@ -98,6 +98,7 @@ def run(
         service = Service(session, namespace, "controller")
         service.serve(msg.JOINT_VELOCITY, handlers.joint_velocity)
         service.serve(msg.END_EFFECTOR_VELOCITY, handlers.end_effector_velocity)
+        service.serve(msg.END_EFFECTOR_POSE, handlers.end_effector_pose)
         service.serve(msg.JOINT_POSITION, handlers.joint_position)
         service.serve(msg.STOP, handlers.stop)
         service.serve(msg.MODE, handlers.mode)

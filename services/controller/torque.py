@@ -19,6 +19,7 @@ Each period, from the joint state:
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,6 +104,9 @@ class TorqueCore(CoreBase):
         self._effort = vector(state.effort)
         self._pose_target = None
 
+    def tool_pose(self, q: Sequence[float]) -> Array:
+        return self.kinematics.tool_pose(np.asarray(q, dtype=np.float64))
+
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:
         command = self.command
         q = np.array(state.position, dtype=np.float64)
@@ -112,7 +116,9 @@ class TorqueCore(CoreBase):
         scale: float | None = None
         unfollowed: list[float] | None = None
         if command.mode == "end_effector_velocity" and halted is None:
-            solution = self._tool_reference(command, q, pose, jacobian, dt_s)
+            solution = self._tool_reference(
+                command, q, (pose, jacobian), dt_s, sim_time_s=state.sim_time_s
+            )
             reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
             sigma = solution.singular_values  # of the controlled rows, from the QP's own SVD
             unfollowed = [0.0] * 6
@@ -156,9 +162,16 @@ class TorqueCore(CoreBase):
         return np.array(command.values, dtype=np.float64)
 
     def _tool_reference(
-        self, command: Command, q: Array, pose: Array, jacobian: Array, dt_s: float
+        self,
+        command: Command,
+        q: Array,
+        pose_and_jacobian: tuple[Array, Array],
+        dt_s: float,
+        *,
+        sim_time_s: float,
     ) -> Solution:
         """The QP's solution for the command's rows, in its frame."""
+        pose, jacobian = pose_and_jacobian
         # One target while tool commands on the same rows and frame follow each other (a
         # teleoperator streaming twists): what a transition leaves is taken back, never kept.
         rows = (command.axes, command.frame)
@@ -166,9 +179,7 @@ class TorqueCore(CoreBase):
             self._pose_target = PoseTarget.start(pose, command.axes)
             self._target_for, self._posture = rows, q.copy()
         to_frame = frame_rotation(pose, command.frame)
-        twist = np.zeros(6)
-        for axis, value in zip(command.axes, command.values, strict=True):
-            twist[AXES.index(axis)] = value
+        twist = self._twist_of(command, self._pose_target, sim_time_s)
         correction = to_frame @ (self.profile.pose_gain_per_s * self._pose_target.error(pose))
         framed = to_frame @ jacobian
         solution = solve_qp(
@@ -192,8 +203,22 @@ class TorqueCore(CoreBase):
         if OFF_DIRECTION not in solution.active:
             for axis, value in zip(solution.axes, solution.residual, strict=True):
                 followed[AXES.index(axis)] -= value
-        self._pose_target.advance(to_frame.T @ followed, dt_s)
+        if command.goal is None:
+            self._pose_target.advance(to_frame.T @ followed, dt_s)
         return solution
+
+    @staticmethod
+    def _twist_of(command: Command, target: PoseTarget, sim_time_s: float) -> Array:
+        """The command's twist (6,); under a goal the goal's, the pose target put on its point
+        (along its line, then held)."""
+        goal = command.goal
+        if goal is not None:
+            target.position, target.rotation = goal.point(sim_time_s), goal.rotation(sim_time_s)
+            return goal.twist(sim_time_s)
+        twist = np.zeros(6)
+        for axis, value in zip(command.axes, command.values, strict=True):
+            twist[AXES.index(axis)] = value
+        return twist
 
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
         """Computed torque toward `reference`, saturated, with conditional integration."""
