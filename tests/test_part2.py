@@ -5,6 +5,7 @@ plot, and the step figures; velkin's profile holds joint 3 to 0.1 mm where the o
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 from pathlib import Path
@@ -13,8 +14,12 @@ import matplotlib.image
 import numpy as np
 from stacks import run_velkin
 
+from velkin.controller.profiles import Profile, original_profile, velkin_profile
+from velkin.recording.mcap_io import Run
 from velkin.robot.model import load_robot
+from velkin.stack.local_loop import control_loop
 from velkin.stack.part2 import references
+from velkin.stack.resim_report import position_steps
 from velkin.stack.up import UpConfig
 
 HOLD_S = 4.0  # the last second of each step within 0.1 mm (it is 0.0000 at 10 s)
@@ -58,3 +63,28 @@ def test_part2_steps_every_joint_and_leaves_its_response(
     np.testing.assert_allclose(table[-1, 2::2], wanted[-1], atol=2e-3)  # and reached
     image = matplotlib.image.imread(tmp_path / "part2_positions.png")
     assert image.shape[0] >= 3 * 286
+
+
+def _part2_run(profile: Profile) -> Run:
+    """Part 2's references on the real core and simulator in this process, 4 s each."""
+    model = load_robot()
+    with control_loop(profile) as loop:
+        loop.run(0.5)
+        core = loop.core
+        for k, reference in enumerate(references(model, HOME)):
+            core.submit(functools.partial(core.set_command, "joint_position", reference, None))
+            loop.run(HOLD_S)
+            assert loop.core.command_id == k + 1
+        return Run(namespace="part2", states=loop.states, references=loop.references)
+
+
+def test_the_original_sags_on_joint_3_where_velkin_holds_it() -> None:
+    """The same references side by side (what `velkin resim --profile original` prints for a
+    Part 2 recording): velkin's joint 3 within 0.1 mm, the original's PD about 2 cm short."""
+    model = load_robot()
+    runs = {"velkin": _part2_run(velkin_profile()), "original": _part2_run(original_profile())}
+    rows = {name: dict(position_steps(r.states, r.references, model)) for name, r in runs.items()}
+    key = "step 3: joint3 rise / overshoot / settling / error"
+    error_mm = {name: float(found[key].split(" / ")[-1].split()[0]) for name, found in rows.items()}
+    assert error_mm["velkin"] <= 0.1
+    assert 10.0 < error_mm["original"] < 30.0

@@ -15,6 +15,8 @@ import matplotlib
 
 matplotlib.use("Agg")  # no display: draw to files
 
+import itertools
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -26,6 +28,7 @@ from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.arm_figures import ARM_SEGMENTS, arm_figures
 from velkin.stack.figures import ScenarioConfig, task3_figures
+from velkin.stack.part2 import step_figures
 from velkin.viewing.colours import actual_rgb, reference_rgb, unit
 from velkin.viewing.recorded import recorded_choice
 
@@ -38,11 +41,43 @@ def since_last_reset(run: Run) -> tuple[list[sim.JointState], list[control.Contr
     return last, [r for r in sorted(run.references, key=lambda r: r.seq) if r.seq >= first]
 
 
+def position_steps(
+    states: list[sim.JointState], references: list[control.ControllerReference], model: RobotModel
+) -> list[tuple[str, str]]:
+    """Part 2's figures (velkin.stack.part2): each joint-position command's most-moved joint."""
+    t = np.array([s.sim_time_s for s in states])
+    q = np.array([s.position for s in states])
+    taken = [
+        (after.sim_time_s, after.command)
+        for before, after in itertools.pairwise(references)
+        if after.mode == "joint_position" and after.command_id != before.command_id
+    ]
+    rows = []
+    for i, (at, target) in enumerate(taken):
+        end = taken[i + 1][0] if i + 1 < len(taken) else float(t[-1])
+        start = q[np.searchsorted(t, at)]
+        k = int(np.argmax(np.abs(np.array(target) - start)))
+        _, rise, overshoot, settling, steady = step_figures(t, q[:, k], at, end, target[k])
+        unit = "mm" if model.joints[k].type == "prismatic" else "mrad"
+        rows.append(
+            (
+                f"step {i + 1}: {model.joint_names[k]} rise / overshoot / settling / error",
+                f"{rise:.3f} s / {overshoot:.2f} % / {settling:.3f} s / {steady * 1e3:.4f} {unit}",
+            )
+        )
+    return rows
+
+
 def _table(run: Run, model: RobotModel) -> list[tuple[str, str]]:
-    """The scenario's figures of one run, as (name, value) rows."""
+    """The scenario's figures of one run, as (name, value) rows: Part 2's where it commanded
+    joint positions, else Task 3's or the arm scenario's."""
     states, references = since_last_reset(run)
     profile = run.metadata.get("profile", "?")
     law = msgspec_law(run)
+    if any(r.mode == "joint_position" for r in references) and not any(
+        r.mode == "end_effector_velocity" for r in references
+    ):
+        return [("profile", profile), *position_steps(states, references, model)]
     if law == "computed_torque":
         figures: Any = arm_figures(
             states,
