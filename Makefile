@@ -35,7 +35,7 @@ types:
 	$(BIN)/mypy tests benchmarks
 
 pytest:
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest --durations=15
 
 schemas: setup
 	$(BIN)/python -m velkin.schemas.generate

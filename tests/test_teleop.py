@@ -28,9 +28,10 @@ def tool_at(session: zenoh.Session, namespace: str) -> tuple[np.ndarray, np.ndar
     return default_kinematics().forward_position(state.position)[0], np.asarray(twist[:3])
 
 
-def read_all(fd: int, seconds: float) -> bytes:
+def read_all(fd: int, seconds: float, until: bytes | None = None) -> bytes:
+    """What the terminal shows within `seconds` (or until `until` appears)."""
     out, deadline = b"", time.monotonic() + seconds
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and (until is None or until not in out):
         ready, _, _ = select.select([fd], [], [], 0.05)
         if ready:
             try:
@@ -52,7 +53,7 @@ def test_a_held_key_moves_the_tool_and_letting_go_stops_it(
     )  # fmt: skip
     os.close(terminal)
     try:
-        shown = read_all(main, 5.0)
+        shown = read_all(main, 30.0, until=b"arrows")
         assert b"arrows" in shown, shown
         start, _ = tool_at(stack_session, ns)
         moving = []
