@@ -21,7 +21,8 @@ from velkin.stack.collect import Collector
 from velkin.transport.rpc import call
 
 log = logging.getLogger("velkin.scenario")
-POLL_S, MAX_POLL_S = 0.001, 0.05  # between status queries while waiting to stand
+POLL_S = 0.001  # between looks at the joint states while waiting to stand
+STATUS_EVERY_S = 0.1  # the status is asked at least this often meanwhile
 STEP_S = 0.1  # how far a script runs the simulation between looks at the run
 COLLECT_WAIT_S = 10.0  # for the last state before a stand to reach the collector
 TOLERANCE_S = 1e-9
@@ -88,15 +89,25 @@ class SimClock:
             call(self.session, self.namespace, sim.RUN, request)
 
     def _wait_standing(self, sim_time_s: float) -> float:
-        deadline, pause_s = time.monotonic() + self.timeout_s, POLL_S
-        while not ((status := self._status()).standing and status.sim_time_s >= sim_time_s - 1e-6):
-            if time.monotonic() > deadline:
-                raise TimeoutError(
-                    f"the simulation did not get to t = {sim_time_s:.3f} s within "
-                    f"{self.timeout_s:.0f} s (it is at {status.sim_time_s:.3f} s)"
-                )
-            time.sleep(pause_s)  # each status query is a traced call: back off
-            pause_s = min(2 * pause_s, MAX_POLL_S)
+        """Until the simulator stands at sim_time_s: watched on the joint states as they come
+        (no query), and confirmed by its status (each query is a traced call), which is also
+        asked every STATUS_EVERY_S in case the state that gets there is lost on the way."""
+        deadline = asked = time.monotonic()
+        deadline += self.timeout_s
+        collector = self.collector
+        while True:
+            collector.collect()
+            now = time.monotonic()
+            if collector.sim_time_s >= sim_time_s - 1e-6 or now - asked >= STATUS_EVERY_S:
+                status, asked = self._status(), now
+                if status.standing and status.sim_time_s >= sim_time_s - 1e-6:
+                    break
+                if now > deadline:
+                    raise TimeoutError(
+                        f"the simulation did not get to t = {sim_time_s:.3f} s within "
+                        f"{self.timeout_s:.0f} s (it is at {status.sim_time_s:.3f} s)"
+                    )
+            time.sleep(POLL_S)
         seq, collector = status.seq, self.collector
         if seq <= self._published_before:
             return status.sim_time_s

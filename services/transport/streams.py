@@ -97,11 +97,12 @@ def reply_source(reply: zenoh.Reply) -> str | None:
     return None if replier is None else str(replier.zid)
 
 
-#: One thread at a time reaches a session's liveliness: zenoh-python once refused the recorder's
-#: liveliness query while another of its threads used the session ("RuntimeError: Already
-#: mutably borrowed", in tests/test_recorder_faults.py), and the thread that asked died with
-#: the process (exit 70).
+#: One thread at a time reaches a session's liveliness, and a query refused with zenoh-python's
+#: "RuntimeError: Already mutably borrowed" is asked again: the recorder's thread that asks for
+#: the run's services got it twice under a burst of 50,000 samples (tests/test_recorder_faults.py,
+#: with the lock too; what else held the session is not known), and died with the process.
 LIVELINESS = threading.Lock()
+BORROW_RETRIES = 20
 
 
 def alive_tokens(
@@ -119,8 +120,17 @@ def alive_runs(
 ) -> list[tuple[str, str | None, str | None]]:
     """The liveliness tokens up now: (service, session id, run id) each, None for what a
     token does not name."""
-    with LIVELINESS:
-        replies = session.liveliness().get(alive_pattern(namespace, service), timeout=timeout_s)
+    for attempt in range(BORROW_RETRIES):
+        try:
+            with LIVELINESS:
+                replies = session.liveliness().get(
+                    alive_pattern(namespace, service), timeout=timeout_s
+                )
+            break
+        except RuntimeError as error:  # zenoh-python's, while another thread has the session
+            if "borrowed" not in str(error) or attempt == BORROW_RETRIES - 1:
+                raise
+            time.sleep(0.01)
     keys = [str(reply.ok.key_expr) for reply in replies if reply.ok is not None]
     return [(*parse_alive_key(key, namespace), run_of_alive_key(key, namespace)) for key in keys]
 
