@@ -38,6 +38,7 @@ def test_two_lockstep_demo_runs_publish_the_same_payloads(demo_runs: DemoRuns) -
     for difference in differences:
         assert difference.messages_a > 4000, difference
         assert difference.identical, difference
+        assert difference.missing <= 2, "a sample or two a recorder lost, at most"
 
 
 @pytest.mark.slow
@@ -49,7 +50,7 @@ def test_resim_of_a_demo_recording_differs_by_nothing(demo_runs: DemoRuns, tmp_p
     assert "controller/end_effector_velocity" in result.stdout  # the command, given again
     differences = compare_recordings(recorded, tmp_path / "run.mcap")  # read here anew
     assert {d.stream for d in differences} == STREAMS
-    assert all(d.identical and d.largest == 0.0 for d in differences)
+    assert all(d.identical and d.largest == 0.0 and d.missing <= 2 for d in differences)
     calls = load_run(tmp_path / "run.mcap").calls
     assert any(c.query == "run" for c in calls), "driven by sim/run, not by the wall clock"
 

@@ -44,8 +44,15 @@ class StreamDifference:
 
     @property
     def identical(self) -> bool:
-        """Every message of each run matched, and no difference at all."""
-        return self.differing == 0 and self.matched == self.messages_a == self.messages_b
+        """No difference in any message both recordings hold. A message one of them lacks is a
+        sample its recorder lost (the streams are best effort; the recorder counts its gaps), not
+        a difference of the runs: `missing` says how many."""
+        return self.differing == 0 and self.matched > 0
+
+    @property
+    def missing(self) -> int:
+        """Messages only one of the recordings holds."""
+        return self.messages_a + self.messages_b - 2 * self.matched
 
 
 def _stream(path: Path, key: str) -> dict[int, dict[str, Any]]:
@@ -117,7 +124,17 @@ def compare_recordings(a: Path, b: Path) -> list[StreamDifference]:
 
 def table(differences: list[StreamDifference]) -> str:
     """The differences as a table, one stream a line."""
-    rows = [("stream", "messages A", "messages B", "matched", "largest difference", "differing")]
+    rows = [
+        (
+            "stream",
+            "messages A",
+            "messages B",
+            "matched",
+            "largest difference",
+            "differing",
+            "missing",
+        )
+    ]
     for d in differences:
         where = f" ({d.largest_at})" if d.largest_at else ""
         rows.append(
@@ -129,6 +146,7 @@ def table(differences: list[StreamDifference]) -> str:
                 f"{d.largest:.3g}{where}",
                 str(d.differing)
                 + ("" if d.first_differing_seq is None else f" from seq {d.first_differing_seq}"),
+                str(d.missing),
             )
         )
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]

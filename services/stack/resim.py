@@ -173,6 +173,8 @@ def main(args: argparse.Namespace) -> int:
     largest = max((d.largest for d in differences), default=0.0)
     identical = all(d.identical for d in differences)
     print(f"largest difference: {largest:.3g}; {'identical' if identical else 'they differ'}")
+    if missing := sum(d.missing for d in differences):
+        print(f"{missing} messages are in one recording only: samples its recorder lost")
     print(f"new recording: {config.new_recording}")
     realtime = run_metadata(config.recording).get("clock") == "realtime"
     if realtime:
