@@ -175,13 +175,14 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
 
 
 def caught_up(
-    session: zenoh.Session, ns: str, seq: int, *, timeout_s: float = 120.0
+    session: zenoh.Session, ns: str, seq: int, *, timeout_s: float = 240.0
 ) -> RecorderStatus:
     """The recorder's status once it has written the joint state `seq` (it drains what the
     freeze left waiting at its own pace, which a loaded machine slows). While it drains, a
-    status query can go unanswered for 10 s (seen once in a full run with best-effort streams,
-    where the query waits behind the backlog on the recorder's link): asked again until the
-    deadline, and counted."""
+    status query can go unanswered for 10 s and more (the query waits behind the backlog on
+    the recorder's link; with the tool stream's fourth 1 kHz channel, none was answered for
+    120 s in one full run, the recorder alive and writing): asked again until the deadline,
+    and counted."""
     topic, deadline = topic_for_key(sim.JOINT_STATES.key_in(ns)), time.monotonic() + timeout_s
     unanswered = 0
     while True:
