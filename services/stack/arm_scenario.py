@@ -11,12 +11,10 @@ import zenoh
 
 from velkin.robot.model import RobotModel
 from velkin.schemas import controller as control
-from velkin.schemas import sim
 from velkin.stack.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
-from velkin.stack.collect import Collector, Progress, at_rest, since_reset
-from velkin.stack.sim_clock import STEP_S, SimClock
+from velkin.stack.collect import Progress, at_rest, since_reset
+from velkin.stack.sim_clock import STEP_S, start_at_rest
 from velkin.transport.rpc import call
-from velkin.transport.streams import wait_for_services
 
 
 @dataclass(frozen=True)
@@ -43,13 +41,9 @@ def run_arm_scenario(
 ) -> ArmFigures:
     """Run the segments on the stack under `namespace` and measure them."""
     say = progress or (lambda _text: None)
-    wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
-    collector = Collector(session, namespace)
-    clock = SimClock(session, namespace, collector, timeout_s=config.wall_timeout_s)
-    clock.stand()
-    call(session, namespace, control.STOP, control.StopRequest())
-    zeros = [0.0] * len(config.home)
-    reset = clock.reset(sim.ResetRequest(q=list(config.home), qdot=zeros))
+    collector, clock, reset = start_at_rest(
+        session, namespace, config.home, timeout_s=config.wall_timeout_s
+    )
     start = reset.sim_time_s
     say(f"reset {model.name} to its home q = {[round(v, 4) for v in config.home]}")
     commanded = clock.advance_to(start + config.rest_before_s)

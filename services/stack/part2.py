@@ -22,11 +22,10 @@ from numpy.typing import NDArray
 from velkin.robot.model import RobotModel
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector, Progress, since_reset
+from velkin.stack.collect import Progress, since_reset
 from velkin.stack.part2_files import plot_positions, write_csv
-from velkin.stack.sim_clock import SimClock
+from velkin.stack.sim_clock import start_at_rest
 from velkin.transport.rpc import call
-from velkin.transport.streams import wait_for_services
 
 Array = NDArray[np.float64]
 STEP_FRACTION = 0.25  # of each joint's range
@@ -132,12 +131,9 @@ def run_part2(
 ) -> Part2Figures:
     """Run the references on the stack under `namespace`; the figures and the files written."""
     say = progress or (lambda _text: None)
-    wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
-    collector = Collector(session, namespace)
-    clock = SimClock(session, namespace, collector, timeout_s=config.wall_timeout_s)
-    clock.stand()
-    call(session, namespace, control.STOP, control.StopRequest())
-    reset = clock.reset(sim.ResetRequest(q=list(config.home), qdot=[0.0] * len(config.home)))
+    collector, clock, reset = start_at_rest(
+        session, namespace, config.home, timeout_s=config.wall_timeout_s
+    )
     now = clock.advance_to(reset.sim_time_s + config.rest_before_s)
     commanded = []
     for k, reference in enumerate(references(model, config.home)):

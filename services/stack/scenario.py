@@ -40,14 +40,13 @@ from velkin.robot.kinematics import default_kinematics
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as control
-from velkin.schemas import sim
 from velkin.stack.arm_figures import ArmFigures
 from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.stack.collect import Collector, Progress, at_rest, since_reset
 from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
 from velkin.stack.part1 import run_part1
 from velkin.stack.part2 import Part2Config, run_part2
-from velkin.stack.sim_clock import STEP_S, SimClock
+from velkin.stack.sim_clock import STEP_S, start_at_rest
 from velkin.stack.step import StepConfig, run_step
 from velkin.stack.step import table as step_table
 from velkin.transport.rpc import call
@@ -84,12 +83,9 @@ def run_task3(
 ) -> Task3Figures:
     """Run Task 3 on the stack under `namespace` and measure it."""
     say = progress or (lambda _text: None)
-    wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
-    collector = Collector(session, namespace)
-    clock = SimClock(session, namespace, collector, timeout_s=config.wall_timeout_s)
-    clock.stand()
-    call(session, namespace, control.STOP, control.StopRequest())
-    reset = clock.reset(sim.ResetRequest(q=list(config.start_q), qdot=[0.0] * 3))
+    collector, clock, reset = start_at_rest(
+        session, namespace, config.start_q, timeout_s=config.wall_timeout_s
+    )
     start = reset.sim_time_s
     say(
         f"reset to q = {list(config.start_q)} at t = {start:.3f} s, "

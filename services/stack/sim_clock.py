@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Sequence
 
 import zenoh
 
+from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.collect import Collector
 from velkin.transport.rpc import call
+from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("velkin.scenario")
 POLL_S = 0.001  # between looks at the joint states while waiting to stand
@@ -119,3 +122,18 @@ class SimClock:
         except TimeoutError:
             log.warning("state %d did not reach this client within %.0f s", seq, COLLECT_WAIT_S)
         return status.sim_time_s
+
+
+def start_at_rest(
+    session: zenoh.Session, namespace: str, home: Sequence[float], *, timeout_s: float
+) -> tuple[Collector, SimClock, sim.JointState]:
+    """What every scenario begins with: the stack's services up, a collector listening, the
+    simulation standing (lockstep), the arm stopped and reset to `home` at rest. The collector,
+    the clock, and the state after the reset."""
+    wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
+    collector = Collector(session, namespace)
+    clock = SimClock(session, namespace, collector, timeout_s=timeout_s)
+    clock.stand()
+    call(session, namespace, control.STOP, control.StopRequest())
+    reset = clock.reset(sim.ResetRequest(q=list(home), qdot=[0.0] * len(home)))
+    return collector, clock, reset

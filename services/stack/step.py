@@ -23,12 +23,10 @@ import zenoh
 
 from velkin.robot.model import RobotModel
 from velkin.schemas import controller as control
-from velkin.schemas import sim
-from velkin.stack.collect import Collector, Progress, since_reset
+from velkin.stack.collect import Progress, since_reset
 from velkin.stack.part2 import StepFigures, step_figures
-from velkin.stack.sim_clock import SimClock
+from velkin.stack.sim_clock import start_at_rest
 from velkin.transport.rpc import call
-from velkin.transport.streams import wait_for_services
 from velkin.viewing.colours import actual_rgb, unit
 from velkin.viewing.plot_style import legend_beside, reference_over_actual
 
@@ -71,12 +69,7 @@ def run_step(
     say = progress or (lambda _text: None)
     if (why := model.outside_limits(_command(config)[1])) is not None and not config.velocity:
         raise ValueError(why)
-    wait_for_services(session, namespace, ["sim", "kinematics", "controller"], timeout_s=30.0)
-    collector = Collector(session, namespace)
-    clock = SimClock(session, namespace, collector)
-    clock.stand()
-    call(session, namespace, control.STOP, control.StopRequest())
-    reset = clock.reset(sim.ResetRequest(q=list(config.home), qdot=[0.0] * len(config.home)))
+    collector, clock, reset = start_at_rest(session, namespace, config.home, timeout_s=300.0)
     at = clock.advance_to(reset.sim_time_s + config.rest_before_s)
     command, values = _command(config)
     if isinstance(command, control.JointVelocityCommand):
