@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 # setuptools' notices (the strict editable install's banner) are UserWarnings: not ours to act on.
 QUIET  := PYTHONWARNINGS=ignore::UserWarning
 
-.PHONY: demo test setup lint types pytest schemas bench clean
+.PHONY: demo test setup lint types pytest schemas foxglove-schemas bench clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +39,15 @@ pytest:
 
 schemas: setup
 	$(BIN)/python -m velkin.schemas.generate
+
+# Foxglove's published JSON Schemas (schemas/foxglove/__init__.py says which), from npm.
+FOXGLOVE_SCHEMAS ?= 2.1.0
+foxglove-schemas:
+	cd $$(mktemp -d) && npm pack --silent @foxglove/schemas@$(FOXGLOVE_SCHEMAS) >/dev/null && \
+	tar xzf foxglove-schemas-$(FOXGLOVE_SCHEMAS).tgz && \
+	for name in FrameTransforms SceneUpdate; do node -e \
+	  "process.stdout.write(JSON.stringify(require('./package/dist/jsonschema/index.js')['$$name'], null, 2) + '\\n')" \
+	  > $(CURDIR)/schemas/foxglove/$$name.json; done
 
 bench: setup
 	$(BIN)/python benchmarks/kinematics_service.py

@@ -32,8 +32,8 @@ class RecorderStatus(Message, kw_only=True):
     them decodes with their defaults.)"""
 
     output: str
-    messages: int
-    channels: dict[str, int]
+    messages: int  # received and written
+    channels: dict[str, int]  # written: those received, and the Foxglove ones derived from them
     flushes: int
     seconds: float
     gaps: dict[str, int] = msgspec.field(default_factory=dict)  # per stream: missing by seq jumps

@@ -5,15 +5,20 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import zenoh
-from stacks import start_up_stack
+from stacks import start_observed_stack, start_up_stack, stop_first
 
+from velkin.schemas import controller, sim
+from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 from velkin.transport.streams import wait_for_services
 
@@ -84,3 +89,38 @@ def demo_runs(
         )
         runs.append((out, result))
     return runs
+
+
+@pytest.fixture(scope="session")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """A lockstep run recorded from its first joint state: commands, then the stack stopped
+    before the recorder, so that the file holds everything that was published (the recording's
+    and the Foxglove channels' tests read it)."""
+    tmp_path = tmp_path_factory.mktemp("recorded")
+    path = tmp_path / "run.mcap"
+    stack, up = start_observed_stack(tmp_path, record=path)
+    with stack, open_session(up.options) as session:
+        ns = up.namespace
+        call(
+            session,
+            ns,
+            controller.JOINT_VELOCITY,
+            controller.JointVelocityCommand(vq1=0.2, vq2=-0.1, vq3=0.0),
+        )
+        while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < 1.0:
+            time.sleep(0.05)
+        call(
+            session,
+            ns,
+            controller.END_EFFECTOR_VELOCITY,
+            controller.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0),
+        )
+        while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < 2.0:
+            time.sleep(0.05)
+        codes = stop_first(stack, ["controller", "kinematics"])
+        last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        codes |= stop_first(stack, ["sim"])
+        time.sleep(0.5)  # the last messages reach the recorder
+        status = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
+        codes |= stop_first(stack, ["recorder"])
+    return {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}

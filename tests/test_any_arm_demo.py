@@ -10,6 +10,7 @@ from pathlib import Path
 
 import matplotlib.image
 import pytest
+from foxglove_checks import check_recording
 from rerun.chunk import RrdReader
 
 from velkin.recording.mcap_io import run_metadata
@@ -53,6 +54,10 @@ def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
     assert metadata["urdf_sha256"] == model.urdf_sha256
     assert json.loads(metadata["joints"]) == model.joint_names
     assert json.loads(metadata["robot_flags"]) == ["--robot", "panda"]
+    foxglove = check_recording(out / "run.mcap", model)  # the arm in Foxglove, from the file
+    print(f"Foxglove channels: {foxglove}")
+    assert foxglove["tool_error"] <= 1e-9
+    assert foxglove["links"] == len(model.links) - 1, "every link but the root has a transform"
     for path in summary["files"]["plots"]:
         assert matplotlib.image.imread(path).shape[0] >= 286  # a panel at least (110 dpi)
     live = RrdReader(out / "run.rrd").store().summary()

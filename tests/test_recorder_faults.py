@@ -149,6 +149,7 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
         during, frozen_s = freeze(child(stack, "recorder").process, session, ns)
         resumed_ns = time.time_ns()
         time.sleep(2.0)
+        stand(session, ns)
         last_seq = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest()).seq
         status = caught_up(session, ns, last_seq)
         codes = stop_first(stack, ["recorder"])
@@ -174,15 +175,22 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
     assert int(metadata[GAPS_METADATA]["total"]) == sum(recorded_gaps.values())
 
 
+def stand(session: zenoh.Session, ns: str) -> None:
+    """The lockstep simulation stands where it is (sim/run to now), so that the streams pause.
+    Racing on, the simulator and controller took both cores; the recorder (nice 10) then
+    drained its link's backlog slower than new samples came, and a status query, queued behind
+    them, went unanswered for 240 s in one full run (and 120 s in another)."""
+    now_s = call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s
+    call(session, ns, sim.RUN, sim.RunRequest(until_s=now_s))
+
+
 def caught_up(
-    session: zenoh.Session, ns: str, seq: int, *, timeout_s: float = 240.0
+    session: zenoh.Session, ns: str, seq: int, *, timeout_s: float = 120.0
 ) -> RecorderStatus:
     """The recorder's status once it has written the joint state `seq` (it drains what the
     freeze left waiting at its own pace, which a loaded machine slows). While it drains, a
-    status query can go unanswered for 10 s and more (the query waits behind the backlog on
-    the recorder's link; with the tool stream's fourth 1 kHz channel, none was answered for
-    120 s in one full run, the recorder alive and writing): asked again until the deadline,
-    and counted."""
+    status query can go unanswered for 10 s and more (it waits behind the backlog on the
+    recorder's link): asked again until the deadline, and counted."""
     topic, deadline = topic_for_key(sim.JOINT_STATES.key_in(ns)), time.monotonic() + timeout_s
     unanswered = 0
     while True:

@@ -15,7 +15,7 @@ import pytest
 import zenoh
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from stacks import start_observed_stack, stop_first
+from stacks import start_observed_stack
 
 from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, recover, salvage
 from velkin.recording.replay import ReplayConfig, replay
@@ -56,40 +56,6 @@ def test_the_sink_writes_schemas_stamps_and_sequences() -> None:
         "velkin.recorder.gaps",
         "velkin.recorder.dropped",
     ]
-
-
-@pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """A lockstep run recorded from its first joint state: commands, then the stack stopped
-    before the recorder, so that the file holds everything that was published."""
-    tmp_path = tmp_path_factory.mktemp("recorded")
-    path = tmp_path / "run.mcap"
-    stack, up = start_observed_stack(tmp_path, record=path)
-    with stack, open_session(up.options) as session:
-        ns = up.namespace
-        call(
-            session,
-            ns,
-            controller.JOINT_VELOCITY,
-            controller.JointVelocityCommand(vq1=0.2, vq2=-0.1, vq3=0.0),
-        )
-        while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < 1.0:
-            time.sleep(0.05)
-        call(
-            session,
-            ns,
-            controller.END_EFFECTOR_VELOCITY,
-            controller.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0),
-        )
-        while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < 2.0:
-            time.sleep(0.05)
-        codes = stop_first(stack, ["controller", "kinematics"])
-        last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
-        codes |= stop_first(stack, ["sim"])
-        time.sleep(0.5)  # the last messages reach the recorder
-        status = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
-        codes |= stop_first(stack, ["recorder"])
-    return {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}
 
 
 def test_every_channel_has_its_checked_in_schema(recorded: dict[str, Any]) -> None:

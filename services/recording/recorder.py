@@ -36,6 +36,7 @@ import zenoh
 
 from velkin import __version__
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
+from velkin.recording.foxglove import scene_of_robot
 from velkin.recording.mcap_io import (
     RECORDER_METADATA,
     RUN_METADATA,
@@ -61,6 +62,7 @@ def record_run_configuration(
     *,
     timeout_s: float,
     stop: threading.Event,
+    foxglove: bool = True,
 ) -> None:
     """Once the simulator and controller answer, write their configuration and the URDF."""
     deadline = time.monotonic() + timeout_s
@@ -97,6 +99,8 @@ def record_run_configuration(
         },
     )
     sink.submit_attachment(URDF_ATTACHMENT, robot.urdf.encode(), "application/xml")
+    if foxglove:
+        sink.submit_scene(scene_of_robot(robot))
     log.info("recorded the run's configuration (clock %s, profile %s)", robot.clock, gains.profile)
 
 
@@ -110,6 +114,7 @@ class RecorderConfig:
     progress_interval_s: float = 5.0
     queue_limit_bytes: int = DEFAULT_QUEUE_LIMIT_BYTES
     error_linger_s: float = 2.0  # after a write error, status still says why for this long
+    foxglove: bool = True  # write /tf, /robot_description and /commanded_twist for Foxglove
 
 
 @dataclass(frozen=True)
@@ -128,7 +133,7 @@ def status_of(sink: McapSink, config: RecorderConfig, started: float) -> Recorde
     return RecorderStatus(
         output=str(config.output),
         messages=sink.messages,
-        channels=dict(sink.counts),
+        channels=sink.written,
         flushes=sink.flushes,
         seconds=time.monotonic() - started,
         gaps=gaps,
@@ -174,7 +179,11 @@ def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) ->
                 threading.Thread(
                     target=record_run_configuration,
                     args=(session, namespace, sink),
-                    kwargs={"timeout_s": config.metadata_timeout_s, "stop": stop},
+                    kwargs={
+                        "timeout_s": config.metadata_timeout_s,
+                        "stop": stop,
+                        "foxglove": config.foxglove,
+                    },
                     daemon=True,
                 ).start()
                 wait_until_stopped(config, sink, stop)
@@ -250,6 +259,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=1.0,
         help="write finished chunks at least this often (default: %(default)s)",
     )
+    parser.add_argument(
+        "--no-foxglove",
+        dest="foxglove",
+        action="store_false",
+        help="leave out the channels Foxglove shows the arm from (/tf, /robot_description, "
+        "/commanded_twist)",
+    )
     add_zenoh_arguments(parser, observer=True)
 
 
@@ -271,6 +287,7 @@ def main(args: argparse.Namespace) -> int:
         output=args.output,
         flush_interval_s=args.flush_interval_s,
         queue_limit_bytes=int(args.queue_limit_mb * MIB),
+        foxglove=args.foxglove,
     )
     outcome = run(config, zenoh_options(args), stop_event_on_signals())
     return 1 if outcome.error is not None else 0

@@ -13,6 +13,10 @@ At the end both counts go into the file's metadata (GAPS_METADATA, DROPPED_METAD
 A write error (a full disk) is never silent: the sink stops taking samples, logs the file and
 errno and keeps the error in `error`. What was flushed before stays on disk for
 `velkin record --recover`; the unfinished file is not touched again.
+
+Once the recorder knows the robot (`submit_scene`), the writer also writes the Foxglove channels
+of each batch (velkin.recording.foxglove_channels). Long because the queue, the seq gaps and the
+thread that drains the one into the file are one mechanism, read together.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ import msgspec
 import zenoh
 
 from velkin.process import RateLimitedLog
+from velkin.recording.foxglove import FoxgloveScene
+from velkin.recording.foxglove_channels import FoxgloveChannels
 from velkin.recording.mcap_io import (
     DROPPED_METADATA,
     GAPS_METADATA,
@@ -62,6 +68,7 @@ class _Extra:
     metadata: dict[str, str] | None = None
     attachment: bytes | None = None
     media_type: str = ""
+    scene: FoxgloveScene | None = None  # the robot, for the Foxglove channels
 
 
 class SampleQueue:
@@ -168,6 +175,7 @@ class McapSink:
         self.flushes = 0
         self.error: str | None = None
         self.subscriber: Any = None
+        self.foxglove: FoxgloveChannels | None = None  # from submit_scene on
         self._trace_prefix = trace_prefix(namespace)
         self._channels: dict[str, _Channel] = {}
         self._schemas: dict[type[Message], int] = {}
@@ -189,6 +197,10 @@ class McapSink:
     def submit_attachment(self, name: str, data: bytes, media_type: str) -> None:
         self.extras.put(_Extra(name, attachment=data, media_type=media_type))
 
+    def submit_scene(self, scene: FoxgloveScene) -> None:
+        """From now on, write the Foxglove channels of this robot too."""
+        self.extras.put(_Extra("foxglove", scene=scene))
+
     def start(self) -> None:
         self._thread.start()
 
@@ -201,6 +213,12 @@ class McapSink:
     @property
     def messages(self) -> int:
         return sum(self.counts.values())
+
+    @property
+    def written(self) -> dict[str, int]:
+        """Messages written per channel: those received and the Foxglove ones derived."""
+        derived = {} if self.foxglove is None else self.foxglove.counts
+        return {**self.counts, **derived}
 
     def _run(self) -> None:
         try:
@@ -249,11 +267,16 @@ class McapSink:
         entries, size_bytes = self.queue.take()
         for key, payload, received_ns in entries:
             self._write_sample(key, payload, received_ns)
+        if self.foxglove is not None:
+            self.foxglove.write(entries)
         del entries  # let go of the payloads before the queue may take as many again
         self.queue.release(size_bytes)
 
     def _write_extra(self, extra: _Extra) -> None:
-        if extra.metadata is not None:
+        if extra.scene is not None:
+            self.foxglove = FoxgloveChannels(self.writer, self.namespace, extra.scene)
+            self.foxglove.write_description(time.time_ns())
+        elif extra.metadata is not None:
             self.writer.add_metadata(extra.name, extra.metadata)
         elif extra.attachment is not None:
             now = time.time_ns()

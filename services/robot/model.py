@@ -239,6 +239,11 @@ def _parse_joint(element: ET.Element) -> Joint:
     )
 
 
+def tree_joints(text: str) -> list[Joint]:
+    """Every joint of the URDF text, in the file's order (the chain's and all the others)."""
+    return [_parse_joint(e) for e in ET.fromstring(text).findall("joint")]
+
+
 def parse_urdf(
     text: str, *, base: str | None = None, tool: str | None = None, source: Path | None = None
 ) -> RobotModel:

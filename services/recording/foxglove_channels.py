@@ -1,0 +1,113 @@
+"""The recorder's Foxglove channels (velkin.recording.foxglove says what they hold), written by
+the sink's writer thread beside each batch of samples it writes.
+
+They start once the recorder knows the robot (the simulator's sim/robot reply): joint states
+written before that have no /tf. A joint state of other joints than the robot's (another stack
+on the namespace) gets none either, counted and logged at most once a second, and the
+recording goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import msgspec
+import numpy as np
+from mcap.writer import Writer
+
+from velkin.process import RateLimitedLog
+from velkin.recording.foxglove import (
+    COMMANDED_TWIST_TOPIC,
+    FRAME_TRANSFORMS,
+    ROBOT_DESCRIPTION_TOPIC,
+    SCENE_UPDATE,
+    STRING,
+    TF_TOPIC,
+    FoxgloveScene,
+)
+from velkin.schemas import foxglove as foxglove_schemas
+from velkin.schemas import sim
+from velkin.schemas.base import Message, StampNs, decode
+from velkin.schemas.tool import TOOL, ToolState
+
+log = logging.getLogger("velkin.recorder")
+
+Entry = tuple[str, bytes, int]  # key, payload, received_ns (as the sink queues them)
+
+
+class _Positions(Message, kw_only=True):
+    """What /tf needs of a joint state."""
+
+    stamp_ns: StampNs
+    name: list[str] = msgspec.field(default_factory=list)
+    position: list[float]
+
+
+class FoxgloveChannels:
+    """/tf, /robot_description and /commanded_twist in one MCAP writer, for one namespace."""
+
+    def __init__(self, writer: Writer, namespace: str, scene: FoxgloveScene) -> None:
+        self.writer, self.scene = writer, scene
+        self.joint_states_key = sim.JOINT_STATES.key_in(namespace)
+        self.tool_key = TOOL.key_in(namespace)
+        self.counts: dict[str, int] = {}
+        self.unfit = 0  # joint states of other joints than the robot's
+        self._report_unfit = RateLimitedLog(log, "joint states of other joints: no /tf for them")
+        self._channels = {
+            topic: writer.register_channel(
+                topic,
+                "json",
+                writer.register_schema(
+                    name, "jsonschema", foxglove_schemas.schema_text(name).encode()
+                ),
+            )
+            for topic, name in (
+                (TF_TOPIC, FRAME_TRANSFORMS),
+                (ROBOT_DESCRIPTION_TOPIC, STRING),
+                (COMMANDED_TWIST_TOPIC, SCENE_UPDATE),
+            )
+        }
+
+    def write_description(self, now_ns: int) -> None:
+        self._add(ROBOT_DESCRIPTION_TOPIC, self.scene.robot_description(), now_ns, now_ns)
+
+    def write(self, entries: Sequence[Entry]) -> None:
+        """The /tf of every joint state in `entries`, the arrow of every tool state."""
+        states: list[tuple[_Positions, int]] = []
+        for key, payload, received_ns in entries:
+            try:
+                if key == self.joint_states_key:
+                    states.append((decode(payload, _Positions), received_ns))
+                elif key == self.tool_key:
+                    tool = decode(payload, ToolState)
+                    data = self.scene.commanded_twist(tool)
+                    self._add(COMMANDED_TWIST_TOPIC, data, received_ns, tool.stamp_ns)
+            except msgspec.DecodeError:
+                continue  # the sink has recorded it as it came; nothing to draw from it
+        self._write_transforms(states)
+
+    def _write_transforms(self, states: list[tuple[_Positions, int]]) -> None:
+        names = self.scene.model.joint_names
+        fit = [(s, r) for s, r in states if s.name == names and len(s.position) == len(names)]
+        if len(fit) < len(states):
+            self.unfit += len(states) - len(fit)
+            self._report_unfit(f"{self.unfit} so far; the robot's are {names}")
+        if not fit:
+            return
+        q = np.array([s.position for s, _ in fit], dtype=np.float64)
+        stamps = [s.stamp_ns for s, _ in fit]
+        messages = self.scene.frame_transforms(q, stamps)
+        for (state, received_ns), data in zip(fit, messages, strict=True):
+            self._add(TF_TOPIC, data, received_ns, state.stamp_ns)
+
+    def _add(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+        sequence = self.counts.get(topic, 0)
+        self.writer.add_message(
+            self._channels[topic],
+            log_time=log_time_ns,
+            data=data,
+            publish_time=publish_time_ns,
+            sequence=sequence & 0xFFFFFFFF,
+        )
+        self.counts[topic] = sequence + 1
