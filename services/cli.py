@@ -41,6 +41,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plot": ("velkin.viewing.plot", "draw PNG figures of a recorded run"),
     "resim": ("velkin.stack.resim", "run a recording's inputs again, and compare the runs"),
     "export": ("velkin.recording.export", "write a recording's channels as CSV files"),
+    "foxglove-layout": (
+        "velkin.viewing.foxglove_layout",
+        "write a Foxglove layout for a run: the arm in 3D, tool and joint velocities",
+    ),
     "teleop": ("velkin.stack.teleop", "drive the tool from the keyboard (a dead-man on each key)"),
     "call": ("velkin.stack.call", "send one request to a velkin queryable and print the reply"),
     "ps": ("velkin.stack.ps", "list what runs under a namespace: service, pid, host, uptime"),

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import io
 import json
+import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,8 +19,10 @@ from velkin.recording.foxglove import COMMANDED_TWIST_TOPIC, ROBOT_DESCRIPTION_T
 from velkin.recording.sink import McapSink
 from velkin.robot.catalog import load_model, robot_names
 from velkin.robot.model import RobotModel, tree_joints
+from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas import sim
 from velkin.schemas.tool import ToolState
+from velkin.viewing.foxglove_layout import layout
 
 TOLERANCE = 1e-9
 
@@ -153,3 +157,27 @@ def test_a_recorded_run_shows_in_foxglove(recorded: dict[str, Any]) -> None:
     print(f"\nrrbot run: {figures}")
     assert figures["tf_messages"] > 1500
     assert figures["tool_error"] <= TOLERANCE
+
+
+def test_the_shipped_layout_is_the_generated_one_and_names_what_the_recording_holds(
+    recorded: dict[str, Any],
+) -> None:
+    shipped = Path(foxglove_schemas.__file__).parent / "velkin-layout.json"
+    assert shipped.read_text(encoding="utf-8") == layout("rrbot"), "make foxglove-layout"
+    text = shipped.read_text(encoding="utf-8")
+    paths = re.findall(r'"(?:value|topicPath|topic)": "(/[^"]+)"', text)
+    assert len(paths) > 10
+    first: dict[str, dict[str, Any]] = {}  # per topic, its first message (a tool one commanded)
+    with recorded["path"].open("rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages():
+            decoded = json.loads(message.data)
+            commanded = decoded.get("commanded_twist") is not None
+            if channel.topic not in first and (commanded or not channel.topic.endswith("/tool")):
+                first[channel.topic] = decoded
+    for path in paths:
+        topic, _, field = path.partition(".")
+        assert topic in first, f"{path}: the recording has no {topic}"
+        if field:
+            name, index = re.fullmatch(r"(\w+)\[(\d+)\]", field).groups()  # type: ignore[union-attr]
+            per_joint = name in ("velocity", "joint_velocity")  # entries past the arm's: empty
+            assert int(index) < len(first[topic][name]) or per_joint, f"{path} not in {topic}"

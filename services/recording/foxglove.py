@@ -54,21 +54,52 @@ def timestamp(stamp_ns: int) -> dict[str, int]:
     return {"sec": sec, "nsec": nsec}
 
 
-def _pose_fields(transforms: Array) -> tuple[list[list[float]], list[list[float]]]:
-    """Translations (M, 3) and quaternions x, y, z, w (M, 4) of transforms (M, 4, 4), as lists."""
-    return (
-        transforms[:, :3, 3].tolist(),
-        quaternion_from_matrix(transforms[:, :3, :3]).tolist(),
+def _quaternion_product(a: Array, b: Array) -> Array:
+    """a b of quaternions x, y, z, w: a (4,), b (M, 4)."""
+    av, aw, bv, bw = a[:3], a[3], b[:, :3], b[:, 3:]
+    product: Array = np.concatenate(
+        [aw * bv + bw * av + np.cross(av, bv), aw * bw - bv @ av[:, None]], axis=1
     )
+    return product
 
 
 @dataclass(frozen=True)
 class _Frame:
-    """One joint as a transform: its links, and where it sits (the still ones' transform)."""
+    """One joint as a transform: its links, and where it sits in its parent."""
 
     joint: Joint
     index: int | None  # its entry in the joint state, None for a joint that does not move
-    still: tuple[list[float], list[float]] | None  # translation, rotation when still
+    translation: Array  # of the joint's origin in the parent (3,) (and of a still joint's child)
+    rotation: Array  # of the origin, quaternion x, y, z, w (4,) (and of a still joint's child)
+    slide: Array  # prismatic: the axis in the parent's frame, m per m of travel (3,)
+
+    def poses(self, value: Array) -> tuple[list[list[float]], list[list[float]]]:
+        """Translations (M, 3) and rotations (M, 4) of the child at joint values (M,), as lists:
+        a revolute joint turns its origin's rotation by the angle about its axis, a prismatic
+        one moves its origin along its axis."""
+        rows = value.shape[0]
+        if self.joint.type == "prismatic":
+            translation = self.translation + value[:, None] * self.slide
+            return translation.tolist(), [self.rotation.tolist()] * rows
+        half = 0.5 * value[:, None]
+        turn = np.concatenate([np.sin(half) * self.joint.axis, np.cos(half)], axis=1)
+        rotation = _quaternion_product(self.rotation, turn)
+        return [self.translation.tolist()] * rows, rotation.tolist()
+
+
+def _frame(joint: Joint, index: int | None, value: float) -> _Frame:
+    """The joint's frame; a still one (index None) at `value`, its transform then fixed."""
+    origin = joint.parent_from_joint
+    if index is not None:
+        value = 0.0
+    placed = origin @ joint_motion(joint, np.array([value]))[0]
+    return _Frame(
+        joint,
+        index,
+        translation=(origin if index is not None else placed)[:3, 3].copy(),
+        rotation=quaternion_from_matrix((origin if index is not None else placed)[:3, :3]),
+        slide=origin[:3, :3] @ joint.axis,
+    )
 
 
 class FoxgloveScene:
@@ -78,16 +109,14 @@ class FoxgloveScene:
         self.model, self.description = model, description
         index = {name: i for i, name in enumerate(model.joint_names)}
         held = model.locked_positions
-        frames = []
-        for joint in tree_joints(model.urdf_text):
-            if joint.name in index:
-                frames.append(_Frame(joint, index[joint.name], None))
-                continue
-            value = held.get(joint.name, joint.lock_position) if joint.actuated else 0.0
-            transform = joint.parent_from_joint @ joint_motion(joint, np.array([value]))
-            translation, rotation = _pose_fields(transform)
-            frames.append(_Frame(joint, None, (translation[0], rotation[0])))
-        self.frames = tuple(frames)
+        self.frames = tuple(
+            _frame(
+                joint,
+                index.get(joint.name),
+                held.get(joint.name, joint.lock_position) if joint.actuated else 0.0,
+            )
+            for joint in tree_joints(model.urdf_text)
+        )
         self._encoder = msgspec.json.Encoder()
 
     def robot_description(self) -> bytes:
@@ -96,24 +125,21 @@ class FoxgloveScene:
     def frame_transforms(self, q: Array, stamps_ns: Sequence[int]) -> list[bytes]:
         """One foxglove.FrameTransforms per row of q (M, N), the chain's joint positions."""
         rows = len(stamps_ns)
-        columns: list[tuple[list[list[float]], list[list[float]]]] = []
+        poses = []
         for frame in self.frames:
             if frame.index is None:
-                continue
-            motion = joint_motion(frame.joint, np.asarray(q[:, frame.index], dtype=np.float64))
-            columns.append(_pose_fields(frame.joint.parent_from_joint @ motion))
+                poses.append(
+                    ([frame.translation.tolist()] * rows, [frame.rotation.tolist()] * rows)
+                )
+            else:
+                poses.append(frame.poses(np.asarray(q[:, frame.index], dtype=np.float64)))
         messages = []
         for row in range(rows):
-            moving = iter(columns)
             stamp = timestamp(stamps_ns[row])
-            transforms = []
-            for frame in self.frames:
-                if frame.still is None:
-                    translations, rotations = next(moving)
-                    translation, rotation = translations[row], rotations[row]
-                else:
-                    translation, rotation = frame.still
-                transforms.append(_transform(stamp, frame.joint, translation, rotation))
+            transforms = [
+                _transform(stamp, frame.joint, translations[row], rotations[row])
+                for frame, (translations, rotations) in zip(self.frames, poses, strict=True)
+            ]
             messages.append(self._encoder.encode({"transforms": transforms}))
         return messages
 

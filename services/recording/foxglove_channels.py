@@ -4,12 +4,14 @@ the sink's writer thread beside each batch of samples it writes.
 They start once the recorder knows the robot (the simulator's sim/robot reply): joint states
 written before that have no /tf. A joint state of other joints than the robot's (another stack
 on the namespace) gets none either, counted and logged at most once a second, and the
-recording goes on.
+recording goes on. /tf is written in batches of up to BATCH_STATES joint states (at most
+BATCH_NS after the first of them came), each message at its joint state's log time.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 
 import msgspec
@@ -34,6 +36,10 @@ from velkin.schemas.tool import TOOL, ToolState
 log = logging.getLogger("velkin.recorder")
 
 Entry = tuple[str, bytes, int]  # key, payload, received_ns (as the sink queues them)
+#: /tf is computed for joint states in batches (numpy's cost per call dominates one state's:
+#: 120 us for one rrbot state, 16 us each in a batch of 50), at most this many or this old
+BATCH_STATES = 50
+BATCH_NS = 50_000_000
 
 
 class _Positions(Message, kw_only=True):
@@ -53,6 +59,7 @@ class FoxgloveChannels:
         self.tool_key = TOOL.key_in(namespace)
         self.counts: dict[str, int] = {}
         self.unfit = 0  # joint states of other joints than the robot's
+        self._pending: list[tuple[_Positions, int]] = []  # joint states waiting for their /tf
         self._report_unfit = RateLimitedLog(log, "joint states of other joints: no /tf for them")
         self._channels = {
             topic: writer.register_channel(
@@ -85,6 +92,16 @@ class FoxgloveChannels:
                     self._add(COMMANDED_TWIST_TOPIC, data, received_ns, tool.stamp_ns)
             except msgspec.DecodeError:
                 continue  # the sink has recorded it as it came; nothing to draw from it
+        self._pending += states
+        if self._pending and (
+            len(self._pending) >= BATCH_STATES
+            or time.time_ns() - self._pending[0][1] >= BATCH_NS
+        ):
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the /tf of the joint states waiting (the sink calls it before it finishes)."""
+        states, self._pending = self._pending, []
         self._write_transforms(states)
 
     def _write_transforms(self, states: list[tuple[_Positions, int]]) -> None:

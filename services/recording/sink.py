@@ -224,6 +224,8 @@ class McapSink:
         try:
             self._write_until_stopped()
             self._write_until_quiet()
+            if self.foxglove is not None:
+                self.foxglove.flush()
             self.writer.add_metadata(GAPS_METADATA, totalled(self.gaps.missing))
             self.writer.add_metadata(DROPPED_METADATA, totalled(self.queue.dropped))
             self.writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
