@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import msgspec
@@ -26,9 +25,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from velkin.robot.catalog import loadable_urdf
-from velkin.robot.chain_kinematics import joint_motion, quaternion_from_matrix
-from velkin.robot.model import Joint, RobotModel, parse_urdf, tree_joints
+from velkin.robot.model import Joint, RobotModel, parse_urdf
 from velkin.robot.selection import choice_from_flags
+from velkin.robot.tree_poses import TreePoses
 from velkin.schemas import sim
 from velkin.schemas.tool import ToolState
 
@@ -54,69 +53,12 @@ def timestamp(stamp_ns: int) -> dict[str, int]:
     return {"sec": sec, "nsec": nsec}
 
 
-def _quaternion_product(a: Array, b: Array) -> Array:
-    """a b of quaternions x, y, z, w: a (4,), b (M, 4)."""
-    av, aw, bv, bw = a[:3], a[3], b[:, :3], b[:, 3:]
-    product: Array = np.concatenate(
-        [aw * bv + bw * av + np.cross(av, bv), aw * bw - bv @ av[:, None]], axis=1
-    )
-    return product
-
-
-@dataclass(frozen=True)
-class _Frame:
-    """One joint as a transform: its links, and where it sits in its parent."""
-
-    joint: Joint
-    index: int | None  # its entry in the joint state, None for a joint that does not move
-    translation: Array  # of the joint's origin in the parent (3,) (and of a still joint's child)
-    rotation: Array  # of the origin, quaternion x, y, z, w (4,) (and of a still joint's child)
-    slide: Array  # prismatic: the axis in the parent's frame, m per m of travel (3,)
-
-    def poses(self, value: Array) -> tuple[list[list[float]], list[list[float]]]:
-        """Translations (M, 3) and rotations (M, 4) of the child at joint values (M,), as lists:
-        a revolute joint turns its origin's rotation by the angle about its axis, a prismatic
-        one moves its origin along its axis."""
-        rows = value.shape[0]
-        if self.joint.type == "prismatic":
-            translation = self.translation + value[:, None] * self.slide
-            return translation.tolist(), [self.rotation.tolist()] * rows
-        half = 0.5 * value[:, None]
-        turn = np.concatenate([np.sin(half) * self.joint.axis, np.cos(half)], axis=1)
-        rotation = _quaternion_product(self.rotation, turn)
-        return [self.translation.tolist()] * rows, rotation.tolist()
-
-
-def _frame(joint: Joint, index: int | None, value: float) -> _Frame:
-    """The joint's frame; a still one (index None) at `value`, its transform then fixed."""
-    origin = joint.parent_from_joint
-    if index is not None:
-        value = 0.0
-    placed = origin @ joint_motion(joint, np.array([value]))[0]
-    return _Frame(
-        joint,
-        index,
-        translation=(origin if index is not None else placed)[:3, 3].copy(),
-        rotation=quaternion_from_matrix((origin if index is not None else placed)[:3, :3]),
-        slide=origin[:3, :3] @ joint.axis,
-    )
-
-
 class FoxgloveScene:
     """A robot's /tf, /robot_description and /commanded_twist messages (see the module)."""
 
     def __init__(self, model: RobotModel, description: str) -> None:
         self.model, self.description = model, description
-        index = {name: i for i, name in enumerate(model.joint_names)}
-        held = model.locked_positions
-        self.frames = tuple(
-            _frame(
-                joint,
-                index.get(joint.name),
-                held.get(joint.name, joint.lock_position) if joint.actuated else 0.0,
-            )
-            for joint in tree_joints(model.urdf_text)
-        )
+        self.tree = TreePoses(model)
         self._encoder = msgspec.json.Encoder()
 
     def robot_description(self) -> bytes:
@@ -124,21 +66,13 @@ class FoxgloveScene:
 
     def frame_transforms(self, q: Array, stamps_ns: Sequence[int]) -> list[bytes]:
         """One foxglove.FrameTransforms per row of q (M, N), the chain's joint positions."""
-        rows = len(stamps_ns)
-        poses = []
-        for frame in self.frames:
-            if frame.index is None:
-                poses.append(
-                    ([frame.translation.tolist()] * rows, [frame.rotation.tolist()] * rows)
-                )
-            else:
-                poses.append(frame.poses(np.asarray(q[:, frame.index], dtype=np.float64)))
+        poses = self.tree.poses(q)
         messages = []
-        for row in range(rows):
-            stamp = timestamp(stamps_ns[row])
+        for row, stamp_ns in enumerate(stamps_ns):
+            stamp = timestamp(stamp_ns)
             transforms = [
-                _transform(stamp, frame.joint, translations[row], rotations[row])
-                for frame, (translations, rotations) in zip(self.frames, poses, strict=True)
+                _transform(stamp, joint, translations[row], rotations[row])
+                for joint, (translations, rotations) in zip(self.tree.joints, poses, strict=True)
             ]
             messages.append(self._encoder.encode({"transforms": transforms}))
         return messages

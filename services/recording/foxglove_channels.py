@@ -94,8 +94,7 @@ class FoxgloveChannels:
                 continue  # the sink has recorded it as it came; nothing to draw from it
         self._pending += states
         if self._pending and (
-            len(self._pending) >= BATCH_STATES
-            or time.time_ns() - self._pending[0][1] >= BATCH_NS
+            len(self._pending) >= BATCH_STATES or time.time_ns() - self._pending[0][1] >= BATCH_NS
         ):
             self.flush()
 
