@@ -34,6 +34,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "record": ("velkin.recording.recorder", "record every message under the namespace to MCAP"),
     "view": ("velkin.viewing.viewer", "stream a run to Rerun, live or from a recording"),
+    "foxglove": (
+        "velkin.viewing.foxglove_live",
+        "serve a running stack to Foxglove (WebSocket): topics, /tf, services, gains",
+    ),
     "replay": (
         "velkin.recording.replay",
         "publish a recording back onto Zenoh in its original timing",

@@ -4,7 +4,7 @@ carries, to Foxglove and ROS 2), against Pinocchio's forward kinematics of the s
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
+import pinocchio as pin  # type: ignore[import-untyped]
 import pytest
 from foxglove_checks import matrix
 from test_any_arm_kinematics import configurations, joint_values

@@ -61,6 +61,7 @@ class UpConfig:
     record: Path | None = None  # also run a recorder writing here
     rrd: Path | None = None  # also run a viewer saving here
     spawn_viewer: bool = False  # and have that viewer open a Rerun window
+    foxglove_port: int | None = None  # also run `velkin foxglove` on this port (127.0.0.1)
 
     user: str | None = None  # with credentials: every process authenticates...
     password_file: Path | None = None
@@ -83,7 +84,9 @@ class UpConfig:
             if self.rrd
             else []
         )
-        return recorder + viewer
+        port = self.foxglove_port
+        foxglove = [("foxglove", ["foxglove", "--port", str(port)])] if port is not None else []
+        return recorder + viewer + foxglove
 
     @property
     def options(self) -> ZenohOptions:
@@ -244,8 +247,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
     add_user_arguments(parser)
     add_router_security_arguments(parser)
+    add_observer_arguments(parser)
+
+
+def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
+    """The observers `velkin up` may start before the stack: recorder, viewer, Foxglove."""
     parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="also record everything")
     parser.add_argument("--rrd", type=Path, metavar="FILE.rrd", help="also save a Rerun view")
+    parser.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also serve the stack to Foxglove (velkin foxglove) on ws://127.0.0.1:PORT",
+    )
+    parser.add_argument(
+        "--foxglove-port", type=int, default=8765, metavar="PORT", help="(default: %(default)s)"
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -263,6 +279,7 @@ def main(args: argparse.Namespace) -> int:
         log_dir=args.log_dir,
         record=args.record,
         rrd=args.rrd,
+        foxglove_port=args.foxglove_port if args.foxglove else None,
         user=args.user,
         password_file=args.password_file,
         credentials=args.credentials,

@@ -1,0 +1,283 @@
+"""`velkin foxglove`: a Foxglove WebSocket server showing a running stack live.
+
+Open Foxglove, "Open connection", Foxglove WebSocket, ws://127.0.0.1:8765 (the default --host and
+--port; nothing listens beyond 127.0.0.1 unless --host says so). It serves:
+
+- every sample under NS/** on a channel of its own: topic `/` + key (`/rrbot/sim/joint_states`),
+  JSON messages under the velkin JSON Schema of their class, as `velkin record` writes them;
+- `/tf` (foxglove.FrameTransforms), one per joint state, and `/robot_description` (the URDF, sent
+  again to each client that subscribes to it), so that the 3D panel draws the arm;
+- every velkin queryable as a Foxglove service of the same name (`controller/joint_velocity`:
+  send `{"vq1": 0.2}` from the Service Call panel); a bad request fails with velkin's error text;
+- the controller's gains as parameters `controller/gains/<field>` (the Parameters panel).
+
+It is an observer: the Zenoh callback decodes each sample and hands it to the SDK, which queues it
+per client (and drops the oldest for a client that falls behind); /tf is computed on a thread of
+its own. A sample that does not decode is counted and logged at most once a second, never shown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+import foxglove
+import msgspec
+import numpy as np
+import zenoh
+from foxglove import Channel, Schema
+from foxglove.websocket import Capability, WebSocketServer
+
+from velkin.process import RateLimitedLog, StartupError, setup_logging, stop_event_on_signals
+from velkin.recording.foxglove import (
+    FRAME_TRANSFORMS,
+    ROBOT_DESCRIPTION_TOPIC,
+    STRING,
+    TF_TOPIC,
+    FoxgloveScene,
+    scene_of_robot,
+)
+from velkin.schemas import TOPICS, json_schema_text, schema_for_key, sim
+from velkin.schemas import foxglove as foxglove_schemas
+from velkin.schemas.base import Message, decode, is_json
+from velkin.transport.rpc import NoReply, RemoteError, Service, call
+from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.viewing.foxglove_services import Listener, velkin_services
+
+log = logging.getLogger("velkin.foxglove")
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+#: Keys beyond velkin's own topics get channels up to this many; more are counted, not shown.
+MAX_CHANNELS = 512
+TF_INTERVAL_S = 0.02  # how often the /tf thread turns the joint states received into transforms
+TF_BACKLOG = 10_000  # joint states waiting for /tf at most; older ones are dropped
+Pending = tuple[sim.JointState, int]  # a joint state and when it was received (ns)
+
+
+@dataclass(frozen=True)
+class FoxgloveConfig:
+    """Where the server listens, and how long it waits on the stack."""
+
+    host: str = DEFAULT_HOST
+    port: int = DEFAULT_PORT
+    call_timeout_s: float = 2.0
+    progress_interval_s: float = 10.0
+
+
+def json_channel(topic: str, kind: type[Message] | None, context: foxglove.Context) -> Channel:
+    """A JSON channel under the velkin schema of `kind` (schemaless JSON for None)."""
+    schema = (
+        None
+        if kind is None
+        else Schema(name=kind.__name__, encoding="jsonschema", data=json_schema_text(kind).encode())
+    )
+    return Channel(topic, schema=schema, message_encoding="json", context=context)
+
+
+def foxglove_channel(topic: str, name: str, context: foxglove.Context) -> Channel:
+    """A JSON channel under one of Foxglove's own schemas (velkin.schemas.foxglove)."""
+    data = foxglove_schemas.schema_text(name).encode()
+    schema = Schema(name=name, encoding="jsonschema", data=data)
+    return Channel(topic, schema=schema, message_encoding="json", context=context)
+
+
+class LiveChannels:
+    """A channel per key under the namespace, fed from the Zenoh callback."""
+
+    def __init__(self, namespace: str, context: foxglove.Context) -> None:
+        self.namespace, self.context = namespace, context
+        self.joint_states_key = sim.JOINT_STATES.key_in(namespace)
+        self.counts: dict[str, int] = {}
+        self.pending: collections.deque[Pending] = collections.deque(maxlen=TF_BACKLOG)
+        self.undecodable = RateLimitedLog(log, "samples that do not decode: not shown")
+        self.unshown = RateLimitedLog(log, f"more than {MAX_CHANNELS} keys: samples not shown")
+        self._lock = threading.Lock()
+        self._channels: dict[str, tuple[Channel, type[Message] | None]] = {
+            topic.key_in(namespace): (
+                json_channel(f"/{topic.key_in(namespace)}", topic.message, context),
+                topic.message,
+            )
+            for topic in TOPICS
+        }
+
+    def _channel(self, key: str) -> tuple[Channel, type[Message] | None] | None:
+        with self._lock:
+            found = self._channels.get(key)
+            if found is None and len(self._channels) < MAX_CHANNELS:
+                kind = schema_for_key(key, self.namespace)
+                found = self._channels[key] = (json_channel(f"/{key}", kind, self.context), kind)
+        return found
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        """Zenoh's callback: decode, log on the key's channel, keep joint states for /tf."""
+        received_ns = time.time_ns()
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        found = self._channel(key)
+        if found is None:
+            self.unshown(key)
+            return
+        channel, kind = found
+        try:
+            message = decode(payload, kind) if kind is not None else None
+        except msgspec.DecodeError as error:
+            self.undecodable(f"{key}: {error}")
+            return
+        if kind is None and not is_json(payload):
+            self.undecodable(f"{key}: not JSON")
+            return
+        channel.log(payload, log_time=received_ns)
+        self.counts[key] = self.counts.get(key, 0) + 1
+        if key == self.joint_states_key and isinstance(message, sim.JointState):
+            self.pending.append((message, received_ns))
+
+
+class TfFeed:
+    """`/tf` from the joint states LiveChannels keeps, and `/robot_description`."""
+
+    def __init__(self, channels: LiveChannels, context: foxglove.Context) -> None:
+        self.channels = channels
+        self.tf = foxglove_channel(TF_TOPIC, FRAME_TRANSFORMS, context)
+        self.description = foxglove_channel(ROBOT_DESCRIPTION_TOPIC, STRING, context)
+        self.scene: FoxgloveScene | None = None
+        self.sent = 0
+        self.unfit = RateLimitedLog(log, "joint states of other joints than the robot's: no /tf")
+        self._describe = threading.Event()  # a client subscribed to /robot_description
+
+    def subscribed(self, topic: str) -> None:
+        """The server's on_subscribe: a new /robot_description subscriber gets it again."""
+        if topic == ROBOT_DESCRIPTION_TOPIC:
+            self._describe.set()
+
+    def run(self, session: zenoh.Session, stop: threading.Event, *, timeout_s: float) -> None:
+        """Until `stop`: learn the robot (sim/robot), then publish /tf every TF_INTERVAL_S."""
+        while self.scene is None and not stop.wait(TF_INTERVAL_S):
+            try:
+                robot = call(
+                    session,
+                    self.channels.namespace,
+                    sim.ROBOT,
+                    sim.RobotRequest(),
+                    timeout_s=timeout_s,
+                )
+            except (NoReply, RemoteError):
+                continue
+            self.scene = scene_of_robot(robot)
+            self._describe.set()
+            log.info("serving /tf and /robot_description of %s", robot.name)
+        while not stop.wait(TF_INTERVAL_S):
+            self.publish()
+
+    def publish(self) -> None:
+        """The description if it is due, and the /tf of the joint states received since."""
+        if self.scene is None:
+            return
+        if self._describe.is_set():
+            self._describe.clear()
+            self.description.log(self.scene.robot_description(), log_time=time.time_ns())
+        pending = self.channels.pending
+        states = [pending.popleft() for _ in range(len(pending))]
+        if not states or not self.tf.has_sinks():
+            return
+        names = self.scene.model.joint_names
+        fit = [(s, r) for s, r in states if s.name == names and len(s.position) == len(names)]
+        if len(fit) < len(states):
+            self.unfit(f"the robot's are {names}")
+        if not fit:
+            return
+        q = np.array([s.position for s, _ in fit], dtype=np.float64)
+        messages = self.scene.frame_transforms(q, [s.stamp_ns for s, _ in fit])
+        for (_, received_ns), data in zip(fit, messages, strict=True):
+            self.tf.log(data, log_time=received_ns)
+        self.sent += len(messages)
+
+
+def start_server(
+    config: FoxgloveConfig,
+    listener: Listener,
+    context: foxglove.Context,
+    services: list[foxglove.Service],
+) -> WebSocketServer:
+    try:
+        return foxglove.start_server(
+            name=f"velkin {listener.namespace}",
+            host=config.host,
+            port=config.port,
+            capabilities=[Capability.Services, Capability.Parameters],
+            supported_encodings=["json"],
+            services=services,
+            server_listener=listener,
+            context=context,
+        )
+    except RuntimeError as error:
+        raise StartupError(
+            f"cannot serve Foxglove on {config.host}:{config.port}: {error}"
+        ) from None
+
+
+def run(config: FoxgloveConfig, options: ZenohOptions, stop: threading.Event) -> int:
+    """Serve Foxglove until `stop` is set."""
+    namespace = options.namespace
+    context = foxglove.Context()
+    channels = LiveChannels(namespace, context)
+    feed = TfFeed(channels, context)
+    with open_session(options) as session:
+        listener = Listener(
+            session, namespace, timeout_s=config.call_timeout_s, subscribed=feed.subscribed
+        )
+        services = velkin_services(session, namespace, timeout_s=config.call_timeout_s)
+        server = start_server(config, listener, context, services)
+        listener.server = server
+        try:
+            subscriber = session.declare_subscriber(f"{namespace}/**", channels.on_sample)
+            service = Service(session, namespace, "foxglove", unique=False)
+            service.keep(subscriber)
+            threading.Thread(
+                target=feed.run,
+                args=(session, stop),
+                kwargs={"timeout_s": config.call_timeout_s},
+                name="foxglove-tf",
+                daemon=True,
+            ).start()
+            service.ready()
+            log.info(
+                "Foxglove WebSocket server on ws://%s:%d for %s/** (%d services)",
+                config.host,
+                server.port,
+                namespace,
+                len(services),
+            )
+            while not stop.wait(config.progress_interval_s):
+                log.info(
+                    "shown %d samples on %d channels, %d /tf",
+                    sum(channels.counts.values()),
+                    len(channels.counts),
+                    feed.sent,
+                )
+        finally:
+            server.stop()
+    return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--host",
+        default=DEFAULT_HOST,
+        help="the address to listen on (default: %(default)s; 0.0.0.0 opens it to the network)",
+    )
+    parser.add_argument(
+        "--port", type=int, default=DEFAULT_PORT, help="the port (default: %(default)s; 0: any)"
+    )
+    add_zenoh_arguments(parser, observer=True)
+
+
+def main(args: argparse.Namespace) -> int:
+    setup_logging("foxglove")
+    if not 0 <= args.port <= 65535:
+        raise ValueError("--port must be 0 to 65535")
+    config = FoxgloveConfig(host=args.host, port=args.port)
+    return run(config, zenoh_options(args), stop_event_on_signals())

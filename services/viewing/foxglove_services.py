@@ -1,0 +1,187 @@
+"""velkin's queryables as Foxglove services, and the controller's gains as Foxglove parameters.
+
+Each request endpoint of velkin's schemas (`controller/joint_velocity`, `sim/status`, ...) is a
+Foxglove service of the same name whose request and response schemas are velkin's JSON Schemas.
+A call is decoded into its request class here first, so that a bad body (not JSON, an unknown
+field, a wrong type) fails with velkin's own text before anything reaches Zenoh; a good one is
+forwarded to `NS/<key>` and the service's reply body goes back as it came. An exception raised in
+a handler is what the SDK turns into a `serviceCallFailure` (its message `ServiceCallFailed: ...`),
+and the server goes on serving.
+
+The gains (`controller/gains`) are the parameters `controller/gains/<field>`: getting them reads
+the gains in force; setting kp, ki, kd, saturation, deadband or feedforward sends a gains command.
+A set the controller refuses changes nothing and is said to the clients as an error status.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import Any
+
+import msgspec
+import zenoh
+from foxglove import MessageSchema, Schema, Service, ServiceRequest, ServiceSchema
+from foxglove.websocket import (
+    AnyNativeParameterValue,
+    ChannelView,
+    Client,
+    Parameter,
+    ServerListener,
+    StatusLevel,
+    WebSocketServer,
+)
+
+from velkin.schemas import ENDPOINTS, json_schema_text
+from velkin.schemas import controller as control
+from velkin.schemas.base import Endpoint, Message
+from velkin.transport.rpc import (
+    NoReply,
+    RemoteError,
+    ServiceError,
+    call,
+    call_raw,
+    decode_request,
+    error_text,
+)
+
+log = logging.getLogger("velkin.foxglove")
+
+GAINS_PREFIX = "controller/gains/"
+#: The GainsReply fields a client may set (the others say what the controller runs).
+SETTABLE_GAINS = ("kp", "ki", "kd", "saturation", "deadband", "feedforward")
+
+
+class ServiceCallFailed(Exception):
+    """A Foxglove service call velkin cannot answer; its text is what the client is shown."""
+
+
+def message_schema(kind: type[Message]) -> MessageSchema:
+    """A velkin message class as a Foxglove JSON message schema."""
+    schema = Schema(name=kind.__name__, encoding="jsonschema", data=json_schema_text(kind).encode())
+    return MessageSchema(encoding="json", schema=schema)
+
+
+def forward(
+    session: zenoh.Session,
+    namespace: str,
+    endpoint: Endpoint[Any, Any],
+    payload: bytes,
+    *,
+    timeout_s: float,
+) -> bytes:
+    """The reply body of `endpoint` to `payload`, or ServiceCallFailed saying what went wrong."""
+    try:
+        decode_request(payload, endpoint.request)
+        ok, body = call_raw(
+            session, endpoint.key_in(namespace), payload or b"{}", timeout_s=timeout_s
+        )
+    except ServiceError as error:
+        raise ServiceCallFailed(f"{endpoint.key}: {error}") from None
+    except NoReply as error:
+        raise ServiceCallFailed(str(error)) from None
+    if not ok:
+        raise ServiceCallFailed(f"{endpoint.key}: {error_text(body)}")
+    return body
+
+
+def velkin_services(session: zenoh.Session, namespace: str, *, timeout_s: float) -> list[Service]:
+    """Every velkin request endpoint as a Foxglove service that forwards to it over Zenoh."""
+
+    def handler_of(endpoint: Endpoint[Any, Any]) -> Callable[[ServiceRequest], bytes]:
+        def handle(request: ServiceRequest) -> bytes:
+            return forward(session, namespace, endpoint, request.payload, timeout_s=timeout_s)
+
+        return handle
+
+    return [
+        Service(
+            endpoint.key,
+            schema=ServiceSchema(
+                endpoint.request.__name__,
+                request=message_schema(endpoint.request),
+                response=message_schema(endpoint.reply),
+            ),
+            handler=handler_of(endpoint),
+        )
+        for endpoint in ENDPOINTS
+    ]
+
+
+def gains_parameters(gains: control.GainsReply) -> list[Parameter]:
+    """The gains in force as parameters `controller/gains/<field>`."""
+    values: dict[str, Any] = msgspec.to_builtins(gains)
+    values.pop("command_id", None)
+    return [Parameter(GAINS_PREFIX + name, value=value) for name, value in values.items()]
+
+
+def gains_request(parameters: list[Parameter]) -> control.GainsRequest:
+    """The gains command that sets `parameters`, or ServiceError naming what is wrong."""
+    fields: dict[str, AnyNativeParameterValue | None] = {}
+    for parameter in parameters:
+        name = parameter.name.removeprefix(GAINS_PREFIX)
+        if not parameter.name.startswith(GAINS_PREFIX) or name not in SETTABLE_GAINS:
+            raise ServiceError(
+                f"{parameter.name} cannot be set; settable: "
+                + ", ".join(GAINS_PREFIX + n for n in SETTABLE_GAINS)
+            )
+        fields[name] = parameter.get_value()
+    return decode_request(msgspec.json.encode(fields), control.GainsRequest)
+
+
+class Listener(ServerListener):
+    """The server's callbacks: gains as parameters, and subscriptions reported to `subscribed`."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        *,
+        timeout_s: float,
+        subscribed: Callable[[str], None],
+    ) -> None:
+        self.session, self.namespace, self.timeout_s = session, namespace, timeout_s
+        self.subscribed = subscribed
+        self.server: WebSocketServer | None = None  # set once started: for error statuses
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:  # noqa: ARG002
+        self.subscribed(channel.topic)
+
+    def on_get_parameters(
+        self,
+        client: Client,  # noqa: ARG002
+        param_names: list[str],
+        request_id: str | None = None,  # noqa: ARG002
+    ) -> list[Parameter]:
+        try:
+            gains = call(
+                self.session,
+                self.namespace,
+                control.GAINS,
+                control.GainsRequest(),
+                timeout_s=self.timeout_s,
+            )
+        except (NoReply, RemoteError) as error:
+            self._say(f"cannot read the gains: {error}")
+            return []
+        found = gains_parameters(gains)
+        return [p for p in found if not param_names or p.name in param_names]
+
+    def on_set_parameters(
+        self, client: Client, parameters: list[Parameter], request_id: str | None = None
+    ) -> list[Parameter]:
+        try:
+            request = gains_request(parameters)
+            gains = call(
+                self.session, self.namespace, control.GAINS, request, timeout_s=self.timeout_s
+            )
+        except (ServiceError, NoReply, RemoteError) as error:
+            self._say(f"gains not set: {error}")
+            return self.on_get_parameters(client, [], request_id)
+        log.info("gains set from Foxglove: %s", [p.name for p in parameters])
+        return gains_parameters(gains)
+
+    def _say(self, text: str) -> None:
+        log.warning("%s", text)
+        if self.server is not None:
+            self.server.publish_status(text, StatusLevel.Error)

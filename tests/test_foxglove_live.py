@@ -1,0 +1,183 @@
+"""`velkin foxglove` on a real lockstep stack, asked by a client that speaks Foxglove's WebSocket
+protocol: channels with velkin's schemas, joint states at the stream's rate, /tf, services that
+move the arm, a bad request that fails with velkin's text, and the gains as parameters."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+import time
+from collections.abc import Iterator
+
+import msgspec
+import pytest
+import zenoh
+from foxglove_client import SUBPROTOCOLS, FoxgloveClient
+from websockets.sync.client import connect
+
+from velkin.schemas import json_schema_text, sim
+from velkin.stack.launch import free_loopback_port, stop_process, velkin_command
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
+
+
+@pytest.fixture(scope="module")
+def foxglove_url(lockstep_stack: UpConfig) -> Iterator[str]:
+    """`velkin foxglove` on the module's stack, ready; its ws:// URL."""
+    port = free_loopback_port()
+    flags = lockstep_stack.options.to_flags()
+    process = subprocess.Popen(
+        velkin_command("foxglove", "--port", str(port), *flags),
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        with open_session(lockstep_stack.options) as session:
+            wait_for_services(session, lockstep_stack.namespace, ["foxglove"], timeout_s=30)
+        yield f"ws://127.0.0.1:{port}"
+    finally:
+        assert stop_process(process) == 0  # it was still running, and stops cleanly
+
+
+@pytest.fixture
+def client(foxglove_url: str) -> Iterator[FoxgloveClient]:
+    """A connection of this test's own, as Foxglove opens one."""
+    # reading on in the background until closed, the close handshake does not wait behind data
+    with connect(
+        foxglove_url,
+        subprotocols=SUBPROTOCOLS,  # type: ignore[arg-type]
+        max_queue=None,
+        close_timeout=1,
+    ) as socket:
+        yield FoxgloveClient(socket)
+
+
+def joint_states_topic(config: UpConfig) -> str:
+    return "/" + sim.JOINT_STATES.key_in(config.namespace)
+
+
+def states(client: FoxgloveClient, subscription: int) -> list[sim.JointState]:
+    return [
+        msgspec.json.decode(data, type=sim.JointState)
+        for _, data in client.received.data.get(subscription, [])
+    ]
+
+
+@pytest.mark.slow
+def test_channels_and_services_are_advertised_with_velkins_schemas(
+    client: FoxgloveClient, lockstep_stack: UpConfig
+) -> None:
+    topic = joint_states_topic(lockstep_stack)
+    client.wait_for([topic, "/tf"], ["controller/joint_velocity"], timeout_s=10)
+    assert client.server_info["supportedEncodings"] == ["json"]
+    assert {"services", "parameters"} <= set(client.server_info["capabilities"])
+    channel = client.channels[topic]
+    assert (channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == (
+        "json",
+        "JointState",
+        "jsonschema",
+    )
+    assert channel["schema"] == json_schema_text(sim.JointState)
+    assert client.channels["/tf"]["schemaName"] == "foxglove.FrameTransforms"
+    service = client.services["controller/joint_velocity"]
+    assert service["request"]["schemaName"] == "JointVelocityCommand"
+    assert service["response"]["schemaName"] == "CommandReply"
+    assert "sim/status" in client.services
+
+
+@pytest.mark.slow
+def test_joint_states_arrive_at_the_streams_rate(
+    client: FoxgloveClient, lockstep_stack: UpConfig, stack_session: zenoh.Session
+) -> None:
+    topic = joint_states_topic(lockstep_stack)
+    client.wait_for([topic], [], timeout_s=10)
+    subscription = client.subscribe(topic)
+    client.pump(3.0)
+    received = states(client, subscription)[10:]  # past the subscription's first moments
+    assert len(received) > 100
+    seqs = [s.seq for s in received]
+    published = seqs[-1] - seqs[0] + 1  # the simulator publishes one state per seq
+    span_s = received[-1].sim_time_s - received[0].sim_time_s
+    print(f"received {len(received)} of {published} joint states over {span_s:.3f} sim s")
+    print(
+        "gaps (after seq, missing):",
+        [(a, b - a - 1) for a, b in itertools.pairwise(seqs) if b > a + 1],
+    )
+    assert seqs == sorted(seqs)
+    assert len(received) >= 0.95 * published  # measured here: all of them in most runs
+    period_s = call(stack_session, lockstep_stack.namespace, sim.STATUS, sim.SimStatusRequest())
+    assert span_s == pytest.approx((published - 1) * period_s.period_s, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_tf_and_the_robot_description_arrive(client: FoxgloveClient) -> None:
+    client.wait_for(["/tf", "/robot_description"], [], timeout_s=10)
+    tf = client.subscribe("/tf")
+    description = client.subscribe("/robot_description")
+    client.pump(1.0)
+    transforms = [json.loads(data) for _, data in client.received.data.get(tf, [])]
+    assert len(transforms) > 10
+    frames = transforms[-1]["transforms"]
+    assert frames
+    assert {"parent_frame_id", "child_frame_id", "translation", "rotation"} <= set(frames[0])
+    urdf = [json.loads(data)["data"] for _, data in client.received.data.get(description, [])]
+    assert urdf
+    assert "<robot" in urdf[0]
+
+
+@pytest.mark.slow
+def test_a_service_call_moves_the_arm_and_a_bad_one_fails_with_velkins_text(
+    client: FoxgloveClient, lockstep_stack: UpConfig
+) -> None:
+    topic = joint_states_topic(lockstep_stack)
+    client.wait_for([topic], ["controller/joint_velocity"], timeout_s=10)
+    ok, reply = client.call("controller/joint_velocity", b'{"vq1": 0.3, "vq2": 0.0, "vq3": 0.0}')
+    assert ok, reply
+    assert reply["accepted"] is True
+    assert reply["command"] == [0.3, 0.0, 0.0]
+    subscription = client.subscribe(topic)
+    client.pump(1.0)
+    assert states(client, subscription)[-1].velocity[0] == pytest.approx(0.3, abs=0.02)
+
+    ok, failure = client.call("controller/joint_velocity", b'{"vq1": 0.1, "bogus": 1}')
+    assert not ok
+    assert "bogus" in failure
+    ok, failure = client.call("controller/joint_velocity", b"{not json")
+    assert not ok
+    assert "not valid JSON" in failure
+
+    ok, reply = client.call("controller/joint_velocity", b'{"vq1": 0.0, "vq2": 0.0, "vq3": 0.0}')
+    assert ok, reply  # the server goes on serving
+    ok, status = client.call("sim/status", b"{}")
+    assert ok
+    assert status["clock"] == "lockstep"
+
+
+@pytest.mark.slow
+def test_the_gains_are_parameters(client: FoxgloveClient) -> None:
+    client.pump(0.2)
+    got = client.request({"op": "getParameters", "parameterNames": []}, "parameterValues")
+    values = {p["name"]: p["value"] for p in got["parameters"]}
+    kp = values["controller/gains/kp"]
+    assert len(kp) == 3
+    assert values["controller/gains/profile"] == "velkin"
+
+    same = {"name": "controller/gains/kp", "value": kp, "type": "float64_array"}
+    set_ = client.request({"op": "setParameters", "parameters": [same]}, "parameterValues")
+    assert {p["name"]: p["value"] for p in set_["parameters"]}["controller/gains/kp"] == kp
+
+    bad = {"name": "controller/gains/kp", "value": [-1.0, 0.0, 0.0], "type": "float64_array"}
+    client.request({"op": "setParameters", "parameters": [bad]}, "parameterValues")
+    deadline = time.monotonic() + 5
+    while (status := client.take_op("status")) is None and time.monotonic() < deadline:
+        client.pump(0.05)
+    assert status is not None
+    assert "gains not set" in status["message"]
+
+
+def test_up_starts_foxglove_as_an_observer_only_when_asked() -> None:
+    assert UpConfig().observers == []
+    assert UpConfig(foxglove_port=9000).observers == [("foxglove", ["foxglove", "--port", "9000"])]
