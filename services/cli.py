@@ -38,6 +38,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "velkin.viewing.foxglove_live",
         "serve a running stack to Foxglove (WebSocket): topics, /tf, services, gains",
     ),
+    "ros2": (
+        "velkin.ros2.bridge",
+        "be a ROS 2 node on rmw_zenoh: /joint_states, /tf, and MoveIt Servo's commands",
+    ),
     "replay": (
         "velkin.recording.replay",
         "publish a recording back onto Zenoh in its original timing",

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"services": "velkin", "schemas": "velkin.schemas", "sim": "velkin.sim"}
 BASE = {"velkin", "velkin.process"}  # the version, logging and signals: anyone may use them
 LIBRARY = {"robot", "schemas"}
-PROCESS_ROLES = {"kinematics", "controller", "sim", "recording"}
+PROCESS_ROLES = {"kinematics", "controller", "sim", "recording", "ros2"}
 #: role -> the roles it may import (besides itself and BASE).
 ALLOWED: dict[str, set[str]] = {
     "schemas": set(),

@@ -16,7 +16,6 @@ that Foxglove's playback clock (log time) looks the transforms up where they wer
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,9 +23,8 @@ import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.robot.catalog import loadable_urdf
-from velkin.robot.model import Joint, RobotModel, parse_urdf
-from velkin.robot.selection import choice_from_flags
+from velkin.robot.model import Joint, RobotModel
+from velkin.robot.selection import described_model
 from velkin.robot.tree_poses import TreePoses
 from velkin.schemas import sim
 from velkin.schemas.tool import ToolState
@@ -142,12 +140,5 @@ def _arrow(position: Sequence[float], orientation: list[float], speed_m_s: float
 
 
 def scene_of_robot(robot: sim.RobotReply) -> FoxgloveScene:
-    """The robot's Foxglove channels: its model from the flags that chose it, where they give
-    this URDF here (its meshes then at absolute paths), else from the URDF text alone."""
-    with contextlib.suppress(ValueError, OSError):  # not here, or a mesh missing
-        choice = choice_from_flags(robot.robot_flags)
-        model = choice.model()
-        if model.urdf_sha256 == robot.urdf_sha256:
-            return FoxgloveScene(model, loadable_urdf(model, choice.package_path))
-    model = parse_urdf(robot.urdf, base=robot.base_link, tool=robot.tool_link)
-    return FoxgloveScene(model, robot.urdf)
+    """The Foxglove channels of the robot the simulator describes (velkin.robot.selection)."""
+    return FoxgloveScene(*described_model(robot))

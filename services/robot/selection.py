@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import contextlib
 import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from velkin.robot.catalog import (
     DEFAULT_ROBOT,
@@ -19,7 +21,7 @@ from velkin.robot.catalog import (
     loadable_urdf,
     robot_names,
 )
-from velkin.robot.model import RobotModel
+from velkin.robot.model import RobotModel, parse_urdf
 
 
 @dataclass(frozen=True)
@@ -113,3 +115,26 @@ def loadable_urdf_file(model: RobotModel, package_path: str | None = None) -> Pa
     path = Path(name)
     atexit.register(path.unlink, missing_ok=True)
     return path
+
+
+class Described(Protocol):
+    """What a process says of the robot it runs (sim/robot's reply)."""
+
+    robot_flags: list[str]
+    urdf: str
+    urdf_sha256: str
+    base_link: str
+    tool_link: str
+
+
+def described_model(robot: Described) -> tuple[RobotModel, str]:
+    """The model of a robot another process runs, and its URDF to show: from the flags that chose
+    it where they give this URDF here (the URDF then with its meshes at absolute paths), else
+    parsed from the URDF text alone (its meshes as they were written)."""
+    with contextlib.suppress(ValueError, OSError):  # not here, or a mesh missing
+        choice = choice_from_flags(robot.robot_flags)
+        model = choice.model()
+        if model.urdf_sha256 == robot.urdf_sha256:
+            return model, loadable_urdf(model, choice.package_path)
+    model = parse_urdf(robot.urdf, base=robot.base_link, tool=robot.tool_link)
+    return model, robot.urdf

@@ -1,0 +1,122 @@
+"""MoveIt Servo's commands, as velkin commands: each Zenoh sample is decoded on Zenoh's thread and
+left in a one-place mailbox; one thread sends the latest to the controller (velkin.ros2.bridge
+says which topic becomes which command)."""
+
+from __future__ import annotations
+
+import enum
+import logging
+import threading
+from typing import Any
+
+import zenoh
+
+from velkin.process import RateLimitedLog
+from velkin.robot.model import RobotModel
+from velkin.ros2 import messages
+from velkin.schemas import controller
+from velkin.schemas.base import Endpoint, Message
+from velkin.schemas.controller import TWIST_AXES
+from velkin.transport.rpc import NoReply, RemoteError, call
+
+log = logging.getLogger("velkin.ros2")
+
+Pending = tuple[Endpoint[Any, controller.CommandReply], Message]  # a command and where to
+
+
+class TwistRows(enum.Enum):
+    """Which rows of a TwistStamped become the end-effector velocity command."""
+
+    AUTO = "auto"  # all six on an arm of 6 joints or more, else the linear three
+    ALL = "all"
+    LINEAR = "linear"
+
+
+class CommandForwarder:
+    """Servo's commands to the controller under `namespace`, the latest first."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        model: RobotModel,
+        *,
+        timeout_s: float,
+        rows: str = TwistRows.AUTO.value,
+    ) -> None:
+        self.session, self.namespace, self.model = session, namespace, model
+        self.timeout_s = timeout_s
+        chosen = TwistRows(rows)
+        if chosen is TwistRows.AUTO:
+            chosen = TwistRows.ALL if len(model.joint_names) >= 6 else TwistRows.LINEAR
+        self.axes = TWIST_AXES if chosen is TwistRows.ALL else TWIST_AXES[:3]
+        self.received = self.sent = 0
+        self.refused = RateLimitedLog(log, "Servo commands refused")
+        self._pending: Pending | None = None
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+
+    def _leave(self, pending: Pending) -> None:
+        with self._lock:
+            self._pending = pending
+            self.received += 1
+        self._wake.set()
+
+    def on_twist(self, sample: zenoh.Sample) -> None:
+        """A geometry_msgs/msg/TwistStamped, on Zenoh's thread."""
+        try:
+            twist = messages.twist(sample.payload.to_bytes())
+            frame = self._frame(twist.frame_id)
+            rows = dict(zip(TWIST_AXES, twist.twist, strict=True))
+            command = controller.EndEffectorVelocityCommand(
+                **{axis: rows[axis] for axis in self.axes},
+                frame=frame,
+                timeout_s=self.timeout_s,
+            )
+        except (messages.CommandError, ValueError) as error:
+            self.refused(f"{messages.TWIST_STAMPED}: {error}")
+            return
+        self._leave((controller.END_EFFECTOR_VELOCITY, command))
+
+    def on_jog(self, sample: zenoh.Sample) -> None:
+        """A control_msgs/msg/JointJog, on Zenoh's thread."""
+        try:
+            velocity = messages.jog(sample.payload.to_bytes(), self.model.joint_names)
+            command = controller.JointVelocityCommand(velocity=velocity, timeout_s=self.timeout_s)
+        except (messages.CommandError, ValueError) as error:
+            self.refused(f"{messages.JOINT_JOG}: {error}")
+            return
+        self._leave((controller.JOINT_VELOCITY, command))
+
+    def _frame(self, frame_id: str) -> controller.Frame:
+        if frame_id in ("", self.model.base_link):
+            return "world"
+        if frame_id == self.model.tool_link:
+            return "tool"
+        raise messages.CommandError(
+            f"frame_id {frame_id!r}: velkin takes twists in the base link "
+            f"{self.model.base_link!r} (or empty) or the tool link {self.model.tool_link!r}"
+        )
+
+    def run(self, stop: threading.Event) -> None:
+        """Until `stop`: send each latest command, and log what the controller refuses."""
+        while not stop.is_set():
+            if not self._wake.wait(0.1):
+                continue
+            with self._lock:
+                pending, self._pending = self._pending, None
+                self._wake.clear()
+            if pending is None:
+                continue
+            endpoint, command = pending
+            try:
+                call(self.session, self.namespace, endpoint, command, timeout_s=1.0)
+                self.sent += 1
+            except (RemoteError, NoReply) as error:
+                self.refused(f"{endpoint.key}: {error}")
+
+    def summary(self) -> str:
+        return (
+            f"{self.received} Servo commands received, {self.sent} sent, "
+            f"{self.refused.count} refused"
+        )

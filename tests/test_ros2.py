@@ -1,0 +1,306 @@
+"""velkin's ROS 2 face (`velkin ros2`), seen by an independent ROS-over-Zenoh client
+(zenoh-ros2-sdk, with the Jazzy message definitions in tests/ros2_msgs): it lists velkin's
+topics with their types, decodes /joint_states and /tf, and moves the arm with MoveIt Servo's
+TwistStamped and JointJog commands, which stop it when they stop."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+from stacks import start_configured_stack
+from zenoh_ros2_sdk import (
+    ROS2Publisher,
+    ROS2Subscriber,
+    ZenohSession,
+    get_message_class,
+    get_registry,
+    get_topic_names_and_types,
+)
+from zenoh_ros2_sdk.entity import EndpointEntity, EntityKind, NodeEntity
+from zenoh_ros2_sdk.keyexpr import (
+    endpoint_liveliness_keyexpr,
+    node_liveliness_keyexpr,
+    topic_keyexpr,
+)
+from zenoh_ros2_sdk.utils import get_type_hash, load_dependencies_recursive, ros2_to_dds_type
+
+from velkin.robot.catalog import load_model
+from velkin.robot.model import tree_joints
+from velkin.ros2 import messages
+from velkin.ros2.graph import Node, topic_key
+from velkin.schemas import sim
+from velkin.schemas.base import decode
+from velkin.schemas.tool import TOOL, ToolState
+from velkin.stack.launch import free_loopback_port, velkin_command
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call
+from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
+
+MESSAGES = Path(__file__).parent / "ros2_msgs"
+TYPES = (messages.JOINT_STATE, messages.TF_MESSAGE, messages.TWIST_STAMPED, messages.JOINT_JOG)
+
+
+def definition(ros_type: str) -> str:
+    package, _, name = ros_type.split("/")
+    return (MESSAGES / package / "msg" / f"{name}.msg").read_text()
+
+
+@pytest.mark.parametrize("ros_type", TYPES)
+def test_type_hashes_agree_with_the_clients_own(ros_type: str) -> None:
+    registry = get_registry(str(MESSAGES))
+    dependencies = load_dependencies_recursive(ros_type, definition(ros_type), registry)
+    theirs = get_type_hash(ros_type, msg_definition=definition(ros_type), dependencies=dependencies)
+    assert messages.type_hash(ros_type) == theirs
+
+
+def test_keys_and_tokens_are_the_clients_own() -> None:
+    ours = Node(domain_id=3, session_id="abc123", name="velkin")
+    node = NodeEntity(domain_id=3, session_id="abc123", node_id=0, node_name="velkin")
+    assert ours.token() == node_liveliness_keyexpr(node)
+    entity = EndpointEntity(
+        node=node,
+        entity_id=1,
+        kind=EntityKind.PUBLISHER,
+        name="/joint_states",
+        dds_type_name=ros2_to_dds_type(messages.JOINT_STATE),
+        type_hash="RIHS01_x",
+        qos="::,10:,:,:,,",
+        gid=b"0" * 16,
+    )
+    mine = ours.endpoint_token(
+        1, "MP", topic="/joint_states", ros_type=messages.JOINT_STATE, type_hash="RIHS01_x"
+    )
+    assert mine == endpoint_liveliness_keyexpr(entity)
+    expected = topic_keyexpr(3, "/joint_states", ros2_to_dds_type(messages.JOINT_STATE), "h")
+    assert topic_key(3, "/joint_states", messages.JOINT_STATE, "h") == expected
+
+
+def test_bad_commands_say_why() -> None:
+    store = messages.typestore()
+    jog = store.types[messages.JOINT_JOG]
+    header = messages._header(0)
+
+    def encoded(**fields: Any) -> bytes:
+        fields = {"displacements": np.array([]), "duration": 0.0, **fields}
+        return bytes(store.serialize_cdr(jog(header=header, **fields), messages.JOINT_JOG))
+
+    names = ["joint1", "joint2", "joint3"]
+    good = encoded(joint_names=["joint2"], velocities=np.array([0.2]))
+    assert messages.jog(good, names) == [0.0, 0.2, 0.0]
+    for fields, why in (
+        ({"joint_names": ["elbow"], "velocities": np.array([0.2])}, "no joints ['elbow']"),
+        ({"joint_names": ["joint1"], "velocities": np.array([np.nan])}, "not finite"),
+        ({"joint_names": ["joint1"], "velocities": np.array([])}, "1 joint names but 0"),
+        (
+            {"joint_names": ["joint1"], "velocities": np.array([]),
+             "displacements": np.array([0.1])},
+            "velocities only",
+        ),
+    ):  # fmt: skip
+        with pytest.raises(messages.CommandError, match=re.escape(why)):
+            messages.jog(encoded(**fields), names)
+    with pytest.raises(messages.CommandError, match="not a geometry_msgs/msg/TwistStamped"):
+        messages.twist(b"\x00\x01")
+
+
+@pytest.fixture(scope="module")
+def bridged(tmp_path_factory: pytest.TempPathFactory) -> Iterator[UpConfig]:
+    """A lockstep stack paced at real time (Servo's 0.1 s timeout is simulation time) and
+    `velkin ros2` on it, in ROS domain 0."""
+    tmp_path = tmp_path_factory.mktemp("ros2")
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock="lockstep",
+        max_rtf=1.0,
+        log_dir=tmp_path / "logs",
+    )
+    stack, _ = start_configured_stack(config)
+    with stack:
+        log = (tmp_path / "ros2.log").open("wb")
+        words = ["--namespace", config.namespace, "--connect", config.listen]
+        bridge = subprocess.Popen(
+            velkin_command("ros2", *words, "--progress-interval-s", "1"),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+        try:
+            with open_session(config.options) as session:
+                wait_for_services(session, config.namespace, ["ros2"], timeout_s=30.0)
+            yield config
+        finally:
+            bridge.terminate()
+            code = bridge.wait(timeout=10)
+            log.close()
+            assert code == 0, (tmp_path / "ros2.log").read_text()[-3000:]
+
+
+def router_port(config: UpConfig) -> int:
+    return int(config.listen.rsplit(":", 1)[1])
+
+
+@pytest.fixture(scope="module")
+def client(bridged: UpConfig) -> int:
+    """The client's one Zenoh session (a process-wide singleton, which its first use opens:
+    opened here, on the stack's router, before anything else can open it on the default one),
+    and its message definitions; the router's port."""
+    get_registry(str(MESSAGES))
+    port = router_port(bridged)
+    assert ZenohSession.get_instance("127.0.0.1", port).router_port == port
+    return port
+
+
+def wait_for(check: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not check():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.1)
+
+
+@pytest.mark.slow
+def test_ros2_tools_see_velkins_topics_with_their_types(client: int) -> None:
+    expected = {
+        "/joint_states": [messages.JOINT_STATE],
+        "/tf": [messages.TF_MESSAGE],
+        "/servo_node/delta_twist_cmds": [messages.TWIST_STAMPED],
+        "/servo_node/delta_joint_cmds": [messages.JOINT_JOG],
+    }
+    found: dict[str, list[str]] = {}
+
+    def listed() -> bool:
+        found.update(get_topic_names_and_types(domain_id=0, router_port=client))
+        return all(found.get(topic) == types for topic, types in expected.items())
+
+    wait_for(listed, 30.0, f"ros2 topic list shows {expected}; it shows {found}")
+
+
+class Received:
+    """What a ROS 2 subscription got."""
+
+    def __init__(self) -> None:
+        self.messages: list[Any] = []
+        self.lock = threading.Lock()
+
+    def __call__(self, message: Any) -> None:
+        with self.lock:
+            self.messages.append(message)
+
+
+@pytest.mark.slow
+def test_joint_states_and_tf_decode_with_the_right_names_and_values(
+    bridged: UpConfig, client: int
+) -> None:
+    model = load_model("rrbot")
+    states, frames = Received(), Received()
+    port = client
+    subscriptions = [
+        ROS2Subscriber("/joint_states", messages.JOINT_STATE, states, router_port=port),
+        ROS2Subscriber("/tf", messages.TF_MESSAGE, frames, router_port=port),
+    ]
+    with open_session(bridged.options) as session:
+        wait_for(lambda: len(states.messages) > 200 and len(frames.messages) > 200, 30.0, "")
+        latest = call(session, bridged.namespace, sim.LATEST_STATE, sim.LatestStateRequest())
+    for subscription in subscriptions:
+        subscription.close()
+    with states.lock:
+        by_stamp = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m for m in states.messages}
+    assert list(states.messages[-1].name) == model.joint_names
+    wait_for(lambda: latest.stamp_ns in by_stamp, 5.0, "the latest state reached ROS 2")
+    ros = by_stamp[latest.stamp_ns]
+    assert list(ros.position) == latest.position, "the very values, not rounded"
+    assert list(ros.velocity) == latest.velocity
+    transforms = frames.messages[-1].transforms
+    assert {t.child_frame_id for t in transforms} == {j.child for j in tree_joints(model.urdf_text)}
+
+
+def tool_twists(session: zenoh.Session, namespace: str, seconds: float) -> list[list[float]]:
+    """The measured tool twists the controller publishes over `seconds` of wall time."""
+    seen: list[list[float]] = []
+    subscriber = session.declare_subscriber(
+        TOOL.key_in(namespace),
+        lambda sample: seen.append(decode(sample.payload.to_bytes(), ToolState).twist),
+    )
+    time.sleep(seconds)
+    subscriber.undeclare()  # type: ignore[no-untyped-call]
+    return seen
+
+
+class Streaming:
+    """A ROS 2 publisher sending one message at `rate_hz` on a thread, as Servo's clients do."""
+
+    def __init__(self, publisher: ROS2Publisher, rate_hz: float, **fields: Any) -> None:
+        self.publisher, self.fields, self.period_s = publisher, fields, 1.0 / rate_hz
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run)
+        self.error: BaseException | None = None
+        self.sent = 0
+
+    def _run(self) -> None:
+        try:
+            while not self.stop.wait(self.period_s):
+                self.publisher.publish(**self.fields)
+                self.sent += 1
+        except BaseException as error:  # raised again in the test's thread, at __exit__
+            self.error = error
+
+    def __enter__(self) -> Streaming:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.stop.set()
+        self.thread.join()
+        if self.error is not None:
+            raise self.error
+        assert self.sent > 0
+
+
+@pytest.mark.slow
+def test_servo_commands_move_the_arm_and_stop_it_when_they_stop(
+    bridged: UpConfig, client: int
+) -> None:
+    port, ns = client, bridged.namespace
+    header = get_message_class("std_msgs/msg/Header")
+    stamp = get_message_class("builtin_interfaces/msg/Time")(sec=0, nanosec=0)
+    vector = get_message_class("geometry_msgs/msg/Vector3")
+    twist = get_message_class("geometry_msgs/msg/Twist")(
+        linear=vector(x=0.0, y=0.05, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0)
+    )
+    twists = ROS2Publisher("/servo_node/delta_twist_cmds", messages.TWIST_STAMPED, router_port=port)
+    jogs = ROS2Publisher("/servo_node/delta_joint_cmds", messages.JOINT_JOG, router_port=port)
+    with open_session(bridged.options) as session:
+        with Streaming(twists, 50.0, header=header(stamp=stamp, frame_id=""), twist=twist):
+            time.sleep(1.5)
+            moving = tool_twists(session, ns, 0.5)
+        time.sleep(0.5)  # Servo's timeout: 0.1 s after the last command
+        stopped = tool_twists(session, ns, 0.3)
+        jog = {"joint_names": ["joint1"], "velocities": np.array([0.2]), "duration": 0.0}
+        empty = np.array([], dtype=np.float64)
+        with Streaming(jogs, 50.0, header=header(stamp=stamp, frame_id=""), displacements=empty,
+                       **jog):  # fmt: skip
+            time.sleep(1.0)
+            jogged = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        time.sleep(0.5)
+        after = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+    twists.close()
+    jogs.close()
+    vy = np.array([t[1] for t in moving])
+    print(f"\nTwistStamped vy = 0.05: tool vy {vy.mean():.5f} m/s (min {vy.min():.5f}) over "
+          f"{len(vy)} periods; after: {np.abs(stopped).max():.2e}; jog 0.2 rad/s: joint1 "
+          f"{jogged.velocity[0]:.4f}, after {after.velocity[0]:.1e}")  # fmt: skip
+    assert len(moving) > 100
+    assert np.abs(vy - 0.05).max() < 0.0025, "within 5 % of the TwistStamped, every period"
+    assert np.abs(np.array(moving)[:, [0, 2]]).max() < 0.0025
+    assert np.abs(stopped).max() < 1e-3, "stopped once the commands stopped"
+    assert jogged.velocity[0] == pytest.approx(0.2, abs=0.01)
+    assert max(abs(v) for v in jogged.velocity[1:]) < 0.01, "the joints left out held"
+    assert max(abs(v) for v in after.velocity) < 1e-3
