@@ -2,12 +2,17 @@
 
 The router listens on --listen (default tcp/127.0.0.1:7447) and every process it starts connects
 there, so that two stacks can run side by side on different ports. Ctrl-C stops them all.
+With --record, --rrd or --foxglove an observer starts first; with --ros2 the ROS 2 bridge starts
+once the stack is ready, and is restarted like the services if it exits.
+
+Long because `velkin up`'s flags mirror UpConfig's fields one by one, read side by side.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +67,7 @@ class UpConfig:
     rrd: Path | None = None  # also run a viewer saving here
     spawn_viewer: bool = False  # and have that viewer open a Rerun window
     foxglove_port: int | None = None  # also run `velkin foxglove` on this port (127.0.0.1)
+    ros2_domain_id: int | None = None  # also run `velkin ros2` in this ROS domain
 
     user: str | None = None  # with credentials: every process authenticates...
     password_file: Path | None = None
@@ -87,6 +93,12 @@ class UpConfig:
         port = self.foxglove_port
         foxglove = [("foxglove", ["foxglove", "--port", str(port)])] if port is not None else []
         return recorder + viewer + foxglove
+
+    @property
+    def bridges(self) -> list[tuple[str, list[str]]]:
+        """What to start once the stack is ready (it waits for the simulator's robot)."""
+        domain = self.ros2_domain_id
+        return [] if domain is None else [("ros2", ["ros2", "--domain-id", str(domain)])]
 
     @property
     def options(self) -> ZenohOptions:
@@ -145,6 +157,9 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             *config.controller_arguments,
         )
         stack.wait_ready(session, list(SERVICES))
+        for name, words in config.bridges:
+            stack.start(name, *words)
+        stack.wait_ready(session, [name for name, _ in config.bridges])
 
 
 def status_hint(config: UpConfig) -> list[str]:
@@ -193,7 +208,8 @@ def supervise(config: UpConfig, stack: Stack, stop: threading.Event) -> int:
         config.profile,
         " ".join(status_hint(config)),
     )
-    code = Supervisor(stack, ("router", *SERVICES)).run(stop)
+    bridges = [name for name, _ in config.bridges]
+    code = Supervisor(stack, ("router", *SERVICES, *bridges)).run(stop)
     if code == 0:
         log.info("stopping the stack")
     return code
@@ -251,7 +267,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
-    """The observers `velkin up` may start before the stack: recorder, viewer, Foxglove."""
+    """The observers `velkin up` may start before the stack (recorder, viewer, Foxglove), and
+    the ROS 2 bridge it starts after."""
     parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="also record everything")
     parser.add_argument("--rrd", type=Path, metavar="FILE.rrd", help="also save a Rerun view")
     parser.add_argument(
@@ -261,6 +278,19 @@ def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--foxglove-port", type=int, default=8765, metavar="PORT", help="(default: %(default)s)"
+    )
+    parser.add_argument(
+        "--ros2",
+        action="store_true",
+        help="also appear to ROS 2 on rmw_zenoh (velkin ros2): /joint_states, /tf, Servo's "
+        "commands",
+    )
+    parser.add_argument(
+        "--ros2-domain-id",
+        type=int,
+        default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+        metavar="ID",
+        help="its ROS domain (default: ROS_DOMAIN_ID, else 0)",
     )
 
 
@@ -280,6 +310,7 @@ def main(args: argparse.Namespace) -> int:
         record=args.record,
         rrd=args.rrd,
         foxglove_port=args.foxglove_port if args.foxglove else None,
+        ros2_domain_id=args.ros2_domain_id if args.ros2 else None,
         user=args.user,
         password_file=args.password_file,
         credentials=args.credentials,
