@@ -176,6 +176,8 @@ def report(summary: dict[str, Any]) -> str:
         f"open the view:      rerun {files['rerun']}",
         f"inspect the record: rerun mcap info {files['recording']}",
         f"replay it:          velkin replay {files['recording']} --as-namespace replay",
+        f"in Foxglove:        open {files['recording']}, import the layout from "
+        "`velkin foxglove-layout` (README: Foxglove and ROS 2)",
     ]
     return "\n".join(lines)
 
