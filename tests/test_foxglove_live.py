@@ -13,6 +13,7 @@ from collections.abc import Iterator
 import msgspec
 import pytest
 import zenoh
+from foxglove_checks import validator
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient
 from websockets.sync.client import connect
 
@@ -114,12 +115,16 @@ def test_joint_states_arrive_at_the_streams_rate(
 
 @pytest.mark.slow
 def test_tf_and_the_robot_description_arrive(client: FoxgloveClient) -> None:
-    client.wait_for(["/tf", "/robot_description"], [], timeout_s=10)
+    client.wait_for(["/tf", "/robot_description", "/commanded_twist"], [], timeout_s=10)
+    assert client.channels["/commanded_twist"]["schemaName"] == "foxglove.SceneUpdate"
     tf = client.subscribe("/tf")
     description = client.subscribe("/robot_description")
     client.pump(1.0)
     transforms = [json.loads(data) for _, data in client.received.data.get(tf, [])]
     assert len(transforms) > 10
+    frames_schema = validator("foxglove.FrameTransforms")
+    for message in transforms:
+        frames_schema.validate(message)
     frames = transforms[-1]["transforms"]
     assert frames
     assert {"parent_frame_id", "child_frame_id", "translation", "rotation"} <= set(frames[0])

@@ -6,7 +6,8 @@ Open Foxglove, "Open connection", Foxglove WebSocket, ws://127.0.0.1:8765 (the d
 - every sample under NS/** on a channel of its own: topic `/` + key (`/rrbot/sim/joint_states`),
   JSON messages under the velkin JSON Schema of their class, as `velkin record` writes them;
 - `/tf` (foxglove.FrameTransforms), one per joint state, and `/robot_description` (the URDF, sent
-  again to each client that subscribes to it), so that the 3D panel draws the arm;
+  again to each client that subscribes to it), so that the 3D panel draws the arm, and
+  `/commanded_twist` (the commanded tool velocity as an arrow), as the recorder writes them;
 - every velkin queryable as a Foxglove service of the same name (`controller/joint_velocity`:
   send `{"vq1": 0.2}` from the Service Call panel); a bad request fails with velkin's error text;
 - the controller's gains as parameters `controller/gains/<field>` (the Parameters panel).
@@ -34,8 +35,10 @@ from foxglove.websocket import Capability, WebSocketServer
 
 from velkin.process import RateLimitedLog, StartupError, setup_logging, stop_event_on_signals
 from velkin.recording.foxglove import (
+    COMMANDED_TWIST_TOPIC,
     FRAME_TRANSFORMS,
     ROBOT_DESCRIPTION_TOPIC,
+    SCENE_UPDATE,
     STRING,
     TF_TOPIC,
     FoxgloveScene,
@@ -44,6 +47,7 @@ from velkin.recording.foxglove import (
 from velkin.schemas import TOPICS, json_schema_text, schema_for_key, sim
 from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas.base import Message, decode, is_json
+from velkin.schemas.tool import TOOL, ToolState
 from velkin.transport.rpc import NoReply, RemoteError, Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.viewing.foxglove_services import Listener, velkin_services
@@ -94,6 +98,8 @@ class LiveChannels:
         self.joint_states_key = sim.JOINT_STATES.key_in(namespace)
         self.counts: dict[str, int] = {}
         self.pending: collections.deque[Pending] = collections.deque(maxlen=TF_BACKLOG)
+        self.tools: collections.deque[ToolState] = collections.deque(maxlen=TF_BACKLOG)
+        self.tool_key = TOOL.key_in(namespace)
         self.undecodable = RateLimitedLog(log, "samples that do not decode: not shown")
         self.unshown = RateLimitedLog(log, f"more than {MAX_CHANNELS} keys: samples not shown")
         self._lock = threading.Lock()
@@ -134,6 +140,8 @@ class LiveChannels:
         self.counts[key] = self.counts.get(key, 0) + 1
         if key == self.joint_states_key and isinstance(message, sim.JointState):
             self.pending.append((message, received_ns))
+        elif key == self.tool_key and isinstance(message, ToolState):
+            self.tools.append(message)
 
 
 class TfFeed:
@@ -143,6 +151,7 @@ class TfFeed:
         self.channels = channels
         self.tf = foxglove_channel(TF_TOPIC, FRAME_TRANSFORMS, context)
         self.description = foxglove_channel(ROBOT_DESCRIPTION_TOPIC, STRING, context)
+        self.arrow = foxglove_channel(COMMANDED_TWIST_TOPIC, SCENE_UPDATE, context)
         self.scene: FoxgloveScene | None = None
         self.sent = 0
         self.unfit = RateLimitedLog(log, "joint states of other joints than the robot's: no /tf")
@@ -179,6 +188,10 @@ class TfFeed:
         if self._describe.is_set():
             self._describe.clear()
             self.description.log(self.scene.robot_description(), log_time=time.time_ns())
+        tools = self.channels.tools
+        for tool in [tools.popleft() for _ in range(len(tools))]:
+            if self.arrow.has_sinks():
+                self.arrow.log(self.scene.commanded_twist(tool), log_time=tool.stamp_ns)
         pending = self.channels.pending
         states = [pending.popleft() for _ in range(len(pending))]
         if not states or not self.tf.has_sinks():
