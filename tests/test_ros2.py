@@ -207,7 +207,7 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
         ROS2Subscriber("/tf", messages.TF_MESSAGE, frames, router_port=port),
     ]
     with open_session(bridged.options) as session:
-        wait_for(lambda: len(states.messages) > 200 and len(frames.messages) > 200, 30.0, "")
+        wait_for(lambda: len(states.messages) > 200 and len(frames.messages) > 10, 30.0, "")
         latest = call(session, bridged.namespace, sim.LATEST_STATE, sim.LatestStateRequest())
     for subscription in subscriptions:
         subscription.close()

@@ -3,8 +3,9 @@ installed here (the key format: velkin.ros2.graph).
 
 The node (`velkin` under `/`, in ROS_DOMAIN_ID or --domain-id) publishes
 - `/joint_states` (sensor_msgs/msg/JointState), one per velkin joint state, stamped with it;
-- `/tf` (tf2_msgs/msg/TFMessage), every URDF joint parent to child at each joint state
-  (velkin.robot.tree_poses; the fixed joints too, on /tf rather than a latched /tf_static);
+- `/tf` (tf2_msgs/msg/TFMessage), every URDF joint parent to child (velkin.robot.tree_poses;
+  the fixed joints too, on /tf rather than a latched /tf_static), at --tf-rate-hz (50) of
+  simulation time;
 and subscribes to MoveIt Servo's command topics, turning each message into a velkin command
 with Servo's incoming-command timeout (--command-timeout-s, 0.1 s of simulation time) so that
 the arm stops when they stop:
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import threading
 import time
@@ -58,6 +60,9 @@ TF_TOPIC = "/tf"
 TWIST_TOPIC = "/servo_node/delta_twist_cmds"
 JOG_TOPIC = "/servo_node/delta_joint_cmds"
 SERVO_TIMEOUT_S = 0.1  # MoveIt Servo's incoming_command_timeout default
+#: /tf's rate: a TFMessage costs 10 to 30 times a joint state (benchmarks/transforms.py), and
+#: ROS 2's robot_state_publisher sends the moving joints' at 20 Hz by default
+TF_RATE_HZ = 50.0
 
 
 class RosPublisher:
@@ -86,8 +91,12 @@ class RosPublisher:
 class StateRelay:
     """velkin's joint states out as /joint_states and /tf (on Zenoh's callback thread)."""
 
-    def __init__(self, session: zenoh.Session, node: Node, model: RobotModel) -> None:
+    def __init__(
+        self, session: zenoh.Session, node: Node, model: RobotModel, *, tf_rate_hz: float
+    ) -> None:
         self.model, self.tree = model, TreePoses(model)
+        self.tf_interval_s = 1.0 / tf_rate_hz if tf_rate_hz > 0 else 0.0
+        self._tf_due_s = -math.inf  # simulation time of the next /tf
         self.joint_states = RosPublisher(session, node, 1, JOINT_STATES_TOPIC, messages.JOINT_STATE)
         self.tf = RosPublisher(session, node, 2, TF_TOPIC, messages.TF_MESSAGE)
         self.relayed = 0
@@ -111,9 +120,12 @@ class StateRelay:
         if state.name != self.model.joint_names:
             self.bad(f"joints {state.name}, not the robot's {self.model.joint_names}: no /tf")
             return
+        self.relayed += 1
+        if self._tf_due_s - self.tf_interval_s <= state.sim_time_s < self._tf_due_s:
+            return  # not due yet (a reset, back in time, is)
+        self._tf_due_s = state.sim_time_s + self.tf_interval_s
         poses = self.tree.poses(np.asarray([state.position], dtype=np.float64))
         self.tf.put(messages.tf_message(self.tree.joints, poses, 0, state.stamp_ns), state.stamp_ns)
-        self.relayed += 1
 
 
 def declare_subscriptions(
@@ -142,7 +154,7 @@ def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) 
         model, _ = described_model(call(session, namespace, sim.ROBOT, sim.RobotRequest()))
         service = Service(session, namespace, "ros2")  # one bridge per namespace
         node = Node(args.domain_id, str(session.info.zid()), args.node_name)
-        relay = StateRelay(session, node, model)
+        relay = StateRelay(session, node, model, tf_rate_hz=args.tf_rate_hz)
         forwarder = CommandForwarder(
             session, namespace, model, timeout_s=args.command_timeout_s, rows=args.twist_rows
         )
@@ -219,6 +231,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "for an arm of 6 joints or more, else the linear ones; default)",
     )
     parser.add_argument(
+        "--tf-rate-hz",
+        type=float,
+        default=TF_RATE_HZ,
+        help="/tf at most this often, in simulation time (default: %(default)s, as "
+        "robot_state_publisher's publish_frequency; 0: with every joint state)",
+    )
+    parser.add_argument(
         "--wait-s",
         type=float,
         default=30.0,
@@ -233,6 +252,8 @@ def main(args: argparse.Namespace) -> int:
     setup_logging("ros2")
     if not 0 <= args.domain_id <= 232:
         raise ValueError("--domain-id must be 0 to 232 (ROS 2's range)")
+    if not 0 <= args.tf_rate_hz < math.inf:
+        raise ValueError("--tf-rate-hz must be a number >= 0")
     if not args.command_timeout_s > 0:
         raise ValueError("--command-timeout-s must be > 0")
     lower_priority(args.nice)
