@@ -20,6 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from velkin.robot.kinematics import default_kinematics
@@ -74,6 +75,28 @@ def phase_report(
         "max_speed_ratio": float(np.max(np.abs(qdot) / np.array(K.model.velocity_limits))),
         "joint3_max_drop_mm": float(1e3 * (start_q3 - q[:, 2].min())),
         "seq_gaps": int(np.sum(np.diff(seqs) != 1)),
+        "around_the_fastest": around(states, efforts, speed),
+    }
+
+
+def around(
+    states: list[sim.JointState],
+    efforts: list[sim.EffortCommand | sim.DriveCommand],
+    speed: np.ndarray,
+) -> dict[str, Any]:
+    """The evidence, should a phase's speed come out wrong: the states about the fastest one
+    (seq, held, tool speed m/s, joint velocities) and the commands the simulator took before it."""
+    i = int(np.argmax(speed))
+    seq = states[i].seq
+    return {
+        "states": [
+            (s.seq, s.held, round(float(speed[j]), 4), [round(v, 4) for v in s.velocity])
+            for j, s in enumerate(states[max(i - 6, 0) : i + 4], start=max(i - 6, 0))
+        ],
+        "commands_before": [
+            {k: v for k, v in msgspec.structs.asdict(e).items() if k != "stamp_ns"}
+            for e in [e for e in efforts if e.seq <= seq][-3:]
+        ],
     }
 
 

@@ -172,11 +172,10 @@ def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) 
         service.ready()  # `velkin ps` lists it; a stack waits for it
         try:
             serve(args, node, relay, forwarder, stop)
-        finally:  # before the session closes, so that no callback meets a closed one
+        finally:  # the session's close undeclares them all: a callback may still be running
             relay.closing = True
-            for entity in reversed(declared):
-                entity.undeclare()
             commands.join()
+            del declared
     return 0
 
 
