@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin  # type: ignore[import-untyped]
@@ -50,6 +51,18 @@ def joint_values(model: RobotModel, q: Array) -> dict[str, float]:
     return {**model.locked_positions, **dict(zip(model.joint_names, q.tolist(), strict=True))}
 
 
+def pinocchio_configuration(body: Any, values: dict[str, float]) -> Array:
+    """Pinocchio's configuration vector of a model's joints at `values` (by name)."""
+    x: Array = pin.neutral(body)
+    for index in range(1, body.njoints):
+        joint, value = body.joints[index], values[body.names[index]]
+        if joint.nq == 2:  # continuous: (cos, sin)
+            x[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
+        else:
+            x[joint.idx_q] = value
+    return x
+
+
 def pinocchio_reference(model: RobotModel, q: Array) -> Reference:
     """Base-frame tool poses and base-frame Jacobians at the tool origin, from Pinocchio."""
     body = pin.buildModelFromXML(model.urdf_text)
@@ -59,14 +72,7 @@ def pinocchio_reference(model: RobotModel, q: Array) -> Reference:
     columns = [body.joints[body.getJointId(name)].idx_v for name in model.joint_names]
     poses, jacobians = [], []
     for row in q:
-        values = joint_values(model, row)
-        x = pin.neutral(body)
-        for index in range(1, body.njoints):
-            joint, value = body.joints[index], values[body.names[index]]
-            if joint.nq == 2:  # continuous: (cos, sin)
-                x[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
-            else:
-                x[joint.idx_q] = value
+        x = pinocchio_configuration(body, joint_values(model, row))
         pin.computeJointJacobians(body, data, x)
         pin.framesForwardKinematics(body, data, x)
         world_from_base = data.oMf[base].homogeneous

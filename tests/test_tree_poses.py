@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin  # type: ignore[import-untyped]
 import pytest
 from foxglove_checks import matrix
-from test_any_arm_kinematics import configurations, joint_values
+from test_any_arm_kinematics import configurations, joint_values, pinocchio_configuration
 
 from velkin.robot.catalog import load_model, robot_names
 from velkin.robot.tree_poses import TreePoses
@@ -25,14 +25,7 @@ def test_every_link_is_where_pinocchio_puts_it(robot: str) -> None:
     data = body.createData()
     largest = 0.0
     for row in range(len(q)):
-        values = joint_values(model, q[row])
-        x = pin.neutral(body)
-        for index in range(1, body.njoints):
-            joint, value = body.joints[index], values[body.names[index]]
-            if joint.nq == 2:  # continuous: (cos, sin)
-                x[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
-            else:
-                x[joint.idx_q] = value
+        x = pinocchio_configuration(body, joint_values(model, q[row]))
         pin.framesForwardKinematics(body, data, x)
         world = {tree.joints[0].parent: np.eye(4)}
         for joint, (translations, rotations) in zip(tree.joints, poses, strict=True):

@@ -31,44 +31,47 @@ def _hex(rgb: tuple[int, int, int]) -> str:
 JOINTS_PLOTTED = 7  # joint entries drawn; a shorter arm leaves the others empty
 
 
-def _tool_velocity(ns: str) -> layouts.PlotPanel:
+def _paired(
+    title: str, unit: str, labels: list[str], actual: str, reference: str, *, called: str
+) -> layouts.PlotPanel:
+    """A plot of actual against reference per label: `actual` and `reference` are message
+    paths with `{i}` for the entry; the reference (`called` so) lighter and dashed, as in
+    velkin's PNGs."""
     series = []
-    for i, axis in enumerate(AXES):
+    for i, label in enumerate(labels):
         series += [
+            layouts.PlotSeries(value=actual.format(i=i), label=label, color=_hex(actual_rgb(i))),
             layouts.PlotSeries(
-                value=f"/{ns}/controller/tool.twist[{i}]",
-                label=f"v{axis}",
-                color=_hex(actual_rgb(i)),
-            ),
-            layouts.PlotSeries(
-                value=f"/{ns}/controller/tool.commanded_twist[{i}]",
-                label=f"v{axis} commanded",
+                value=reference.format(i=i),
+                label=f"{label} {called}",
                 color=_hex(reference_rgb(i)),
                 line_style="dashed",
             ),
         ]
-    config = layouts.PlotConfig(paths=series, y_axis_label="m/s", show_legend=True)
-    return layouts.PlotPanel(title="tool velocity (m/s)", config=config)
+    config = layouts.PlotConfig(paths=series, y_axis_label=unit, show_legend=True)
+    return layouts.PlotPanel(title=f"{title} ({unit})", config=config)
+
+
+def _tool_velocity(ns: str) -> layouts.PlotPanel:
+    return _paired(
+        "tool velocity",
+        "m/s",
+        [f"v{axis}" for axis in AXES],
+        f"/{ns}/controller/tool.twist[{{i}}]",
+        f"/{ns}/controller/tool.commanded_twist[{{i}}]",
+        called="commanded",
+    )
 
 
 def _joint_velocities(ns: str) -> layouts.PlotPanel:
-    series = []
-    for i in range(JOINTS_PLOTTED):
-        series += [
-            layouts.PlotSeries(
-                value=f"/{ns}/sim/joint_states.velocity[{i}]",
-                label=f"joint {i + 1}",
-                color=_hex(actual_rgb(i)),
-            ),
-            layouts.PlotSeries(
-                value=f"/{ns}/controller/reference.joint_velocity[{i}]",
-                label=f"joint {i + 1} reference",
-                color=_hex(reference_rgb(i)),
-                line_style="dashed",
-            ),
-        ]
-    config = layouts.PlotConfig(paths=series, y_axis_label="rad/s or m/s", show_legend=True)
-    return layouts.PlotPanel(title="joint velocities (rad/s or m/s)", config=config)
+    return _paired(
+        "joint velocities",
+        "rad/s or m/s",
+        [f"joint {i + 1}" for i in range(JOINTS_PLOTTED)],
+        f"/{ns}/sim/joint_states.velocity[{{i}}]",
+        f"/{ns}/controller/reference.joint_velocity[{{i}}]",
+        called="reference",
+    )
 
 
 def _arm() -> layouts.ThreeDeePanel:
