@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from foxglove_checks import largest_tool_error
 from stacks import start_configured_stack
 from zenoh_ros2_sdk import (
     ROS2Publisher,
@@ -36,8 +37,10 @@ from zenoh_ros2_sdk.utils import get_type_hash, load_dependencies_recursive, ros
 from velkin.robot.catalog import load_model
 from velkin.robot.model import tree_joints
 from velkin.ros2 import messages
+from velkin.ros2.commands import CommandForwarder
 from velkin.ros2.graph import Node, topic_key
-from velkin.schemas import sim
+from velkin.ros2.relay import TfPacer
+from velkin.schemas import controller, sim
 from velkin.schemas.base import decode
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.stack.launch import free_loopback_port, velkin_command
@@ -220,6 +223,26 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
     assert list(ros.velocity) == latest.velocity
     transforms = frames.messages[-1].transforms
     assert {t.child_frame_id for t in transforms} == {j.child for j in tree_joints(model.urdf_text)}
+    stamp = transforms[0].header.stamp
+    state = by_stamp[stamp.sec * 10**9 + stamp.nanosec]
+    as_foxglove = [
+        {
+            "parent_frame_id": t.header.frame_id,
+            "child_frame_id": t.child_frame_id,
+            "translation": {k: getattr(t.transform.translation, k) for k in "xyz"},
+            "rotation": {k: getattr(t.transform.rotation, k) for k in "xyzw"},
+        }
+        for t in transforms
+    ]
+    error = largest_tool_error(model, np.array([state.position]), [{"transforms": as_foxglove}])
+    assert error <= 1e-9, "the TFMessage puts the tool where velkin's kinematics does"
+    with frames.lock:
+        stamps_s = sorted(
+            m.transforms[0].header.stamp.sec + 1e-9 * m.transforms[0].header.stamp.nanosec
+            for m in frames.messages
+        )
+    interval_s = float(np.median(np.diff(stamps_s)))
+    assert interval_s == pytest.approx(0.02, rel=0.1), "50 Hz (the stack runs at real time)"
 
 
 def tool_twists(session: zenoh.Session, namespace: str, seconds: float) -> list[list[float]]:
@@ -278,6 +301,9 @@ def test_servo_commands_move_the_arm_and_stop_it_when_they_stop(
     twists = ROS2Publisher("/servo_node/delta_twist_cmds", messages.TWIST_STAMPED, router_port=port)
     jogs = ROS2Publisher("/servo_node/delta_joint_cmds", messages.JOINT_JOG, router_port=port)
     with open_session(bridged.options) as session:
+        with Streaming(twists, 50.0, header=header(stamp=stamp, frame_id="nowhere"), twist=twist):
+            time.sleep(0.3)
+            refused = tool_twists(session, ns, 0.3)  # a frame velkin does not know: refused
         with Streaming(twists, 50.0, header=header(stamp=stamp, frame_id=""), twist=twist):
             time.sleep(1.5)
             moving = tool_twists(session, ns, 0.5)
@@ -297,6 +323,7 @@ def test_servo_commands_move_the_arm_and_stop_it_when_they_stop(
     print(f"\nTwistStamped vy = 0.05: tool vy {vy.mean():.5f} m/s (min {vy.min():.5f}) over "
           f"{len(vy)} periods; after: {np.abs(stopped).max():.2e}; jog 0.2 rad/s: joint1 "
           f"{jogged.velocity[0]:.4f}, after {after.velocity[0]:.1e}")  # fmt: skip
+    assert np.abs(refused).max() < 1e-3, "a twist in an unknown frame moves nothing"
     assert len(moving) > 100
     assert np.abs(vy - 0.05).max() < 0.0025, "within 5 % of the TwistStamped, every period"
     assert np.abs(np.array(moving)[:, [0, 2]]).max() < 0.0025
@@ -304,3 +331,54 @@ def test_servo_commands_move_the_arm_and_stop_it_when_they_stop(
     assert jogged.velocity[0] == pytest.approx(0.2, abs=0.01)
     assert max(abs(v) for v in jogged.velocity[1:]) < 0.01, "the joints left out held"
     assert max(abs(v) for v in after.velocity) < 1e-3
+
+
+def twist_cdr(frame_id: str, *values: float) -> bytes:
+    store = messages.typestore()
+    types = store.types
+    vector = types["geometry_msgs/msg/Vector3"]
+    twist = types["geometry_msgs/msg/Twist"](
+        linear=vector(*values[:3]), angular=vector(*values[3:])
+    )
+    message = types[messages.TWIST_STAMPED](header=messages._header(0, frame_id), twist=twist)
+    return bytes(store.serialize_cdr(message, messages.TWIST_STAMPED))
+
+
+def test_servo_commands_become_velkin_commands_or_are_refused_and_counted() -> None:
+    model = load_model("rrbot")
+    forwarder = CommandForwarder(None, "ns", model, timeout_s=0.1)  # type: ignore[arg-type]
+    forwarder.take_twist(twist_cdr("", 0.0, 0.05, 0.0, 0.0, 0.0, 0.3))
+    pending = forwarder.take()
+    assert pending is not None
+    endpoint, command, _ = pending
+    assert endpoint is controller.END_EFFECTOR_VELOCITY
+    assert isinstance(command, controller.EndEffectorVelocityCommand)
+    assert (command.vx, command.vy, command.vz, command.wz) == (0.0, 0.05, 0.0, None), (
+        "a 3-joint arm: the linear rows, its orientation left free"
+    )
+    assert (command.frame, command.timeout_s) == ("world", 0.1)
+    forwarder.take_twist(twist_cdr(model.tool_link, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert forwarder.take()[1].frame == "tool"  # type: ignore[index, attr-defined]
+    for bad in (
+        twist_cdr("elsewhere", 0.0, 0.05, 0.0, 0.0, 0.0, 0.0),
+        twist_cdr("", float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0),
+        b"\x00\x01\x00\x00garbage",
+    ):
+        forwarder.take_twist(bad)
+        assert forwarder.take() is None
+    assert forwarder.refused.count == 3
+    six = CommandForwarder(None, "ns", load_model("panda"), timeout_s=0.1)  # type: ignore[arg-type]
+    six.take_twist(twist_cdr("", 0.0, 0.05, 0.0, 0.0, 0.0, 0.3))
+    assert six.take()[1].wz == 0.3, "a 7-joint arm: all six rows"  # type: ignore[index, attr-defined]
+
+
+def test_tf_is_paced_in_simulation_time_and_at_once_after_a_reset() -> None:
+    pacer = TfPacer(0.02)
+    period_s = 0.001
+    due = [pacer.due(0, step * period_s, step * period_s) for step in range(1000)]
+    assert sum(due) == 50, "50 Hz of 1 kHz states, none lost to rounding"
+    assert pacer.due(1, 0.999, 1.0), "a reset: a new epoch at the same time"
+    assert pacer.due(1, 0.5, 1.001), "time back"
+    fast = TfPacer(0.02)
+    due = [fast.due(0, step * period_s, step * period_s / 20) for step in range(1000)]
+    assert sum(due) <= 11, "at most twice the rate in wall time: a lockstep run at 20x"

@@ -11,11 +11,15 @@ import numpy as np
 import pytest
 import zenoh
 
+from velkin.controller.profiles import computed_torque_profile, sized_for
+from velkin.controller.tool_stream import ToolStream
+from velkin.robot.catalog import load_model
 from velkin.robot.inverse_position import quaternion_matrix
 from velkin.schemas import controller as control
 from velkin.schemas.base import decode
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.stack.collect import Collector
+from velkin.stack.local_loop import control_loop
 from velkin.stack.sim_clock import SimClock
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
@@ -67,3 +71,25 @@ def test_the_tool_stream_is_the_arms_tool_at_each_update(
         assert tool.commanded_axes == ["vx", "vy", "vz"]
     assert max(offsets) - min(offsets) < 1e-9  # its heading turns with q1 + q2, and only so
     assert np.mean([t.twist[1] for t in moving[-50:]]) == pytest.approx(0.05, abs=1e-4)
+
+
+def test_a_tool_frame_command_is_streamed_in_the_base_frame_as_the_twist_is() -> None:
+    """The panda under computed torque (the PID profiles take world-frame rows only), in
+    this process: the commanded twist turned into the base frame, and the arm following it."""
+    model = load_model("panda")
+    with control_loop(sized_for(computed_torque_profile(), model), model=model) as loop:
+        loop.run(0.1)
+        loop.core.set_command(
+            "end_effector_velocity", (0.05, 0.0, 0.0), None, axes=("vx", "vy", "vz"), frame="tool"
+        )
+        stream = ToolStream(loop.core)
+        tools = []
+        for _ in range(300):
+            loop.run(0.001)
+            tools.append(stream.at(loop.states[-1], loop.references[-1]))
+    for tool in tools:
+        rotation = quaternion_matrix(np.array(tool.orientation))
+        assert tool.commanded_twist is not None
+        assert tool.commanded_twist[:3] == pytest.approx(rotation @ [0.05, 0.0, 0.0], abs=1e-12)
+    error = [np.subtract(t.twist[:3], t.commanded_twist[:3]) for t in tools[-50:]]  # type: ignore[index]
+    assert np.abs(error).max() < 1e-3, "the arm follows the arrow it is drawn as"

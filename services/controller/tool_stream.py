@@ -31,7 +31,10 @@ class ToolStream:
         commanded = axes = None
         if command.mode == "end_effector_velocity":
             rows = dict(zip(command.axes, command.values, strict=True))
-            commanded = [float(rows.get(axis, 0.0)) for axis in TWIST_AXES]
+            values = np.array([float(rows.get(axis, 0.0)) for axis in TWIST_AXES])
+            if command.frame == "tool":  # into the base frame's axes, as the measured twist
+                values = np.concatenate((pose[:3, :3] @ values[:3], pose[:3, :3] @ values[3:]))
+            commanded = values.tolist()
             axes = list(command.axes)
         return ToolState(
             seq=state.seq,

@@ -26,106 +26,42 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
 import threading
 import time
 from typing import Any
 
-import numpy as np
 import zenoh
 
 from velkin.process import (
-    RateLimitedLog,
+    StartupError,
     add_nice_argument,
     lower_priority,
     setup_logging,
     stop_event_on_signals,
 )
-from velkin.robot.model import RobotModel
 from velkin.robot.selection import described_model
-from velkin.robot.tree_poses import TreePoses
 from velkin.ros2 import messages
 from velkin.ros2.commands import CommandForwarder, TwistRows
-from velkin.ros2.graph import Node, attachment, new_gid, subscription_key, topic_key
+from velkin.ros2.graph import (
+    Node,
+    check_domain_id,
+    default_domain_id,
+    subscription_key,
+)
+from velkin.ros2.relay import JOINT_STATES_TOPIC, TF_TOPIC, StateRelay
 from velkin.schemas import sim
-from velkin.schemas.base import decode
 from velkin.transport.rpc import Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("velkin.ros2")
 
-JOINT_STATES_TOPIC = "/joint_states"
-TF_TOPIC = "/tf"
 TWIST_TOPIC = "/servo_node/delta_twist_cmds"
 JOG_TOPIC = "/servo_node/delta_joint_cmds"
 SERVO_TIMEOUT_S = 0.1  # MoveIt Servo's incoming_command_timeout default
 #: /tf's rate: a TFMessage costs 10 to 30 times a joint state (benchmarks/transforms.py), and
 #: ROS 2's robot_state_publisher sends the moving joints' at 20 Hz by default
 TF_RATE_HZ = 50.0
-
-
-class RosPublisher:
-    """One ROS 2 topic published on Zenoh, with its attachment and its graph token."""
-
-    def __init__(
-        self, session: zenoh.Session, node: Node, entity_id: int, topic: str, ros_type: str
-    ) -> None:
-        type_hash = messages.type_hash(ros_type)
-        self.publisher = session.declare_publisher(
-            topic_key(node.domain_id, topic, ros_type, type_hash),
-            congestion_control=zenoh.CongestionControl.DROP,
-        )
-        self.token = session.liveliness().declare_token(
-            node.endpoint_token(
-                entity_id, "MP", topic=topic, ros_type=ros_type, type_hash=type_hash
-            )
-        )
-        self.gid, self.sequence = new_gid(), 0
-
-    def put(self, data: bytes, stamp_ns: int) -> None:
-        self.sequence += 1
-        self.publisher.put(data, attachment=attachment(self.sequence, stamp_ns, self.gid))
-
-
-class StateRelay:
-    """velkin's joint states out as /joint_states and /tf (on Zenoh's callback thread)."""
-
-    def __init__(
-        self, session: zenoh.Session, node: Node, model: RobotModel, *, tf_rate_hz: float
-    ) -> None:
-        self.model, self.tree = model, TreePoses(model)
-        self.tf_interval_s = 1.0 / tf_rate_hz if tf_rate_hz > 0 else 0.0
-        self._tf_due_s = -math.inf  # simulation time of the next /tf
-        self.joint_states = RosPublisher(session, node, 1, JOINT_STATES_TOPIC, messages.JOINT_STATE)
-        self.tf = RosPublisher(session, node, 2, TF_TOPIC, messages.TF_MESSAGE)
-        self.relayed = 0
-        self.closing = False  # set before its publishers go
-        self.bad = RateLimitedLog(log, "joint states not relayed")
-
-    def on_sample(self, sample: zenoh.Sample) -> None:
-        try:
-            state = decode(sample.payload.to_bytes(), sim.JointState)
-        except ValueError as error:  # msgspec's DecodeError and ValidationError
-            self.bad(f"undecodable: {error}")
-            return
-        try:
-            self._relay(state)
-        except zenoh.ZError:
-            if not self.closing:  # a callback still running while the bridge shuts down
-                raise
-
-    def _relay(self, state: sim.JointState) -> None:
-        self.joint_states.put(messages.joint_state(state), state.stamp_ns)
-        if state.name != self.model.joint_names:
-            self.bad(f"joints {state.name}, not the robot's {self.model.joint_names}: no /tf")
-            return
-        self.relayed += 1
-        if self._tf_due_s - self.tf_interval_s <= state.sim_time_s < self._tf_due_s:
-            return  # not due yet (a reset, back in time, is)
-        self._tf_due_s = state.sim_time_s + self.tf_interval_s
-        poses = self.tree.poses(np.asarray([state.position], dtype=np.float64))
-        self.tf.put(messages.tf_message(self.tree.joints, poses, 0, state.stamp_ns), state.stamp_ns)
 
 
 def declare_subscriptions(
@@ -147,6 +83,16 @@ def declare_subscriptions(
     return declared
 
 
+def refuse_a_second_node(session: zenoh.Session, node: Node) -> None:
+    """Two nodes of one name in a domain would both take Servo's commands: refuse to start."""
+    replies = session.liveliness().get(node.same_name_pattern(), timeout=1.0)
+    if others := [str(r.ok.key_expr) for r in replies if r.ok is not None]:
+        raise StartupError(
+            f"a ROS 2 node {node.name!r} already runs in domain {node.domain_id} ({others[0]}): "
+            "give this one another --node-name or --domain-id"
+        )
+
+
 def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) -> int:
     namespace = options.namespace
     with open_session(options) as session:
@@ -154,11 +100,12 @@ def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) 
         model, _ = described_model(call(session, namespace, sim.ROBOT, sim.RobotRequest()))
         service = Service(session, namespace, "ros2")  # one bridge per namespace
         node = Node(args.domain_id, str(session.info.zid()), args.node_name)
+        refuse_a_second_node(session, node)
         relay = StateRelay(session, node, model, tf_rate_hz=args.tf_rate_hz)
         forwarder = CommandForwarder(
             session, namespace, model, timeout_s=args.command_timeout_s, rows=args.twist_rows
         )
-        declared: list[Any] = [
+        for entity in [  # kept by the service until the session's close undeclares them
             session.liveliness().declare_token(node.token()),
             relay.joint_states.publisher,
             relay.joint_states.token,
@@ -166,16 +113,17 @@ def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) 
             relay.tf.token,
             session.declare_subscriber(sim.JOINT_STATES.key_in(namespace), relay.on_sample),
             *declare_subscriptions(session, node, forwarder),
-        ]
+        ]:
+            service.keep(entity)
         commands = threading.Thread(target=forwarder.run, args=(stop,), name="ros2-commands")
         commands.start()
         service.ready()  # `velkin ps` lists it; a stack waits for it
         try:
             serve(args, node, relay, forwarder, stop)
-        finally:  # the session's close undeclares them all: a callback may still be running
+        finally:
             relay.closing = True
+            stop.set()
             commands.join()
-            del declared
     return 0
 
 
@@ -209,7 +157,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--domain-id",
         type=int,
-        default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+        default=default_domain_id(),
         help="the ROS domain id (default: ROS_DOMAIN_ID, else 0)",
     )
     parser.add_argument(
@@ -249,8 +197,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("ros2")
-    if not 0 <= args.domain_id <= 232:
-        raise ValueError("--domain-id must be 0 to 232 (ROS 2's range)")
+    check_domain_id(args.domain_id)
     if not 0 <= args.tf_rate_hz < math.inf:
         raise ValueError("--tf-rate-hz must be a number >= 0")
     if not args.command_timeout_s > 0:

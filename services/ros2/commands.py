@@ -7,6 +7,7 @@ from __future__ import annotations
 import enum
 import logging
 import threading
+import time
 from typing import Any
 
 import zenoh
@@ -17,11 +18,13 @@ from velkin.ros2 import messages
 from velkin.schemas import controller
 from velkin.schemas.base import Endpoint, Message
 from velkin.schemas.controller import TWIST_AXES
-from velkin.transport.rpc import NoReply, RemoteError, call
+from velkin.transport.rpc import call
 
 log = logging.getLogger("velkin.ros2")
 
-Pending = tuple[Endpoint[Any, controller.CommandReply], Message]  # a command and where to
+#: A command, where it goes, and when it came (time.monotonic(), s)
+Pending = tuple[Endpoint[Any, controller.CommandReply], Message, float]
+CALL_TIMEOUT_S = 1.0  # for the controller's reply to one command
 
 
 class TwistRows(enum.Enum):
@@ -56,16 +59,25 @@ class CommandForwarder:
         self._lock = threading.Lock()
         self._wake = threading.Event()
 
-    def _leave(self, pending: Pending) -> None:
+    def _leave(self, endpoint: Endpoint[Any, controller.CommandReply], command: Message) -> None:
+        pending = (endpoint, command, time.monotonic())
         with self._lock:
             self._pending = pending
             self.received += 1
         self._wake.set()
 
     def on_twist(self, sample: zenoh.Sample) -> None:
-        """A geometry_msgs/msg/TwistStamped, on Zenoh's thread."""
+        """A geometry_msgs/msg/TwistStamped sample, on Zenoh's thread."""
+        self.take_twist(sample.payload.to_bytes())
+
+    def on_jog(self, sample: zenoh.Sample) -> None:
+        """A control_msgs/msg/JointJog sample, on Zenoh's thread."""
+        self.take_jog(sample.payload.to_bytes())
+
+    def take_twist(self, data: bytes) -> None:
+        """A TwistStamped (CDR) into the mailbox, or counted as refused."""
         try:
-            twist = messages.twist(sample.payload.to_bytes())
+            twist = messages.twist(data)
             frame = self._frame(twist.frame_id)
             rows = dict(zip(TWIST_AXES, twist.twist, strict=True))
             command = controller.EndEffectorVelocityCommand(
@@ -76,17 +88,17 @@ class CommandForwarder:
         except (messages.CommandError, ValueError) as error:
             self.refused(f"{messages.TWIST_STAMPED}: {error}")
             return
-        self._leave((controller.END_EFFECTOR_VELOCITY, command))
+        self._leave(controller.END_EFFECTOR_VELOCITY, command)
 
-    def on_jog(self, sample: zenoh.Sample) -> None:
-        """A control_msgs/msg/JointJog, on Zenoh's thread."""
+    def take_jog(self, data: bytes) -> None:
+        """A JointJog (CDR) into the mailbox, or counted as refused."""
         try:
-            velocity = messages.jog(sample.payload.to_bytes(), self.model.joint_names)
+            velocity = messages.jog(data, self.model.joint_names)
             command = controller.JointVelocityCommand(velocity=velocity, timeout_s=self.timeout_s)
         except (messages.CommandError, ValueError) as error:
             self.refused(f"{messages.JOINT_JOG}: {error}")
             return
-        self._leave((controller.JOINT_VELOCITY, command))
+        self._leave(controller.JOINT_VELOCITY, command)
 
     def _frame(self, frame_id: str) -> controller.Frame:
         if frame_id in ("", self.model.base_link):
@@ -98,22 +110,30 @@ class CommandForwarder:
             f"{self.model.base_link!r} (or empty) or the tool link {self.model.tool_link!r}"
         )
 
+    def take(self) -> Pending | None:
+        """The latest command, if one waits (the mailbox is then empty)."""
+        with self._lock:
+            pending, self._pending = self._pending, None
+            self._wake.clear()
+        return pending
+
     def run(self, stop: threading.Event) -> None:
         """Until `stop`: send each latest command, and log what the controller refuses."""
         while not stop.is_set():
             if not self._wake.wait(0.1):
                 continue
-            with self._lock:
-                pending, self._pending = self._pending, None
-                self._wake.clear()
+            pending = self.take()
             if pending is None:
                 continue
-            endpoint, command = pending
+            endpoint, command, came_s = pending
+            if time.monotonic() - came_s > self.timeout_s:  # it waited behind a slow reply
+                self.refused(f"{endpoint.key}: older than its {self.timeout_s} s timeout")
+                continue
             try:
-                call(self.session, self.namespace, endpoint, command, timeout_s=1.0)
+                call(self.session, self.namespace, endpoint, command, timeout_s=CALL_TIMEOUT_S)
                 self.sent += 1
-            except (RemoteError, NoReply) as error:
-                self.refused(f"{endpoint.key}: {error}")
+            except Exception as error:  # any reply at all (or none): counted, and on to the next
+                self.refused(f"{endpoint.key}: {type(error).__name__}: {error}")
 
     def summary(self) -> str:
         return (

@@ -14,6 +14,7 @@ later releases keep), which zenoh-ros2-sdk also follows:
 
 from __future__ import annotations
 
+import os
 import secrets
 import struct
 from dataclasses import dataclass
@@ -25,6 +26,27 @@ GID_BYTES = 16
 #: default), each field left empty where it is the default.
 DEFAULT_QOS = "::,10:,:,:,,"
 EntityKind = Literal["NN", "MP", "MS"]
+
+
+MAX_DOMAIN_ID = 232  # ROS 2's range: 0 to 232
+
+
+def default_domain_id() -> int:
+    """ROS_DOMAIN_ID, as ROS 2 reads it: unset or empty is 0."""
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    try:
+        return int(text) if text else 0
+    except ValueError:
+        return -1  # refused by check_domain_id, with the text
+
+
+def check_domain_id(domain_id: int) -> None:
+    if not 0 <= domain_id <= MAX_DOMAIN_ID:
+        given = os.environ.get("ROS_DOMAIN_ID")
+        raise ValueError(
+            f"the ROS domain id must be 0 to {MAX_DOMAIN_ID}, not {domain_id}"
+            + (f" (ROS_DOMAIN_ID={given!r})" if domain_id == -1 and given is not None else "")
+        )
 
 
 def mangle(name: str) -> str:
@@ -67,6 +89,11 @@ class Node:
     def token(self) -> str:
         """The node's own liveliness token."""
         return self._prefix(self.node_id, "NN")
+
+    def same_name_pattern(self) -> str:
+        """The tokens of any node of this name and namespace in the domain."""
+        where = f"{mangle(self.namespace)}/{mangle(self.name)}"
+        return f"{ADMIN_SPACE}/{self.domain_id}/*/*/*/NN/*/{where}"
 
     def endpoint_token(
         self,

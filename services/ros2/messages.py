@@ -129,6 +129,8 @@ def jog(data: bytes, joint_names: Sequence[str]) -> list[float]:
         raise CommandError("a jog by displacements: velkin takes velocities only")
     if len(names) != len(velocities):
         raise CommandError(f"{len(names)} joint names but {len(velocities)} velocities")
+    if len(set(names)) < len(names):
+        raise CommandError(f"a joint named twice in {names}")
     if unknown := [n for n in names if n not in joint_names]:
         raise CommandError(f"no joints {unknown} on this arm; its joints are {list(joint_names)}")
     given = dict(zip(names, velocities, strict=True))

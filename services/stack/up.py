@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ from velkin.process import (
     stop_event_on_signals,
 )
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.ros2.graph import check_domain_id, default_domain_id
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.lifecycle import DOWN, DownReply, DownRequest
 from velkin.schemas.sim import CLOCKS, Clock
@@ -288,10 +288,15 @@ def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--ros2-domain-id",
         type=int,
-        default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+        default=default_domain_id(),
         metavar="ID",
         help="its ROS domain (default: ROS_DOMAIN_ID, else 0)",
     )
+
+
+def checked_domain_id(domain_id: int) -> int:
+    check_domain_id(domain_id)
+    return domain_id
 
 
 def main(args: argparse.Namespace) -> int:
@@ -310,7 +315,7 @@ def main(args: argparse.Namespace) -> int:
         record=args.record,
         rrd=args.rrd,
         foxglove_port=args.foxglove_port if args.foxglove else None,
-        ros2_domain_id=args.ros2_domain_id if args.ros2 else None,
+        ros2_domain_id=checked_domain_id(args.ros2_domain_id) if args.ros2 else None,
         user=args.user,
         password_file=args.password_file,
         credentials=args.credentials,
