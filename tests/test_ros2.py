@@ -358,7 +358,7 @@ def test_servo_commands_become_velkin_commands_or_are_refused_and_counted() -> N
     )
     assert (command.frame, command.timeout_s) == ("world", 0.1)
     forwarder.take_twist(twist_cdr(model.tool_link, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0))
-    assert forwarder.take()[1].frame == "tool"  # type: ignore[index, attr-defined]
+    assert forwarder.take()[1].frame == "tool"  # type: ignore[index, union-attr]
     for bad in (
         twist_cdr("elsewhere", 0.0, 0.05, 0.0, 0.0, 0.0, 0.0),
         twist_cdr("", float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -369,7 +369,7 @@ def test_servo_commands_become_velkin_commands_or_are_refused_and_counted() -> N
     assert forwarder.refused.count == 3
     six = CommandForwarder(None, "ns", load_model("panda"), timeout_s=0.1)  # type: ignore[arg-type]
     six.take_twist(twist_cdr("", 0.0, 0.05, 0.0, 0.0, 0.0, 0.3))
-    assert six.take()[1].wz == 0.3, "a 7-joint arm: all six rows"  # type: ignore[index, attr-defined]
+    assert six.take()[1].wz == 0.3, "a 7-joint arm: all six rows"  # type: ignore[index, union-attr]
 
 
 def test_tf_is_paced_in_simulation_time_and_at_once_after_a_reset() -> None:
