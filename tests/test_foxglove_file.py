@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 from velkin.recording.foxglove import COMMANDED_TWIST_TOPIC, ROBOT_DESCRIPTION_TOPIC, FoxgloveScene
 from velkin.recording.sink import McapSink
 from velkin.robot.catalog import load_model, robot_names
+from velkin.robot.chain_kinematics import joint_motion
 from velkin.robot.model import RobotModel, tree_joints
 from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas import sim
@@ -63,13 +64,10 @@ def test_held_joints_sit_where_velkin_holds_them() -> None:
     )
     for locked in model.locked:
         joint = next(j for j in tree_joints(model.urdf_text) if j.name == locked.name)
-        one = compose(first["transforms"], joint.parent, joint.child)
-        other = compose(second["transforms"], joint.parent, joint.child)
-        assert np.array_equal(one, other)
-        assert (
-            abs(float(np.linalg.norm(one[:3, 3] - joint.parent_from_joint[:3, 3])))
-            <= abs(locked.position) + TOLERANCE
-        )
+        held = joint.parent_from_joint @ joint_motion(joint, np.array([locked.position]))[0]
+        for message in (first, second):
+            placed = compose(message["transforms"], joint.parent, joint.child)
+            assert np.abs(placed - held).max() <= TOLERANCE, f"{joint.name} where it is held"
 
 
 def tool_state(commanded: list[float] | None) -> ToolState:
@@ -181,3 +179,32 @@ def test_the_shipped_layout_is_the_generated_one_and_names_what_the_recording_ho
             name, index = re.fullmatch(r"(\w+)\[(\d+)\]", field).groups()  # type: ignore[union-attr]
             per_joint = name in ("velocity", "joint_velocity")  # entries past the arm's: empty
             assert int(index) < len(first[topic][name]) or per_joint, f"{path} not in {topic}"
+
+
+def test_forged_stamps_and_lengths_neither_stop_the_recording_nor_reach_tf() -> None:
+    model = load_model("rrbot")
+    out = io.BytesIO()
+    sink = McapSink(out, "ns")
+    sink.submit_scene(FoxgloveScene(model, model.urdf_text))
+    names = json.dumps(model.joint_names).encode()
+    for seq, stamp, position in ((0, -5, "[0,0,0]"), (1, 2**64 + 3, "[0,0,0]"),
+                                 (2, 10, "[0,0]"), (3, 11, "[0.1,0.2,0.3]")):  # fmt: skip
+        payload = b'{"seq": %d, "stamp_ns": %d, "sim_time_s": 0, "name": %s, "position": %s}' % (
+            seq,
+            stamp,
+            names,
+            position.encode(),
+        )
+        sink.queue.put("ns/sim/joint_states", payload, 1000 + seq)
+    sink.start()
+    sink.close()
+    assert sink.error is None
+    found = [
+        (channel.topic, message.publish_time)
+        for _, channel, message in make_reader(io.BytesIO(out.getvalue())).iter_messages()
+    ]
+    states = [sent for topic, sent in found if topic == "/ns/sim/joint_states"]
+    assert states == [1000, 1001, 10, 11], "an impossible stamp becomes the receive time"
+    assert [sent for topic, sent in found if topic == "/tf"] == [11], "only the well-formed one"
+    assert sink.foxglove is not None
+    assert sink.foxglove.unfit == 3

@@ -17,7 +17,7 @@ that Foxglove's playback clock (log time) looks the transforms up where they wer
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import msgspec
 import numpy as np
@@ -43,11 +43,20 @@ ARROW_SHAFT_DIAMETER_M = 0.01
 ARROW_HEAD_M = 0.03
 ARROW_COLOUR = {"r": 1.0, "g": 0.55, "b": 0.1, "a": 1.0}
 STILL_SPEED_M_S = 1e-9  # slower than this, no arrow: it has no direction
+MAX_NS = 1 << 63  # a stamp beyond (or below 0) is no time: no /tf for it, an arrow at its bound
+
+
+class Positions(Protocol):
+    """What /tf needs of a joint state (velkin.schemas.sim.JointState has it)."""
+
+    stamp_ns: int
+    name: list[str]
+    position: list[float]
 
 
 def timestamp(stamp_ns: int) -> dict[str, int]:
     """foxglove `time`: seconds and nanoseconds since the Unix epoch."""
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nsec = divmod(min(max(int(stamp_ns), 0), MAX_NS - 1), 1_000_000_000)
     return {"sec": sec, "nsec": nsec}
 
 
@@ -74,6 +83,21 @@ class FoxgloveScene:
             ]
             messages.append(self._encoder.encode({"transforms": transforms}))
         return messages
+
+    def transforms_of(self, states: Sequence[Positions]) -> tuple[list[tuple[int, bytes]], int]:
+        """The /tf of each joint state that is of the robot's joints: (its index in `states`,
+        the message) pairs; and how many were not (another stack's, or forged)."""
+        names = self.model.joint_names
+        fit = [
+            i
+            for i, s in enumerate(states)
+            if s.name == names and len(s.position) == len(names) and 0 <= s.stamp_ns < MAX_NS
+        ]
+        if not fit:
+            return [], len(states)
+        q = np.array([states[i].position for i in fit], dtype=np.float64)
+        messages = self.frame_transforms(q, [states[i].stamp_ns for i in fit])
+        return list(zip(fit, messages, strict=True)), len(states) - len(fit)
 
     def commanded_twist(self, tool: ToolState) -> bytes:
         """A foxglove.SceneUpdate: the arrow of the commanded tool velocity, in the base frame."""

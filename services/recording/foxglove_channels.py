@@ -15,13 +15,13 @@ import time
 from collections.abc import Sequence
 
 import msgspec
-import numpy as np
 from mcap.writer import Writer
 
 from velkin.process import RateLimitedLog
 from velkin.recording.foxglove import (
     COMMANDED_TWIST_TOPIC,
     FRAME_TRANSFORMS,
+    MAX_NS,
     ROBOT_DESCRIPTION_TOPIC,
     SCENE_UPDATE,
     STRING,
@@ -104,17 +104,14 @@ class FoxgloveChannels:
         self._write_transforms(states)
 
     def _write_transforms(self, states: list[tuple[_Positions, int]]) -> None:
-        names = self.scene.model.joint_names
-        fit = [(s, r) for s, r in states if s.name == names and len(s.position) == len(names)]
-        if len(fit) < len(states):
-            self.unfit += len(states) - len(fit)
-            self._report_unfit(f"{self.unfit} so far; the robot's are {names}")
-        if not fit:
-            return
-        q = np.array([s.position for s, _ in fit], dtype=np.float64)
-        stamps = [s.stamp_ns for s, _ in fit]
-        messages = self.scene.frame_transforms(q, stamps)
-        for (state, received_ns), data in zip(fit, messages, strict=True):
+        written, unfit = self.scene.transforms_of([s for s, _ in states])
+        if unfit:
+            self.unfit += unfit
+            self._report_unfit(
+                f"{self.unfit} so far; the robot's are {self.scene.model.joint_names}"
+            )
+        for index, data in written:
+            state, received_ns = states[index]
             self._add(TF_TOPIC, data, received_ns, state.stamp_ns)
 
     def _add(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
@@ -123,7 +120,7 @@ class FoxgloveChannels:
             self._channels[topic],
             log_time=log_time_ns,
             data=data,
-            publish_time=publish_time_ns,
+            publish_time=publish_time_ns if 0 <= publish_time_ns < MAX_NS else log_time_ns,
             sequence=sequence & 0xFFFFFFFF,
         )
         self.counts[topic] = sequence + 1

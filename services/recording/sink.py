@@ -32,7 +32,7 @@ import msgspec
 import zenoh
 
 from velkin.process import RateLimitedLog
-from velkin.recording.foxglove import FoxgloveScene
+from velkin.recording.foxglove import MAX_NS, FoxgloveScene
 from velkin.recording.foxglove_channels import FoxgloveChannels
 from velkin.recording.mcap_io import (
     DROPPED_METADATA,
@@ -290,11 +290,12 @@ class McapSink:
             stamp = decode(payload, _Stamp)
         except msgspec.DecodeError:
             stamp = _Stamp()
+        sent = stamp.stamp_ns  # a sender's: MCAP takes 0 .. 2^64, a forged one is replaced
         self.writer.add_message(
             channel.id,
             log_time=received_ns,
             data=payload,
-            publish_time=stamp.stamp_ns if stamp.stamp_ns is not None else received_ns,
+            publish_time=sent if sent is not None and 0 <= sent < MAX_NS else received_ns,
             sequence=(stamp.seq or 0) & 0xFFFFFFFF,
         )
         if stamp.seq is not None and channel.checks_seq:

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import foxglove
 import msgspec
-import numpy as np
 import zenoh
 from foxglove import Channel, Schema
 from foxglove.websocket import Capability, WebSocketServer
@@ -98,7 +97,7 @@ class LiveChannels:
         self.joint_states_key = sim.JOINT_STATES.key_in(namespace)
         self.counts: dict[str, int] = {}
         self.pending: collections.deque[Pending] = collections.deque(maxlen=TF_BACKLOG)
-        self.tools: collections.deque[ToolState] = collections.deque(maxlen=TF_BACKLOG)
+        self.tools: collections.deque[tuple[ToolState, int]] = collections.deque(maxlen=TF_BACKLOG)
         self.tool_key = TOOL.key_in(namespace)
         self.undecodable = RateLimitedLog(log, "samples that do not decode: not shown")
         self.unshown = RateLimitedLog(log, f"more than {MAX_CHANNELS} keys: samples not shown")
@@ -141,7 +140,7 @@ class LiveChannels:
         if key == self.joint_states_key and isinstance(message, sim.JointState):
             self.pending.append((message, received_ns))
         elif key == self.tool_key and isinstance(message, ToolState):
-            self.tools.append(message)
+            self.tools.append((message, received_ns))
 
 
 class TfFeed:
@@ -155,6 +154,7 @@ class TfFeed:
         self.scene: FoxgloveScene | None = None
         self.sent = 0
         self.unfit = RateLimitedLog(log, "joint states of other joints than the robot's: no /tf")
+        self.failed = RateLimitedLog(log, "/tf not served")
         self._describe = threading.Event()  # a client subscribed to /robot_description
 
     def subscribed(self, topic: str) -> None:
@@ -173,13 +173,19 @@ class TfFeed:
                     sim.RobotRequest(),
                     timeout_s=timeout_s,
                 )
+                self.scene = scene_of_robot(robot)
             except (NoReply, RemoteError):
                 continue
-            self.scene = scene_of_robot(robot)
+            except (ValueError, msgspec.DecodeError) as error:  # a reply not of a robot
+                self.failed(f"the simulator's robot: {error}")
+                continue
             self._describe.set()
             log.info("serving /tf and /robot_description of %s", robot.name)
         while not stop.wait(TF_INTERVAL_S):
-            self.publish()
+            try:
+                self.publish()
+            except Exception as error:  # one bad batch must not end /tf for good: counted
+                self.failed(f"{type(error).__name__}: {error}")
 
     def publish(self) -> None:
         """The description if it is due, and the /tf of the joint states received since."""
@@ -189,24 +195,19 @@ class TfFeed:
             self._describe.clear()
             self.description.log(self.scene.robot_description(), log_time=time.time_ns())
         tools = self.channels.tools
-        for tool in [tools.popleft() for _ in range(len(tools))]:
+        for tool, received_ns in [tools.popleft() for _ in range(len(tools))]:
             if self.arrow.has_sinks():
-                self.arrow.log(self.scene.commanded_twist(tool), log_time=tool.stamp_ns)
+                self.arrow.log(self.scene.commanded_twist(tool), log_time=received_ns)
         pending = self.channels.pending
         states = [pending.popleft() for _ in range(len(pending))]
         if not states or not self.tf.has_sinks():
             return
-        names = self.scene.model.joint_names
-        fit = [(s, r) for s, r in states if s.name == names and len(s.position) == len(names)]
-        if len(fit) < len(states):
-            self.unfit(f"the robot's are {names}")
-        if not fit:
-            return
-        q = np.array([s.position for s, _ in fit], dtype=np.float64)
-        messages = self.scene.frame_transforms(q, [s.stamp_ns for s, _ in fit])
-        for (_, received_ns), data in zip(fit, messages, strict=True):
-            self.tf.log(data, log_time=received_ns)
-        self.sent += len(messages)
+        written, unfit = self.scene.transforms_of([s for s, _ in states])
+        if unfit:
+            self.unfit(f"{unfit}; the robot's are {self.scene.model.joint_names}")
+        for index, data in written:
+            self.tf.log(data, log_time=states[index][1])
+        self.sent += len(written)
 
 
 def start_server(
