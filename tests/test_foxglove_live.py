@@ -17,6 +17,7 @@ from foxglove_checks import validator
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient
 from websockets.sync.client import connect
 
+from velkin.schemas import controller as control
 from velkin.schemas import json_schema_text, sim
 from velkin.stack.launch import free_loopback_port, stop_process, velkin_command
 from velkin.stack.up import UpConfig
@@ -162,7 +163,34 @@ def test_a_service_call_moves_the_arm_and_a_bad_one_fails_with_velkins_text(
 
 
 @pytest.mark.slow
-def test_the_gains_are_parameters(client: FoxgloveClient) -> None:
+def test_a_tool_command_shows_as_its_arrow(client: FoxgloveClient) -> None:
+    client.wait_for(["/commanded_twist"], ["controller/end_effector_velocity"], timeout_s=10)
+    arrows = client.subscribe("/commanded_twist")
+    body = b'{"vx": 0.0, "vy": 0.02, "vz": 0.0, "timeout_s": 0.3}'
+    ok, reply = client.call("controller/end_effector_velocity", body)
+    assert ok, reply
+    client.pump(0.5)
+    updates = [json.loads(data) for _, data in client.received.data.get(arrows, [])]
+    drawn = [u["entities"][0]["arrows"] for u in updates if u["entities"][0]["arrows"]]
+    assert drawn, "an arrow while the command was in force"
+    scene = validator("foxglove.SceneUpdate")
+    for update in updates:
+        scene.validate(update)
+    (arrow,) = drawn[-1]
+    assert arrow["shaft_length"] + arrow["head_length"] == pytest.approx(0.02)
+    x, y, z, w = (arrow["pose"]["orientation"][k] for k in "xyzw")
+    heading = [1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)]
+    assert heading == pytest.approx([0.0, 1.0, 0.0], abs=1e-9), "along +y, as commanded"
+
+
+@pytest.mark.slow
+def test_the_gains_are_parameters(
+    client: FoxgloveClient, stack_session: zenoh.Session, lockstep_stack: UpConfig
+) -> None:
+    def kp_in_force() -> list[float]:
+        gains = call(stack_session, lockstep_stack.namespace, control.GAINS, control.GainsRequest())
+        return list(gains.kp)
+
     client.pump(0.2)
     got = client.request({"op": "getParameters", "parameterNames": []}, "parameterValues")
     values = {p["name"]: p["value"] for p in got["parameters"]}
@@ -170,9 +198,11 @@ def test_the_gains_are_parameters(client: FoxgloveClient) -> None:
     assert len(kp) == 3
     assert values["controller/gains/profile"] == "velkin"
 
-    same = {"name": "controller/gains/kp", "value": kp, "type": "float64_array"}
-    set_ = client.request({"op": "setParameters", "parameters": [same]}, "parameterValues")
-    assert {p["name"]: p["value"] for p in set_["parameters"]}["controller/gains/kp"] == kp
+    higher = [1.1 * k for k in kp]
+    raised = {"name": "controller/gains/kp", "value": higher, "type": "float64_array"}
+    set_ = client.request({"op": "setParameters", "parameters": [raised]}, "parameterValues")
+    assert {p["name"]: p["value"] for p in set_["parameters"]}["controller/gains/kp"] == higher
+    assert kp_in_force() == pytest.approx(higher), "the controller took them"
 
     bad = {"name": "controller/gains/kp", "value": [-1.0, 0.0, 0.0], "type": "float64_array"}
     client.request({"op": "setParameters", "parameters": [bad]}, "parameterValues")
@@ -181,6 +211,10 @@ def test_the_gains_are_parameters(client: FoxgloveClient) -> None:
         client.pump(0.05)
     assert status is not None
     assert "gains not set" in status["message"]
+    assert kp_in_force() == pytest.approx(higher), "a refused set changes nothing"
+    same = {"name": "controller/gains/kp", "value": kp, "type": "float64_array"}
+    client.request({"op": "setParameters", "parameters": [same]}, "parameterValues")
+    assert kp_in_force() == pytest.approx(kp)
 
 
 def test_up_starts_foxglove_as_an_observer_only_when_asked() -> None:
