@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from velkin.recording.foxglove import COMMANDED_TWIST_TOPIC, ROBOT_DESCRIPTION_TOPIC, TF_TOPIC
 from velkin.robot.chain_kinematics import ChainKinematics
+from velkin.robot.inverse_position import quaternion_matrix
 from velkin.robot.model import RobotModel
 from velkin.schemas import foxglove as foxglove_schemas
 
@@ -31,16 +32,8 @@ def validator(name: str) -> jsonschema.protocols.Validator:
 
 def matrix(transform: dict[str, Any]) -> Array:
     """A foxglove FrameTransform as the 4x4 parent_from_child."""
-    x, y, z, w = (transform["rotation"][k] for k in "xyzw")
-    rotation = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
     result = np.eye(4)
-    result[:3, :3] = rotation
+    result[:3, :3] = quaternion_matrix(np.array([transform["rotation"][k] for k in "xyzw"]))
     result[:3, 3] = [transform["translation"][k] for k in "xyz"]
     return result
 

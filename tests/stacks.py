@@ -23,6 +23,20 @@ def run_velkin(*words: str, timeout_s: float = 90.0) -> subprocess.CompletedProc
     )
 
 
+def stack_flags(config: UpConfig) -> tuple[str, ...]:
+    """The flags that put a velkin command on this stack."""
+    return ("--namespace", config.namespace, "--connect", config.options.connect[0])
+
+
+def run_scenario_json(config: UpConfig, *words: str, timeout_s: float = 300.0) -> dict[str, Any]:
+    """`velkin scenario WORDS... --json` on the stack, to its end: its figures, the JSON object
+    after the progress lines."""
+    result = run_velkin("scenario", *words, "--json", *stack_flags(config), timeout_s=timeout_s)
+    assert result.returncode == 0, result.stderr[-3000:]
+    figures: dict[str, Any] = json.loads(result.stdout[result.stdout.index("{") :])
+    return figures
+
+
 def start_up_stack(
     tmp_path: Path, *, clock: Clock = "lockstep", profile: str = "velkin"
 ) -> tuple[Stack, UpConfig]:

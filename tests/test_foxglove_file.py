@@ -10,29 +10,25 @@ import re
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 import pytest
 from foxglove_checks import check_recording, compose, largest_tool_error, validator
 from mcap.reader import make_reader
+from test_any_arm_kinematics import configurations
 
 from velkin.recording.foxglove import COMMANDED_TWIST_TOPIC, ROBOT_DESCRIPTION_TOPIC, FoxgloveScene
 from velkin.recording.sink import McapSink
 from velkin.robot.catalog import load_model, robot_names
 from velkin.robot.chain_kinematics import joint_motion
-from velkin.robot.model import RobotModel, tree_joints
+from velkin.robot.inverse_position import quaternion_matrix
+from velkin.robot.model import tree_joints
 from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas import sim
 from velkin.schemas.tool import ToolState
 from velkin.viewing.foxglove_layout import layout
 
 TOLERANCE = 1e-9
-
-
-def configurations(model: RobotModel, count: int, seed: int = 7) -> np.ndarray:
-    """`count` configurations inside the joint limits (±pi where a joint has none)."""
-    low = np.array([-np.pi if v is None else v for v in (j.lower for j in model.joints)])
-    high = np.array([np.pi if v is None else v for v in (j.upper for j in model.joints)])
-    return np.random.default_rng(seed).uniform(low, high, size=(count, len(low)))
 
 
 @pytest.mark.parametrize("robot", robot_names())
@@ -92,8 +88,8 @@ def test_the_commanded_twist_is_an_arrow_along_it_at_the_tool() -> None:
     assert entity["frame_id"] == model.base_link
     (arrow,) = entity["arrows"]
     assert arrow["pose"]["position"] == {"x": 0.1, "y": 0.2, "z": 0.3}
-    pose = {"translation": {"x": 0, "y": 0, "z": 0}, "rotation": arrow["pose"]["orientation"]}
-    x_axis = compose([{**pose, "parent_frame_id": "b", "child_frame_id": "a"}], "b", "a")[:3, 0]
+    orientation = arrow["pose"]["orientation"]
+    x_axis = quaternion_matrix(np.array([orientation[k] for k in "xyzw"]))[:, 0]
     assert np.allclose(x_axis, [0.0, -1.0, 0.0], atol=1e-12), "along -y, as commanded"
     assert arrow["shaft_length"] + arrow["head_length"] == pytest.approx(0.2)
     for still in (None, [0.0] * 6):
@@ -125,8 +121,8 @@ def test_the_sink_writes_the_description_once_and_a_tf_per_joint_state() -> None
         velocity=[0.0] * 3, effort=[0.0] * 3,
     )  # fmt: skip
     for state in [*states, stranger]:
-        sink.queue.put("ns/sim/joint_states", _encode(state), state.stamp_ns + 7)
-    sink.queue.put("ns/controller/tool", _encode(tool_state([0.0, 0.1, 0, 0, 0, 0])), 9)
+        sink.queue.put("ns/sim/joint_states", msgspec.json.encode(state), state.stamp_ns + 7)
+    sink.queue.put("ns/controller/tool", msgspec.json.encode(tool_state([0.0, 0.1, 0, 0, 0, 0])), 9)
     sink._write_pending()
     sink.start()
     sink.close()
@@ -142,12 +138,6 @@ def test_the_sink_writes_the_description_once_and_a_tf_per_joint_state() -> None
         (1007 + i, 1000 + i) for i in range(5)
     ]
     assert len(found[COMMANDED_TWIST_TOPIC]) == 1
-
-
-def _encode(message: Any) -> bytes:
-    import msgspec
-
-    return msgspec.json.encode(message)
 
 
 def test_a_recorded_run_shows_in_foxglove(recorded: dict[str, Any]) -> None:

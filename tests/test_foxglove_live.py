@@ -11,12 +11,14 @@ import time
 from collections.abc import Iterator
 
 import msgspec
+import numpy as np
 import pytest
 import zenoh
 from foxglove_checks import validator
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient
 from websockets.sync.client import connect
 
+from velkin.robot.inverse_position import quaternion_matrix
 from velkin.schemas import controller as control
 from velkin.schemas import json_schema_text, sim
 from velkin.stack.launch import free_loopback_port, stop_process, velkin_command
@@ -178,8 +180,8 @@ def test_a_tool_command_shows_as_its_arrow(client: FoxgloveClient) -> None:
         scene.validate(update)
     (arrow,) = drawn[-1]
     assert arrow["shaft_length"] + arrow["head_length"] == pytest.approx(0.02)
-    x, y, z, w = (arrow["pose"]["orientation"][k] for k in "xyzw")
-    heading = [1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)]
+    orientation = arrow["pose"]["orientation"]
+    heading = quaternion_matrix(np.array([orientation[k] for k in "xyzw"]))[:, 0]
     assert heading == pytest.approx([0.0, 1.0, 0.0], abs=1e-9), "along +y, as commanded"
 
 

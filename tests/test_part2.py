@@ -6,13 +6,12 @@ from __future__ import annotations
 
 import csv
 import functools
-import json
 import math
 from pathlib import Path
 
 import matplotlib.image
 import numpy as np
-from stacks import run_velkin
+from stacks import run_scenario_json
 
 from velkin.controller.profiles import Profile, original_profile, velkin_profile
 from velkin.recording.mcap_io import Run
@@ -30,18 +29,9 @@ HOME = (0.0, math.pi / 2, 1.0)
 def test_part2_steps_every_joint_and_leaves_its_response(
     lockstep_stack: UpConfig, tmp_path: Path
 ) -> None:
-    flags = (
-        "--namespace",
-        lockstep_stack.namespace,
-        "--connect",
-        lockstep_stack.options.connect[0],
+    figures = run_scenario_json(
+        lockstep_stack, "part2", "--hold-s", str(CLI_HOLD_S), "--output-dir", str(tmp_path)
     )
-    result = run_velkin(
-        "scenario", "part2", "--hold-s", str(CLI_HOLD_S), "--output-dir", str(tmp_path), "--json",
-        *flags, timeout_s=300,
-    )  # fmt: skip
-    assert result.returncode == 0, result.stderr[-3000:]
-    figures = json.loads(result.stdout[result.stdout.index("{") :])
     model = load_robot()
     steps = figures["steps"]
     assert [s["joint"] for s in steps] == model.joint_names

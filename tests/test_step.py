@@ -4,13 +4,12 @@ prints the step's figures with a plot of the response over those terms."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import matplotlib.image
 import pytest
-from stacks import run_velkin
+from stacks import run_scenario_json, run_velkin, stack_flags
 
 from velkin.stack.local_loop import control_loop
 from velkin.stack.up import UpConfig
@@ -36,18 +35,10 @@ def test_the_pid_terms_add_up_to_the_effort() -> None:
 def test_velkin_scenario_step_steps_one_joint_and_leaves_its_plot(
     lockstep_stack: UpConfig, tmp_path: Path
 ) -> None:
-    flags = (
-        "--namespace",
-        lockstep_stack.namespace,
-        "--connect",
-        lockstep_stack.options.connect[0],
-    )
-    result = run_velkin(
-        "scenario", "step", "--joint", "joint3", "--amplitude", "0.1", "--hold-s", "3",
-        "--output-dir", str(tmp_path), "--json", *flags, timeout_s=300,
+    figures = run_scenario_json(
+        lockstep_stack, "step", "--joint", "joint3", "--amplitude", "0.1", "--hold-s", "3",
+        "--output-dir", str(tmp_path),
     )  # fmt: skip
-    assert result.returncode == 0, result.stderr[-3000:]
-    figures = json.loads(result.stdout[result.stdout.index("{") :])
     assert figures["joint"] == "joint3"
     assert figures["unit"] == "m"
     assert figures["target"] == pytest.approx(1.1)  # rrbot's home 1.0, plus the step
@@ -55,6 +46,6 @@ def test_velkin_scenario_step_steps_one_joint_and_leaves_its_plot(
     assert figures["steady_state_error"] < 1e-3
     assert math.isfinite(figures["overshoot_percent"])
     assert matplotlib.image.imread(tmp_path / "step.png").shape[0] > 500
-    wrong = run_velkin("scenario", "step", "--joint", "joint9", *flags)
+    wrong = run_velkin("scenario", "step", "--joint", "joint9", *stack_flags(lockstep_stack))
     assert wrong.returncode != 0
     assert "joint9" in wrong.stderr
