@@ -151,7 +151,11 @@ def test_the_shipped_layout_is_the_generated_one_and_names_what_the_recording_ho
     recorded: dict[str, Any],
 ) -> None:
     shipped = Path(foxglove_schemas.__file__).parent / "velkin-layout.json"
-    assert shipped.read_text(encoding="utf-8") == layout("rrbot"), "make foxglove-layout"
+    assert shipped.read_text(encoding="utf-8") == layout("rrbot"), (
+        "velkin foxglove-layout --output schemas/foxglove/velkin-layout.json"
+    )
+    nine = layout("arm9", joints=9)
+    assert all(f'"/arm9/sim/joint_states.velocity[{i}]"' in nine for i in range(9))
     text = shipped.read_text(encoding="utf-8")
     paths = re.findall(r'"(?:value|topicPath|topic)": "(/[^"]+)"', text)
     assert len(paths) > 10

@@ -28,7 +28,7 @@ def _hex(rgb: tuple[int, int, int]) -> str:
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
-JOINTS_PLOTTED = 7  # joint entries drawn; a shorter arm leaves the others empty
+JOINTS_PLOTTED = 7  # joint entries drawn by default; a shorter arm leaves the others empty
 
 
 def _paired(
@@ -63,11 +63,11 @@ def _tool_velocity(ns: str) -> layouts.PlotPanel:
     )
 
 
-def _joint_velocities(ns: str) -> layouts.PlotPanel:
+def _joint_velocities(ns: str, joints: int) -> layouts.PlotPanel:
     return _paired(
         "joint velocities",
         "rad/s or m/s",
-        [f"joint {i + 1}" for i in range(JOINTS_PLOTTED)],
+        [f"joint {i + 1}" for i in range(joints)],
         f"/{ns}/sim/joint_states.velocity[{{i}}]",
         f"/{ns}/controller/reference.joint_velocity[{{i}}]",
         called="reference",
@@ -90,13 +90,13 @@ def _arm() -> layouts.ThreeDeePanel:
     return layouts.ThreeDeePanel(title="arm", config=config)
 
 
-def layout(namespace: str = DEFAULT_NAMESPACE) -> str:
+def layout(namespace: str = DEFAULT_NAMESPACE, joints: int = JOINTS_PLOTTED) -> str:
     """The layout's JSON, for the stack or recording under `namespace`."""
     plots = layouts.SplitContainer(
         direction="column",
         items=[
             layouts.SplitItem(content=_tool_velocity(namespace)),
-            layouts.SplitItem(content=_joint_velocities(namespace)),
+            layouts.SplitItem(content=_joint_velocities(namespace, joints)),
             layouts.SplitItem(
                 proportion=0.6,
                 content=layouts.RawMessagesPanel(
@@ -121,6 +121,13 @@ def layout(namespace: str = DEFAULT_NAMESPACE) -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
+        "--joints",
+        type=int,
+        default=JOINTS_PLOTTED,
+        help="how many joints the joint-velocity plot draws (default: %(default)s; an arm with "
+        "fewer leaves the rest empty)",
+    )
+    parser.add_argument(
         "--namespace",
         default=DEFAULT_NAMESPACE,
         help="the namespace the run was under (default: %(default)s)",
@@ -131,7 +138,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    text = layout(args.namespace)
+    if args.joints < 1:
+        raise ValueError("--joints must be at least 1")
+    text = layout(args.namespace, args.joints)
     if args.output is None:
         sys.stdout.write(text)
     else:
