@@ -1,0 +1,86 @@
+"""How far Task 3's tool strays from its commanded line, and why: the real simulator and the PID
+core in one process (velkin.stack.local_loop), in lockstep, for a sweep of pose gains.
+
+    python benchmarks/line_deviation.py [--gains K ...] [--seconds S]
+
+For each line gain K (1/s; 0 is the velkin profile's default): the largest and RMS distance
+(mm) of the tool from the line through where it was at the command (vy = 0.2 m/s from rest),
+when the largest came, and the largest after the first 0.5 s. Then, without the gain, what the
+start does: each joint's velocity against its reference, in per cent, at 8 ms and 40 ms into
+the acceleration ramp, and the tool's lateral velocity (mm/s), measured against the
+reference's own.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+
+import numpy as np
+
+from velkin.controller.profiles import velkin_profile
+from velkin.robot.kinematics import default_kinematics
+from velkin.stack.local_loop import Loop, control_loop
+
+K = default_kinematics()
+VELOCITY = (0.0, 0.2, 0.0)
+REST_S = 0.5
+
+
+def run(gain_per_s: float, seconds: float) -> tuple[Loop, int, int]:
+    """The loop after Task 3's command, and where the command's states and references begin."""
+    with control_loop(replace(velkin_profile(), pose_gain_per_s=gain_per_s)) as loop:
+        loop.run(REST_S)
+        states, references = len(loop.states), len(loop.references)
+        loop.core.set_command("end_effector_velocity", VELOCITY, None)
+        loop.run(seconds)
+    return loop, states, references
+
+
+def off_the_line_mm(loop: Loop, since: int) -> np.ndarray:
+    q = np.array([s.position for s in loop.states[since - 1 :]])
+    positions = K.forward_position(q)[0]
+    direction = np.array(VELOCITY) / np.linalg.norm(VELOCITY)
+    offsets = positions - positions[0]
+    distance: np.ndarray = np.linalg.norm(
+        offsets - (offsets @ direction)[:, None] * direction, axis=1
+    )
+    return 1e3 * distance
+
+
+def start(loop: Loop, states: int, references: int) -> None:
+    """The ramp from rest: each joint's lead on its reference, the tool's lateral velocity."""
+    for step in (8, 40):
+        state, reference = loop.states[states + step], loop.references[references + step]
+        lead = [
+            f"{100 * (v / r - 1):+.1f} %"
+            for v, r in zip(state.velocity, reference.joint_velocity, strict=True)
+            if abs(r) > 1e-9
+        ]
+        actual = K.forward_velocity(state.position, state.velocity)[:3]
+        wanted = K.forward_velocity(state.position, reference.joint_velocity)[:3]
+        print(
+            f"  {step} ms into the ramp: joints ahead of their reference by {', '.join(lead)}; "
+            f"tool vx {1e3 * actual[0]:+.3f} mm/s (the reference's own {1e3 * wanted[0]:+.3f})"
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gains", type=float, nargs="+", default=[0.0, 10.0, 20.0, 40.0])
+    parser.add_argument("--seconds", type=float, default=2.0)
+    args = parser.parse_args()
+    print("line gain (1/s)  max (mm)  at (ms)  RMS (mm)  max after 0.5 s (mm)")
+    for gain in args.gains:
+        loop, states, _ = run(gain, args.seconds)
+        distance = off_the_line_mm(loop, states)
+        print(
+            f"{gain:15.1f}  {distance.max():8.4f}  {int(np.argmax(distance)):7d}  "
+            f"{np.sqrt(np.mean(distance**2)):8.4f}  {distance[500:].max():20.4f}"
+        )
+    print("the start, without the gain:")
+    start(*run(0.0, 0.1))
+
+
+if __name__ == "__main__":
+    main()
