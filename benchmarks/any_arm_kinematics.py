@@ -42,7 +42,8 @@ TWIST = [0.0, 0.05, 0.0, 0.0, 0.0, 0.1]
 def configurations(choice: RobotChoice, count: int) -> np.ndarray:
     home = np.array(choice.home())
     draws = np.random.default_rng(0).uniform(-0.2, 0.2, size=(count, home.size))
-    return home + draws
+    drawn: np.ndarray = home + draws
+    return drawn
 
 
 def service_times(session: zenoh.Session, namespace: str, qs: np.ndarray) -> dict[str, list[float]]:

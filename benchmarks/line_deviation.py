@@ -20,6 +20,7 @@ import numpy as np
 
 from velkin.controller.profiles import velkin_profile
 from velkin.robot.kinematics import default_kinematics
+from velkin.stack.figures import distance_from_line
 from velkin.stack.local_loop import Loop, control_loop
 
 K = default_kinematics()
@@ -40,12 +41,7 @@ def run(gain_per_s: float, seconds: float) -> tuple[Loop, int, int]:
 def off_the_line_mm(loop: Loop, since: int) -> np.ndarray:
     q = np.array([s.position for s in loop.states[since - 1 :]])
     positions = K.forward_position(q)[0]
-    direction = np.array(VELOCITY) / np.linalg.norm(VELOCITY)
-    offsets = positions - positions[0]
-    distance: np.ndarray = np.linalg.norm(
-        offsets - (offsets @ direction)[:, None] * direction, axis=1
-    )
-    return 1e3 * distance
+    return 1e3 * distance_from_line(positions, positions[0], VELOCITY)
 
 
 def start(loop: Loop, states: int, references: int) -> None:

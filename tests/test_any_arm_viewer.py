@@ -1,6 +1,7 @@
 """The viewer for any arm: a panda run, recorded with velkin's own MCAP sink, converted to an .rrd
-and read back (the meshes, a series per joint, the tool's linear and angular velocity, the tool
-frame's axes, the limiters by kind); the live viewer on panda states, and its refusals."""
+and read back (the meshes, a series per joint, the tool's linear and angular velocity and its
+command, the tool frame's axes, the limiters by kind); the live viewer on panda states, and its
+refusals."""
 
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller, sim
 from velkin.schemas.base import encode
+from velkin.schemas.tool import ToolState
 from velkin.schemas.trace import ServiceCall
 from velkin.sim.config import SimConfig
 from velkin.sim.robot_info import robot_reply
@@ -88,6 +90,28 @@ def panda_messages(model: RobotModel) -> tuple[list[sim.JointState], list[Any]]:
             )
         )
     return states, references
+
+
+def tool_stream(states: list[sim.JointState]) -> list[ToolState]:
+    """The controller's tool stream of those states: a tool command in the first half (a twist
+    that changes each period), none after."""
+    tools = []
+    for state in states:
+        half = state.seq < STEPS // 2
+        command = [0.01 * state.seq, -0.02, 0.03, 0.0, 0.1, -0.001 * state.seq] if half else None
+        tools.append(
+            ToolState(
+                seq=state.seq,
+                stamp_ns=state.stamp_ns,
+                sim_time_s=state.sim_time_s,
+                position=[0.3, 0.0, 0.5],
+                orientation=[0.0, 0.0, 0.0, 1.0],
+                twist=[0.0] * 6,
+                commanded_twist=command,
+                commanded_axes=["vx", "vy", "vz", "wx", "wy", "wz"] if half else None,
+            )
+        )
+    return tools
 
 
 def stranger(seq: int) -> sim.JointState:
@@ -154,6 +178,8 @@ def panda_view(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     messages: list[tuple[str, Any]] = [("sim/joint_states", s) for s in states]
     messages += [("sim/joint_states", stranger(STEPS + k)) for k in range(STRANGERS)]
     messages += [("controller/reference", r) for r in references]
+    tools = tool_stream(states)
+    messages += [("controller/tool", t) for t in tools]
     recording = folder / "panda.mcap"
     write_recording(recording, model, messages)
     rrd = folder / "panda.rrd"
@@ -162,6 +188,7 @@ def panda_view(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         "model": model,
         "states": states,
         "references": references,
+        "tools": tools,
         "run": run_data,
         "recording": recording,
         "rrd": rrd,
@@ -469,6 +496,31 @@ def _hue_and_lightness(rgba: int) -> tuple[float, float]:
     r, g, b = ((rgba >> shift) & 0xFF for shift in (24, 16, 8))
     hue, lightness, _ = colorsys.rgb_to_hls(r / 255, g / 255, b / 255)
     return hue, lightness
+
+
+def test_the_tool_command_is_drawn_beside_its_reference_and_actual(
+    panda_view: dict[str, Any],
+) -> None:
+    """From the tool stream: the command in force each period, a gap outside the tool modes,
+    in a darker shade of each axis' hue."""
+    entities, tools = panda_view["entities"], panda_view["tools"]
+    assert len(panda_view["run"].tools) == len(tools) == STEPS
+    wanted = np.array([t.commanded_twist or [np.nan] * 6 for t in tools])
+    for entity, rows, names in (
+        ("/plots/tool_velocity/commanded", wanted[:, :3], ["vx", "vy", "vz"]),
+        ("/plots/tool_angular_velocity/commanded", wanted[:, 3:], ["wx", "wy", "wz"]),
+    ):
+        drawn = scalars(entities[entity])
+        assert drawn.shape == rows.shape, entity
+        np.testing.assert_array_equal(np.isnan(drawn), np.isnan(rows))
+        np.testing.assert_allclose(drawn[: STEPS // 2], rows[: STEPS // 2], atol=1e-12)
+        assert column(entities[entity], "SeriesLines:names") == [[f"{n} commanded" for n in names]]
+        colours = column(entities[entity], "SeriesLines:colors")[0]
+        actual = column(entities[entity.replace("commanded", "actual")], "SeriesLines:colors")[0]
+        for mine, its in zip(colours, actual, strict=True):
+            (hue, light), (actual_hue, actual_light) = map(_hue_and_lightness, (mine, its))
+            assert hue == pytest.approx(actual_hue, abs=0.02)
+            assert light < actual_light - 0.1
 
 
 @pytest.mark.parametrize("entity", ["joint_velocity", "tool_velocity", "tool_angular_velocity"])

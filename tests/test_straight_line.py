@@ -11,6 +11,7 @@ import numpy as np
 from velkin.controller.profiles import original_profile, velkin_profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.kinematics import default_kinematics
+from velkin.stack.figures import distance_from_line
 from velkin.stack.local_loop import Loop, control_loop
 
 K = default_kinematics()
@@ -20,12 +21,7 @@ def off_the_line_mm(loop: Loop, since: int, velocity: tuple[float, float, float]
     """Each state's distance (mm) from the line through the tool at state `since`."""
     q = np.array([s.position for s in loop.states[since:]])
     positions = K.forward_position(q)[0]
-    direction = np.array(velocity) / np.linalg.norm(velocity)
-    offsets = positions - positions[0]
-    distance: np.ndarray = np.linalg.norm(
-        offsets - (offsets @ direction)[:, None] * direction, axis=1
-    )
-    return 1e3 * distance
+    return 1e3 * distance_from_line(positions, positions[0], velocity)
 
 
 def task3(pose_gain_per_s: float) -> np.ndarray:

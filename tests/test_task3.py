@@ -38,7 +38,18 @@ def test_tool_velocity_tracks_within_1_mm_s_where_the_original_was_off_by_15(
     )
     assert velkin_figures.rms_error_x_mm_s <= 1.0
     assert velkin_figures.rms_error_y_mm_s <= 1.0
-    assert velkin_figures.path_deviation_max_mm <= 0.2  # its line, from the velocity alone
+
+
+def test_the_tool_keeps_within_a_hundredth_of_a_millimetre_of_its_line(
+    velkin_figures: Task3Figures,
+) -> None:
+    """Issue 13's target: the line through where the tool was at the command, along it, from
+    the command to full stretch's slowdown (the start's ramp included)."""
+    assert velkin_figures.path_deviation_max_mm <= 0.01
+    assert velkin_figures.path_deviation_rms_mm <= 0.002
+    # its travel each period is the command's: what the path adds up
+    assert velkin_figures.travel_rms_error_x_mm_s <= 0.01
+    assert velkin_figures.travel_rms_error_y_mm_s <= 0.02
 
 
 def test_at_rest_before_the_command_there_is_no_chattering(velkin_figures: Task3Figures) -> None:

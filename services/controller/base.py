@@ -91,6 +91,9 @@ class CoreBase:
         self.drive_valid_s = drive_valid_s
         #: how fast the velocity reference changed over the last period (the drives' qdd_ref)
         self._reference_acceleration = np.zeros(len(model.joints))
+        #: the reference before the last update: where the arm should be at that update's state
+        #: (the law's feed-forward carries it from there to the new reference over the period)
+        self._carried_from = np.zeros(len(model.joints))
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
         self.command_id = 0  # the last submitted command or gains change in force
@@ -201,12 +204,14 @@ class CoreBase:
         raise NotImplementedError
 
     def _drive(self, state: JointState) -> DriveCommand:
-        """The drive command that gives this period's effort at `state` (controller/drive.py)."""
+        """The drive command that gives this period's effort at `state` (controller/drive.py),
+        following the velocity the feed-forward carries the arm along from there."""
         inertia = effective_inertia(self.dynamics.mass_matrix(state.position))
+        since_s = 0.0 if self._last_update_s is None else state.sim_time_s - self._last_update_s
         return drive_command(
             state,
             np.array(self._effort, dtype=np.float64),
-            self.velocity_reference(),
+            self._carried_from + self._reference_acceleration * since_s,
             drive_gains(self.velocity_gains(inertia), inertia),
             valid_s=self.drive_valid_s,
             acceleration=self._reference_acceleration,
@@ -237,6 +242,7 @@ class CoreBase:
             before = self.velocity_reference()
             reference_message = self._control(state, dt_s)
             self._reference_acceleration = (self.velocity_reference() - before) / dt_s
+            self._carried_from = before
             self.last_reference = reference_message
         command = self._drive(state) if self.profile.drive else self._effort_command(state)
         self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)

@@ -32,8 +32,7 @@ from velkin.controller.profiles import (
     Profile,
     position_mode,
 )
-from velkin.controller.tool_goal import ToolGoal
-from velkin.controller.tool_tracking import LINEAR, POSE_GAIN_PER_S, PoseTarget
+from velkin.controller.tool_line import ToolLine
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference, PidTerms
@@ -80,10 +79,9 @@ class ControllerCore(CoreBase):
         self.effort_limits = model.effort_limits
         self._pid = PidState.zero()
         self._reference = ZERO
-        self._line: PoseTarget | None = None  # tool mode: where the command says the tool is
-        self._line_for: Command | None = None  # the command that line is of
-        self._correction = np.zeros(3)  # this period's pull back onto the line, m/s
+        self._line = ToolLine(profile.pose_gain_per_s)  # tool mode: the commanded line
         self._terms: PidTerms | None = None  # what the last effort was made of
+        self._acceleration = ZERO  # the last feed-forward's acceleration (1/s^2 per joint)
 
     def tool_pose(self, q: Sequence[float]) -> Array:
         pose: Array = self.kinematics.forward_position(q)[1]
@@ -105,42 +103,21 @@ class ControllerCore(CoreBase):
         self._pid = PidState.zero(effort=state.effort)
         self._reference = vector(state.velocity) if self.profile.limiters else ZERO
         self._effort = vector(state.effort)
-        self._line = None
+        self._acceleration = ZERO
+        self._line.drop()
 
-    def _onto_the_line(self, state: JointState, command: Command) -> Array:
-        """The tool velocity that takes the tool back onto its command's line (m/s): the pose
-        gain times where the line says the tool is, less where it is. A new command starts its
-        line where the tool is."""
-        gain = self.profile.pose_gain_per_s
-        if gain <= 0.0:
-            return np.zeros(3)
-        _, pose = self.kinematics.forward_position(state.position)
-        if self._line is None or self._line_for is not command:
-            self._line, self._line_for = PoseTarget.start(pose, LINEAR), command
-        self._correction = gain * self._line.error(pose)[:3]
-        return self._correction
-
-    def _toward_goal(self, state: JointState, goal: ToolGoal) -> Array:
-        """The goal's velocity and the pull onto its point (its own gain: the goal must be
-        held whatever the profile's line gain)."""
-        position = self.kinematics.forward_position(state.position)[0]
-        pull = POSE_GAIN_PER_S * (goal.point(state.sim_time_s) - position)
-        velocity: Array = goal.twist(state.sim_time_s)[:3] + pull
-        return velocity
-
-    def _advance_line(self, command: Command, tool_reference: Sequence[float], dt_s: float) -> None:
-        """Move the line's point by the share of the command the reference follows (less the
-        pull back): a slowed command (a singularity near) does not wind the line up."""
-        if self._line is None or self._line_for is not command:
-            return
-        asked = np.array(command.values, dtype=np.float64)
-        norm = float(asked @ asked)
-        followed = np.array(tool_reference) - self._correction
-        share = min(max(float(followed @ asked) / norm, 0.0), 1.0) if norm > 0 else 0.0
-        self._line.advance(np.concatenate((share * asked, np.zeros(3))), dt_s)
+    def _midway(self, state: JointState) -> list[float]:
+        """Where the joints are halfway through the period the reference is for: the tool moves
+        along a chord each period, at the joint velocity reached in it (the physics steps
+        velocity, then position). Inverted where the period starts, each chord leaned by half a
+        period of the Jacobian's change: Task 3's tool drifted 0.11 mm off its line."""
+        if not self.feedforward:  # the original's own law, as it was: inverted where it is
+            return list(state.position)
+        half_period_s = 0.5 / self.profile.rate_hz
+        return [q + v * half_period_s for q, v in zip(state.position, state.velocity, strict=True)]
 
     def _target(
-        self, state: JointState, command: Command
+        self, state: JointState, command: Command, dt_s: float
     ) -> tuple[Vector, str | None, Vector | None]:
         """The mode's joint-velocity target, why it halted (if it did), and any effort override."""
         if (why := command.timed_out(state.sim_time_s)) is not None:
@@ -151,11 +128,14 @@ class ControllerCore(CoreBase):
             try:
                 method = cast(InverseMethod, self.profile.inverse_method)  # PID profiles: no qp
                 velocity = (
-                    self._toward_goal(state, command.goal)
+                    command.goal.linear_velocity(
+                        self.tool_pose(state.position)[:3, 3], state.sim_time_s
+                    )
                     if command.goal is not None
-                    else np.array(command.values) + self._onto_the_line(state, command)
+                    else np.array(command.values)
+                    + self._line.pull(self.tool_pose(state.position), command, dt_s)
                 )
-                qdot = self.inverse_velocity(state.position, velocity.tolist(), method)
+                qdot = self.inverse_velocity(self._midway(state), velocity.tolist(), method)
             except KinematicsUnavailable as error:
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None
@@ -176,7 +156,7 @@ class ControllerCore(CoreBase):
         """One control update: target, safe reference, effort; what it came from."""
         command = self.command
         q = state.position
-        target, halted, effort_override = self._target(state, command)
+        target, halted, effort_override = self._target(state, command, dt_s)
         manipulability = float(self.kinematics.manipulability(q))
         tool_mode = command.mode == "end_effector_velocity"
         reference, limiters = self._safe_reference(
@@ -186,10 +166,14 @@ class ControllerCore(CoreBase):
         effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
         tool_reference = (
-            list(self.kinematics.forward_velocity(q, reference)[:3].tolist()) if tool_mode else None
+            list(self.kinematics.forward_velocity(self._midway(state), reference)[:3].tolist())
+            if tool_mode
+            else None
         )
-        if tool_reference is not None and halted is None:
-            self._advance_line(command, tool_reference, dt_s)
+        if halted is not None:
+            self._line.drop()
+        elif tool_reference is not None:
+            self._line.follow(command, tool_reference)
         return ControllerReference(
             seq=state.seq,
             command_id=self.command_id,
@@ -247,16 +231,11 @@ class ControllerCore(CoreBase):
             feedforward=list(feedforward),
         )
 
-    def _effort_for(
-        self,
-        state: JointState,
-        reference: Vector,
-        dt_s: float,
-        effort_override: Vector | None,
-        *,
-        braking: bool,
-    ) -> Vector:
-        """PID on the velocity error plus feed-forward; finite, saturated, end stops applied."""
+    def _feedforward(
+        self, state: JointState, reference: Vector, dt_s: float
+    ) -> tuple[Vector, Vector]:
+        """The reference's acceleration over the period (guarded), and the model's effort for
+        it (keeping the gravity term, the effort safe to hold)."""
         acceleration = vector(
             (new - old) / dt_s for new, old in zip(reference, self._reference, strict=True)
         )
@@ -271,17 +250,35 @@ class ControllerCore(CoreBase):
             dynamic=self.feedforward,
             gravity=self.feedforward or self.profile.gravity_compensation,
         )
+        return acceleration, feedforward
+
+    def _effort_for(
+        self,
+        state: JointState,
+        reference: Vector,
+        dt_s: float,
+        effort_override: Vector | None,
+        *,
+        braking: bool,
+    ) -> Vector:
+        """PID on the velocity error plus feed-forward; finite, saturated, end stops applied.
+        The feed-forward carries the arm to this reference over the period, so the PID takes
+        the arm against the last one (against this one, it pushed each joint on by kp / m of a
+        period's ramp, unequally, and bent Task 3's start off its line)."""
+        acceleration, feedforward = self._feedforward(state, reference, dt_s)
+        carried = self._reference if self.feedforward else reference
         effort, self._pid = pid_step(
             self.gains,
             self._pid,
-            reference=reference,
+            reference=carried,
             velocity=state.velocity,
             feedforward=feedforward,
             dt_s=dt_s,
-            reference_acceleration=acceleration if self.feedforward else None,
+            reference_acceleration=self._acceleration if self.feedforward else None,
             hold_in_deadband=not braking,
         )
-        self._terms = self._pid_terms(reference, state.velocity, feedforward)
+        self._acceleration = acceleration
+        self._terms = self._pid_terms(carried, state.velocity, feedforward)
         if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
             effort = self._effort

@@ -1,17 +1,19 @@
 """From a control law's effort to a drive command (velkin.schemas.sim.DriveCommand): the setpoints
 and gains that the joint drives (the simulator) apply at every physics step.
 
-The law's effort e was computed for one measured state (q, qdot). The command carries the law's
-joint-velocity reference r as qd_ref, its rate of change over the last period as qdd_ref (the
-law's feed-forward holds the force of that acceleration), q_ref = q, gains kp and kd from the
-dynamics model, and
+The law's effort e was computed for one measured state (q, qdot), toward a joint-velocity
+reference r for the end of the period: its feed-forward carries the arm there from the last
+reference r_prev, where the arm should be at that state. The command carries r_prev as qd_ref,
+the rate (r - r_prev) / dt as qdd_ref (the law's feed-forward holds the force of that
+acceleration), q_ref = q, gains kp and kd from the dynamics model, and
 
-    tau_ff = e - kd (r - qdot)
+    tau_ff = e - kd (r_prev - qdot)
 
 so that at the state it was computed for the drives give exactly e: in lockstep a run is the
 law's, to the last bit of the effort. Between commands, or while one is late, the drives go on
-following the reference from the state of each step: q_ref moves on at r, and an arm that falls
-behind or runs ahead is pulled back by kp and kd instead of getting a stale effort.
+following the reference from the state of each step: q_ref moves on as the feed-forward carries
+the arm, and an arm that falls behind or runs ahead is pulled back by kp and kd instead of getting
+a stale effort.
 
 The gains are the law's own velocity gain per joint (the PID's kp in N m s/rad; the computed-
 torque law's Kv in 1/s times the joint's inertia), with the position gain that makes the joint
@@ -58,8 +60,9 @@ def drive_command(
     valid_s: float,
     acceleration: Array | None = None,
 ) -> DriveCommand:
-    """The drive command that gives `effort` at `state` and follows `reference` from there,
-    accelerating at `acceleration` (the reference's, whose force the law's effort holds)."""
+    """The drive command that gives `effort` at `state` and follows `reference` (the velocity
+    the arm should have at `state`) from there, accelerating at `acceleration` (the
+    reference's, whose force the law's effort holds)."""
     kp, kd = gains
     velocity = np.array(state.velocity, dtype=np.float64)
     tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST, LARGEST)

@@ -159,10 +159,10 @@ def feedforward_acceleration(
     """The reference's acceleration, less what would carry a joint from its measured `velocity`
     past its velocity limit over the coming period (a guard on the measured speed).
 
-    The feed-forward gives over the period the acceleration of the step just taken, and the PID
-    keeps the arm at the reference, so the arm runs one step ahead of a ramping reference; as the
-    ramp eases onto the limit that lead remains, and carried joints 1 and 2 0.2 to 0.4 % past it.
-    Joint by joint, and only toward the limit: a braking joint keeps all its deceleration.
+    When the PID measured the arm against the new reference, the arm ran a period ahead of a
+    ramping reference, and as the ramp eased onto the limit that lead carried joints 1 and 2
+    0.2 to 0.4 % past it; the guard stays for any lead a model error leaves. Joint by joint,
+    and only toward the limit: a braking joint keeps all its deceleration.
     """
     guarded = []
     for speed, rate, limit in zip(velocity, acceleration, limits.velocity, strict=True):

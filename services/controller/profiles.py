@@ -72,11 +72,6 @@ def velkin_profile() -> Profile:
         limiters=True,
         inverse_method="damped",
         tuned_for="rrbot",
-        # Off unless asked for (--pose-gain-per-s 10): in lockstep it keeps Task 3's tool within
-        # 0.033 mm of its line (0.114 mm without), but on the realtime clock the PID's tool loop
-        # then oscillated (vx, vy RMS error 22 and 50 mm/s against 0.02 without), not yet
-        # understood (tests/test_straight_line.py runs it in lockstep).
-        pose_gain_per_s=0.0,
     )
 
 

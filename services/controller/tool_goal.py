@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.controller.tool_tracking import axis_angle_rotation
+from velkin.controller.tool_tracking import POSE_GAIN_PER_S, axis_angle_rotation
 from velkin.robot.inverse_position import quaternion_matrix, rotation_vector
 
 Array = NDArray[np.float64]
@@ -76,3 +76,10 @@ class ToolGoal:
         return np.concatenate(
             ((self.target - self.start) / self.duration_s, self.turn / self.duration_s)
         )
+
+    def linear_velocity(self, position: Array, sim_time_s: float) -> Array:
+        """The tool velocity (m/s) for a tool at `position` now: the goal's own, plus the pull
+        onto its point (its own gain: the goal must be held whatever a profile's line gain)."""
+        pull = POSE_GAIN_PER_S * (self.point(sim_time_s) - position)
+        velocity: Array = self.twist(sim_time_s)[:3] + pull
+        return velocity

@@ -12,7 +12,7 @@ follows the velocity alone: its free motion would otherwise leak into the contro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +44,8 @@ class PoseTarget:
     rotation: Array
     correct_linear: bool
     correct_angular: bool
+    #: the world twist it moves at until the next update: what the arm was last asked to follow
+    rate: Array = field(default_factory=lambda: np.zeros(6))
 
     @classmethod
     def start(cls, pose: Array, axes: tuple[str, ...]) -> PoseTarget:
@@ -66,10 +68,13 @@ class PoseTarget:
         )
         return np.concatenate((linear, angular))
 
-    def advance(self, world_twist: Array, dt_s: float) -> None:
-        """Move the target by a world-frame twist followed for dt_s."""
-        self.position = self.position + world_twist[:3] * dt_s
-        self.rotation = axis_angle_rotation(world_twist[3:] * dt_s) @ self.rotation
+    def move_on(self, dt_s: float) -> None:
+        """Move the target on at its rate for the dt_s since the last update, before its error
+        is taken: moved after, by the period just begun, it stood where the tool should be a
+        period later than measured, and a skipped state (a period twice as long) read as a
+        jump along the command (2 mm/s at 0.2 m/s and 10/s)."""
+        self.position = self.position + self.rate[:3] * dt_s
+        self.rotation = axis_angle_rotation(self.rate[3:] * dt_s) @ self.rotation
 
 
 def frame_rotation(pose: Array, frame: str) -> Array:

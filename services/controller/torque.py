@@ -157,9 +157,11 @@ class TorqueCore(CoreBase):
         """The joint modes' velocity target (zero once halted or stopped)."""
         if halted is not None or command.mode in ("stop", "end_effector_velocity"):
             return np.zeros_like(q)
+        values = np.array(command.values, dtype=np.float64)
         if command.mode == "joint_position":
-            return self.profile.position_gain * (np.array(command.values) - q)
-        return np.array(command.values, dtype=np.float64)
+            toward: Array = self.profile.position_gain * (values - q)
+            return toward
+        return values
 
     def _tool_reference(
         self,
@@ -178,6 +180,8 @@ class TorqueCore(CoreBase):
         if self._pose_target is None or self._target_for != rows:
             self._pose_target = PoseTarget.start(pose, command.axes)
             self._target_for, self._posture = rows, q.copy()
+        else:
+            self._pose_target.move_on(dt_s)
         to_frame = frame_rotation(pose, command.frame)
         twist = self._twist_of(command, self._pose_target, sim_time_s)
         correction = to_frame @ (self.profile.pose_gain_per_s * self._pose_target.error(pose))
@@ -203,8 +207,7 @@ class TorqueCore(CoreBase):
         if OFF_DIRECTION not in solution.active:
             for axis, value in zip(solution.axes, solution.residual, strict=True):
                 followed[AXES.index(axis)] -= value
-        if command.goal is None:
-            self._pose_target.advance(to_frame.T @ followed, dt_s)
+        self._pose_target.rate = to_frame.T @ followed if command.goal is None else np.zeros(6)
         return solution
 
     @staticmethod
@@ -252,4 +255,5 @@ class TorqueCore(CoreBase):
         inertial = self.dynamics.inverse_dynamics(
             q.tolist(), qdot.tolist(), (acceleration + feedback).tolist()
         )
-        return np.array(inertial) + self.damping * qdot
+        moving: Array = np.array(inertial) + self.damping * qdot
+        return moving

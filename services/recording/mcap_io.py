@@ -22,6 +22,7 @@ from mcap.writer import CompressionType, Writer
 from velkin import __version__
 from velkin.schemas import controller, sim
 from velkin.schemas.base import DEFAULT_NAMESPACE, decode, trace_prefix
+from velkin.schemas.tool import TOOL, ToolState
 from velkin.schemas.trace import ServiceCall
 
 log = logging.getLogger("velkin.recording")
@@ -148,11 +149,13 @@ def salvage(path: Path) -> Salvage:
 
 @dataclass
 class Run:
-    """A recorded run, decoded: joint states, controller references and service calls."""
+    """A recorded run, decoded: joint states, controller references, the tool stream and
+    service calls."""
 
     namespace: str
     states: list[sim.JointState] = field(default_factory=list)
     references: list[controller.ControllerReference] = field(default_factory=list)
+    tools: list[ToolState] = field(default_factory=list)
     calls: list[ServiceCall] = field(default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
@@ -173,6 +176,7 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
             controller.ControllerReference,
             run.references,
         ),
+        topic_for_key(TOOL.key_in(run.namespace)): (ToolState, run.tools),
     }
     traces = topic_for_key(trace_prefix(run.namespace))
     for message in read_messages(path):

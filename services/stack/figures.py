@@ -4,6 +4,7 @@ the scenario, the demo and the tests share."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,6 +57,11 @@ class Task3Figures:
     #: was at the command, along the commanded velocity), from the command to the window's end
     path_deviation_max_mm: float = math.nan
     path_deviation_rms_mm: float = math.nan
+    #: the tool's travel over each period (its position's change over the period's time)
+    #: against the command, over the window: what the path adds up, where the velocity figures
+    #: above (J(q) qdot at each state) catch each period's last instant
+    travel_rms_error_x_mm_s: float = math.nan
+    travel_rms_error_y_mm_s: float = math.nan
 
     def rms_windows_s(self) -> list[tuple[float, float]]:
         """The window the RMS figures were taken over, in simulation seconds (for the plots)."""
@@ -68,6 +74,10 @@ class Task3Figures:
             ("window (simulation s)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
             ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
             ("vy RMS error (mm/s)", f"{self.rms_error_y_mm_s:.3f}"),
+            (
+                "travel per period vx / vy RMS error (mm/s)",
+                f"{self.travel_rms_error_x_mm_s:.4f} / {self.travel_rms_error_y_mm_s:.4f}",
+            ),
             (
                 "path deviation max / RMS (mm)",
                 f"{self.path_deviation_max_mm:.4f} / {self.path_deviation_rms_mm:.4f}",
@@ -108,8 +118,8 @@ def task3_figures(
     error = tool[window] - np.array(config.velocity)
     rest = (t >= command_time - config.rest_before_s + 0.2) & (t < command_time)
     at_command_q = q[np.searchsorted(t, command_time)]
-    deviation_mm = _path_deviation_mm(
-        kinematics.forward_position(q)[0], t, (command_time, window_end), config.velocity
+    along_the_line = _line_figures(
+        kinematics.forward_position(q)[0], t, (command_time, window_end), window, config.velocity
     )
     final_speeds = np.abs(qdot[-1])
     return Task3Figures(
@@ -131,9 +141,52 @@ def task3_figures(
         states=len(states),
         seq_gaps=int(np.sum(np.diff(seqs) != 1)),
         run_s=float(t[-1] - command_time),
-        path_deviation_max_mm=deviation_mm[0],
-        path_deviation_rms_mm=deviation_mm[1],
+        **along_the_line,
     )
+
+
+def _line_figures(
+    positions: NDArray[np.float64],
+    t: NDArray[np.float64],
+    span_s: tuple[float, float],
+    window: NDArray[np.bool_],
+    velocity: tuple[float, ...],
+) -> dict[str, float]:
+    """The path deviation over span_s and the travel's error over the window (Task3Figures')."""
+    deviation_mm = _path_deviation_mm(positions, t, span_s, velocity)
+    travel_error = _travel(positions, t, window) - np.array(velocity)
+    return {
+        "path_deviation_max_mm": deviation_mm[0],
+        "path_deviation_rms_mm": deviation_mm[1],
+        "travel_rms_error_x_mm_s": _rms_mm_s(travel_error[:, 0]),
+        "travel_rms_error_y_mm_s": _rms_mm_s(travel_error[:, 1]),
+    }
+
+
+def _travel(
+    positions: NDArray[np.float64], t: NDArray[np.float64], window: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """The tool's velocity over each period that ends in the window: its change of position
+    over the change of time (m/s)."""
+    ends = np.flatnonzero(window[1:]) + 1
+    ends = ends[t[ends] > t[ends - 1]]
+    travel: NDArray[np.float64] = (positions[ends] - positions[ends - 1]) / (t[ends] - t[ends - 1])[
+        :, None
+    ]
+    return travel
+
+
+def distance_from_line(
+    positions: NDArray[np.float64], origin: NDArray[np.float64], velocity: Sequence[float]
+) -> NDArray[np.float64]:
+    """Each position's distance (m) from the line through `origin` along `velocity` (not 0)."""
+    direction = np.array(velocity, dtype=np.float64)
+    direction /= np.linalg.norm(direction)
+    offsets = positions - origin
+    distance: NDArray[np.float64] = np.linalg.norm(
+        offsets - (offsets @ direction)[:, None] * direction, axis=1
+    )
+    return distance
 
 
 def _path_deviation_mm(
@@ -144,14 +197,11 @@ def _path_deviation_mm(
 ) -> tuple[float, float]:
     """Max and RMS distance (mm) of the tool from the line through where it was at span_s[0]
     along `velocity`, over span_s (the command to the window's end)."""
-    direction = np.array(velocity, dtype=np.float64)
     window = (t >= span_s[0]) & (t < span_s[1])
-    if not np.linalg.norm(direction) > 0 or not window.any():
+    if not np.linalg.norm(velocity) > 0 or not window.any():
         return math.nan, math.nan
-    direction /= np.linalg.norm(direction)
-    offsets = positions[window] - positions[min(int(np.searchsorted(t, span_s[0])), len(t) - 1)]
-    along = offsets @ direction
-    distance = np.linalg.norm(offsets - along[:, None] * direction, axis=1)
+    origin = positions[min(int(np.searchsorted(t, span_s[0])), len(t) - 1)]
+    distance = distance_from_line(positions[window], origin, velocity)
     return float(np.max(distance)) * 1e3, float(np.sqrt(np.mean(distance**2))) * 1e3
 
 

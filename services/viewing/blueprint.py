@@ -23,8 +23,10 @@ import rerun.blueprint as rrb
 JOINT_POSITION = "plots/joint_position"
 JOINT_VELOCITY = "plots/joint_velocity"  # /actual and /reference
 EFFORT = "plots/effort"
-TOOL_VELOCITY = "plots/tool_velocity"  # linear, m/s: /actual and /reference
-TOOL_ANGULAR_VELOCITY = "plots/tool_angular_velocity"  # rad/s: /actual and /reference
+#: the tool's: /actual (from the joint states), /reference (the controller's), /commanded
+#: (the tool command in force, from NS/controller/tool)
+TOOL_VELOCITY = "plots/tool_velocity"  # linear, m/s
+TOOL_ANGULAR_VELOCITY = "plots/tool_angular_velocity"  # rad/s
 MANIPULABILITY = "plots/manipulability"
 LIMITERS = "plots/limiters"
 SCALE = "plots/scale"
@@ -104,10 +106,11 @@ def blueprint(
                 ),
                 rrb.Horizontal(
                     rrb.TimeSeriesView(
-                        name="tool velocity (m/s): reference vs actual", origin=f"/{TOOL_VELOCITY}"
+                        name="tool velocity (m/s): command, reference, actual",
+                        origin=f"/{TOOL_VELOCITY}",
                     ),
                     rrb.TimeSeriesView(
-                        name="tool angular velocity (rad/s): reference vs actual",
+                        name="tool angular velocity (rad/s): command, reference, actual",
                         origin=f"/{TOOL_ANGULAR_VELOCITY}",
                     ),
                 ),

@@ -2,7 +2,8 @@
 
 Series i (a joint, or a tool axis vx..wz) has one hue. Its actual value is drawn in the full
 colour, its reference in a lighter shade of the same hue (and, in the PNGs, dashed and on top), so
-that the two are told apart where they coincide and never mistaken for another joint's.
+that the two are told apart where they coincide and never mistaken for another joint's. A tool
+command (NS/controller/tool) is drawn in a darker shade of its axis' hue.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ PALETTE = (
     (23, 190, 207),
 )
 LIGHTER = 0.45  # how far a reference's shade goes towards white
+DARKER = 0.4  # how far a command's shade goes towards black
 
 
 def actual_rgb(i: int) -> tuple[int, int, int]:
@@ -36,6 +38,12 @@ def reference_rgb(i: int) -> tuple[int, int, int]:
         round(g + (255 - g) * LIGHTER),
         round(b + (255 - b) * LIGHTER),
     )
+
+
+def commanded_rgb(i: int) -> tuple[int, int, int]:
+    """Series i's command colour: the actual's hue, darker."""
+    r, g, b = actual_rgb(i)
+    return (round(r * (1 - DARKER)), round(g * (1 - DARKER)), round(b * (1 - DARKER)))
 
 
 def unit(rgb: tuple[int, int, int]) -> tuple[float, float, float]:

@@ -17,10 +17,11 @@ from velkin.process import RateLimitedLog
 from velkin.robot.model import RobotModel, load_robot
 from velkin.schemas.controller import LIMITERS, ControllerReference, limiter_kind
 from velkin.schemas.sim import JointState
+from velkin.schemas.tool import ToolState
 from velkin.schemas.trace import ServiceCall
 from velkin.viewing import blueprint as plots
 from velkin.viewing.arm import ArmView
-from velkin.viewing.colours import actual_rgb, reference_rgb
+from velkin.viewing.colours import actual_rgb, commanded_rgb, reference_rgb
 from velkin.viewing.recorded import reference_of_chain, state_of_chain
 
 log = logging.getLogger("velkin.viewer")
@@ -34,7 +35,7 @@ ACTUAL_WIDTH, REFERENCE_WIDTH = 1.0, 2.5  # of a series' lines: the reference sh
 
 
 def _times(
-    messages: Sequence[JointState | ControllerReference | ServiceCall],
+    messages: Sequence[JointState | ControllerReference | ToolState | ServiceCall],
 ) -> list[rr.TimeColumn]:
     return [
         rr.TimeColumn(
@@ -43,16 +44,18 @@ def _times(
     ]
 
 
-def _sim_times(messages: Sequence[JointState | ControllerReference]) -> list[rr.TimeColumn]:
+def _sim_times(
+    messages: Sequence[JointState | ControllerReference | ToolState],
+) -> list[rr.TimeColumn]:
     return [
         rr.TimeColumn("sim_time", duration=[m.sim_time_s for m in messages]),
         *_times(messages),
     ]
 
 
-def _rows(vectors: Sequence[Sequence[float] | None]) -> np.ndarray:
-    """(M, 3) rows; NaN for a missing vector (outside tool modes): a gap in the line."""
-    return np.array([vector if vector is not None else [np.nan] * 3 for vector in vectors])
+def _rows(vectors: Sequence[Sequence[float] | None], columns: int = 3) -> np.ndarray:
+    """(M, columns) rows; NaN for a missing vector (outside tool modes): a gap in the line."""
+    return np.array([vector if vector is not None else [np.nan] * columns for vector in vectors])
 
 
 def _limiter_rows(references: Sequence[ControllerReference]) -> np.ndarray:
@@ -78,15 +81,24 @@ def _series_names(joints: Sequence[str]) -> dict[str, list[str]]:
         (plots.TOOL_VELOCITY, [f"v{a}" for a in AXES]),
         (plots.TOOL_ANGULAR_VELOCITY, [f"w{a}" for a in AXES]),
     ):
-        for kind in ("actual", "reference"):
+        kinds = ("actual", "reference", "commanded") if entity != plots.JOINT_VELOCITY else ()
+        for kind in kinds or ("actual", "reference"):
             names[f"{entity}/{kind}"] = [f"{s} {kind}" for s in series]
     return names
 
 
 def _paired_lines(entity: str, names: list[str]) -> rr.SeriesLines:
-    """Series i in hue i; a reference lighter and wider than its actual, so that both show."""
+    """Series i in hue i; a reference lighter and wider than its actual, so that both show, and
+    a command darker."""
     reference = entity.endswith("/reference")
-    colours = [(reference_rgb if reference else actual_rgb)(i) for i in range(len(names))]
+    shade = (
+        reference_rgb
+        if reference
+        else commanded_rgb
+        if entity.endswith("/commanded")
+        else actual_rgb
+    )
+    colours = [shade(i) for i in range(len(names))]
     width = REFERENCE_WIDTH if reference else ACTUAL_WIDTH
     return rr.SeriesLines(names=names, colors=colours, widths=[width] * len(names))
 
@@ -113,14 +125,14 @@ class RerunLogger:
         self._path: list[list[float]] = []
         self._path_epoch: int | None = None  # the simulation's epoch the path is of
         self._next_path_s = -float("inf")
-        self.states_logged = self.references_logged = self.calls_logged = 0
+        self.states_logged = self.references_logged = self.calls_logged = self.tools_logged = 0
         self.ignored_states = RateLimitedLog(log, "ignoring joint states of another chain")
         self.ignored_references = RateLimitedLog(log, "ignoring references of another chain")
 
     @property
     def logged(self) -> int:
         """Messages logged so far, of every kind."""
-        return self.states_logged + self.references_logged + self.calls_logged
+        return self.states_logged + self.references_logged + self.calls_logged + self.tools_logged
 
     def log_static(self) -> None:
         """The arm from its URDF, the tool's frames, the series' names and the blueprint."""
@@ -224,6 +236,17 @@ class RerunLogger:
                 "world/commanded_velocity", rr.Arrows3D(origins=[self.tool_at], vectors=[vector])
             )
         self.references_logged += len(references)
+
+    def log_tools(self, tools: Sequence[ToolState]) -> None:
+        """The tool command in force at each control update (NaN outside the tool modes), beside
+        the tool's reference and actual velocity."""
+        if not tools:
+            return
+        times = _sim_times(tools)
+        commanded = _rows([t.commanded_twist for t in tools], columns=6)
+        self._scalars(f"{plots.TOOL_VELOCITY}/commanded", times, commanded[:, :3])
+        self._scalars(f"{plots.TOOL_ANGULAR_VELOCITY}/commanded", times, commanded[:, 3:])
+        self.tools_logged += len(tools)
 
     def log_calls(self, calls: Sequence[ServiceCall]) -> None:
         """Each answered service call as a line of the text log, on wall_time and, at the

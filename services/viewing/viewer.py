@@ -30,6 +30,7 @@ from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choic
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import decode, trace_pattern
+from velkin.schemas.tool import TOOL, ToolState
 from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
@@ -84,6 +85,14 @@ def open_recording(config: ViewerConfig, *, recording_id: str | None = None) -> 
     return recording
 
 
+def _until(messages: list[Any], start: int, end_s: float) -> tuple[list[Any], int]:
+    """The messages from index `start` before simulation time end_s, and the index after them."""
+    stop = start
+    while stop < len(messages) and messages[stop].sim_time_s < end_s:
+        stop += 1
+    return messages[start:stop], stop
+
+
 def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.05) -> Run:
     """Log a recorded run to Rerun in windows of simulation time, as the live view would."""
     run = load_run(recording_path)
@@ -92,21 +101,17 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
     recording = open_recording(config, recording_id=str(recording_path))
     logger = RerunLogger(recording, model, package_path=config.robot.package_path)
     logger.log_static()
-    states, references, calls = run.states, run.references, run.calls
+    states, references, tools, calls = run.states, run.references, run.tools, run.calls
     start = states[0].sim_time_s if states else 0.0
-    i = j = k = 0
+    i = j = m = k = 0
     while i < len(states):
         end = start + window_s
-        batch = []
-        while i < len(states) and states[i].sim_time_s < end:
-            batch.append(states[i])
-            i += 1
+        batch, i = _until(states, i, end)
         logger.log_states(batch)
-        refs = []
-        while j < len(references) and references[j].sim_time_s < end:
-            refs.append(references[j])
-            j += 1
+        refs, j = _until(references, j, end)
         logger.log_references(refs)
+        tool_batch, m = _until(tools, m, end)
+        logger.log_tools(tool_batch)
         answered = []  # the calls up to the window's last state, at its simulation time
         while batch and k < len(calls) and calls[k].stamp_ns <= batch[-1].stamp_ns:
             answered.append(calls[k])
@@ -114,6 +119,7 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
         logger.log_calls(answered)
         start = end
     logger.log_references(references[j:])
+    logger.log_tools(tools[m:])
     logger.log_calls(calls[k:])
     recording.flush()
     recording.disconnect()
@@ -138,6 +144,7 @@ class LiveView:
         for kind, key in (
             (sim.JointState, sim.JOINT_STATES.key_in(namespace)),
             (control.ControllerReference, control.REFERENCE.key_in(namespace)),
+            (ToolState, TOOL.key_in(namespace)),
             (ServiceCall, trace_pattern(namespace)),
         ):
             self.subscribers[kind] = session.declare_subscriber(
@@ -162,6 +169,7 @@ class LiveView:
     def log_pending(self) -> None:
         self.logger.log_states(self._drain(sim.JointState))
         self.logger.log_references(self._drain(control.ControllerReference))
+        self.logger.log_tools(self._drain(ToolState))
         self.logger.log_calls(self._drain(ServiceCall))
 
     def run(self, stop: threading.Event, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
