@@ -128,6 +128,20 @@ class CoreBase:
         """world_from_tool (4, 4) at q."""
         raise NotImplementedError
 
+    def midway(self, state: JointState) -> Array:
+        """Where the joints are halfway through the period the next reference is for: where
+        the tool modes invert the kinematics. The physics steps the joint velocity, then the
+        position, so the tool moves along a chord each period at the joint velocity reached in
+        it; inverted where the period starts, each chord leaned by half a period of the
+        Jacobian's change, and Task 3's tool drifted 0.11 mm off its line by full stretch (the
+        panda's 1.4 um in 2 s at 0.1 m/s)."""
+        q = np.array(state.position, dtype=np.float64)
+        if not self.profile.invert_midway:
+            return q
+        half_period_s = 0.5 / self.profile.rate_hz
+        result: Array = q + half_period_s * np.array(state.velocity, dtype=np.float64)
+        return result
+
     def submit(self, apply: Callable[[], object], at_sim_time_s: float | None = None) -> int:
         """Queue a command or gains change (any thread) for the first control update at or after
         at_sim_time_s (the next, when None); its number."""

@@ -106,16 +106,6 @@ class ControllerCore(CoreBase):
         self._acceleration = ZERO
         self._line.drop()
 
-    def _midway(self, state: JointState) -> list[float]:
-        """Where the joints are halfway through the period the reference is for: the tool moves
-        along a chord each period, at the joint velocity reached in it (the physics steps
-        velocity, then position). Inverted where the period starts, each chord leaned by half a
-        period of the Jacobian's change: Task 3's tool drifted 0.11 mm off its line."""
-        if not self.feedforward:  # the original's own law, as it was: inverted where it is
-            return list(state.position)
-        half_period_s = 0.5 / self.profile.rate_hz
-        return [q + v * half_period_s for q, v in zip(state.position, state.velocity, strict=True)]
-
     def _target(
         self, state: JointState, command: Command, dt_s: float
     ) -> tuple[Vector, str | None, Vector | None]:
@@ -135,7 +125,7 @@ class ControllerCore(CoreBase):
                     else np.array(command.values)
                     + self._line.pull(self.tool_pose(state.position), command, dt_s)
                 )
-                qdot = self.inverse_velocity(self._midway(state), velocity.tolist(), method)
+                qdot = self.inverse_velocity(self.midway(state).tolist(), velocity.tolist(), method)
             except KinematicsUnavailable as error:
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None
@@ -166,7 +156,7 @@ class ControllerCore(CoreBase):
         effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
         tool_reference = (
-            list(self.kinematics.forward_velocity(self._midway(state), reference)[:3].tolist())
+            list(self.kinematics.forward_velocity(self.midway(state), reference)[:3].tolist())
             if tool_mode
             else None
         )

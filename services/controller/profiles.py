@@ -60,6 +60,9 @@ class Profile:
     #: this rate (velkin.controller.tool_tracking), so that it follows the straight line it was
     #: told to and not only its speed; 0: velocity alone (the original)
     pose_gain_per_s: float = POSE_GAIN_PER_S
+    #: Tool modes invert the kinematics halfway through the period a reference is for
+    #: (CoreBase.midway); False: where the arm is (the original)
+    invert_midway: bool = True
 
 
 def velkin_profile() -> Profile:
@@ -97,6 +100,7 @@ def original_profile() -> Profile:
         tuned_for="rrbot",
         drive=False,
         pose_gain_per_s=0.0,
+        invert_midway=False,
     )
 
 

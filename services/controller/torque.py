@@ -2,9 +2,10 @@
 
 Each period, from the joint state:
 - the reference r (joint velocities for the end of the period): in the tool mode, the QP of
-  velkin.robot.diffik on the commanded rows (plus the pose error, tool_tracking.py), within every
-  joint's position, velocity and acceleration limits, scaled along the command where it cannot be
-  met; in the joint modes, the target clipped joint by joint into the same bounds
+  velkin.robot.diffik on the commanded rows (plus the pose error, tool_tracking.py), with the
+  Jacobian halfway through the period (CoreBase.midway), within every joint's position,
+  velocity and acceleration limits, scaled along the command where it cannot be met; in the
+  joint modes, the target clipped joint by joint into the same bounds
   (velkin.robot.joint_bounds);
 - the effort, from the URDF's dynamics (pybullet's inverse dynamics, plus the joint damping):
 
@@ -111,7 +112,8 @@ class TorqueCore(CoreBase):
         command = self.command
         q = np.array(state.position, dtype=np.float64)
         qdot = np.array(state.velocity, dtype=np.float64)
-        pose, jacobian = self.kinematics.pose_and_jacobian(q)
+        pose = self.kinematics.pose_and_jacobian(q)[0]  # (its tool_pose is batched: slower)
+        jacobian = self.kinematics.pose_and_jacobian(self.midway(state))[1]
         halted = command.timed_out(state.sim_time_s)
         scale: float | None = None
         unfollowed: list[float] | None = None

@@ -75,7 +75,7 @@ class Task3Figures:
             ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
             ("vy RMS error (mm/s)", f"{self.rms_error_y_mm_s:.3f}"),
             (
-                "travel per period vx / vy RMS error (mm/s)",
+                "travel vx / vy RMS error (mm/s)",
                 f"{self.travel_rms_error_x_mm_s:.4f} / {self.travel_rms_error_y_mm_s:.4f}",
             ),
             (
