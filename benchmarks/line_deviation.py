@@ -3,12 +3,13 @@ core in one process (velkin.stack.local_loop), in lockstep, for a sweep of pose 
 
     python benchmarks/line_deviation.py [--gains K ...] [--seconds S]
 
-For each line gain K (1/s; 0 is the velkin profile's default): the largest and RMS distance
-(mm) of the tool from the line through where it was at the command (vy = 0.2 m/s from rest),
-when the largest came, and the largest after the first 0.5 s. Then, without the gain, what the
-start does: each joint's velocity against its reference, in per cent, at 8 ms and 40 ms into
-the acceleration ramp, and the tool's lateral velocity (mm/s), measured against the
-reference's own.
+For each line gain K (1/s; 10 is the velkin profile's default, 0 none): the largest and RMS
+distance (mm) of the tool from the line through where it was at the command (vy = 0.2 m/s from
+rest), when the largest came, and the largest after the first 0.5 s, over --seconds (3.2: Task
+3's window, from the command to the slowdown near full stretch). Then, without the gain, what
+the start does: each joint's velocity against its reference, in per cent, at 8 ms and 40 ms
+into the acceleration ramp (the PID once pushed them 3.7 and 4.9 % ahead, unequally), and the
+tool's lateral velocity (mm/s), measured against the reference's own.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def start(loop: Loop, states: int, references: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gains", type=float, nargs="+", default=[0.0, 10.0, 20.0, 40.0])
-    parser.add_argument("--seconds", type=float, default=2.0)
+    parser.add_argument("--seconds", type=float, default=3.2)
     args = parser.parse_args()
     print("line gain (1/s)  max (mm)  at (ms)  RMS (mm)  max after 0.5 s (mm)")
     for gain in args.gains:
