@@ -14,6 +14,7 @@ from velkin.controller.limits import (
     acceleration_limited,
     limit_reference,
     position_limited,
+    scaled_within_acceleration,
     singularity_scale,
     velocity_limited,
 )
@@ -119,6 +120,51 @@ def test_velocity_limiting_scales_the_whole_vector_keeping_its_direction(
 def test_acceleration_limiting_moves_at_most_a_dt_per_period() -> None:
     limited = acceleration_limited((1.0, 0.5, 0.0), (0.0, 0.0, 0.0), 0.001, LIMITS)
     assert limited == pytest.approx((0.01, 0.005, 0.0))
+
+
+VECTORS = st.lists(st.floats(-3, 3), min_size=3, max_size=3)
+
+
+@given(VECTORS, VECTORS)
+def test_a_tool_ramp_keeps_to_the_targets_direction_within_the_acceleration_limits(
+    target: list[float], previous: list[float]
+) -> None:
+    """Either a share of the target itself, reached within a dt of acceleration on every
+    joint and the largest such share; or, where no share is, the target untouched (for
+    acceleration_limited to take on)."""
+    dt_s = 0.001
+    scaled = scaled_within_acceleration(target, previous, dt_s, LIMITS)
+    if scaled == tuple(target):
+        return
+    shares = [s / t for s, t in zip(scaled, target, strict=True) if abs(t) > 1e-6]
+    if not shares:  # a target of (sub)normal specks: its share cannot be read back
+        return
+    share = shares[0]
+    assert 0.0 <= share < 1.0
+    assert max(shares) == pytest.approx(min(shares), abs=1e-12), "the target's direction"
+    for new, old, rate in zip(scaled, previous, LIMITS.acceleration, strict=True):
+        assert abs(new - old) <= rate * dt_s + 1e-12
+    larger = [share * 1.0001 * t for t in target]
+    assert any(
+        abs(new - old) > rate * dt_s
+        for new, old, rate in zip(larger, previous, LIMITS.acceleration, strict=True)
+    ), "the largest share"
+
+
+def test_a_tool_ramp_under_way_is_along_its_target_where_the_change_would_bend_it() -> None:
+    """A target that turned a little since the last period: acceleration_limited keeps the
+    change's direction, and the reference leans off the target; a share of the target does not."""
+    previous, target = (0.05, -0.05, 0.0), (1.0, -1.02, 0.0)
+    along = scaled_within_acceleration(target, previous, 0.001, LIMITS)
+    assert along[0] / target[0] == pytest.approx(along[1] / target[1])
+    assert along[1] == pytest.approx(-0.06)  # joint 2 at its limit, 10 rad/s^2 for 1 ms
+    changed = acceleration_limited(target, previous, 0.001, LIMITS)
+    assert changed[0] / target[0] != pytest.approx(changed[1] / target[1], rel=1e-4)
+    assert scaled_within_acceleration((1.0, 1.0, 0.0), (-1.0, -1.0, 0.0), 0.001, LIMITS) == (
+        1.0,
+        1.0,
+        0.0,
+    ), "a reversal: no share is within reach, left to acceleration_limited"
 
 
 def test_joint3_brakes_before_its_limits_and_never_reaches_them() -> None:

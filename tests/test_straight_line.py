@@ -34,14 +34,13 @@ def task3(pose_gain_per_s: float) -> np.ndarray:
 
 
 def test_the_tool_keeps_to_its_line_with_the_pose_gain_and_strays_without() -> None:
-    """Within 4 um (the start's ramp) and 0.15 um at the end with the gain; without it, what
-    the velocity alone gives stays, about 3 um (the tool's travel is on the command each period:
-    the start's ramp bends it, and nothing takes that back)."""
+    """Within 1 um (the start's ramp) and 0.15 um at the end with the gain; without it, what
+    the velocity alone leaves stays and grows, 2 to 3 um (nothing takes it back)."""
     kept, strayed = task3(POSE_GAIN_PER_S), task3(0.0)
     assert velkin_profile().pose_gain_per_s == POSE_GAIN_PER_S
     assert original_profile().pose_gain_per_s == 0  # the original followed the speed alone
-    assert kept.max() < 0.008  # issue 13's target is 0.01 mm
-    assert np.sqrt(np.mean(kept**2)) < 0.002
+    assert kept.max() < 0.003  # issue 13's target is 0.01 mm
+    assert np.sqrt(np.mean(kept**2)) < 0.001
     assert kept[-500:].max() < 0.001
     assert strayed[-500:].min() > 5 * kept[-500:].max()  # without, nothing takes it back
 

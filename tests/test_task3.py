@@ -45,8 +45,8 @@ def test_the_tool_keeps_within_a_hundredth_of_a_millimetre_of_its_line(
 ) -> None:
     """Issue 13's target: the line through where the tool was at the command, along it, from
     the command to full stretch's slowdown (the start's ramp included)."""
-    assert velkin_figures.path_deviation_max_mm <= 0.01
-    assert velkin_figures.path_deviation_rms_mm <= 0.002
+    assert velkin_figures.path_deviation_max_mm <= 0.005  # the issue asks for 0.01
+    assert velkin_figures.path_deviation_rms_mm <= 0.001
     # its travel each period is the command's: what the path adds up
     assert velkin_figures.travel_rms_error_x_mm_s <= 0.01
     assert velkin_figures.travel_rms_error_y_mm_s <= 0.02

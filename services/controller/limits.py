@@ -77,6 +77,26 @@ def acceleration_limited(
     return tuple(old + c / ratio for old, c in zip(previous, change, strict=True))
 
 
+def scaled_within_acceleration(
+    reference: Sequence[float], previous: Sequence[float], dt_s: float, limits: Limits
+) -> Vector:
+    """The largest share s <= 1 of the reference that every joint reaches from the previous one
+    within its acceleration limit, times the reference: a ramp along the reference's own
+    direction, where acceleration_limited keeps the change's. Unchanged where no share does."""
+    low, high = 0.0, 1.0
+    for new, old, rate in zip(reference, previous, limits.acceleration, strict=True):
+        step = rate * dt_s
+        if new > 0.0:
+            low, high = max(low, (old - step) / new), min(high, (old + step) / new)
+        elif new < 0.0:
+            low, high = max(low, (old + step) / new), min(high, (old - step) / new)
+        elif abs(old) > step:
+            return tuple(reference)
+    if low > high:
+        return tuple(reference)
+    return tuple(high * v for v in reference)
+
+
 #: reference acceleration -> the efforts the model needs for it, along the previous reference.
 EffortModel = Callable[[Vector], Vector]
 
@@ -188,8 +208,9 @@ def limit_reference(
 
     `approach_rate` (dw/dt along the target) is given where the target comes from an end-effector
     command; it is None where joint velocities are commanded directly (no inversion to blow up).
-    With an effort budget, the acceleration is also what the actuators can give (named as the
-    acceleration limit).
+    Its ramp is a share of its target where one is within reach (the tool keeps to the command's
+    direction). With an effort budget, the acceleration is also what the actuators can give
+    (named as the acceleration limit).
     """
     active: list[str] = []
     reference = tuple(target)
@@ -199,24 +220,21 @@ def limit_reference(
             reference = tuple(v * scale for v in reference)
             active.append(SINGULARITY)
 
-    def by_position(r: Vector) -> Vector:
-        return position_limited(r, position, limits)
-
-    def by_velocity(r: Vector) -> Vector:
-        return velocity_limited(r, limits)
-
     def by_acceleration(r: Vector) -> Vector:
-        return acceleration_limited(r, previous, dt_s, limits)
+        tool = approach_rate is not None
+        along = scaled_within_acceleration(r, previous, dt_s, limits) if tool else r
+        return acceleration_limited(along, previous, dt_s, limits)
 
-    def by_effort(r: Vector) -> Vector:
-        return r if budget is None else effort_limited(r, previous, dt_s, budget)
-
-    for name, step in (
-        (POSITION_LIMIT, by_position),
-        (VELOCITY_LIMIT, by_velocity),
+    steps: tuple[tuple[str, Callable[[Vector], Vector]], ...] = (
+        (POSITION_LIMIT, lambda r: position_limited(r, position, limits)),
+        (VELOCITY_LIMIT, lambda r: velocity_limited(r, limits)),
         (ACCELERATION_LIMIT, by_acceleration),
-        (ACCELERATION_LIMIT, by_effort),
-    ):
+        (
+            ACCELERATION_LIMIT,
+            lambda r: r if budget is None else effort_limited(r, previous, dt_s, budget),
+        ),
+    )
+    for name, step in steps:
         limited = step(reference)
         if limited != reference and name not in active:
             active.append(name)
