@@ -18,7 +18,8 @@ class ToolState(Message, kw_only=True):
     orientation: Vector4  # quaternion x, y, z, w (w >= 0)
     twist: Vector6
     #: tool modes: vx..wz in the base frame's axes, 0 where free (a tool-frame command turned
-    #: into the base frame, its free rows 0 in the tool's axes)
+    #: into the base frame, its free rows 0 in the tool's axes); going to a pose
+    #: (end_effector_pose), the goal's own twist at that time
     commanded_twist: Vector6 | None = None
     commanded_axes: list[str] | None = None  # the rows the command names, in its own frame
     command_id: int = 0  # the command in force (ControllerReference.command_id)

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from velkin.controller.core import ControllerCore
-from velkin.controller.profiles import original_profile
+from velkin.controller.profiles import original_profile, velkin_profile
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.controller import SINGULARITY
 from velkin.stack.local_loop import control_loop
@@ -136,3 +138,26 @@ def test_the_original_profile_runs_at_100_hz_and_sags() -> None:
         assert len(loop.references) == 200
         assert loop.simulator.state.position[2] < 0.01, "no gravity term: joint 3 falls to its stop"
         assert loop.states[-1].effort[2] == pytest.approx(9.8), "and is held there with 9.8 N"
+
+
+@pytest.mark.parametrize(
+    ("rate_hz", "half_period_s"),
+    [(1000.0, 0.0005), (500.0, 0.001), (2000.0, 0.0005)],  # the states come every 1 ms
+)
+def test_tool_modes_invert_halfway_through_the_period_the_reference_is_for(
+    rate_hz: float, half_period_s: float
+) -> None:
+    """Half the control period, or half the states' own period where they come less often (a
+    reference lasts until the next state); the original inverted where the arm is."""
+    with control_loop(replace(velkin_profile(), rate_hz=rate_hz)) as loop:
+        loop.core.set_command("joint_velocity", (0.3, -0.2, 0.1), None)
+        loop.run(0.2)
+        state = loop.simulator.state
+        expected = np.add(state.position, half_period_s * np.array(state.velocity))
+        assert loop.core.midway(state) == pytest.approx(expected, abs=1e-15)
+        assert np.linalg.norm(np.subtract(expected, state.position)) > 1e-5
+    with control_loop(original_profile()) as loop:
+        loop.core.set_command("joint_velocity", (0.3, -0.2, 0.1), None)
+        loop.run(0.2)
+        state = loop.simulator.state
+        assert loop.core.midway(state).tolist() == state.position

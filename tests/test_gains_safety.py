@@ -57,8 +57,13 @@ def run_delayed(loop: Loop, seconds: float, delay: int) -> None:
         late = pending[max(len(pending) - 1 - delay, 0)]
         if isinstance(late, sim.DriveCommand):  # its reference moved on meanwhile, as drives do
             lag_s = (state.seq - late.seq) * loop.simulator.config.period_s
-            q_ref = [q + v * lag_s for q, v in zip(late.q_ref, late.qd_ref, strict=True)]
-            late = msgspec.structs.replace(late, q_ref=q_ref)
+            rates = late.qdd_ref or [0.0] * len(late.qd_ref)
+            q_ref = [
+                q + v * lag_s + 0.5 * a * lag_s**2
+                for q, v, a in zip(late.q_ref, late.qd_ref, rates, strict=True)
+            ]
+            qd_ref = [v + a * lag_s for v, a in zip(late.qd_ref, rates, strict=True)]
+            late = msgspec.structs.replace(late, q_ref=q_ref, qd_ref=qd_ref)
         loop.simulator.on_command(msgspec.structs.replace(late, seq=state.seq))
 
 

@@ -10,11 +10,13 @@ import pytest
 
 from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.profiles import choose_profile
+from velkin.controller.tool_stream import ToolStream
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
 from velkin.robot.inverse_position import rotation_vector
 from velkin.robot.model import RobotModel
 from velkin.schemas import controller as msg
+from velkin.stack.figures import distance_from_line
 from velkin.stack.local_loop import Loop, control_loop
 from velkin.transport.rpc import ServiceError
 
@@ -31,14 +33,6 @@ def tool(loop: Loop, model: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndar
     return poses[:, :3, 3], poses[:, :3, :3], speeds
 
 
-def off_segment_mm(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
-    direction = (end - start) / np.linalg.norm(end - start)
-    offsets = points - start
-    return float(
-        np.max(np.linalg.norm(offsets - (offsets @ direction)[:, None] * direction, axis=1))
-    )
-
-
 @pytest.mark.parametrize("robot", ["rrbot", "panda"])
 def test_the_tool_goes_along_the_line_at_the_speed_and_holds_the_target(robot: str) -> None:
     model = load_model(robot)
@@ -53,11 +47,18 @@ def test_the_tool_goes_along_the_line_at_the_speed_and_holds_the_target(robot: s
         )
         assert reply.command_id > 0
         duration = float(np.linalg.norm(target - start)) / SPEED  # 1.5 s
-        loop.run(duration + 1.5)
+        stream = ToolStream(loop.core)
+        loop.run(duration / 2)
+        midway = stream.at(loop.states[-1], loop.references[-1]).commanded_twist
+        loop.run(duration / 2 + 1.5)
+        there = stream.at(loop.states[-1], loop.references[-1]).commanded_twist
         positions, rotations, speeds = tool(loop, model)
     moving = positions[since:]
     assert np.linalg.norm(positions[-1] - target) < 1e-4, "held at the target (0.1 mm)"
-    assert off_segment_mm(moving, start, target) * 1e3 < 0.5  # along the straight line
+    along = SPEED * (target - start) / np.linalg.norm(target - start)
+    assert midway == pytest.approx([*along, 0.0, 0.0, 0.0], abs=1e-12), "the tool stream's command"
+    assert there == [0.0] * 6
+    assert distance_from_line(moving, start, target - start).max() * 1e3 < 0.5  # along the line
     assert speeds[since:].max() < 1.2 * SPEED
     middle = speeds[since + int(0.4 * duration * 1000) : since + int(0.6 * duration * 1000)]
     assert middle == pytest.approx(SPEED, rel=0.05), "at the speed asked, mid-way"

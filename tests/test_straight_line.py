@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from velkin.controller.profiles import original_profile, velkin_profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S
@@ -55,3 +56,24 @@ def test_a_new_command_starts_its_line_where_the_tool_is() -> None:
         loop.run(0.8)
         second = off_the_line_mm(loop, since - 1, (0.1, 0.0, 0.0))
     assert second[-200:].max() < 0.01  # on the new line, once the turn is taken back
+
+
+@pytest.mark.parametrize("every", [3, 7])
+def test_skipped_states_do_not_shake_the_tool_off_its_line(every: int) -> None:
+    """Every 3rd (7th) period runs without a control update, as when a loaded host's controller
+    misses a state: the drives follow the last command meanwhile. The line's point moves on by
+    the time since the last update; moved on by the period just begun, a skipped state read as
+    a jump along the line, and the tool strayed 7 mm (1 mm)."""
+    with control_loop(velkin_profile()) as loop:
+        loop.run(0.5)
+        since = len(loop.states)
+        loop.core.set_command("end_effector_velocity", (0.0, 0.2, 0.0), None)
+        for k in range(2000):
+            if k % every == every - 1:
+                loop.simulator.period()  # a period under the command in force, unanswered
+            else:
+                loop.run(0.001)
+        strayed = off_the_line_mm(loop, since - 1, (0.0, 0.2, 0.0))
+    assert loop.core.statistics.states_received < len(loop.states) - 250
+    assert strayed.max() < 0.1  # 0.03 to 0.04 mm
+    assert strayed[500:].max() < 0.02  # 0.006 to 0.008 mm

@@ -96,6 +96,9 @@ class CoreBase:
         self._carried_from = np.zeros(len(model.joints))
         self._last_update_s: float | None = None
         self._last_state: JointState | None = None
+        #: the shortest time between two consecutive joint states seen: the simulator's period
+        #: (a reference lasts at least that long; a skipped state's gap is no period)
+        self._state_period_s = 0.0
         self.command_id = 0  # the last submitted command or gains change in force
         self.command_since_s: float | None = None  # the simulation time it took effect
         self._ids = itertools.count(1)
@@ -138,7 +141,7 @@ class CoreBase:
         q = np.array(state.position, dtype=np.float64)
         if not self.profile.invert_midway:
             return q
-        half_period_s = 0.5 / self.profile.rate_hz
+        half_period_s = 0.5 * max(1.0 / self.profile.rate_hz, self._state_period_s)
         result: Array = q + half_period_s * np.array(state.velocity, dtype=np.float64)
         return result
 
@@ -204,6 +207,15 @@ class CoreBase:
         """Start afresh from a measured state, with nothing to jump from."""
         raise NotImplementedError
 
+    def _note_state_period(self, state: JointState) -> None:
+        """Keep the shortest time between consecutive states of one epoch."""
+        last = self._last_state
+        if last is None or state.epoch != last.epoch or state.seq != last.seq + 1:
+            return
+        gap_s = state.sim_time_s - last.sim_time_s
+        if gap_s > 0.0 and (self._state_period_s == 0.0 or gap_s < self._state_period_s):
+            self._state_period_s = gap_s
+
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:
         """One control update: reference and effort (stored in _effort), and what they came from."""
         raise NotImplementedError
@@ -211,6 +223,12 @@ class CoreBase:
     def velocity_reference(self) -> Array:
         """The joint velocities the last update asked for (rad/s or m/s)."""
         raise NotImplementedError
+
+    def applied_acceleration(self, before: Array, dt_s: float) -> Array:
+        """The acceleration the last update's feed-forward gave, from the reference `before`
+        it (the drives' qdd_ref): by default the reference's change over dt_s."""
+        result: Array = (self.velocity_reference() - before) / dt_s
+        return result
 
     def velocity_gains(self, inertia: Array) -> Array:
         """The law's velocity gain per joint (N m s/rad or N s/m), given the joints' effective
@@ -238,6 +256,7 @@ class CoreBase:
         where the profile sends those); on a control tick, what it came from."""
         started = time.perf_counter()
         self.statistics.states_received += 1
+        self._note_state_period(state)
         if not self._continuous(state) or state.held:
             # After a gap, a reset, or while the simulator's own brake holds the arm, the loop
             # starts again from what is measured: the reference ramps up from there once the
@@ -255,8 +274,10 @@ class CoreBase:
             dt_s = period_s if last is None else state.sim_time_s - last
             before = self.velocity_reference()
             reference_message = self._control(state, dt_s)
-            self._reference_acceleration = (self.velocity_reference() - before) / dt_s
-            self._carried_from = before
+            self._reference_acceleration = self.applied_acceleration(before, dt_s)
+            # where the law measures the arm against: the last reference, which its
+            # feed-forward carried it to; without one, the reference itself
+            self._carried_from = before if self.feedforward else self.velocity_reference()
             self.last_reference = reference_message
         command = self._drive(state) if self.profile.drive else self._effort_command(state)
         self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)

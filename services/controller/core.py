@@ -94,6 +94,10 @@ class ControllerCore(CoreBase):
     def velocity_reference(self) -> Array:
         return np.array(self._reference, dtype=np.float64)
 
+    def applied_acceleration(self, before: Array, dt_s: float) -> Array:  # noqa: ARG002
+        """The feed-forward's own acceleration: guarded at the velocity limits."""
+        return np.array(self._acceleration, dtype=np.float64)
+
     def velocity_gains(self, inertia: Array) -> Array:  # noqa: ARG002 (its gains are per joint)
         """The PID's proportional gain on the velocity error, per joint."""
         return np.array(self.gains.kp, dtype=np.float64)
@@ -107,9 +111,10 @@ class ControllerCore(CoreBase):
         self._line.drop()
 
     def _target(
-        self, state: JointState, command: Command, dt_s: float
+        self, state: JointState, command: Command, dt_s: float, midway: Array
     ) -> tuple[Vector, str | None, Vector | None]:
-        """The mode's joint-velocity target, why it halted (if it did), and any effort override."""
+        """The mode's joint-velocity target, why it halted (if it did), and any effort override
+        (a tool mode's inverted at `midway`)."""
         if (why := command.timed_out(state.sim_time_s)) is not None:
             return ZERO, why, None
         if command.mode == "joint_velocity":
@@ -125,7 +130,7 @@ class ControllerCore(CoreBase):
                     else np.array(command.values)
                     + self._line.pull(self.tool_pose(state.position), command, dt_s)
                 )
-                qdot = self.inverse_velocity(self.midway(state).tolist(), velocity.tolist(), method)
+                qdot = self.inverse_velocity(midway.tolist(), velocity.tolist(), method)
             except KinematicsUnavailable as error:
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None
@@ -146,7 +151,8 @@ class ControllerCore(CoreBase):
         """One control update: target, safe reference, effort; what it came from."""
         command = self.command
         q = state.position
-        target, halted, effort_override = self._target(state, command, dt_s)
+        midway = self.midway(state)
+        target, halted, effort_override = self._target(state, command, dt_s, midway)
         manipulability = float(self.kinematics.manipulability(q))
         tool_mode = command.mode == "end_effector_velocity"
         reference, limiters = self._safe_reference(
@@ -156,7 +162,7 @@ class ControllerCore(CoreBase):
         effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
         tool_reference = (
-            list(self.kinematics.forward_velocity(self.midway(state), reference)[:3].tolist())
+            list(self.kinematics.forward_velocity(midway, reference)[:3].tolist())
             if tool_mode
             else None
         )

@@ -3,9 +3,10 @@ and gains that the joint drives (the simulator) apply at every physics step.
 
 The law's effort e was computed for one measured state (q, qdot), toward a joint-velocity
 reference r for the end of the period: its feed-forward carries the arm there from the last
-reference r_prev, where the arm should be at that state. The command carries r_prev as qd_ref,
-the rate (r - r_prev) / dt as qdd_ref (the law's feed-forward holds the force of that
-acceleration), q_ref = q, gains kp and kd from the dynamics model, and
+reference r_prev, where the arm should be at that state. The command carries r_prev as qd_ref
+(r itself where the law has no feed-forward), the feed-forward's acceleration as qdd_ref (the
+rate (r - r_prev) / dt, cut near a velocity limit), q_ref = q, gains kp and kd from the
+dynamics model, and
 
     tau_ff = e - kd (r_prev - qdot)
 

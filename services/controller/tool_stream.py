@@ -29,7 +29,10 @@ class ToolStream:
         twist = jacobian @ np.array(state.velocity, dtype=np.float64)
         command = self.core.command
         commanded = axes = None
-        if command.mode == "end_effector_velocity":
+        if command.mode == "end_effector_velocity" and command.goal is not None:
+            # going to a pose: the goal's own twist now, along its line (0 once there)
+            commanded, axes = command.goal.twist(state.sim_time_s).tolist(), list(command.axes)
+        elif command.mode == "end_effector_velocity":
             rows = dict(zip(command.axes, command.values, strict=True))
             values = np.array([float(rows.get(axis, 0.0)) for axis in TWIST_AXES])
             if command.frame == "tool":  # into the base frame's axes, as the measured twist

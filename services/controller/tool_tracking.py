@@ -1,10 +1,12 @@
 """Where the tool should be: the commanded twist integrated from where it was when the command
 came, so that velocity errors do not add up to drift.
 
-Each period the twist asked of the QP is the command plus POSE_GAIN_PER_S times the pose error
-(target - measured) on the rows the command controls, and the target then moves by what the QP
-could follow (scale times the command, less what the joints cannot give where there are more
-rows than joints), so that a slowed or unreachable command does not wind the target up.
+Each period the target first moves on, at its rate, by the time since the last update; the
+twist asked of the QP is then the command plus the pose gain (POSE_GAIN_PER_S by default) times
+the pose error (target - measured) on the rows the command controls; and the target's rate
+becomes what the QP could follow (scale times the command, less what the joints cannot give
+where there are more rows than joints), so that a slowed or unreachable command does not wind
+the target up.
 The error is corrected only for a group of rows controlled whole: the three linear rows, or the
 three angular rows. A partly free group (say vx, vy controlled and vz free, in the tool's frame)
 follows the velocity alone: its free motion would otherwise leak into the controlled rows.

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from velkin.controller.base import Command, CoreBase
 from velkin.controller.law import vector
 from velkin.controller.profiles import Profile
-from velkin.controller.tool_tracking import PoseTarget, frame_rotation
+from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.diffik import (
     AXES,
@@ -186,7 +186,9 @@ class TorqueCore(CoreBase):
             self._pose_target.move_on(dt_s)
         to_frame = frame_rotation(pose, command.frame)
         twist = self._twist_of(command, self._pose_target, sim_time_s)
-        correction = to_frame @ (self.profile.pose_gain_per_s * self._pose_target.error(pose))
+        # a goal is held at its own gain, whatever the profile's line gain (as under the PID)
+        gain = self.profile.pose_gain_per_s if command.goal is None else POSE_GAIN_PER_S
+        correction = to_frame @ (gain * self._pose_target.error(pose))
         framed = to_frame @ jacobian
         solution = solve_qp(
             Problem(

@@ -109,16 +109,14 @@ def task3_figures(
     command_time = next(r.sim_time_s for r in references if r.mode == "end_effector_velocity")
     t, seqs = np.array([s.sim_time_s for s in states]), np.array([s.seq for s in states])
     q, qdot = np.array([s.position for s in states]), np.array([s.velocity for s in states])
-    tool = kinematics.forward_velocity(q, qdot)[:, :3]
-    w = kinematics.manipulability(q)
-    after = t >= command_time
-    slow = np.flatnonzero(after & (w < limits.slowdown_manipulability))
+    tool, w = kinematics.forward_velocity(q, qdot)[:, :3], kinematics.manipulability(q)
+    slow = np.flatnonzero((t >= command_time) & (w < limits.slowdown_manipulability))
     window_end = float(t[slow[0]]) if slow.size else float(t[-1])
     window = (t >= command_time + config.settle_s) & (t < window_end)
     error = tool[window] - np.array(config.velocity)
     rest = (t >= command_time - config.rest_before_s + 0.2) & (t < command_time)
     at_command_q = q[np.searchsorted(t, command_time)]
-    along_the_line = _line_figures(
+    path_max, path_rms, travel_x, travel_y = _line_figures(
         kinematics.forward_position(q)[0], t, (command_time, window_end), window, config.velocity
     )
     final_speeds = np.abs(qdot[-1])
@@ -141,7 +139,10 @@ def task3_figures(
         states=len(states),
         seq_gaps=int(np.sum(np.diff(seqs) != 1)),
         run_s=float(t[-1] - command_time),
-        **along_the_line,
+        path_deviation_max_mm=path_max,
+        path_deviation_rms_mm=path_rms,
+        travel_rms_error_x_mm_s=travel_x,
+        travel_rms_error_y_mm_s=travel_y,
     )
 
 
@@ -151,16 +152,16 @@ def _line_figures(
     span_s: tuple[float, float],
     window: NDArray[np.bool_],
     velocity: tuple[float, ...],
-) -> dict[str, float]:
-    """The path deviation over span_s and the travel's error over the window (Task3Figures')."""
+) -> tuple[float, float, float, float]:
+    """The path deviation over span_s (max, RMS mm) and the travel's error over the window (x,
+    y RMS mm/s)."""
     deviation_mm = _path_deviation_mm(positions, t, span_s, velocity)
     travel_error = _travel(positions, t, window) - np.array(velocity)
-    return {
-        "path_deviation_max_mm": deviation_mm[0],
-        "path_deviation_rms_mm": deviation_mm[1],
-        "travel_rms_error_x_mm_s": _rms_mm_s(travel_error[:, 0]),
-        "travel_rms_error_y_mm_s": _rms_mm_s(travel_error[:, 1]),
-    }
+    return (
+        *deviation_mm,
+        _rms_mm_s(travel_error[:, 0]),
+        _rms_mm_s(travel_error[:, 1]),
+    )
 
 
 def _travel(
