@@ -9,7 +9,10 @@ rest), when the largest came, and the largest after the first 0.5 s, over --seco
 3's window, from the command to the slowdown near full stretch). Then, without the gain, what
 the start does: each joint's velocity against its reference, in per cent, at 8 ms and 40 ms
 into the acceleration ramp (the PID once pushed them 3.7 and 4.9 % ahead, unequally), and the
-tool's lateral velocity (mm/s), measured against the reference's own.
+tool's lateral velocity (mm/s), measured against the reference's own. Last, any arm: each of
+--arms under computed torque, its tool at 0.1 m/s along +y from its home holding its
+orientation for 2 s, with the Jacobian taken halfway through each period (velkin's) and, beside
+it in the same run, at its start.
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from velkin.controller.profiles import velkin_profile
+from velkin.controller.profiles import computed_torque_profile, sized_for, velkin_profile
+from velkin.robot.catalog import load_model
+from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.kinematics import default_kinematics
 from velkin.stack.figures import distance_from_line
 from velkin.stack.local_loop import Loop, control_loop
@@ -62,10 +67,26 @@ def start(loop: Loop, states: int, references: int) -> None:
         )
 
 
+def any_arm(robot: str, *, midway: bool) -> np.ndarray:
+    """The distance (mm) of `robot`'s tool from its line at 0.1 m/s under computed torque."""
+    model = load_model(robot)
+    profile = replace(sized_for(computed_torque_profile(), model), invert_midway=midway)
+    with control_loop(profile, model=model) as loop:
+        loop.run(0.3)
+        since = len(loop.states)
+        twist, axes = (0.0, 0.1, 0.0, 0.0, 0.0, 0.0), ("vx", "vy", "vz", "wx", "wy", "wz")
+        loop.core.set_command("end_effector_velocity", twist, None, axes=axes)
+        loop.run(2.0)
+    q = np.array([s.position for s in loop.states[since - 1 :]])
+    positions = ChainKinematics(model).tool_pose(q)[:, :3, 3]
+    return 1e3 * distance_from_line(positions, positions[0], (0.0, 0.1, 0.0))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gains", type=float, nargs="+", default=[0.0, 10.0, 20.0, 40.0])
     parser.add_argument("--seconds", type=float, default=3.2)
+    parser.add_argument("--arms", nargs="*", default=["panda", "xarm6"])
     args = parser.parse_args()
     print("line gain (1/s)  max (mm)  at (ms)  RMS (mm)  max after 0.5 s (mm)")
     for gain in args.gains:
@@ -77,6 +98,12 @@ def main() -> None:
         )
     print("the start, without the gain:")
     start(*run(0.0, 0.1))
+    for robot in args.arms:
+        halfway, at_start = any_arm(robot, midway=True), any_arm(robot, midway=False)
+        print(
+            f"{robot}, computed torque, 0.1 m/s for 2 s: max {halfway.max():.5f} mm "
+            f"(Jacobian where the period starts: {at_start.max():.5f} mm)"
+        )
 
 
 if __name__ == "__main__":
