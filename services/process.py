@@ -112,6 +112,22 @@ def stop_event_on_signals() -> threading.Event:
     return stop
 
 
+#: How often a main thread waiting for its stop event looks again (wait_until_stopped).
+STOP_POLL_S = 0.2
+
+
+def wait_until_stopped(stop: threading.Event) -> None:
+    """Wait for `stop` in short waits, so that a signal's handler gets to set it.
+
+    Python runs a signal's handler in the main thread, between bytecodes; a signal that Linux
+    delivers to another thread (a Zenoh thread) does not interrupt the main thread's wait for a
+    lock. Waiting without a timeout, a router killed with its `velkin up` (SIGTERM from
+    PR_SET_PDEATHSIG) waited on, idle, in 2 of 8 runs of tests/test_lifecycle.py.
+    """
+    while not stop.wait(STOP_POLL_S):
+        pass
+
+
 def numbers(count: int | None = None) -> Callable[[str], tuple[float, ...]]:
     """An argparse type: `count` finite numbers written a,b,c (None: one or more; the robot's
     joint count is checked once the robot is known)."""

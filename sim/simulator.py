@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from velkin.process import RateLimitedLog
+from velkin.process import RateLimitedLog, wait_until_stopped
 from velkin.schemas import sim as msg
 from velkin.sim.config import SimConfig
 from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
@@ -256,7 +256,7 @@ class Simulator:
             if self.seq == 0:  # not if an effort (lockstep) or a reset has moved the run on
                 self.publish(self.state)
         if self.config.clock == "lockstep":
-            stop.wait()  # the effort callbacks do the work (lockstep needs no priority)
+            wait_until_stopped(stop)  # the effort callbacks do the work (no priority needed)
             return
         started, periods = time.monotonic(), 0
         while not stop.is_set():

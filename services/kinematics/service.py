@@ -21,6 +21,7 @@ from velkin.process import (
     setup_logging,
     stop_event_on_signals,
     take_realtime_priority,
+    wait_until_stopped,
 )
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
@@ -84,7 +85,7 @@ def run(config: KinematicsConfig, options: ZenohOptions, stop: threading.Event) 
         declare(service, handlers_for(session, options.namespace, config, model))
         service.ready()
         log.info("serving %s: %s", model.name, ", ".join(model.joint_names))
-        stop.wait()
+        wait_until_stopped(stop)
         log.info("stopping after %d calls", service.calls_served)
 
 

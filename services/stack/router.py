@@ -15,7 +15,7 @@ import logging
 import threading
 from dataclasses import replace
 
-from velkin.process import setup_logging, stop_event_on_signals
+from velkin.process import setup_logging, stop_event_on_signals, wait_until_stopped
 from velkin.stack.launch import check_free
 from velkin.transport.session import (
     ZenohOptions,
@@ -34,7 +34,7 @@ def run(options: ZenohOptions, stop: threading.Event) -> None:
     with open_session(options) as session:
         listening = json.loads(options.config().get_json("listen/endpoints") or "[]")
         log.info("router %s listening on %s", session.info.zid(), listening)
-        stop.wait()
+        wait_until_stopped(stop)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
