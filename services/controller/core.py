@@ -81,7 +81,7 @@ class ControllerCore(CoreBase):
         self._reference = ZERO
         self._line = ToolLine(profile.pose_gain_per_s)  # tool mode: the commanded line
         self._terms: PidTerms | None = None  # what the last effort was made of
-        self._acceleration = ZERO  # the last feed-forward's acceleration (1/s^2 per joint)
+        self._acceleration = ZERO  # this update's feed-forward acceleration (applied_acceleration)
 
     def tool_pose(self, q: Sequence[float]) -> Array:
         pose: Array = self.kinematics.forward_position(q)[1]
@@ -107,7 +107,6 @@ class ControllerCore(CoreBase):
         self._pid = PidState.zero(effort=state.effort)
         self._reference = vector(state.velocity) if self.profile.limiters else ZERO
         self._effort = vector(state.effort)
-        self._acceleration = ZERO
         self._line.drop()
 
     def _target(
@@ -263,6 +262,8 @@ class ControllerCore(CoreBase):
         period's ramp, unequally, and bent Task 3's start off its line)."""
         acceleration, feedforward = self._feedforward(state, reference, dt_s)
         carried = self._reference if self.feedforward else reference
+        # the last update's acceleration, which base.py keeps for the drives (0 after a restart)
+        carried_rate = vector(self._reference_acceleration) if self.feedforward else None
         effort, self._pid = pid_step(
             self.gains,
             self._pid,
@@ -270,7 +271,7 @@ class ControllerCore(CoreBase):
             velocity=state.velocity,
             feedforward=feedforward,
             dt_s=dt_s,
-            reference_acceleration=self._acceleration if self.feedforward else None,
+            reference_acceleration=carried_rate,
             hold_in_deadband=not braking,
         )
         self._acceleration = acceleration

@@ -81,8 +81,10 @@ def _series_names(joints: Sequence[str]) -> dict[str, list[str]]:
         (plots.TOOL_VELOCITY, [f"v{a}" for a in AXES]),
         (plots.TOOL_ANGULAR_VELOCITY, [f"w{a}" for a in AXES]),
     ):
-        kinds = ("actual", "reference", "commanded") if entity != plots.JOINT_VELOCITY else ()
-        for kind in kinds or ("actual", "reference"):
+        kinds: tuple[str, ...] = ("actual", "reference")
+        if entity != plots.JOINT_VELOCITY:  # a tool command has tool rows only
+            kinds += ("commanded",)
+        for kind in kinds:
             names[f"{entity}/{kind}"] = [f"{s} {kind}" for s in series]
     return names
 
