@@ -576,3 +576,30 @@ def test_the_arm_view_opens_on_the_whole_workspace_over_a_dark_background(robot:
     rgba = background.color.as_arrow_array().to_pylist()[0]
     assert max((rgba >> 24) & 0xFF, (rgba >> 16) & 0xFF, (rgba >> 8) & 0xFF) < 100
     assert arm.properties["EyeControls3D"] is eye
+
+
+def test_messages_with_times_no_timeline_holds_are_counted_and_left_out(tmp_path: Path) -> None:
+    """Forged times on every kind the view logs (a sim_time_s of 1e300, a stamp_ns past int64)
+    raised OverflowError in the logging thread; now they are counted, and the rest is drawn."""
+    model = PANDA.model()
+    states, references = panda_messages(model)
+    tools = tool_stream(states)
+    forged = [
+        msgspec.structs.replace(states[0], sim_time_s=1e300),
+        msgspec.structs.replace(references[0], stamp_ns=1 << 64),
+        msgspec.structs.replace(tools[0], sim_time_s=-1e300),
+    ]
+    recording = rr.RecordingStream("velkin-forged-times")
+    recording.save(tmp_path / "forged.rrd")
+    logger = RerunLogger(recording, model)
+    logger.log_static()
+    logger.log_states([forged[0], *states[1:]])
+    logger.log_references([forged[1], *references[1:]])
+    logger.log_tools([forged[2], *tools[1:]])
+    recording.flush()
+    assert logger.untimed.count == 3
+    assert (logger.states_logged, logger.references_logged, logger.tools_logged) == (
+        STEPS - 1,
+        STEPS - 1,
+        STEPS - 1,
+    )

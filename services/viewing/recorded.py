@@ -1,15 +1,20 @@
 """Which arm a recording, or a message, is of: a run's metadata (velkin.run) names the chain's
-joints, and so does each joint state."""
+joints, and so does each joint state; and whether a message's times fit the view's timelines."""
 
 from __future__ import annotations
 
 import json
+import math
+from typing import TypeVar
 
+from velkin.recording.foxglove import MAX_NS
 from velkin.recording.mcap_io import Run
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, choice_from_flags
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import JointState
+from velkin.schemas.tool import ToolState
+from velkin.schemas.trace import ServiceCall
 
 
 def recorded_choice(metadata: dict[str, str], given: RobotChoice | None) -> RobotChoice:
@@ -45,3 +50,16 @@ def state_of_chain(state: JointState, model: RobotModel) -> bool:
 def reference_of_chain(reference: ControllerReference, model: RobotModel) -> bool:
     """Whether a controller reference has one joint velocity and effort per joint of the chain."""
     return len(reference.joint_velocity) == len(reference.effort) == len(model.joints)
+
+
+Timed = TypeVar("Timed", JointState, ControllerReference, ToolState, ServiceCall)
+#: The largest |sim_time_s| (s) a Rerun timeline holds, in int64 nanoseconds, with room.
+MAX_SIM_TIME_S = 9e9
+
+
+def on_the_timelines(message: Timed) -> bool:
+    """Whether a message's times fit Rerun's timelines: a forged stamp_ns or sim_time_s beyond
+    them raised OverflowError in the viewer's logging thread."""
+    sim_time_s = getattr(message, "sim_time_s", 0.0)
+    finite = math.isfinite(sim_time_s) and abs(sim_time_s) < MAX_SIM_TIME_S
+    return finite and 0 <= message.stamp_ns < MAX_NS

@@ -22,7 +22,7 @@ from velkin.schemas.trace import ServiceCall
 from velkin.viewing import blueprint as plots
 from velkin.viewing.arm import ArmView
 from velkin.viewing.colours import actual_rgb, commanded_rgb, reference_rgb
-from velkin.viewing.recorded import reference_of_chain, state_of_chain
+from velkin.viewing.recorded import Timed, on_the_timelines, reference_of_chain, state_of_chain
 
 log = logging.getLogger("velkin.viewer")
 
@@ -130,6 +130,7 @@ class RerunLogger:
         self.states_logged = self.references_logged = self.calls_logged = self.tools_logged = 0
         self.ignored_states = RateLimitedLog(log, "ignoring joint states of another chain")
         self.ignored_references = RateLimitedLog(log, "ignoring references of another chain")
+        self.untimed = RateLimitedLog(log, "ignoring messages whose times no timeline holds")
 
     @property
     def logged(self) -> int:
@@ -146,9 +147,19 @@ class RerunLogger:
         for entity, names in _series_names(self.joints).items():
             self.recording.log(entity, _paired_lines(entity, names), static=True)
 
+    def _timed(self, messages: Sequence[Timed]) -> list[Timed]:
+        """The messages whose times the timelines hold; the others counted and left out."""
+        kept = []
+        for message in messages:
+            if on_the_timelines(message):
+                kept.append(message)
+            else:
+                self.untimed(f"{type(message).__name__} at stamp_ns {message.stamp_ns}")
+        return kept
+
     def _accepted_states(self, states: Sequence[JointState]) -> list[JointState]:
         accepted = []
-        for state in states:
+        for state in self._timed(states):
             if state_of_chain(state, self.arm.model):
                 accepted.append(state)
             else:
@@ -198,7 +209,7 @@ class RerunLogger:
         self, references: Sequence[ControllerReference]
     ) -> list[ControllerReference]:
         accepted = []
-        for reference in references:
+        for reference in self._timed(references):
             if reference_of_chain(reference, self.arm.model):
                 accepted.append(reference)
             else:
@@ -242,6 +253,7 @@ class RerunLogger:
     def log_tools(self, tools: Sequence[ToolState]) -> None:
         """The tool command in force at each control update (NaN outside the tool modes), beside
         the tool's reference and actual velocity."""
+        tools = self._timed(tools)
         if not tools:
             return
         times = _sim_times(tools)
@@ -254,6 +266,7 @@ class RerunLogger:
         """Each answered service call as a line of the text log, on wall_time and, at the
         simulation time of the last state logged before it, on sim_time (on wall_time alone,
         the service-calls view was empty on the timeline the view opens on)."""
+        calls = self._timed(calls)
         if not calls:
             return
         text = [
