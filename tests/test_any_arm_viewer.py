@@ -584,18 +584,16 @@ def test_messages_with_times_no_timeline_holds_are_counted_and_left_out(tmp_path
     model = PANDA.model()
     states, references = panda_messages(model)
     tools = tool_stream(states)
-    forged = [
-        msgspec.structs.replace(states[0], sim_time_s=1e300),
-        msgspec.structs.replace(references[0], stamp_ns=1 << 64),
-        msgspec.structs.replace(tools[0], sim_time_s=-1e300),
-    ]
+    forged_state = msgspec.structs.replace(states[0], sim_time_s=1e300)
+    forged_reference = msgspec.structs.replace(references[0], stamp_ns=1 << 64)
+    forged_tool = msgspec.structs.replace(tools[0], sim_time_s=-1e300)
     recording = rr.RecordingStream("velkin-forged-times")
     recording.save(tmp_path / "forged.rrd")
     logger = RerunLogger(recording, model)
     logger.log_static()
-    logger.log_states([forged[0], *states[1:]])
-    logger.log_references([forged[1], *references[1:]])
-    logger.log_tools([forged[2], *tools[1:]])
+    logger.log_states([forged_state, *states[1:]])
+    logger.log_references([forged_reference, *references[1:]])
+    logger.log_tools([forged_tool, *tools[1:]])
     recording.flush()
     assert logger.untimed.count == 3
     assert (logger.states_logged, logger.references_logged, logger.tools_logged) == (
