@@ -1,6 +1,7 @@
 # velkin's two commands, from a fresh clone:
 #   make demo   set up, then run the original's Task 3 end to end (velkin demo)
 #   make test   set up, then run ruff, mypy strict and the whole test suite
+#   make quick  the same without the slow end-to-end tests, while working
 # Set-up is a virtual environment in .venv with velkin installed in editable mode.
 
 PYTHON ?= python3
@@ -9,7 +10,7 @@ BIN    := $(VENV)/bin
 # setuptools' notices (the strict editable install's banner) are UserWarnings: not ours to act on.
 QUIET  := PYTHONWARNINGS=ignore::UserWarning
 
-.PHONY: demo test setup lint types pytest schemas foxglove-schemas bench clean
+.PHONY: demo test quick setup lint types pytest schemas foxglove-schemas bench clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +26,10 @@ demo: setup
 	$(BIN)/velkin demo
 
 test: setup lint types pytest
+
+# While working: lint, types and the suite without its slow end-to-end tests.
+quick: setup lint types
+	$(BIN)/python -m pytest -m 'not slow' --durations=10
 
 lint:
 	$(BIN)/ruff check .

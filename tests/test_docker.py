@@ -1,5 +1,5 @@
 """The container files, checked by what runs here (Docker does not): the compose file parses, each
-velkin service's command is a velkin command line that parses, the README documents it, and the
+velkin service's command is a velkin command line that parses, docs/operations.md documents it, and the
 image stops its processes with SIGINT."""
 
 from __future__ import annotations
@@ -61,10 +61,12 @@ def test_the_recorder_writes_to_a_volume() -> None:
     assert any(output.startswith(mount + "/") for mount in mounts)
 
 
-def test_the_readme_documents_each_service_command() -> None:
-    readme = (ROOT / "README.md").read_text()
+def test_the_manual_documents_each_service_command() -> None:
+    manual = (ROOT / "docs" / "operations.md").read_text()
     for name, command in velkin_services():
-        assert f"velkin {' '.join(command)}" in readme, f"the README does not show how {name} runs"
+        assert f"velkin {' '.join(command)}" in manual, (
+            f"docs/operations.md does not show how {name} runs"
+        )
 
 
 def test_the_image_stops_its_process_with_sigint_and_runs_velkin() -> None:

@@ -31,6 +31,7 @@ from velkin.robot.inverse_position import rotation_vector
 from velkin.robot.model import RobotModel
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.stack.figures import columns
 
 Array = NDArray[np.float64]
 TOOL_MODE = "end_effector_velocity"
@@ -89,7 +90,11 @@ class ArmFigures:
 
     def table(self) -> str:
         """The figures as aligned lines."""
-        rows = [
+        return columns([], [self.rows()])
+
+    def rows(self) -> list[tuple[str, str]]:
+        """The figures as (name, value) rows, in the table's order."""
+        return [
             ("robot (profile)", f"{self.robot} ({self.profile}), {len(self.joints)} joints"),
             *(
                 (
@@ -113,8 +118,6 @@ class ArmFigures:
             ("came to rest / final limiters", f"{self.came_to_rest} {self.final_limiters}"),
             ("joint states", str(self.states)),
         ]
-        width = max(len(name) for name, _ in rows)
-        return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
 
 
 def _rms(values: Array) -> float:

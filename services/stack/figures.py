@@ -69,7 +69,11 @@ class Task3Figures:
 
     def table(self) -> str:
         """The figures as aligned lines."""
-        rows = [
+        return columns([], [self.rows()])
+
+    def rows(self) -> list[tuple[str, str]]:
+        """The figures as (name, value) rows, in the table's order."""
+        return [
             ("profile", self.profile),
             ("window (simulation s)", f"{self.window_start_s:.3f} .. {self.window_end_s:.3f}"),
             ("vx RMS error (mm/s)", f"{self.rms_error_x_mm_s:.3f}"),
@@ -90,8 +94,24 @@ class Task3Figures:
             ("status singular / limiters", f"{self.reported_singular} {self.final_limiters}"),
             ("joint states (seq gaps)", f"{self.states} ({self.seq_gaps})"),
         ]
-        width = max(len(name) for name, _ in rows)
-        return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
+
+
+def columns(headers: list[str], runs: list[list[tuple[str, str]]]) -> str:
+    """Runs' (name, value) rows as aligned text, a column a run under its header (none: no
+    header line); a row the first run lacks is left out, a value another run lacks is blank."""
+    names = [name for name, _ in runs[0]]
+    values = [dict(rows) for rows in runs]
+    width = max(len(name) for name in names)
+    widths = [max(len(v) for v in run.values()) for run in values]
+    lines = (
+        [f"{'':<{width}}  " + "  ".join(f"{h:<{w}}" for h, w in zip(headers, widths, strict=True))]
+        if headers
+        else []
+    )
+    for name in names:
+        cells = [f"{run.get(name, ''):<{w}}" for run, w in zip(values, widths, strict=True)]
+        lines.append(f"{name:<{width}}  " + "  ".join(cells))
+    return "\n".join(line.rstrip() for line in lines)
 
 
 def task3_figures(

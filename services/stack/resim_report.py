@@ -27,7 +27,7 @@ from velkin.robot.model import RobotModel
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.arm_figures import ARM_SEGMENTS, arm_figures
-from velkin.stack.figures import ScenarioConfig, task3_figures
+from velkin.stack.figures import ScenarioConfig, columns, task3_figures
 from velkin.stack.part2 import step_figures
 from velkin.viewing.colours import actual_rgb, reference_rgb, unit
 from velkin.viewing.recorded import recorded_choice
@@ -100,8 +100,8 @@ def _table(run: Run, model: RobotModel) -> list[tuple[str, str]]:
         vx, vy, vz = tool.command[:3]
         config = ScenarioConfig(velocity=(vx, vy, vz))
         figures = task3_figures(states, references, config=config, limits=limits, profile=profile)
-    rows = [line.split("  ", 1) for line in figures.table().splitlines()]
-    return [(row[0], row[1] if len(row) > 1 else "") for row in rows]
+    rows: list[tuple[str, str]] = figures.rows()
+    return rows
 
 
 def msgspec_law(run: Run) -> str:
@@ -152,13 +152,6 @@ def side_by_side(recording_a: Path, recording_b: Path, output_dir: Path) -> str:
     a, b = load_run(recording_a), load_run(recording_b)
     rows_a = _table(a, recorded_choice(a.metadata, None).model())
     rows_b = _table(b, recorded_choice(b.metadata, None).model())
-    values_b = dict(rows_b)
-    width = max(len(name) for name, _ in rows_a + rows_b)
-    column = max(len(value.strip()) for _, value in rows_a)
-    lines = [f"{'':<{width}}  {'A (recorded)':<{column}}  B (re-run)"]
-    for name, value in rows_a:
-        lines.append(
-            f"{name:<{width}}  {value.strip():<{column}}  {values_b.get(name, '').strip()}"
-        )
+    table = columns(["A (recorded)", "B (re-run)"], [rows_a, rows_b])
     plot = overlay(a, b, recorded_choice(a.metadata, None).model(), output_dir / "overlay.png")
-    return "\n".join([*lines, "", f"overlay plot: {plot}"])
+    return "\n".join([table, "", f"overlay plot: {plot}"])
