@@ -4,13 +4,27 @@ little-endian integers."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import socket
 import struct
+import subprocess
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from websockets.client import ClientProtocol
+from websockets.frames import Frame, Opcode
+from websockets.protocol import State
 from websockets.sync.client import ClientConnection
+from websockets.typing import Origin, Subprotocol
+from websockets.uri import parse_uri
+
+from velkin.stack.launch import free_loopback_port, stop_process, velkin_command
+from velkin.stack.up import UpConfig
+from velkin.transport.session import open_session
+from velkin.transport.streams import wait_for_services
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 MESSAGE_DATA = 0x01  # server -> client: subscription id, receive time, payload
@@ -130,3 +144,71 @@ class FoxgloveClient:
     def _new_id(self) -> int:
         self._next_id += 1
         return self._next_id
+
+
+class StalledClient:
+    """A connection that subscribes to every channel and then never reads again: a small
+    receive buffer, the WebSocket handshake done by hand (websockets' Sans-I/O protocol), so
+    that no background thread drains the socket."""
+
+    def __init__(self, url: str, *, origin: str | None = None, timeout_s: float = 5.0) -> None:
+        self.protocol = ClientProtocol(
+            parse_uri(url),
+            origin=None if origin is None else Origin(origin),
+            subprotocols=[Subprotocol(s) for s in SUBPROTOCOLS],
+            max_size=None,
+        )
+        uri = parse_uri(url)
+        self.socket = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        self.socket.settimeout(timeout_s)
+        self.socket.connect((uri.host, uri.port))
+        self.protocol.send_request(self.protocol.connect())
+        self._flush()
+        self.channel_ids: list[int] = []
+
+    def accepted(self) -> bool:
+        """Read until the handshake's answer: whether the server accepted the connection."""
+        while self.protocol.handshake_exc is None and self.protocol.state is State.CONNECTING:
+            self.protocol.receive_data(self.socket.recv(65536))
+        return self.protocol.state is State.OPEN
+
+    def subscribe_to_everything(self, *, channels: int, timeout_s: float = 10.0) -> None:
+        """Read the advertisements until at least `channels` channels, subscribe to each."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.channel_ids) < channels and time.monotonic() < deadline:
+            self.protocol.receive_data(self.socket.recv(65536))
+            for frame in self.protocol.events_received():
+                if isinstance(frame, Frame) and frame.opcode is Opcode.TEXT:
+                    message = json.loads(bytes(frame.data))
+                    if message["op"] == "advertise":
+                        self.channel_ids += [c["id"] for c in message["channels"]]
+        assert len(self.channel_ids) >= channels, f"{len(self.channel_ids)} channels advertised"
+        subscriptions = [{"id": i, "channelId": c} for i, c in enumerate(self.channel_ids)]
+        self.protocol.send_text(
+            json.dumps({"op": "subscribe", "subscriptions": subscriptions}).encode()
+        )
+        self._flush()
+
+    def _flush(self) -> None:
+        self.socket.sendall(b"".join(self.protocol.data_to_send()))
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+@contextlib.contextmanager
+def foxglove_server(config: UpConfig, *words: str) -> Iterator[tuple[str, subprocess.Popen[bytes]]]:
+    """`velkin foxglove WORDS` on the stack of `config`, ready: its ws:// URL and process."""
+    port = free_loopback_port()
+    process = subprocess.Popen(
+        velkin_command("foxglove", "--port", str(port), *words, *config.options.to_flags()),
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        with open_session(config.options) as session:
+            wait_for_services(session, config.namespace, ["foxglove"], timeout_s=30)
+        yield f"ws://127.0.0.1:{port}", process
+    finally:
+        stop_process(process)

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import time
 from collections.abc import Iterator
 
 import msgspec
@@ -15,34 +13,22 @@ import numpy as np
 import pytest
 import zenoh
 from foxglove_checks import validator
-from foxglove_client import SUBPROTOCOLS, FoxgloveClient
+from foxglove_client import SUBPROTOCOLS, FoxgloveClient, foxglove_server
 from websockets.sync.client import connect
 
 from velkin.robot.inverse_position import quaternion_matrix
 from velkin.schemas import controller as control
 from velkin.schemas import json_schema_text, sim
-from velkin.stack.launch import free_loopback_port, stop_process, velkin_command
+from velkin.stack.launch import stop_process
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
-from velkin.transport.session import open_session
-from velkin.transport.streams import wait_for_services
 
 
 @pytest.fixture(scope="module")
 def foxglove_url(lockstep_stack: UpConfig) -> Iterator[str]:
-    """`velkin foxglove` on the module's stack, ready; its ws:// URL."""
-    port = free_loopback_port()
-    flags = lockstep_stack.options.to_flags()
-    process = subprocess.Popen(
-        velkin_command("foxglove", "--port", str(port), *flags),
-        stdin=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    try:
-        with open_session(lockstep_stack.options) as session:
-            wait_for_services(session, lockstep_stack.namespace, ["foxglove"], timeout_s=30)
-        yield f"ws://127.0.0.1:{port}"
-    finally:
+    """`velkin foxglove --foxglove-control` on the module's stack, ready; its ws:// URL."""
+    with foxglove_server(lockstep_stack, "--foxglove-control") as (url, process):
+        yield url
         assert stop_process(process) == 0  # it was still running, and stops cleanly
 
 
@@ -187,7 +173,10 @@ def test_a_tool_command_shows_as_its_arrow(client: FoxgloveClient) -> None:
 
 @pytest.mark.slow
 def test_the_gains_are_parameters(
-    client: FoxgloveClient, stack_session: zenoh.Session, lockstep_stack: UpConfig
+    client: FoxgloveClient,
+    foxglove_url: str,
+    stack_session: zenoh.Session,
+    lockstep_stack: UpConfig,
 ) -> None:
     def kp_in_force() -> list[float]:
         gains = call(stack_session, lockstep_stack.namespace, control.GAINS, control.GainsRequest())
@@ -207,12 +196,16 @@ def test_the_gains_are_parameters(
     assert kp_in_force() == pytest.approx(higher), "the controller took them"
 
     bad = {"name": "controller/gains/kp", "value": [-1.0, 0.0, 0.0], "type": "float64_array"}
-    client.request({"op": "setParameters", "parameters": [bad]}, "parameterValues")
-    deadline = time.monotonic() + 5
-    while (status := client.take_op("status")) is None and time.monotonic() < deadline:
-        client.pump(0.05)
-    assert status is not None
-    assert "gains not set" in status["message"]
+    with connect(foxglove_url, subprotocols=SUBPROTOCOLS, close_timeout=1) as ws:  # type: ignore[arg-type]
+        other = FoxgloveClient(ws)
+        other.pump(0.2)
+        refused = client.request({"op": "setParameters", "parameters": [bad]}, "parameterValues")
+        error = {p["name"]: p["value"] for p in refused["parameters"]}["controller/gains/error"]
+        assert "gains not set" in error, "said to the client that asked"
+        other.pump(0.5)
+        assert other.take_op("status") is None, "and to no other client"
+        assert other.take_op("parameterValues") is None
+    assert client.take_op("status") is None, "no status broadcast"
     assert kp_in_force() == pytest.approx(higher), "a refused set changes nothing"
     same = {"name": "controller/gains/kp", "value": kp, "type": "float64_array"}
     client.request({"op": "setParameters", "parameters": [same]}, "parameterValues")

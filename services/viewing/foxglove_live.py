@@ -8,9 +8,14 @@ Open Foxglove, "Open connection", Foxglove WebSocket, ws://127.0.0.1:8765 (the d
 - `/tf` (foxglove.FrameTransforms), one per joint state, and `/robot_description` (the URDF, sent
   again to each client that subscribes to it), so that the 3D panel draws the arm, and
   `/commanded_twist` (the commanded tool velocity as an arrow), as the recorder writes them;
-- every velkin queryable as a Foxglove service of the same name (`controller/joint_velocity`:
-  send `{"vq1": 0.2}` from the Service Call panel); a bad request fails with velkin's error text;
-- the controller's gains as parameters `controller/gains/<field>` (the Parameters panel).
+- every velkin queryable that only reads as a Foxglove service of the same name (`sim/status`);
+  with --foxglove-control also those that actuate (`controller/joint_velocity`: send
+  `{"vq1": 0.2}` from the Service Call panel); a bad request fails with velkin's error text;
+- the controller's gains as parameters `controller/gains/<field>` (the Parameters panel), set
+  only with --foxglove-control.
+
+Pages from other web origins than Foxglove's app and localhost tools (or --allow-origin) are
+refused at the handshake (origin_gate.py); the SDK's own logging is off (see run()).
 
 It is an observer: the Zenoh callback decodes each sample and hands it to the SDK, which queues it
 per client (and drops the oldest for a client that falls behind); /tf is computed on a thread of
@@ -20,46 +25,30 @@ its own. A sample that does not decode is counted and logged at most once a seco
 from __future__ import annotations
 
 import argparse
-import collections
 import logging
 import threading
-import time
 from dataclasses import dataclass
 
 import foxglove
-import msgspec
 import zenoh
-from foxglove import Channel, Schema
 from foxglove.websocket import Capability, WebSocketServer
 
-from velkin.process import RateLimitedLog, StartupError, setup_logging, stop_event_on_signals
-from velkin.recording.foxglove import (
-    COMMANDED_TWIST_TOPIC,
-    FRAME_TRANSFORMS,
-    ROBOT_DESCRIPTION_TOPIC,
-    SCENE_UPDATE,
-    STRING,
-    TF_TOPIC,
-    FoxgloveScene,
-    scene_of_robot,
-)
-from velkin.schemas import TOPICS, json_schema_text, schema_for_key, sim
-from velkin.schemas import foxglove as foxglove_schemas
-from velkin.schemas.base import Message, decode, is_json
-from velkin.schemas.tool import TOOL, ToolState
-from velkin.transport.rpc import NoReply, RemoteError, Service, call
+from velkin.process import StartupError, setup_logging, stop_event_on_signals
+from velkin.transport.rpc import Service
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.viewing.foxglove_feeds import LiveChannels, TfFeed
 from velkin.viewing.foxglove_services import Listener, velkin_services
+from velkin.viewing.origin_gate import (
+    DEFAULT_ORIGINS,
+    OriginGate,
+    backend_host,
+    check_origin_pattern,
+)
 
 log = logging.getLogger("velkin.foxglove")
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
-#: Keys beyond velkin's own topics get channels up to this many; more are counted, not shown.
-MAX_CHANNELS = 512
-TF_INTERVAL_S = 0.02  # how often the /tf thread turns the joint states received into transforms
-TF_BACKLOG = 10_000  # joint states waiting for /tf at most; older ones are dropped
-Pending = tuple[sim.JointState, int]  # a joint state and when it was received (ns)
 
 
 @dataclass(frozen=True)
@@ -68,146 +57,10 @@ class FoxgloveConfig:
 
     host: str = DEFAULT_HOST
     port: int = DEFAULT_PORT
+    allowed_origins: tuple[str, ...] = DEFAULT_ORIGINS  # web origins whose pages may connect
+    control: bool = False  # serve the endpoints that actuate (commands, gains, reset, down)
     call_timeout_s: float = 2.0
     progress_interval_s: float = 10.0
-
-
-def json_channel(topic: str, kind: type[Message] | None, context: foxglove.Context) -> Channel:
-    """A JSON channel under the velkin schema of `kind` (schemaless JSON for None)."""
-    schema = (
-        None
-        if kind is None
-        else Schema(name=kind.__name__, encoding="jsonschema", data=json_schema_text(kind).encode())
-    )
-    return Channel(topic, schema=schema, message_encoding="json", context=context)
-
-
-def foxglove_channel(topic: str, name: str, context: foxglove.Context) -> Channel:
-    """A JSON channel under one of Foxglove's own schemas (velkin.schemas.foxglove)."""
-    data = foxglove_schemas.schema_text(name).encode()
-    schema = Schema(name=name, encoding="jsonschema", data=data)
-    return Channel(topic, schema=schema, message_encoding="json", context=context)
-
-
-class LiveChannels:
-    """A channel per key under the namespace, fed from the Zenoh callback."""
-
-    def __init__(self, namespace: str, context: foxglove.Context) -> None:
-        self.namespace, self.context = namespace, context
-        self.joint_states_key = sim.JOINT_STATES.key_in(namespace)
-        self.counts: dict[str, int] = {}
-        self.pending: collections.deque[Pending] = collections.deque(maxlen=TF_BACKLOG)
-        self.tools: collections.deque[tuple[ToolState, int]] = collections.deque(maxlen=TF_BACKLOG)
-        self.tool_key = TOOL.key_in(namespace)
-        self.undecodable = RateLimitedLog(log, "samples that do not decode: not shown")
-        self.unshown = RateLimitedLog(log, f"more than {MAX_CHANNELS} keys: samples not shown")
-        self._lock = threading.Lock()
-        self._channels: dict[str, tuple[Channel, type[Message] | None]] = {
-            topic.key_in(namespace): (
-                json_channel(f"/{topic.key_in(namespace)}", topic.message, context),
-                topic.message,
-            )
-            for topic in TOPICS
-        }
-
-    def _channel(self, key: str) -> tuple[Channel, type[Message] | None] | None:
-        with self._lock:
-            found = self._channels.get(key)
-            if found is None and len(self._channels) < MAX_CHANNELS:
-                kind = schema_for_key(key, self.namespace)
-                found = self._channels[key] = (json_channel(f"/{key}", kind, self.context), kind)
-        return found
-
-    def on_sample(self, sample: zenoh.Sample) -> None:
-        """Zenoh's callback: decode, log on the key's channel, keep joint states for /tf."""
-        received_ns = time.time_ns()
-        key, payload = str(sample.key_expr), sample.payload.to_bytes()
-        found = self._channel(key)
-        if found is None:
-            self.unshown(key)
-            return
-        channel, kind = found
-        try:
-            message = decode(payload, kind) if kind is not None else None
-        except msgspec.DecodeError as error:
-            self.undecodable(f"{key}: {error}")
-            return
-        if kind is None and not is_json(payload):
-            self.undecodable(f"{key}: not JSON")
-            return
-        channel.log(payload, log_time=received_ns)
-        self.counts[key] = self.counts.get(key, 0) + 1
-        if key == self.joint_states_key and isinstance(message, sim.JointState):
-            self.pending.append((message, received_ns))
-        elif key == self.tool_key and isinstance(message, ToolState):
-            self.tools.append((message, received_ns))
-
-
-class TfFeed:
-    """`/tf` from the joint states LiveChannels keeps, and `/robot_description`."""
-
-    def __init__(self, channels: LiveChannels, context: foxglove.Context) -> None:
-        self.channels = channels
-        self.tf = foxglove_channel(TF_TOPIC, FRAME_TRANSFORMS, context)
-        self.description = foxglove_channel(ROBOT_DESCRIPTION_TOPIC, STRING, context)
-        self.arrow = foxglove_channel(COMMANDED_TWIST_TOPIC, SCENE_UPDATE, context)
-        self.scene: FoxgloveScene | None = None
-        self.sent = 0
-        self.unfit = RateLimitedLog(log, "joint states of other joints than the robot's: no /tf")
-        self.failed = RateLimitedLog(log, "/tf not served")
-        self._describe = threading.Event()  # a client subscribed to /robot_description
-
-    def subscribed(self, topic: str) -> None:
-        """The server's on_subscribe: a new /robot_description subscriber gets it again."""
-        if topic == ROBOT_DESCRIPTION_TOPIC:
-            self._describe.set()
-
-    def run(self, session: zenoh.Session, stop: threading.Event, *, timeout_s: float) -> None:
-        """Until `stop`: learn the robot (sim/robot), then publish /tf every TF_INTERVAL_S."""
-        while self.scene is None and not stop.wait(TF_INTERVAL_S):
-            try:
-                robot = call(
-                    session,
-                    self.channels.namespace,
-                    sim.ROBOT,
-                    sim.RobotRequest(),
-                    timeout_s=timeout_s,
-                )
-                self.scene = scene_of_robot(robot)
-            except (NoReply, RemoteError):
-                continue
-            except (ValueError, msgspec.DecodeError) as error:  # a reply not of a robot
-                self.failed(f"the simulator's robot: {error}")
-                continue
-            self._describe.set()
-            log.info("serving /tf and /robot_description of %s", robot.name)
-        while not stop.wait(TF_INTERVAL_S):
-            try:
-                self.publish()
-            except Exception as error:  # one bad batch must not end /tf for good: counted
-                self.failed(f"{type(error).__name__}: {error}")
-
-    def publish(self) -> None:
-        """The description if it is due, and the /tf of the joint states received since."""
-        if self.scene is None:
-            return
-        if self._describe.is_set():
-            self._describe.clear()
-            self.description.log(self.scene.robot_description(), log_time=time.time_ns())
-        tools = self.channels.tools
-        for tool, received_ns in [tools.popleft() for _ in range(len(tools))]:
-            if self.arrow.has_sinks():
-                self.arrow.log(self.scene.commanded_twist(tool), log_time=received_ns)
-        pending = self.channels.pending
-        states = [pending.popleft() for _ in range(len(pending))]
-        if not states or not self.tf.has_sinks():
-            return
-        written, unfit = self.scene.transforms_of([s for s, _ in states])
-        if unfit:
-            self.unfit(f"{unfit}; the robot's are {self.scene.model.joint_names}")
-        for index, data in written:
-            self.tf.log(data, log_time=states[index][1])
-        self.sent += len(written)
 
 
 def start_server(
@@ -215,12 +68,15 @@ def start_server(
     listener: Listener,
     context: foxglove.Context,
     services: list[foxglove.Service],
-) -> WebSocketServer:
+) -> tuple[WebSocketServer, int, OriginGate]:
+    """The SDK's server on a random loopback address, behind the gate on --host and --port."""
+    gate = OriginGate(config.host, config.port, allowed=config.allowed_origins)
+    backend = backend_host()
     try:
-        return foxglove.start_server(
+        server = foxglove.start_server(
             name=f"velkin {listener.namespace}",
-            host=config.host,
-            port=config.port,
+            host=backend,
+            port=0,
             capabilities=[Capability.Services, Capability.Parameters],
             supported_encodings=["json"],
             services=services,
@@ -228,42 +84,70 @@ def start_server(
             context=context,
         )
     except RuntimeError as error:
+        raise StartupError(f"cannot start the Foxglove server: {error}") from None
+    try:
+        port = gate.start((backend, server.port))
+    except OSError as error:
+        server.stop()
         raise StartupError(
             f"cannot serve Foxglove on {config.host}:{config.port}: {error}"
         ) from None
+    return server, port, gate
+
+
+def serve(
+    session: zenoh.Session,
+    service: Service,
+    *,
+    config: FoxgloveConfig,
+    channels: LiveChannels,
+    feed: TfFeed,
+    stop: threading.Event,
+) -> None:
+    """Feed the channels from NS/**, start the /tf thread, and say the service is ready."""
+    subscriber = session.declare_subscriber(f"{channels.namespace}/**", channels.on_sample)
+    service.keep(subscriber)
+    threading.Thread(
+        target=feed.run,
+        args=(session, stop),
+        kwargs={"timeout_s": config.call_timeout_s},
+        name="foxglove-tf",
+        daemon=True,
+    ).start()
+    service.ready()
 
 
 def run(config: FoxgloveConfig, options: ZenohOptions, stop: threading.Event) -> int:
     """Serve Foxglove until `stop` is set."""
+    # The SDK's Rust threads logged through Python's logging, taking the GIL while holding
+    # their client's lock: with a client that stopped reading, every thread ended up waiting.
+    foxglove.set_log_level(logging.CRITICAL)  # the SDK logs nothing at CRITICAL: off
     namespace = options.namespace
     context = foxglove.Context()
     channels = LiveChannels(namespace, context)
     feed = TfFeed(channels, context)
     with open_session(options) as session:
         listener = Listener(
-            session, namespace, timeout_s=config.call_timeout_s, subscribed=feed.subscribed
+            session,
+            namespace,
+            timeout_s=config.call_timeout_s,
+            subscribed=feed.subscribed,
+            with_control=config.control,
         )
-        services = velkin_services(session, namespace, timeout_s=config.call_timeout_s)
-        server = start_server(config, listener, context, services)
-        listener.server = server
+        services = velkin_services(
+            session, namespace, timeout_s=config.call_timeout_s, with_control=config.control
+        )
+        server, port, gate = start_server(config, listener, context, services)
         try:
-            subscriber = session.declare_subscriber(f"{namespace}/**", channels.on_sample)
             service = Service(session, namespace, "foxglove", unique=False)
-            service.keep(subscriber)
-            threading.Thread(
-                target=feed.run,
-                args=(session, stop),
-                kwargs={"timeout_s": config.call_timeout_s},
-                name="foxglove-tf",
-                daemon=True,
-            ).start()
-            service.ready()
+            serve(session, service, config=config, channels=channels, feed=feed, stop=stop)
             log.info(
-                "Foxglove WebSocket server on ws://%s:%d for %s/** (%d services)",
+                "Foxglove WebSocket server on ws://%s:%d for %s/** (%d services, %s)",
                 config.host,
-                server.port,
+                port,
                 namespace,
                 len(services),
+                "with control" if config.control else "read-only",
             )
             while not stop.wait(config.progress_interval_s):
                 log.info(
@@ -273,6 +157,7 @@ def run(config: FoxgloveConfig, options: ZenohOptions, stop: threading.Event) ->
                     feed.sent,
                 )
         finally:
+            gate.stop()  # the clients' connections first: the SDK's stop then waits on none
             server.stop()
     return 0
 
@@ -286,6 +171,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--port", type=int, default=DEFAULT_PORT, help="the port (default: %(default)s; 0: any)"
     )
+    parser.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="also accept pages from ORIGIN (scheme://host[:port], or scheme://host:* for any "
+        "port), repeatable; accepted anyway: native clients (no Origin), "
+        + ", ".join(DEFAULT_ORIGINS),
+    )
+    parser.add_argument(
+        "--foxglove-control",
+        action="store_true",
+        help="also serve what moves the arm or changes velkin (commands, gains set, sim/reset, "
+        "sim/run, up/down); read-only without it",
+    )
     add_zenoh_arguments(parser, observer=True)
 
 
@@ -293,5 +193,10 @@ def main(args: argparse.Namespace) -> int:
     setup_logging("foxglove")
     if not 0 <= args.port <= 65535:
         raise ValueError("--port must be 0 to 65535")
-    config = FoxgloveConfig(host=args.host, port=args.port)
+    config = FoxgloveConfig(
+        host=args.host,
+        port=args.port,
+        allowed_origins=DEFAULT_ORIGINS + tuple(map(check_origin_pattern, args.allow_origin)),
+        control=args.foxglove_control,
+    )
     return run(config, zenoh_options(args), stop_event_on_signals())

@@ -10,7 +10,9 @@ and the server goes on serving.
 
 The gains (`controller/gains`) are the parameters `controller/gains/<field>`: getting them reads
 the gains in force; setting kp, ki, kd, saturation, deadband or feedforward sends a gains command.
-A set the controller refuses changes nothing and is said to the clients as an error status.
+A set the controller refuses changes nothing; why is the parameter `controller/gains/error` in
+the reply, which goes to the client that asked only. Without --foxglove-control (read-only) the
+endpoints that actuate are not served and the gains cannot be set.
 """
 
 from __future__ import annotations
@@ -28,8 +30,6 @@ from foxglove.websocket import (
     Client,
     Parameter,
     ServerListener,
-    StatusLevel,
-    WebSocketServer,
 )
 
 from velkin.schemas import ENDPOINTS, json_schema_text
@@ -48,6 +48,8 @@ from velkin.transport.rpc import (
 log = logging.getLogger("velkin.foxglove")
 
 GAINS_PREFIX = "controller/gains/"
+ERROR_PARAMETER = GAINS_PREFIX + "error"  # in a reply: why the gains were not read or set
+READ_ONLY = "velkin foxglove serves read-only (start it with --foxglove-control to set them)"
 #: The GainsReply fields a client may set (the others say what the controller runs).
 SETTABLE_GAINS = ("kp", "ki", "kd", "saturation", "deadband", "feedforward")
 
@@ -85,8 +87,11 @@ def forward(
     return body
 
 
-def velkin_services(session: zenoh.Session, namespace: str, *, timeout_s: float) -> list[Service]:
-    """Every velkin request endpoint as a Foxglove service that forwards to it over Zenoh."""
+def velkin_services(
+    session: zenoh.Session, namespace: str, *, timeout_s: float, with_control: bool
+) -> list[Service]:
+    """Every velkin request endpoint as a Foxglove service that forwards to it over Zenoh; those
+    that actuate (Endpoint.actuates) only `with_control`."""
 
     def handler_of(endpoint: Endpoint[Any, Any]) -> Callable[[ServiceRequest], bytes]:
         def handle(request: ServiceRequest) -> bytes:
@@ -105,6 +110,7 @@ def velkin_services(session: zenoh.Session, namespace: str, *, timeout_s: float)
             handler=handler_of(endpoint),
         )
         for endpoint in ENDPOINTS
+        if with_control or not endpoint.actuates
     ]
 
 
@@ -113,6 +119,12 @@ def gains_parameters(gains: control.GainsReply) -> list[Parameter]:
     values: dict[str, Any] = msgspec.to_builtins(gains)
     values.pop("command_id", None)
     return [Parameter(GAINS_PREFIX + name, value=value) for name, value in values.items()]
+
+
+def error_parameter(text: str) -> Parameter:
+    """What went wrong, as a parameter of the reply: the reply goes to the client that asked
+    only (a status would go to every client)."""
+    return Parameter(ERROR_PARAMETER, value=text)
 
 
 def gains_request(parameters: list[Parameter]) -> control.GainsRequest:
@@ -139,10 +151,10 @@ class Listener(ServerListener):
         *,
         timeout_s: float,
         subscribed: Callable[[str], None],
+        with_control: bool,
     ) -> None:
         self.session, self.namespace, self.timeout_s = session, namespace, timeout_s
-        self.subscribed = subscribed
-        self.server: WebSocketServer | None = None  # set once started: for error statuses
+        self.subscribed, self.with_control = subscribed, with_control
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:  # noqa: ARG002
         self.subscribed(channel.topic)
@@ -162,26 +174,28 @@ class Listener(ServerListener):
                 timeout_s=self.timeout_s,
             )
         except (NoReply, RemoteError) as error:
-            self._say(f"cannot read the gains: {error}")
-            return []
+            return [error_parameter(f"cannot read the gains: {error}")]
         found = gains_parameters(gains)
         return [p for p in found if not param_names or p.name in param_names]
 
     def on_set_parameters(
-        self, client: Client, parameters: list[Parameter], request_id: str | None = None
+        self,
+        client: Client,
+        parameters: list[Parameter],
+        request_id: str | None = None,  # noqa: ARG002
     ) -> list[Parameter]:
+        if not self.with_control:
+            return [
+                error_parameter(f"gains not set: {READ_ONLY}"),
+                *self.on_get_parameters(client, []),
+            ]
         try:
             request = gains_request(parameters)
             gains = call(
                 self.session, self.namespace, control.GAINS, request, timeout_s=self.timeout_s
             )
         except (ServiceError, NoReply, RemoteError) as error:
-            self._say(f"gains not set: {error}")
-            return self.on_get_parameters(client, [], request_id)
+            log.warning("gains not set from Foxglove: %s", error)
+            return [error_parameter(f"gains not set: {error}"), *self.on_get_parameters(client, [])]
         log.info("gains set from Foxglove: %s", [p.name for p in parameters])
         return gains_parameters(gains)
-
-    def _say(self, text: str) -> None:
-        log.warning("%s", text)
-        if self.server is not None:
-            self.server.publish_status(text, StatusLevel.Error)
