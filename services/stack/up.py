@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import zenoh
@@ -67,6 +67,9 @@ class UpConfig:
     rrd: Path | None = None  # also run a viewer saving here
     spawn_viewer: bool = False  # and have that viewer open a Rerun window
     foxglove_port: int | None = None  # also run `velkin foxglove` on this port (127.0.0.1)
+    foxglove_control: bool = False  # ...serving what actuates too (--foxglove-control)
+    foxglove_user: str = "foxglove"  # ...as its own Zenoh user, given its password file
+    foxglove_password_file: Path | None = None  # (needed under access control)
     ros2_domain_id: int | None = None  # also run `velkin ros2` in this ROS domain
 
     user: str | None = None  # with credentials: every process authenticates...
@@ -90,9 +93,20 @@ class UpConfig:
             if self.rrd
             else []
         )
-        port = self.foxglove_port
-        foxglove = [("foxglove", ["foxglove", "--port", str(port)])] if port is not None else []
+        port, control = self.foxglove_port, ["--foxglove-control"] if self.foxglove_control else []
+        foxglove = (
+            [("foxglove", ["foxglove", "--port", str(port), *control])] if port is not None else []
+        )
         return recorder + viewer + foxglove
+
+    def options_of(self, name: str) -> ZenohOptions:
+        """The Zenoh options of the process `name`: the Foxglove server's own user, if given
+        (under access control it must be: its rules, not the velkin processes', apply)."""
+        if name != "foxglove" or self.foxglove_password_file is None:
+            return self.options
+        return replace(
+            self.options, user=self.foxglove_user, password_file=self.foxglove_password_file
+        )
 
     @property
     def bridges(self) -> list[tuple[str, list[str]]]:
@@ -130,7 +144,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
     stack.start_router(config.listen, *config.router_arguments)
     with open_zenoh_session(config.options) as session:
         for name, words in config.observers:
-            stack.start(name, *words)
+            stack.start(name, *words, *config.options_of(name).to_flags(), zenoh_flags=False)
         stack.wait_ready(session, [name for name, _ in config.observers])
         robot = config.robot_arguments
         rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority else []
@@ -280,6 +294,24 @@ def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
         "--foxglove-port", type=int, default=8765, metavar="PORT", help="(default: %(default)s)"
     )
     parser.add_argument(
+        "--foxglove-control",
+        action="store_true",
+        help="and let Foxglove command the arm, set gains, reset, run and stop the stack",
+    )
+    parser.add_argument(
+        "--foxglove-user",
+        default=UpConfig.foxglove_user,
+        metavar="NAME",
+        help="the Foxglove server's own Zenoh user (default: %(default)s, read-only in "
+        "docker/zenoh/access-control.json5; operator for --foxglove-control)",
+    )
+    parser.add_argument(
+        "--foxglove-password-file",
+        type=Path,
+        metavar="FILE",
+        help="its password (needed with --foxglove under --access-control)",
+    )
+    parser.add_argument(
         "--ros2",
         action="store_true",
         help="also appear to ROS 2 on rmw_zenoh (velkin ros2): /joint_states, /tf, Servo's "
@@ -292,6 +324,17 @@ def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ID",
         help="its ROS domain (default: ROS_DOMAIN_ID, else 0)",
     )
+
+
+def check_foxglove_user(config: UpConfig) -> None:
+    """Under access control the Foxglove server needs a user of its own: as `velkin` it could
+    do everything the velkin processes do, whatever its clients may."""
+    foxglove = config.foxglove_port is not None
+    if config.access_control and foxglove and config.foxglove_password_file is None:
+        raise ValueError(
+            "--foxglove under --access-control needs --foxglove-password-file (the password of "
+            f"--foxglove-user, default {UpConfig.foxglove_user})"
+        )
 
 
 def checked_domain_id(domain_id: int) -> int:
@@ -315,10 +358,14 @@ def main(args: argparse.Namespace) -> int:
         record=args.record,
         rrd=args.rrd,
         foxglove_port=args.foxglove_port if args.foxglove else None,
+        foxglove_control=args.foxglove_control,
+        foxglove_user=args.foxglove_user,
+        foxglove_password_file=args.foxglove_password_file,
         ros2_domain_id=checked_domain_id(args.ros2_domain_id) if args.ros2 else None,
         user=args.user,
         password_file=args.password_file,
         credentials=args.credentials,
         access_control=args.access_control,
     )
+    check_foxglove_user(config)
     return run(config, stop_event_on_signals())
