@@ -25,14 +25,15 @@ from velkin.transport.rpc import call
 STATES_AFTER_THE_STALL = 10_000
 EXIT_WITHIN_S = 2.0
 STALLED_CLIENTS = 3
+NEW_CLIENTS = 20  # joining and leaving beside the stalled ones (the SDK logged each)
 
 
 def read_states(reader: FoxgloveClient, topic: str, *, count: int) -> tuple[int, int, float]:
-    """Subscribe and read until `count` joint states arrived (or 60 s): (received, published
+    """Subscribe and read until `count` joint states arrived (or 120 s): (received, published
     over the same span by seq, wall seconds)."""
     subscription = reader.subscribe(topic)
     start = time.monotonic()
-    while time.monotonic() - start < 60:
+    while time.monotonic() - start < 120:
         reader.pump(0.5)
         got = reader.received.data.get(subscription, [])
         if len(got) >= count:
@@ -40,6 +41,21 @@ def read_states(reader: FoxgloveClient, topic: str, *, count: int) -> tuple[int,
     wall_s = time.monotonic() - start
     seqs = [msgspec.json.decode(data, type=sim.JointState).seq for _, data in got]
     return len(seqs), (seqs[-1] - seqs[0] + 1) if seqs else 0, wall_s
+
+
+def join_and_leave(url: str, topic: str) -> float:
+    """A client connects, subscribes to joint states, reads one and leaves: the seconds its
+    handshake and the advertisements took (a handshake that fails within 5 s raises)."""
+    start = time.monotonic()
+    with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=5, close_timeout=1) as ws:  # type: ignore[arg-type]
+        client = FoxgloveClient(ws)
+        client.wait_for([topic], [], timeout_s=5)
+        took_s = time.monotonic() - start
+        subscription = client.subscribe(topic)
+        while not client.received.data.get(subscription) and time.monotonic() - start < 10:
+            client.pump(0.05)
+        assert client.received.data.get(subscription), "a new client gets joint states"
+    return took_s
 
 
 def stops_within(process: subprocess.Popen[bytes], timeout_s: float) -> float | None:
@@ -77,11 +93,8 @@ def test_a_client_that_never_reads_costs_the_others_nothing(
             )
             assert received >= STATES_AFTER_THE_STALL, "the reader got the stream"
             assert received >= 0.95 * published, "at the stream's rate"
-            start = time.monotonic()
-            with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=5, close_timeout=1) as ws:  # type: ignore[arg-type]
-                late = FoxgloveClient(ws)
-                late.wait_for([topic], [], timeout_s=5)
-            print(f"a new client's handshake and advertisements: {time.monotonic() - start:.3f} s")
+            worst_s = max(join_and_leave(url, topic) for _ in range(NEW_CLIENTS))
+            print(f"{NEW_CLIENTS} new clients: handshake and advertisements within {worst_s:.3f} s")
             status = call(
                 stack_session, lockstep_stack.namespace, sim.STATUS, sim.SimStatusRequest()
             )

@@ -122,9 +122,8 @@ class OriginGate:
             self._server.close()
         for writer in list(self._writers):
             writer.transport.abort()
-        for task in self._tasks:
-            task.cancel()
-        await asyncio.gather(*self._tasks, return_exceptions=True)
+        if self._tasks:  # each ends as its connections do (cancelled, asyncio logs an error)
+            await asyncio.wait(self._tasks, timeout=1.0)
 
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         task = asyncio.current_task()
