@@ -90,8 +90,7 @@ class OriginGate:
     def __init__(self, host: str, port: int, *, allowed: tuple[str, ...]) -> None:
         self.host, self.port, self.allowed = host, port, allowed
         self.backend: tuple[str, int] | None = None
-        self.refused = 0
-        self._refused_log = RateLimitedLog(log, "Foxglove connections refused")
+        self.refused = RateLimitedLog(log, "Foxglove connections refused")  # counts them
         self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._loop.run_forever, name="foxglove-gate")
         self._server: asyncio.Server | None = None
@@ -148,8 +147,7 @@ class OriginGate:
             return
         origin = header(head, "origin")
         if not origin_allowed(origin, self.allowed):
-            self.refused += 1
-            self._refused_log(f"Origin {origin!r} is not allowed (--allow-origin)")
+            self.refused(f"Origin {origin!r} is not allowed (--allow-origin adds one)")
             writer.write(REFUSED)
             await writer.drain()
             return
