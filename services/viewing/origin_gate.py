@@ -21,6 +21,7 @@ import asyncio
 import contextlib
 import logging
 import secrets
+import socket
 import threading
 from collections.abc import Iterable
 
@@ -80,8 +81,14 @@ def header(head: bytes, name: str) -> str | None:
 
 def backend_host() -> str:
     """A random loopback address for the SDK's server: a web page cannot guess one of 2^24
-    (Linux routes all of 127.0.0.0/8 to the loopback interface)."""
-    return "127." + ".".join(str(1 + secrets.randbelow(254)) for _ in range(3))
+    (Linux routes all of 127.0.0.0/8 to the loopback interface; elsewhere, 127.0.0.1)."""
+    host = "127." + ".".join(str(1 + secrets.randbelow(254)) for _ in range(3))
+    with socket.socket() as probe:
+        try:
+            probe.bind((host, 0))
+        except OSError:
+            return "127.0.0.1"
+    return host
 
 
 class OriginGate:
