@@ -2,7 +2,7 @@
 the router's access control rules (docker/zenoh/access-control.json5, the file velkin ships).
 
 Without credentials nothing connects; an observer reads joint states but can neither command
-the controller nor reset the simulator; an operator can.
+the controller nor reset the simulator; an operator can. Neither declares a liveliness token.
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ import zenoh
 
 from velkin.schemas import controller as control
 from velkin.schemas import kinematics, sim
-from velkin.schemas.base import decode
+from velkin.schemas.base import alive_key, decode
 from velkin.stack.launch import Stack, free_loopback_port, wait_for_router
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import ZenohOptions, open_session
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import alive_tokens, session_id, wait_for_services
 
 ACL = Path(__file__).resolve().parents[1] / "docker" / "zenoh" / "access-control.json5"
 
@@ -66,6 +66,7 @@ def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Zeno
             up, stack
         )  # what `velkin up --user velkin --credentials ... --access-control` does
         yield {
+            "velkin": as_user("velkin"),
             "operator": as_user("operator"),
             "observer": as_user("observer"),
             "anonymous": as_user(None),
@@ -173,6 +174,33 @@ def test_an_operator_cannot_publish_drive_commands_efforts_or_joint_states(
         status = call(session, "rrbot", control.STATUS, control.StatusRequest())
     assert after.efforts_rejected == before.efforts_rejected, "no operator effort arrived"
     assert status.loop.states_rejected == rejected.states_rejected, "no operator state arrived"
+
+
+@pytest.mark.parametrize(
+    ("user", "allowed"), [("velkin", True), ("observer", False), ("operator", False)]
+)
+def test_only_the_velkin_processes_declare_liveliness_tokens(
+    secured: dict[str, ZenohOptions], user: str, allowed: bool
+) -> None:
+    """An observer holding `rrbot/alive/sim/<its id>` made a restarted simulator refuse to start;
+    the router now drops a token an operator or observer declares (the velkin user's shows the
+    test would see one)."""
+    with open_session(secured[user]) as forger, open_session(secured["operator"]) as watcher:
+        wait_for_services(watcher, "rrbot", ["sim"], timeout_s=30)
+        forged = session_id(forger)
+        token = forger.liveliness().declare_token(alive_key("rrbot", "sim", forged))
+        # The router answers this query after the declaration sent before it on the same link:
+        # a token it let through is in its table by the time the watcher asks.
+        call(forger, "rrbot", sim.LATEST_STATE, sim.LatestStateRequest(), timeout_s=10)
+        deadline = time.monotonic() + 5.0
+        while True:
+            sims = {source for _, source in alive_tokens(watcher, "rrbot", "sim", timeout_s=1.0)}
+            if forged in sims or not allowed or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        assert (forged in sims) == allowed, sims
+        assert sims - {forged}, "the real simulator's token is seen all along"
+        del token
 
 
 def make_certificates(tmp: Path) -> tuple[Path, Path, Path]:

@@ -14,39 +14,19 @@ import argparse
 import sys
 import time
 
-import msgspec
-import zenoh
-
-from velkin.schemas.base import alive_pattern, decode
+from velkin.schemas.base import alive_pattern
 from velkin.schemas.lifecycle import ProcessInfo
+from velkin.transport.instances import process_infos
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
     open_session,
     zenoh_options,
 )
-from velkin.transport.streams import alive_tokens, reply_source
+from velkin.transport.streams import alive_tokens
 
 SETTLE_S = 0.5
 COLUMNS = ("SERVICE", "PID", "HOST", "UPTIME", "CALLS", "SESSION", "RUN")
-
-
-def process_infos(
-    session: zenoh.Session, namespace: str, timeout_s: float
-) -> dict[str, ProcessInfo]:
-    """The `<service>/process` replies under the namespace, by session id."""
-    infos = {}
-    # Every instance replies on the wildcard it was asked on: keep them all, not the latest.
-    none = zenoh.ConsolidationMode.NONE
-    for reply in session.get(f"{namespace}/*/process", timeout=timeout_s, consolidation=none):
-        if reply.ok is None:
-            continue
-        try:
-            info = decode(reply.ok.payload.to_bytes(), ProcessInfo)
-        except msgspec.DecodeError:
-            continue
-        infos[info.session or (reply_source(reply) or "")] = info
-    return infos
 
 
 def running(options: ZenohOptions, timeout_s: float) -> list[tuple[str, ...]]:
@@ -64,7 +44,7 @@ def running(options: ZenohOptions, timeout_s: float) -> list[tuple[str, ...]]:
         infos: dict[str, ProcessInfo] = {}
         wanted = {source for _, source in tokens if source is not None}
         while True:  # its routes to the queryables come in as it learns them: ask again
-            infos.update(process_infos(session, namespace, timeout_s=0.5))
+            infos.update(process_infos(session, f"{namespace}/*/process", timeout_s=0.5))
             if wanted <= set(infos) or time.monotonic() >= deadline:
                 break
             time.sleep(0.05)

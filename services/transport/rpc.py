@@ -35,8 +35,9 @@ from velkin.schemas.base import (
 )
 from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.schemas.trace import ServiceCall
+from velkin.transport.instances import other_instances
 from velkin.transport.request_errors import explain
-from velkin.transport.streams import LIVELINESS, alive_tokens
+from velkin.transport.streams import LIVELINESS
 
 log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -214,16 +215,11 @@ class Service:
         )
 
     def other_instances(self, *, within_s: float = 0.5) -> list[str]:
-        """The session ids of other live instances of this service. A session that has just
-        opened does not know every token yet (a liveliness query a few ms after opening found
-        nothing in most tries here, one ~7 ms later found it): ask again for `within_s`."""
-        deadline = time.monotonic() + within_s
-        while True:
-            tokens = alive_tokens(self.session, self.namespace, self.name, timeout_s=0.1)
-            found = [source or "unknown" for _, source in tokens if source != self.session_id]
-            if found or time.monotonic() >= deadline:
-                return found
-            time.sleep(0.01)
+        """The session ids of other live instances of this service (instances.py: each token
+        confirmed by its own session's `process` reply; forged and ghost tokens are ignored)."""
+        return other_instances(
+            self.session, self.namespace, self.name, self.session_id, within_s=within_s
+        )
 
 
 def call_raw(
