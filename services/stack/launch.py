@@ -141,16 +141,22 @@ class Stack(Closable):
         log.info("started %s (pid %d)", name, process.pid)
         return child
 
-    def restart(self, child: Child) -> Child:
-        """Start an exited child again with its command, in its place (so that the stack still
-        stops last started first), its log appended to."""
+    def restart(self, child: Child, command: list[str] | None = None) -> Child:
+        """Start an exited child again, with its command or `command`, in its place (so that
+        the stack still stops last started first), its log appended to."""
         if child.log_file is not None:
             child.log_file.close()
         place = self.children.index(child)
-        again = self.start_command(child.name, child.command)
+        again = self.start_command(child.name, command or child.command)
         self.children.pop()
         self.children[place] = again
         return again
+
+    def forget(self, child: Child) -> None:
+        """Leave an exited child out of the stack (it is not started again)."""
+        if child.log_file is not None:
+            child.log_file.close()
+        self.children.remove(child)
 
     def start_router(self, listen: str, *arguments: str) -> Child:
         """Start `velkin router` on `listen` and wait until it accepts this stack's processes."""

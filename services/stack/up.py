@@ -3,7 +3,8 @@
 The router listens on --listen (default tcp/127.0.0.1:7447) and every process it starts connects
 there, so that two stacks can run side by side on different ports. Ctrl-C stops them all.
 With --record, --rrd or --foxglove an observer starts first; with --ros2 the ROS 2 bridge starts
-once the stack is ready, and is restarted like the services if it exits.
+once the stack is ready. Any of them that exits is restarted like the services (supervise.py), a
+recorder or viewer onto a new file.
 
 Long because `velkin up`'s flags mirror UpConfig's fields one by one, read side by side.
 """
@@ -46,6 +47,8 @@ from velkin.transport.session import open_session as open_zenoh_session
 
 log = logging.getLogger("velkin.up")
 SERVICES = ("sim", "kinematics", "controller")
+#: The flag naming the file each observer writes: started again, it writes a new one.
+OBSERVER_FILE_FLAGS = {"recorder": "--output", "viewer": "--save"}
 
 
 @dataclass(frozen=True)
@@ -173,8 +176,8 @@ def status_hint(config: UpConfig) -> list[str]:
 
 
 def run(config: UpConfig, stop: threading.Event) -> int:
-    """Run the stack until `stop` is set: a service that exits starts again (supervise.py); an
-    observer that exits stops the stack."""
+    """Run the stack until `stop` is set: a service or observer that exits starts again
+    (supervise.py)."""
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
         with open_zenoh_session(config.options) as session:
@@ -209,7 +212,8 @@ def supervise(config: UpConfig, stack: Stack, stop: threading.Event) -> int:
         " ".join(status_hint(config)),
     )
     bridges = [name for name, _ in config.bridges]
-    code = Supervisor(stack, ("router", *SERVICES, *bridges)).run(stop)
+    observers = {name: OBSERVER_FILE_FLAGS.get(name) for name, _ in config.observers}
+    code = Supervisor(stack, ("router", *SERVICES, *bridges), observers=observers).run(stop)
     if code == 0:
         log.info("stopping the stack")
     return code
