@@ -13,8 +13,23 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from types import FrameType
 from typing import Self
+
+
+def process_gone(pid: int) -> bool:
+    """Whether process `pid` has ended on this machine (one that has exited but that its parent
+    has not reaped yet, a zombie, has ended too)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # someone else's process: it runs
+        return False
+    with contextlib.suppress(OSError, IndexError):  # Linux says a zombie's state in /proc
+        return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] in ("Z", "X")
+    return False
 
 
 class StartupError(Exception):

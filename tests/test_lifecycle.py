@@ -134,6 +134,26 @@ def test_ps_lists_the_stack_and_down_stops_it(tmp_path: Path) -> None:
         assert run_velkin("down", *flags).returncode == 3
 
 
+def test_down_says_stopped_once_every_process_is_gone_and_up_logs_no_traceback(
+    tmp_path: Path,
+) -> None:
+    """`velkin down` said "stopped" about 3 s before the recorder and the router had exited, and
+    up's output (which holds its children's, as a user's `velkin up > up.log` does) got a
+    `zenoh.ZError: session closed` traceback from the answer to `up/down`."""
+    with background_up(tmp_path, "--record", str(tmp_path / "run.mcap")) as up:
+        started = up.children()
+        assert len(started) == 5, "router, recorder, sim, kinematics, controller"
+        down = run_velkin("down", "--connect", up.endpoint)
+        gone_by_then = {pid: not alive(pid) for pid in [up.process.pid, *started]}
+        assert down.returncode == 0, down.stderr
+        assert down.stdout.splitlines()[-1] == "stopped"
+        assert all(gone_by_then.values()), {pid: " ".join(cmdline(pid)[2:5]) for pid in started}
+        assert up.process.wait(timeout=10) == 0
+    said = up.log()
+    assert "Traceback" not in said, said
+    assert "ZError" not in said
+
+
 def test_a_stack_is_ready_on_its_own_processes_tokens_not_anothers(
     session_pair: tuple[zenoh.Session, zenoh.Session], namespace: str
 ) -> None:

@@ -186,14 +186,17 @@ class Stack(Closable):
         ]
         return "; ".join(dead) or "every process is still running"
 
-    def stop(self, *, grace_s: float = 5.0) -> dict[str, int]:
-        """Stop every child, last started first; their exit codes by name."""
+    def stop(self, *, grace_s: float = 5.0, keep: tuple[str, ...] = ()) -> dict[str, int]:
+        """Stop every child but those named in `keep`, last started first; their exit codes by
+        name."""
         codes = {}
-        for child in reversed(self.children):
+        for child in reversed(list(self.children)):
+            if child.name in keep:
+                continue
             codes[child.name] = stop_process(child.process, grace_s=grace_s)
             if child.log_file is not None:
                 child.log_file.close()
-        self.children.clear()
+            self.children.remove(child)
         return codes
 
     def close(self) -> None:

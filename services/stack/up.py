@@ -182,7 +182,11 @@ def run(config: UpConfig, stop: threading.Event) -> int:
         start_stack(config, stack)
         with open_zenoh_session(config.options) as session:
             serve_down(session, config.namespace, stack, stop)
-            return supervise(config, stack, stop)
+            code = supervise(config, stack, stop)
+            # up's token goes with this session: `velkin down` waits for it, so the stack's
+            # processes stop first (all but the router, which carries the token's going)
+            stack.stop(keep=("router",))
+        return code
 
 
 def serve_down(

@@ -150,9 +150,7 @@ class Service:
                 duration_s=time.perf_counter() - started,
                 compute_s=computed_s,
             )
-            with self._lock:
-                self.calls_served += 1
-            tracer.put(encode(call))
+            self._trace(tracer, call)
 
         def on_query(query: zenoh.Query) -> None:
             if endpoint.actuates and str(query.key_expr) != exact_key:
@@ -165,6 +163,15 @@ class Service:
                 respond(query, data)
 
         self._declared += [tracer, self.session.declare_queryable(exact_key, on_query)]
+
+    def _trace(self, tracer: zenoh.Publisher, call: ServiceCall) -> None:
+        """Count an answered call and publish its trace."""
+        with self._lock:
+            self.calls_served += 1
+        try:
+            tracer.put(encode(call))
+        except zenoh.ZError:  # the session closed meanwhile (`velkin down` of up): it is stopping
+            log.debug("%s/%s answered as its session closed: no trace", call.service, call.query)
 
     @staticmethod
     def _answer(
