@@ -1,6 +1,7 @@
-"""An observer's end stops nothing: under `velkin up`, a SIGKILLed recorder or Foxglove server is
-started again (a recorder onto a new file, the old one left as it was, to recover), and the
-simulator and controller run on, their counters advancing, all along."""
+"""An observer's end stops nothing: under `velkin up`, a SIGKILLed recorder, viewer or Foxglove
+server is started again (a recorder or viewer onto a new file, the old one left as it was, to
+recover), a recorder on a full disk is tried again with backoff, and the simulator and controller
+run on, their counters advancing, all along."""
 
 from __future__ import annotations
 
@@ -20,7 +21,13 @@ from velkin.recording.mcap_io import read_messages
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.lifecycle import ProcessRequest, process_endpoint
-from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus, RecorderStatusRequest
+from velkin.schemas.trace import (
+    RECORDER_STATUS,
+    VIEWER_STATUS,
+    RecorderStatus,
+    RecorderStatusRequest,
+    ViewerStatusRequest,
+)
 from velkin.stack.launch import free_loopback_port
 from velkin.stack.supervise import next_free, with_new_file
 from velkin.transport.rpc import call
@@ -72,6 +79,18 @@ def restarted(
         time.sleep(0.1)
 
 
+def ps_rows(up: BackgroundUp) -> dict[str, list[str]]:
+    """`velkin ps` of the stack, by service, once it lists the recorder (a ps on a loaded
+    machine can settle before it has seen every token: it is asked again)."""
+    deadline = time.monotonic() + 30
+    while True:
+        ps = run_velkin("ps", "--connect", up.endpoint)
+        rows = {line.split()[0]: line.split() for line in ps.stdout.splitlines()[1:]}
+        if "recorder" in rows or time.monotonic() > deadline:
+            assert "recorder" in rows, ps.stdout + ps.stderr
+            return rows
+
+
 def recorder_status(session: zenoh.Session) -> RecorderStatus:
     return call(session, NS, RECORDER_STATUS, RecorderStatusRequest())
 
@@ -96,15 +115,17 @@ def test_a_killed_recorder_writes_a_new_file_and_the_loop_runs_on(tmp_path: Path
                 time.sleep(0.05)
             killed_at = counters(session)
             left = path.stat()
-            restarted(up, session, "record", "recorder", first)
+            second = restarted(up, session, "record", "recorder", first)
             new_file = tmp_path / "run.1.mcap"
             while (status := recorder_status(session)).messages < 100:
                 assert time.monotonic() < deadline + 60, "the new recorder records"
                 time.sleep(0.1)
             after = counters(session)
             assert up.process.poll() is None, "the stack runs on"
+            listed = ps_rows(up)
         said = up.log()
     assert status.output == str(new_file)
+    assert int(listed["recorder"][1]) == second, "velkin ps lists the new recorder"
     assert before[0] < killed_at[0] < after[0], "the simulator stepped all along"
     assert before[1] < killed_at[1] < after[1], "the controller updated all along"
     assert path.stat().st_size == left.st_size, "the old file is not written over"
@@ -137,6 +158,34 @@ def test_a_killed_foxglove_server_is_started_again_and_the_loop_runs_on(tmp_path
         after = counters(session)
         assert up.process.poll() is None, "the stack runs on"
         assert "foxglove exited with -9" in up.log()
+    assert before[0] < killed_at[0] < after[0], "the simulator stepped all along"
+    assert before[1] < killed_at[1] < after[1], "the controller updated all along"
+
+
+def test_a_killed_viewer_saves_to_a_new_file_and_the_loop_runs_on(tmp_path: Path) -> None:
+    path = tmp_path / "view.rrd"
+    with (
+        background_up(tmp_path, "--rrd", str(path), "--log-dir", str(tmp_path / "logs")) as up,
+        open_session(ZenohOptions(connect=(up.endpoint,))) as session,
+    ):
+        before = moving(session)
+        deadline = time.monotonic() + 60
+        while not path.exists() or path.stat().st_size == 0:  # the viewer has saved something
+            assert time.monotonic() < deadline, "the viewer saves"
+            time.sleep(0.1)
+        first = child_pid(up, "view")
+        assert first is not None
+        os.kill(first, signal.SIGKILL)
+        while child_pid(up, "view") == first:
+            time.sleep(0.05)
+        killed_at = counters(session)
+        left = path.stat()
+        restarted(up, session, "view", "viewer", first)
+        status = call(session, NS, VIEWER_STATUS, ViewerStatusRequest())
+        after = counters(session)
+        assert up.process.poll() is None, "the stack runs on"
+    assert f"file {tmp_path / 'view.1.rrd'}" in status.sinks
+    assert path.stat().st_size == left.st_size, "the old file is not written over"
     assert before[0] < killed_at[0] < after[0], "the simulator stepped all along"
     assert before[1] < killed_at[1] < after[1], "the controller updated all along"
 
