@@ -22,12 +22,14 @@ from velkin.schemas.base import decode
 from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.transport.streams import alive_tokens, reply_source
 
-log = logging.getLogger("velkin.transport.rpc")
+log = logging.getLogger(__name__)
 
 #: How long a starting service waits for another instance's `process` reply before it takes
-#: that instance's token for a forgery: a live service answers within milliseconds, and the
-#: query is asked again meanwhile (a new session may not know the route to the queryable yet).
-CONFIRM_S = 1.0
+#: that instance's token for a forgery: a live service answers within milliseconds, but one on a
+#: loaded machine may take longer, and two simulators are worse than a slow start (a forged
+#: token costs its victim this long). A query that reaches a queryable waits for its reply for
+#: the rest of the time; one that ends at once (no route yet, or none at all) is asked again.
+CONFIRM_S = 2.0
 
 
 def other_instances(
@@ -95,7 +97,7 @@ def answering_sessions(
     deadline = time.monotonic() + within_s
     found: set[str] = set()
     while (remaining := deadline - time.monotonic()) > 0:
-        found |= set(process_infos(session, key, timeout_s=min(remaining, 0.5))) & wanted
+        found |= set(process_infos(session, key, timeout_s=remaining)) & wanted
         if wanted <= found:
             break
         time.sleep(0.05)
