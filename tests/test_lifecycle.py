@@ -3,99 +3,23 @@ them, a taken port, the printed hint, supervision, the speed cap, `velkin ps` an
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import socket
-import subprocess
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 import zenoh
-from stacks import run_velkin, start_configured_stack
+from stacks import alive, background_up, cmdline, run_velkin, start_configured_stack
 
 from velkin.schemas import sim
 from velkin.schemas.base import alive_key
-from velkin.stack.launch import free_loopback_port, velkin_command
+from velkin.stack.launch import free_loopback_port
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 from velkin.transport.streams import wait_for_services
-
-
-def children(pid: int) -> list[int]:
-    """The direct children of a process (Linux /proc)."""
-    path = Path(f"/proc/{pid}/task/{pid}/children")
-    return [int(word) for word in path.read_text().split()] if path.exists() else []
-
-
-def cmdline(pid: int) -> list[str]:
-    path = Path(f"/proc/{pid}/cmdline")
-    return path.read_bytes().decode().split("\0") if path.exists() else []
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    status = Path(f"/proc/{pid}/stat")
-    return status.exists() and status.read_text().split(")")[-1].split()[0] != "Z"
-
-
-@dataclass
-class BackgroundUp:
-    """A `velkin up` started as a user starts it in the background, its output in `said`."""
-
-    process: subprocess.Popen[bytes]
-    said: Path
-    endpoint: str
-    seen: set[int] = field(default_factory=set)  # every child it has had, to clean up
-
-    def children(self) -> list[int]:
-        now = children(self.process.pid)
-        self.seen.update(now)
-        return now
-
-    def log(self) -> str:
-        return self.said.read_text()
-
-
-@contextlib.contextmanager
-def background_up(tmp_path: Path, *flags: str) -> Iterator[BackgroundUp]:
-    """`velkin up --listen (a free port) --clock lockstep FLAGS`, once it says the stack is ready.
-    On the way out: SIGINT if it still runs, then SIGKILL of it and of every child it had."""
-    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
-    said = tmp_path / "up.out"
-    with said.open("wb") as out:
-        process = subprocess.Popen(
-            velkin_command("up", "--listen", endpoint, "--clock", "lockstep", *flags),
-            stdout=out,
-            stderr=out,
-            start_new_session=True,
-        )
-    up = BackgroundUp(process, said, endpoint)
-    try:
-        deadline = time.monotonic() + 120
-        while "stack ready" not in up.log():
-            assert time.monotonic() < deadline, "the stack starts"
-            assert process.poll() is None, up.log()
-            time.sleep(0.2)
-        up.children()
-        yield up
-    finally:
-        up.children()
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                process.wait(timeout=60)
-        for pid in [process.pid, *up.seen]:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        process.wait(timeout=30)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGHUP])
@@ -208,6 +132,26 @@ def test_ps_lists_the_stack_and_down_stops_it(tmp_path: Path) -> None:
         assert up.process.wait(timeout=60) == 0
         assert not [pid for pid in started if alive(pid)], "every process stopped"
         assert run_velkin("down", *flags).returncode == 3
+
+
+def test_down_says_stopped_once_every_process_is_gone_and_up_logs_no_traceback(
+    tmp_path: Path,
+) -> None:
+    """`velkin down` said "stopped" about 3 s before the recorder and the router had exited, and
+    up's output (which holds its children's, as a user's `velkin up > up.log` does) got a
+    `zenoh.ZError: session closed` traceback from the answer to `up/down`."""
+    with background_up(tmp_path, "--record", str(tmp_path / "run.mcap")) as up:
+        started = up.children()
+        assert len(started) == 5, "router, recorder, sim, kinematics, controller"
+        down = run_velkin("down", "--connect", up.endpoint)
+        gone_by_then = {pid: not alive(pid) for pid in [up.process.pid, *started]}
+        assert down.returncode == 0, down.stderr
+        assert down.stdout.splitlines()[-1] == "stopped"
+        assert all(gone_by_then.values()), {pid: " ".join(cmdline(pid)[2:5]) for pid in started}
+        assert up.process.wait(timeout=10) == 0
+    said = up.log()
+    assert "Traceback" not in said, said
+    assert "ZError" not in said
 
 
 def test_a_stack_is_ready_on_its_own_processes_tokens_not_anothers(

@@ -35,8 +35,9 @@ from velkin.schemas.base import (
 )
 from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.schemas.trace import ServiceCall
+from velkin.transport.instances import other_instances
 from velkin.transport.request_errors import explain
-from velkin.transport.streams import LIVELINESS, alive_tokens
+from velkin.transport.streams import LIVELINESS
 
 log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -149,9 +150,7 @@ class Service:
                 duration_s=time.perf_counter() - started,
                 compute_s=computed_s,
             )
-            with self._lock:
-                self.calls_served += 1
-            tracer.put(encode(call))
+            self._trace(tracer, call)
 
         def on_query(query: zenoh.Query) -> None:
             if endpoint.actuates and str(query.key_expr) != exact_key:
@@ -164,6 +163,15 @@ class Service:
                 respond(query, data)
 
         self._declared += [tracer, self.session.declare_queryable(exact_key, on_query)]
+
+    def _trace(self, tracer: zenoh.Publisher, call: ServiceCall) -> None:
+        """Count an answered call and publish its trace."""
+        with self._lock:
+            self.calls_served += 1
+        try:
+            tracer.put(encode(call))
+        except zenoh.ZError:  # the session closed meanwhile (`velkin down` of up): it is stopping
+            log.debug("%s/%s answered as its session closed: no trace", call.service, call.query)
 
     @staticmethod
     def _answer(
@@ -214,16 +222,11 @@ class Service:
         )
 
     def other_instances(self, *, within_s: float = 0.5) -> list[str]:
-        """The session ids of other live instances of this service. A session that has just
-        opened does not know every token yet (a liveliness query a few ms after opening found
-        nothing in most tries here, one ~7 ms later found it): ask again for `within_s`."""
-        deadline = time.monotonic() + within_s
-        while True:
-            tokens = alive_tokens(self.session, self.namespace, self.name, timeout_s=0.1)
-            found = [source or "unknown" for _, source in tokens if source != self.session_id]
-            if found or time.monotonic() >= deadline:
-                return found
-            time.sleep(0.01)
+        """The session ids of other live instances of this service (instances.py: each token
+        confirmed by its own session's `process` reply; forged and ghost tokens are ignored)."""
+        return other_instances(
+            self.session, self.namespace, self.name, self.session_id, within_s=within_s
+        )
 
 
 def call_raw(
