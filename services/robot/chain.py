@@ -18,6 +18,8 @@ A URDF is a tree of links joined by joints. velkin controls one path through it:
   their transform, movable ones (revolute, continuous, prismatic) are the configuration.
 - Locked: movable joints off that path (a gripper's fingers, other branches, joints above the
   base) and every mimic joint, held at 0 clamped into their limits.
+- Bounds: the tree at most MAX_TREE_DEPTH links deep (the walks below recurse that deep, no
+  more), the chain at most MAX_CHAIN_JOINTS movable joints.
 """
 
 from __future__ import annotations
@@ -26,8 +28,15 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
+from velkin.robot.urdf_checks import listed, shown
+
 if TYPE_CHECKING:
     from velkin.robot.model import Joint, JointType
+
+#: The deepest tree (links from the root to the farthest leaf) and the longest chain (movable
+#: joints) velkin takes: real arms have under 30 links on a path and 7 movable joints a chain.
+MAX_TREE_DEPTH = 256
+MAX_CHAIN_JOINTS = 64
 
 
 class ChainError(ValueError):
@@ -64,28 +73,37 @@ class Tree:
         self.by_parent: dict[str, list[Joint]] = {}
         for joint in self.joints:
             if joint.child in self.by_child:
-                raise ChainError(f"link {joint.child!r} has two parent joints")
+                raise ChainError(f"link {shown(joint.child)} has two parent joints")
             self.by_child[joint.child] = joint
             self.by_parent.setdefault(joint.parent, []).append(joint)
         names = [*links, *(j.parent for j in self.joints), *(j.child for j in self.joints)]
         self.links = tuple(dict.fromkeys(names))
         roots = [link for link in self.links if link not in self.by_child]
         if len(roots) != 1:
-            raise ChainError(f"the URDF must have one root link, found {roots}")
+            raise ChainError(
+                f"the URDF must have one root link, found {len(roots)}: {listed(roots)}"
+            )
         self.root = roots[0]
         self._depth: dict[str, int] = {}
-        reached, stack = {self.root}, [self.root]
+        reached, stack = {self.root}, [(self.root, 1)]
         while stack:
-            children = [j.child for j in self.children(stack.pop())]
+            link, depth = stack.pop()
+            if depth > MAX_TREE_DEPTH:
+                raise ChainError(
+                    f"the URDF's tree is more than {MAX_TREE_DEPTH} links deep (at {shown(link)})"
+                )
+            children = [j.child for j in self.children(link)]
             reached.update(children)
-            stack.extend(children)
+            stack.extend((child, depth + 1) for child in children)
         if cut := [link for link in self.links if link not in reached]:
-            raise ChainError(f"links {cut} are not connected to the root {self.root!r} (a loop?)")
+            raise ChainError(
+                f"links {listed(cut)} are not connected to the root {shown(self.root)} (a loop?)"
+            )
 
     def check_link(self, link: str, role: str) -> None:
         if link not in self.links:
-            names = ", ".join(self.links)
-            raise ChainError(f"{role} link {link!r} is not in the URDF; its links: {names}")
+            names = listed(self.links)
+            raise ChainError(f"{role} link {shown(link)} is not in the URDF; its links: {names}")
 
     def movable_depth(self, link: str) -> int:
         """The most movable joints on any path from `link` down to a leaf."""
@@ -121,7 +139,7 @@ class Tree:
 
 
 def _ambiguous(tree: Tree, link: str, why: str) -> ChainError:
-    candidates = ", ".join(tree.leaves(link))
+    candidates = listed(tree.leaves(link))
     return ChainError(
         f"the tool link is ambiguous ({why}): choose one (tool=..., --tool); candidates: "
         f"{candidates}"
@@ -139,7 +157,7 @@ def default_tool(tree: Tree, base: str) -> str:
         elif len(branches) > 1:
             if walked > 0 and all(tree.branch_depth(j) < walked for j in branches):
                 return link
-            names = ", ".join(j.name for j in branches)
+            names = listed(j.name for j in branches)
             raise _ambiguous(tree, link, f"branches with movable joints part at {link!r}: {names}")
         else:
             leaves = tree.leaves(link)
@@ -176,4 +194,9 @@ def extract_chain(
     )
     if not any(j.actuated and j.mimic is None for j in path):
         raise ChainError(f"no movable joint between base {base!r} and tool {tool!r}")
+    if (movable := sum(j.actuated for j in path)) > MAX_CHAIN_JOINTS:
+        raise ChainError(
+            f"the chain from {shown(base)} to {shown(tool)} has {movable} movable joints; velkin "
+            f"takes at most {MAX_CHAIN_JOINTS}"
+        )
     return Chain(base=base, tool=tool, joints=tuple(path), locked=locked)

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from velkin.robot.chain import LockedJoint, extract_chain
+from velkin.robot.urdf_checks import check_robot, read_urdf_file, read_xml
 
 JointType = Literal["revolute", "continuous", "prismatic", "fixed"]
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
@@ -241,7 +242,7 @@ def _parse_joint(element: ET.Element) -> Joint:
 
 def tree_joints(text: str) -> list[Joint]:
     """Every joint of the URDF text, in the file's order (the chain's and all the others)."""
-    return [_parse_joint(e) for e in ET.fromstring(text).findall("joint")]
+    return [_parse_joint(e) for e in read_xml(text).findall("joint")]
 
 
 def parse_urdf(
@@ -250,9 +251,11 @@ def parse_urdf(
     """Parse URDF text into a RobotModel of the chain from `base` to `tool`.
 
     base defaults to the root link, tool to the end of the chain (velkin.robot.chain.default_tool
-    says how it is chosen). Ambiguous or impossible choices raise ValueError naming the options.
+    says how it is chosen). Ambiguous or impossible choices raise ValueError naming the options;
+    a URDF that breaks velkin.robot.urdf_checks' rules raises UrdfError naming the element.
     """
-    root = ET.fromstring(text)
+    root = read_xml(text)
+    check_robot(root)
     links = {}
     for element in root.findall("link"):
         mass = element.find("inertial/mass")
@@ -286,5 +289,4 @@ def load_robot(
 
 @functools.cache
 def _load(source: Path, base: str | None, tool: str | None) -> RobotModel:
-    text = source.read_bytes().decode("utf-8")  # exactly the file: no newline translation
-    return parse_urdf(text, base=base, tool=tool, source=source)
+    return parse_urdf(read_urdf_file(source), base=base, tool=tool, source=source)
