@@ -1,16 +1,25 @@
 """Hostile URDFs for the tests: a valid three-joint arm with meshes, and seeded mutations of it
 (values, sizes, mesh paths, structures). A test's sentinel file sits outside the URDF's folder,
 and the path mutations name it: its unique bytes must never turn up in anything a reader writes.
+Also the helpers that load them (in this process, or a velkin process) and read the refusal.
 """
 
 from __future__ import annotations
 
 import functools
+import os
 import random
 import re
+import signal
+import subprocess
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+import pytest
+
+from velkin.robot.selection import RobotChoice
+from velkin.stack.launch import free_loopback_port, velkin_command
 
 #: The sentinel's unique bytes: an ASCII STL (a reader that takes it would embed it whole).
 SENTINEL_NAME = "velkin-sentinel-7f3c9e21"
@@ -303,3 +312,58 @@ def _grown(rng: random.Random, text: str) -> str:
     if choice == 2 and elements:
         return text.replace("</robot>", rng.choice(elements) + "</robot>")
     return text.replace(rng.choice(elements), "", 1) if elements else text
+
+
+#: The longest refusal line: enough to name the element and the rule, never the whole input.
+MAX_LINE_CHARS = 600
+
+
+def load(folder: Path, text: str) -> RobotChoice:
+    """The URDF text written to folder/arm.urdf (beside meshes/part.stl), chosen as a robot."""
+    write_arm_folder(folder)
+    path = folder / "arm.urdf"
+    path.write_text(text, encoding="utf-8")
+    return RobotChoice(robot=str(path))
+
+
+def refusal(choice: RobotChoice) -> str:
+    """The one line a URDF that cannot be used is refused with, at load."""
+    with pytest.raises((ValueError, FileNotFoundError)) as caught:
+        choice.model()
+    line = str(caught.value)
+    assert "\n" not in line, line[:2000]
+    assert 0 < len(line) <= MAX_LINE_CHARS, line[:2000]
+    return line
+
+
+#: What pybullet's module prints to stderr when it is imported: not velkin's, and not an error.
+PYBULLET_BANNER = "pybullet build time:"
+
+
+def error_lines(stderr: str) -> list[str]:
+    """The lines a process wrote to stderr, pybullet's banner left out."""
+    return [line for line in stderr.strip().splitlines() if not line.startswith(PYBULLET_BANNER)]
+
+
+def run_one(*words: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:
+    """`velkin WORDS...` on a loopback port of its own; killed (and the test failed) if it is
+    still running at timeout_s, as a process that accepted a bad URDF would be."""
+    port = free_loopback_port()
+    command = velkin_command(
+        *words, "--listen", f"tcp/127.0.0.1:{port}", "--connect", f"tcp/127.0.0.1:{port}"
+    )
+    process = subprocess.Popen(
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env={**os.environ, "CI": "true"},
+    )
+    try:
+        out, err = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate()
+        pytest.fail(f"velkin {words[0]} still ran after {timeout_s} s")
+    return subprocess.CompletedProcess(command, process.returncode, out, err)

@@ -4,9 +4,6 @@ loads."""
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -14,37 +11,18 @@ from hostile_urdfs import (
     STRUCTURES,
     Case,
     arm,
+    error_lines,
     inertial,
     joint,
     link,
+    load,
+    refusal,
+    run_one,
     value_cases,
-    write_arm_folder,
 )
 
 from velkin.robot.catalog import robot_names
 from velkin.robot.selection import RobotChoice
-from velkin.stack.launch import free_loopback_port, velkin_command
-
-#: The longest refusal line: enough to name the element and the rule, never the whole input.
-MAX_LINE_CHARS = 600
-
-
-def load(folder: Path, text: str) -> RobotChoice:
-    """The URDF text written to folder/arm.urdf (beside meshes/part.stl), chosen as a robot."""
-    write_arm_folder(folder)
-    path = folder / "arm.urdf"
-    path.write_text(text, encoding="utf-8")
-    return RobotChoice(robot=str(path))
-
-
-def refusal(choice: RobotChoice) -> str:
-    """The one line a URDF that cannot be used is refused with, at load."""
-    with pytest.raises((ValueError, FileNotFoundError)) as caught:
-        choice.model()
-    line = str(caught.value)
-    assert "\n" not in line, line[:2000]
-    assert 0 < len(line) <= MAX_LINE_CHARS, line[:2000]
-    return line
 
 
 def test_the_valid_arm_loads(tmp_path: Path) -> None:
@@ -114,39 +92,6 @@ def test_a_chain_of_64_movable_joints_loads_and_65_do_not(tmp_path: Path) -> Non
 
     assert len(load(tmp_path / "a", chain(64)).model().joints) == 64
     assert "65 movable joints" in refusal(load(tmp_path / "b", chain(65)))
-
-
-#: What pybullet's module prints to stderr when it is imported: not velkin's, and not an error.
-PYBULLET_BANNER = "pybullet build time:"
-
-
-def error_lines(stderr: str) -> list[str]:
-    """The lines a process wrote to stderr, pybullet's banner left out."""
-    return [line for line in stderr.strip().splitlines() if not line.startswith(PYBULLET_BANNER)]
-
-
-def run_one(*words: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:
-    """`velkin WORDS...` on a loopback port of its own; killed (and the test failed) if it is
-    still running at timeout_s, as a process that accepted a bad URDF would be."""
-    port = free_loopback_port()
-    command = velkin_command(
-        *words, "--listen", f"tcp/127.0.0.1:{port}", "--connect", f"tcp/127.0.0.1:{port}"
-    )
-    process = subprocess.Popen(
-        command,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        env={**os.environ, "CI": "true"},
-    )
-    try:
-        out, err = process.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.communicate()
-        pytest.fail(f"velkin {words[0]} still ran after {timeout_s} s")
-    return subprocess.CompletedProcess(command, process.returncode, out, err)
 
 
 PROCESS_CASES = {

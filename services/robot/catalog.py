@@ -67,9 +67,10 @@ def load_model(
 
 def loadable_urdf(model: RobotModel, package_path: PackagePath = None) -> str:
     """The model's URDF text with every mesh at its absolute path, for pybullet and Rerun (the
-    meshes resolve beside model.source, or the working folder for a model parsed from text)."""
+    meshes resolve beside model.source, or the working folder for a model parsed from text, and
+    stay inside their folders or model.mesh_allowed: velkin.robot.meshes)."""
     folder = Path.cwd() if model.source is None else model.source.parent
-    return absolute_mesh_urdf(model.urdf_text, folder, package_path)
+    return absolute_mesh_urdf(model.urdf_text, folder, package_path, allowed=model.mesh_allowed)
 
 
 def home_position(model: RobotModel) -> tuple[float, ...]:

@@ -85,6 +85,8 @@ class RobotModel:
     tool_link: str
     locked: tuple[LockedJoint, ...] = ()
     source: Path | None = None  # the URDF file, when read from one (meshes resolve beside it)
+    #: folders outside the URDF's own (and its packages') that its meshes may be read from
+    mesh_allowed: tuple[Path, ...] = ()
 
     @functools.cached_property
     def joints(self) -> tuple[Joint, ...]:

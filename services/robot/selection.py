@@ -1,6 +1,8 @@
 """The robot a process runs on, as its flags choose it: `--robot PATH|NAME`, `--base LINK`,
-`--tool LINK`, `--package-path DIR[:DIR...]`. Every process takes the same four flags, and a
-launcher hands them on with `RobotChoice.as_args`.
+`--tool LINK`, `--package-path DIR[:DIR...]`, `--allow-mesh-path DIR` (repeatable). Every process
+takes the same flags, and a launcher hands them on with `RobotChoice.as_args`. A choice's model is
+checked whole at load: the URDF (velkin.robot.urdf_checks) and every mesh path in it
+(velkin.robot.meshes), so that a process that cannot use it does not start.
 """
 
 from __future__ import annotations
@@ -8,6 +10,8 @@ from __future__ import annotations
 import argparse
 import atexit
 import contextlib
+import dataclasses
+import functools
 import os
 import tempfile
 from dataclasses import dataclass
@@ -32,10 +36,12 @@ class RobotChoice:
     base: str | None = None
     tool: str | None = None
     package_path: str | None = None  # DIR[:DIR...], searched before ROS_PACKAGE_PATH
+    allow_mesh_paths: tuple[str, ...] = ()  # folders meshes may be read from besides their own
 
     def model(self) -> RobotModel:
-        """The chain's model (ValueError, FileNotFoundError or ChainError saying what is wrong)."""
-        return load_model(self.robot, base=self.base, tool=self.tool)
+        """The chain's model, its meshes resolved inside their folders (ValueError,
+        FileNotFoundError or ChainError saying what is wrong)."""
+        return _checked_model(self)
 
     def home(self) -> tuple[float, ...]:
         """Where the arm starts unless told (velkin.robot.catalog.home_position)."""
@@ -51,7 +57,18 @@ class RobotChoice:
         ):
             if value is not None:
                 args += [flag, value]
+        for folder in self.allow_mesh_paths:
+            args += ["--allow-mesh-path", folder]
         return args
+
+
+@functools.cache
+def _checked_model(choice: RobotChoice) -> RobotModel:
+    allowed = tuple(Path(folder).expanduser().resolve() for folder in choice.allow_mesh_paths)
+    model = load_model(choice.robot, base=choice.base, tool=choice.tool)
+    model = dataclasses.replace(model, mesh_allowed=allowed)
+    loadable_urdf(model, choice.package_path)  # every mesh inside its folder, or no start
+    return model
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
@@ -78,6 +95,13 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
         help="where package://NAME/... meshes are looked for (as DIR/NAME/...), before "
         "ROS_PACKAGE_PATH and the URDF's own folders",
     )
+    group.add_argument(
+        "--allow-mesh-path",
+        metavar="DIR",
+        action="append",
+        help="let the URDF's meshes be read from DIR too (repeatable); by default a mesh must be "
+        "inside its package's folder, or the URDF's own for relative and absolute paths",
+    )
 
 
 def robot_choice(args: argparse.Namespace) -> RobotChoice:
@@ -87,6 +111,7 @@ def robot_choice(args: argparse.Namespace) -> RobotChoice:
         base=args.base,
         tool=args.tool,
         package_path=args.package_path,
+        allow_mesh_paths=tuple(getattr(args, "allow_mesh_path", None) or ()),
     )
 
 
@@ -103,7 +128,8 @@ def choice_from_flags(flags: list[str]) -> RobotChoice:
         args, _ = parser.parse_known_args(flags)
     except argparse.ArgumentError as error:
         raise ValueError(f"cannot read the robot flags {flags}: {error}") from None
-    return robot_choice(args)
+    # another process's (or a recording's) flags never widen what this one reads
+    return dataclasses.replace(robot_choice(args), allow_mesh_paths=())
 
 
 def loadable_urdf_file(model: RobotModel, package_path: str | None = None) -> Path:
