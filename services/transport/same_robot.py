@@ -2,8 +2,10 @@
 another arm's dynamics, or a viewer drawing another arm, is worse than none.
 
 A process that starts while a simulator runs asks NS/sim/robot and compares the URDF's SHA-256
-with its own; a different one refuses the start (StartupError, exit 2) with both named. A
-simulator that appears later is caught by its joint states: their `name` must be the chain's.
+with its own; a different one refuses the start (StartupError, exit 2) with both named. So does a
+simulator that is up and never says which robot it runs (no reply, asked ROBOT_ASKS times, or one
+that is not a robot): the check fails closed. A simulator that appears later is caught by its
+joint states: their `name` must be the chain's.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from velkin.transport.streams import alive_tokens
 log = logging.getLogger(__name__)
 #: How long a fresh session keeps looking for a simulator's token before it takes "none".
 DISCOVERY_S = 1.0
+#: How many times a live simulator is asked for its robot before the process gives up.
+ROBOT_ASKS = 3
 
 
 class OtherRobot(StartupError):
@@ -45,10 +49,8 @@ def check_same_robot(
         if time.monotonic() >= deadline:
             return None
         time.sleep(0.05)
-    try:
-        robot = call(session, namespace, ROBOT, RobotRequest(), timeout_s=max(wait_s, 2.0))
-    except (NoReply, RemoteError, msgspec.DecodeError) as error:  # gone, refused, or not one
-        log.warning("cannot ask the simulator for its robot (%s); not checked", error)
+    robot = ask_robot(session, namespace, timeout_s=max(wait_s, 2.0), who=who)
+    if robot is None:
         return None
     names = [j.name for j in robot.joints]
     if robot.urdf_sha256 != urdf_sha256:
@@ -63,3 +65,23 @@ def check_same_robot(
             f"({robot.base_link} to {robot.tool_link}): start both with the same --base/--tool"
         )
     return robot
+
+
+def ask_robot(
+    session: zenoh.Session, namespace: str, *, timeout_s: float, who: str
+) -> RobotReply | None:
+    """The live simulator's robot, asked up to ROBOT_ASKS times; None when its token went away
+    meanwhile (no simulator: nothing to check); StartupError when it stays up and never says."""
+    reason = ""
+    for _ in range(ROBOT_ASKS):
+        try:
+            return call(session, namespace, ROBOT, RobotRequest(), timeout_s=timeout_s)
+        except (NoReply, RemoteError, msgspec.DecodeError) as error:  # lost, refused, not one
+            reason = " ".join(str(error).split())[:200]
+            log.debug("cannot ask the simulator for its robot (%s); asking again", reason)
+        if not alive_tokens(session, namespace, "sim", timeout_s=0.5):
+            return None
+    raise StartupError(
+        f"{who} cannot learn the robot of the simulator under {namespace!r} (asked "
+        f"{ROBOT_ASKS} times: {reason}): it does not start beside a robot it cannot check"
+    )
