@@ -7,18 +7,25 @@ Also the helpers that load them (in this process, or a velkin process) and read 
 from __future__ import annotations
 
 import functools
+import json
 import os
 import random
 import re
+import resource
 import signal
 import subprocess
+import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from velkin.robot.catalog import loadable_urdf
+from velkin.robot.meshes import mesh_filenames
 from velkin.robot.selection import RobotChoice
+from velkin.sim.physics import Physics
 from velkin.stack.launch import free_loopback_port, velkin_command
 
 #: The sentinel's unique bytes: an ASCII STL (a reader that takes it would embed it whole).
@@ -273,9 +280,9 @@ def _mutated(seed: int, sentinel: Path) -> str:
             matches = list(NUMERIC.finditer(text))
             match = rng.choice(matches)
             parts = match.group(2).split(" ")
-            parts[rng.randrange(len(parts))] = rng.choice(
-                [*FUZZ_VALUES, repr(rng.uniform(-10, 10)), repr(10 ** rng.uniform(-12, 12))]
-            )
+            plausible = [repr(rng.uniform(-2, 2)), repr(10 ** rng.uniform(-6, 3))]
+            pool = FUZZ_VALUES if rng.random() < 0.5 else plausible  # half of them may load
+            parts[rng.randrange(len(parts))] = rng.choice(pool)
             new = f'{match.group(1)}="{" ".join(parts)}"'
             text = text[: match.start()] + new + text[match.end() :]
         elif kind == "path":
@@ -367,3 +374,33 @@ def run_one(*words: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess
         process.communicate()
         pytest.fail(f"velkin {words[0]} still ran after {timeout_s} s")
     return subprocess.CompletedProcess(command, process.returncode, out, err)
+
+
+def load_everything(path: Path) -> dict[str, object]:
+    """What the shared loader and the simulator's physics make of one URDF: `ok` (with every
+    mesh path pybullet gets), `refused` (the one line), or `crash` (anything else)."""
+    start = time.monotonic()
+    try:
+        model = RobotChoice(robot=str(path)).model()
+        meshes = mesh_filenames(loadable_urdf(model))
+        Physics(model).close()
+        outcome: dict[str, object] = {"outcome": "ok", "meshes": meshes}
+    except (ValueError, FileNotFoundError) as error:
+        outcome = {"outcome": "refused", "line": str(error)}
+    except BaseException as error:  # what the fuzz looks for
+        outcome = {"outcome": "crash", "line": f"{type(error).__name__}: {error}"[:2000]}
+    return {"path": str(path), "seconds": time.monotonic() - start, **outcome}
+
+
+def main(paths: list[str]) -> None:
+    """Load each URDF in this process, a JSON line each; last, how much the process grew."""
+    RobotChoice(robot="rrbot").model()  # the imports and the first load: the start-up
+    baseline = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for path in paths:
+        print(json.dumps(load_everything(Path(path))), flush=True)
+    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - baseline
+    print(json.dumps({"grown_kib": grown}), flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

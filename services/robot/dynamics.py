@@ -32,13 +32,18 @@ class PybulletClient(Closable):
 
     def __init__(self, model: RobotModel | None = None, package_path: str | None = None) -> None:
         self.model = model or load_robot()
+        path = loadable_urdf_file(self.model, package_path)  # meshes checked before pybullet
         self.client: int | None = pybullet.connect(pybullet.DIRECT)
-        self.body = pybullet.loadURDF(
-            str(loadable_urdf_file(self.model, package_path)),
-            useFixedBase=True,
-            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=self.client,
-        )
+        try:
+            self.body = pybullet.loadURDF(
+                str(path),
+                useFixedBase=True,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                physicsClientId=self.client,
+            )
+        except pybullet.error as error:  # its own parser refuses what velkin's took
+            self.close()
+            raise ValueError(f"pybullet cannot load {self.model.name!r}'s URDF: {error}") from None
         infos = [
             pybullet.getJointInfo(self.body, i, physicsClientId=self.client)
             for i in range(pybullet.getNumJoints(self.body, physicsClientId=self.client))

@@ -123,21 +123,23 @@ def _tag(element: ET.Element, *names: str) -> str:
 
 def numbers(element: ET.Element, attribute: str, owner: ET.Element) -> list[float]:
     """The numbers of one attribute, or UrdfError naming the element."""
-    raw = element.get(attribute, "")
-    parts = raw.split()
+    parts = element.get(attribute, "").split()
     wanted = _COUNTS.get(attribute, 1)
-    where = f"{_where(owner)}: {_tag(element, attribute)}"
     if len(parts) != wanted:
-        raise UrdfError(f"{where} must be {wanted} number{'s' * (wanted > 1)}")
+        raise _bad(element, attribute, owner, f"must be {wanted} number{'s' * (wanted > 1)}")
     values = []
     for part in parts:
         if len(part) > 40 or not _NUMBER.fullmatch(part):
-            raise UrdfError(f"{where}: {shown(part, 40)} is not a finite decimal number")
+            raise _bad(element, attribute, owner, f"{shown(part, 40)} is not a finite decimal")
         value = float(part)
         if not abs(value) <= MAX_MAGNITUDE:
-            raise UrdfError(f"{where}: {part} is larger than {MAX_MAGNITUDE:g}")
+            raise _bad(element, attribute, owner, f"{part} is beyond ±{MAX_MAGNITUDE:g}")
         values.append(value)
     return values
+
+
+def _bad(element: ET.Element, attribute: str, owner: ET.Element, why: str) -> UrdfError:
+    return UrdfError(f"{_where(owner)}: {_tag(element, attribute)}: {why}")
 
 
 def check_numbers(owner: ET.Element) -> None:
