@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import stat
 import time
 import tracemalloc
 from pathlib import Path
@@ -16,7 +17,7 @@ import pytest
 from stacks import run_velkin
 
 from velkin.recording.export import export_csv, file_name, seconds
-from velkin.recording.mcap_io import load_run
+from velkin.recording.mcap_io import load_run, recover
 from velkin.recording.sink import McapSink
 from velkin.schemas.base import encode
 from velkin.stack.local_loop import control_loop
@@ -112,3 +113,59 @@ def test_memory_stays_flat_in_the_files_size(recording: Path, tmp_path: Path) ->
     assert large.stat().st_size > 6 * small.stat().st_size
     peaks = [_peak_bytes(path, tmp_path / path.stem) for path in (small, large)]
     assert peaks[1] < 1.3 * peaks[0], f"peak {peaks[1]} B for 8x the messages, {peaks[0]} B for 1x"
+
+
+def _hostile(path: Path, states: list[Any], extra: dict[str, bytes]) -> Path:
+    """The states, a 300,000-deep array among them, and one message on each `extra` key, written
+    by velkin's own sink."""
+    with path.open("wb") as stream:
+        sink = McapSink(stream, "rrbot", flush_interval_s=0.05)
+        sink.start()
+        for i, state in enumerate(states):
+            sink.queue.put("rrbot/sim/joint_states", encode(state), state.stamp_ns)
+            if i == len(states) // 2:
+                deep = b"[" * 300_000 + b"]" * 300_000
+                sink.queue.put("rrbot/sim/joint_states", deep, state.stamp_ns)
+        for key, payload in extra.items():
+            sink.queue.put(key, payload, states[-1].stamp_ns)
+        sink.close()
+    return path
+
+
+def test_a_hostile_sample_is_left_out_and_counted_and_no_two_channels_share_a_file(
+    recording: Path, tmp_path: Path
+) -> None:
+    states = load_run(recording).states
+    keys = ["rrbot/a/b", "rrbot/a.b", "rrbot/" + "x" * 300, "rrbot/nul\0here", "rrbot/ünï/☃"]
+    hostile = _hostile(tmp_path / "hostile.mcap", states, dict.fromkeys(keys, b'{"v": 1}'))
+    result = run_velkin("export", str(hostile), "--csv", str(tmp_path / "csv"))
+    assert result.returncode == 0, result.stderr
+    left_out = [line for line in result.stderr.splitlines() if "left out" in line]
+    assert len(left_out) == 1, "one line"
+    assert left_out[0].endswith("/rrbot/sim/joint_states: 1"), left_out
+    files = sorted((tmp_path / "csv").iterdir())
+    assert len(files) == 1 + len(keys), "one file a channel"
+    assert all(len(p.name.encode()) <= 255 for p in files)
+    assert all(stat.S_IMODE(p.stat().st_mode) == 0o600 for p in files), "it holds the run"
+    with (tmp_path / "csv" / "rrbot.sim.joint_states.csv").open() as stream:
+        assert len(list(csv.DictReader(stream))) == len(states), "every other sample"
+    for path in files:
+        if path.name != "rrbot.sim.joint_states.csv":
+            with path.open() as stream:
+                assert [row["v"] for row in csv.DictReader(stream)] == ["1"], path.name
+
+
+def test_an_unfinished_file_is_exported_as_far_as_it_goes(recording: Path, tmp_path: Path) -> None:
+    cut = tmp_path / "cut.mcap"
+    data = _repeated(tmp_path / "run.mcap", load_run(recording).states, 4).read_bytes()
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    recovered = recover(cut, tmp_path / "fixed.mcap")
+    result = run_velkin("export", str(cut), "--csv", str(tmp_path / "csv"))
+    assert result.returncode == 0, result.stderr
+    assert "unfinished" in result.stderr
+    assert "velkin record --recover" in result.stderr
+    rows = 0
+    for path in (tmp_path / "csv").iterdir():
+        with path.open() as stream:
+            rows += len(list(csv.DictReader(stream)))
+    assert rows == recovered > 0, "what --recover reads"

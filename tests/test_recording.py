@@ -17,7 +17,13 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from stacks import start_observed_stack
 
-from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, recover, salvage
+from velkin.recording.mcap_io import (
+    RUN_METADATA,
+    URDF_ATTACHMENT,
+    MessageStream,
+    load_run,
+    recover,
+)
 from velkin.recording.replay import ReplayConfig, replay
 from velkin.recording.sink import McapSink
 from velkin.robot.model import urdf_path
@@ -163,7 +169,9 @@ def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
         assert summary is not None, "complete"
         assert summary.chunk_indexes, "and indexed"
         assert sum(1 for _ in reader.iter_messages()) == recovered
-    assert salvage(fixed).stopped_because is None
+    complete = MessageStream(fixed, finished=True)
+    assert sum(1 for _ in complete) == recovered
+    assert complete.broke_off is None
 
 
 def test_the_recording_converts_to_a_rerun_view_with_the_expected_entities(

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from velkin.recording.mcap_io import read_messages, recorded_namespace, topic_for_key
+from velkin.recording.mcap_reader import MAX_DECODED_BYTES
 from velkin.schemas import controller, sim
 
 #: The streams a deterministic run repeats, by their key below the namespace.
@@ -60,8 +61,11 @@ def _stream(path: Path, key: str) -> dict[int, dict[str, Any]]:
     topic = topic_for_key(f"{recorded_namespace(path)}/{key}")
     found: dict[int, dict[str, Any]] = {}
     for message in read_messages(path):
-        if message.topic == topic:
-            body = json.loads(message.data)
+        if message.topic == topic and len(message.data) <= MAX_DECODED_BYTES:
+            try:
+                body = json.loads(message.data)
+            except (ValueError, RecursionError):
+                continue  # not a message of this stream: only one recording holds it
             if isinstance(body, dict) and isinstance(body.get("seq"), int):
                 found[body["seq"]] = {k: v for k, v in body.items() if k not in WALL_CLOCK_FIELDS}
     return found

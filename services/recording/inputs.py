@@ -17,6 +17,7 @@ from velkin.recording.mcap_io import Run, load_run
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import Endpoint, Scheduled, decode
+from velkin.schemas.trace import ServiceCall
 
 RESET, COMMAND = 1, 0  # at the same state, a command is given before a reset: it came first
 COMMANDS: dict[str, Endpoint[Any, Any]] = {e.key: e for e in control.ENDPOINTS if e.actuates}
@@ -50,12 +51,16 @@ def _command_inputs(run: Run, period_s: float) -> tuple[list[Input], list[str]]:
         endpoint = COMMANDS.get(key)
         if endpoint is None or call.error is not None:
             continue
-        command_id = msgspec.json.decode(bytes(call.reply)).get("command_id")
+        command_id = _command_id(call)
         if command_id is None:  # a read of the gains
             continue
-        request = msgspec.structs.replace(
-            decode(bytes(call.request) or b"{}", endpoint.request), at_sim_time_s=None
-        )
+        try:
+            request = msgspec.structs.replace(
+                decode(bytes(call.request) or b"{}", endpoint.request), at_sim_time_s=None
+            )
+        except msgspec.DecodeError as error:  # a recording is untrusted
+            missed.append(f"{key} (command {command_id}) cannot be read: {error}")
+            continue
         first = next((r for r in references if r.command_id >= command_id), None)
         if first is None:
             missed.append(f"{key} (command {command_id}) never took effect in the recording")
@@ -63,6 +68,16 @@ def _command_inputs(run: Run, period_s: float) -> tuple[list[Input], list[str]]:
         stand = times.get(first.seq - 1, first.sim_time_s - period_s)
         taken.append(Input(first.seq, COMMAND, key, request, stand, first.sim_time_s))
     return taken, missed
+
+
+def _command_id(call: ServiceCall) -> int | None:
+    """The command_id a traced command's reply gave, if it is one."""
+    try:
+        reply = msgspec.json.decode(bytes(call.reply))
+    except (msgspec.DecodeError, RecursionError):
+        return None
+    command_id = reply.get("command_id") if isinstance(reply, dict) else None
+    return command_id if isinstance(command_id, int) else None
 
 
 def _reset_inputs(run: Run) -> list[Input]:
@@ -98,6 +113,8 @@ def recording(path: Path) -> Run:
     run = load_run(path)
     if run.metadata.get("clock") is None:
         raise ValueError(f"{path} has no run metadata (velkin.run): its robot is not known")
+    if not run.states:
+        raise ValueError(f"{path} holds no joint states to re-run")
     if run.calls and not any(r.command_id for r in run.references):
         commands = [c for c in run.calls if f"{c.service}/{c.query}" in COMMANDS and not c.error]
         if commands:

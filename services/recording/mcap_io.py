@@ -1,25 +1,33 @@
 """velkin's MCAP files: their conventions, the writer's set-up, reading them back (messages in
 order, decoded into their schema classes) and recovering what a killed recorder left.
 
-A complete file is read through its index; a file that a killed recorder left unfinished is read
-record by record as far as it goes (pitfalls: `make_reader` fails on it with a misleading error).
+Every file is read record by record (velkin.recording.mcap_reader: files are untrusted, and each
+record is checked against caps before it is read or decompressed), a chunk at a time in memory
+whatever the file's size. A file that a killed recorder left unfinished is read as far as it goes
+by `velkin export` and `--recover`; the other readers refuse it with the hint to recover it.
 """
 
 from __future__ import annotations
 
 import logging
+import os
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import msgspec
-from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from velkin import __version__
+from velkin.recording.mcap_reader import (
+    MAX_DECODED_BYTES,
+    BadRecording,
+    RecordReader,
+    Unfinished,
+)
 from velkin.schemas import controller, sim
 from velkin.schemas.base import DEFAULT_NAMESPACE, decode, trace_prefix
 from velkin.schemas.tool import TOOL, ToolState
@@ -46,6 +54,15 @@ def key_for_topic(topic: str) -> str:
     return topic.removeprefix("/")
 
 
+def open_private(path: Path) -> IO[bytes]:
+    """A file velkin writes a run into, readable by its owner only (0600): a recording holds the
+    URDF and every command."""
+    descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    if stat.S_ISREG(os.fstat(descriptor).st_mode):  # never a device's mode (/dev/null)
+        os.fchmod(descriptor, 0o600)  # a file that was there keeps its mode otherwise
+    return os.fdopen(descriptor, "wb")
+
+
 def start_writer(stream: IO[bytes]) -> Writer:
     """An MCAP writer as velkin writes every file: zstd chunks, velkin's library string."""
     writer = Writer(stream, compression=CompressionType.ZSTD)
@@ -53,22 +70,39 @@ def start_writer(stream: IO[bytes]) -> Writer:
     return writer
 
 
+def _summary_records(path: Path) -> Iterator[Metadata | Channel]:
+    """The metadata and the channels (the summary's too) of a finished file, its chunks skipped
+    unread; Unfinished for a file that breaks off."""
+    with path.open("rb") as stream:
+        reader = RecordReader(stream, str(path), contents=False)
+        for record in reader.records():
+            if isinstance(record, Metadata | Channel):
+                yield record
+        if reader.broke_off is not None:
+            raise Unfinished(path, reader.broke_off)
+
+
 def recorded_namespace(path: Path) -> str:
     """The namespace a finished recording was made under, from its metadata."""
-    with path.open("rb") as stream:
-        for record in make_reader(stream).iter_metadata():
-            if record.name in (RUN_METADATA, RECORDER_METADATA) and "namespace" in record.metadata:
-                return record.metadata["namespace"]
+    for record in _summary_records(path):
+        is_run = isinstance(record, Metadata) and record.name in (RUN_METADATA, RECORDER_METADATA)
+        if is_run and "namespace" in record.metadata:
+            return record.metadata["namespace"]
     return DEFAULT_NAMESPACE
 
 
 def run_metadata(path: Path) -> dict[str, str]:
     """The run's configuration (velkin.run metadata) of a finished recording; {} without one."""
-    with path.open("rb") as stream:
-        for record in make_reader(stream).iter_metadata():
-            if record.name == RUN_METADATA:
-                return dict(record.metadata)
+    for record in _summary_records(path):
+        if isinstance(record, Metadata) and record.name == RUN_METADATA:
+            return dict(record.metadata)
     return {}
+
+
+def recorded_topics(path: Path) -> list[str]:
+    """The topics of a finished recording's channels (its summary repeats them)."""
+    topics = {r.topic for r in _summary_records(path) if isinstance(r, Channel)}
+    return sorted(topics or {message.topic for message in read_messages(path)})
 
 
 @dataclass(frozen=True)
@@ -82,69 +116,39 @@ class Recorded:
     data: bytes
 
 
-def stream_messages(path: Path) -> Iterator[Recorded]:
-    """Every message of an MCAP file in the file's order, record by record: one chunk at a time
-    in memory, whatever the file's size (an indexed reader's memory grew with it)."""
-    topics: dict[int, str] = {}
-    with path.open("rb") as stream:
-        for record in StreamReader(stream, skip_magic=False).records:
-            if isinstance(record, Channel):
-                topics[record.id] = record.topic
-            elif isinstance(record, Message) and record.channel_id in topics:
-                yield Recorded(
-                    topics[record.channel_id],
-                    record.log_time,
-                    record.publish_time,
-                    record.sequence,
-                    record.data,
-                )
+class MessageStream:
+    """Every message of a file in the file's order (log-time order within each chunk), one chunk
+    at a time in memory. A file that breaks off is read as far as it goes; `broke_off` says where
+    once it has been read through, and `finished=True` raises Unfinished instead."""
+
+    def __init__(self, path: Path, *, finished: bool) -> None:
+        self.path, self.finished = path, finished
+        self.broke_off: str | None = None
+
+    def __iter__(self) -> Iterator[Recorded]:
+        topics: dict[int, str] = {}
+        with self.path.open("rb") as stream:
+            reader = RecordReader(stream, str(self.path))
+            for record in reader.records():
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message) and record.channel_id in topics:
+                    yield Recorded(
+                        topics[record.channel_id],
+                        record.log_time,
+                        record.publish_time,
+                        record.sequence,
+                        record.data,
+                    )
+        self.broke_off = reader.broke_off
+        if self.finished and self.broke_off is not None:
+            raise Unfinished(self.path, self.broke_off)
 
 
 def read_messages(path: Path) -> Iterator[Recorded]:
-    """Every message of a finished MCAP file, in log-time order."""
-    with path.open("rb") as stream:
-        reader = make_reader(stream)
-        for _, channel, message in reader.iter_messages(log_time_order=True):
-            yield Recorded(
-                channel.topic,
-                message.log_time,
-                message.publish_time,
-                message.sequence,
-                message.data,
-            )
-
-
-@dataclass
-class Salvage:
-    """What could be read from an unfinished file, record by record."""
-
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    messages: list[Message] = field(default_factory=list)
-    attachments: list[Attachment] = field(default_factory=list)
-    metadata: list[Metadata] = field(default_factory=list)
-    stopped_because: str | None = None
-
-
-def salvage(path: Path) -> Salvage:
-    """Read an MCAP file record by record until it ends or breaks off."""
-    found = Salvage()
-    with path.open("rb") as stream:
-        try:
-            for record in StreamReader(stream, skip_magic=False).records:
-                if isinstance(record, Schema):
-                    found.schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    found.channels[record.id] = record
-                elif isinstance(record, Message):
-                    found.messages.append(record)
-                elif isinstance(record, Attachment):
-                    found.attachments.append(record)
-                elif isinstance(record, Metadata):
-                    found.metadata.append(record)
-        except Exception as error:  # a broken file may break anywhere: keep what came before
-            found.stopped_because = f"{type(error).__name__}: {error}"
-    return found
+    """Every message of a finished MCAP file (Unfinished if it is not), in log-time order within
+    each chunk (velkin's recorder writes them in the order it received them)."""
+    return iter(MessageStream(path, finished=True))
 
 
 @dataclass
@@ -163,13 +167,7 @@ class Run:
 
 def load_run(path: Path, *, namespace: str | None = None) -> Run:
     """Decode a finished velkin recording (the namespace from its metadata unless given)."""
-    with path.open("rb") as stream:
-        reader = make_reader(stream)
-        metadata: dict[str, str] = {}
-        for record in reader.iter_metadata():
-            if record.name == RUN_METADATA:
-                metadata = dict(record.metadata)
-    run = Run(namespace=namespace or recorded_namespace(path), metadata=metadata)
+    run = Run(namespace=namespace or recorded_namespace(path), metadata=run_metadata(path))
     kinds: dict[str, tuple[type[Any], list[Any]]] = {
         topic_for_key(sim.JOINT_STATES.key_in(run.namespace)): (sim.JointState, run.states),
         topic_for_key(controller.REFERENCE.key_in(run.namespace)): (
@@ -182,6 +180,8 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
     for message in read_messages(path):
         run.counts[message.topic] = run.counts.get(message.topic, 0) + 1
         kind = kinds.get(message.topic)
+        if len(message.data) > MAX_DECODED_BYTES:
+            continue  # no message of these streams is that large: counted, not decoded
         try:
             if kind is not None:
                 kind[1].append(decode(message.data, kind[0]))
@@ -192,47 +192,63 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
     return run
 
 
+class _Recovery:
+    """A broken file's records written into a new one as they are read: schemas and channels
+    under the ids the writer gives them, messages of a known channel, metadata, attachments."""
+
+    def __init__(self, writer: Writer) -> None:
+        self.writer = writer
+        self.schemas: dict[int, int] = {}
+        self.channels: dict[int, int] = {}
+        self.messages = 0
+
+    def write(self, record: object) -> None:
+        w = self.writer
+        if isinstance(record, Schema) and record.id not in self.schemas:
+            self.schemas[record.id] = w.register_schema(record.name, record.encoding, record.data)
+        elif isinstance(record, Channel) and record.id not in self.channels:
+            self.channels[record.id] = w.register_channel(
+                record.topic,
+                record.message_encoding,
+                self.schemas.get(record.schema_id, 0),
+                record.metadata,
+            )
+        elif isinstance(record, Message) and record.channel_id in self.channels:
+            channel = self.channels[record.channel_id]
+            w.add_message(
+                channel, record.log_time, record.data, record.publish_time, record.sequence
+            )
+            self.messages += 1
+        elif isinstance(record, Metadata):
+            w.add_metadata(record.name, dict(record.metadata))
+        elif isinstance(record, Attachment):
+            w.add_attachment(
+                record.create_time, record.log_time, record.name, record.media_type, record.data
+            )
+
+
 def recover(broken: Path, output: Path) -> int:
-    """Write the messages of a broken file into a complete, indexed one; how many."""
-    found = salvage(broken)
-    with output.open("wb") as stream:
-        writer = start_writer(stream)
-        schemas = {
-            old: writer.register_schema(s.name, s.encoding, s.data)
-            for old, s in found.schemas.items()
-        }
-        channels = {
-            old: writer.register_channel(
-                c.topic, c.message_encoding, schemas.get(c.schema_id, 0), c.metadata
-            )
-            for old, c in found.channels.items()
-        }
-        for message in found.messages:
-            if message.channel_id in channels:
-                writer.add_message(
-                    channels[message.channel_id],
-                    message.log_time,
-                    message.data,
-                    message.publish_time,
-                    message.sequence,
-                )
-        for record in found.metadata:
-            writer.add_metadata(record.name, dict(record.metadata))
-        for attachment in found.attachments:
-            writer.add_attachment(
-                attachment.create_time,
-                attachment.log_time,
-                attachment.name,
-                attachment.media_type,
-                attachment.data,
-            )
-        writer.finish()  # type: ignore[no-untyped-call]
+    """Write the messages of a broken file into a complete, indexed one as they are read (never
+    more than a chunk of either in memory); how many. A file that breaks off, or whose next
+    record is refused, gives what came before."""
+    stopped_because: str | None = None
+    with broken.open("rb") as source:
+        reader = RecordReader(source, str(broken))  # not MCAP at all: refused, nothing written
+        with open_private(output) as stream:
+            recovery = _Recovery(start_writer(stream))
+            try:
+                for record in reader.records():
+                    recovery.write(record)
+                stopped_because = reader.broke_off
+            except BadRecording as error:
+                stopped_because = str(error)
+            recovery.writer.finish()  # type: ignore[no-untyped-call]
     log.info(
         "recovered %d messages on %d channels from %s into %s%s",
-        len(found.messages),
-        len(found.channels),
+        recovery.messages,
+        len(recovery.channels),
         broken,
         output,
-        f" (the file broke off: {found.stopped_because})" if found.stopped_because else "",
+        f" (the file broke off: {stopped_because})" if stopped_because else "",
     )
-    return len(found.messages)
+    return recovery.messages

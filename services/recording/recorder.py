@@ -41,6 +41,7 @@ from velkin.recording.mcap_io import (
     RECORDER_METADATA,
     RUN_METADATA,
     URDF_ATTACHMENT,
+    open_private,
     recover,
 )
 from velkin.recording.sink import DEFAULT_QUEUE_LIMIT_BYTES, McapSink
@@ -152,7 +153,7 @@ def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) ->
     namespace = options.namespace
     config.output.parent.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-    stream = config.output.open("wb")
+    stream = open_private(config.output)
     sink = McapSink(
         stream,
         namespace,
@@ -276,6 +277,7 @@ def main(args: argparse.Namespace) -> int:
             raise FileNotFoundError(f"{args.recover} does not exist")
         if args.recover.resolve() == args.output.resolve():
             raise ValueError("--output must differ from the file being recovered")
+        args.output.parent.mkdir(parents=True, exist_ok=True)
         recover(args.recover, args.output)
         return 0
     if args.flush_interval_s <= 0:

@@ -21,7 +21,12 @@ from pathlib import Path
 import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.recording.mcap_io import key_for_topic, read_messages, recorded_namespace
+from velkin.recording.mcap_io import (
+    key_for_topic,
+    read_messages,
+    recorded_namespace,
+    recorded_topics,
+)
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
@@ -52,18 +57,6 @@ class ReplayConfig:
     namespace: str | None = None  # None: the recorded one
     allow_live: bool = False
     subscriber_wait_s: float = 1.0  # before the first message: time for subscribers to be known
-
-
-def recorded_topics(path: Path) -> list[str]:
-    """The topics of the recording's channels: from its summary, or, if it has none, by reading
-    it through."""
-    from mcap.reader import make_reader
-
-    with path.open("rb") as stream:
-        summary = make_reader(stream).get_summary()
-    if summary is not None:
-        return sorted({channel.topic for channel in summary.channels.values()})
-    return sorted({message.topic for message in read_messages(path)})
 
 
 def live_services(session: zenoh.Session, namespace: str) -> list[str]:
@@ -177,6 +170,7 @@ def main(args: argparse.Namespace) -> int:
         raise FileNotFoundError(f"{args.recording} does not exist")
     if args.speed < 0:
         raise ValueError("--speed must be >= 0")
+    recorded_namespace(args.recording)  # a file that cannot be read is refused before Zenoh
     options: ZenohOptions = zenoh_options(args)
     config = ReplayConfig(
         path=args.recording,

@@ -42,7 +42,7 @@ from velkin.stack.sim_clock import SimClock
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
-from velkin.viewing.recorded import recorded_choice
+from velkin.viewing.recorded import recorded_choice, recorded_json
 
 log = logging.getLogger("velkin.resim")
 GAIN_FIELDS = ("kp", "ki", "kd", "saturation", "deadband")
@@ -72,7 +72,9 @@ def _recorded_gains(metadata: dict[str, str], given: dict[str, list[float]]) -> 
     """The gains to start from: those given, else the recording's (at its start)."""
     if given:
         return dict(given)
-    recorded = msgspec.json.decode(metadata.get("gains", "{}"))
+    recorded = recorded_json(metadata, "gains", "{}")
+    if not isinstance(recorded, dict):
+        raise ValueError("the recording's gains metadata is not an object")
     return {name: recorded[name] for name in (*GAIN_FIELDS, "feedforward") if name in recorded}
 
 

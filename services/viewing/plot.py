@@ -215,6 +215,8 @@ def figures(
     model = model or load_robot()
     if not any(state_of_chain(s, model) for s in run.states):
         raise ValueError(f"the recording holds no joint states of {model.name}'s chain to plot")
+    if not any(reference_of_chain(r, model) for r in run.references):
+        raise ValueError(f"the recording holds no controller references of {model.name}'s chain")
     data = _series(run, model)
     marks = marks_of(
         [s for s in run.states if state_of_chain(s, model)],

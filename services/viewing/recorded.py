@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from velkin.recording.foxglove import MAX_NS
 from velkin.recording.mcap_io import Run
@@ -17,20 +17,30 @@ from velkin.schemas.tool import ToolState
 from velkin.schemas.trace import ServiceCall
 
 
+def recorded_json(metadata: dict[str, str], name: str, default: str) -> Any:
+    """One JSON value of a recording's run metadata; ValueError naming it when it is not JSON
+    (a recording is untrusted)."""
+    try:
+        return json.loads(metadata.get(name, default))
+    except (ValueError, RecursionError):
+        raise ValueError(f"the recording's {name} metadata is not JSON") from None
+
+
 def recorded_choice(metadata: dict[str, str], given: RobotChoice | None) -> RobotChoice:
     """The robot to view a recording as: the one given, else the one the recording's simulator
     was started on (the run metadata's `robot_flags`), else rrbot."""
     if given is not None:
         return given
-    flags = json.loads(metadata.get("robot_flags", "[]"))
+    flags = recorded_json(metadata, "robot_flags", "[]")
+    if not isinstance(flags, list) or not all(isinstance(flag, str) for flag in flags):
+        raise ValueError("the recording's robot_flags metadata is not a list of flags")
     return choice_from_flags(flags) if flags else RobotChoice()
 
 
 def check_recorded_robot(run: Run, model: RobotModel) -> None:
     """ValueError when the recording's metadata names other joints than the model's (a recording
     without them, from a velkin before they were written, passes)."""
-    recorded = run.metadata.get("joints")
-    joints = None if recorded is None else json.loads(recorded)
+    joints = recorded_json(run.metadata, "joints", "null")
     if joints is not None and joints != model.joint_names:
         raise ValueError(
             f"the recording is of {run.metadata.get('robot', '?')!r}, joints {joints}, and the "

@@ -25,7 +25,7 @@ import rerun as rr
 import zenoh
 
 from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
-from velkin.recording.mcap_io import Run, load_run, run_metadata
+from velkin.recording.mcap_io import Run, load_run, open_private, run_metadata
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice, robot_given
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -80,6 +80,7 @@ def open_recording(config: ViewerConfig, *, recording_id: str | None = None) -> 
         sinks.append(rr.GrpcServerSink(bind_ip="127.0.0.1", port=config.serve_port))
     if config.save:
         config.save.parent.mkdir(parents=True, exist_ok=True)
+        open_private(config.save).close()  # 0600 before Rerun writes into it: it holds the run
         sinks.append(rr.FileSink(str(config.save)))
     recording.set_sinks(*sinks)
     return recording
