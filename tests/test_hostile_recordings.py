@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from hostile_mcap import Case, cases
+from hostile_mcap import Case, cases, channel, chunk, mcap, message, schema
 
 from velkin.recording.compare import compare_recordings
 from velkin.recording.export import export_csv
@@ -198,3 +198,34 @@ def test_every_command_reads_or_refuses_a_hostile_file_in_bounds(
     changed = {p for p, t in _files(tmp_path).items() if before.get(p) != t}
     assert all(p == out or out in p.parents for p in changed), sorted(changed)
     _assert_private(out)
+
+
+def _broken_recording(path: Path, size_bytes: int) -> int:
+    """A file as a killed recorder leaves it (no footer), of many small incompressible messages
+    in chunks of 1 MiB: `size_bytes` of them on disk."""
+    inner = schema() + channel(1, "/rrbot/sim/joint_states")
+    count = (1 << 20) // len(message(1, bytes(60)))
+    chunks = []
+    for n in range(size_bytes >> 20):
+        data = os.urandom(60 * count)
+        records = b"".join(message(1, data[i * 60 : i * 60 + 60], seq=i) for i in range(count))
+        chunks.append(chunk((inner if n == 0 else b"") + records))
+    path.write_bytes(mcap(*chunks, finished=False))
+    return count * len(chunks)
+
+
+@pytest.mark.slow
+def test_recovery_streams_what_it_reads(tmp_path: Path) -> None:
+    """`record --recover` of a 26 MB broken file grows no more than of a 1 MB one (it kept every
+    message in a list: 389 MB for 26 MB)."""
+    peaks = []
+    for size in (1 << 20, 26 << 20):
+        broken = tmp_path / f"broken-{size}.mcap"
+        messages = _broken_recording(broken, size)
+        fixed = tmp_path / f"fixed-{size}.mcap"
+        words = ["record", "--recover", str(broken), "--output", str(fixed)]
+        outcome = run_measured(words, tmp_path)
+        assert outcome.returncode == 0, outcome.stderr
+        assert f"recovered {messages} messages" in outcome.stderr, outcome.stderr
+        peaks.append(outcome.peak_bytes)
+    assert peaks[1] - peaks[0] < 32 << 20, f"{(peaks[1] - peaks[0]) >> 20} MiB more for 26x"

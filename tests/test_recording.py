@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import signal
+import stat
 import threading
 import time
 from pathlib import Path
@@ -134,6 +135,11 @@ def test_stamps_are_the_senders_and_the_run_configuration_is_in_the_metadata(
     _, _, message = first
     assert message.publish_time == json.loads(message.data)["stamp_ns"] <= message.log_time
     assert message.sequence == 0
+
+
+def test_the_recording_is_its_owners_only(recorded: dict[str, Any]) -> None:
+    """It holds the URDF and every command: mode 0600, not the umask's 0644."""
+    assert stat.S_IMODE(recorded["path"].stat().st_mode) == 0o600
 
 
 @pytest.mark.slow
