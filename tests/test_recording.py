@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import signal
+import stat
 import threading
 import time
 from pathlib import Path
@@ -17,7 +18,13 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from stacks import start_observed_stack
 
-from velkin.recording.mcap_io import RUN_METADATA, URDF_ATTACHMENT, load_run, recover, salvage
+from velkin.recording.mcap_io import (
+    RUN_METADATA,
+    URDF_ATTACHMENT,
+    MessageStream,
+    load_run,
+    recover,
+)
 from velkin.recording.replay import ReplayConfig, replay
 from velkin.recording.sink import McapSink
 from velkin.robot.model import urdf_path
@@ -130,6 +137,11 @@ def test_stamps_are_the_senders_and_the_run_configuration_is_in_the_metadata(
     assert message.sequence == 0
 
 
+def test_the_recording_is_its_owners_only(recorded: dict[str, Any]) -> None:
+    """It holds the URDF and every command: mode 0600, not the umask's 0644."""
+    assert stat.S_IMODE(recorded["path"].stat().st_mode) == 0o600
+
+
 @pytest.mark.slow
 def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
     tmp_path: Path,
@@ -163,7 +175,9 @@ def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
         assert summary is not None, "complete"
         assert summary.chunk_indexes, "and indexed"
         assert sum(1 for _ in reader.iter_messages()) == recovered
-    assert salvage(fixed).stopped_because is None
+    complete = MessageStream(fixed, finished=True)
+    assert sum(1 for _ in complete) == recovered
+    assert complete.broke_off is None
 
 
 def test_the_recording_converts_to_a_rerun_view_with_the_expected_entities(
