@@ -19,6 +19,7 @@ from velkin.sim.config import SimConfig
 from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
 from velkin.sim.pacing import Pacer
 from velkin.sim.physics import Physics, flush_tiny
+from velkin.sim.reset_check import reset_problem
 from velkin.transport.rpc import ServiceError
 
 log = logging.getLogger("velkin.sim")
@@ -214,9 +215,7 @@ class Simulator:
         """Put the arm where the reset says (a new epoch), or raise ServiceError saying why not."""
         q = request.q if request.q is not None else self.state.position
         qdot = request.qdot if request.qdot is not None else self.state.velocity
-        model = self.physics.model
-        why = model.unfit_configuration(q, "q") or model.wrong_length(qdot, "qdot")
-        if why is not None:
+        if (why := reset_problem(self.physics.model, q, qdot)) is not None:
             raise ServiceError(why)
         if not check_only:
             self.physics.reset(q, qdot)

@@ -207,6 +207,14 @@ class CoreBase:
         """Start afresh from a measured state, with nothing to jump from."""
         raise NotImplementedError
 
+    def _within_velocity_limits(self, velocity: Sequence[float]) -> Array:
+        """Measured joint velocities clipped into the velocity limits: where a restarted
+        reference starts (from an arm reset or knocked beyond them, a reference taken as
+        measured ramped down from 1e6 rad/s at 4 rad/s^2: hours to stop)."""
+        limits = np.array(self.model.velocity_limits, dtype=np.float64)
+        clipped: Array = np.clip(np.array(velocity, dtype=np.float64), -limits, limits)
+        return clipped
+
     def _note_state_period(self, state: JointState) -> None:
         """Keep the shortest time between consecutive states of one epoch."""
         last = self._last_state

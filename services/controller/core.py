@@ -105,7 +105,8 @@ class ControllerCore(CoreBase):
     def _restart_from(self, state: JointState) -> None:
         """Start afresh from a measured state, with nothing to jump from."""
         self._pid = PidState.zero(effort=state.effort)
-        self._reference = vector(state.velocity) if self.profile.limiters else ZERO
+        within = self._within_velocity_limits(state.velocity)
+        self._reference = vector(within) if self.profile.limiters else ZERO
         self._effort = vector(state.effort)
         self._line.drop()
 

@@ -100,7 +100,7 @@ class TorqueCore(CoreBase):
         return np.array(self.gains.kp, dtype=np.float64) * inertia
 
     def _restart_from(self, state: JointState) -> None:
-        self._reference = np.array(state.velocity, dtype=np.float64)
+        self._reference = self._within_velocity_limits(state.velocity)
         self._integral = np.zeros_like(self._reference)
         self._effort = vector(state.effort)
         self._pose_target = None
