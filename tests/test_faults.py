@@ -157,9 +157,18 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
         print(f"\nafter the restart the first efforts are {applied[:2]}")
         assert applied, "the new run's first states were collected"
         assert all(abs(e[2] - 9.81) < 0.5 for e in applied), "gravity, no jump"
-        assert call(session, ns, control.STATUS, control.StatusRequest()).state_fresh is True
+        status = call(session, ns, control.STATUS, control.StatusRequest())
+        assert status.state_fresh is True
+        # the command was for the old simulator's arm: stopped until commanded again
+        assert status.mode == "stop", status.halted_because
+        call(
+            session,
+            ns,
+            control.END_EFFECTOR_VELOCITY,
+            control.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0),
+        )
         wait_sim_time(collector, 0.8)
-        assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "and the command goes on"
+        assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "and a new command goes on"
         assert restarted, "the states came from the new simulator"
 
 

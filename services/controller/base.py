@@ -6,63 +6,45 @@ Commands and gains are immutable records replaced whole; a period reads each onc
 queryables (handlers.py) submit them, numbered, and the loop puts them in force at the first
 control update that begins at or after their at_sim_time_s (the next one when they name none):
 so when a command took effect is a simulation time, the same in every run of the same inputs,
-and each reference names the last command in force (`command_id`).
+and each reference names the last command in force (`command_id`). Pending ones wait in
+schedule.py's Schedule (at most 1,000).
+
+A command is for the arm it was given to: when a state begins a new run of the arm (a new
+simulator session, or a reset, which teleports it), a command given before the last state of
+the old run is dropped and the controller stops until it is commanded again (a restarted
+simulator was driven on at vy = 0.2 m/s by a command nobody was giving any more).
 """
 
 from __future__ import annotations
 
-import itertools
-import threading
+import logging
+import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from velkin.controller.command import NEW_SESSION, Command, RunWatch
 from velkin.controller.counters import LoopCounters
 from velkin.controller.drive import drive_command, drive_gains, effective_inertia
 from velkin.controller.law import Gains, Vector, vector
 from velkin.controller.profiles import Profile
+from velkin.controller.schedule import Schedule, Submitted
 from velkin.controller.tool_goal import ToolGoal
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
 from velkin.schemas.controller import ControllerReference, Frame, Mode
+
+__all__ = ["Command", "CoreBase", "KinematicsUnavailable"]
 from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
 
 Array = NDArray[np.float64]
+log = logging.getLogger("velkin.controller")
 
 
 class KinematicsUnavailable(RuntimeError):
     """The kinematics service cannot answer (gone, silent or in error); the text says which."""
-
-
-@dataclass(frozen=True)
-class Submitted:
-    """A command or gains change waiting for its control update."""
-
-    command_id: int
-    at_sim_time_s: float | None
-    apply: Callable[[], object]
-
-
-@dataclass(frozen=True)
-class Command:
-    """What the controller was last told to do: joint values, or a tool mode's named rows."""
-
-    mode: Mode = "stop"
-    values: Vector = ()
-    timeout_s: float | None = None
-    issued_at_s: float = 0.0  # simulation time when it was taken on
-    axes: tuple[str, ...] = ()  # a tool mode's rows, in the order of `values`
-    frame: Frame = "world"
-    goal: ToolGoal | None = None  # end_effector_pose: the line to go along, then hold
-
-    def timed_out(self, sim_time_s: float) -> str | None:
-        """Why the command no longer holds, or None while it does."""
-        if self.timeout_s is not None and sim_time_s - self.issued_at_s > self.timeout_s:
-            return f"command not renewed within timeout_s = {self.timeout_s} s"
-        return None
 
 
 class CoreBase:
@@ -101,9 +83,10 @@ class CoreBase:
         self._state_period_s = 0.0
         self.command_id = 0  # the last submitted command or gains change in force
         self.command_since_s: float | None = None  # the simulation time it took effect
-        self._ids = itertools.count(1)
-        self._submitted: list[Submitted] = []
-        self._submitted_lock = threading.Lock()
+        self.schedule = Schedule()
+        self._command_given_at = -math.inf  # when the command in force came (monotonic)
+        self._state_taken_at = -math.inf  # when the last update began (monotonic)
+        self.runs = RunWatch()  # which run of the arm the states are of
 
     @property
     def joint_names(self) -> list[str]:
@@ -146,31 +129,39 @@ class CoreBase:
         return result
 
     def submit(self, apply: Callable[[], object], at_sim_time_s: float | None = None) -> int:
-        """Queue a command or gains change (any thread) for the first control update at or after
-        at_sim_time_s (the next, when None); its number."""
-        with self._submitted_lock:
-            command_id = next(self._ids)
-            self._submitted.append(Submitted(command_id, at_sim_time_s, apply))
-        return command_id
+        """Queue a command (any thread) for the first control update at or after at_sim_time_s
+        (the next, when None); its number. Schedule.submit takes more."""
+        return self.schedule.submit(apply, at_sim_time_s)
 
     @property
     def pending(self) -> int:
         """Submitted commands not yet in force."""
-        with self._submitted_lock:
-            return len(self._submitted)
+        return len(self.schedule)
 
     def _apply_due(self, state: JointState) -> None:
         """Put in force, in the order they came, the submitted commands due at this update."""
-        with self._submitted_lock:
-            due = [
-                s
-                for s in self._submitted
-                if s.at_sim_time_s is None or s.at_sim_time_s <= state.sim_time_s + 1e-9
-            ]
-            self._submitted = [s for s in self._submitted if s not in due]
-        for submitted in due:
+
+        def put_in_force(submitted: Submitted) -> None:
+            before = self.command
             submitted.apply()
+            if self.command is not before:
+                self._command_given_at = submitted.given_at
             self.command_id, self.command_since_s = submitted.command_id, state.sim_time_s
+
+        self.schedule.run_due(state.sim_time_s, put_in_force)
+
+    def _drop_stale(self, why: str, state: JointState, given_before: float) -> None:
+        """Stop, until commanded again, a command given before `given_before` (the last state of
+        the old run); for a new session, drop what was scheduled on the old one's clock too."""
+        new_session = why.startswith(NEW_SESSION)
+        if new_session and (dropped := self.schedule.cancel(scheduled_before=given_before)):
+            log.warning("%s: dropped %d commands scheduled on the old clock", why, len(dropped))
+        if self.command.mode == "stop" or self._command_given_at >= given_before:
+            return
+        text = f"{why}: stopped until commanded again"
+        log.warning("%s (the %s command in force was for the last one)", text, self.command.mode)
+        zero = (0.0,) * len(self.model.joints)
+        self.command = Command(values=zero, issued_at_s=state.sim_time_s, stopped_because=text)
 
     def measured_position(self) -> Vector | None:
         """The latest measured joint positions, None before the first joint state."""
@@ -264,6 +255,9 @@ class CoreBase:
         where the profile sends those); on a control tick, what it came from."""
         started = time.perf_counter()
         self.statistics.states_received += 1
+        given_before, self._state_taken_at = self._state_taken_at, time.monotonic()
+        if (why := self.runs.new_run(state, self._last_state)) is not None:
+            self._drop_stale(why, state, given_before)
         self._note_state_period(state)
         if not self._continuous(state) or state.held:
             # After a gap, a reset, or while the simulator's own brake holds the arm, the loop

@@ -115,7 +115,7 @@ class ControllerCore(CoreBase):
     ) -> tuple[Vector, str | None, Vector | None]:
         """The mode's joint-velocity target, why it halted (if it did), and any effort override
         (a tool mode's inverted at `midway`)."""
-        if (why := command.timed_out(state.sim_time_s)) is not None:
+        if (why := command.halted(state.sim_time_s)) is not None:
             return ZERO, why, None
         if command.mode == "joint_velocity":
             return command.values, None, None

@@ -98,7 +98,7 @@ class ControlLoop:
             return False
         return True
 
-    def _newest(self) -> bytes | None:
+    def _newest(self) -> tuple[bytes, str | None] | None:
         """Wait for a joint state (the channel blocks without the GIL), then take the newest one
         from the live simulator; the older ones are skipped, strangers' counted and dropped."""
         newest = None
@@ -108,13 +108,15 @@ class ControlLoop:
                 self.skipped += newest is not None
                 newest = sample
             sample = self.states.try_recv()
-        return None if newest is None else bytes(newest.payload.to_bytes())
+        if newest is None:
+            return None
+        return bytes(newest.payload.to_bytes()), sample_source(newest)
 
-    def handle(self, data: bytes) -> None:
+    def handle(self, data: bytes, source: str | None = None) -> None:
         """One joint state from the simulator: decode, control, publish the effort (and the
         reference). States are answered in the order they come, whatever their `seq`: a wild one
         costs one period (its effort, for a state the simulator never sent, is refused there),
-        never control for good."""
+        never control for good. `source` is the simulator session that sent it."""
         try:
             state = decode(data, JointState)
         except msgspec.DecodeError as error:
@@ -129,6 +131,7 @@ class ControlLoop:
                 self.command_publisher.put(self._last_command)
             return
         self._last = state
+        self.core.runs.from_simulator(source)
         command, reference = self.core.update(state)
         self._last_command = encode(command)
         self.command_publisher.put(self._last_command)
@@ -139,14 +142,14 @@ class ControlLoop:
     def _answer_states(self, stop: threading.Event) -> None:
         try:
             while not stop.is_set():
-                data = self._newest()
-                if data is None:
+                newest = self._newest()
+                if newest is None:
                     continue
                 with self.lock:
                     if stop.is_set():
                         return
                     self._last_arrival = time.monotonic()
-                    self.handle(data)
+                    self.handle(*newest)
         except zenoh.ZError:  # the session closed under the loop: it is over
             return
 
@@ -179,4 +182,4 @@ class ControlLoop:
                     with self.lock:
                         if self._last_arrival > asked_at:
                             continue  # the stream is back and answered: this reply is the past
-                        self.handle(reply.ok.payload.to_bytes())
+                        self.handle(reply.ok.payload.to_bytes(), reply_source(reply))

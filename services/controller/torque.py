@@ -114,7 +114,7 @@ class TorqueCore(CoreBase):
         qdot = np.array(state.velocity, dtype=np.float64)
         pose = self.kinematics.pose_and_jacobian(q)[0]  # (its tool_pose is batched: slower)
         jacobian = self.kinematics.pose_and_jacobian(self.midway(state))[1]
-        halted = command.timed_out(state.sim_time_s)
+        halted = command.halted(state.sim_time_s)
         scale: float | None = None
         unfollowed: list[float] | None = None
         if command.mode == "end_effector_velocity" and halted is None:
