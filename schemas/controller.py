@@ -152,7 +152,28 @@ class ModeRequest(Scheduled, kw_only=True):
 
 
 class StopRequest(Scheduled, kw_only=True):
-    """Bring the arm to rest and hold it there."""
+    """Bring the arm to rest and hold it there. A stop for now (no at_sim_time_s) is never
+    refused, and cancels every pending command and gains change that names an at_sim_time_s
+    (the reply lists them); one scheduled ahead waits like any command."""
+
+
+#: The most commands and gains changes that may wait for their at_sim_time_s at once; beyond it
+#: a command gets an error reply that says so (velkin.controller.schedule).
+MAX_PENDING = 1_000
+
+
+class CancelRequest(Request, kw_only=True):
+    """Cancel pending commands and gains changes (not yet in force): those numbered (their
+    CommandReply.command_id), or every one when command_ids is left out."""
+
+    command_ids: Annotated[list[int], msgspec.Meta(max_length=MAX_PENDING)] | None = None
+
+
+class CancelReply(Message, kw_only=True):
+    """What was cancelled (numbers not pending are left out), and what still waits."""
+
+    cancelled: list[int]
+    pending_commands: int
 
 
 class CommandReply(Message, kw_only=True):
@@ -168,6 +189,7 @@ class CommandReply(Message, kw_only=True):
     #: the number of the last one in force, so that when it took effect can be read there
     command_id: int = 0
     at_sim_time_s: float | None = None  # when it was asked to take effect (None: the next period)
+    cancelled: list[int] = msgspec.field(default_factory=list)  # a stop now: what it cancelled
 
 
 #: A gain as any robot may take it: finite and not negative. How large it may be on this robot,
@@ -318,6 +340,7 @@ END_EFFECTOR_POSE = Endpoint(
     "controller/end_effector_pose", EndEffectorPoseCommand, CommandReply, actuates=True
 )
 MODE = Endpoint("controller/mode", ModeRequest, CommandReply, actuates=True)
+CANCEL = Endpoint("controller/cancel", CancelRequest, CancelReply, actuates=True)
 GAINS = Endpoint("controller/gains", GainsRequest, GainsReply, actuates=True)
 STATUS = Endpoint("controller/status", StatusRequest, StatusReply)
 REFERENCE = Topic("controller/reference", ControllerReference)
@@ -329,6 +352,7 @@ ENDPOINTS = (
     JOINT_POSITION,
     STOP,
     MODE,
+    CANCEL,
     GAINS,
     STATUS,
 )

@@ -5,6 +5,7 @@ which puts it in force at the first control update at or after its at_sim_time_s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -13,8 +14,8 @@ from velkin.controller.base import CoreBase
 from velkin.controller.bounds import BOUNDED, GainBounds, TorqueGainBounds
 from velkin.controller.client import KinematicsClient
 from velkin.controller.core import ControllerCore
-from velkin.controller.law import Gains
 from velkin.controller.replies import IdleLoop, LoopView, gains_reply, status_reply
+from velkin.controller.schedule import Promise, ScheduleFull
 from velkin.controller.tool_goal import ToolGoal
 from velkin.schemas import controller as msg
 from velkin.schemas.base import Scheduled
@@ -44,8 +45,6 @@ class ControllerHandlers:
         )
         if complaints := self.bounds.violations(core.gains):  # as given on the command line
             raise ValueError(f"unsafe gains for this robot: {'; '.join(complaints)}")
-        #: the gains once every submitted change is in force: the next change builds on them
-        self._promised: tuple[Gains, bool] = (core.gains, core.feedforward)
 
     def _submit(
         self,
@@ -62,9 +61,10 @@ class ControllerHandlers:
         is more than these values); the reply naming it."""
         core, values = self.core, list(values)
         at = request.at_sim_time_s
-        command_id = core.submit(
+        command_id = self._queue(
             apply or (lambda: core.set_command(mode, values, timeout_s, axes=axes, frame=frame)),
             at,
+            always=mode == "stop" and at is None,  # a stop now is never refused
         )
         tool = mode == "end_effector_velocity"
         return msg.CommandReply(
@@ -77,6 +77,20 @@ class ControllerHandlers:
             command_id=command_id,
             at_sim_time_s=at,
         )
+
+    def _queue(
+        self,
+        apply: Callable[[], object],
+        at_sim_time_s: float | None,
+        *,
+        promise: Promise | None = None,
+        always: bool = False,
+    ) -> int:
+        """Submit to the core's schedule; a ServiceError when it is full."""
+        try:
+            return self.core.schedule.submit(apply, at_sim_time_s, promise=promise, always=always)
+        except ScheduleFull as error:
+            raise ServiceError(str(error)) from None
 
     def _joint_vector(self, name: str, values: list[float]) -> list[float]:
         """`values` when it has one entry per joint, else a ServiceError naming them."""
@@ -147,7 +161,18 @@ class ControllerHandlers:
         return self._submit(request, "joint_position", target)
 
     def stop(self, request: msg.StopRequest) -> msg.CommandReply:
-        return self._submit(request, "stop", self._zero)
+        """Stop; one for now also cancels every command and gains change scheduled ahead."""
+        cancelled = []
+        if request.at_sim_time_s is None:
+            cancelled = self.core.schedule.cancel(scheduled_before=math.inf)
+        reply = self._submit(request, "stop", self._zero)
+        reply.cancelled = cancelled
+        return reply
+
+    def cancel(self, request: msg.CancelRequest) -> msg.CancelReply:
+        """Cancel pending commands and gains changes: those named, or all."""
+        cancelled = self.core.schedule.cancel(request.command_ids)
+        return msg.CancelReply(cancelled=cancelled, pending_commands=self.core.pending)
 
     def mode(self, request: msg.ModeRequest) -> msg.CommandReply:
         """Switch mode at rest. joint_position holds where the arm is when the switch takes
@@ -179,7 +204,7 @@ class ControllerHandlers:
             for name, vector in values.items()
             if vector is not None
         }
-        promised, feedforward = self._promised
+        promised, feedforward = self._promised()
         if not changed and request.feedforward is None:  # a read
             return gains_reply(self.core, promised, feedforward)
         candidate = promised.with_values(**changed) if changed else promised
@@ -187,14 +212,19 @@ class ControllerHandlers:
             raise ServiceError("; ".join(complaints))
         if request.feedforward is not None:
             feedforward = request.feedforward
-        self._promised = (candidate, feedforward)
         core = self.core
 
         def put_in_force() -> None:
             core.gains, core.feedforward = candidate, feedforward
 
-        command_id = core.submit(put_in_force, request.at_sim_time_s)
+        command_id = self._queue(
+            put_in_force, request.at_sim_time_s, promise=(candidate, feedforward)
+        )
         return gains_reply(core, candidate, feedforward, command_id=command_id)
+
+    def _promised(self) -> Promise:
+        """The gains once every pending change is in force: the next change builds on them."""
+        return self.core.schedule.last_promise() or (self.core.gains, self.core.feedforward)
 
     def status(self, _request: msg.StatusRequest) -> msg.StatusReply:
         available = self.kinematics is not None and self.kinematics.available

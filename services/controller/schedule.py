@@ -19,9 +19,8 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 from velkin.controller.law import Gains
+from velkin.schemas.controller import MAX_PENDING
 
-#: The most commands and gains changes that may wait at once.
-MAX_PENDING = 1_000
 #: A command due at t is due at an update that begins within this of t (rounding of times).
 DUE_TOLERANCE_S = 1e-9
 #: The gains (and feed-forward switch) a gains change puts in force.

@@ -6,7 +6,7 @@ computes efforts and sends them as drive commands on NS/sim/drive (setpoints and
 simulator's joint drives apply at every physics step; --profile original sends raw efforts on
 NS/sim/effort, as the original did), with what they came from on NS/controller/reference.
 Commands: NS/controller/{joint_velocity, end_effector_velocity, joint_position, stop, mode,
-gains, status}.
+cancel, gains, status}.
 
 --profile auto (the default) is the profile tuned for the robot's URDF where there is one
 (velkin, on rrbot: PID on velocity error with feed-forward from the URDF, the tool mode through
@@ -102,6 +102,7 @@ def run(
         service.serve(msg.JOINT_POSITION, handlers.joint_position)
         service.serve(msg.STOP, handlers.stop)
         service.serve(msg.MODE, handlers.mode)
+        service.serve(msg.CANCEL, handlers.cancel)
         service.serve(msg.GAINS, handlers.gains)
         service.serve(msg.STATUS, handlers.status)
         service.ready()

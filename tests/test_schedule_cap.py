@@ -1,0 +1,91 @@
+"""Scheduled commands cannot stall the loop or pile up: at most 1,000 wait (beyond, an error reply
+says so), an update costs the same with 1,000 far ahead as with none, and a stop (or
+controller/cancel) clears them. Before, the queue had no cap and was scanned whole at every
+update: 15,000 commands at at_sim_time_s = 1e9 cut the loop from 745 to 150-240 states/s, and
+nothing could cancel them. A real lockstep stack, measured by its own counters."""
+
+from __future__ import annotations
+
+import time
+
+import zenoh
+from stacks import ask
+
+from velkin.schemas import controller as control
+from velkin.schemas import sim
+from velkin.stack.up import UpConfig
+from velkin.transport.rpc import call
+
+FAR = 1e9  # simulation seconds: never due
+FULL = "1,000 commands are pending already, the most the controller keeps (1,000)"
+
+
+def states_per_s(session: zenoh.Session, ns: str, wall_s: float = 2.0) -> float:
+    """The simulator's periods per second of wall time over wall_s (lockstep: the loop's rate)."""
+    first, started = call(session, ns, sim.STATUS, sim.SimStatusRequest()), time.monotonic()
+    time.sleep(wall_s)
+    last = call(session, ns, sim.STATUS, sim.SimStatusRequest())
+    return (last.periods - first.periods) / (time.monotonic() - started)
+
+
+def schedule(session: zenoh.Session, ns: str, count: int) -> tuple[list[int], list[str]]:
+    """Submit `count` joint-velocity commands due at FAR: the accepted ones' numbers, and the
+    refusals' texts."""
+    accepted: list[int] = []
+    refused: list[str] = []
+    for i in range(count):
+        body = {"velocity": [0.001 * (i % 7), 0.0, 0.0], "at_sim_time_s": FAR}
+        ok, reply = ask(session, ns, "controller/joint_velocity", body)
+        if ok:
+            accepted.append(reply["command_id"])
+        else:
+            refused.append(reply["error"])
+    return accepted, refused
+
+
+def pending(session: zenoh.Session, ns: str) -> int:
+    return call(session, ns, control.STATUS, control.StatusRequest()).pending_commands
+
+
+def test_past_1000_pending_commands_are_refused_the_loop_keeps_its_rate_and_stop_clears_them(
+    stack_session: zenoh.Session, lockstep_stack: UpConfig
+) -> None:
+    session, ns = stack_session, lockstep_stack.namespace
+    call(session, ns, control.STOP, control.StopRequest())
+    none_before = states_per_s(session, ns)
+    accepted, refused = schedule(session, ns, 3_000)
+    assert len(accepted) == 1_000
+    assert len(refused) == 2_000
+    assert all(text.startswith(FULL) for text in refused), refused[0]
+    assert pending(session, ns) == 1_000
+    ok, reply = ask(session, ns, "controller/joint_velocity", {"velocity": [0.1, 0.0, 0.0]})
+    assert reply.get("error", "").startswith(FULL)
+    assert not ok, "a command for now is refused too while 1,000 wait"
+    with_pending = states_per_s(session, ns)
+    stopped = call(session, ns, control.STOP, control.StopRequest())  # never refused
+    assert stopped.cancelled == accepted, "a stop for now cancels every one scheduled ahead"
+    assert pending(session, ns) == 0
+    none_after = states_per_s(session, ns)
+    baseline = (none_before + none_after) / 2
+    print(
+        f"\nstates/s: {none_before:.0f} with none pending, {with_pending:.0f} with 1,000 at "
+        f"1e9 s, {none_after:.0f} with none again"
+    )
+    assert with_pending >= 0.75 * baseline, "the loop's rate does not collapse"
+    status = call(session, ns, control.STATUS, control.StatusRequest())
+    assert status.mode == "stop"
+
+
+def test_cancel_drops_pending_commands_by_number_or_all(
+    stack_session: zenoh.Session, lockstep_stack: UpConfig
+) -> None:
+    session, ns = stack_session, lockstep_stack.namespace
+    accepted, _ = schedule(session, ns, 5)
+    some = call(session, ns, control.CANCEL, control.CancelRequest(command_ids=accepted[1:3]))
+    assert some.cancelled == accepted[1:3]
+    assert some.pending_commands == 3
+    again = call(session, ns, control.CANCEL, control.CancelRequest(command_ids=accepted[1:2]))
+    assert again.cancelled == [], "a number no longer pending is left out"
+    rest = call(session, ns, control.CANCEL, control.CancelRequest())
+    assert rest.cancelled == [accepted[0], *accepted[3:]]
+    assert rest.pending_commands == pending(session, ns) == 0
