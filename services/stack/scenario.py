@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Callable
 from dataclasses import asdict
 from datetime import datetime
@@ -47,6 +48,7 @@ from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
 from velkin.stack.part1 import run_part1
 from velkin.stack.part2 import Part2Config, run_part2
 from velkin.stack.sim_clock import STEP_S, start_at_rest
+from velkin.stack.stack_watch import StackFailed, StackWatch
 from velkin.stack.step import StepConfig, run_step
 from velkin.stack.step import table as step_table
 from velkin.transport.rpc import call
@@ -118,6 +120,8 @@ def run_task3(
 
 
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
+#: The services a scenario runs on, watched while it runs (part1 needs the kinematics alone).
+WATCHED = ("sim", "kinematics", "controller")
 
 
 def add_part2_arguments(parser: argparse.ArgumentParser) -> None:
@@ -205,8 +209,8 @@ def _run_part(
     model: RobotModel,
     choice: RobotChoice,
     args: argparse.Namespace,
-) -> int:
-    """Part 1, Part 2 or a step, with its figures printed."""
+) -> str:
+    """Part 1, Part 2 or a step; its figures, as text to print."""
     home = arm_home(choice, model, args.home)
     out = args.output_dir or Path("runs") / datetime.now().strftime(f"{scenario}-%Y%m%d-%H%M%S")
     if scenario == "step":
@@ -215,8 +219,7 @@ def _run_part(
         joint = model.joint_names.index(args.joint) if args.joint else 0
         config = StepConfig(home, joint, args.amplitude, args.velocity_step, args.hold_s or 3.0)
         figures, plot = run_step(session, namespace, model, config, out, progress=print)
-        print(json.dumps(asdict(figures), indent=2) if args.json else step_table(figures, plot))
-        return 0
+        return json.dumps(asdict(figures), indent=2) if args.json else step_table(figures, plot)
     part = (
         run_part1(session, namespace, model, home)
         if scenario == "part1"
@@ -229,32 +232,56 @@ def _run_part(
             progress=print,
         )
     )
-    print(json.dumps(asdict(part), indent=2) if args.json else part.table())
-    return 0
+    return json.dumps(asdict(part), indent=2) if args.json else part.table()
+
+
+def _run(
+    session: zenoh.Session,
+    namespace: str,
+    scenario: str,
+    *,
+    model: RobotModel,
+    choice: RobotChoice,
+    args: argparse.Namespace,
+) -> str:
+    """The scenario on the stack; its figures, as text to print."""
+    if scenario in ("part1", "part2", "step"):
+        return _run_part(session, namespace, scenario, model=model, choice=choice, args=args)
+    if scenario == "auto":
+        gains = call(session, namespace, control.GAINS, control.GainsRequest())
+        scenario = "arm" if gains.law == "computed_torque" else "task3"
+    figures: Task3Figures | ArmFigures
+    if scenario == "arm":
+        config = ArmScenarioConfig(home=arm_home(choice, model, args.home))
+        figures = run_arm_scenario(session, namespace, model, config, progress=print)
+    else:
+        task3 = ScenarioConfig(
+            start_q=args.start_q, velocity=args.velocity, max_run_s=args.max_run_s
+        )
+        figures = run_task3(session, namespace, task3, progress=print)
+    return json.dumps(asdict(figures), indent=2) if args.json else figures.table()
 
 
 def main(args: argparse.Namespace) -> int:
+    """The scenario, the stack watched under it: a service that changed or stopped answering
+    fails the run in one line (its figures would be those of two runs, or none)."""
     options: ZenohOptions = zenoh_options(args)
     choice = robot_choice(args)
-    model = choice.model()
-    figures: Task3Figures | ArmFigures
+    model, namespace = choice.model(), options.namespace
+    scenario = args.scenario or args.name
+    services = ("kinematics",) if scenario == "part1" else WATCHED
     with open_session(options) as session:
-        scenario = args.scenario or args.name
-        if scenario in ("part1", "part2", "step"):
-            return _run_part(
-                session, options.namespace, scenario, model=model, choice=choice, args=args
-            )
-        if scenario == "auto":
-            wait_for_services(session, options.namespace, ["controller"], timeout_s=30.0)
-            gains = call(session, options.namespace, control.GAINS, control.GainsRequest())
-            scenario = "arm" if gains.law == "computed_torque" else "task3"
-        if scenario == "arm":
-            config = ArmScenarioConfig(home=arm_home(choice, model, args.home))
-            figures = run_arm_scenario(session, options.namespace, model, config, progress=print)
-        else:
-            task3 = ScenarioConfig(
-                start_q=args.start_q, velocity=args.velocity, max_run_s=args.max_run_s
-            )
-            figures = run_task3(session, options.namespace, task3, progress=print)
-    print(json.dumps(asdict(figures), indent=2) if args.json else figures.table())
+        wait_for_services(session, namespace, services, timeout_s=30.0)
+        try:
+            with StackWatch(session, namespace, services) as watch:
+                try:
+                    text = _run(session, namespace, scenario, model=model, choice=choice, args=args)
+                except TimeoutError as error:  # NoReply too: the stack stopped answering
+                    watch.check()  # how it changed, where it did
+                    raise StackFailed(f"the stack stopped answering: {error}") from None
+                watch.check()
+        except StackFailed as error:
+            print(f"velkin scenario: {error}; no figures", file=sys.stderr)
+            return 1
+    print(text)
     return 0
