@@ -10,6 +10,7 @@ import pytest
 import zenoh
 from stacks import ask
 
+from velkin.controller.profiles import choose_profile
 from velkin.robot.model import load_robot
 from velkin.schemas import sim
 from velkin.stack.local_loop import control_loop
@@ -52,14 +53,17 @@ def test_a_reset_at_the_velocity_limits_is_taken(
     assert ok, reply
 
 
+@pytest.mark.parametrize("law", ["velkin", "computed_torque"])
 @pytest.mark.parametrize("overspeed", [2.5, 50.0])
 def test_a_restart_from_beyond_the_velocity_limits_starts_the_reference_within_them(
-    overspeed: float,
+    overspeed: float, law: str
 ) -> None:
     """However the arm got too fast (here the physics is set so directly, as a blow would), the
     controller's restarted reference, and so its stop ramp, begins within the velocity limits,
-    and the real physics is brought back within them."""
-    with control_loop() as loop:
+    and the real physics is brought back within them. (The PID law's reference ramped down from
+    the measured speed; computed torque's joint bounds already put velocity over acceleration,
+    and the test keeps it so.)"""
+    with control_loop(choose_profile(law, load_robot())) as loop:
         loop.run(0.1)
         loop.simulator.physics.reset(START, (overspeed * LIMITS * [1, -1, 0.1]).tolist())
         loop.simulator.epoch += 1  # what a reset does, without its check
