@@ -117,6 +117,7 @@ def test_commands_are_taken_and_reported(
         "timeout_s": 0.5,
         "command_id": reply["command_id"],  # in force from the next control update on
         "at_sim_time_s": None,
+        "cancelled": [],  # a stop for now lists the scheduled commands it cancelled
     }
     ok, before = ask(stack_session, ns, "sim/joint_states", {})
     assert ok
