@@ -6,11 +6,14 @@ nothing could cancel them. A real lockstep stack, measured by its own counters."
 
 from __future__ import annotations
 
+import math
 import time
 
+import pytest
 import zenoh
 from stacks import ask
 
+from velkin.controller.schedule import Schedule, ScheduleFull
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.stack.up import UpConfig
@@ -92,3 +95,21 @@ def test_cancel_drops_pending_commands_by_number_or_all(
     rest = call(session, ns, control.CANCEL, control.CancelRequest())
     assert rest.cancelled == [accepted[0], *accepted[3:]]
     assert rest.pending_commands == pending(session, ns) == 0
+
+
+def test_the_due_ones_are_put_in_force_in_the_order_they_came_whatever_their_times() -> None:
+    """As the list did: at one update, every due submission, by number (a late one for a time
+    already past comes after one for now given before it)."""
+    schedule = Schedule(limit=4)
+    ran: list[int] = []
+    for at in (0.5, None, 0.2, 2.0):
+        schedule.submit(lambda: None, at)
+    with pytest.raises(ScheduleFull, match="4 commands are pending already"):
+        schedule.submit(lambda: None, 0.1)
+    assert schedule.submit(lambda: None, None, always=True) == 5, "a stop is never refused"
+    schedule.run_due(0.1, lambda s: ran.append(s.command_id))
+    assert ran == [2, 5]
+    schedule.run_due(0.5 - 1e-12, lambda s: ran.append(s.command_id))  # within the tolerance
+    assert ran == [2, 5, 1, 3]
+    assert schedule.cancel(scheduled_before=math.inf) == [4]
+    assert len(schedule) == 0
