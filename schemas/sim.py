@@ -101,8 +101,11 @@ class LatestStateRequest(Request, kw_only=True):
 
 
 class ResetRequest(Scheduled, kw_only=True):
-    """Teleport the arm; a field left out keeps its current value. With at_sim_time_s ahead of
-    the simulation, the reset replaces the state at the first period boundary at or after it."""
+    """Teleport the arm; a field left out keeps its current value. q must lie within the joints'
+    position limits and qdot within their velocity limits (the URDF's), or the reply is an error
+    naming the joint and its limit. With at_sim_time_s ahead of the simulation, the reset
+    replaces the state at the first period boundary at or after it. The controller stops at the
+    reset's state (a new epoch) until it is commanded again."""
 
     q: JointVector | None = None
     qdot: JointVector | None = None
