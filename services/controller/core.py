@@ -105,7 +105,8 @@ class ControllerCore(CoreBase):
     def _restart_from(self, state: JointState) -> None:
         """Start afresh from a measured state, with nothing to jump from."""
         self._pid = PidState.zero(effort=state.effort)
-        self._reference = vector(state.velocity) if self.profile.limiters else ZERO
+        within = self._within_velocity_limits(state.velocity)
+        self._reference = vector(within) if self.profile.limiters else ZERO
         self._effort = vector(state.effort)
         self._line.drop()
 
@@ -114,7 +115,7 @@ class ControllerCore(CoreBase):
     ) -> tuple[Vector, str | None, Vector | None]:
         """The mode's joint-velocity target, why it halted (if it did), and any effort override
         (a tool mode's inverted at `midway`)."""
-        if (why := command.timed_out(state.sim_time_s)) is not None:
+        if (why := command.halted(state.sim_time_s)) is not None:
             return ZERO, why, None
         if command.mode == "joint_velocity":
             return command.values, None, None
