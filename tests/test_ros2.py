@@ -5,7 +5,9 @@ TwistStamped and JointJog commands, which stop it when they stop."""
 
 from __future__ import annotations
 
+import math
 import re
+import struct
 import subprocess
 import threading
 import time
@@ -37,8 +39,9 @@ from zenoh_ros2_sdk.utils import get_type_hash, load_dependencies_recursive, ros
 from velkin.robot.catalog import load_model
 from velkin.robot.model import tree_joints
 from velkin.ros2 import messages
+from velkin.ros2.bridge import JOG_TOPIC, SERVO_TIMEOUT_S, TWIST_TOPIC
 from velkin.ros2.commands import CommandForwarder
-from velkin.ros2.graph import Node, topic_key
+from velkin.ros2.graph import NO_TYPE_HASH, Node, topic_key
 from velkin.ros2.relay import TfPacer
 from velkin.schemas import controller, sim
 from velkin.schemas.base import decode
@@ -382,3 +385,208 @@ def test_tf_is_paced_in_simulation_time_and_at_once_after_a_reset() -> None:
     fast = TfPacer(0.02)
     due = [fast.due(0, step * period_s, step * period_s / 20) for step in range(1000)]
     assert sum(due) <= 11, "at most twice the rate in wall time: a lockstep run at 20x"
+
+
+# Hostile ROS 2 publishers: raw Zenoh puts on the bridge's keys, as any client on the router can.
+JOG_KEY = topic_key(0, JOG_TOPIC, messages.JOINT_JOG, messages.type_hash(messages.JOINT_JOG))
+TWIST_KEY = topic_key(
+    0, TWIST_TOPIC, messages.TWIST_STAMPED, messages.type_hash(messages.TWIST_STAMPED)
+)
+SUMMARY = re.compile(r"(\d+) Servo commands received, (\d+) sent, (\d+) refused")
+
+
+def jog_cdr(names: list[str], velocities: list[float], **fields: Any) -> bytes:
+    store = messages.typestore()
+    fields = {"header": messages._header(0), "displacements": np.array([]), "duration": 0.0,
+              **fields}  # fmt: skip
+    message = store.types[messages.JOINT_JOG](
+        joint_names=names, velocities=np.array(velocities, dtype=np.float64), **fields
+    )
+    return bytes(store.serialize_cdr(message, messages.JOINT_JOG))
+
+
+def bridge_log(config: UpConfig) -> Path:
+    """The log of `bridged`'s bridge."""
+    assert config.log_dir is not None
+    return config.log_dir.parent / "ros2.log"
+
+
+def bridge_counts(config: UpConfig, timeout_s: float = 10.0) -> tuple[int, int, int]:
+    """The bridge's counters (received, sent, refused) from the next progress line it logs
+    (every second) from now on: every command put before this call is counted in it."""
+    path = bridge_log(config)
+    before = len(SUMMARY.findall(path.read_text()))
+    deadline = time.monotonic() + timeout_s
+    while len(found := SUMMARY.findall(path.read_text())) <= before:
+        assert time.monotonic() < deadline, "the bridge logs its progress every second"
+        time.sleep(0.05)
+    received, sent, refused = found[-1]
+    return int(received), int(sent), int(refused)
+
+
+class References:
+    """The controller's references as they come, with the wall time (monotonic) each came."""
+
+    def __init__(self, session: zenoh.Session, namespace: str) -> None:
+        self.seen: list[tuple[float, controller.ControllerReference]] = []
+        self.lock = threading.Lock()
+        self.subscriber = session.declare_subscriber(controller.REFERENCE.key_in(namespace),
+                                                     self._on)  # fmt: skip
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        reference = decode(sample.payload.to_bytes(), controller.ControllerReference)
+        with self.lock:
+            self.seen.append((time.monotonic(), reference))
+
+    def first_jog(self, velocity: float, after_s: float, timeout_s: float = 30.0) -> float:
+        """When the first reference came (after `after_s`) whose joint 1 command is `velocity`."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                for came_s, reference in self.seen:
+                    if (
+                        came_s >= after_s
+                        and reference.mode == "joint_velocity"
+                        and (reference.command[:1] == [velocity])
+                    ):
+                        return came_s
+            time.sleep(0.005)
+        raise AssertionError(f"no reference with joint 1 at {velocity} within {timeout_s} s")
+
+
+class Arrivals:
+    """When each JointJog reached a subscriber of the router beside the bridge (monotonic s),
+    by its bytes: the time its bytes took to come, which the bridge cannot make shorter."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self.came_s: dict[bytes, float] = {}
+        self.subscriber = session.declare_subscriber(JOG_KEY, self._on)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        if len(sample.payload) < 1000:  # not the 14 MB ones
+            self.came_s.setdefault(sample.payload.to_bytes(), time.monotonic())
+
+
+def jog_delay(
+    sessions: tuple[zenoh.Session, Arrivals],
+    refs: References,
+    before: list[tuple[str, bytes]],
+    velocity: float,
+) -> tuple[float, float]:
+    """Put each of `before` (key, payload), then a valid JointJog of joint 1 at `velocity`:
+    how long after the first put, and after its bytes reached another subscriber, the
+    controller took it (s)."""
+    session, arrivals = sessions
+    first_s = time.monotonic()
+    for key, payload in before:
+        session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
+    valid = jog_cdr(["joint1"], [velocity])
+    session.put(JOG_KEY, valid, congestion_control=zenoh.CongestionControl.BLOCK)
+    took_s = refs.first_jog(velocity, after_s=first_s)
+    wait_for(lambda: valid in arrivals.came_s, 5.0, "the other subscriber hears the jog")
+    return took_s - first_s, took_s - arrivals.came_s[valid]
+
+
+def huge_jogs() -> list[bytes]:
+    """Three 14.4 MB JointJogs (under Zenoh's 16 MiB limit), of 1.8 million velocities, and of
+    names: the arm's own, repeated (a 10 MB error message), and unknown ones."""
+    return [
+        jog_cdr([], [0.1] * 1_800_000),
+        jog_cdr(["joint1"] * 900_000, [0.1] * 450_000),
+        jog_cdr([f"x{i:06d}" for i in range(720_000)], [0.1] * 720_000),
+    ]
+
+
+@pytest.mark.slow
+def test_huge_jogs_are_refused_unread_and_delay_the_next_command_by_nothing(
+    bridged: UpConfig,
+) -> None:
+    jogs = huge_jogs()
+    assert all(14_000_000 < len(jog) < 16_000_000 for jog in jogs)
+    with open_session(bridged.options) as session, open_session(bridged.options) as other:
+        sessions = session, Arrivals(other)
+        refs = References(session, bridged.namespace)
+        time.sleep(0.5)  # the subscribers are declared on the router
+        _, quiet_s = jog_delay(sessions, refs, [], 0.0123)
+        _, _, refused = bridge_counts(bridged)
+        total_s, after_s = jog_delay(sessions, refs, [(JOG_KEY, jog) for jog in jogs], 0.0234)
+        _, _, refused_after = bridge_counts(bridged)
+    print(f"\nvalid JointJog taken {quiet_s * 1e3:.1f} ms after its bytes came, alone; after three "
+          f"14.4 MB ones: {after_s * 1e3:.1f} ms after its bytes came, {total_s * 1e3:.1f} ms "
+          "after the first big one was put")  # fmt: skip
+    assert refused_after - refused == len(jogs), "each counted as refused"
+    assert after_s < SERVO_TIMEOUT_S, "taken within Servo's timeout of its bytes' coming"
+    log = bridge_log(bridged).read_text()
+    assert max(len(line) for line in log.splitlines()) < 2000, "no 10 MB log lines"
+
+
+def forged_jogs() -> dict[str, bytes]:
+    """JointJogs that are not what they claim, each made from a valid one by hand."""
+    valid = jog_cdr(["joint1"], [0.2])  # names at 20, velocities' count at 40 and values at 44
+    names = struct.pack("<II", 1, 7) + b"joint1\0"
+    assert valid[20:35] == names
+    assert valid[40:52] == struct.pack("<I", 1) + struct.pack("<d", 0.2)
+    return {
+        "names count 2^31": valid.replace(names, struct.pack("<II", 2**31, 7) + b"joint1\0"),
+        "name length 2^31": valid.replace(names, struct.pack("<II", 1, 2**31) + b"joint1\0"),
+        "velocities count 2^32-1": valid[:40] + struct.pack("<I", 2**32 - 1) + valid[44:],
+        "name without NUL": valid.replace(b"joint1\0", b"joint1x"),
+        "name not UTF-8": valid.replace(b"joint1", b"\xffoint1"),
+        "truncated": valid[:-5],
+        "trailing bytes": valid + bytes(8),
+        "empty": b"",
+        "not CDR": b"\x07\x07\x00\x00" + valid[4:],
+        "NaN": jog_cdr(["joint1"], [math.nan]),
+        "inf": jog_cdr(["joint1"], [-math.inf]),
+        "unknown joint": jog_cdr(["elbow"], [0.2]),
+        "named twice": jog_cdr(["joint1", "joint1"], [0.1, 0.1]),
+        "displacements": jog_cdr(["joint1"], [], displacements=np.array([0.1])),
+        "a twist": twist_cdr("", 0.1, 0.2, 0.3, 0.0, 0.0, 0.0),
+    }
+
+
+def forged_twists() -> dict[str, bytes]:
+    """TwistStampeds that are not what they claim."""
+    valid = twist_cdr("", 0.0, 0.05, 0.0, 0.0, 0.0, 0.0)
+    return {
+        "1 MB frame_id": twist_cdr("f" * 1_000_000, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0),
+        "frame_id length 2^31": valid[:12] + struct.pack("<I", 2**31) + valid[16:],
+        "NaN": twist_cdr("", 0.0, math.nan, 0.0, 0.0, 0.0, 0.0),
+        "inf": twist_cdr("", 0.0, 0.0, 0.0, 0.0, 0.0, math.inf),
+        "truncated": valid[:-1],
+        "a jog": jog_cdr(["joint1"], [0.2]),
+    }
+
+
+def other_type_key(key: str) -> str:
+    return key.rsplit("/", 1)[0] + "/RIHS01_" + "0" * 64
+
+
+@pytest.mark.slow
+def test_forged_commands_are_each_refused_and_counted_and_the_bridge_goes_on(
+    bridged: UpConfig,
+) -> None:
+    forged = [(JOG_KEY, data) for data in forged_jogs().values()]
+    forged += [(TWIST_KEY, data) for data in forged_twists().values()]
+    forged += [  # valid messages, but on a key that names another type's hash
+        (other_type_key(JOG_KEY), jog_cdr(["joint1"], [0.2])),
+        (other_type_key(TWIST_KEY), twist_cdr("", 0.0, 0.05, 0.0, 0.0, 0.0, 0.0)),
+    ]
+    humble_key = JOG_KEY.rsplit("/", 1)[0] + "/" + NO_TYPE_HASH
+    with open_session(bridged.options) as session, open_session(bridged.options) as other:
+        refs = References(session, bridged.namespace)
+        time.sleep(0.5)  # the subscribers are declared on the router
+        received, sent, refused = bridge_counts(bridged)
+        _, after_s = jog_delay((session, Arrivals(other)), refs, forged, 0.0345)
+        humble = jog_cdr(["joint1"], [0.0456])
+        session.put(humble_key, humble, attachment=b"\xff" * 3)  # rmw_zenoh's is 25 bytes
+        refs.first_jog(0.0456, after_s=0.0)
+        counts = bridge_counts(bridged)
+    print(f"\nvalid JointJog taken {after_s * 1e3:.1f} ms after its bytes came, behind "
+          f"{len(forged)} forged commands")  # fmt: skip
+    assert counts == (received + 2, sent + 2, refused + len(forged)), (
+        "each forged command refused, each valid one (Jazzy's hash, and Humble's none) sent"
+    )
+    assert after_s < SERVO_TIMEOUT_S
+    log = bridge_log(bridged).read_text()
+    assert max(len(line) for line in log.splitlines()) < 2000, "no 1 MB log lines"

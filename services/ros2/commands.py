@@ -1,6 +1,8 @@
-"""MoveIt Servo's commands, as velkin commands: each Zenoh sample is decoded on Zenoh's thread and
-left in a one-place mailbox; one thread sends the latest to the controller (velkin.ros2.bridge
-says which topic becomes which command)."""
+"""MoveIt Servo's commands, as velkin commands: each Zenoh sample is checked (its key's type hash,
+its size against the largest command for the arm: velkin.ros2.messages), decoded on Zenoh's
+thread and left in a one-place mailbox; one thread sends the latest to the controller
+(velkin.ros2.bridge says which topic becomes which command). A sample too large is refused
+before it is copied out of Zenoh or decoded, so that it delays the next one by nothing."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import zenoh
 from velkin.process import RateLimitedLog
 from velkin.robot.model import RobotModel
 from velkin.ros2 import messages
+from velkin.ros2.graph import matches_type
 from velkin.schemas import controller
 from velkin.schemas.base import Endpoint, Message
 from velkin.schemas.controller import TWIST_AXES
@@ -53,6 +56,15 @@ class CommandForwarder:
         if chosen is TwistRows.AUTO:
             chosen = TwistRows.ALL if len(model.joint_names) >= 6 else TwistRows.LINEAR
         self.axes = TWIST_AXES if chosen is TwistRows.ALL else TWIST_AXES[:3]
+        frame_bytes = max(
+            messages.MAX_FRAME_ID_BYTES,
+            len(model.base_link.encode()),
+            len(model.tool_link.encode()),
+        )
+        self.max_bytes = {
+            messages.TWIST_STAMPED: messages.max_twist_bytes(frame_bytes),
+            messages.JOINT_JOG: messages.max_jog_bytes(model.joint_names, frame_bytes),
+        }
         self.received = self.sent = 0
         self.refused = RateLimitedLog(log, "Servo commands refused")
         self._pending: Pending | None = None
@@ -68,16 +80,32 @@ class CommandForwarder:
 
     def on_twist(self, sample: zenoh.Sample) -> None:
         """A geometry_msgs/msg/TwistStamped sample, on Zenoh's thread."""
-        self.take_twist(sample.payload.to_bytes())
+        if self._typed(sample, messages.TWIST_STAMPED):
+            self.take_twist(sample.payload)
 
     def on_jog(self, sample: zenoh.Sample) -> None:
         """A control_msgs/msg/JointJog sample, on Zenoh's thread."""
-        self.take_jog(sample.payload.to_bytes())
+        if self._typed(sample, messages.JOINT_JOG):
+            self.take_jog(sample.payload)
 
-    def take_twist(self, data: bytes) -> None:
+    def _typed(self, sample: zenoh.Sample, ros_type: str) -> bool:
+        """Whether the sample's key names `ros_type` (else it is counted as refused)."""
+        key = str(sample.key_expr)
+        if matches_type(key, messages.type_hash(ros_type)):
+            return True
+        self.refused(f"{ros_type}: on {key[:300]!r}, whose type hash is not {ros_type}'s")
+        return False
+
+    def _payload(self, data: bytes | zenoh.ZBytes, ros_type: str) -> bytes:
+        """The bytes of a `ros_type`, if no larger than the largest for this arm: checked before
+        they are copied out of Zenoh."""
+        messages.check_size(len(data), self.max_bytes[ros_type])
+        return data if isinstance(data, bytes) else data.to_bytes()
+
+    def take_twist(self, data: bytes | zenoh.ZBytes) -> None:
         """A TwistStamped (CDR) into the mailbox, or counted as refused."""
         try:
-            twist = messages.twist(data)
+            twist = messages.twist(self._payload(data, messages.TWIST_STAMPED))
             frame = self._frame(twist.frame_id)
             rows = dict(zip(TWIST_AXES, twist.twist, strict=True))
             command = controller.EndEffectorVelocityCommand(
@@ -90,10 +118,11 @@ class CommandForwarder:
             return
         self._leave(controller.END_EFFECTOR_VELOCITY, command)
 
-    def take_jog(self, data: bytes) -> None:
+    def take_jog(self, data: bytes | zenoh.ZBytes) -> None:
         """A JointJog (CDR) into the mailbox, or counted as refused."""
         try:
-            velocity = messages.jog(data, self.model.joint_names)
+            payload = self._payload(data, messages.JOINT_JOG)
+            velocity = messages.jog(payload, self.model.joint_names)
             command = controller.JointVelocityCommand(velocity=velocity, timeout_s=self.timeout_s)
         except (messages.CommandError, ValueError) as error:
             self.refused(f"{messages.JOINT_JOG}: {error}")

@@ -26,6 +26,8 @@ GID_BYTES = 16
 #: default), each field left empty where it is the default.
 DEFAULT_QOS = "::,10:,:,:,,"
 EntityKind = Literal["NN", "MP", "MS"]
+#: A Humble publisher's type hash (rmw_zenoh before Jazzy computes none)
+NO_TYPE_HASH = "TypeHashNotSupported"
 
 
 MAX_DOMAIN_ID = 232  # ROS 2's range: 0 to 232
@@ -65,8 +67,14 @@ def topic_key(domain_id: int, topic: str, ros_type: str, type_hash: str) -> str:
 
 
 def subscription_key(domain_id: int, topic: str, ros_type: str) -> str:
-    """The key a subscription listens on: any type hash (a Humble publisher has none)."""
+    """The key a subscription listens on: any type hash (a Humble publisher has none), for
+    `matches_type` to check."""
     return f"{domain_id}/{topic.strip('/')}/{dds_type_name(ros_type)}/*"
+
+
+def matches_type(key: str, type_hash: str) -> bool:
+    """Whether a sample's key names the type of `type_hash`, or no hash (a Humble publisher)."""
+    return key.rsplit("/", 1)[-1] in (type_hash, NO_TYPE_HASH)
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,12 @@ message definitions, and the type hashes computed from them as rosidl does).
 velkin publishes `sensor_msgs/msg/JointState` and `tf2_msgs/msg/TFMessage`, and takes MoveIt
 Servo's commands, `geometry_msgs/msg/TwistStamped` and `control_msgs/msg/JointJog` (control_msgs
 is not among rosbags' standard messages: its Jazzy definition is registered here).
+
+A command is refused by its size before it is decoded: a JointJog for an arm names each of its
+joints at most once, and a TwistStamped has six numbers, so that beside a header's frame_id
+(at most MAX_FRAME_ID_BYTES, or the arm's longest link name) their CDR has a largest size.
+Three 14.4 MB JointJogs once took the bridge 5 to 9 s to decode (and one error message 10 MB to
+log), and the next command waited behind them.
 """
 
 from __future__ import annotations
@@ -37,8 +43,55 @@ float64 duration
 """
 
 
+#: The longest header.frame_id taken (bytes; or the arm's longest link name, if longer): ROS 2
+#: sets no limit, and tf2's frames are link names
+MAX_FRAME_ID_BYTES = 256
+_ENCAPSULATION_BYTES = 4  # CDR's: byte order and options
+_STAMP_BYTES = 8  # builtin_interfaces/msg/Time: int32 sec, uint32 nanosec
+
+
 class CommandError(ValueError):
     """A Servo command velkin cannot take, with why."""
+
+
+def _string_bytes(length: int) -> int:
+    """The most a CDR string of `length` bytes takes: up to 3 bytes of padding to its uint32
+    length, the length, the bytes and their NUL."""
+    return 3 + 4 + length + 1
+
+
+def _float64s_bytes(count: int) -> int:
+    """The most a CDR float64[] of `count` values takes: padding, uint32 count, padding, values."""
+    return 3 + 4 + 4 + 8 * count
+
+
+def max_twist_bytes(frame_bytes: int) -> int:
+    """The largest TwistStamped (CDR) with a frame_id of at most `frame_bytes` bytes."""
+    return _ENCAPSULATION_BYTES + _STAMP_BYTES + _string_bytes(frame_bytes) + 7 + 6 * 8
+
+
+def max_jog_bytes(joint_names: Sequence[str], frame_bytes: int) -> int:
+    """The largest JointJog (CDR) for an arm of `joint_names`: each named at most once, with a
+    displacement and a velocity, and a frame_id of at most `frame_bytes` bytes."""
+    names = 3 + 4 + sum(_string_bytes(len(name.encode())) for name in joint_names)
+    duration = 7 + 8
+    return (
+        _ENCAPSULATION_BYTES
+        + _STAMP_BYTES
+        + _string_bytes(frame_bytes)
+        + names
+        + 2 * _float64s_bytes(len(joint_names))
+        + duration
+    )
+
+
+def check_size(size: int, max_bytes: int) -> None:
+    """Refuse a message of `size` bytes over `max_bytes`, unread."""
+    if size > max_bytes:
+        raise CommandError(
+            f"{size} bytes, over the {max_bytes} bytes the largest one for this arm takes "
+            "(not decoded)"
+        )
 
 
 @functools.cache
@@ -48,6 +101,7 @@ def typestore() -> Typestore:
     return store
 
 
+@functools.cache
 def type_hash(ros_type: str) -> str:
     """The type's RIHS01 hash, as rmw_zenoh puts it in keys and tokens."""
     return typestore().hash_rihs01(ros_type)
