@@ -13,12 +13,14 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
 import zenoh
 from foxglove_checks import largest_tool_error
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from stacks import start_configured_stack
 from zenoh_ros2_sdk import (
     ROS2Publisher,
@@ -36,7 +38,7 @@ from zenoh_ros2_sdk.keyexpr import (
 )
 from zenoh_ros2_sdk.utils import get_type_hash, load_dependencies_recursive, ros2_to_dds_type
 
-from velkin.robot.catalog import load_model
+from velkin.robot.catalog import load_model, robot_names
 from velkin.robot.model import tree_joints
 from velkin.ros2 import messages
 from velkin.ros2.bridge import JOG_TOPIC, SERVO_TIMEOUT_S, TWIST_TOPIC
@@ -44,13 +46,13 @@ from velkin.ros2.commands import CommandForwarder
 from velkin.ros2.graph import NO_TYPE_HASH, Node, topic_key
 from velkin.ros2.relay import TfPacer
 from velkin.schemas import controller, sim
-from velkin.schemas.base import decode
+from velkin.schemas.base import decode, encode
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import LiveSources, wait_for_services
 
 MESSAGES = Path(__file__).parent / "ros2_msgs"
 TYPES = (messages.JOINT_STATE, messages.TF_MESSAGE, messages.TWIST_STAMPED, messages.JOINT_JOG)
@@ -375,6 +377,49 @@ def test_servo_commands_become_velkin_commands_or_are_refused_and_counted() -> N
     assert six.take()[1].wz == 0.3, "a 7-joint arm: all six rows"  # type: ignore[index, union-attr]
 
 
+@settings(max_examples=200, deadline=None)
+@given(
+    names=st.lists(st.text(min_size=1, max_size=40), min_size=1, max_size=12, unique=True),
+    frame_id=st.text(max_size=messages.MAX_FRAME_ID_BYTES // 4),
+    data=st.data(),
+)
+def test_the_largest_commands_for_an_arm_are_within_their_bound(
+    names: list[str], frame_id: str, data: st.DataObject
+) -> None:
+    """Any JointJog naming each joint at most once, with a displacement and a velocity each, and
+    any TwistStamped, with a frame_id of at most MAX_FRAME_ID_BYTES: never over the bound."""
+    given_names = data.draw(st.permutations(names))[: data.draw(st.integers(1, len(names)))]
+    header = messages._header(0, frame_id)
+    values = [0.1] * len(given_names)
+    jog = jog_cdr(given_names, values, header=header, displacements=np.array(values))
+    bound = messages.max_jog_bytes(names, messages.MAX_FRAME_ID_BYTES)
+    assert len(jog) <= bound
+    twist = twist_cdr(frame_id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert len(twist) <= messages.max_twist_bytes(messages.MAX_FRAME_ID_BYTES)
+
+
+@pytest.mark.parametrize("robot", robot_names())
+def test_a_command_over_the_bound_is_refused_unread(robot: str) -> None:
+    model = load_model(robot)
+    forwarder = CommandForwarder(None, "ns", model, timeout_s=0.1)  # type: ignore[arg-type]
+    names, frame = model.joint_names[::-1], "f" * messages.MAX_FRAME_ID_BYTES
+    values = [0.1] * len(names)
+    largest = jog_cdr(names, values, header=messages._header(0, frame),
+                      displacements=np.array(values))  # fmt: skip
+    slack = forwarder.max_bytes[messages.JOINT_JOG] - len(largest)
+    assert 0 <= slack <= 4 * len(names) + 16, "the bound is what the message can take"
+    forwarder.take_jog(largest)
+    assert forwarder.take() is not None
+    longer = messages._header(0, frame + "f" * (slack + 16))  # padding may take up to 11
+    forwarder.take_jog(jog_cdr(names, values, header=longer, displacements=np.array(values)))
+    assert forwarder.take() is None
+    assert forwarder.refused.count == 1
+    twist = twist_cdr(model.base_link, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0)
+    forwarder.take_twist(twist + bytes(forwarder.max_bytes[messages.TWIST_STAMPED]))
+    assert forwarder.take() is None
+    assert forwarder.refused.count == 2
+
+
 def test_tf_is_paced_in_simulation_time_and_at_once_after_a_reset() -> None:
     pacer = TfPacer(0.02)
     period_s = 0.001
@@ -392,7 +437,10 @@ JOG_KEY = topic_key(0, JOG_TOPIC, messages.JOINT_JOG, messages.type_hash(message
 TWIST_KEY = topic_key(
     0, TWIST_TOPIC, messages.TWIST_STAMPED, messages.type_hash(messages.TWIST_STAMPED)
 )
-SUMMARY = re.compile(r"(\d+) Servo commands received, (\d+) sent, (\d+) refused")
+PROGRESS = re.compile(
+    r"relayed (\d+) joint states, (\d+) not; (\d+) Servo commands received, (\d+) sent, "
+    r"(\d+) refused"
+)
 
 
 def jog_cdr(names: list[str], velocities: list[float], **fields: Any) -> bytes:
@@ -411,17 +459,26 @@ def bridge_log(config: UpConfig) -> Path:
     return config.log_dir.parent / "ros2.log"
 
 
-def bridge_counts(config: UpConfig, timeout_s: float = 10.0) -> tuple[int, int, int]:
-    """The bridge's counters (received, sent, refused) from the next progress line it logs
-    (every second) from now on: every command put before this call is counted in it."""
+class Progress(NamedTuple):
+    """The bridge's counters, as its progress line gives them."""
+
+    relayed: int
+    not_relayed: int
+    received: int
+    sent: int
+    refused: int
+
+
+def bridge_counts(config: UpConfig, timeout_s: float = 10.0) -> Progress:
+    """The bridge's counters from the next progress line it logs (every second) from now on:
+    everything put before this call is counted in it."""
     path = bridge_log(config)
-    before = len(SUMMARY.findall(path.read_text()))
+    before = len(PROGRESS.findall(path.read_text()))
     deadline = time.monotonic() + timeout_s
-    while len(found := SUMMARY.findall(path.read_text())) <= before:
+    while len(found := PROGRESS.findall(path.read_text())) <= before:
         assert time.monotonic() < deadline, "the bridge logs its progress every second"
         time.sleep(0.05)
-    received, sent, refused = found[-1]
-    return int(received), int(sent), int(refused)
+    return Progress(*(int(count) for count in found[-1]))
 
 
 class References:
@@ -508,9 +565,9 @@ def test_huge_jogs_are_refused_unread_and_delay_the_next_command_by_nothing(
         refs = References(session, bridged.namespace)
         time.sleep(0.5)  # the subscribers are declared on the router
         _, quiet_s = jog_delay(sessions, refs, [], 0.0123)
-        _, _, refused = bridge_counts(bridged)
+        refused = bridge_counts(bridged).refused
         total_s, after_s = jog_delay(sessions, refs, [(JOG_KEY, jog) for jog in jogs], 0.0234)
-        _, _, refused_after = bridge_counts(bridged)
+        refused_after = bridge_counts(bridged).refused
     print(f"\nvalid JointJog taken {quiet_s * 1e3:.1f} ms after its bytes came, alone; after three "
           f"14.4 MB ones: {after_s * 1e3:.1f} ms after its bytes came, {total_s * 1e3:.1f} ms "
           "after the first big one was put")  # fmt: skip
@@ -574,19 +631,67 @@ def test_forged_commands_are_each_refused_and_counted_and_the_bridge_goes_on(
     ]
     humble_key = JOG_KEY.rsplit("/", 1)[0] + "/" + NO_TYPE_HASH
     with open_session(bridged.options) as session, open_session(bridged.options) as other:
-        refs = References(session, bridged.namespace)
+        sessions, refs = (session, Arrivals(other)), References(session, bridged.namespace)
         time.sleep(0.5)  # the subscribers are declared on the router
-        received, sent, refused = bridge_counts(bridged)
-        _, after_s = jog_delay((session, Arrivals(other)), refs, forged, 0.0345)
+        before = bridge_counts(bridged)
+        _, after_s = jog_delay(sessions, refs, forged, 0.0345)
         humble = jog_cdr(["joint1"], [0.0456])
         session.put(humble_key, humble, attachment=b"\xff" * 3)  # rmw_zenoh's is 25 bytes
         refs.first_jog(0.0456, after_s=0.0)
         counts = bridge_counts(bridged)
     print(f"\nvalid JointJog taken {after_s * 1e3:.1f} ms after its bytes came, behind "
           f"{len(forged)} forged commands")  # fmt: skip
-    assert counts == (received + 2, sent + 2, refused + len(forged)), (
-        "each forged command refused, each valid one (Jazzy's hash, and Humble's none) sent"
+    assert (counts.received, counts.sent) == (before.received + 2, before.sent + 2), (
+        "each valid one (Jazzy's hash, and Humble's none) taken and sent"
     )
+    assert counts.refused == before.refused + len(forged), "each forged command refused"
     assert after_s < SERVO_TIMEOUT_S
     log = bridge_log(bridged).read_text()
     assert max(len(line) for line in log.splitlines()) < 2000, "no 1 MB log lines"
+
+
+def forged_states() -> list[bytes]:
+    """Joint states that do not decode, or are not the robot's."""
+    state = sim.JointState(seq=1, stamp_ns=1, sim_time_s=0.0, name=["a", "b"],
+                           position=[0.0] * 2, velocity=[0.0] * 2, effort=[0.0] * 2)  # fmt: skip
+    return [
+        b"[" * 100_000,  # deeper than msgspec follows
+        b"[" + b"0.5," * 3_600_000 + b"0]",  # 14.4 MB
+        encode(state)[:-3],
+        b"\xff\xfe not JSON",
+        encode(state),  # of other joints
+    ]
+
+
+@pytest.mark.slow
+def test_the_bridge_relays_the_live_simulators_states_alone_and_survives_any_bytes(
+    bridged: UpConfig, client: int
+) -> None:
+    """A state on sim/joint_states from a stranger, or one claiming the simulator's session that
+    does not decode or is not the robot's: each counted, none relayed, and relaying goes on."""
+    model = load_model("rrbot")
+    stranger = sim.JointState(seq=1, stamp_ns=1, sim_time_s=0.0, name=model.joint_names,
+                              position=[9.0] * 3, velocity=[0.0] * 3, effort=[0.0] * 3)  # fmt: skip
+    states = Received()
+    subscription = ROS2Subscriber("/joint_states", messages.JOINT_STATE, states,
+                                  router_port=client)  # fmt: skip
+    key = sim.JOINT_STATES.key_in(bridged.namespace)
+    try:
+        with open_session(bridged.options) as session:
+            simulators = LiveSources(session, bridged.namespace, "sim")
+            assert simulators.wait_for_one(timeout_s=10.0)
+            [simulator] = simulators.live
+            before = bridge_counts(bridged)
+            session.put(key, encode(stranger))
+            for data in forged_states():
+                session.put(key, data, attachment=simulator,
+                            congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
+            after = bridge_counts(bridged)
+            later = bridge_counts(bridged)
+    finally:
+        subscription.close()
+    assert after.not_relayed - before.not_relayed == 1 + len(forged_states())
+    assert later.relayed > after.relayed > before.relayed, "relaying goes on"
+    with states.lock:
+        assert states.messages, "ROS 2 still sees the states"
+        assert all(list(m.position) != stranger.position for m in states.messages)

@@ -17,8 +17,10 @@ the arm stops when they stop:
   controller/joint_velocity, the joints it leaves out at 0.
 
 A command the controller refuses, or one that is not what it claims, is counted and logged at most
-once a second; the bridge goes on. Commands are forwarded by one thread, the latest first: a
-burst never queues behind a slow reply.
+once a second; the bridge goes on. One larger than the largest such command for the arm is
+refused before it is read (velkin.ros2.messages), and so is a sample on a key that names another
+type's hash. Commands are forwarded by one thread, the latest first: a burst never queues behind
+a slow reply. Only the live simulator's joint states are relayed, as the controller takes them.
 """
 
 from __future__ import annotations
@@ -101,7 +103,7 @@ def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) 
         service = Service(session, namespace, "ros2")  # one bridge per namespace
         node = Node(args.domain_id, str(session.info.zid()), args.node_name)
         refuse_a_second_node(session, node)
-        relay = StateRelay(session, node, model, tf_rate_hz=args.tf_rate_hz)
+        relay = StateRelay(session, node, model, namespace=namespace, tf_rate_hz=args.tf_rate_hz)
         forwarder = CommandForwarder(
             session, namespace, model, timeout_s=args.command_timeout_s, rows=args.twist_rows
         )
@@ -148,9 +150,9 @@ def serve(
     next_progress = time.monotonic() + args.progress_interval_s
     while not stop.wait(0.2):
         if time.monotonic() >= next_progress:
-            log.info("relayed %d joint states; %s", relay.relayed, forwarder.summary())
+            log.info("%s; %s", relay.summary(), forwarder.summary())
             next_progress += args.progress_interval_s
-    log.info("relayed %d joint states; %s", relay.relayed, forwarder.summary())
+    log.info("%s; %s", relay.summary(), forwarder.summary())
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -65,6 +65,7 @@ class CommandForwarder:
             messages.TWIST_STAMPED: messages.max_twist_bytes(frame_bytes),
             messages.JOINT_JOG: messages.max_jog_bytes(model.joint_names, frame_bytes),
         }
+        messages.prepare_commands()
         self.received = self.sent = 0
         self.refused = RateLimitedLog(log, "Servo commands refused")
         self._pending: Pending | None = None

@@ -102,6 +102,23 @@ def typestore() -> Typestore:
 
 
 @functools.cache
+def prepare_commands() -> None:
+    """Have rosbags build its readers of the commands now: it builds each at its first use, and
+    that took 50 to 110 ms on a loaded machine, which the first command would wait for."""
+    types = typestore().types
+    zero = types["geometry_msgs/msg/Vector3"](0.0, 0.0, 0.0)
+    empty = np.array([], dtype=np.float64)
+    for ros_type, message in (
+        (
+            TWIST_STAMPED,
+            types[TWIST_STAMPED](_header(0), types["geometry_msgs/msg/Twist"](zero, zero)),
+        ),
+        (JOINT_JOG, types[JOINT_JOG](_header(0), [], empty, empty, 0.0)),
+    ):
+        typestore().deserialize_cdr(typestore().serialize_cdr(message, ros_type), ros_type)
+
+
+@functools.cache
 def type_hash(ros_type: str) -> str:
     """The type's RIHS01 hash, as rmw_zenoh puts it in keys and tokens."""
     return typestore().hash_rihs01(ros_type)

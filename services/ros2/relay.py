@@ -17,12 +17,14 @@ from velkin.ros2 import messages
 from velkin.ros2.graph import Node, attachment, new_gid, topic_key
 from velkin.schemas import sim
 from velkin.schemas.base import decode
+from velkin.transport.streams import LiveSources, sample_source
 
 log = logging.getLogger("velkin.ros2")
 
 JOINT_STATES_TOPIC = "/joint_states"
 TF_TOPIC = "/tf"
 MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000  # a ROS 2 Time's seconds are an int32
+SIM_TOKEN_WAIT_S = 5.0  # for the simulator's liveliness token, before relaying
 
 
 class RosPublisher:
@@ -78,11 +80,18 @@ class TfPacer:
 
 class StateRelay:
     """velkin's joint states out as /joint_states and /tf (on Zenoh's callback thread). A state
-    of other joints than the robot's, or one ROS 2 cannot carry (a stamp outside int32 seconds),
-    is counted and logged at most once a second, not relayed."""
+    not from the live simulator (as the controller takes them), one that does not decode, one of
+    other joints than the robot's, or one ROS 2 cannot carry (a stamp outside int32 seconds), is
+    counted and logged at most once a second, not relayed."""
 
     def __init__(
-        self, session: zenoh.Session, node: Node, model: RobotModel, *, tf_rate_hz: float
+        self,
+        session: zenoh.Session,
+        node: Node,
+        model: RobotModel,
+        *,
+        namespace: str,
+        tf_rate_hz: float,
     ) -> None:
         self.model, self.tree = model, TreePoses(model)
         self.pacer = TfPacer(1.0 / tf_rate_hz if tf_rate_hz > 0 else 0.0)
@@ -91,8 +100,12 @@ class StateRelay:
         self.relayed = 0
         self.closing = False  # set before its publishers go
         self.bad = RateLimitedLog(log, "joint states not relayed")
+        self.sources = LiveSources(session, namespace, "sim")
+        self.sources.wait_for_one(timeout_s=SIM_TOKEN_WAIT_S)  # up, by wait_for_services
 
     def on_sample(self, sample: zenoh.Sample) -> None:
+        if not self.sources.admit(sample_source(sample), self.bad):
+            return
         try:
             state = decode(sample.payload.to_bytes(), sim.JointState)
             if why := self._unfit(state):
@@ -104,6 +117,9 @@ class StateRelay:
                 raise
         except (ValueError, struct.error) as error:  # msgspec's errors, CDR's
             self.bad(f"{type(error).__name__}: {error}")
+
+    def summary(self) -> str:
+        return f"relayed {self.relayed} joint states, {self.bad.count} not"
 
     def _unfit(self, state: sim.JointState) -> str | None:
         names = self.model.joint_names
