@@ -43,7 +43,7 @@ from zenoh_ros2_sdk.utils import get_type_hash, load_dependencies_recursive, ros
 from velkin.robot.catalog import load_model, robot_names
 from velkin.robot.model import tree_joints
 from velkin.ros2 import messages
-from velkin.ros2.bridge import JOG_TOPIC, SERVO_TIMEOUT_S, TWIST_TOPIC
+from velkin.ros2.bridge import JOG_TOPIC, TWIST_TOPIC
 from velkin.ros2.commands import CommandForwarder
 from velkin.ros2.graph import NO_TYPE_HASH, Node, topic_key
 from velkin.ros2.relay import TfPacer
@@ -546,6 +546,13 @@ def jog_delay(
     return took_s - first_s, took_s - arrivals.came_s[valid]
 
 
+#: How soon after its bytes reach another subscriber of the router a valid command takes effect
+#: behind three 14.4 MB ones (it took 5.4 to 22 s): the bridge's own Zenoh receiving the 43 MB
+#: (at nice 5), a call to the controller and its next period, on 2 shared cores. Measured 4.5 to
+#: 131 ms at load averages of 3 to 15.
+NEXT_COMMAND_S = 0.2
+
+
 def huge_jogs() -> list[bytes]:
     """Three 14.4 MB JointJogs (under Zenoh's 16 MiB limit), of 1.8 million velocities, and of
     names: the arm's own, repeated (a 10 MB error message), and unknown ones."""
@@ -574,7 +581,7 @@ def test_huge_jogs_are_refused_unread_and_delay_the_next_command_by_nothing(
           f"14.4 MB ones: {after_s * 1e3:.1f} ms after its bytes came, {total_s * 1e3:.1f} ms "
           "after the first big one was put")  # fmt: skip
     assert refused_after - refused == len(jogs), "each counted as refused"
-    assert after_s < SERVO_TIMEOUT_S, "taken within Servo's timeout of its bytes' coming"
+    assert after_s < NEXT_COMMAND_S, "taken as soon as the bridge has its bytes"
     log = bridge_log(bridged).read_text()
     assert max(len(line) for line in log.splitlines()) < 2000, "no 10 MB log lines"
 
