@@ -11,7 +11,6 @@ import json
 import os
 import random
 import re
-import resource
 import signal
 import subprocess
 import sys
@@ -21,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from peak_rss import own_peak_kib
 
 from velkin.robot.catalog import loadable_urdf
 from velkin.robot.meshes import mesh_filenames
@@ -395,10 +395,10 @@ def load_everything(path: Path) -> dict[str, object]:
 def main(paths: list[str]) -> None:
     """Load each URDF in this process, a JSON line each; last, how much the process grew."""
     RobotChoice(robot="rrbot").model()  # the imports and the first load: the start-up
-    baseline = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    baseline = own_peak_kib()  # not ru_maxrss: it counts the peak of pytest, which forked this
     for path in paths:
         print(json.dumps(load_everything(Path(path))), flush=True)
-    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - baseline
+    grown = own_peak_kib() - baseline
     print(json.dumps({"grown_kib": grown}), flush=True)
 
 

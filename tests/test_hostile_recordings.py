@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from hostile_mcap import Case, cases, channel, chunk, mcap, message, schema
+from peak_rss import peak_kib, wrapped
 
 from velkin.recording.compare import compare_recordings
 from velkin.recording.export import export_csv
@@ -84,10 +85,15 @@ class Outcome:
 
 
 def run_measured(words: list[str], cwd: Path) -> Outcome:
-    """`velkin WORDS` in cwd, to its end (killed after TIME_BOUND_S); its peak RSS by wait4."""
-    with tempfile.TemporaryFile() as err:  # outside cwd: the test checks what is written there
+    """`velkin WORDS` in cwd, to its end (killed after TIME_BOUND_S); its peak RSS (peak_rss.py:
+    measured from a small parent, not from pytest's)."""
+    with (
+        tempfile.TemporaryFile() as err,  # outside cwd: the test checks what is written there
+        tempfile.TemporaryDirectory() as scratch,
+    ):
+        peak = Path(scratch) / "peak"
         process = subprocess.Popen(
-            velkin_command(*words),
+            wrapped(velkin_command(*words), peak),
             cwd=cwd,
             stdout=subprocess.DEVNULL,
             stderr=err,
@@ -97,13 +103,13 @@ def run_measured(words: list[str], cwd: Path) -> Outcome:
         started = time.monotonic()
         timer.start()
         try:
-            _, status, usage = os.wait4(process.pid, 0)
+            process.wait()
         finally:
             timer.cancel()
-        process.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         text = err.read().decode(errors="replace")
-    return Outcome(process.returncode, text, usage.ru_maxrss * 1024, time.monotonic() - started)
+        peak_bytes = peak_kib(peak) * 1024 if peak.exists() else 0
+    return Outcome(process.returncode, text, peak_bytes, time.monotonic() - started)
 
 
 def _commands(path: Path, out: Path) -> dict[str, list[str]]:

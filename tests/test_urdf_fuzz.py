@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 from pathlib import Path
 
@@ -25,6 +26,7 @@ from hostile_urdfs import (
     fuzzed,
     write_arm_folder,
 )
+from peak_rss import peak_kib, wrapped
 from test_mesh_paths import empty_recording, rrd_holds
 
 from velkin.stack.launch import free_loopback_port, velkin_command
@@ -116,8 +118,9 @@ def run_measured(*words: str) -> tuple[int, str, int]:
     port = free_loopback_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     command = velkin_command(*words, "--listen", endpoint, "--connect", endpoint)
+    peak = tmp_peak()
     process = subprocess.Popen(
-        command,
+        wrapped(command, peak),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -129,12 +132,18 @@ def run_measured(*words: str) -> tuple[int, str, int]:
     try:
         assert process.stderr is not None
         stderr = process.stderr.read()
-        _, status, usage = os.wait4(process.pid, 0)
+        process.wait()
     finally:
         timer.cancel()
-    process.returncode = os.waitstatus_to_exitcode(status)
     assert process.returncode != -signal.SIGKILL, f"velkin {words[0]} still ran at {PROCESS_S} s"
-    return process.returncode, stderr, usage.ru_maxrss // 1024
+    return process.returncode, stderr, peak_kib(peak) // 1024
+
+
+def tmp_peak() -> Path:
+    """A fresh file for peak_rss.py to write into."""
+    handle, name = tempfile.mkstemp(prefix="peak-")
+    os.close(handle)
+    return Path(name)
 
 
 def test_real_processes_load_or_refuse_a_handful_and_never_embed_the_sentinel(
