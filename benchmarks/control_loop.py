@@ -34,11 +34,11 @@ import zenoh
 from stats import print_json, print_table
 
 from velkin.robot.selection import RobotChoice
+from velkin.scenarios.local_loop import control_loop
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.stack.local_loop import control_loop
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, open_session

@@ -28,9 +28,9 @@ import numpy as np
 from stats import print_json, print_table
 
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.collect import Collector
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call

@@ -1,5 +1,5 @@
 """How far Task 3's tool strays from its commanded line, and why: the real simulator and the PID
-core in one process (velkin.stack.local_loop), in lockstep, for a sweep of pose gains.
+core in one process (velkin.scenarios.local_loop), in lockstep, for a sweep of pose gains.
 
     python benchmarks/line_deviation.py [--gains K ...] [--seconds S]
 
@@ -26,8 +26,8 @@ from velkin.controller.profiles import computed_torque_profile, sized_for, velki
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.kinematics import default_kinematics
-from velkin.stack.figures import distance_from_line
-from velkin.stack.local_loop import Loop, control_loop
+from velkin.scenarios.local_loop import Loop, control_loop
+from velkin.scenarios.task3_figures import distance_from_line
 
 K = default_kinematics()
 VELOCITY = (0.0, 0.2, 0.0)

@@ -26,10 +26,10 @@ from typing import Any
 
 from stats import print_json, print_table
 
+from velkin.scenarios.task3_figures import ScenarioConfig
+from velkin.scenarios.task3_scenario import run_task3
 from velkin.schemas import sim
-from velkin.stack.figures import ScenarioConfig
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.stack.scenario import run_task3
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import open_session

@@ -13,7 +13,7 @@ from velkin.process import StartupError, die_with_parent
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": (
-        "velkin.stack.demo",
+        "velkin.scenarios.demo",
         "run a scenario end to end (Task 3 on rrbot, the arm scenario on others): record, "
         "view, plot, summarise",
     ),
@@ -29,7 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "control the arm (computed torque and a QP for any arm; velkin's PID on rrbot)",
     ),
     "scenario": (
-        "velkin.stack.scenario",
+        "velkin.scenarios.scenario",
         "run a scenario on a running stack and measure it",
     ),
     "record": ("velkin.recording.recorder", "record every message under the namespace to MCAP"),
@@ -47,14 +47,17 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "publish a recording back onto Zenoh in its original timing",
     ),
     "plot": ("velkin.viewing.plot", "draw PNG figures of a recorded run"),
-    "resim": ("velkin.stack.resim", "run a recording's inputs again, and compare the runs"),
+    "resim": ("velkin.scenarios.resim", "run a recording's inputs again, and compare the runs"),
     "export": ("velkin.recording.export", "write a recording's channels as CSV files"),
     "foxglove-layout": (
         "velkin.viewing.foxglove_layout",
         "write a Foxglove layout for a run: the arm in 3D, tool and joint velocities",
     ),
-    "teleop": ("velkin.stack.teleop", "drive the tool from the keyboard (a dead-man on each key)"),
-    "call": ("velkin.stack.call", "send one request to a velkin queryable and print the reply"),
+    "teleop": (
+        "velkin.clients.teleop",
+        "drive the tool from the keyboard (a dead-man on each key)",
+    ),
+    "call": ("velkin.clients.call", "send one request to a velkin queryable and print the reply"),
     "ps": ("velkin.stack.ps", "list what runs under a namespace: service, pid, host, uptime"),
     "down": ("velkin.stack.down", "stop a stack that `velkin up` runs under a namespace"),
 }

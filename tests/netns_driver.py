@@ -24,11 +24,11 @@ import msgspec
 import numpy as np
 
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.collect import Collector
+from velkin.scenarios.task3_figures import ScenarioConfig
+from velkin.scenarios.task3_scenario import run_task3
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector
-from velkin.stack.figures import ScenarioConfig
-from velkin.stack.scenario import run_task3
 from velkin.transport.rpc import NoReply, RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import wait_for_services

@@ -13,8 +13,8 @@ from velkin.controller.replies import IdleLoop, status_reply
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel
+from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.schemas import controller as msg
-from velkin.stack.local_loop import Loop, control_loop
 from velkin.transport.rpc import ServiceError
 
 ALL_ROWS = ["vx", "vy", "vz", "wx", "wy", "wz"]

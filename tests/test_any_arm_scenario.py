@@ -10,8 +10,8 @@ import pytest
 from stacks import start_configured_stack
 
 from velkin.robot.selection import RobotChoice
-from velkin.stack.arm_figures import ArmFigures
-from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
+from velkin.scenarios.arm_figures import ArmFigures
+from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.stack.launch import free_loopback_port
 from velkin.stack.up import UpConfig
 from velkin.transport.session import open_session

@@ -10,7 +10,7 @@ import time
 import pytest
 from stacks import run_velkin
 
-from velkin.stack.call import pretty, request_body
+from velkin.clients.call import pretty, request_body
 from velkin.stack.launch import free_loopback_port
 
 

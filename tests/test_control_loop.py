@@ -13,10 +13,10 @@ from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import ControllerConfig, velkin_profile
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.local_loop import LibraryKinematics
 from velkin.schemas import controller
 from velkin.schemas.base import encode
 from velkin.schemas.sim import JointState
-from velkin.stack.local_loop import LibraryKinematics
 from velkin.transport.streams import wait_for_subscribers
 
 

@@ -10,8 +10,8 @@ import pytest
 from velkin.controller.core import ControllerCore
 from velkin.controller.profiles import original_profile, velkin_profile
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.local_loop import control_loop
 from velkin.schemas.controller import SINGULARITY
-from velkin.stack.local_loop import control_loop
 
 K = default_kinematics()
 

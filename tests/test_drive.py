@@ -21,11 +21,11 @@ from velkin.controller.profiles import (
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.selection import RobotChoice
+from velkin.scenarios.local_loop import LibraryKinematics, control_loop
 from velkin.schemas import sim
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
-from velkin.stack.local_loop import LibraryKinematics, control_loop
 
 KV_PER_S = 50.0
 

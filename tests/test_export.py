@@ -19,8 +19,8 @@ from stacks import run_velkin
 from velkin.recording.export import export_csv, file_name, seconds
 from velkin.recording.mcap_io import load_run, recover
 from velkin.recording.sink import McapSink
+from velkin.scenarios.local_loop import control_loop
 from velkin.schemas.base import encode
-from velkin.stack.local_loop import control_loop
 
 
 def record(path: Path, seconds_run: float) -> None:

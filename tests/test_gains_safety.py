@@ -28,9 +28,9 @@ from velkin.controller.profiles import (
 )
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.local_loop import Loop, control_loop
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import RemoteError, ServiceError, call
 

@@ -31,12 +31,12 @@ from velkin.process import EXIT_THREAD_DIED
 from velkin.recording.mcap_io import RECORDER_METADATA, start_writer, topic_for_key
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.local_loop import LibraryKinematics
 from velkin.schemas import controller as control
 from velkin.schemas import kinematics, sim
 from velkin.schemas.base import encode, parse_alive_key
 from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import Stack, velkin_command
-from velkin.stack.local_loop import LibraryKinematics
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session

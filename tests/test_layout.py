@@ -21,7 +21,10 @@ ALLOWED: dict[str, set[str]] = {
     "transport": {"schemas"},
     **{role: LIBRARY | {"transport"} for role in PROCESS_ROLES},
     "viewing": LIBRARY | {"transport", "recording"},
+    "clients": LIBRARY | {"transport"},
     "stack": LIBRARY | {"transport", "viewing"} | PROCESS_ROLES,
+    # the scenarios start stacks (velkin.stack) and measure what runs on them; never the reverse
+    "scenarios": LIBRARY | {"transport", "viewing", "stack"} | PROCESS_ROLES,
     "cli": set(),
 }
 #: The controller's network-free modules: a test can run them without Zenoh.

@@ -17,9 +17,9 @@ import zenoh
 from stacks import start_up_stack
 
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.collect import Collector
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session

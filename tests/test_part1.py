@@ -13,7 +13,7 @@ import zenoh
 from stacks import run_velkin
 
 from velkin.robot.model import load_robot
-from velkin.stack.part1 import UNREACHABLE_M, run_part1
+from velkin.scenarios.part1_kinematics import UNREACHABLE_M, run_part1
 from velkin.stack.up import UpConfig
 
 HOME = (0.0, math.pi / 2, 1.0)

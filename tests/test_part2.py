@@ -16,9 +16,9 @@ from stacks import run_scenario_json
 from velkin.controller.profiles import Profile, original_profile, velkin_profile
 from velkin.recording.mcap_io import Run
 from velkin.robot.model import load_robot
-from velkin.stack.local_loop import control_loop
-from velkin.stack.part2 import references
-from velkin.stack.resim_report import position_steps
+from velkin.scenarios.local_loop import control_loop
+from velkin.scenarios.part2_joint_steps import references
+from velkin.scenarios.resim import position_steps
 from velkin.stack.up import UpConfig
 
 HOLD_S = 4.0  # the last second of each step within 0.1 mm (it is 0.0000 at 10 s)

@@ -20,8 +20,8 @@ from matplotlib.lines import Line2D
 
 from velkin.recording.mcap_io import Run
 from velkin.robot.model import load_robot
+from velkin.scenarios.local_loop import control_loop
 from velkin.schemas.sim import ResetRequest
-from velkin.stack.local_loop import control_loop
 from velkin.viewing.plot import ERROR_SPAN, VELOCITY_SPAN, figures, plot_run
 
 WINDOW_S = (1.0, 1.8)

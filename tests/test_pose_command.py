@@ -15,9 +15,9 @@ from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
 from velkin.robot.inverse_position import rotation_vector
 from velkin.robot.model import RobotModel
+from velkin.scenarios.local_loop import Loop, control_loop
+from velkin.scenarios.task3_figures import distance_from_line
 from velkin.schemas import controller as msg
-from velkin.stack.figures import distance_from_line
-from velkin.stack.local_loop import Loop, control_loop
 from velkin.transport.rpc import ServiceError
 
 SPEED = 0.05

@@ -9,10 +9,10 @@ from pathlib import Path
 
 from stacks import start_up_stack
 
+from velkin.scenarios.task3_figures import ScenarioConfig
+from velkin.scenarios.task3_scenario import run_task3
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.figures import ScenarioConfig
-from velkin.stack.scenario import run_task3
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, open_session
 
@@ -49,7 +49,7 @@ def test_the_viewer_s_tool_path_starts_anew_at_a_reset(tmp_path: Path) -> None:
     from test_any_arm_viewer import column, entity_batches
 
     from velkin.robot.model import load_robot
-    from velkin.stack.local_loop import control_loop
+    from velkin.scenarios.local_loop import control_loop
     from velkin.viewing.rerun_log import RerunLogger
 
     with control_loop() as loop:

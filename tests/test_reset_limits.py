@@ -12,8 +12,8 @@ from stacks import ask
 
 from velkin.controller.profiles import choose_profile
 from velkin.robot.model import load_robot
+from velkin.scenarios.local_loop import control_loop
 from velkin.schemas import sim
-from velkin.stack.local_loop import control_loop
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 

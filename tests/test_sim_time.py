@@ -13,12 +13,12 @@ import pytest
 
 from velkin.controller.handlers import ControllerHandlers
 from velkin.robot.model import load_robot
+from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
-from velkin.stack.local_loop import Loop, control_loop
 from velkin.transport.rpc import ServiceError
 
 PERIOD_S = 0.001

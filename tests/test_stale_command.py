@@ -16,9 +16,9 @@ from test_faults import tool_speed
 from test_hardening import session_of
 from test_lifecycle import alive, background_up, cmdline
 
+from velkin.scenarios.collect import Collector
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, open_session

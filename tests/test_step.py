@@ -11,7 +11,7 @@ import matplotlib.image
 import pytest
 from stacks import run_scenario_json, run_velkin, stack_flags
 
-from velkin.stack.local_loop import control_loop
+from velkin.scenarios.local_loop import control_loop
 from velkin.stack.up import UpConfig
 
 

@@ -12,8 +12,8 @@ import pytest
 from velkin.controller.profiles import original_profile, velkin_profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.kinematics import default_kinematics
-from velkin.stack.figures import distance_from_line
-from velkin.stack.local_loop import Loop, control_loop
+from velkin.scenarios.local_loop import Loop, control_loop
+from velkin.scenarios.task3_figures import distance_from_line
 
 K = default_kinematics()
 

@@ -9,8 +9,9 @@ import pytest
 from readme_tables import drift
 from stacks import start_up_stack
 
-from velkin.stack.figures import ScenarioConfig, Task3Figures, columns
-from velkin.stack.scenario import run_task3
+from velkin.scenarios.tables import columns
+from velkin.scenarios.task3_figures import ScenarioConfig, Task3Figures
+from velkin.scenarios.task3_scenario import run_task3
 from velkin.transport.session import ZenohOptions, open_session
 
 

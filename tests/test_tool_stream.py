@@ -15,12 +15,12 @@ from velkin.controller.profiles import computed_torque_profile, sized_for
 from velkin.controller.tool_stream import ToolStream
 from velkin.robot.catalog import load_model
 from velkin.robot.inverse_position import quaternion_matrix
+from velkin.scenarios.collect import Collector
+from velkin.scenarios.local_loop import control_loop
+from velkin.scenarios.sim_clock import SimClock
 from velkin.schemas import controller as control
 from velkin.schemas.base import decode
 from velkin.schemas.tool import TOOL, ToolState
-from velkin.stack.collect import Collector
-from velkin.stack.local_loop import control_loop
-from velkin.stack.sim_clock import SimClock
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 

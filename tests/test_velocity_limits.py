@@ -29,11 +29,11 @@ from stacks import start_up_stack
 from velkin.controller.law import Vector
 from velkin.controller.limits import EffortBudget, effort_limited
 from velkin.robot.kinematics import default_kinematics
+from velkin.scenarios.collect import Collector
+from velkin.scenarios.local_loop import control_loop
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.controller import Mode
-from velkin.stack.collect import Collector
-from velkin.stack.local_loop import control_loop
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 

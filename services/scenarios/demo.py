@@ -28,15 +28,15 @@ from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES, choose_p
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.scenarios.arm_figures import ArmFigures
+from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
+from velkin.scenarios.part1_kinematics import run_part1
+from velkin.scenarios.part2_joint_steps import Part2Config, run_part2
+from velkin.scenarios.task3_figures import ScenarioConfig
+from velkin.scenarios.task3_scenario import run_task3
 from velkin.schemas import sim
 from velkin.schemas.sim import CLOCKS, Clock
-from velkin.stack.arm_figures import ArmFigures
-from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
-from velkin.stack.figures import ScenarioConfig
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.stack.part1 import run_part1
-from velkin.stack.part2 import Part2Config, run_part2
-from velkin.stack.scenario import run_task3
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
@@ -92,7 +92,7 @@ def _run_scenario(session: zenoh.Session, config: DemoConfig, law: str, say: Any
 
 def _stack_config(config: DemoConfig) -> UpConfig:
     """The demo's stack: recorded and viewed; in lockstep, standing at t = 0 for the scenario
-    to drive every step (velkin.stack.sim_clock)."""
+    to drive every step (velkin.scenarios.sim_clock)."""
     out = config.output_dir
     return UpConfig(
         listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",

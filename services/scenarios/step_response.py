@@ -1,8 +1,8 @@
 """`velkin scenario step --joint J --amplitude A [--velocity-step]`: the tuning bench. A step of
 one joint's position reference (or, with --velocity-step, of its velocity reference) while the
 others hold, on a running stack; the step's rise, overshoot, settling and steady-state error
-(velkin.stack.part2.step_figures), and a plot of the response over what the PID's effort was
-made of (its P, I, D and feed-forward terms, from the controller's references).
+(part2_joint_steps.step_figures), and a plot of the response over what the PID's effort was made
+of (its P, I, D and feed-forward terms, from the controller's references).
 
 Between runs, `velkin call controller/gains kp=..,..,..` changes the gains: that is the loop a
 student tunes in (the original's students set Kd to 0, as they could not see what it did).
@@ -22,10 +22,10 @@ import numpy as np
 import zenoh
 
 from velkin.robot.model import RobotModel
+from velkin.scenarios.collect import Progress, since_reset
+from velkin.scenarios.part2_joint_steps import StepFigures, step_figures
+from velkin.scenarios.sim_clock import start_at_rest
 from velkin.schemas import controller as control
-from velkin.stack.collect import Progress, since_reset
-from velkin.stack.part2 import StepFigures, step_figures
-from velkin.stack.sim_clock import start_at_rest
 from velkin.transport.rpc import call
 from velkin.viewing.colours import actual_rgb, unit
 from velkin.viewing.plot_style import legend_beside, reference_over_actual

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import zenoh
 
 from velkin.robot.model import RobotModel
+from velkin.scenarios.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
+from velkin.scenarios.collect import Progress, at_rest, since_reset
+from velkin.scenarios.sim_clock import STEP_S, start_at_rest
 from velkin.schemas import controller as control
-from velkin.stack.arm_figures import ARM_SEGMENTS, ArmFigures, Segment, arm_figures
-from velkin.stack.collect import Progress, at_rest, since_reset
-from velkin.stack.sim_clock import STEP_S, start_at_rest
 from velkin.transport.rpc import call
 
 

@@ -1,11 +1,11 @@
 """`velkin scenario [NAME]`: a scenario against a running stack, and its figures.
 
-part1 (any arm; the original's Part 1, velkin.stack.part1): three forward-kinematics poses and
-three inverse-kinematics calls on the kinematics service, each solution put back through FK.
+part1 (any arm; the original's Part 1): three forward-kinematics poses and three
+inverse-kinematics calls on the kinematics service, each solution put back through FK.
 
-part2 (any arm; the original's Part 2, velkin.stack.part2): a joint-position reference per joint
-in turn, each held --hold-s (10 s); the response every 0.01 s in part2.csv, a plot of reference
-against actual per joint, and each step's rise, overshoot, settling and steady-state error.
+part2 (any arm; the original's Part 2): a joint-position reference per joint in turn, each held
+--hold-s (10 s); the response every 0.01 s in part2.csv, a plot of reference against actual per
+joint, and each step's rise, overshoot, settling and steady-state error.
 
 arm (any arm; the default where the controller runs the computed_torque law): from
 rest at --home (default: the robot's home, velkin.robot.home says how it is chosen), the tool
@@ -28,96 +28,28 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable
 from dataclasses import asdict
 from datetime import datetime
 from pathlib import Path
 
 import zenoh
 
-from velkin.controller.limits import Limits
 from velkin.process import numbers
-from velkin.robot.kinematics import default_kinematics
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.scenarios.arm_figures import ArmFigures
+from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
+from velkin.scenarios.part1_kinematics import run_part1
+from velkin.scenarios.part2_joint_steps import Part2Config, run_part2
+from velkin.scenarios.stack_watch import StackFailed, StackWatch
+from velkin.scenarios.step_response import StepConfig, run_step
+from velkin.scenarios.step_response import table as step_table
+from velkin.scenarios.task3_figures import ScenarioConfig, Task3Figures
+from velkin.scenarios.task3_scenario import run_task3
 from velkin.schemas import controller as control
-from velkin.stack.arm_figures import ArmFigures
-from velkin.stack.arm_scenario import ArmScenarioConfig, run_arm_scenario
-from velkin.stack.collect import Collector, Progress, at_rest, since_reset
-from velkin.stack.figures import ScenarioConfig, Task3Figures, task3_figures
-from velkin.stack.part1 import run_part1
-from velkin.stack.part2 import Part2Config, run_part2
-from velkin.stack.sim_clock import STEP_S, start_at_rest
-from velkin.stack.stack_watch import StackFailed, StackWatch
-from velkin.stack.step import StepConfig, run_step
-from velkin.stack.step import table as step_table
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import wait_for_services
-
-
-def _finished_after(
-    commanded: float, collector: Collector, config: ScenarioConfig, say: Progress
-) -> Callable[[], bool]:
-    """Whether the run is over (at rest, or out of time), saying how far it is each second."""
-    last_report = [commanded]
-
-    def finished() -> bool:
-        now = collector.sim_time_s
-        if now - last_report[0] >= 1.0:
-            last_report[0] = now
-            say(f"t = {now - commanded:.1f} s after the command")
-        moving_for = now - commanded
-        return moving_for >= config.max_run_s or (
-            moving_for > config.settle_s
-            and at_rest(collector.states, config.rest_speed, config.rest_hold_s, since_s=commanded)
-        )
-
-    return finished
-
-
-def run_task3(
-    session: zenoh.Session,
-    namespace: str,
-    config: ScenarioConfig,
-    *,
-    progress: Progress | None = None,
-) -> Task3Figures:
-    """Run Task 3 on the stack under `namespace` and measure it."""
-    say = progress or (lambda _text: None)
-    collector, clock, reset = start_at_rest(
-        session, namespace, config.start_q, timeout_s=config.wall_timeout_s
-    )
-    start = reset.sim_time_s
-    say(
-        f"reset to q = {list(config.start_q)} at t = {start:.3f} s, "
-        f"resting {config.rest_before_s} s"
-    )
-    commanded = clock.advance_to(start + config.rest_before_s)
-    vx, vy, vz = config.velocity
-    command = control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz)
-    call(session, namespace, control.END_EFFECTOR_VELOCITY, command)
-    say(f"commanded v = {list(config.velocity)} m/s at t = {commanded:.3f} s")
-    finished = _finished_after(commanded, collector, config, say)
-    while not finished():
-        clock.advance_to(clock.now_s + STEP_S)
-    status = call(session, namespace, control.STATUS, control.StatusRequest())
-    gains = call(session, namespace, control.GAINS, control.GainsRequest())
-    call(session, namespace, control.STOP, control.StopRequest())
-    clock.release()
-    collector.collect()
-    states, references = since_reset(collector, reset)
-    model = default_kinematics().model
-    limits = Limits(
-        lower=model.position_lower,
-        upper=model.position_upper,
-        velocity=model.velocity_limits,
-        acceleration=(0.0,) * 3,
-    )
-    return task3_figures(
-        states, references, config=config, limits=limits, profile=gains.profile, status=status
-    )
-
 
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
 #: The services a scenario runs on, watched while it runs (part1 needs the kinematics alone).
@@ -158,7 +90,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "part2: joint-position steps, their response and figures",
     )
     add_part2_arguments(parser)
-    parser.add_argument("--scenario", choices=SCENARIOS, help=argparse.SUPPRESS)  # the old flag
     add_robot_arguments(parser)
     parser.add_argument(
         "--home",
@@ -268,7 +199,7 @@ def main(args: argparse.Namespace) -> int:
     options: ZenohOptions = zenoh_options(args)
     choice = robot_choice(args)
     model, namespace = choice.model(), options.namespace
-    scenario = args.scenario or args.name
+    scenario = args.name
     services = ("kinematics",) if scenario == "part1" else WATCHED
     with open_session(options) as session:
         wait_for_services(session, namespace, services, timeout_s=30.0)

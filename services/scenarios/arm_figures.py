@@ -29,9 +29,9 @@ from velkin.controller.tool_tracking import axis_angle_rotation
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.inverse_position import rotation_vector
 from velkin.robot.model import RobotModel
+from velkin.scenarios.tables import columns
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.figures import columns
 
 Array = NDArray[np.float64]
 TOOL_MODE = "end_effector_velocity"

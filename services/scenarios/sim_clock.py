@@ -17,9 +17,9 @@ from collections.abc import Sequence
 
 import zenoh
 
+from velkin.scenarios.collect import Collector
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector
 from velkin.transport.rpc import call
 from velkin.transport.streams import wait_for_services
 

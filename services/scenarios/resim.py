@@ -7,41 +7,62 @@ how the new run differs from the recorded one.
 The inputs (velkin.recording.inputs) are every command and gains change the controller took and
 every reset, each at the state it took effect at. The stack (the recording's robot, profile and
 gains, or those given) starts standing at t = 0 and is run to just before each input
-(velkin.stack.sim_clock), so that it takes effect at the same period however fast the machine
+(velkin.scenarios.sim_clock), so that it takes effect at the same period however fast the machine
 is; a recording of a realtime run re-runs at the simulation times its commands took effect. The
 new run is recorded (`--output`) and compared stream by stream (velkin.recording.compare). The
 same controller on the same code must give a largest difference of 0: resim exits 1 when it does
 not (a recording of a realtime run differs where its timing did, and exits 0). With --profile,
 the gain flags or --robot it prints both runs' figures side by side and leaves an overlay plot
-(velkin.stack.resim_report).
+(the reference of run A, the actual of A and of B). The figures are those of the scenario the
+recording's controller ran: Task 3's for a PID profile on rrbot, the arm scenario's for computed
+torque, Part 2's for joint-position steps; each measured from the last reset on, as the scenario
+does.
 """
+
+# Long because re-running a recording and reporting how the runs differ (the streams compared,
+# each run's figures side by side, the overlay plot) is one command's one job, read top to bottom.
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import logging
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+
+matplotlib.use("Agg")  # no display: draw to files
+
+import matplotlib.pyplot as plt
 import msgspec
+import numpy as np
 import zenoh
 
+from velkin.controller.limits import Limits
 from velkin.controller.profiles import PROFILES
 from velkin.process import numbers, setup_logging
 from velkin.recording.compare import StreamDifference, compare_recordings, table
 from velkin.recording.inputs import COMMANDS, Input, recorded_inputs, recording
-from velkin.recording.mcap_io import run_metadata
+from velkin.recording.mcap_io import Run, load_run, run_metadata
+from velkin.robot.chain_kinematics import ChainKinematics
+from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice, robot_given
+from velkin.scenarios.arm_figures import ARM_SEGMENTS, arm_figures
+from velkin.scenarios.collect import Collector
+from velkin.scenarios.part2_joint_steps import step_figures
+from velkin.scenarios.sim_clock import SimClock
+from velkin.scenarios.tables import columns
+from velkin.scenarios.task3_figures import ScenarioConfig, task3_figures
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Collector
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.stack.sim_clock import SimClock
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
+from velkin.viewing.colours import actual_rgb, reference_rgb, unit
 from velkin.viewing.recorded import recorded_choice, recorded_json
 
 log = logging.getLogger("velkin.resim")
@@ -137,6 +158,128 @@ def resim(config: ResimConfig, *, say: Any = print) -> list[StreamDifference]:
     return compare_recordings(config.recording, config.new_recording)
 
 
+def since_last_reset(run: Run) -> tuple[list[sim.JointState], list[control.ControllerReference]]:
+    """The states of the run's last epoch, and the references that answer them."""
+    states = sorted(run.states, key=lambda s: s.seq)
+    last = [s for s in states if s.epoch == states[-1].epoch]
+    first = last[0].seq
+    return last, [r for r in sorted(run.references, key=lambda r: r.seq) if r.seq >= first]
+
+
+def position_steps(
+    states: list[sim.JointState], references: list[control.ControllerReference], model: RobotModel
+) -> list[tuple[str, str]]:
+    """Part 2's figures (part2_joint_steps.py): each joint-position command's most-moved joint."""
+    t = np.array([s.sim_time_s for s in states])
+    q = np.array([s.position for s in states])
+    taken = [
+        (after.sim_time_s, after.command)
+        for before, after in itertools.pairwise(references)
+        if after.mode == "joint_position" and after.command_id != before.command_id
+    ]
+    rows = []
+    for i, (at, target) in enumerate(taken):
+        end = taken[i + 1][0] if i + 1 < len(taken) else float(t[-1])
+        start = q[np.searchsorted(t, at)]
+        k = int(np.argmax(np.abs(np.array(target) - start)))
+        _, rise, overshoot, settling, steady = step_figures(t, q[:, k], at, end, target[k])
+        unit = "mm" if model.joints[k].type == "prismatic" else "mrad"
+        rows.append(
+            (
+                f"step {i + 1}: {model.joint_names[k]} rise / overshoot / settling / error",
+                f"{rise:.3f} s / {overshoot:.2f} % / {settling:.3f} s / {steady * 1e3:.4f} {unit}",
+            )
+        )
+    return rows
+
+
+def _table(run: Run, model: RobotModel) -> list[tuple[str, str]]:
+    """The scenario's figures of one run, as (name, value) rows: Part 2's where it commanded
+    joint positions, else Task 3's or the arm scenario's."""
+    states, references = since_last_reset(run)
+    profile = run.metadata.get("profile", "?")
+    law = recorded_law(run)
+    if any(r.mode == "joint_position" for r in references) and not any(
+        r.mode == "end_effector_velocity" for r in references
+    ):
+        return [("profile", profile), *position_steps(states, references, model)]
+    if law == "computed_torque":
+        figures: Any = arm_figures(
+            states,
+            references,
+            model=model,
+            profile=profile,
+            settle_s=0.1,
+            names=[s.name for s in ARM_SEGMENTS],
+        )
+    else:
+        tool = next((r for r in references if r.mode == "end_effector_velocity"), None)
+        if tool is None:
+            return [("figures", "no tool-velocity command to measure")]
+        limits = Limits(
+            lower=model.position_lower,
+            upper=model.position_upper,
+            velocity=model.velocity_limits,
+            acceleration=(0.0,) * len(model.joints),
+        )
+        vx, vy, vz = tool.command[:3]
+        config = ScenarioConfig(velocity=(vx, vy, vz))
+        figures = task3_figures(states, references, config=config, limits=limits, profile=profile)
+    rows: list[tuple[str, str]] = figures.rows()
+    return rows
+
+
+def recorded_law(run: Run) -> str:
+    """The recorded controller's law (pid, computed_torque), from its gains."""
+    return str(msgspec.json.decode(run.metadata.get("gains", "{}")).get("law", "pid"))
+
+
+def overlay(a: Run, b: Run, model: RobotModel, path: Path) -> Path:
+    """Joint and tool velocities: run A's reference, A's actual and B's actual, a panel each."""
+    runs = [since_last_reset(a), since_last_reset(b)]
+    kinematics = ChainKinematics(model)
+    rows = [*model.joint_names, "tool vx", "tool vy", "tool vz"]
+    figure, axes = plt.subplots(
+        len(rows), 1, figsize=(11, 2.2 * len(rows)), sharex=True, layout="constrained"
+    )
+    figure.suptitle(
+        f"{a.metadata.get('profile', 'A')} (A) against {b.metadata.get('profile', 'B')} (B)"
+    )
+    for label, (states, references), colour in (("A", runs[0], 0), ("B", runs[1], 3)):
+        t = np.array([s.sim_time_s for s in states])
+        q, qdot = np.array([s.position for s in states]), np.array([s.velocity for s in states])
+        values = np.hstack([qdot, np.einsum("mij,mj->mi", kinematics.jacobian(q), qdot)[:, :3]])
+        for i, axis in enumerate(axes):
+            axis.plot(t, values[:, i], color=unit(actual_rgb(colour)), linewidth=1.0, label=label)
+        if label == "A":
+            tr = np.array([r.sim_time_s for r in references])
+            ref = np.array([r.joint_velocity for r in references])
+            for i, axis in enumerate(axes[: len(model.joints)]):
+                axis.plot(
+                    tr, ref[:, i], color=unit(reference_rgb(0)), linestyle="--", linewidth=2.0,
+                    label="reference (A)", zorder=3,
+                )  # fmt: skip
+    for axis, row in zip(axes, rows, strict=True):
+        axis.set_ylabel(row)
+        axis.grid(True, alpha=0.3)
+        axis.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    axes[-1].set_xlabel("simulation time (s)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def side_by_side(recording_a: Path, recording_b: Path, output_dir: Path) -> str:
+    """Both runs' figures in two columns, and where the overlay plot went."""
+    a, b = load_run(recording_a), load_run(recording_b)
+    rows_a = _table(a, recorded_choice(a.metadata, None).model())
+    rows_b = _table(b, recorded_choice(b.metadata, None).model())
+    text = columns(["A (recorded)", "B (re-run)"], [rows_a, rows_b])
+    plot = overlay(a, b, recorded_choice(a.metadata, None).model(), output_dir / "overlay.png")
+    return "\n".join([text, "", f"overlay plot: {plot}"])
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="the MCAP file of a run to re-run")
     parser.add_argument(
@@ -185,8 +328,6 @@ def main(args: argparse.Namespace) -> int:
             "periods here, and its states differ where its timing did (late periods, holds)"
         )
     if not config.same_controller:
-        from velkin.stack.resim_report import side_by_side
-
         print(side_by_side(config.recording, config.new_recording, config.output_dir))
         return 0
     return 0 if identical or realtime else 1

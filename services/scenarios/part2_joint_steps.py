@@ -6,32 +6,39 @@ steady-state error (the mean over the last second against the reference).
 
 There is one reference per joint: from the robot's home, each moves its joint by a quarter of
 that joint's range (half a radian for a joint without limits) and keeps the joints moved before,
-so that each step moves one joint the most. The stack is driven through velkin.stack.sim_clock:
+so that each step moves one joint the most. The stack is driven through velkin.scenarios.sim_clock:
 on a lockstep stack the run is the same on any machine.
 """
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import matplotlib
+
+matplotlib.use("Agg")  # no display: draw to files
+
+import matplotlib.pyplot as plt
 import numpy as np
 import zenoh
 from numpy.typing import NDArray
 
 from velkin.robot.model import RobotModel
+from velkin.scenarios.collect import Progress, since_reset
+from velkin.scenarios.sim_clock import start_at_rest
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.stack.collect import Progress, since_reset
-from velkin.stack.part2_files import plot_positions, write_csv
-from velkin.stack.sim_clock import start_at_rest
 from velkin.transport.rpc import call
+from velkin.viewing.plot_style import Marks, draw_marks, legend_beside, reference_over_actual
 
 Array = NDArray[np.float64]
 STEP_FRACTION = 0.25  # of each joint's range
 UNLIMITED_STEP = 0.5  # rad, for a joint without limits
 SETTLE_BAND = 0.02  # of the step
 STEADY_S = 1.0  # the steady state: the mean over the last second of a step
+SAMPLE_S = 0.01  # the assignment's sampling of the response
 
 
 @dataclass(frozen=True)
@@ -186,3 +193,65 @@ def _figures(
         "plot": str(plot_positions(output_dir / "part2_positions.png", model, t, q, commanded)),
     }
     return Part2Figures(model.name, profile, steps, files)
+
+
+def reference_at(t: Array, commanded: list[tuple[float, list[float]]], first: list[float]) -> Array:
+    """The reference in force at each time (M, N): `first` before the first command."""
+    out = np.tile(np.array(first, dtype=float), (len(t), 1))
+    for at, reference in commanded:
+        out[t >= at - 1e-9] = reference
+    return out
+
+
+def _unit(model: RobotModel, k: int) -> str:
+    return "m" if model.joints[k].type == "prismatic" else "rad"
+
+
+def sampled(t: Array, q: Array) -> tuple[Array, Array]:
+    """The states every SAMPLE_S of simulation time from the first: (times, positions)."""
+    grid = np.arange(t[0], t[-1] + 1e-9, SAMPLE_S)
+    index = np.clip(np.searchsorted(t, grid - 1e-9), 0, len(t) - 1)
+    return t[index], q[index]
+
+
+def write_csv(
+    path: Path, model: RobotModel, t: Array, q: Array, commanded: list[tuple[float, list[float]]]
+) -> Path:
+    """time_s, then per joint its reference and its actual position (rad or m)."""
+    times, positions = sampled(t, q)
+    reference = reference_at(times, commanded, q[0].tolist())
+    with path.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        header = ["time_s"]
+        for k, name in enumerate(model.joint_names):
+            header += [f"{name}_reference_{_unit(model, k)}", f"{name}_{_unit(model, k)}"]
+        writer.writerow(header)
+        for i, time_s in enumerate(times):
+            row = [f"{time_s - times[0]:.3f}"]
+            for k in range(len(model.joints)):
+                row += [repr(float(reference[i, k])), repr(float(positions[i, k]))]
+            writer.writerow(row)
+    return path
+
+
+def plot_positions(
+    path: Path, model: RobotModel, t: Array, q: Array, commanded: list[tuple[float, list[float]]]
+) -> Path:
+    """A panel per joint: the reference (dashed) over the actual position."""
+    reference = reference_at(t, commanded, q[0].tolist())
+    count = len(model.joints)
+    figure, axes = plt.subplots(
+        count, 1, figsize=(11, 2.6 * count), sharex=True, squeeze=False, layout="constrained"
+    )
+    figure.suptitle("Joint positions: reference (dashed) against actual")
+    marks = Marks(commands=[(at, "joint_position") for at, _ in commanded])
+    for k, axis in enumerate(axes[:, 0]):
+        reference_over_actual(axis, (t, reference[:, k]), (t, q[:, k]), k)
+        axis.set_ylabel(f"{model.joint_names[k]} ({_unit(model, k)})")
+        draw_marks(axis, marks)
+        axis.grid(True, alpha=0.3)
+        legend_beside(axis)
+    axes[-1, 0].set_xlabel("simulation time (s)")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
