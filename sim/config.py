@@ -1,14 +1,16 @@
-"""How the simulator runs: its clock, period, watchdog and start, each default stated once here.
+"""How the simulator runs: its clock, period, watchdog and start, each default stated once here,
+and the flags that set them, declared once for `velkin sim`, `velkin up` and `velkin demo`.
 
 Pure (no pybullet), so that `velkin up` and the demo can read the defaults without loading physics.
 """
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 
 from velkin.robot.model import START_POSITION
-from velkin.schemas.sim import Clock
+from velkin.schemas.sim import CLOCKS, Clock
 
 PHYSICS_STEP_S = 0.001
 
@@ -49,3 +51,48 @@ class SimConfig:
     @property
     def steps_per_period(self) -> int:
         return round(self.period_s / PHYSICS_STEP_S)
+
+
+def add_clock_argument(
+    parser: argparse.ArgumentParser, *, default: Clock = SimConfig.clock
+) -> None:
+    """--clock: the simulator's clock (`velkin demo` defaults to lockstep)."""
+    parser.add_argument(
+        "--clock",
+        choices=CLOCKS,
+        default=default,
+        help="the simulator's clock: realtime paces it to the wall clock; lockstep steps it when "
+        "each effort arrives, the same run on any machine (default: %(default)s)",
+    )
+
+
+def add_period_argument(parser: argparse.ArgumentParser) -> None:
+    """--period-s: the control period."""
+    parser.add_argument(
+        "--period-s",
+        type=float,
+        default=SimConfig.period_s,
+        help=f"control period, a multiple of the {PHYSICS_STEP_S} s physics step "
+        "(default: %(default)s)",
+    )
+
+
+def add_lockstep_arguments(parser: argparse.ArgumentParser) -> None:
+    """--max-rtf and --until-s: how fast a lockstep run may go, and where it stands."""
+    parser.add_argument(
+        "--max-rtf",
+        type=float,
+        default=SimConfig.max_rtf,
+        metavar="FACTOR",
+        help="lockstep: at most FACTOR simulated seconds per wall second (1: no faster than "
+        "real time, for interactive use; default: as fast as the controller answers, so an "
+        "idle stack races ahead, recording as it goes)",
+    )
+    parser.add_argument(
+        "--until-s",
+        type=float,
+        default=SimConfig.until_s,
+        metavar="T",
+        help="lockstep: stand at simulation time T until sim/run moves the bound on (0: start "
+        "standing at the first state, for a script to drive each step; default: no bound)",
+    )

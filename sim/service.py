@@ -41,8 +41,12 @@ from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
-from velkin.schemas.sim import CLOCKS
-from velkin.sim.config import SimConfig
+from velkin.sim.config import (
+    SimConfig,
+    add_clock_argument,
+    add_lockstep_arguments,
+    add_period_argument,
+)
 from velkin.sim.physics import Physics
 from velkin.sim.robot_info import describe, robot_reply
 from velkin.sim.simulator import Simulator
@@ -136,18 +140,8 @@ def log_stop(status: msg.SimStatus) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--clock",
-        choices=CLOCKS,
-        default=SimConfig.clock,
-        help="pace to the wall clock, or step when each effort arrives (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--period-s",
-        type=float,
-        default=SimConfig.period_s,
-        help="control period, a multiple of the 1 ms physics step (default: %(default)s)",
-    )
+    add_clock_argument(parser)
+    add_period_argument(parser)
     parser.add_argument(
         "--hold-after-s",
         type=float,
@@ -173,24 +167,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
     add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
-
-
-def add_lockstep_arguments(parser: argparse.ArgumentParser) -> None:
-    """How fast a lockstep run may go, and where it stands."""
-    parser.add_argument(
-        "--max-rtf",
-        type=float,
-        metavar="FACTOR",
-        help="lockstep: at most FACTOR simulated seconds per wall second (1: no faster than "
-        "real time, for interactive use; default: as fast as the controller answers)",
-    )
-    parser.add_argument(
-        "--until-s",
-        type=float,
-        metavar="T",
-        help="lockstep: stand at simulation time T until sim/run moves the bound on (0: start "
-        "standing at the first state, for a script to drive; default: no bound)",
-    )
 
 
 def configuration(text: str) -> tuple[float, ...]:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from velkin.cli import COMMANDS
+
 ROOT = Path(__file__).resolve().parents[1]
 #: Source folder -> the import name it is installed under (pyproject.toml's package-dir).
 FOLDERS = {"services": "velkin", "schemas": "velkin.schemas", "sim": "velkin.sim"}
@@ -90,6 +92,56 @@ def test_modules_are_small_or_say_why(module: str) -> None:
     assert lines <= MAX_MODULE_LINES or "Long because" in text[:2000], (
         f"{module} has {lines} lines: split it, or say at its top why it is long"
     )
+
+
+@pytest.mark.parametrize("module", sorted(module for module, _ in COMMANDS.values()))
+def test_a_commands_help_carries_no_developers_note(module: str) -> None:
+    """A command module's docstring is its `--help`: a note on why it is long is a comment."""
+    docstring = ast.get_docstring(ast.parse(modules()[module].read_text(encoding="utf-8"))) or ""
+    assert "Long because" not in docstring, f"{module}: move the note out of the docstring"
+
+
+#: Flags of the same name that set different things in different commands (each is still
+#: declared once per thing it sets).
+DISTINCT_FLAGS = {
+    "--listen": "the router's endpoint (up, demo) against a peer's own (the Zenoh flags)",
+    "--output": "each command writes its own file",
+    "--output-dir": "each command writes its own files",
+    "--timeout-s": "how long a client waits for a reply (call, ps) or a stack to stop (down)",
+    "--speed": "replay's time factor against teleop's tool speed",
+    "--spawn": "the viewer opens a window; the demo has its viewer open one",
+    "--namespace": "a live session's (the Zenoh flags) against a recording's (foxglove-layout)",
+    # up passes it to `velkin foxglove`, whose module loads foxglove-sdk: not for up to import
+    "--foxglove-control": "up starts the Foxglove server with it",
+}
+
+
+def flag_declarations() -> dict[str, list[str]]:
+    """Each `--flag` given to add_argument as a literal, and the modules that declare it."""
+    found: dict[str, list[str]] = {}
+    for module, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "add_argument"
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+                and str(node.args[0].value).startswith("--")
+            ):
+                found.setdefault(str(node.args[0].value), []).append(module)
+    return found
+
+
+def test_each_flag_is_declared_in_one_place() -> None:
+    """A flag several commands take is declared once, by a helper they share (the Zenoh flags,
+    --clock, --profile, ...), so that its help and default cannot drift apart."""
+    twice = {
+        flag: where
+        for flag, where in flag_declarations().items()
+        if len(where) > 1 and flag not in DISTINCT_FLAGS
+    }
+    assert twice == {}
 
 
 @pytest.mark.parametrize("module", sorted(modules()))

@@ -3,6 +3,7 @@ run configuration. The bounds their gains must keep are in bounds.py."""
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
@@ -186,6 +187,21 @@ def choose_profile(name: str, model: RobotModel) -> Profile:
             f"({len(model.joints)} joints): use --profile computed_torque (or auto)"
         )
     return sized_for(profile, model)
+
+
+def add_profile_argument(
+    parser: argparse.ArgumentParser, *, default: str | None = DEFAULT_PROFILE, default_is: str = ""
+) -> None:
+    """--profile: which controller runs (`velkin controller`, `up`, `demo`, `resim`). `default_is`
+    says what a default of None means."""
+    parser.add_argument(
+        "--profile",
+        choices=[AUTO, *PROFILES],
+        default=default,
+        help=f"{AUTO}: the profile tuned for this robot (velkin, on rrbot), else computed_torque "
+        "(any arm, gains in 1/s); original: the original project's controller "
+        f"(default: {default_is or '%(default)s'})",
+    )
 
 
 LOCKSTEP_KINEMATICS_TIMEOUT_S = 30.0

@@ -30,11 +30,9 @@ from velkin.controller.client import KinematicsClient
 from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
-    AUTO,
-    DEFAULT_PROFILE,
-    PROFILES,
     ControllerConfig,
     Profile,
+    add_profile_argument,
     choose_profile,
 )
 from velkin.process import (
@@ -173,13 +171,7 @@ def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
-    parser.add_argument(
-        "--profile",
-        choices=[AUTO, *PROFILES],
-        default=DEFAULT_PROFILE,
-        help="auto (default): the profile tuned for this robot (velkin, on rrbot), else "
-        "computed_torque (any arm, gains in 1/s); original: the original project's controller",
-    )
+    add_profile_argument(parser)
     parser.add_argument(
         "--rate-hz", type=float, help="control rate (default: the profile's, 1000 or 100)"
     )

@@ -24,7 +24,7 @@ from typing import Any
 import zenoh
 from mcap.reader import make_reader
 
-from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES, choose_profile
+from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument, choose_profile
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
@@ -33,9 +33,10 @@ from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.scenarios.part1_kinematics import run_part1
 from velkin.scenarios.part2_joint_steps import Part2Config, run_part2
 from velkin.scenarios.task3_figures import ScenarioConfig
-from velkin.scenarios.task3_scenario import run_task3
+from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import sim
-from velkin.schemas.sim import CLOCKS, Clock
+from velkin.schemas.sim import Clock
+from velkin.sim.config import add_clock_argument
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
@@ -187,19 +188,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--output-dir", type=Path, help="where the files go (default: runs/<timestamp>/)"
     )
     add_robot_arguments(parser)
-    parser.add_argument(
-        "--profile",
-        choices=[AUTO, *PROFILES],
-        default=DemoConfig.profile,
-        help="the controller to run (default: %(default)s: velkin on rrbot, computed_torque "
-        "on any other arm)",
-    )
-    parser.add_argument(
-        "--clock",
-        choices=CLOCKS,
-        default=DemoConfig.clock,
-        help="the simulator's clock (default: %(default)s, the same run on any machine)",
-    )
+    add_profile_argument(parser, default=DemoConfig.profile)
+    add_clock_argument(parser, default=DemoConfig.clock)
     parser.add_argument(
         "--part",
         type=int,
@@ -216,12 +206,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="the router's endpoint (default: a free port on 127.0.0.1)",
     )
-    parser.add_argument(
-        "--max-run-s",
-        type=float,
-        default=ScenarioConfig.max_run_s,
-        help="stop waiting for rest this long after the command (default: %(default)s)",
-    )
+    add_max_run_argument(parser)
 
 
 def main(args: argparse.Namespace) -> int:

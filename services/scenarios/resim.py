@@ -42,7 +42,7 @@ import numpy as np
 import zenoh
 
 from velkin.controller.limits import Limits
-from velkin.controller.profiles import PROFILES
+from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument
 from velkin.process import numbers, setup_logging
 from velkin.recording.compare import StreamDifference, compare_recordings, table
 from velkin.recording.inputs import COMMANDS, Input, recorded_inputs, recording
@@ -58,6 +58,7 @@ from velkin.scenarios.tables import columns
 from velkin.scenarios.task3_figures import ScenarioConfig, task3_figures
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.sim.config import SimConfig
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
@@ -125,8 +126,8 @@ def _stack_config(config: ResimConfig, metadata: dict[str, str], namespace: str)
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=recorded_choice(metadata, config.robot),
         clock="lockstep",
-        profile=config.profile or metadata.get("profile", "auto"),
-        period_s=float(metadata.get("period_s", "0.001")),
+        profile=config.profile or metadata.get("profile", DEFAULT_PROFILE),
+        period_s=float(metadata.get("period_s", SimConfig.period_s)),
         until_s=0.0,
         log_dir=config.output_dir / "logs",
         record=config.new_recording,
@@ -286,11 +287,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--output-dir", type=Path, help="where the files go (default: runs/resim-<timestamp>/)"
     )
     parser.add_argument("--output", type=Path, metavar="FILE.mcap", help="the new run's recording")
-    parser.add_argument(
-        "--profile",
-        choices=list(PROFILES),
-        help="run another controller (default: the recording's)",
-    )
+    add_profile_argument(parser, default=None, default_is="the recording's")
     for name in GAIN_FIELDS:
         parser.add_argument(
             f"--{name}",

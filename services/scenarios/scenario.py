@@ -45,7 +45,7 @@ from velkin.scenarios.stack_watch import StackFailed, StackWatch
 from velkin.scenarios.step_response import StepConfig, run_step
 from velkin.scenarios.step_response import table as step_table
 from velkin.scenarios.task3_figures import ScenarioConfig, Task3Figures
-from velkin.scenarios.task3_scenario import run_task3
+from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import controller as control
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -54,6 +54,11 @@ from velkin.transport.streams import wait_for_services
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
 #: The services a scenario runs on, watched while it runs (part1 needs the kinematics alone).
 WATCHED = ("sim", "kinematics", "controller")
+
+
+def commas(values: tuple[float, ...]) -> str:
+    """A default as a user types it: 0,0.2,0."""
+    return ",".join(f"{v:g}" for v in values)
 
 
 def add_part2_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,7 +75,10 @@ def add_part2_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--joint", help="step: the joint to step, by name (default: the first)")
     parser.add_argument(
-        "--amplitude", type=float, default=0.1, help="step: rad or m, or per s (default: 0.1)"
+        "--amplitude",
+        type=float,
+        default=0.1,
+        help="step: rad or m, or per s (default: %(default)s)",
     )
     parser.add_argument(
         "--velocity-step",
@@ -102,21 +110,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=numbers(3),
         default=ScenarioConfig.velocity,
         metavar="VX,VY,VZ",
-        help="task3: tool velocity to command, m/s (default: 0,0.2,0)",
+        help=f"task3: tool velocity to command, m/s (default: {commas(ScenarioConfig.velocity)})",
     )
     parser.add_argument(
         "--start-q",
         type=numbers(3),
         default=ScenarioConfig.start_q,
         metavar="Q1,Q2,Q3",
-        help="task3: configuration to start from (default: 0,pi/2,1)",
+        help=f"task3: configuration to start from (default: {commas(ScenarioConfig.start_q)})",
     )
-    parser.add_argument(
-        "--max-run-s",
-        type=float,
-        default=ScenarioConfig.max_run_s,
-        help="task3: stop waiting for rest after this long (default: %(default)s)",
-    )
+    add_max_run_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_zenoh_arguments(parser)
 
@@ -148,7 +151,9 @@ def _run_part(
         if args.joint is not None and args.joint not in model.joint_names:
             raise ValueError(f"--joint {args.joint}: {model.name}'s are {model.joint_names}")
         joint = model.joint_names.index(args.joint) if args.joint else 0
-        config = StepConfig(home, joint, args.amplitude, args.velocity_step, args.hold_s or 3.0)
+        config = StepConfig(
+            home, joint, args.amplitude, args.velocity_step, args.hold_s or StepConfig.hold_s
+        )
         figures, plot = run_step(session, namespace, model, config, out, progress=print)
         return json.dumps(asdict(figures), indent=2) if args.json else step_table(figures, plot)
     part = (

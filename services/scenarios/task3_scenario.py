@@ -4,6 +4,7 @@ every joint state and reference collected and measured (task3_figures.py)."""
 
 from __future__ import annotations
 
+import argparse
 from collections.abc import Callable
 
 import zenoh
@@ -77,4 +78,14 @@ def run_task3(
     )
     return task3_figures(
         states, references, config=config, limits=limits, profile=gains.profile, status=status
+    )
+
+
+def add_max_run_argument(parser: argparse.ArgumentParser) -> None:
+    """--max-run-s (`velkin scenario`, `velkin demo`): how long Task 3 waits for rest."""
+    parser.add_argument(
+        "--max-run-s",
+        type=float,
+        default=ScenarioConfig.max_run_s,
+        help="task3: stop waiting for rest this long after the command (default: %(default)s)",
     )

@@ -5,9 +5,9 @@ there, so that two stacks can run side by side on different ports. Ctrl-C stops 
 With --record, --rrd or --foxglove an observer starts first; with --ros2 the ROS 2 bridge starts
 once the stack is ready. Any of them that exits is restarted like the services (supervise.py), a
 recorder or viewer onto a new file.
-
-Long because `velkin up`'s flags mirror UpConfig's fields one by one, read side by side.
 """
+
+# Long because `velkin up`'s flags mirror UpConfig's fields one by one, read side by side.
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import zenoh
 
-from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES
+from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument
 from velkin.process import (
     SUGGESTED_RT_PRIORITY,
     add_rt_priority_argument,
@@ -30,8 +30,13 @@ from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choic
 from velkin.ros2.graph import check_domain_id, default_domain_id
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.lifecycle import DOWN, DownReply, DownRequest
-from velkin.schemas.sim import CLOCKS, Clock
-from velkin.sim.config import SimConfig
+from velkin.schemas.sim import Clock
+from velkin.sim.config import (
+    SimConfig,
+    add_clock_argument,
+    add_lockstep_arguments,
+    add_period_argument,
+)
 from velkin.stack.launch import Stack, connect_endpoint_for
 from velkin.stack.supervise import Supervisor
 from velkin.transport.rpc import Service
@@ -246,39 +251,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="where the router listens; every process connects there (default: %(default)s)",
     )
-    parser.add_argument(
-        "--clock",
-        choices=CLOCKS,
-        default=UpConfig.clock,
-        help="the simulator's clock (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--profile",
-        choices=[AUTO, *PROFILES],
-        default=UpConfig.profile,
-        help="the controller's profile (default: %(default)s: the one tuned for this robot, "
-        "else computed_torque)",
-    )
-    parser.add_argument(
-        "--period-s",
-        type=float,
-        default=UpConfig.period_s,
-        help="control period (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--max-rtf",
-        type=float,
-        metavar="FACTOR",
-        help="lockstep: at most FACTOR simulated seconds per wall second (1 for interactive "
-        "use: an idle lockstep stack otherwise runs as fast as it can, recording as it goes)",
-    )
-    parser.add_argument(
-        "--until-s",
-        type=float,
-        metavar="T",
-        help="lockstep: the simulator stands at simulation time T until sim/run moves the bound "
-        "on (0: start standing, for a script to drive each step; default: no bound)",
-    )
+    add_clock_argument(parser, default=UpConfig.clock)
+    add_profile_argument(parser, default=UpConfig.profile)
+    add_period_argument(parser)
+    add_lockstep_arguments(parser)
     add_rt_priority_argument(
         parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
     )
