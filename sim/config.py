@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from velkin.robot.model import START_POSITION
+from velkin.robot.catalog import RRBOT_HOME
 from velkin.schemas.sim import Clock
 
 PHYSICS_STEP_S = 0.001
@@ -20,7 +20,7 @@ class SimConfig:
     clock: Clock = "realtime"
     period_s: float = 0.001  # the control period: a whole number of physics steps
     hold_after_s: float = 0.1  # realtime: hold the arm when no usable effort came for this long
-    initial_q: tuple[float, ...] = START_POSITION
+    initial_q: tuple[float, ...] = RRBOT_HOME
     subscriber_wait_s: float = 5.0  # the first state waits this long for someone to listen
     rt_priority: int = 0  # realtime: SCHED_FIFO priority of the loop thread (0: normal)
     #: lockstep: the most simulated seconds per wall second (None: as fast as the commands come).

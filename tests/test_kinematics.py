@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from velkin.robot.kinematics import Singular, default_kinematics, generic_jacobian
+from velkin.robot.chain_kinematics import generic_jacobian
+from velkin.robot.kinematics import Singular, default_kinematics
 from velkin.sim.physics import Physics
 
 K = default_kinematics()

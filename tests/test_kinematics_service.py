@@ -11,7 +11,8 @@ import pytest
 import zenoh
 from stacks import ask
 
-from velkin.kinematics.service import KinematicsConfig, serve
+from velkin.kinematics.config import KinematicsConfig
+from velkin.kinematics.service import serve
 from velkin.robot.chain_kinematics import quaternion_from_matrix
 from velkin.robot.diffik import AXES
 from velkin.robot.kinematics import default_kinematics

@@ -13,9 +13,9 @@ import threading
 
 import zenoh
 
-from velkin.kinematics.config import KinematicsConfig as KinematicsConfig  # noqa: PLC0414
-from velkin.kinematics.handlers import KinematicsHandlers as KinematicsHandlers  # noqa: PLC0414
-from velkin.kinematics.latest import LatestJointState as LatestJointState  # noqa: PLC0414
+from velkin.kinematics.config import KinematicsConfig
+from velkin.kinematics.handlers import KinematicsHandlers
+from velkin.kinematics.latest import LatestJointState
 from velkin.process import (
     add_rt_priority_argument,
     setup_logging,

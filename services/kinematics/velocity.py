@@ -17,8 +17,8 @@ from velkin.kinematics.conditioning import (
 )
 from velkin.kinematics.vectors import Array
 from velkin.robot.diffik import SINGULAR, Problem, solve_qp
+from velkin.robot.elementwise import SINGULAR_MANIPULABILITY
 from velkin.robot.joint_bounds import JointLimits
-from velkin.robot.kinematics import SINGULAR_MANIPULABILITY
 from velkin.transport.rpc import ServiceError
 
 

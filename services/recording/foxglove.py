@@ -23,7 +23,8 @@ import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.robot.model import Joint, RobotModel
+from velkin.robot.joint import Joint
+from velkin.robot.model import RobotModel
 from velkin.robot.selection import described_model
 from velkin.robot.tree_poses import TreePoses
 from velkin.schemas import sim

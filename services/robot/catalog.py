@@ -8,11 +8,12 @@ and `xarm6` (UFACTORY xArm 6). A known name wins over a file of that name in the
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from velkin.robot.home import choose_home
 from velkin.robot.meshes import PackagePath, absolute_mesh_urdf
-from velkin.robot.model import START_POSITION, RobotModel, load_robot, urdf_path
+from velkin.robot.model import RobotModel, load_robot, urdf_path
 
 DEFAULT_ROBOT = "rrbot"
 #: Name -> the URDF's path inside pybullet_data ("" for velkin's own).
@@ -23,9 +24,11 @@ PYBULLET_DATA_ROBOTS = {
 }
 
 
+#: Where rrbot starts (rad, rad, m): the original's Task 3 start, elbow square, joint 3 at 1 m.
+RRBOT_HOME = (0.0, math.pi / 2, 1.0)
 #: Name -> its home configuration where the name fixes one (rrbot: the original's Task 3 start);
 #: every other robot's is chosen from its URDF (velkin.robot.home).
-HOMES: dict[str, tuple[float, ...]] = {DEFAULT_ROBOT: START_POSITION}
+HOMES: dict[str, tuple[float, ...]] = {DEFAULT_ROBOT: RRBOT_HOME}
 
 
 class UnknownRobot(ValueError):

@@ -26,12 +26,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
+from velkin.robot.joint import Joint, JointType
 from velkin.robot.urdf_checks import listed, shown
-
-if TYPE_CHECKING:
-    from velkin.robot.model import Joint, JointType
 
 #: The deepest tree (links from the root to the farthest leaf) and the longest chain (movable
 #: joints) velkin takes: real arms have under 30 links on a path and 7 movable joints a chain.

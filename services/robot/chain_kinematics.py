@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from velkin.robot.model import Joint, RobotModel
+from velkin.robot.joint import Joint
+from velkin.robot.model import RobotModel
 
 Array = NDArray[np.float64]
 

@@ -2,9 +2,7 @@
 
 The closed form of this SCARA-like arm (R-R-P, every axis vertical), its link lengths read off the
 URDF chain, with its inverse position and its inverse velocity. The generic kinematics of any
-chain (velkin.robot.chain_kinematics) are tested equal to it on rrbot; the names of that module
-that this one has always offered (as_batch, chain_frames, generic_jacobian, ChainFrames) are
-still importable from here.
+chain (velkin.robot.chain_kinematics) are tested equal to it on rrbot.
 """
 
 from __future__ import annotations
@@ -16,28 +14,20 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from velkin.robot import elementwise
-
-# Re-exported (`X as X`): these were this module's before the generic kinematics had their own.
-from velkin.robot.chain_kinematics import ChainFrames as ChainFrames  # noqa: PLC0414
-from velkin.robot.chain_kinematics import as_batch as as_batch  # noqa: PLC0414
-from velkin.robot.chain_kinematics import axis_rotation, unbatch
-from velkin.robot.chain_kinematics import chain_frames as chain_frames  # noqa: PLC0414
-from velkin.robot.chain_kinematics import generic_jacobian as generic_jacobian  # noqa: PLC0414
+from velkin.robot.chain_kinematics import as_batch, axis_rotation, chain_frames, unbatch
 from velkin.robot.elementwise import (
     FLOATS,
+    SINGULAR_MANIPULABILITY,
     Backend,
     columns,
+    configurations,
     singular_values_p1,
     split,
 )
-from velkin.robot.elementwise import configurations as configurations  # noqa: PLC0414
 from velkin.robot.model import RobotModel, load_robot
 
 Array = NDArray[np.float64]
 InverseMethod = Literal["exact", "damped"]
-#: Below this manipulability the arm counts as singular (velkin.robot.elementwise owns it).
-SINGULAR_MANIPULABILITY = elementwise.SINGULAR_MANIPULABILITY
 
 
 class Singular(ValueError):

@@ -1,5 +1,6 @@
-"""The robot model read from a URDF: joints, limits, links and masses, and the chain between the
-base link and the tool link (velkin.robot.chain picks it out of the URDF's tree)."""
+"""The robot model read from a URDF: its joints (velkin.robot.joint), limits, links and masses,
+and the chain between the base link and the tool link (velkin.robot.chain picks it out of the
+URDF's tree)."""
 
 from __future__ import annotations
 
@@ -11,54 +12,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from velkin.robot.chain import LockedJoint, extract_chain
+from velkin.robot.joint import MOVABLE_TYPES, Joint, JointType, Matrix4
 from velkin.robot.urdf_checks import check_robot, read_urdf_file, read_xml
-
-JointType = Literal["revolute", "continuous", "prismatic", "fixed"]
-MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
-Matrix4 = NDArray[np.float64]
-#: Where rrbot starts (rad, rad, m): the original's Task 3 start, elbow square, joint 3 at 1 m.
-START_POSITION = (0.0, math.pi / 2, 1.0)
 
 
 def urdf_path() -> Path:
     """Path of velkin's own URDF (rrbot), the default robot."""
     return Path(str(resources.files("velkin.robot").joinpath("rrbot.urdf")))
-
-
-@dataclass(frozen=True)
-class Joint:
-    """One URDF joint: where it sits in its parent, how it moves and how far."""
-
-    name: str
-    type: JointType
-    parent: str
-    child: str
-    parent_from_joint: Matrix4
-    axis: NDArray[np.float64]
-    lower: float | None
-    upper: float | None
-    effort_limit: float | None
-    velocity_limit: float | None
-    damping: float
-    mimic: str | None = None  # the joint this one mimics, if it has a <mimic> element
-
-    @property
-    def actuated(self) -> bool:
-        """True for joints that move (everything but fixed)."""
-        return self.type != "fixed"
-
-    @property
-    def lock_position(self) -> float:
-        """Where the joint is held when it is locked: 0 clamped into its position limits."""
-        low = -math.inf if self.lower is None else self.lower
-        high = math.inf if self.upper is None else self.upper
-        return min(max(0.0, low), high)
 
 
 @dataclass(frozen=True)

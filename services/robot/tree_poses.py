@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from velkin.robot.chain_kinematics import joint_motion, quaternion_from_matrix
-from velkin.robot.model import Joint, RobotModel, tree_joints
+from velkin.robot.joint import Joint
+from velkin.robot.model import RobotModel, tree_joints
 
 Array = NDArray[np.float64]
 #: Per joint: its child's translations (M lists of 3) and rotations (M lists of x, y, z, w).

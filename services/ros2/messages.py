@@ -18,7 +18,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from velkin.robot.model import Joint
+from velkin.robot.joint import Joint
 from velkin.robot.tree_poses import Poses
 from velkin.schemas import sim
 

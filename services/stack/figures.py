@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from velkin.controller.limits import Limits
+from velkin.robot.catalog import RRBOT_HOME
 from velkin.robot.kinematics import Kinematics, default_kinematics
-from velkin.robot.model import START_POSITION
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 
@@ -21,7 +21,7 @@ from velkin.schemas import sim
 class ScenarioConfig:
     """The Task 3 run."""
 
-    start_q: tuple[float, float, float] = START_POSITION
+    start_q: tuple[float, float, float] = RRBOT_HOME
     velocity: tuple[float, float, float] = (0.0, 0.2, 0.0)
     rest_before_s: float = 1.0  # at rest before the command (simulation time)
     settle_s: float = 0.5  # the RMS window starts this long after the command
