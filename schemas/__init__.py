@@ -2,6 +2,16 @@
 
 The JSON Schema files in `schemas/json/` are generated from these classes
 (`python -m velkin.schemas.generate`) and checked in; a test fails when they drift.
+
+- base.py: what every message shares: base classes, vector types, encoding, keys.
+- sim.py: the simulator's messages (`NS/sim/`).
+- kinematics.py: the kinematics service's messages (`NS/kinematics/`).
+- controller.py: the controller's messages (`NS/controller/`).
+- tool.py: the tool each period: where it is, how it moves, what it was told.
+- trace.py: the trace of service calls, and the recorder's and viewer's status.
+- lifecycle.py: what runs under a namespace, and how `velkin up` is stopped.
+- generate.py: writes (or checks) the JSON Schema files.
+- foxglove/: the Foxglove messages' JSON Schemas, as Foxglove publishes them.
 """
 
 from __future__ import annotations

@@ -1,4 +1,22 @@
-"""velkin: velocity-level kinematics and control of an RRP arm over Eclipse Zenoh."""
+"""velkin: velocity-level kinematics and control of any serial arm from its URDF, over Eclipse
+Zenoh: separate processes (simulator, kinematics service, controller, recorder) exchange joint
+states and commands; every run is recorded to MCAP and seen in Rerun, Foxglove or ROS 2.
+
+One sub-package per role, each importing only the roles below it (tests/test_layout.py):
+- robot/: the robot as its URDF describes it, its kinematics and dynamics (a pure library).
+- transport/: Zenoh for every process: the flags, the session, queryables and streams.
+- kinematics/: the kinematics service (`velkin kinematics`).
+- controller/: the controller (`velkin controller`).
+- recording/: MCAP recordings: the recorder, replay, export and comparison.
+- viewing/: looking at runs: Rerun, the PNG plots, and the live Foxglove face.
+- ros2/: the ROS 2 face over rmw_zenoh (`velkin ros2`).
+- stack/: running and driving whole stacks (`velkin up`, the demo, the scenarios).
+- cli.py: the `velkin` command, a subcommand per process and per client action.
+- process.py: what every process does alike: logging, signals, realtime priority.
+
+Installed under velkin too, from folders of their own: velkin.schemas (schemas/, the wire
+contract) and velkin.sim (sim/, the simulated arm).
+"""
 
 from importlib.metadata import PackageNotFoundError, version
 

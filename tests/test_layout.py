@@ -4,6 +4,7 @@ functions stay small enough to read."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -28,6 +29,12 @@ ALLOWED: dict[str, set[str]] = {
 NETWORK_FREE = {"velkin.controller.law", "velkin.controller.limits", "velkin.controller.core"}
 MAX_MODULE_LINES = 300
 MAX_FUNCTION_LINES = 50
+#: A line of a package's docstring that lists one of its parts: `- name.py: what it holds`.
+LISTED_PART = re.compile(r"^- (\S+): ")
+#: Packages another branch of issue 24 is rewriting: velkin.controller (its modules renamed) and
+#: velkin.stack (split into velkin.stack and velkin.scenarios), each with its docstring. The lead
+#: empties this set when those branches are merged.
+PACKAGES_IN_TRANSITION = {"velkin.controller", "velkin.stack"}
 
 
 def modules() -> dict[str, Path]:
@@ -40,6 +47,24 @@ def modules() -> dict[str, Path]:
                 parts = parts[:-1]
             found[".".join([package, *parts])] = path
     return found
+
+
+def packages() -> dict[str, Path]:
+    """Every package of velkin (a folder with an __init__.py), by its import name."""
+    return {name: path.parent for name, path in modules().items() if path.name == "__init__.py"}
+
+
+def package_parts(folder: Path) -> set[str]:
+    """What a package holds: its modules (`name.py`) and its sub-packages (`name/`)."""
+    parts = {p.name for p in folder.glob("*.py") if p.name != "__init__.py"}
+    return parts | {f"{p.name}/" for p in folder.iterdir() if (p / "__init__.py").is_file()}
+
+
+def listed_parts(folder: Path) -> set[str]:
+    """The parts a package's docstring lists, a line each (LISTED_PART)."""
+    docstring = ast.get_docstring(ast.parse((folder / "__init__.py").read_text("utf-8"))) or ""
+    found = (LISTED_PART.match(line.strip()) for line in docstring.splitlines())
+    return {match.group(1) for match in found if match}
 
 
 def role(module: str) -> str:
@@ -100,3 +125,15 @@ def test_functions_stay_under_fifty_lines(module: str) -> None:
         and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES
     ]
     assert long == []
+
+
+@pytest.mark.parametrize("package", sorted(set(packages()) - PACKAGES_IN_TRANSITION))
+def test_each_package_docstring_lists_its_modules(package: str) -> None:
+    folder = packages()[package]
+    held, listed = package_parts(folder), listed_parts(folder)
+    assert not held - listed, (
+        f"{(folder / '__init__.py').relative_to(ROOT)}'s docstring does not list "
+        f"{sorted(held - listed)}: add a line `- name.py: what it holds` (`- name/: ...` for a "
+        "sub-package) for each"
+    )
+    assert not listed - held, f"{package}'s docstring lists {sorted(listed - held)}: not there"

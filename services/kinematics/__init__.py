@@ -1,10 +1,15 @@
 """The kinematics service (`velkin kinematics`): the robot's kinematics as Zenoh queryables.
 
-service.py (flags, start-up, the queryables), handlers.py (the five queries), inverse_position.py
-and inverse_velocity.py (those two requests), velocity.py (inverse velocity of any chain),
-conditioning.py (controlled rows and their conditioning), served.py (the chain, and the closed
-form where it has rrbot's structure), vectors.py (request vectors checked against the chain),
-latest.py (the latest joint state), config.py.
-
 May import velkin.robot, velkin.transport, velkin.schemas and velkin.process.
+
+- service.py: the process: flags, start-up, the queryables.
+- config.py: what it serves, and how inverse velocity damps near singularities.
+- handlers.py: the five queries.
+- served.py: the chain served, and the closed form where it has rrbot's structure.
+- inverse_position.py: inverse position requests.
+- inverse_velocity.py: inverse velocity requests.
+- velocity.py: inverse velocity of any chain (exact, damped, or the QP within limits).
+- conditioning.py: the controlled rows of a Jacobian and their conditioning.
+- vectors.py: request vectors checked against the chain.
+- latest.py: the latest joint state, for requests that leave out `q`.
 """

@@ -2,4 +2,21 @@
 
 Pure library: it imports nothing else of velkin (no Zenoh, no schemas), so that every process,
 tool and test can use it.
+
+- catalog.py: choosing the robot (`PATH|NAME`: rrbot, panda, iiwa, xarm6), rrbot's home.
+- selection.py: the flags that choose it (`--robot`, `--base`, `--tool`, mesh folders).
+- urdf_checks.py: what a URDF may hold, checked before anything uses a value.
+- meshes.py: where a URDF's meshes are, and only inside the folders they may be read from.
+- joint.py: one URDF joint (Joint, JointType).
+- chain.py: the serial chain, base to tool, picked out of the URDF's tree; locked joints.
+- model.py: the robot model (RobotModel) parsed from a URDF, and load_robot.
+- tree_poses.py: every joint of the tree as a transform, for /tf.
+- home.py: the home configuration chosen from any URDF.
+- chain_kinematics.py: forward kinematics and the Jacobian of any chain.
+- inverse_position.py: numerical inverse position kinematics of any chain.
+- kinematics.py: rrbot's closed form, forward and inverse.
+- elementwise.py: the closed form's maths, for one configuration or a batch.
+- diffik.py: differential inverse kinematics, one period at a time (a QP).
+- joint_bounds.py: how fast each joint may move over the next period.
+- dynamics.py: the URDF's dynamics from pybullet, for the feed-forward.
 """
