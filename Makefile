@@ -15,7 +15,7 @@ QUIET  := PYTHONWARNINGS=ignore::UserWarning
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip setuptools wheel
-	$(QUIET) $(BIN)/python -m pip install --quiet -e '.[dev]' --config-settings editable_mode=strict
+	$(QUIET) $(BIN)/python -m pip install --quiet -e '.[dev,foxglove,ros2]' --config-settings editable_mode=strict
 	touch $@
 
 # A strict editable install links each module into build/; relinking picks up new modules.

@@ -13,7 +13,7 @@ COPY pyproject.toml README.md ./
 COPY services services
 COPY schemas schemas
 COPY sim sim
-RUN pip install --no-cache-dir . && rm -rf /src
+RUN pip install --no-cache-dir '.[foxglove,ros2]' && rm -rf /src
 
 RUN useradd --create-home --uid 1000 velkin && mkdir -p /data && chown velkin /data
 USER velkin

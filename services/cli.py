@@ -6,11 +6,13 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 from velkin import __version__
-from velkin.process import StartupError, die_with_parent
+from velkin.process import StartupError, die_with_parent, missing_extra
 
-#: subcommand -> (module, one-line help). Modules load only when their subcommand runs.
+#: subcommand -> (module, one-line help). Modules load only when their subcommand runs, so that
+#: a command whose optional dependency is missing says which extra to install (velkin.process).
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": (
         "velkin.stack.demo",
@@ -60,6 +62,17 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+def load_command(parser: argparse.ArgumentParser, name: str, module_name: str) -> ModuleType:
+    """The subcommand's module; one line naming the extra (exit 2) when it needs one missing."""
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        extra = missing_extra(error)
+        if extra is None:
+            raise
+        parser.exit(2, f"velkin {name}: {extra}\n")
+
+
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser; only the module of the subcommand being run is imported."""
     parser = argparse.ArgumentParser(
@@ -75,7 +88,7 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
         if name != chosen:
             commands.add_parser(name, help=summary)
             continue
-        module = importlib.import_module(module_name)
+        module = load_command(parser, name, module_name)
         sub = commands.add_parser(
             name,
             help=summary,

@@ -1,10 +1,12 @@
-"""What every velkin process does alike: logging, and stopping cleanly on SIGINT or SIGTERM."""
+"""What every velkin process does alike: logging, stopping cleanly on SIGINT or SIGTERM, and
+saying which extra to install when an optional dependency is missing."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import ctypes
+import importlib.util
 import logging
 import math
 import os
@@ -35,6 +37,30 @@ def process_gone(pid: int) -> bool:
 class StartupError(Exception):
     """A process cannot start as asked (its text says why, in one line): the CLI prints it and
     exits with status 2, like a bad flag."""
+
+
+#: The optional dependencies, by import name -> the extra of pyproject.toml that installs it.
+EXTRAS = {"foxglove": "foxglove", "rosbags": "ros2"}
+
+
+class MissingExtra(StartupError):
+    """A command needs an optional dependency that is not installed: its text names the extra."""
+
+    def __init__(self, extra: str, *, needed_by: str = "") -> None:
+        who = f"{needed_by} " if needed_by else ""
+        super().__init__(f"{who}needs the {extra} extra: pip install 'velkin[{extra}]'")
+
+
+def missing_extra(error: ModuleNotFoundError) -> MissingExtra | None:
+    """The extra that installs the module an import did not find, when it is one of EXTRAS."""
+    extra = EXTRAS.get((error.name or "").partition(".")[0])
+    return None if extra is None else MissingExtra(extra)
+
+
+def require_extra(module: str, *, needed_by: str = "") -> None:
+    """Raise MissingExtra unless the optional dependency `module` (a key of EXTRAS) is installed."""
+    if importlib.util.find_spec(module) is None:
+        raise MissingExtra(EXTRAS[module], needed_by=needed_by)
 
 
 class Closable:

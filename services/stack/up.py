@@ -23,6 +23,7 @@ from velkin.controller.profiles import AUTO, DEFAULT_PROFILE, PROFILES
 from velkin.process import (
     SUGGESTED_RT_PRIORITY,
     add_rt_priority_argument,
+    require_extra,
     setup_logging,
     stop_event_on_signals,
 )
@@ -376,4 +377,8 @@ def main(args: argparse.Namespace) -> int:
         access_control=args.access_control,
     )
     check_foxglove_user(config)
+    if config.foxglove_port is not None:
+        require_extra("foxglove", needed_by="--foxglove")
+    if config.ros2_domain_id is not None:
+        require_extra("rosbags", needed_by="--ros2")
     return run(config, stop_event_on_signals())
