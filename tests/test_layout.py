@@ -4,6 +4,8 @@ functions stay small enough to read."""
 from __future__ import annotations
 
 import ast
+import functools
+import graphlib
 import re
 from pathlib import Path
 
@@ -29,12 +31,6 @@ ALLOWED: dict[str, set[str]] = {
 NETWORK_FREE = {"velkin.controller.law", "velkin.controller.limits", "velkin.controller.core"}
 MAX_MODULE_LINES = 300
 MAX_FUNCTION_LINES = 50
-#: A line of a package's docstring that lists one of its parts: `- name.py: what it holds`.
-LISTED_PART = re.compile(r"^- (\S+): ")
-#: Packages another branch of issue 24 is rewriting: velkin.controller (its modules renamed) and
-#: velkin.stack (split into velkin.stack and velkin.scenarios), each with its docstring. The lead
-#: empties this set when those branches are merged.
-PACKAGES_IN_TRANSITION = {"velkin.controller", "velkin.stack"}
 
 
 def modules() -> dict[str, Path]:
@@ -47,24 +43,6 @@ def modules() -> dict[str, Path]:
                 parts = parts[:-1]
             found[".".join([package, *parts])] = path
     return found
-
-
-def packages() -> dict[str, Path]:
-    """Every package of velkin (a folder with an __init__.py), by its import name."""
-    return {name: path.parent for name, path in modules().items() if path.name == "__init__.py"}
-
-
-def package_parts(folder: Path) -> set[str]:
-    """What a package holds: its modules (`name.py`) and its sub-packages (`name/`)."""
-    parts = {p.name for p in folder.glob("*.py") if p.name != "__init__.py"}
-    return parts | {f"{p.name}/" for p in folder.iterdir() if (p / "__init__.py").is_file()}
-
-
-def listed_parts(folder: Path) -> set[str]:
-    """The parts a package's docstring lists, a line each (LISTED_PART)."""
-    docstring = ast.get_docstring(ast.parse((folder / "__init__.py").read_text("utf-8"))) or ""
-    found = (LISTED_PART.match(line.strip()) for line in docstring.splitlines())
-    return {match.group(1) for match in found if match}
 
 
 def role(module: str) -> str:
@@ -127,6 +105,34 @@ def test_functions_stay_under_fifty_lines(module: str) -> None:
     assert long == []
 
 
+# Each package's docstring lists what it holds, a line each: a newcomer finds a module from there.
+
+#: A line of a package's docstring that lists one of its parts: `- name.py: what it holds`.
+LISTED_PART = re.compile(r"^- (\S+): ")
+#: Packages another branch of issue 24 is rewriting: velkin.controller (its modules renamed) and
+#: velkin.stack (split into velkin.stack and velkin.scenarios), each with its docstring. The lead
+#: empties this set when those branches are merged.
+PACKAGES_IN_TRANSITION = {"velkin.controller", "velkin.stack"}
+
+
+def packages() -> dict[str, Path]:
+    """Every package of velkin (a folder with an __init__.py), by its import name."""
+    return {name: path.parent for name, path in modules().items() if path.name == "__init__.py"}
+
+
+def package_parts(folder: Path) -> set[str]:
+    """What a package holds: its modules (`name.py`) and its sub-packages (`name/`)."""
+    parts = {p.name for p in folder.glob("*.py") if p.name != "__init__.py"}
+    return parts | {f"{p.name}/" for p in folder.iterdir() if (p / "__init__.py").is_file()}
+
+
+def listed_parts(folder: Path) -> set[str]:
+    """The parts a package's docstring lists, a line each (LISTED_PART)."""
+    docstring = ast.get_docstring(ast.parse((folder / "__init__.py").read_text("utf-8"))) or ""
+    found = (LISTED_PART.match(line.strip()) for line in docstring.splitlines())
+    return {match.group(1) for match in found if match}
+
+
 @pytest.mark.parametrize("package", sorted(set(packages()) - PACKAGES_IN_TRANSITION))
 def test_each_package_docstring_lists_its_modules(package: str) -> None:
     folder = packages()[package]
@@ -137,3 +143,92 @@ def test_each_package_docstring_lists_its_modules(package: str) -> None:
         "sub-package) for each"
     )
     assert not listed - held, f"{package}'s docstring lists {sorted(listed - held)}: not there"
+
+
+# One owner for each name: no two modules import each other, and a name is imported from the
+# module that defines it, never through one that only imports it (there are no old users to keep).
+
+#: Modules whose re-exports another branch of issue 24 removes (velkin.controller's, and
+#: diffik's JointLimits beside the one limiter). The lead empties this set at merge.
+REEXPORTS_IN_TRANSITION = {
+    "velkin.controller.base",
+    "velkin.controller.core",
+    "velkin.robot.diffik",
+}
+IMPORTERS = ("services", "schemas", "sim", "tests", "benchmarks")
+
+
+def top_level(nodes: list[ast.stmt]) -> list[ast.AST]:
+    """A module's statements, with those inside its top-level if/try/with blocks."""
+    found: list[ast.AST] = []
+    for node in nodes:
+        found.append(node)
+        if isinstance(node, ast.If | ast.Try | ast.With):
+            inner = [*node.body, *getattr(node, "orelse", []), *getattr(node, "finalbody", [])]
+            inner += [s for h in getattr(node, "handlers", []) for s in h.body]
+            found += top_level(inner)
+    return found
+
+
+def names_bound(path: Path) -> tuple[set[str], set[str]]:
+    """The names a module defines at its top level, and those it imports there."""
+    defined: set[str] = set()
+    imported: set[str] = set()
+    for node in top_level(ast.parse(path.read_text(encoding="utf-8")).body):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            defined.add(node.name)
+        elif isinstance(node, ast.Assign | ast.AnnAssign | ast.AugAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            defined |= {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            imported |= {(a.asname or a.name).split(".")[0] for a in node.names}
+    return defined, imported - defined
+
+
+@functools.cache
+def all_names_bound() -> dict[str, tuple[set[str], set[str]]]:
+    """names_bound of every module, by its import name."""
+    return {m: names_bound(p) for m, p in modules().items()}
+
+
+def reexported_imports(path: Path) -> list[str]:
+    """Each `from velkin.M import name` of a file where M only imports `name` from elsewhere."""
+    found, bound, known = [], all_names_bound(), set(all_names_bound())
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if not isinstance(node, ast.ImportFrom) or node.module not in bound:
+            continue
+        if node.module in REEXPORTS_IN_TRANSITION:
+            continue
+        only_imported = bound[node.module][1]
+        found += [
+            f"{path.relative_to(ROOT)}:{node.lineno} imports {a.name} from {node.module}"
+            for a in node.names
+            if a.name in only_imported and f"{node.module}.{a.name}" not in known
+        ]
+    return found
+
+
+def test_names_are_imported_from_the_module_that_defines_them() -> None:
+    files = sorted(p for folder in IMPORTERS for p in (ROOT / folder).rglob("*.py"))
+    found = [line for path in files for line in reexported_imports(path)]
+    assert found == [], "import each from the module that defines it:\n" + "\n".join(found)
+
+
+def imported_modules(path: Path, known: set[str]) -> set[str]:
+    """The velkin modules a file imports (`from velkin.P import m` of a module counts m)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module in known:
+            found |= {node.module} | {f"{node.module}.{a.name}" for a in node.names} & known
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names} & known
+    return found
+
+
+def test_the_imports_run_in_no_circle() -> None:
+    known = set(modules())
+    graph = {m: imported_modules(p, known) - {m} for m, p in modules().items()}
+    try:
+        graphlib.TopologicalSorter(graph).prepare()
+    except graphlib.CycleError as error:
+        pytest.fail(f"modules that import each other, round a circle: {' -> '.join(error.args[1])}")
