@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from velkin.controller.law import Gains, PidState, low_pass_alpha, pid_step, position_pd_effort
-from velkin.controller.limits import (
-    Limits,
+from velkin.controller.gains import Gains
+from velkin.controller.pid_law import PidState, low_pass_alpha, pid_step, position_pd_effort
+from velkin.controller.reference_limits import (
     acceleration_limited,
     limit_reference,
     position_limited,
@@ -18,6 +19,7 @@ from velkin.controller.limits import (
     singularity_scale,
     velocity_limited,
 )
+from velkin.robot.joint_bounds import JointLimits
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
     POSITION_LIMIT,
@@ -27,11 +29,11 @@ from velkin.schemas.controller import (
 
 GAINS = Gains.make(kp=[50, 20, 10], ki=[0, 0, 0], kd=[0.15, 0, 0], saturation=[20, 20, 20])
 INF = math.inf
-LIMITS = Limits(
-    lower=(-INF, -INF, 0.0),
-    upper=(INF, INF, 2.1),
-    velocity=(2.0, 2.0, 10.0),
-    acceleration=(10.0,) * 3,
+LIMITS = JointLimits(
+    lower=np.array([-INF, -INF, 0.0]),
+    upper=np.array([INF, INF, 2.1]),
+    velocity=np.array([2.0, 2.0, 10.0]),
+    acceleration=np.array([10.0] * 3),
 )
 
 
@@ -177,14 +179,12 @@ def test_joint3_brakes_before_its_limits_and_never_reaches_them() -> None:
 
 
 def test_singularity_scaling_only_slows_motion_toward_it() -> None:
-    assert singularity_scale(0.5, -1.0, LIMITS) == 1.0
-    assert singularity_scale(0.3, -1.0, LIMITS) == 1.0
-    assert singularity_scale(0.175, -1.0, LIMITS) == pytest.approx(0.5)
-    assert singularity_scale(0.05, -1.0, LIMITS) == 0.0
-    assert singularity_scale(0.01, -1.0, LIMITS) == 0.0
-    assert singularity_scale(0.01, +1.0, LIMITS) == 1.0, (
-        "driving out of a singularity is never slowed"
-    )
+    assert singularity_scale(0.5, -1.0) == 1.0
+    assert singularity_scale(0.3, -1.0) == 1.0
+    assert singularity_scale(0.175, -1.0) == pytest.approx(0.5)
+    assert singularity_scale(0.05, -1.0) == 0.0
+    assert singularity_scale(0.01, -1.0) == 0.0
+    assert singularity_scale(0.01, +1.0) == 1.0, "driving out of a singularity is never slowed"
 
 
 def test_limit_reference_names_what_acted() -> None:

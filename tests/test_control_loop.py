@@ -8,8 +8,8 @@ import time
 
 import zenoh
 
-from velkin.controller.core import ControllerCore
 from velkin.controller.loop import ControlLoop
+from velkin.controller.pid import PidCore
 from velkin.controller.profiles import ControllerConfig, velkin_profile
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
@@ -48,7 +48,7 @@ def test_every_state_of_the_stream_is_answered_in_order_whatever_its_seq(
 
     client.declare_subscriber(controller.REFERENCE.key_in(namespace), on_reference)
     with Dynamics() as dynamics:
-        core = ControllerCore(
+        core = PidCore(
             velkin_profile(),
             default_kinematics(),
             dynamics,

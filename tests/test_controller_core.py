@@ -7,8 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from velkin.controller.core import ControllerCore
+from velkin.controller.pid import PidCore
 from velkin.controller.profiles import original_profile, velkin_profile
+from velkin.controller.reference_limits import STOP_MANIPULABILITY
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.controller import SINGULARITY
 from velkin.stack.local_loop import control_loop
@@ -124,8 +125,8 @@ def test_toward_full_stretch_the_arm_slows_and_comes_to_rest_before_the_hard_thr
         assert np.all(speeds <= np.array(K.model.velocity_limits))
         assert max(speeds[-1]) < 5e-3
         manipulability = K.manipulability([s.position for s in loop.states])
-        assert isinstance(loop.core, ControllerCore)
-        assert manipulability.min() >= loop.core.limits.stop_manipulability
+        assert isinstance(loop.core, PidCore)
+        assert manipulability.min() >= STOP_MANIPULABILITY
         assert SINGULARITY in loop.references[-1].limiters
         loop.core.set_command("end_effector_velocity", (0.0, -0.2, 0.0), None)
         loop.run(1.0)

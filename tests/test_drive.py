@@ -10,8 +10,8 @@ import msgspec
 import numpy as np
 import pytest
 
-from velkin.controller.build import build_core
 from velkin.controller.drive import drive_gains, effective_inertia
+from velkin.controller.laws import build_core
 from velkin.controller.profiles import (
     computed_torque_profile,
     original_profile,

@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 import zenoh
 
-from velkin.controller.bounds import BUDGETS, GainBounds, joint_samples
+from velkin.controller.gain_bounds import BUDGETS, GainBounds, joint_samples
+from velkin.controller.gains import Gains
 from velkin.controller.handlers import ControllerHandlers
-from velkin.controller.law import Gains, low_pass_alpha
+from velkin.controller.pid_law import low_pass_alpha
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
     Profile,

@@ -23,9 +23,9 @@ import pytest
 import zenoh
 from stacks import start_observed_stack
 
-from velkin.controller.core import ControllerCore
 from velkin.controller.counters import LoopCounters
 from velkin.controller.loop import ControlLoop
+from velkin.controller.pid import PidCore
 from velkin.controller.profiles import ControllerConfig, velkin_profile
 from velkin.process import EXIT_THREAD_DIED
 from velkin.recording.mcap_io import RECORDER_METADATA, start_writer, topic_for_key
@@ -337,7 +337,7 @@ def test_the_control_loop_survives_any_bytes_as_a_joint_state(
 ) -> None:
     server, _ = session_pair
     with Dynamics() as dynamics:
-        core = ControllerCore(velkin_profile(), default_kinematics(), dynamics, LibraryKinematics())
+        core = PidCore(velkin_profile(), default_kinematics(), dynamics, LibraryKinematics())
         loop = ControlLoop(server, namespace, core, ControllerConfig(velkin_profile()))
         loop.handle(payload)
         assert loop.rejected == 1

@@ -25,7 +25,11 @@ ALLOWED: dict[str, set[str]] = {
     "cli": set(),
 }
 #: The controller's network-free modules: a test can run them without Zenoh.
-NETWORK_FREE = {"velkin.controller.law", "velkin.controller.limits", "velkin.controller.core"}
+NETWORK_FREE = {
+    "velkin.controller.pid_law",
+    "velkin.controller.reference_limits",
+    "velkin.controller.pid",
+}
 MAX_MODULE_LINES = 300
 MAX_FUNCTION_LINES = 50
 

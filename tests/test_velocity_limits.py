@@ -26,8 +26,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from stacks import start_up_stack
 
-from velkin.controller.law import Vector
-from velkin.controller.limits import EffortBudget, effort_limited
+from velkin.controller.gains import Vector
+from velkin.controller.reference_limits import EffortBudget, effort_limited
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas import controller as control
 from velkin.schemas import sim

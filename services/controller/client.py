@@ -8,9 +8,7 @@ from typing import cast
 
 import zenoh
 
-from velkin.controller.core import (
-    KinematicsUnavailable,
-)
+from velkin.controller.period import KinematicsUnavailable
 from velkin.robot.kinematics import InverseMethod
 from velkin.schemas.base import Vectors3, decode, encode
 from velkin.schemas.kinematics import INVERSE_VELOCITY, InverseVelocityReply, InverseVelocityRequest

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from velkin.controller.law import Vector
+from velkin.controller.gains import Vector
 from velkin.controller.tool_goal import ToolGoal
 from velkin.schemas.controller import Frame, Mode
 from velkin.schemas.sim import JointState

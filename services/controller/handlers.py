@@ -1,28 +1,24 @@
 """The controller's queryables: commands, gains and status. Each command or gains change is
 validated when it comes (an error reply says what is wrong), then submitted whole to the loop,
 which puts it in force at the first control update at or after its at_sim_time_s
-(velkin.controller.base.CoreBase.submit); the reply names it by its number."""
+(velkin.controller.period.CoreBase.submit); the reply names it by its number. What a law accepts
+(tool rows and frames, pose goals, gains) the law answers itself (CoreBase): no handler knows
+which law it serves."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
 
-import numpy as np
-
-from velkin.controller.base import CoreBase
-from velkin.controller.bounds import BOUNDED, GainBounds, TorqueGainBounds
 from velkin.controller.client import KinematicsClient
-from velkin.controller.core import ControllerCore
+from velkin.controller.gain_bounds import BOUNDED, GainCheck
+from velkin.controller.period import CoreBase
 from velkin.controller.replies import IdleLoop, LoopView, gains_reply, status_reply
 from velkin.controller.schedule import Promise, ScheduleFull
 from velkin.controller.tool_goal import ToolGoal
 from velkin.schemas import controller as msg
 from velkin.schemas.base import Scheduled
 from velkin.transport.rpc import ServiceError
-
-#: The tool rows and frame the PID law follows (through the kinematics service's inverse).
-PID_AXES = ("vx", "vy", "vz")
 
 
 class ControllerHandlers:
@@ -38,11 +34,7 @@ class ControllerHandlers:
         self.core = core
         self.kinematics = kinematics
         self.loop: LoopView = loop or IdleLoop()
-        self.bounds: GainBounds | TorqueGainBounds = (
-            GainBounds.derive(core.profile, core.model, core.dynamics, core.limits.acceleration)
-            if isinstance(core, ControllerCore)
-            else TorqueGainBounds.derive(core.profile, core.model)
-        )
+        self.bounds: GainCheck = core.gain_bounds()
         if complaints := self.bounds.violations(core.gains):  # as given on the command line
             raise ValueError(f"unsafe gains for this robot: {'; '.join(complaints)}")
 
@@ -112,12 +104,8 @@ class ControllerHandlers:
 
     def end_effector_velocity(self, request: msg.EndEffectorVelocityCommand) -> msg.CommandReply:
         axes = request.axes()
-        if self.core.profile.law == "pid" and (tuple(axes), request.frame) != (PID_AXES, "world"):
-            raise ServiceError(
-                f"profile {self.core.profile.name} follows vx, vy, vz in the world frame, all "
-                "three: run the controller with --profile computed_torque for other rows or "
-                "the tool frame"
-            )
+        if (why := self.core.tool_command_refusal(axes, request.frame)) is not None:
+            raise ServiceError(why)
         values = [float(getattr(request, axis)) for axis in axes]
         return self._submit(
             request, "end_effector_velocity", values, request.timeout_s, axes=axes,
@@ -127,20 +115,12 @@ class ControllerHandlers:
     def end_effector_pose(self, request: msg.EndEffectorPoseCommand) -> msg.CommandReply:
         """Go to a tool position (orientation) along a straight line, then hold it: a tool mode
         whose velocity the goal gives each period (velkin.controller.tool_goal)."""
-        core, pid = self.core, self.core.profile.law == "pid"
-        if pid and request.orientation is not None:
-            raise ServiceError(
-                f"profile {core.profile.name} follows the tool's position alone: run the "
-                "controller with --profile computed_torque to give an orientation"
-            )
-        if isinstance(core, ControllerCore):
-            _, count = core.kinematics.inverse_position(request.position)
-            if int(np.atleast_1d(count)[0]) == 0:
-                reach = core.kinematics.reach_error(np.array(request.position))
-                raise ServiceError(f"position {request.position} is {reach}")
+        core = self.core
+        if (why := core.pose_goal_refusal(request.position, request.orientation)) is not None:
+            raise ServiceError(why)
         if core.last_state is None:
             raise ServiceError("no joint state yet: where the line starts is not known")
-        axes = PID_AXES if pid else msg.TWIST_AXES
+        axes = core.tool_axes
         mode: msg.Mode = "end_effector_velocity"  # a tool mode, its velocity the goal's
 
         def go() -> None:
@@ -188,7 +168,7 @@ class ControllerHandlers:
 
             return self._submit(request, "joint_position", here, apply=hold_there)
         if request.mode == "end_effector_velocity":  # at rest, the orientation held
-            axes = PID_AXES if core.profile.law == "pid" else msg.TWIST_AXES
+            axes = core.tool_axes
             return self._submit(request, request.mode, [0.0] * len(axes), axes=axes)
         return self._submit(request, request.mode, self._zero)
 

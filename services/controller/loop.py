@@ -10,7 +10,7 @@ import time
 import msgspec
 import zenoh
 
-from velkin.controller.base import CoreBase
+from velkin.controller.period import CoreBase
 from velkin.controller.profiles import ControllerConfig
 from velkin.controller.tool_stream import ToolStream
 from velkin.process import RateLimitedLog

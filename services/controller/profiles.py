@@ -1,5 +1,5 @@
 """Profiles (the ways of controlling the arm: velkin's and the original's) and the controller's
-run configuration. The bounds their gains must keep are in bounds.py."""
+run configuration. The bounds their gains must keep are in gain_bounds.py."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
-from velkin.controller.law import Gains, Vector, position_pd_effort
+from velkin.controller.gains import Gains, Vector
+from velkin.controller.pid_law import position_pd_effort
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.catalog import load_model
 from velkin.robot.model import RobotModel
@@ -24,7 +25,7 @@ DEFAULT_TORQUE_ACCELERATION = 10.0
 
 #: rad/s^2, rad/s^2, m/s^2: about what the +-20 saturation can give joint 1 half stretched, joint 2
 #: with joint 1's coupling, and joint 3 on top of its weight. Stretched, joint 1 weighs 5.8 kg m^2
-#: (23 N m at 4 rad/s^2): the effort budget (limits.py) then takes the acceleration down.
+#: (23 N m at 4 rad/s^2): the effort budget (reference_limits.py) then takes the acceleration down.
 DEFAULT_ACCELERATION_LIMITS: Vector = (4.0, 8.0, 8.0)
 
 
@@ -47,8 +48,8 @@ class Profile:
     #: falls to its stop (the original had none).
     gravity_compensation: bool = True
     #: pid: per-joint PID on velocity error with feed-forward, references from the kinematics
-    #: service (core.py); computed_torque: effort = M(q) (a_ref + Kv e + Ki integral e) + h(q,
-    #: qdot), references from the QP each period (torque.py).
+    #: service (pid.py); computed_torque: effort = M(q) (a_ref + Kv e + Ki integral e) + h(q,
+    #: qdot), references from the QP each period (computed_torque.py).
     law: Law = "pid"
     #: The robot (a velkin.robot.catalog name) whose URDF its per-joint gains were tuned for;
     #: None: gains in 1/s that suit every arm.
@@ -199,7 +200,7 @@ class ControllerConfig:
     kinematics_timeout_s: float = 0.1
     stale_after_s: float = 0.1
     simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
-    #: None: the profile's (velkin.controller.build.acceleration_limits_for)
+    #: None: the profile's (velkin.controller.laws.acceleration_limits_for)
     acceleration_limits: tuple[float, ...] | None = None
     effort_valid_s: float = 0.01  # a realtime simulator applies only static_effort after this
     #: a drive command's valid_s: past it a realtime simulator brakes the arm and holds it

@@ -8,8 +8,8 @@ from typing import Protocol
 
 import numpy as np
 
-from velkin.controller.base import CoreBase
-from velkin.controller.law import Gains
+from velkin.controller.gains import Gains
+from velkin.controller.period import CoreBase
 from velkin.schemas import controller as msg
 
 

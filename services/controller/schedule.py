@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
-from velkin.controller.law import Gains
+from velkin.controller.gains import Gains
 from velkin.schemas.controller import MAX_PENDING
 
 #: A command due at t is due at an update that begins within this of t (rounding of times).

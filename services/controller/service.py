@@ -25,9 +25,9 @@ import logging
 import threading
 from dataclasses import replace
 
-from velkin.controller.build import build_core
 from velkin.controller.client import KinematicsClient
 from velkin.controller.handlers import ControllerHandlers
+from velkin.controller.laws import build_core
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
     AUTO,

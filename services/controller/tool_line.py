@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.controller.base import Command
+from velkin.controller.command import Command
 from velkin.controller.tool_tracking import LINEAR, PoseTarget
 
 Array = NDArray[np.float64]

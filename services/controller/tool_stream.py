@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from velkin.controller.base import CoreBase
+from velkin.controller.period import CoreBase
 from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
 from velkin.schemas.controller import TWIST_AXES, ControllerReference
 from velkin.schemas.sim import JointState

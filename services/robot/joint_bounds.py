@@ -1,6 +1,8 @@
 """How fast each joint may move over the next period: within its position limits (with room to
-brake), its velocity limit and its acceleration limit. Shared by the differential IK (the QP's
-bounds) and the controller's joint modes (a joint-velocity reference clipped into them)."""
+brake), its velocity limit and its acceleration limit. The one set of joint limits (JointLimits)
+and the one position-braking rule (braking_speeds): the differential IK's QP bounds, the
+computed-torque law's joint modes (a joint-velocity reference clipped into them) and the PID's
+reference limiter (velkin.controller.reference_limits) all take them from here."""
 
 from __future__ import annotations
 
@@ -48,15 +50,27 @@ class JointLimits:
             object.__setattr__(self, name, value)
 
 
+def braking_speeds(limits: JointLimits, q: Array, lead_s: float) -> tuple[Array, Array]:
+    """The fastest each joint may move toward its upper and its lower limit (>= 0) and still
+    stop short of it by the margin: the largest v with v lead_s + v^2 / 2b <= room, lead_s at v
+    and then braking at b = BRAKING_SHARE a. The QP's bounds lead by a period (the reference
+    holds for one); the PID's limiter by none, v = sqrt(a room)."""
+    room = np.maximum(limits.room_base + _TOWARD * q, 0.0)
+    if lead_s == 0.0:  # the closed form, v^2 = 2 b room (0, not 0 / 0, with no room left)
+        up, down = np.sqrt(2.0 * (BRAKING_SHARE * limits.acceleration) * room)
+        return up, down
+    braking = (2.0 / BRAKING_SHARE) * room / limits.acceleration  # v^2 at b over that room
+    up, down = 2.0 * room / (lead_s + np.sqrt(lead_s * lead_s + braking))
+    return up, down
+
+
 def velocity_bounds(
     limits: JointLimits, q: Array, qdot_prev: Array, dt_s: float
 ) -> tuple[Array, Array, Array, Array]:
-    """The bounds on qdot, and each limit's own (3, N). Position: the largest v >= 0 with v dt +
-    v^2 / 2b <= room (a period at v, then braking at b = BRAKING_SHARE a), which braking keeps;
-    where an arm is too fast to stop in time, position and velocity hold over acceleration."""
-    room = np.maximum(limits.room_base + _TOWARD * q, 0.0)
-    braking = (2.0 / BRAKING_SHARE) * room / limits.acceleration  # v^2 at b over that room
-    up, down = 2.0 * room / (dt_s + np.sqrt(dt_s * dt_s + braking))
+    """The bounds on qdot, and each limit's own (3, N): position (braking_speeds, a period
+    ahead), velocity and acceleration; where an arm is too fast to stop in time, position and
+    velocity hold over acceleration."""
+    up, down = braking_speeds(limits, q, dt_s)
     step = limits.acceleration * dt_s
     own_lower = np.array([-down, -limits.velocity, qdot_prev - step])
     own_upper = np.array([up, limits.velocity, qdot_prev + step])

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.controller.limits import Limits
+from velkin.controller.reference_limits import SLOWDOWN_MANIPULABILITY
 from velkin.robot.kinematics import Kinematics, default_kinematics
 from velkin.robot.model import START_POSITION
 from velkin.schemas import controller as control
@@ -119,7 +119,6 @@ def task3_figures(
     references: list[control.ControllerReference],
     *,
     config: ScenarioConfig,
-    limits: Limits,
     profile: str,
     status: control.StatusReply | None = None,
     kinematics: Kinematics | None = None,
@@ -130,7 +129,7 @@ def task3_figures(
     t, seqs = np.array([s.sim_time_s for s in states]), np.array([s.seq for s in states])
     q, qdot = np.array([s.position for s in states]), np.array([s.velocity for s in states])
     tool, w = kinematics.forward_velocity(q, qdot)[:, :3], kinematics.manipulability(q)
-    slow = np.flatnonzero((t >= command_time) & (w < limits.slowdown_manipulability))
+    slow = np.flatnonzero((t >= command_time) & (w < SLOWDOWN_MANIPULABILITY))
     window_end = float(t[slow[0]]) if slow.size else float(t[-1])
     window = (t >= command_time + config.settle_s) & (t < window_end)
     error = tool[window] - np.array(config.velocity)
@@ -150,7 +149,7 @@ def task3_figures(
         rms_error_mm_s=_rms_mm_s(np.linalg.norm(error, axis=1)),
         rest_max_speed_mm_s=_max_mm(np.linalg.norm(tool[rest], axis=1)),
         joint3_max_deviation_mm=float(np.max(np.abs(q[:, 2] - at_command_q[2])) * 1e3),
-        max_joint_speed_ratio=float(np.max(np.abs(qdot) / np.array(limits.velocity))),
+        max_joint_speed_ratio=float(np.max(np.abs(qdot) / kinematics.model.velocity_limits)),
         came_to_rest=bool(np.all(final_speeds < config.rest_speed)),
         final_manipulability=float(w[-1]),
         final_joint_speeds=final_speeds.tolist(),

@@ -1,4 +1,4 @@
-"""The control loop in one process, without Zenoh: the Simulator and the ControllerCore in lockstep.
+"""The control loop in one process, without Zenoh: the Simulator and a law's core in lockstep.
 
 The floor that the multi-process loop is measured against (benchmarks/), and a quick way for tests
 to drive the real controller on the real physics.
@@ -10,8 +10,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from velkin.controller.base import CoreBase, KinematicsUnavailable
-from velkin.controller.build import build_core
+from velkin.controller.laws import build_core
+from velkin.controller.period import CoreBase, KinematicsUnavailable
 from velkin.controller.profiles import Profile, velkin_profile
 from velkin.robot.catalog import home_position
 from velkin.robot.dynamics import Dynamics

@@ -20,7 +20,6 @@ import itertools
 import matplotlib.pyplot as plt
 import numpy as np
 
-from velkin.controller.limits import Limits
 from velkin.recording.mcap_io import Run, load_run
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel
@@ -91,15 +90,9 @@ def _table(run: Run, model: RobotModel) -> list[tuple[str, str]]:
         tool = next((r for r in references if r.mode == "end_effector_velocity"), None)
         if tool is None:
             return [("figures", "no tool-velocity command to measure")]
-        limits = Limits(
-            lower=model.position_lower,
-            upper=model.position_upper,
-            velocity=model.velocity_limits,
-            acceleration=(0.0,) * len(model.joints),
-        )
         vx, vy, vz = tool.command[:3]
         config = ScenarioConfig(velocity=(vx, vy, vz))
-        figures = task3_figures(states, references, config=config, limits=limits, profile=profile)
+        figures = task3_figures(states, references, config=config, profile=profile)
     rows: list[tuple[str, str]] = figures.rows()
     return rows
 

@@ -35,9 +35,7 @@ from pathlib import Path
 
 import zenoh
 
-from velkin.controller.limits import Limits
 from velkin.process import numbers
-from velkin.robot.kinematics import default_kinematics
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as control
@@ -107,16 +105,7 @@ def run_task3(
     clock.release()
     collector.collect()
     states, references = since_reset(collector, reset)
-    model = default_kinematics().model
-    limits = Limits(
-        lower=model.position_lower,
-        upper=model.position_upper,
-        velocity=model.velocity_limits,
-        acceleration=(0.0,) * 3,
-    )
-    return task3_figures(
-        states, references, config=config, limits=limits, profile=gains.profile, status=status
-    )
+    return task3_figures(states, references, config=config, profile=gains.profile, status=status)
 
 
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")

@@ -19,14 +19,15 @@ Each period, from the joint state:
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.controller.base import Command, CoreBase
-from velkin.controller.law import vector
+from velkin.controller.command import Command
+from velkin.controller.gain_bounds import ComputedTorqueGainBounds
+from velkin.controller.gains import vector
+from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
 from velkin.robot.chain_kinematics import ChainKinematics
@@ -40,9 +41,9 @@ from velkin.robot.diffik import (
     solve_qp,
 )
 from velkin.robot.dynamics import Dynamics
-from velkin.robot.joint_bounds import JointLimits, limit_joint_velocity
+from velkin.robot.joint_bounds import limit_joint_velocity
 from velkin.robot.model import RobotModel
-from velkin.schemas.controller import ControllerReference
+from velkin.schemas.controller import ControllerReference, Frame
 from velkin.schemas.sim import JointState
 
 Array = NDArray[np.float64]
@@ -51,7 +52,7 @@ Array = NDArray[np.float64]
 NULLSPACE_DAMPING = 0.1
 
 
-class TorqueCore(CoreBase):
+class ComputedTorqueCore(CoreBase):
     """One control period at a time of the computed-torque law, for any chain."""
 
     def __init__(
@@ -65,22 +66,15 @@ class TorqueCore(CoreBase):
         drive_valid_s: float,
     ) -> None:
         super().__init__(
-            profile, model, dynamics, effort_valid_s=effort_valid_s, drive_valid_s=drive_valid_s
+            profile,
+            model,
+            dynamics,
+            acceleration_limits=acceleration_limits,
+            effort_valid_s=effort_valid_s,
+            drive_valid_s=drive_valid_s,
         )
         count = len(model.joints)
-        if len(acceleration_limits) != count:
-            raise ValueError(
-                f"{len(acceleration_limits)} acceleration limits given for {count} joints "
-                f"({', '.join(model.joint_names)})"
-            )
         self.kinematics = ChainKinematics(model)
-        self.limits = JointLimits(
-            lower=np.array(model.position_lower),
-            upper=np.array(model.position_upper),
-            velocity=np.array(model.velocity_limits),
-            acceleration=np.array(acceleration_limits),
-            names=tuple(model.joint_names),
-        )
         self.damping = np.array(model.damping)
         self._reference = np.zeros(count)
         self._integral = np.zeros(count)
@@ -88,6 +82,23 @@ class TorqueCore(CoreBase):
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = np.zeros(count)
         self._singular = False
+
+    @property
+    def tool_axes(self) -> tuple[str, ...]:
+        return AXES
+
+    def tool_command_refusal(self, axes: Sequence[str], frame: Frame) -> str | None:
+        del axes, frame  # the QP follows any rows, in either frame
+        return None
+
+    def pose_goal_refusal(
+        self, position: Sequence[float], orientation: Sequence[float] | None
+    ) -> str | None:
+        del position, orientation  # one out of reach is followed as far as it goes (the QP)
+        return None
+
+    def gain_bounds(self) -> ComputedTorqueGainBounds:
+        return ComputedTorqueGainBounds.derive(self.profile, self.model)
 
     def singular(self) -> bool:
         return self._singular
@@ -137,23 +148,11 @@ class TorqueCore(CoreBase):
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
         twist = jacobian @ reference
-        return ControllerReference(
-            seq=state.seq,
-            command_id=self.command_id,
-            stamp_ns=time.time_ns(),
-            sim_time_s=state.sim_time_s,
-            mode=command.mode,
-            command=list(command.values),
-            joint_velocity=reference.tolist(),
-            end_effector_velocity=twist[:3].tolist(),
-            end_effector_angular_velocity=twist[3:].tolist(),
-            scale=scale,
-            unfollowed_twist=unfollowed,
-            effort=list(self._effort),
-            manipulability=float(np.prod(sigma)),
-            limiters=limiters,
-            halted_because=halted,
-        )
+        return self._reference_message(
+            state, command, reference.tolist(), self._effort,
+            manipulability=float(np.prod(sigma)), limiters=limiters, halted=halted,
+            tool=(twist[:3].tolist(), twist[3:].tolist()), scale=scale, unfollowed=unfollowed,
+        )  # fmt: skip
 
     def _joint_target(self, command: Command, q: Array, halted: str | None) -> Array:
         """The joint modes' velocity target (zero once halted or stopped)."""

@@ -7,13 +7,22 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from velkin.controller.law import Gains, Vector
+from velkin.controller.gains import Gains, Vector
 from velkin.controller.profiles import PROFILES, Profile
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
+
+
+class GainCheck(Protocol):
+    """What the gains queryable asks of a law's bounds (GainBounds, ComputedTorqueGainBounds)."""
+
+    def violations(self, gains: Gains, in_force: Gains | None = None) -> list[str]:
+        """What is wrong with `gains`, one line each; empty when they are safe."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -193,8 +202,9 @@ class GainBounds:
 
 
 @dataclass(frozen=True)
-class TorqueGainBounds:
-    """The gains of the computed-torque law (torque.py) that keep its loop stable, for any arm.
+class ComputedTorqueGainBounds:
+    """The gains of the computed-torque law (computed_torque.py) that keep its loop stable, for
+    any arm.
 
     With the model exact the velocity error obeys e+ = (1 - Kv dt) e - Ki dt^2 sum(e): kp (Kv,
     1/s) within [1 / SETTLE_S, 0.5 / dt] (no period removing over half the error, stable with
@@ -210,7 +220,7 @@ class TorqueGainBounds:
     deadband_high: Vector
 
     @classmethod
-    def derive(cls, profile: Profile, model: RobotModel) -> TorqueGainBounds:
+    def derive(cls, profile: Profile, model: RobotModel) -> ComputedTorqueGainBounds:
         return cls(
             joints=tuple(model.joint_names),
             dt_s=1.0 / profile.rate_hz,

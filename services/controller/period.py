@@ -1,6 +1,7 @@
 """What every control law's period shares: the command in force, the clock of control updates,
-restarts after a gap, and the effort message. A law (core.py's PID, torque.py's computed torque)
-says how a state becomes a reference and an effort.
+restarts after a gap, and the effort message. A law (pid.py's PID, computed_torque.py's
+computed torque) says how a state becomes a reference and an effort, and answers the queryables'
+questions (CoreBase's abstract methods).
 
 Commands and gains are immutable records replaced whole; a period reads each once. The
 queryables (handlers.py) submit them, numbered, and the loop puts them in force at the first
@@ -13,6 +14,9 @@ A command is for the arm it was given to: when a state begins a new run of the a
 simulator session, or a reset, which teleports it), a command given before the last state of
 the old run is dropped and the controller stops until it is commanded again (a restarted
 simulator was driven on at vy = 0.2 m/s by a command nobody was giving any more).
+
+Long because: it is one concept, the period every law shares (its commands, its clock, its
+restarts, its drive command) and the questions each law answers; split, each half needs the other.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -28,15 +33,15 @@ from numpy.typing import NDArray
 from velkin.controller.command import NEW_SESSION, Command, RunWatch
 from velkin.controller.counters import LoopCounters
 from velkin.controller.drive import drive_command, drive_gains, effective_inertia
-from velkin.controller.law import Gains, Vector, vector
+from velkin.controller.gain_bounds import GainCheck
+from velkin.controller.gains import Gains, Vector, vector
 from velkin.controller.profiles import Profile
 from velkin.controller.schedule import Schedule, Submitted
 from velkin.controller.tool_goal import ToolGoal
 from velkin.robot.dynamics import Dynamics
+from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.model import RobotModel
-from velkin.schemas.controller import ControllerReference, Frame, Mode
-
-__all__ = ["Command", "CoreBase", "KinematicsUnavailable"]
+from velkin.schemas.controller import ControllerReference, Frame, Mode, PidTerms
 from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
 
 Array = NDArray[np.float64]
@@ -47,8 +52,10 @@ class KinematicsUnavailable(RuntimeError):
     """The kinematics service cannot answer (gone, silent or in error); the text says which."""
 
 
-class CoreBase:
-    """One control period at a time: the parts every law shares."""
+class CoreBase(ABC):
+    """One control period at a time: the parts every law shares, and the questions the
+    queryables (handlers.py) ask a law: what tool commands it follows, its gain bounds. A new
+    law answers them here, and no handler changes."""
 
     def __init__(
         self,
@@ -56,6 +63,7 @@ class CoreBase:
         model: RobotModel,
         dynamics: Dynamics,
         *,
+        acceleration_limits: Sequence[float],
         effort_valid_s: float,
         drive_valid_s: float,
     ) -> None:
@@ -63,6 +71,14 @@ class CoreBase:
         self.gains: Gains = profile.gains
         self.feedforward = profile.feedforward
         self.model = model
+        #: the one set of joint limits, every law's (velkin.robot.joint_bounds)
+        self.limits = JointLimits(
+            lower=np.array(model.position_lower),
+            upper=np.array(model.position_upper),
+            velocity=np.array(model.velocity_limits),
+            acceleration=np.array(acceleration_limits, dtype=np.float64),
+            names=tuple(model.joint_names),
+        )
         self.dynamics = dynamics
         self.command = Command(values=(0.0,) * len(model.joints))
         self.last_reference: ControllerReference | None = None  # the last control update's
@@ -110,9 +126,32 @@ class CoreBase:
         self.command = Command(mode, vector(values), timeout_s, issued, tuple(axes), frame, goal)
         return self.command
 
+    # -- what the queryables ask of the law ---------------------------------------------------
+
+    @property
+    @abstractmethod
+    def tool_axes(self) -> tuple[str, ...]:
+        """The tool rows the law follows when a command names none (a pose goal, the tool mode
+        at rest): all it can follow."""
+
+    @abstractmethod
+    def tool_command_refusal(self, axes: Sequence[str], frame: Frame) -> str | None:
+        """Why a tool command on these rows in this frame cannot be followed; None if it can."""
+
+    @abstractmethod
+    def pose_goal_refusal(
+        self, position: Sequence[float], orientation: Sequence[float] | None
+    ) -> str | None:
+        """Why a pose goal cannot be followed (an orientation the law does not follow, a
+        position out of reach); None if it can."""
+
+    @abstractmethod
+    def gain_bounds(self) -> GainCheck:
+        """The bounds the law's gains must keep on this robot (velkin.controller.gain_bounds)."""
+
+    @abstractmethod
     def tool_pose(self, q: Sequence[float]) -> Array:
         """world_from_tool (4, 4) at q."""
-        raise NotImplementedError
 
     def midway(self, state: JointState) -> Array:
         """Where the joints are halfway through the period the next reference is for: where
@@ -173,9 +212,9 @@ class CoreBase:
         """The latest joint state the loop answered."""
         return self._last_state
 
+    @abstractmethod
     def singular(self) -> bool:
         """Whether the last update found the arm near a singularity."""
-        raise NotImplementedError
 
     # -- one period (one thread at a time) ----------------------------------------------------
 
@@ -194,9 +233,9 @@ class CoreBase:
         restart_s = self.drive_valid_s if self.profile.drive else 5.0 / self.profile.rate_hz
         return state.sim_time_s - last.sim_time_s < restart_s + 1e-9
 
+    @abstractmethod
     def _restart_from(self, state: JointState) -> None:
         """Start afresh from a measured state, with nothing to jump from."""
-        raise NotImplementedError
 
     def _within_velocity_limits(self, velocity: Sequence[float]) -> Array:
         """Measured joint velocities clipped into the velocity limits: where a restarted
@@ -215,13 +254,49 @@ class CoreBase:
         if gap_s > 0.0 and (self._state_period_s == 0.0 or gap_s < self._state_period_s):
             self._state_period_s = gap_s
 
+    @abstractmethod
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:
         """One control update: reference and effort (stored in _effort), and what they came from."""
-        raise NotImplementedError
 
+    def _reference_message(
+        self,
+        state: JointState,
+        command: Command,
+        reference: Sequence[float],
+        effort: Sequence[float],
+        *,
+        manipulability: float,
+        limiters: list[str],
+        halted: str | None,
+        tool: tuple[list[float] | None, list[float] | None] = (None, None),
+        scale: float | None = None,
+        unfollowed: list[float] | None = None,
+        terms: PidTerms | None = None,
+    ) -> ControllerReference:
+        """What this update did (every law's), `tool` the tool's linear and angular velocity
+        the reference gives, where the law knows them."""
+        return ControllerReference(
+            seq=state.seq,
+            command_id=self.command_id,
+            stamp_ns=time.time_ns(),
+            sim_time_s=state.sim_time_s,
+            mode=command.mode,
+            command=list(command.values),
+            joint_velocity=list(reference),
+            end_effector_velocity=tool[0],
+            end_effector_angular_velocity=tool[1],
+            scale=scale,
+            unfollowed_twist=unfollowed,
+            effort=list(effort),
+            manipulability=manipulability,
+            limiters=limiters,
+            halted_because=halted,
+            terms=terms,
+        )
+
+    @abstractmethod
     def velocity_reference(self) -> Array:
         """The joint velocities the last update asked for (rad/s or m/s)."""
-        raise NotImplementedError
 
     def applied_acceleration(self, before: Array, dt_s: float) -> Array:
         """The acceleration the last update's feed-forward gave, from the reference `before`
@@ -229,10 +304,10 @@ class CoreBase:
         result: Array = (self.velocity_reference() - before) / dt_s
         return result
 
+    @abstractmethod
     def velocity_gains(self, inertia: Array) -> Array:
         """The law's velocity gain per joint (N m s/rad or N s/m), given the joints' effective
         inertias: what the drives damp the error from the reference with."""
-        raise NotImplementedError
 
     def _drive(self, state: JointState) -> DriveCommand:
         """The drive command that gives this period's effort at `state` (controller/drive.py),

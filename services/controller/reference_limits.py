@@ -1,6 +1,11 @@
-"""What keeps a joint-velocity reference safe: singularity, position, speed and acceleration.
+"""What keeps the PID's joint-velocity reference safe: singularity, position, speed,
+acceleration and the effort budget, and the PID's own guards (the feed-forward's acceleration at
+the velocity limits, the original's hold at the end stops).
 
-Vectors are tuples of floats, one entry per joint (see control_law.py for why not numpy).
+The limits are the robot's JointLimits (velkin.robot.joint_bounds, the one set, with its one
+position-braking rule); this limiter scales the whole reference (its direction kept) where the
+computed-torque law's QP clips joint by joint. Vectors are tuples of floats, one entry per joint
+(see pid_law.py for why not numpy).
 """
 
 from __future__ import annotations
@@ -9,7 +14,11 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from velkin.controller.law import InverseDynamics, Vector, model_effort, vector
+import numpy as np
+
+from velkin.controller.gains import Vector, vector
+from velkin.controller.pid_law import InverseDynamics, model_effort
+from velkin.robot.joint_bounds import JointLimits, braking_speeds
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
     POSITION_LIMIT,
@@ -17,74 +26,65 @@ from velkin.schemas.controller import (
     VELOCITY_LIMIT,
 )
 
-
-@dataclass(frozen=True)
-class Limits:
-    """The bounds a reference must keep; positions and velocities come from the URDF (inf: none)."""
-
-    lower: Vector
-    upper: Vector
-    velocity: Vector
-    acceleration: Vector
-    slowdown_manipulability: float = 0.3
-    stop_manipulability: float = 0.05
-    position_margin: float = 0.002  # stop this far short of a position limit (m or rad)
+#: Below this manipulability a tool command that lowers it slows, to rest at STOP_MANIPULABILITY.
+SLOWDOWN_MANIPULABILITY = 0.3
+STOP_MANIPULABILITY = 0.05
 
 
-def singularity_scale(manipulability: float, approach_rate: float, limits: Limits) -> float:
+def singularity_scale(manipulability: float, approach_rate: float) -> float:
     """1 away from singularities, falling linearly to 0 at the stop threshold.
 
     Only motion that lowers the manipulability (approach_rate = dw/dt < 0) is slowed, so that the
     arm can always be driven back out of a singular region.
     """
-    if approach_rate >= 0.0 or manipulability >= limits.slowdown_manipulability:
+    if approach_rate >= 0.0 or manipulability >= SLOWDOWN_MANIPULABILITY:
         return 1.0
-    span = limits.slowdown_manipulability - limits.stop_manipulability
-    return min(max((manipulability - limits.stop_manipulability) / span, 0.0), 1.0)
+    span = SLOWDOWN_MANIPULABILITY - STOP_MANIPULABILITY
+    return min(max((manipulability - STOP_MANIPULABILITY) / span, 0.0), 1.0)
 
 
 def position_limited(
-    reference: Sequence[float], position: Sequence[float], limits: Limits
+    reference: Sequence[float], position: Sequence[float], limits: JointLimits
 ) -> Vector:
-    """Cap each joint's speed toward its limits, so that it can brake in time and stop short."""
-    limited = []
-    for i, speed in enumerate(reference):
-        braking = 0.5 * limits.acceleration[i]
-        room_up = max(limits.upper[i] - limits.position_margin - position[i], 0.0)
-        room_down = max(position[i] - limits.lower[i] - limits.position_margin, 0.0)
-        top, bottom = math.sqrt(2.0 * braking * room_up), math.sqrt(2.0 * braking * room_down)
-        limited.append(min(max(speed, -bottom), top))  # sqrt(inf) = inf: no limit
-    return tuple(limited)
+    """Cap each joint's speed toward its limits, so that it can brake in time and stop short
+    (braking_speeds with no lead: the reference is limited again every period)."""
+    up, down = braking_speeds(limits, np.asarray(position, dtype=np.float64), 0.0)
+    return tuple(
+        min(max(speed, -bottom), top)
+        for speed, top, bottom in zip(reference, up.tolist(), down.tolist(), strict=True)
+    )
 
 
-def velocity_limited(reference: Sequence[float], limits: Limits) -> Vector:
+def velocity_limited(reference: Sequence[float], limits: JointLimits) -> Vector:
     """Scale the whole vector so that no joint exceeds its limit, keeping its direction."""
-    ratio = max(abs(v) / limit for v, limit in zip(reference, limits.velocity, strict=True))
+    speeds = limits.velocity.tolist()
+    ratio = max(abs(v) / limit for v, limit in zip(reference, speeds, strict=True))
     return tuple(v / ratio for v in reference) if ratio > 1.0 else tuple(reference)
 
 
 def acceleration_limited(
-    reference: Sequence[float], previous: Sequence[float], dt_s: float, limits: Limits
+    reference: Sequence[float], previous: Sequence[float], dt_s: float, limits: JointLimits
 ) -> Vector:
     """Move from the previous reference toward this one no faster than the acceleration limits.
 
     The change is scaled as a whole, so that the reference turns without changing its direction.
     """
     change = [new - old for new, old in zip(reference, previous, strict=True)]
-    ratio = max(abs(c) / (a * dt_s) for c, a in zip(change, limits.acceleration, strict=True))
+    rates = limits.acceleration.tolist()
+    ratio = max(abs(c) / (a * dt_s) for c, a in zip(change, rates, strict=True))
     if ratio <= 1.0:
         return tuple(reference)
     return tuple(old + c / ratio for old, c in zip(previous, change, strict=True))
 
 
 def scaled_within_acceleration(
-    reference: Sequence[float], previous: Sequence[float], dt_s: float, limits: Limits
+    reference: Sequence[float], previous: Sequence[float], dt_s: float, limits: JointLimits
 ) -> Vector:
     """The largest share s <= 1 of the reference that every joint reaches from the previous one
     within its acceleration limit, times the reference: a ramp along the reference's own
     direction, where acceleration_limited keeps the change's. Unchanged where no share does."""
     low, high = 0.0, 1.0
-    for new, old, rate in zip(reference, previous, limits.acceleration, strict=True):
+    for new, old, rate in zip(reference, previous, limits.acceleration.tolist(), strict=True):
         step = rate * dt_s
         if new > 0.0:
             low, high = max(low, (old - step) / new), min(high, (old + step) / new)
@@ -174,7 +174,7 @@ def effort_limited(
 
 
 def feedforward_acceleration(
-    velocity: Sequence[float], acceleration: Sequence[float], dt_s: float, limits: Limits
+    velocity: Sequence[float], acceleration: Sequence[float], dt_s: float, limits: JointLimits
 ) -> Vector:
     """The reference's acceleration, less what would carry a joint from its measured `velocity`
     past its velocity limit over the coming period (a guard on the measured speed).
@@ -185,7 +185,7 @@ def feedforward_acceleration(
     and only toward the limit: a braking joint keeps all its deceleration.
     """
     guarded = []
-    for speed, rate, limit in zip(velocity, acceleration, limits.velocity, strict=True):
+    for speed, rate, limit in zip(velocity, acceleration, limits.velocity.tolist(), strict=True):
         if abs(speed + rate * dt_s) > limit and (rate > 0.0) == (speed > 0.0):
             guarded.append(math.copysign(max(limit - abs(speed), 0.0) / dt_s, rate))
         else:
@@ -201,7 +201,7 @@ def limit_reference(
     manipulability: float,
     approach_rate: float | None,
     dt_s: float,
-    limits: Limits,
+    limits: JointLimits,
     budget: EffortBudget | None = None,
 ) -> tuple[Vector, list[str]]:
     """The target joint velocity made safe, and the names of the limiters that changed it.
@@ -215,7 +215,7 @@ def limit_reference(
     active: list[str] = []
     reference = tuple(target)
     if approach_rate is not None:
-        scale = singularity_scale(manipulability, approach_rate, limits)
+        scale = singularity_scale(manipulability, approach_rate)
         if scale < 1.0:
             reference = tuple(v * scale for v in reference)
             active.append(SINGULARITY)
@@ -243,9 +243,9 @@ def limit_reference(
 
 
 def held_at_end_stops(
-    effort: Sequence[float], position: Sequence[float], hold_n: float, limits: Limits
+    effort: Sequence[float], position: Sequence[float], hold_n: float, limits: JointLimits
 ) -> Vector:
     """The original held joint 3 up with a fixed force whenever it sat at an end stop."""
     q3 = position[2]
-    at_stop = q3 <= limits.lower[2] + 1e-4 or q3 >= limits.upper[2] - 1e-4
+    at_stop = q3 <= float(limits.lower[2]) + 1e-4 or q3 >= float(limits.upper[2]) - 1e-4
     return (effort[0], effort[1], hold_n) if at_stop else tuple(effort)

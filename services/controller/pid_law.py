@@ -8,57 +8,12 @@ faster than numpy, and this runs every millisecond.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
-from typing import Any, Protocol
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
 
-Vector = tuple[float, ...]
-
-
-def vector(values: Iterable[float]) -> Vector:
-    """A tuple of floats from any sequence of numbers."""
-    return tuple(float(v) for v in values)
-
-
-@dataclass(frozen=True)
-class Gains:
-    """Velocity-loop gains per joint, and what shapes the output."""
-
-    kp: Vector
-    ki: Vector
-    kd: Vector
-    saturation: Vector  # |effort| <= saturation, N m or N
-    deadband: Vector  # inside |error| < deadband the previous effort is held (the original's rule)
-    derivative_cutoff_hz: float = 50.0  # 0: no filter
-    end_stop_effort_n: float | None = None  # the original held joint 3 with +9.8 N at its stops
-
-    @classmethod
-    def make(
-        cls,
-        *,
-        kp: Sequence[float],
-        ki: Sequence[float],
-        kd: Sequence[float],
-        saturation: Sequence[float],
-        deadband: Sequence[float] | None = None,
-        derivative_cutoff_hz: float = 50.0,
-        end_stop_effort_n: float | None = None,
-    ) -> Gains:
-        """Gains from plain sequences."""
-        return cls(
-            kp=vector(kp),
-            ki=vector(ki),
-            kd=vector(kd),
-            saturation=vector(saturation),
-            deadband=vector(deadband or [0.0] * len(kp)),
-            derivative_cutoff_hz=derivative_cutoff_hz,
-            end_stop_effort_n=end_stop_effort_n,
-        )
-
-    def with_values(self, **values: Sequence[float]) -> Gains:
-        """A copy with some of kp, ki, kd, saturation, deadband replaced."""
-        changed: dict[str, Any] = {name: vector(v) for name, v in values.items()}
-        return replace(self, **changed)
+from velkin.controller.gains import Gains, Vector, vector
+from velkin.schemas.controller import PidTerms
 
 
 @dataclass(frozen=True)
@@ -130,6 +85,22 @@ def pid_step(
         rates.append(rate)
     held = tuple(efforts)
     return held, PidState(tuple(integrals), tuple(rates), vector(velocity), held)
+
+
+def pid_terms(
+    gains: Gains,
+    state: PidState,
+    reference: Sequence[float],
+    velocity: Sequence[float],
+    feedforward: Sequence[float],
+) -> PidTerms:
+    """What a period's PID output was made of, from the state pid_step returned."""
+    return PidTerms(
+        p=[k * (r - v) for k, r, v in zip(gains.kp, reference, velocity, strict=True)],
+        i=[k * s for k, s in zip(gains.ki, state.integral, strict=True)],
+        d=[-k * r for k, r in zip(gains.kd, state.filtered_rate, strict=True)],
+        feedforward=list(feedforward),
+    )
 
 
 class InverseDynamics(Protocol):

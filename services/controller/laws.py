@@ -3,15 +3,15 @@ or the computed-torque law (any arm)."""
 
 from __future__ import annotations
 
-from velkin.controller.base import CoreBase
-from velkin.controller.core import ControllerCore, InverseVelocity
+from velkin.controller.computed_torque import ComputedTorqueCore
+from velkin.controller.period import CoreBase
+from velkin.controller.pid import InverseVelocity, PidCore
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
     DEFAULT_TORQUE_ACCELERATION,
     ControllerConfig,
     Profile,
 )
-from velkin.controller.torque import TorqueCore
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
@@ -51,7 +51,7 @@ def build_core(
     """The core for the profile's law."""
     accelerations = acceleration_limits_for(profile, model, acceleration_limits)
     if profile.law == "computed_torque":
-        return TorqueCore(
+        return ComputedTorqueCore(
             profile,
             model,
             dynamics,
@@ -59,7 +59,7 @@ def build_core(
             effort_valid_s=effort_valid_s,
             drive_valid_s=drive_valid_s,
         )
-    return ControllerCore(
+    return PidCore(
         profile,
         Kinematics(model),
         dynamics,

@@ -2,50 +2,53 @@
 
 The velkin and original profiles of the 3-joint arm they were tuned for (rrbot). Each period:
 read the joint state, form the joint-velocity reference of the mode in force, make it safe
-(limits.py), compute efforts (law.py, with feed-forward from the URDF), and say what was done.
-The kinematics service is reached through a callable, so that tests can run this alone. What
-every law shares is in base.py; torque.py is the law for any arm.
+(reference_limits.py), compute efforts (pid_law.py, with feed-forward from the URDF), and say
+what was done. The kinematics service is reached through a callable, so that tests can run this
+alone. What every law shares is in period.py; computed_torque.py is the law for any arm.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Sequence
 from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.controller.base import Command, CoreBase, KinematicsUnavailable
-from velkin.controller.law import PidState, Vector, feedforward_terms, pid_step, vector
-from velkin.controller.limits import (
-    Limits,
-    effort_budget,
-    feedforward_acceleration,
-    held_at_end_stops,
-    limit_reference,
-)
+from velkin.controller.command import Command
+from velkin.controller.gain_bounds import GainBounds
+from velkin.controller.gains import Vector, vector
+from velkin.controller.period import CoreBase, KinematicsUnavailable
+from velkin.controller.pid_law import PidState, feedforward_terms, pid_step, pid_terms
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
     ControllerConfig,
     Profile,
     position_mode,
 )
+from velkin.controller.reference_limits import (
+    SLOWDOWN_MANIPULABILITY,
+    effort_budget,
+    feedforward_acceleration,
+    held_at_end_stops,
+    limit_reference,
+)
 from velkin.controller.tool_line import ToolLine
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
-from velkin.schemas.controller import ControllerReference, PidTerms
+from velkin.schemas.controller import ControllerReference, Frame, PidTerms
 from velkin.schemas.sim import JointState
 
 Array = NDArray[np.float64]
 ZERO: Vector = (0.0, 0.0, 0.0)
 #: (q, tool velocity, method) -> joint velocities, through the kinematics service.
 InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
-__all__ = ["ZERO", "Command", "ControllerCore", "InverseVelocity", "KinematicsUnavailable"]
+#: The tool rows and frame the PID law follows (through the kinematics service's inverse).
+PID_AXES = ("vx", "vy", "vz")
 
 
-class ControllerCore(CoreBase):
+class PidCore(CoreBase):
     """One control period at a time, for whatever mode and gains are in force."""
 
     def __init__(
@@ -63,18 +66,13 @@ class ControllerCore(CoreBase):
             profile,
             kinematics.model,
             dynamics,
+            acceleration_limits=acceleration_limits,
             effort_valid_s=effort_valid_s,
             drive_valid_s=drive_valid_s,
         )
         self.kinematics = kinematics
         self.inverse_velocity = inverse_velocity
         model = kinematics.model
-        self.limits = Limits(
-            lower=model.position_lower,
-            upper=model.position_upper,
-            velocity=model.velocity_limits,
-            acceleration=acceleration_limits,
-        )
         self.damping = model.damping
         self.effort_limits = model.effort_limits
         self._pid = PidState.zero()
@@ -83,13 +81,41 @@ class ControllerCore(CoreBase):
         self._terms: PidTerms | None = None  # what the last effort was made of
         self._acceleration = ZERO  # this update's feed-forward acceleration (applied_acceleration)
 
+    @property
+    def tool_axes(self) -> tuple[str, ...]:
+        return PID_AXES
+
+    def tool_command_refusal(self, axes: Sequence[str], frame: Frame) -> str | None:
+        return None if (tuple(axes), frame) == (PID_AXES, "world") else (
+            f"profile {self.profile.name} follows vx, vy, vz in the world frame, all three: run "
+            "the controller with --profile computed_torque for other rows or the tool frame"
+        )  # fmt: skip
+
+    def pose_goal_refusal(
+        self, position: Sequence[float], orientation: Sequence[float] | None
+    ) -> str | None:
+        """An orientation (the PID follows the position alone), or a position out of reach."""
+        if orientation is not None:
+            return (
+                f"profile {self.profile.name} follows the tool's position alone: run the "
+                "controller with --profile computed_torque to give an orientation"
+            )
+        _, count = self.kinematics.inverse_position(position)
+        if int(np.atleast_1d(count)[0]) == 0:
+            return f"position {list(position)} is {self.kinematics.reach_error(np.array(position))}"
+        return None
+
+    def gain_bounds(self) -> GainBounds:
+        accelerations = vector(self.limits.acceleration.tolist())
+        return GainBounds.derive(self.profile, self.model, self.dynamics, accelerations)
+
     def tool_pose(self, q: Sequence[float]) -> Array:
         pose: Array = self.kinematics.forward_position(q)[1]
         return pose
 
     def singular(self) -> bool:
         last = self.last_reference
-        return last is not None and last.manipulability < self.limits.slowdown_manipulability
+        return last is not None and last.manipulability < SLOWDOWN_MANIPULABILITY
 
     def velocity_reference(self) -> Array:
         return np.array(self._reference, dtype=np.float64)
@@ -142,7 +168,7 @@ class ControllerCore(CoreBase):
 
     def _approach_rate(self, q: Sequence[float], target: Vector, manipulability: float) -> float:
         """dw/dt along the target, computed only near a singularity where it matters."""
-        if manipulability >= self.limits.slowdown_manipulability:
+        if manipulability >= SLOWDOWN_MANIPULABILITY:
             return 0.0
         gradient = self.kinematics.manipulability_gradient(q).tolist()
         return float(sum(g * v for g, v in zip(gradient, target, strict=True)))
@@ -170,21 +196,10 @@ class ControllerCore(CoreBase):
             self._line.drop()
         elif tool_reference is not None:
             self._line.follow(command, tool_reference)
-        return ControllerReference(
-            seq=state.seq,
-            command_id=self.command_id,
-            stamp_ns=time.time_ns(),
-            sim_time_s=state.sim_time_s,
-            mode=command.mode,
-            command=list(command.values),
-            joint_velocity=list(reference),
-            end_effector_velocity=tool_reference,
-            effort=list(effort),
-            manipulability=manipulability,
-            limiters=limiters,
-            halted_because=halted,
-            terms=self._terms,
-        )
+        return self._reference_message(
+            state, command, reference, effort, manipulability=manipulability,
+            limiters=limiters, halted=halted, tool=(tool_reference, None), terms=self._terms,
+        )  # fmt: skip
 
     def _safe_reference(
         self,
@@ -213,18 +228,6 @@ class ControllerCore(CoreBase):
                 previous=self._reference,
                 ceilings=(self.gains.saturation, self.effort_limits),
             ),
-        )
-
-    def _pid_terms(
-        self, reference: Vector, velocity: Sequence[float], feedforward: Sequence[float]
-    ) -> PidTerms:
-        """What this period's PID output was made of (its state already stepped)."""
-        gains, pid = self.gains, self._pid
-        return PidTerms(
-            p=[k * (r - v) for k, r, v in zip(gains.kp, reference, velocity, strict=True)],
-            i=[k * s for k, s in zip(gains.ki, pid.integral, strict=True)],
-            d=[-k * r for k, r in zip(gains.kd, pid.filtered_rate, strict=True)],
-            feedforward=list(feedforward),
         )
 
     def _feedforward(
@@ -263,7 +266,7 @@ class ControllerCore(CoreBase):
         period's ramp, unequally, and bent Task 3's start off its line)."""
         acceleration, feedforward = self._feedforward(state, reference, dt_s)
         carried = self._reference if self.feedforward else reference
-        # the last update's acceleration, which base.py keeps for the drives (0 after a restart)
+        # the last update's acceleration, which period.py keeps for the drives (0 after a restart)
         carried_rate = vector(self._reference_acceleration) if self.feedforward else None
         effort, self._pid = pid_step(
             self.gains,
@@ -276,7 +279,7 @@ class ControllerCore(CoreBase):
             hold_in_deadband=not braking,
         )
         self._acceleration = acceleration
-        self._terms = self._pid_terms(carried, state.velocity, feedforward)
+        self._terms = pid_terms(self.gains, self._pid, carried, state.velocity, feedforward)
         if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
             effort = self._effort
