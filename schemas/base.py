@@ -63,9 +63,11 @@ MAX_REQUEST_BYTES = 1 << 20
 #: for the largest reply: a batch of Jacobians is about 12 times the size of its request.
 MAX_MESSAGE_BYTES = 16 * MAX_REQUEST_BYTES
 
-#: Any number a request may carry: finite (JSON has no NaN or infinity) and at most 1e6 in size,
-#: so that no arithmetic on it overflows to an infinity.
-Number = Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]
+#: The largest number a message carries (a gain, an effort, a duration): the one owner of 1e6.
+LARGEST_NUMBER = 1e6
+#: Any number a request may carry: finite (JSON has no NaN or infinity) and at most
+#: LARGEST_NUMBER in size, so that no arithmetic on it overflows to an infinity.
+Number = Annotated[float, msgspec.Meta(ge=-LARGEST_NUMBER, le=LARGEST_NUMBER)]
 #: A wall-clock stamp. It is above 2**53, where doubles no longer hold every integer.
 StampNs = Annotated[
     int,
@@ -87,7 +89,7 @@ Vectors3 = Annotated[
         description="one vector [a, b, c], or a batch of them [[a, b, c], ...]",
     ),
 ]
-PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]
+PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=LARGEST_NUMBER)]
 #: The most joints a chain may have: far more than any serial arm, few enough to bound a message.
 MAX_JOINTS = 64
 #: One value per joint of the chain, in the order of the robot's joint names (rad or m, per s, ...).

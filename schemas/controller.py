@@ -15,6 +15,7 @@ from typing import Annotated, Literal
 import msgspec
 
 from velkin.schemas.base import (
+    LARGEST_NUMBER,
     MAX_JOINTS,
     Endpoint,
     JointVector,
@@ -29,6 +30,7 @@ from velkin.schemas.base import (
     Vector4,
     Vector6,
 )
+from velkin.schemas.kinematics import TWIST_AXES
 from velkin.schemas.tool import TOOL
 
 #: The names of the limiters a reference can pass through, as the status and references list them.
@@ -102,8 +104,6 @@ class JointPositionCommand(Scheduled, kw_only=True):
         return list(self.position or (self.q1, self.q2, self.q3))  # type: ignore[arg-type]
 
 
-#: The rows of a twist, in order: linear (m/s) then angular (rad/s).
-TWIST_AXES = ("vx", "vy", "vz", "wx", "wy", "wz")
 Frame = Literal["world", "tool"]
 
 
@@ -194,11 +194,11 @@ class CommandReply(Message, kw_only=True):
 
 #: A gain as any robot may take it: finite and not negative. How large it may be on this robot,
 #: at this control rate, is the controller's to say (velkin.controller.profiles.GainBounds).
-Gain = Annotated[float, msgspec.Meta(ge=0.0, le=1e6)]
+Gain = Annotated[float, msgspec.Meta(ge=0.0, le=LARGEST_NUMBER)]
 Gains = Annotated[list[Gain], msgspec.Meta(min_length=1, max_length=MAX_JOINTS)]
 #: An output limit: finite and above zero (a zero one would leave the joint uncontrolled).
 Saturations = Annotated[
-    list[Annotated[float, msgspec.Meta(gt=0.0, le=1e6)]],
+    list[Annotated[float, msgspec.Meta(gt=0.0, le=LARGEST_NUMBER)]],
     msgspec.Meta(min_length=1, max_length=MAX_JOINTS),
 ]
 

@@ -15,7 +15,7 @@ for a chain of six joints or more and the linear three for a shorter one (rrbot)
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import msgspec
 
@@ -34,6 +34,9 @@ from velkin.schemas.base import (
 )
 
 Axis = Literal["vx", "vy", "vz", "wx", "wy", "wz"]
+#: The rows of a twist, in order: linear (m/s) then angular (rad/s). The one owner in schemas/
+#: (velkin.robot.diffik.AXES is its copy: robot/ imports no schemas; a test ties the two).
+TWIST_AXES: tuple[Axis, ...] = get_args(Axis)
 Axes = Annotated[
     list[Axis],
     msgspec.Meta(min_length=1, max_length=6, description="controlled tool rows, e.g. [vx, vy, vz]"),

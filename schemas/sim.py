@@ -7,6 +7,7 @@ from typing import Annotated, Literal, get_args
 import msgspec
 
 from velkin.schemas.base import (
+    LARGEST_NUMBER,
     MAX_JOINTS,
     Endpoint,
     JointVector,
@@ -58,7 +59,7 @@ class EffortCommand(Message, kw_only=True):
 
 #: A drive gain: finite and not negative (N m/rad or N/m; N m s/rad or N s/m).
 DriveGains = Annotated[
-    list[Annotated[float, msgspec.Meta(ge=0.0, le=1e6)]],
+    list[Annotated[float, msgspec.Meta(ge=0.0, le=LARGEST_NUMBER)]],
     msgspec.Meta(min_length=1, max_length=MAX_JOINTS, description="one entry per chain joint"),
 ]
 

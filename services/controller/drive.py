@@ -31,11 +31,10 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from velkin.schemas.base import LARGEST_NUMBER
 from velkin.schemas.sim import DriveCommand, JointState
 
 Array = NDArray[np.float64]
-#: The largest gain or effort a message carries (velkin.schemas.base.Number, sim.DriveGains).
-LARGEST = 1e6
 
 
 def effective_inertia(mass_matrix: Array) -> Array:
@@ -47,8 +46,8 @@ def effective_inertia(mass_matrix: Array) -> Array:
 
 def drive_gains(velocity_gain: Array, inertia: Array) -> tuple[Array, Array]:
     """(kp, kd): kd the velocity gain (N m s/rad or N s/m), kp = kd^2 / (4 m)."""
-    kd = np.clip(velocity_gain, 0.0, LARGEST)
-    kp = np.clip(kd * kd / (4.0 * inertia), 0.0, LARGEST)
+    kd = np.clip(velocity_gain, 0.0, LARGEST_NUMBER)
+    kp = np.clip(kd * kd / (4.0 * inertia), 0.0, LARGEST_NUMBER)
     return kp, kd
 
 
@@ -66,7 +65,7 @@ def drive_command(
     reference's, whose force the law's effort holds)."""
     kp, kd = gains
     velocity = np.array(state.velocity, dtype=np.float64)
-    tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST, LARGEST)
+    tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST_NUMBER, LARGEST_NUMBER)
     return DriveCommand(
         seq=state.seq,
         stamp_ns=time.time_ns(),

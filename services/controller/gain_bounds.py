@@ -71,7 +71,7 @@ def sample_inertia(dynamics: Dynamics, samples: Sequence[Vector]) -> JointInerti
 BUDGETS: dict[str, float] = {"kp": 0.5, "kd": 0.5, "ki": 0.01}
 PI_DAMPING = 0.5  # least damping ratio kp / (2 sqrt(ki m)) of the PI loop at the heaviest m
 SETTLE_S = 0.5  # longest time constant m / kp of the velocity error, at the heaviest m
-BRAKING_SHARE = 0.25  # of the acceleration limit, that a saturated joint can still give
+STOP_ACCELERATION_SHARE = 0.25  # of the acceleration limit, that a saturated joint can still give
 DEADBAND_SHARE = 0.02  # of the velocity limit: the most a deadband may let the speed stray
 BOUNDED = ("kp", "ki", "kd", "saturation", "deadband")
 _POWER_OF_DT = {"kp": 1, "kd": 0, "ki": 2}
@@ -95,7 +95,7 @@ class GainBounds:
     - ki: the PI's natural frequency sqrt(ki/m) stays within 0.1 / dt (the sum of ki dt^2 / m),
       and its damping ratio kp / (2 sqrt(ki m)) at the heaviest m at least PI_DAMPING: a lightly
       damped integral fed by delays and saturation is what made ki = 1e6 run away.
-    - saturation: at least the largest gravity effort plus what gives BRAKING_SHARE of the
+    - saturation: at least the largest gravity effort plus what gives STOP_ACCELERATION_SHARE of the
       acceleration limit at the heaviest m (so that stop brings the arm to rest), at most the
       URDF's effort limit (the simulator clips there anyway).
     - deadband: at most DEADBAND_SHARE of the velocity limit (the speed error it tolerates).
@@ -124,7 +124,7 @@ class GainBounds:
             joints=tuple(model.joint_names),
             inertia=inertia,
             dt_s=1.0 / profile.rate_hz,
-            saturation_low=tuple(g + BRAKING_SHARE * a * m for g, a, m in braking),
+            saturation_low=tuple(g + STOP_ACCELERATION_SHARE * a * m for g, a, m in braking),
             saturation_high=model.effort_limits,
             deadband_high=tuple(DEADBAND_SHARE * v for v in model.velocity_limits),
             defaults=shipped.gains,

@@ -15,6 +15,10 @@ def vector(values: Iterable[float]) -> Vector:
     return tuple(float(v) for v in values)
 
 
+#: Hz: the low-pass cutoff of the PID's derivative term where a profile names none.
+DERIVATIVE_CUTOFF_HZ = 50.0
+
+
 @dataclass(frozen=True)
 class Gains:
     """Velocity-loop gains per joint, and what shapes the output."""
@@ -24,7 +28,7 @@ class Gains:
     kd: Vector
     saturation: Vector  # |effort| <= saturation, N m or N
     deadband: Vector  # inside |error| < deadband the previous effort is held (the original's rule)
-    derivative_cutoff_hz: float = 50.0  # 0: no filter
+    derivative_cutoff_hz: float = DERIVATIVE_CUTOFF_HZ  # 0: no filter
     end_stop_effort_n: float | None = None  # the original held joint 3 with +9.8 N at its stops
 
     @classmethod
@@ -36,7 +40,7 @@ class Gains:
         kd: Sequence[float],
         saturation: Sequence[float],
         deadband: Sequence[float] | None = None,
-        derivative_cutoff_hz: float = 50.0,
+        derivative_cutoff_hz: float = DERIVATIVE_CUTOFF_HZ,
         end_stop_effort_n: float | None = None,
     ) -> Gains:
         """Gains from plain sequences."""

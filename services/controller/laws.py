@@ -17,6 +17,13 @@ from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
 
 
+def default_acceleration_limits(profile: Profile, count: int) -> tuple[float, ...]:
+    """The profile's reference acceleration limits for `count` joints, where none are given."""
+    if profile.law == "computed_torque":
+        return (DEFAULT_TORQUE_ACCELERATION,) * count
+    return DEFAULT_ACCELERATION_LIMITS
+
+
 def acceleration_limits_for(
     profile: Profile, model: RobotModel, given: tuple[float, ...] | None = None
 ) -> tuple[float, ...]:
@@ -24,9 +31,7 @@ def acceleration_limits_for(
     else the profile's default."""
     count = len(model.joints)
     if given is None:
-        if profile.law == "computed_torque":
-            return (DEFAULT_TORQUE_ACCELERATION,) * count
-        return DEFAULT_ACCELERATION_LIMITS
+        return default_acceleration_limits(profile, count)
     values = given * count if len(given) == 1 else given
     if len(values) != count:
         raise ValueError(

@@ -35,6 +35,7 @@ from velkin.controller.reference_limits import (
     limit_reference,
 )
 from velkin.controller.tool_line import ToolLine
+from velkin.controller.tool_tracking import LINEAR
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
 from velkin.schemas.controller import ControllerReference, Frame, PidTerms
@@ -44,8 +45,8 @@ Array = NDArray[np.float64]
 ZERO: Vector = (0.0, 0.0, 0.0)
 #: (q, tool velocity, method) -> joint velocities, through the kinematics service.
 InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
-#: The tool rows and frame the PID law follows (through the kinematics service's inverse).
-PID_AXES = ("vx", "vy", "vz")
+#: The tool rows the PID law follows, in the world frame (through the kinematics service).
+PID_AXES = LINEAR
 
 
 class PidCore(CoreBase):

@@ -12,12 +12,13 @@ from velkin.controller.pid_law import position_pd_effort
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.catalog import load_model
 from velkin.robot.model import RobotModel
+from velkin.schemas.base import LARGEST_NUMBER
 from velkin.schemas.sim import JointState
 
 Law = Literal["pid", "computed_torque"]
-#: The largest effort a message carries (velkin.schemas.base.Number): where a URDF sets no
-#: effort limit, the computed-torque law's saturation.
-UNLIMITED_EFFORT = 1e6
+#: Where a URDF sets no effort limit, the computed-torque law's saturation: the largest effort a
+#: message carries.
+UNLIMITED_EFFORT = LARGEST_NUMBER
 #: rad/s^2 or m/s^2 per joint: the computed-torque profile's reference acceleration limit where
 #: none is given (URDFs carry none). What the arm can give is the effort limits' to say: a
 #: saturated joint holds its integral (anti-windup) and lags.

@@ -23,11 +23,12 @@ from __future__ import annotations
 import argparse
 import logging
 import threading
+from collections.abc import Callable
 from dataclasses import replace
 
 from velkin.controller.client import KinematicsClient
 from velkin.controller.handlers import ControllerHandlers
-from velkin.controller.laws import build_core
+from velkin.controller.laws import build_core, default_acceleration_limits
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
     AUTO,
@@ -124,6 +125,15 @@ def _log_start(model: RobotModel, profile: Profile) -> None:
     )
 
 
+def _each_profile(setting: Callable[[Profile], str]) -> str:
+    """Each shipped profile's value of a setting, for a flag's help: taken from the code."""
+    return ", ".join(f"{setting(make())} for {name}" for name, make in PROFILES.items())
+
+
+def _acceleration_text(profile: Profile) -> str:
+    return ",".join(f"{a:g}" for a in default_acceleration_limits(profile, 1))
+
+
 def _add_gain_arguments(parser: argparse.ArgumentParser) -> None:
     for name in ("kp", "ki", "kd", "saturation", "deadband"):
         parser.add_argument(
@@ -135,7 +145,8 @@ def _add_gain_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--derivative-cutoff-hz",
         type=float,
-        help="low-pass cutoff of the derivative term (default: 50; 0 = no filter)",
+        help="low-pass cutoff of the derivative term, 0 = no filter (default: the profile's: "
+        f"{_each_profile(lambda p: f'{p.gains.derivative_cutoff_hz:g}')})",
     )
 
 
@@ -153,8 +164,8 @@ def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         metavar="K",
         help="tool modes: take the tool's deviation from its command's straight line back at "
-        "K per second (default: the profile's: 10 for computed_torque; 0, the velocity alone, "
-        "for velkin and original)",
+        "K per second, 0: the velocity alone (default: the profile's: "
+        f"{_each_profile(lambda p: f'{p.pose_gain_per_s:g}')})",
     )
     parser.add_argument(
         "--raw-efforts",
@@ -181,7 +192,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "computed_torque (any arm, gains in 1/s); original: the original project's controller",
     )
     parser.add_argument(
-        "--rate-hz", type=float, help="control rate (default: the profile's, 1000 or 100)"
+        "--rate-hz",
+        type=float,
+        help=f"control rate (default: the profile's: {_each_profile(lambda p: f'{p.rate_hz:g}')})",
     )
     _add_gain_arguments(parser)
     parser.add_argument(
@@ -195,8 +208,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=numbers(),
         metavar="A[,A...]",
         help="reference acceleration limits, rad/s^2 or m/s^2: one for every joint, or one per "
-        "joint (default: the profile's, 4,8,8 for velkin on rrbot, 10 per joint for "
-        "computed_torque)",
+        f"joint (default: the profile's: {_each_profile(_acceleration_text)})",
     )
     _add_command_arguments(parser)
     parser.add_argument(

@@ -10,7 +10,8 @@ import numpy as np
 
 from velkin.controller.period import CoreBase
 from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
-from velkin.schemas.controller import TWIST_AXES, ControllerReference
+from velkin.schemas.controller import ControllerReference
+from velkin.schemas.kinematics import TWIST_AXES
 from velkin.schemas.sim import JointState
 from velkin.schemas.tool import ToolState
 

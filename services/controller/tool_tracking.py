@@ -20,11 +20,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from velkin.robot.inverse_position import rotation_vector
+from velkin.schemas.kinematics import TWIST_AXES
 
 Array = NDArray[np.float64]
 #: 1/s: how fast a pose error is taken back (a 0.1 s time constant, well inside the loop's).
 POSE_GAIN_PER_S = 10.0
-LINEAR, ANGULAR = ("vx", "vy", "vz"), ("wx", "wy", "wz")
+LINEAR, ANGULAR = TWIST_AXES[:3], TWIST_AXES[3:]
 
 
 def axis_angle_rotation(rotation_vector_rad: Array) -> Array:

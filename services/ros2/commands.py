@@ -17,7 +17,7 @@ from velkin.robot.model import RobotModel
 from velkin.ros2 import messages
 from velkin.schemas import controller
 from velkin.schemas.base import Endpoint, Message
-from velkin.schemas.controller import TWIST_AXES
+from velkin.schemas.kinematics import TWIST_AXES
 from velkin.transport.rpc import call
 
 log = logging.getLogger("velkin.ros2")
