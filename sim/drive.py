@@ -1,5 +1,7 @@
 """The joint drives' law: what the simulator applies at every physics step, standing for the drives
-of a real arm (velkin.schemas.sim.DriveCommand says the contract). Pure numpy: no pybullet.
+of a real arm. The one implementation of the law velkin.schemas.sim.DriveCommand states (the
+contract on the wire, its formula there); controller/drive.py inverts it. Pure numpy: no
+pybullet.
 
 A raw effort (EffortCommand) is the same law with no gains: one constant effort, needing no state.
 """
@@ -18,8 +20,7 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class DriveLaw:
-    """effort = tau_ff + kp (q_ref + qd_ref T + qdd_ref T^2/2 - q) + kd (qd_ref + qdd_ref T - qd),
-    per joint, T = t - start_s."""
+    """One drive command's law (velkin.schemas.sim.DriveCommand's formula), T = t - start_s."""
 
     tau_ff: Array
     kp: Array | None = None  # None: no feedback (a raw effort)

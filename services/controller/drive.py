@@ -1,5 +1,6 @@
 """From a control law's effort to a drive command (velkin.schemas.sim.DriveCommand): the setpoints
-and gains that the joint drives (the simulator) apply at every physics step.
+and gains that the joint drives (the simulator) apply at every physics step, by the law
+velkin.sim.drive.DriveLaw implements (the one implementation; the schema states it).
 
 The law's effort e was computed for one measured state (q, qdot), toward a joint-velocity
 reference r for the end of the period: its feed-forward carries the arm there from the last

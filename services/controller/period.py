@@ -327,9 +327,25 @@ class CoreBase(ABC):
         self, state: JointState
     ) -> tuple[EffortCommand | DriveCommand, ControllerReference | None]:
         """The command for the period that starts at `state` (a drive command, or a raw effort
-        where the profile sends those); on a control tick, what it came from."""
+        where the profile sends those); on a control update, what it came from. The period's
+        pipeline, top to bottom (as MoveIt Servo's getNextJointState), the steps beside it."""
         started = time.perf_counter()
         self.statistics.states_received += 1
+        # the state: a new run of the arm stops the old run's command; a gap restarts the law
+        self._take_state(state)
+        reference_message = None
+        if (dt_s := self._update_due(state)) is not None:
+            # the commands due at this update go in force
+            self._apply_due(state)
+            # the law: the command's joint step, the limits, the effort (halted if timed out)
+            reference_message = self._law_update(state, dt_s)
+        # the drives: this period's drive command (or raw effort) from the law's last effort
+        command = self._drive(state) if self.profile.drive else self._effort_command(state)
+        self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)
+        return command, reference_message
+
+    def _take_state(self, state: JointState) -> None:
+        """Take a joint state in: what a new run drops, the state period, a restart."""
         given_before, self._state_taken_at = self._state_taken_at, time.monotonic()
         if (why := self.runs.new_run(state, self._last_state)) is not None:
             self._drop_stale(why, state, given_before)
@@ -342,23 +358,27 @@ class CoreBase(ABC):
             self._last_update_s = None
             self._reference_acceleration = np.zeros(len(self.model.joints))
         self._last_state = state
+
+    def _update_due(self, state: JointState) -> float | None:
+        """The time since the last control update when one is due at `state` (a period at the
+        first), else None."""
         period_s = 1.0 / self.profile.rate_hz
         last = self._last_update_s
-        reference_message = None
-        if last is None or state.sim_time_s - last >= period_s - 1e-9:
-            self._last_update_s = state.sim_time_s
-            self._apply_due(state)
-            dt_s = period_s if last is None else state.sim_time_s - last
-            before = self.velocity_reference()
-            reference_message = self._control(state, dt_s)
-            self._reference_acceleration = self.applied_acceleration(before, dt_s)
-            # where the law measures the arm against: the last reference, which its
-            # feed-forward carried it to; without one, the reference itself
-            self._carried_from = before if self.feedforward else self.velocity_reference()
-            self.last_reference = reference_message
-        command = self._drive(state) if self.profile.drive else self._effort_command(state)
-        self.statistics.timed(time.perf_counter() - started, updated=reference_message is not None)
-        return command, reference_message
+        if last is not None and state.sim_time_s - last < period_s - 1e-9:
+            return None
+        self._last_update_s = state.sim_time_s
+        return period_s if last is None else state.sim_time_s - last
+
+    def _law_update(self, state: JointState, dt_s: float) -> ControllerReference:
+        """The law's control update, and what the drives follow from it until the next."""
+        before = self.velocity_reference()
+        reference_message = self._control(state, dt_s)
+        self._reference_acceleration = self.applied_acceleration(before, dt_s)
+        # where the law measures the arm against: the last reference, which its feed-forward
+        # carried it to; without one, the reference itself
+        self._carried_from = before if self.feedforward else self.velocity_reference()
+        self.last_reference = reference_message
+        return reference_message
 
     def _effort_command(self, state: JointState) -> EffortCommand:
         """This period's raw effort, with the static part a late one falls back to."""

@@ -179,12 +179,15 @@ class PidCore(CoreBase):
         command = self.command
         q = state.position
         midway = self.midway(state)
+        # the command's joint step (zero once halted: a timeout, no kinematics)
         target, halted, effort_override = self._target(state, command, dt_s, midway)
         manipulability = float(self.kinematics.manipulability(q))
         tool_mode = command.mode == "end_effector_velocity"
+        # the limits: singularity, position, velocity, acceleration, the effort budget
         reference, limiters = self._safe_reference(
             q, target, manipulability, dt_s, tool_mode=tool_mode
         )
+        # the effort: PID plus feed-forward toward it (no deadband hold while braking)
         braking = command.mode == "stop" or halted is not None
         effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
@@ -193,6 +196,7 @@ class PidCore(CoreBase):
             if tool_mode
             else None
         )
+        # the tool's line moves on as the reference followed it (dropped once halted)
         if halted is not None:
             self._line.drop()
         elif tool_reference is not None:
