@@ -193,7 +193,7 @@ class CommandReply(Message, kw_only=True):
 
 
 #: A gain as any robot may take it: finite and not negative. How large it may be on this robot,
-#: at this control rate, is the controller's to say (velkin.controller.profiles.GainBounds).
+#: at this control rate, is the controller's to say (velkin.controller.gain_bounds).
 Gain = Annotated[float, msgspec.Meta(ge=0.0, le=LARGEST_NUMBER)]
 Gains = Annotated[list[Gain], msgspec.Meta(min_length=1, max_length=MAX_JOINTS)]
 #: An output limit: finite and above zero (a zero one would leave the joint uncontrolled).

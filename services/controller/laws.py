@@ -1,5 +1,6 @@
-"""The controller core a profile asks for, on a robot: the PID law (profiles tuned for one arm)
-or the computed-torque law (any arm)."""
+"""The factory: the controller core a profile's law asks for, on a robot (the PID law, for the
+profiles tuned for one arm, or the computed-torque law, for any arm), and its acceleration
+limits. A third law is a CoreBase subclass added here and to profiles.Law; no handler changes."""
 
 from __future__ import annotations
 
@@ -28,7 +29,8 @@ def acceleration_limits_for(
     profile: Profile, model: RobotModel, given: tuple[float, ...] | None = None
 ) -> tuple[float, ...]:
     """The reference acceleration limits: as given (one value for every joint, or one each),
-    else the profile's default."""
+    else the profile's default. Their count is checked here, where the robot is known; their
+    sign in ControllerConfig, before the controller starts (and JointLimits keeps both)."""
     count = len(model.joints)
     if given is None:
         return default_acceleration_limits(profile, count)
@@ -38,8 +40,6 @@ def acceleration_limits_for(
             f"{len(given)} acceleration limits for {count} joints "
             f"({', '.join(model.joint_names)}): give one, or one per joint"
         )
-    if not all(a > 0 for a in values):
-        raise ValueError(f"acceleration limits {values} must all be > 0")
     return tuple(values)
 
 
