@@ -27,7 +27,8 @@ import zenoh
 from stats import latency_summary, print_json, print_table
 
 from velkin.robot.chain_kinematics import ChainKinematics
-from velkin.robot.diffik import JointLimits, Problem, solve_qp
+from velkin.robot.diffik import Problem, solve_qp
+from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.selection import RobotChoice
 from velkin.schemas.base import decode
 from velkin.schemas.kinematics import INVERSE_VELOCITY

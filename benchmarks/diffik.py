@@ -33,6 +33,7 @@ import pybullet_data
 from stats import latency_summary, print_json, print_table
 
 from velkin.robot import diffik
+from velkin.robot.joint_bounds import JointLimits
 
 Array = np.ndarray[Any, np.dtype[np.float64]]
 QpSolver = Callable[[diffik.QuadraticProgram], "Array | None"]
@@ -49,7 +50,7 @@ def optional(name: str) -> Any:
         return None
 
 
-def panda() -> tuple[Callable[[Array], Array], diffik.JointLimits]:
+def panda() -> tuple[Callable[[Array], Array], JointLimits]:
     """The Panda's tool Jacobian (6x7, world-aligned, at panda_grasptarget) and its limits."""
     pin = importlib.import_module("pinocchio")
     full = pin.buildModelFromUrdf(str(Path(pybullet_data.getDataPath(), "franka_panda/panda.urdf")))
@@ -64,7 +65,7 @@ def panda() -> tuple[Callable[[Array], Array], diffik.JointLimits]:
 
     lower, upper = np.array(model.lowerPositionLimit), np.array(model.upperPositionLimit)
     velocity = np.array(model.velocityLimit)
-    return jacobian, diffik.JointLimits(lower, upper, velocity, PANDA_ACCELERATION)
+    return jacobian, JointLimits(lower, upper, velocity, PANDA_ACCELERATION)
 
 
 def problems(count: int, axes: tuple[str, ...], singular: bool, seed: int) -> list[diffik.Problem]:

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from velkin.controller.profiles import DEFAULT_ACCELERATION_LIMITS
 from velkin.robot import diffik
+from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.kinematics import Singular, default_kinematics
 
 Array = np.ndarray[Any, np.dtype[np.float64]]
@@ -27,7 +28,7 @@ POSITION_ROWS = ("vx", "vy", "vz")
 DT_S = 0.01
 RRBOT = default_kinematics()
 RRBOT_Q = np.array([0.3, 1.2, 0.5])
-RRBOT_LIMITS = diffik.JointLimits(
+RRBOT_LIMITS = JointLimits(
     np.array(RRBOT.model.position_lower),
     np.array(RRBOT.model.position_upper),
     np.array(RRBOT.model.velocity_limits),
@@ -44,7 +45,7 @@ class Panda:
     model: Any
     data: Any
     frame: int
-    limits: diffik.JointLimits
+    limits: JointLimits
 
     def jacobian(self, q: Array) -> Array:
         self.pin.computeJointJacobians(self.model, self.data, q)
@@ -67,7 +68,7 @@ def panda() -> Panda:
     )
     fingers = [full.getJointId(f"panda_finger_joint{i}") for i in (1, 2)]
     model = pin.buildReducedModel(full, fingers, pin.neutral(full))
-    limits = diffik.JointLimits(
+    limits = JointLimits(
         model.lowerPositionLimit,
         model.upperPositionLimit,
         model.velocityLimit,
@@ -93,7 +94,7 @@ def perpendicular(achieved: Array, commanded: Array) -> float:
     return float(np.linalg.norm(achieved - (achieved @ unit) * unit) / np.linalg.norm(commanded))
 
 
-def panda_cases(panda: Panda) -> list[tuple[Array, Array, tuple[str, ...], diffik.JointLimits]]:
+def panda_cases(panda: Panda) -> list[tuple[Array, Array, tuple[str, ...], JointLimits]]:
     twist = np.array([0.03, -0.02, 0.025, 0.05, -0.04, 0.03])
     return [
         (panda.jacobian(READY), twist, diffik.AXES, panda.limits),
@@ -182,7 +183,7 @@ def test_velocity_and_acceleration_limits_hold_and_are_named(panda: Panda) -> No
         joint = panda.limits.names.index(name.split(":")[1])
         assert abs(abs(solution.qdot[joint]) - step[joint]) < 1e-9
     lower, upper, velocity = panda.limits.lower, panda.limits.upper, panda.limits.velocity
-    unlimited = diffik.JointLimits(lower, upper, velocity, np.full(7, np.inf))  # no acceleration
+    unlimited = JointLimits(lower, upper, velocity, np.full(7, np.inf))  # no acceleration
     solution = diffik.solve_qp(
         diffik.Problem(jacobian, twist, diffik.AXES, READY, np.zeros(7), DT_S, unlimited)
     )
@@ -197,7 +198,7 @@ def test_velocity_and_acceleration_limits_hold_and_are_named(panda: Panda) -> No
 def test_free_rows_are_free_and_the_redundancy_is_used(panda: Panda) -> None:
     jacobian, twist = panda.jacobian(READY), np.array([0.25, 0.1, -0.15, 0.0, 0.0, 0.0])
     ignored = twist + np.array([0.0, 0.0, 0.0, 5.0, -5.0, 5.0])  # on the free rows
-    slow_elbow = diffik.JointLimits(
+    slow_elbow = JointLimits(
         panda.limits.lower,
         panda.limits.upper,
         np.r_[2.175, 2.175, 2.175, 0.1, 2.61, 2.61, 2.61],
@@ -388,7 +389,7 @@ def check_solution(problem: diffik.Problem, solution: diffik.Solution, method: s
 def random_problem(
     draw: Callable[[st.SearchStrategy[Any]], Any],
     jacobian: Any,
-    limits: diffik.JointLimits,
+    limits: JointLimits,
     span: tuple[Array, Array],
 ) -> diffik.Problem:
     count, unit = len(limits.names), st.floats(0.0, 1.0)

@@ -44,7 +44,6 @@ __all__ = [
     "SCALED",
     "SINGULAR",
     "SOLVERS",
-    "JointLimits",
     "Posture",
     "Problem",
     "QuadraticProgram",
