@@ -33,7 +33,11 @@ ALLOWED: dict[str, set[str]] = {
     "cli": set(),
 }
 #: The controller's network-free modules: a test can run them without Zenoh.
-NETWORK_FREE = {"velkin.controller.law", "velkin.controller.limits", "velkin.controller.core"}
+NETWORK_FREE = {
+    "velkin.controller.pid_law",
+    "velkin.controller.reference_limits",
+    "velkin.controller.pid",
+}
 MAX_MODULE_LINES = 300
 MAX_FUNCTION_LINES = 50
 
@@ -165,9 +169,8 @@ def test_functions_stay_under_fifty_lines(module: str) -> None:
 #: A line of a package's docstring that lists one of its parts: `- name.py: what it holds` (the
 #: name may be in backticks).
 LISTED_PART = re.compile(r"^- `?([^\s`]+)`?: ")
-#: Packages another branch of issue 24 is rewriting: velkin.controller (its modules renamed),
-#: with its docstring. The lead empties this set when that branch is merged.
-PACKAGES_IN_TRANSITION = {"velkin.controller"}
+#: Packages whose docstring may lag their modules: none.
+PACKAGES_IN_TRANSITION: set[str] = set()
 
 
 def packages() -> dict[str, Path]:
@@ -203,13 +206,8 @@ def test_each_package_docstring_lists_its_modules(package: str) -> None:
 # One owner for each name: no two modules import each other, and a name is imported from the
 # module that defines it, never through one that only imports it (there are no old users to keep).
 
-#: Modules whose re-exports another branch of issue 24 removes (velkin.controller's, and
-#: diffik's JointLimits beside the one limiter). The lead empties this set at merge.
-REEXPORTS_IN_TRANSITION = {
-    "velkin.controller.base",
-    "velkin.controller.core",
-    "velkin.robot.diffik",
-}
+#: Modules allowed to re-export what they import: none.
+REEXPORTS_IN_TRANSITION: set[str] = set()
 IMPORTERS = ("services", "schemas", "sim", "tests", "benchmarks")
 
 

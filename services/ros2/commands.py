@@ -20,7 +20,7 @@ from velkin.ros2 import messages
 from velkin.ros2.graph import matches_type
 from velkin.schemas import controller
 from velkin.schemas.base import Endpoint, Message
-from velkin.schemas.controller import TWIST_AXES
+from velkin.schemas.kinematics import TWIST_AXES
 from velkin.transport.rpc import call
 
 log = logging.getLogger("velkin.ros2")

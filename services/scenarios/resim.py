@@ -41,7 +41,6 @@ import msgspec
 import numpy as np
 import zenoh
 
-from velkin.controller.limits import Limits
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument
 from velkin.process import numbers, setup_logging
 from velkin.recording.compare import StreamDifference, compare_recordings, table
@@ -217,15 +216,9 @@ def _table(run: Run, model: RobotModel) -> list[tuple[str, str]]:
         tool = next((r for r in references if r.mode == "end_effector_velocity"), None)
         if tool is None:
             return [("figures", "no tool-velocity command to measure")]
-        limits = Limits(
-            lower=model.position_lower,
-            upper=model.position_upper,
-            velocity=model.velocity_limits,
-            acceleration=(0.0,) * len(model.joints),
-        )
         vx, vy, vz = tool.command[:3]
         config = ScenarioConfig(velocity=(vx, vy, vz))
-        figures = task3_figures(states, references, config=config, limits=limits, profile=profile)
+        figures = task3_figures(states, references, config=config, profile=profile)
     rows: list[tuple[str, str]] = figures.rows()
     return rows
 

@@ -9,8 +9,6 @@ from collections.abc import Callable
 
 import zenoh
 
-from velkin.controller.limits import Limits
-from velkin.robot.kinematics import default_kinematics
 from velkin.scenarios.collect import Collector, Progress, at_rest, since_reset
 from velkin.scenarios.sim_clock import STEP_S, start_at_rest
 from velkin.scenarios.task3_figures import ScenarioConfig, Task3Figures, task3_figures
@@ -69,16 +67,7 @@ def run_task3(
     clock.release()
     collector.collect()
     states, references = since_reset(collector, reset)
-    model = default_kinematics().model
-    limits = Limits(
-        lower=model.position_lower,
-        upper=model.position_upper,
-        velocity=model.velocity_limits,
-        acceleration=(0.0,) * 3,
-    )
-    return task3_figures(
-        states, references, config=config, limits=limits, profile=gains.profile, status=status
-    )
+    return task3_figures(states, references, config=config, profile=gains.profile, status=status)
 
 
 def add_max_run_argument(parser: argparse.ArgumentParser) -> None:

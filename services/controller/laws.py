@@ -1,40 +1,45 @@
-"""The controller core a profile asks for, on a robot: the PID law (profiles tuned for one arm)
-or the computed-torque law (any arm)."""
+"""The factory: the controller core a profile's law asks for, on a robot (the PID law, for the
+profiles tuned for one arm, or the computed-torque law, for any arm), and its acceleration
+limits. A third law is a CoreBase subclass added here and to profiles.Law; no handler changes."""
 
 from __future__ import annotations
 
-from velkin.controller.base import CoreBase
-from velkin.controller.core import ControllerCore, InverseVelocity
+from velkin.controller.computed_torque import ComputedTorqueCore
+from velkin.controller.period import CoreBase
+from velkin.controller.pid import InverseVelocity, PidCore
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
     DEFAULT_TORQUE_ACCELERATION,
     ControllerConfig,
     Profile,
 )
-from velkin.controller.torque import TorqueCore
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
+
+
+def default_acceleration_limits(profile: Profile, count: int) -> tuple[float, ...]:
+    """The profile's reference acceleration limits for `count` joints, where none are given."""
+    if profile.law == "computed_torque":
+        return (DEFAULT_TORQUE_ACCELERATION,) * count
+    return DEFAULT_ACCELERATION_LIMITS
 
 
 def acceleration_limits_for(
     profile: Profile, model: RobotModel, given: tuple[float, ...] | None = None
 ) -> tuple[float, ...]:
     """The reference acceleration limits: as given (one value for every joint, or one each),
-    else the profile's default."""
+    else the profile's default. Their count is checked here, where the robot is known; their
+    sign in ControllerConfig, before the controller starts (and JointLimits keeps both)."""
     count = len(model.joints)
     if given is None:
-        if profile.law == "computed_torque":
-            return (DEFAULT_TORQUE_ACCELERATION,) * count
-        return DEFAULT_ACCELERATION_LIMITS
+        return default_acceleration_limits(profile, count)
     values = given * count if len(given) == 1 else given
     if len(values) != count:
         raise ValueError(
             f"{len(given)} acceleration limits for {count} joints "
             f"({', '.join(model.joint_names)}): give one, or one per joint"
         )
-    if not all(a > 0 for a in values):
-        raise ValueError(f"acceleration limits {values} must all be > 0")
     return tuple(values)
 
 
@@ -51,7 +56,7 @@ def build_core(
     """The core for the profile's law."""
     accelerations = acceleration_limits_for(profile, model, acceleration_limits)
     if profile.law == "computed_torque":
-        return TorqueCore(
+        return ComputedTorqueCore(
             profile,
             model,
             dynamics,
@@ -59,7 +64,7 @@ def build_core(
             effort_valid_s=effort_valid_s,
             drive_valid_s=drive_valid_s,
         )
-    return ControllerCore(
+    return PidCore(
         profile,
         Kinematics(model),
         dynamics,
