@@ -1,6 +1,6 @@
-"""The container files, checked by what runs here (Docker does not): the compose file parses, each
-velkin service's command is a velkin command line that parses, docs/operations.md documents it, and the
-image stops its processes with SIGINT."""
+"""The container files, checked by what runs here (Docker does not): the compose file parses,
+each velkin service's command is a velkin command line that parses, docs/operations.md documents
+it, and the image stops its processes with SIGINT."""
 
 from __future__ import annotations
 

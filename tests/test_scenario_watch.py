@@ -10,7 +10,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from test_lifecycle import background_up, cmdline
+from stacks import background_up, cmdline
 
 from velkin.schemas import controller as control
 from velkin.stack.launch import velkin_command

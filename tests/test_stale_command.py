@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import zenoh
+from stacks import alive, background_up, cmdline
 from test_faults import tool_speed
 from test_hardening import session_of
-from test_lifecycle import alive, background_up, cmdline
 
 from velkin.schemas import controller as control
 from velkin.schemas import sim
