@@ -12,10 +12,10 @@ from typing import Any
 
 import pytest
 import zenoh
-from stacks import start_observed_stack, start_up_stack, stop_first
+from stacks import recorder_settled, start_observed_stack, start_up_stack, stop_first
 
+from velkin.recording.mcap_io import topic_for_key
 from velkin.schemas import controller, sim
-from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
@@ -120,7 +120,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         codes = stop_first(stack, ["controller", "kinematics"])
         last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
         codes |= stop_first(stack, ["sim"])
-        time.sleep(0.5)  # the last messages reach the recorder
-        status = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
+        topic = topic_for_key(sim.JOINT_STATES.key_in(ns))
+        status = recorder_settled(session, ns, topic, last.seq)  # the last messages reached it
         codes |= stop_first(stack, ["recorder"])
     return {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}

@@ -9,17 +9,19 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import zenoh
 
+from velkin.recording.mcap_io import topic_for_key
 from velkin.schemas.sim import Clock
+from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus, RecorderStatusRequest
 from velkin.stack.launch import Stack, free_loopback_port, stop_process, velkin_command
 from velkin.stack.up import UpConfig, start_stack
-from velkin.transport.rpc import call_raw
+from velkin.transport.rpc import call, call_raw
 
 
 def run_velkin(*words: str, timeout_s: float = 90.0) -> subprocess.CompletedProcess[str]:
@@ -103,6 +105,43 @@ def ask(
     payload = body if isinstance(body, bytes) else json.dumps(body).encode()
     ok, reply = call_raw(session, f"{namespace}/{key}", payload, timeout_s=timeout_s)
     return ok, json.loads(reply)
+
+
+def recorder_status(session: zenoh.Session, ns: str, *, timeout_s: float = 5.0) -> RecorderStatus:
+    """What the recorder under `ns` says it has written."""
+    return call(session, ns, RECORDER_STATUS, RecorderStatusRequest(), timeout_s=timeout_s)
+
+
+def wait_recorder(
+    session: zenoh.Session,
+    ns: str,
+    done: Callable[[RecorderStatus], bool],
+    *,
+    timeout_s: float = 60.0,
+) -> RecorderStatus:
+    """The recorder's status once `done` holds for it (asked every 0.05 s until timeout_s)."""
+    deadline = time.monotonic() + timeout_s
+    while not done(status := recorder_status(session, ns)):
+        assert time.monotonic() < deadline, f"the recorder never got there: {status}"
+        time.sleep(0.05)
+    return status
+
+
+def recorder_settled(session: zenoh.Session, ns: str, topic: str, seq: int) -> RecorderStatus:
+    """The recorder's status once it has written `seq` on `topic` (its last message there), has
+    nothing queued, and has written nothing more since it was last asked (its own traces of
+    these questions apart): what it holds when every sender has stopped."""
+    asked = topic_for_key(RECORDER_STATUS.trace_key_in(ns))
+    before: list[dict[str, int]] = []
+
+    def settled(status: RecorderStatus) -> bool:
+        caught_up = status.latest_seq.get(topic, -1) >= seq and status.queued_bytes == 0
+        written = {t: n for t, n in status.channels.items() if t != asked}
+        quiet = before[-1:] == [written]
+        before.append(written)
+        return caught_up and quiet
+
+    return wait_recorder(session, ns, settled)
 
 
 def children(pid: int) -> list[int]:

@@ -31,14 +31,20 @@ from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller, sim
 from velkin.schemas.base import encode
 from velkin.schemas.tool import ToolState
-from velkin.schemas.trace import ServiceCall
+from velkin.schemas.trace import VIEWER_STATUS as STATUS
+from velkin.schemas.trace import ServiceCall, ViewerStatusRequest
 from velkin.sim.config import SimConfig
 from velkin.sim.robot_info import robot_reply
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.transport.rpc import Service
+from velkin.transport.rpc import call as ask
 from velkin.transport.same_robot import OtherRobot
 from velkin.transport.session import ZenohOptions
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import (
+    declare_stream_publisher,
+    wait_for_services,
+    wait_for_subscribers,
+)
 from velkin.viewing.plot import plot_run
 from velkin.viewing.rerun_log import RerunLogger
 from velkin.viewing.viewer import ViewerConfig, convert, run
@@ -408,13 +414,21 @@ def test_the_live_viewer_shows_the_panda_and_leaves_out_another_chain(
     viewer = threading.Thread(target=lambda: statuses.append(run(config, options, stop)))
     viewer.start()
     states, _ = panda_messages(model)
-    publisher = session.declare_publisher(sim.JOINT_STATES.key_in(options.namespace))
+    # a burst: blocking, where a dropping publisher loses what Zenoh's queue cannot hold
+    publisher = declare_stream_publisher(
+        session, sim.JOINT_STATES.key_in(options.namespace), block=True
+    )
     wait_for_services(session, options.namespace, ["viewer"], timeout_s=30)
-    time.sleep(0.3)  # its subscription, declared before its token, reaches this session
+    assert wait_for_subscribers([publisher], timeout_s=30) == 1  # its subscription reached here
     for k, state in enumerate(states[:40]):
         publisher.put(encode(state if k % 10 else stranger(state.seq)))
-        time.sleep(0.002)
-    time.sleep(0.5)
+    # the last state is the panda's: once 36 are logged, every one of the 40 has been seen
+    deadline = time.monotonic() + 30
+    while (
+        seen := ask(session, options.namespace, STATUS, ViewerStatusRequest())
+    ).states_logged < 36:
+        assert time.monotonic() < deadline, f"the viewer logs what it was sent: {seen}"
+        time.sleep(0.05)
     stop.set()
     viewer.join(timeout=30)
     assert len(statuses) == 1

@@ -16,14 +16,14 @@ from pathlib import Path
 import pytest
 import zenoh
 from mcap.reader import make_reader
-from stacks import start_observed_stack, stop_first
+from stacks import recorder_status, start_observed_stack, stop_first
 
 from velkin.recording.mcap_io import DROPPED_METADATA, GAPS_METADATA, recover, topic_for_key
 from velkin.recording.sink import McapSink, SampleQueue
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import alive_pattern
-from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus, RecorderStatusRequest
+from velkin.schemas.trace import RecorderStatus
 from velkin.stack.launch import Child, Stack, free_loopback_port
 from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import ZenohOptions, open_session
@@ -46,10 +46,6 @@ FREEZE_MAX_S = 30.0
 
 def child(stack: Stack, name: str) -> Child:
     return next(c for c in stack.children if c.name == name)
-
-
-def recorder_status(session: zenoh.Session, ns: str, *, timeout_s: float = 5.0) -> RecorderStatus:
-    return call(session, ns, RECORDER_STATUS, RecorderStatusRequest(), timeout_s=timeout_s)
 
 
 def periods(session: zenoh.Session, ns: str) -> int:

@@ -16,7 +16,7 @@ import pytest
 import zenoh
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from stacks import start_observed_stack
+from stacks import start_observed_stack, wait_recorder
 
 from velkin.recording.mcap_io import (
     RUN_METADATA,
@@ -29,7 +29,6 @@ from velkin.recording.replay import ReplayConfig, replay
 from velkin.recording.sink import McapSink
 from velkin.robot.model import urdf_path
 from velkin.schemas import checked_in_schema_text, controller, sim
-from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 from velkin.viewing.plot import plot_run
@@ -105,8 +104,11 @@ def test_nothing_is_lost_no_seq_gap_and_counts_equal_what_was_published(
         summary.channels[i].topic: n for i, n in summary.statistics.channel_message_counts.items()
     }
     assert counts["/rrbot/sim/joint_states"] == recorded["last_seq"] + 1
-    counts_before_asking = {t: n for t, n in counts.items() if t != "/rrbot/trace/recorder/status"}
-    assert counts_before_asking == recorded["status"].channels, "what the recorder said it wrote"
+    asked = "/rrbot/trace/recorder/status"  # the traces of the questions themselves apart
+    said = {t: n for t, n in recorded["status"].channels.items() if t != asked}
+    assert {t: n for t, n in counts.items() if t != asked} == said, (
+        "what the recorder said it wrote"
+    )
     answered = [
         r for r in run.references if r.mode == "end_effector_velocity" and r.halted_because is None
     ]
@@ -155,9 +157,10 @@ def test_a_sigkilled_recorder_leaves_a_file_that_recovers_up_to_its_last_flush(
             controller.JOINT_VELOCITY,
             controller.JointVelocityCommand(vq1=0.1, vq2=0.0, vq3=0.0),
         )
-        time.sleep(2.0)
-        written = call(session, up.namespace, RECORDER_STATUS, RecorderStatusRequest()).messages
-        time.sleep(2.5)  # more than two flush intervals: everything counted above is on disk
+        counted = wait_recorder(session, up.namespace, lambda s: s.messages > 2000)
+        written = counted.messages
+        # two flushes later, everything counted above is on disk
+        wait_recorder(session, up.namespace, lambda s: s.flushes >= counted.flushes + 2)
         recorder = next(c for c in stack.children if c.name == "recorder")
         recorder.process.send_signal(signal.SIGKILL)
         assert recorder.process.wait(timeout=10) == -signal.SIGKILL
@@ -245,7 +248,9 @@ def test_replay_refuses_to_drive_a_live_arm(
 ) -> None:
     server, client = session_pair
     token = client.liveliness().declare_token("busy/alive/sim")
-    time.sleep(0.3)
+    deadline = time.monotonic() + 10
+    while not any(r.ok for r in server.liveliness().get("busy/alive/sim", timeout=1.0)):
+        assert time.monotonic() < deadline, "the token reaches the other session"
     with pytest.raises(RuntimeError, match="sim running under busy/"):
         replay(ReplayConfig(path=recorded["path"], namespace="busy"), server, threading.Event())
     del token
