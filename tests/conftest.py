@@ -22,6 +22,36 @@ from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 from velkin.transport.streams import wait_for_services
 
+#: What a test module uses to start real processes, and the fixtures that start them: every
+#: test of such a module, or using such a fixture, is marked `stack` (`-m 'not stack'` is the
+#: network-free part of the suite).
+PROCESS_STARTERS = frozenset(
+    {
+        "subprocess",
+        "velkin_command",
+        "run_velkin",
+        "run_scenario_json",
+        "start_up_stack",
+        "start_observed_stack",
+        "start_configured_stack",
+        "background_up",
+        "Stack",
+    }
+)
+STACK_FIXTURES = frozenset({"demo_runs", "recorded", "lockstep_stack", "stack_session"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark what starts processes `stack`; skip what needs root where the suite is not root."""
+    root = os.geteuid() == 0
+    for item in items:
+        module = getattr(item, "module", None)
+        starts = module is not None and not PROCESS_STARTERS.isdisjoint(vars(module))
+        if starts or not STACK_FIXTURES.isdisjoint(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.stack)
+        if item.get_closest_marker("root") is not None and not root:
+            item.add_marker(pytest.mark.skip(reason="needs root (CI runs it as root)"))
+
 
 def loopback_config(
     *, listen: list[str] | None = None, connect: list[str] | None = None

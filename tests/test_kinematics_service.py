@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
 
 import msgspec
 import numpy as np
 import pytest
 import zenoh
+from conftest import loopback_config
 from stacks import ask
 
 from velkin.kinematics.service import KinematicsConfig, serve
@@ -18,19 +20,47 @@ from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.base import alive_key, decode, encode
 from velkin.schemas.sim import JOINT_STATES, LATEST_STATE, JointState
 from velkin.schemas.trace import ServiceCall
+from velkin.stack.launch import free_loopback_port
 from velkin.transport.streams import session_id, wait_for_services
 
 Sessions = tuple[zenoh.Session, zenoh.Session]
 
 
-@pytest.fixture
-def kinematics(session_pair: Sessions, namespace: str) -> zenoh.Session:
-    """The kinematics service on one session; the other is returned for the client."""
-    server, client = session_pair
-    service = serve(server, namespace, KinematicsConfig())
-    service.ready()
+def served(server: zenoh.Session, client: zenoh.Session, namespace: str) -> zenoh.Session:
+    """The kinematics service on `server`, ready; `client` is returned for the test."""
+    serve(server, namespace, KinematicsConfig()).ready()
     wait_for_services(client, namespace, ["kinematics"], timeout_s=10)
     return client
+
+
+@pytest.fixture(scope="module")
+def namespace() -> str:
+    """The namespace of the service that this module's read-only tests share."""
+    return "test_kinematics_service"
+
+
+@pytest.fixture(scope="module")
+def kinematics(namespace: str) -> Iterator[zenoh.Session]:
+    """One kinematics service for the tests that only ask it (a service takes 0.5 s to make
+    sure it is the only one); the client's session is returned."""
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    with (
+        zenoh.open(loopback_config(listen=[endpoint])) as server,
+        zenoh.open(loopback_config(connect=[endpoint])) as client,
+    ):
+        yield served(server, client, namespace)
+
+
+@pytest.fixture
+def own_namespace(request: pytest.FixtureRequest) -> str:
+    return "own_" + "".join(c if c.isalnum() else "_" for c in request.node.name)[:40]
+
+
+@pytest.fixture
+def own_kinematics(session_pair: Sessions, own_namespace: str) -> tuple[zenoh.Session, str]:
+    """A service of the test's own, for a test that changes what it follows: the client's
+    session and the service's namespace."""
+    return served(*session_pair, own_namespace), own_namespace
 
 
 def test_each_query_answers_with_the_documented_fields(
@@ -112,8 +142,9 @@ def as_simulator(session: zenoh.Session, namespace: str) -> tuple[zenoh.Liveline
 
 
 def test_without_q_it_uses_the_latest_joint_state(
-    kinematics: zenoh.Session, namespace: str
+    own_kinematics: tuple[zenoh.Session, str],
 ) -> None:
+    kinematics, namespace = own_kinematics
     ok, reply = ask(kinematics, namespace, "kinematics/forward_position", {})
     assert not ok
     assert "no joint state yet" in str(reply["error"])
@@ -132,8 +163,9 @@ def test_without_q_it_uses_the_latest_joint_state(
 
 
 def test_without_q_it_asks_the_simulator_for_its_latest_state(
-    session_pair: Sessions, namespace: str
+    session_pair: Sessions, own_namespace: str
 ) -> None:
+    namespace = own_namespace
     server, client = session_pair
     state = at_rest(3, [0.0, 0.0, 1.5])
 
@@ -310,8 +342,9 @@ def test_rrbot_takes_a_twist_and_qp_within_its_urdf_limits(
 
 
 def test_joint_states_of_another_chain_are_refused(
-    kinematics: zenoh.Session, namespace: str, caplog: pytest.LogCaptureFixture
+    own_kinematics: tuple[zenoh.Session, str], caplog: pytest.LogCaptureFixture
 ) -> None:
+    kinematics, namespace = own_kinematics
     ask(kinematics, namespace, "kinematics/forward_position", {})  # it follows the states now
     _token, source = as_simulator(kinematics, namespace)
     panda = at_rest(5, [0.0] * 7, names=[f"panda_joint{i}" for i in range(1, 8)])
