@@ -160,6 +160,7 @@ def drive(net: Topology, mode: str, *extra: str, timeout_s: float = 300) -> dict
     return report
 
 
+@pytest.mark.root
 @pytest.mark.slow
 def test_task3_across_three_hosts(tmp_path: Path) -> None:
     with three_hosts() as net, Stack(ZenohOptions(), log_dir=tmp_path / "logs") as stack:
@@ -190,6 +191,7 @@ def loss_rules(path: Path, device: str, percent: int) -> Path:
     return path
 
 
+@pytest.mark.root
 @pytest.mark.slow
 def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) -> None:
     if shutil.which("nft") is None:

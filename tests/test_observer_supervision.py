@@ -13,6 +13,7 @@ import socket
 import time
 from pathlib import Path
 
+import pytest
 import zenoh
 from stacks import BackgroundUp, background_up, cmdline, run_velkin
 from test_recorder_faults import small_disk
@@ -190,6 +191,7 @@ def test_a_killed_viewer_saves_to_a_new_file_and_the_loop_runs_on(tmp_path: Path
     assert before[1] < killed_at[1] < after[1], "the controller updated all along"
 
 
+@pytest.mark.root
 def test_a_recorder_on_a_full_disk_is_tried_again_with_backoff_never_in_a_tight_loop(
     tmp_path: Path,
 ) -> None:

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import logging
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 import zenoh
 from stacks import ask, start_configured_stack
 
@@ -50,6 +53,16 @@ def test_no_priority_asked_or_one_out_of_range_is_said_and_nothing_changes() -> 
     assert os.sched_getscheduler(0) == before
 
 
+def can_take_sched_fifo() -> bool:
+    """Whether a process started from here may put itself under SCHED_FIFO (root, or
+    CAP_SYS_NICE, or an RLIMIT_RTPRIO of 1 or more)."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    taken = subprocess.run([sys.executable, "-c", probe], capture_output=True, check=False)
+    return taken.returncode == 0
+
+
+@pytest.mark.root
+@pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
 def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) -> None:
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
@@ -73,6 +86,7 @@ def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) ->
         assert not fifo_threads(pids["router"])
 
 
+@pytest.mark.root  # setpriv drops the right from the bounding set: CAP_SETPCAP
 def test_without_the_right_the_simulator_says_so_and_keeps_time(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     options = ZenohOptions(namespace="rt", connect=(endpoint,))

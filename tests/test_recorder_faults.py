@@ -291,6 +291,7 @@ def small_disk(mount_point: Path, free_bytes: int) -> Iterator[Path]:
             subprocess.run(["umount", "-l", str(mount_point)], check=False)
 
 
+@pytest.mark.root
 def test_a_full_disk_stops_the_recorder_loudly_and_the_loop_runs_on(tmp_path: Path) -> None:
     with small_disk(tmp_path / "disk", 256 * 1024) as disk:
         path = disk / "run.mcap"
