@@ -1,7 +1,7 @@
 # velkin's two commands, from a fresh clone:
 #   make demo   set up, then run the original's Task 3 end to end (velkin demo)
 #   make test   set up, then run ruff, mypy strict and the whole test suite
-#   make quick  the same without the slow end-to-end tests, while working
+#   make quick  the same with only the network-free tests, while working
 # Set-up is a virtual environment in .venv with velkin installed in editable mode.
 
 PYTHON ?= python3
@@ -27,9 +27,9 @@ demo: setup
 
 test: setup lint types pytest
 
-# While working: lint, types and the suite without its slow end-to-end tests.
+# While working: lint, types and the network-free tests (no real processes, nothing slow).
 quick: setup lint types
-	$(BIN)/python -m pytest -m 'not slow' --durations=10
+	$(BIN)/python -m pytest -m 'not slow and not stack' --durations=10
 
 lint:
 	$(BIN)/ruff check .

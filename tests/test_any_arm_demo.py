@@ -12,6 +12,7 @@ import matplotlib.image
 import pytest
 from foxglove_checks import check_recording
 from rerun.chunk import RrdReader
+from test_any_arm_scenario import assert_meets_the_figures
 
 from velkin.recording.mcap_io import run_metadata
 from velkin.robot.catalog import load_model
@@ -41,13 +42,8 @@ def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
     print(result.stdout[-2500:])
     assert "orientation drift (mrad)" in result.stdout
     summary = json.loads((out / "summary.json").read_text())
-    figures = summary["figures"]
     assert summary["scenario"] == "arm"
-    assert figures["profile"] == "computed_torque"
-    assert figures["linear_rms_mm_s"] <= 1.0
-    assert figures["angular_rms_mrad_s"] <= 1.0
-    assert figures["orientation_drift_mrad"] <= 1.0
-    assert figures["came_to_rest"]
+    assert_meets_the_figures(summary["figures"])  # the panda's, for test_any_arm_scenario too
     assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
     model = load_model("panda")
     metadata = run_metadata(out / "run.mcap")

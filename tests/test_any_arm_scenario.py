@@ -4,7 +4,9 @@ turn in place; the figures the issue asks for."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import pytest
 from stacks import start_configured_stack
@@ -32,16 +34,23 @@ def run_scenario(robot: str, tmp_path: Path) -> ArmFigures:
         )
 
 
-@pytest.mark.parametrize("robot", ["panda", "iiwa"])
+# The panda's run is `velkin demo --robot panda`'s (tests/test_any_arm_demo.py), which checks the
+# same figures from its summary: the same stack and scenario, run once.
+@pytest.mark.parametrize("robot", ["iiwa"])
 def test_the_arm_scenario_meets_the_figures(robot: str, tmp_path: Path) -> None:
     figures = run_scenario(robot, tmp_path)
     print(f"\n{robot}:\n{figures.table()}")
-    assert figures.profile == "computed_torque"
-    assert len(figures.segments) == 3
-    assert figures.linear_rms_mm_s <= 1.0
-    assert figures.angular_rms_mrad_s <= 1.0
-    assert figures.orientation_drift_mrad <= 1.0
-    assert figures.final_position_drift_mm <= 0.01  # a turn's deviation is taken back: no drift
-    assert figures.min_limit_margin > 0.0
-    assert figures.min_scale > 0.99  # nothing limited the run: it went as commanded
-    assert figures.came_to_rest
+    assert_meets_the_figures(asdict(figures))
+
+
+def assert_meets_the_figures(figures: dict[str, Any]) -> None:
+    """The arm scenario's figures (ArmFigures as a dict: the demo's summary holds them so)."""
+    assert figures["profile"] == "computed_torque"
+    assert len(figures["segments"]) == 3
+    assert figures["linear_rms_mm_s"] <= 1.0
+    assert figures["angular_rms_mrad_s"] <= 1.0
+    assert figures["orientation_drift_mrad"] <= 1.0
+    assert figures["final_position_drift_mm"] <= 0.01  # a turn's deviation is taken back
+    assert figures["min_limit_margin"] > 0.0
+    assert figures["min_scale"] > 0.99  # nothing limited the run: it went as commanded
+    assert figures["came_to_rest"]
