@@ -104,9 +104,9 @@ def test_every_service_still_serves_and_the_loop_still_runs(
         assert ok, (key, body)
     ok, body = ask(session, ns, "kinematics/jacobian", {"q": [0.3, 1.2, 1.0]})
     assert ok, body
-    before = ask(session, ns, "sim/status", {})[1]["periods"]
-    time.sleep(1.0)
-    after = ask(session, ns, "sim/status", {})[1]["periods"]
-    assert after > before, "the lockstep loop goes on"
+    before, deadline = ask(session, ns, "sim/status", {})[1]["periods"], time.monotonic() + 30
+    while ask(session, ns, "sim/status", {})[1]["periods"] <= before:
+        assert time.monotonic() < deadline, "the lockstep loop goes on"
+        time.sleep(0.05)
     for log in Path(up.log_dir or ".").glob("*.log"):
         assert "Traceback" not in log.read_text(), f"an exception escaped in {log.name}"

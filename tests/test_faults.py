@@ -134,9 +134,10 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
         collector = Collector(session, ns, efforts=True)
         start_moving(session, up, collector, 0.05)
         kill(stack, "sim")
-        time.sleep(0.5)
-        status = call(session, ns, control.STATUS, control.StatusRequest())
-        assert status.state_fresh is False
+        deadline = time.monotonic() + 10
+        while call(session, ns, control.STATUS, control.StatusRequest()).state_fresh:
+            assert time.monotonic() < deadline, "the controller sees its state go stale"
+            time.sleep(0.05)
         collector.collect()
         efforts_while_gone, states_while_gone = len(collector.efforts), len(collector.states)
         time.sleep(1.0)

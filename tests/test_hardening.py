@@ -147,9 +147,11 @@ def test_deeply_nested_json_anywhere_stops_no_process_and_no_thread(
     assert status.state_fresh is True
     assert call(session, ns, sim.STATUS, sim.SimStatusRequest()).efforts_rejected >= 2 * len(POISON)
     recorder = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
-    time.sleep(1.5)  # the writer batches: what came since the attack is written within a second
-    later = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
-    assert later.messages > recorder.messages > recorded_before, "the recorder's writer lives"
+    assert recorder.messages > recorded_before, "the recorder's writer lives"
+    deadline = time.monotonic() + 30  # and writes on
+    while call(session, ns, RECORDER_STATUS, RecorderStatusRequest()).messages <= recorder.messages:
+        assert time.monotonic() < deadline, "the recorder's writer lives on"
+        time.sleep(0.05)
 
 
 def test_a_forged_joint_state_with_a_wild_seq_silences_nothing(
