@@ -44,8 +44,8 @@ def test_a_lockstep_stack_over_udp_follows_joint_and_tool_commands(tmp_path: Pat
         start = after_sim_s(session, ns, 0.5)  # past the start's ramp
         end = after_sim_s(session, ns, 0.5)
         status = call(session, ns, control.STATUS, control.StatusRequest())
+        # (this process's own sockets are left out: other tests' sessions share it)
         links = {child.name: sockets(child.process.pid) for child in stack.children}
-        links["test"] = sockets(os.getpid())
     # the tool's measured travel over half a second of simulation, and its speed at the end
     travel = K.forward_position(end.position)[0] - K.forward_position(start.position)[0]
     measured = travel / (end.sim_time_s - start.sim_time_s)
