@@ -12,15 +12,45 @@ from typing import Any
 
 import pytest
 import zenoh
-from stacks import start_observed_stack, start_up_stack, stop_first
+from stacks import recorder_settled, start_observed_stack, start_up_stack, stop_first
 
+from velkin.recording.mcap_io import topic_for_key
 from velkin.schemas import controller, sim
-from velkin.schemas.trace import RECORDER_STATUS, RecorderStatusRequest
 from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 from velkin.transport.streams import wait_for_services
+
+#: What a test module uses to start real processes, and the fixtures that start them: every
+#: test of such a module, or using such a fixture, is marked `stack` (`-m 'not stack'` is the
+#: network-free part of the suite).
+PROCESS_STARTERS = frozenset(
+    {
+        "subprocess",
+        "velkin_command",
+        "run_velkin",
+        "run_scenario_json",
+        "start_up_stack",
+        "start_observed_stack",
+        "start_configured_stack",
+        "background_up",
+        "Stack",
+    }
+)
+STACK_FIXTURES = frozenset({"demo_runs", "recorded", "lockstep_stack", "stack_session"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark what starts processes `stack`; skip what needs root where the suite is not root."""
+    root = os.geteuid() == 0
+    for item in items:
+        module = getattr(item, "module", None)
+        starts = module is not None and not PROCESS_STARTERS.isdisjoint(vars(module))
+        if starts or not STACK_FIXTURES.isdisjoint(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.stack)
+        if item.get_closest_marker("root") is not None and not root:
+            item.add_marker(pytest.mark.skip(reason="needs root (CI runs it as root)"))
 
 
 def loopback_config(
@@ -120,7 +150,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         codes = stop_first(stack, ["controller", "kinematics"])
         last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
         codes |= stop_first(stack, ["sim"])
-        time.sleep(0.5)  # the last messages reach the recorder
-        status = call(session, ns, RECORDER_STATUS, RecorderStatusRequest())
+        topic = topic_for_key(sim.JOINT_STATES.key_in(ns))
+        status = recorder_settled(session, ns, topic, last.seq)  # the last messages reached it
         codes |= stop_first(stack, ["recorder"])
     return {"path": path, "last_seq": last.seq, "codes": codes, "status": status, "namespace": ns}
