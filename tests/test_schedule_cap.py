@@ -67,7 +67,10 @@ def test_past_1000_pending_commands_are_refused_the_loop_keeps_its_rate_and_stop
     with_pending = states_per_s(session, ns)
     stopped = call(session, ns, control.STOP, control.StopRequest())  # never refused
     assert stopped.cancelled == accepted, "a stop for now cancels every one scheduled ahead"
-    assert pending(session, ns) == 0
+    deadline = time.monotonic() + 10  # the stop itself waits for the next control update
+    while pending(session, ns) != 0:
+        assert time.monotonic() < deadline, "nothing waits once the stop is in force"
+        time.sleep(0.01)
     none_after = states_per_s(session, ns)
     # On a shared 2-core host the rate swings with the others' load between windows (97 to 285
     # states/s a few seconds apart, seen here): against the lower of the two windows around it,

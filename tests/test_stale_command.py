@@ -16,6 +16,7 @@ from stacks import alive, background_up, cmdline
 from test_faults import tool_speed
 from test_hardening import session_of
 
+from velkin.controller.command import RunWatch
 from velkin.scenarios.collect import Collector
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -112,3 +113,24 @@ def test_a_reset_stops_the_command_it_came_after(
     )
     assert abs(run_for(stack_session, ns, 0.5).velocity[0] - 0.3) < 1e-3, "commanded again"
     call(stack_session, ns, control.STOP, control.StopRequest())
+
+
+def test_only_a_newer_epoch_or_a_new_session_begins_a_new_run() -> None:
+    """A reset counts the epoch up: a state of an older epoch (a forgery on the stream) begins
+    no run, nor does the real stream going on after it; a newer one, or a new session, does."""
+
+    def state(epoch: int) -> sim.JointState:
+        return sim.JointState(seq=1, stamp_ns=1, sim_time_s=0.0, position=[0.0], velocity=[0.0],
+                              effort=[0.0], epoch=epoch)  # fmt: skip
+
+    watch = RunWatch()
+    watch.from_simulator("a")
+    assert watch.new_run(state(3), None) is None, "the first state: nothing to stop"
+    assert watch.new_run(state(0), state(3)) is None, "a forged older epoch"
+    assert watch.new_run(state(3), state(0)) is None, "the real stream going on after it"
+    assert (why := watch.new_run(state(4), state(3))) is not None
+    assert why.startswith("a reset of the arm")
+    watch.from_simulator("b")
+    assert (why := watch.new_run(state(0), state(4))) is not None
+    assert why.startswith("a new simulator session")
+    assert watch.new_run(state(0), state(0)) is None, "the new session's epochs count afresh"

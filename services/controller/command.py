@@ -48,6 +48,10 @@ class RunWatch:
     def __init__(self) -> None:
         self._simulator: str | None = None
         self._new_simulator = False
+        #: the newest epoch of this simulator session: a reset counts its epoch up, so only a
+        #: newer one is a reset (a forged state of another epoch, then the real stream going on,
+        #: stopped a moving arm twice)
+        self._epoch: int | None = None
 
     def from_simulator(self, session: str | None) -> None:
         """Say which simulator session (its Zenoh id) the next state comes from (None: the same
@@ -58,9 +62,11 @@ class RunWatch:
 
     def new_run(self, state: JointState, last: JointState | None) -> str | None:
         """Why `state` begins a new run of the arm after `last`, or None when it goes on."""
+        newest, self._epoch = self._epoch, max(state.epoch, self._epoch or 0)
         if self._new_simulator:
             self._new_simulator = False
+            self._epoch = state.epoch  # a new session counts its epochs afresh
             return f"{NEW_SESSION} ({self._simulator})"
-        if last is not None and state.epoch != last.epoch:
+        if last is not None and newest is not None and state.epoch > newest:
             return f"a reset of the arm (epoch {state.epoch})"
         return None
