@@ -178,7 +178,7 @@ def report(summary: dict[str, Any]) -> str:
         f"inspect the record: rerun mcap info {files['recording']}",
         f"replay it:          velkin replay {files['recording']} --as-namespace replay",
         f"in Foxglove:        open {files['recording']}, import the layout from "
-        "`velkin foxglove-layout` (README: Foxglove and ROS 2)",
+        "`velkin foxglove-layout` (docs/recordings.md)",
     ]
     return "\n".join(lines)
 

@@ -2,7 +2,7 @@
 
 It is a plain Python Zenoh session in router mode: the other velkin processes connect to it, learn
 about each other through it, and then talk peer to peer. The standard `zenohd` router works in its
-place (see the README). With --credentials every process must authenticate (--user and
+place (see docs/operations.md). With --credentials every process must authenticate (--user and
 --password-file), and with --access-control the router filters what each user may do; run the
 others in client mode then, so that all their traffic passes through the router's rules.
 """
