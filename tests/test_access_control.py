@@ -39,14 +39,20 @@ def credential(tmp: Path, user: str, passwords: dict[str, str]) -> Path:
     return path
 
 
+def router_credentials(tmp: Path, users: tuple[str, ...]) -> tuple[Path, dict[str, str]]:
+    """A fresh password for each user, and the router's credentials file of them (0600)."""
+    passwords = {user: secrets.token_hex(16) for user in users}
+    credentials = tmp / "credentials.txt"
+    credentials.write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
+    credentials.chmod(0o600)
+    return credentials, passwords
+
+
 @pytest.fixture(scope="module")
 def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, ZenohOptions]]:
     """A stack behind a router with credentials and the shipped rules; options for each user."""
     tmp = tmp_path_factory.mktemp("acl")
-    passwords = {user: secrets.token_hex(16) for user in ("velkin", "operator", "observer")}
-    credentials = tmp / "credentials.txt"
-    credentials.write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
-    credentials.chmod(0o600)
+    credentials, passwords = router_credentials(tmp, ("velkin", "operator", "observer"))
     up = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         clock="lockstep",

@@ -5,13 +5,12 @@ read; a WebSocket client without credentials gets what that user may, and no com
 from __future__ import annotations
 
 import re
-import secrets
 from collections.abc import Iterator
 
 import pytest
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient
 from stacks import run_velkin, start_configured_stack
-from test_access_control import ACL, credential
+from test_access_control import ACL, credential, router_credentials
 from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
@@ -45,10 +44,7 @@ def secured_foxglove(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple
     """`velkin up --foxglove --foxglove-user foxglove ...` behind credentials and the shipped
     rules; the stack's config and the Foxglove server's URL."""
     tmp = tmp_path_factory.mktemp("acl")
-    passwords = {user: secrets.token_hex(16) for user in USERS}
-    credentials = tmp / "credentials.txt"
-    credentials.write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
-    credentials.chmod(0o600)
+    credentials, passwords = router_credentials(tmp, USERS)
     port = free_loopback_port()
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
