@@ -163,7 +163,7 @@ def wait_until_stopped(stop: threading.Event) -> None:
     Python runs a signal's handler in the main thread, between bytecodes; a signal that Linux
     delivers to another thread (a Zenoh thread) does not interrupt the main thread's wait for a
     lock. Waiting without a timeout, a router killed with its `velkin up` (SIGTERM from
-    PR_SET_PDEATHSIG) waited on, idle, in 2 of 8 runs of tests/test_lifecycle.py.
+    PR_SET_PDEATHSIG) waited on, idle, in 2 of 8 runs of tests/stack/services/test_lifecycle.py.
     """
     while not stop.wait(STOP_POLL_S):
         pass

@@ -4,7 +4,7 @@ the same seq (the state it is of, or answers), wall-clock stamps left out.
 
 Every number of a matched pair is compared (nested fields too: `position[1]`, `qd_ref[0]`), and
 every other value (a mode, the limiters) must be equal. Two lockstep runs of the same inputs on
-the same code differ by 0 (tests/test_resim.py).
+the same code differ by 0 (tests/stack/control/test_resim.py).
 """
 
 from __future__ import annotations

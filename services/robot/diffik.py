@@ -58,7 +58,7 @@ __all__ = [
 #: The Jacobian's rows, in order: velkin.schemas.kinematics.TWIST_AXES's copy (tied by a test).
 AXES = ("vx", "vy", "vz", "wx", "wy", "wz")
 #: As velkin.schemas.controller.LIMITERS names them (a copy: robot/ imports no schemas;
-#: tests/test_shared_facts.py ties them).
+#: tests/unit/schemas/test_shared_facts.py ties them).
 SCALED, SINGULAR, OFF_DIRECTION = "scaling", "singularity", "off_direction"
 #: Singular values below this share of the largest (or of 1) are null: those directions are free.
 RANK_TOLERANCE = 1e-10

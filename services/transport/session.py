@@ -95,7 +95,7 @@ class ZenohOptions:
         # Zenoh's largest transmit queue (16 batches, of 2 by default) for the priority velkin's
         # samples go at: the streams are express (a batch a message) and drop on a full queue;
         # with 2, a recorder that was a client of the router lost runs of joint states in most
-        # runs of tests/test_recording.py (with 16, none).
+        # runs of tests/stack/recording/test_recording.py (with 16, none).
         config.insert_json5("transport/link/tx/queue/size/data", str(TX_QUEUE_BATCHES))
         if self.lease_s is not None:
             config.insert_json5("transport/link/tx/lease", str(round(self.lease_s * 1000)))

@@ -1,0 +1,56 @@
+"""`velkin demo` end to end, as a user runs it: every file it promises, and a live Rerun view.
+(The run is conftest's `demo_runs`, which tests/stack/control/test_resim.py compares with a second one.)"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import matplotlib.image
+import pytest
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+
+@pytest.mark.slow
+def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
+    demo_runs: list[tuple[Path, subprocess.CompletedProcess[str]]],
+) -> None:
+    out, result = demo_runs[0]
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "vy RMS error (mm/s)" in result.stdout
+    assert f"rerun {out / 'run.rrd'}" in result.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["files"]) == {"recording", "rerun", "plots", "summary", "logs"}
+    assert summary["figures"]["rms_error_y_mm_s"] <= 1.0
+    assert summary["figures"]["came_to_rest"]
+    # The rate is the simulator's periods over the run's wall time (in lockstep, as fast as the
+    # machine allows); the run saw a joint state a period, and one more at its reset, give or
+    # take the few periods before the reset and after the last state it took
+    periods = summary["control_rate_hz"] * summary["run_wall_s"]
+    assert periods == pytest.approx(summary["figures"]["states"] - 1, rel=0.05)
+    assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
+    counts = summary["messages_per_channel"]
+    assert counts["/rrbot/sim/joint_states"] > 4000
+    assert counts["/rrbot/controller/reference"] > 4000
+    assert counts["/rrbot/controller/tool"] == counts["/rrbot/controller/reference"]
+    with (out / "run.mcap").open("rb") as stream:
+        assert make_reader(stream).get_summary() is not None
+    for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts", "limiters"):
+        assert matplotlib.image.imread(out / f"{name}.png").shape[0] > 400
+    # the live viewer's file: every joint state it saw, with the arm and the plots
+    store = RrdReader(out / "run.rrd").store().summary()
+    rows = sum(
+        int(line.split("rows=")[1].split()[0])
+        for line in store.splitlines()
+        if line.startswith("/plots/joint_velocity/actual ") and "static=False" in line
+    )
+    assert rows == counts["/rrbot/sim/joint_states"]
+    for entity in (
+        "/transforms/joint2 ",
+        "/world/tool_path ",
+        "/services ",
+        "/plots/tool_velocity/reference ",
+    ):
+        assert any(line.startswith(entity) for line in store.splitlines()), entity
