@@ -4,8 +4,8 @@
 
 Each run: `velkin up --clock realtime` (router, simulator, kinematics, controller), --busy plain
 `while True: pass` processes sharing the cores, --clients processes each asking the kinematics
-service 100 times a second (tests/support/load_client.py, as the load test's clients), then Task 3 (vy =
-0.2 m/s from rest, as `velkin scenario`). Once with normal scheduling, once with
+service 100 times a second (tests/support/load_client.py, as the load test's clients), then
+Task 3 (vy = 0.2 m/s from rest, as `velkin scenario`). Once with normal scheduling, once with
 `--rt-priority 20` (SCHED_FIFO for the simulator's and the controller's loop threads; this
 machine allows it to root). Beside each, an empty loop paced at 1 kHz under the same load (the
 stack idle, the busy processes and clients still at work; benchmarks/pacing_baseline.py) shows

@@ -2,7 +2,8 @@
 Zenoh: separate processes (simulator, kinematics service, controller, recorder) exchange joint
 states and commands; every run is recorded to MCAP and seen in Rerun, Foxglove or ROS 2.
 
-One sub-package per role, each importing only the roles below it (tests/unit/project/test_layout.py):
+One sub-package per role, each importing only the roles below it
+(tests/unit/project/test_layout.py):
 - robot/: the robot as its URDF describes it, its kinematics and dynamics (a pure library).
 - transport/: Zenoh for every process: the flags, the session, queryables and streams.
 - kinematics/: the kinematics service (`velkin kinematics`).

@@ -13,7 +13,8 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 #: Active constraints are named by a limit + ":" + a joint; the limits as velkin.schemas.controller
-#: names them (a copy: robot/ imports no schemas; tests/unit/schemas/test_shared_facts.py ties them).
+#: names them (a copy: robot/ imports no schemas; tests/unit/schemas/test_shared_facts.py ties
+#: them).
 LIMIT_NAMES = ("position_limit", "velocity_limit", "acceleration_limit")
 #: A bound within this of qdot (rad/s or m/s) is active: DAQP holds its active set to rounding.
 ACTIVE_TOLERANCE = 1e-9

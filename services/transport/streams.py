@@ -99,8 +99,9 @@ def reply_source(reply: zenoh.Reply) -> str | None:
 
 #: One thread at a time reaches a session's liveliness, and a query refused with zenoh-python's
 #: "RuntimeError: Already mutably borrowed" is asked again: the recorder's thread that asks for
-#: the run's services got it twice under a burst of 50,000 samples (tests/stack/faults/test_recorder_faults.py,
-#: with the lock too; what else held the session is not known), and died with the process.
+#: the run's services got it twice under a burst of 50,000 samples
+#: (tests/stack/faults/test_recorder_faults.py, with the lock too; what else held the session
+#: is not known), and died with the process.
 LIVELINESS = threading.Lock()
 BORROW_RETRIES = 20
 

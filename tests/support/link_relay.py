@@ -1,7 +1,8 @@
 """A relay that can delay what it forwards, TCP and UDP: the 20 ms of a slow link, where netem is
 missing (this machine's kernel has no sch_netem).
 
-    python tests/support/link_relay.py --listen 127.0.0.1:7447 --upstream 10.77.2.1:7447 --delay-ms 20
+    python tests/support/link_relay.py --listen 127.0.0.1:7447 \
+        --upstream 10.77.2.1:7447 --delay-ms 20
 
 It forwards each direction of each TCP connection in order, and each UDP datagram (one upstream
 socket per client address, as a NAT does), every chunk or datagram held for --delay-ms once

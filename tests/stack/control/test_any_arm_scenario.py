@@ -34,8 +34,8 @@ def run_scenario(robot: str, tmp_path: Path) -> ArmFigures:
         )
 
 
-# The panda's run is `velkin demo --robot panda`'s (tests/stack/control/test_any_arm_demo.py), which checks the
-# same figures from its summary: the same stack and scenario, run once.
+# The panda's run is `velkin demo --robot panda`'s (tests/stack/control/test_any_arm_demo.py),
+# which checks the same figures from its summary: the same stack and scenario, run once.
 @pytest.mark.parametrize("robot", ["iiwa"])
 def test_the_arm_scenario_meets_the_figures(robot: str, tmp_path: Path) -> None:
     figures = run_scenario(robot, tmp_path)

@@ -1,5 +1,6 @@
 """`velkin demo` end to end, as a user runs it: every file it promises, and a live Rerun view.
-(The run is conftest's `demo_runs`, which tests/stack/control/test_resim.py compares with a second one.)"""
+(The run is conftest's `demo_runs`, which tests/stack/control/test_resim.py compares with a
+second one.)"""
 
 from __future__ import annotations
 

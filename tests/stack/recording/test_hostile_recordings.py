@@ -1,5 +1,5 @@
-"""MCAP files are untrusted: a seeded fuzz of hostile files (tests/support/hostile_mcap.py) through every
-reader of recordings. In process, each reader either reads a file or refuses it with a
+"""MCAP files are untrusted: a seeded fuzz of hostile files (tests/support/hostile_mcap.py)
+through every reader of recordings. In process, each reader either reads a file or refuses it with a
 ValueError (one line at the command line, exit 2). As real subprocesses, a sample of the worst
 (zip bombs, a 1 GiB message, lengths beyond the file) through every command that reads
 recordings: each succeeds or exits with one line, within MEMORY_BOUND_BYTES over the same command

@@ -1,6 +1,6 @@
 """Control of arms velkin was not tuned on: the computed-torque law and the QP, on the real
-pybullet simulation in lockstep (in one process here; tests/stack/control/test_any_arm_scenario.py runs the
-same over Zenoh)."""
+pybullet simulation in lockstep (in one process here;
+tests/stack/control/test_any_arm_scenario.py runs the same over Zenoh)."""
 
 from __future__ import annotations
 

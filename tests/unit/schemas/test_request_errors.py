@@ -1,6 +1,7 @@
 """A bad request's error reply names the field first and says, in JSON's words, what the field
 takes: every request kind velkin serves, through the same decode its services use. (The services'
-own tests send such requests over Zenoh to the real processes: tests/stack/services/test_services.py,
+own tests send such requests over Zenoh to the real processes:
+tests/stack/services/test_services.py,
 tests/unit/kinematics/test_kinematics_service.py.)"""
 
 from __future__ import annotations
