@@ -33,7 +33,7 @@ PROCESS_STARTERS = frozenset(
         "Stack",
     }
 )
-STACK_FIXTURES = frozenset({"demo_runs", "recorded", "lockstep_stack", "stack_session"})
+STACK_FIXTURES = frozenset({"demo_run", "recorded", "lockstep_stack", "stack_session"})
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -1,5 +1,5 @@
-"""Fixtures that start real processes: a lockstep stack a module's tests share, the demo's
-runs, and a recorded run (every test under tests/stack/ is marked `stack`)."""
+"""Fixtures that start real processes: a lockstep stack a module's tests share, a demo run,
+and a recorded run (every test under tests/stack/ is marked `stack`)."""
 
 from __future__ import annotations
 
@@ -42,24 +42,21 @@ def stack_session(lockstep_stack: UpConfig) -> Iterator[zenoh.Session]:
 
 
 @pytest.fixture(scope="session")
-def demo_runs(
+def demo_run(
     tmp_path_factory: pytest.TempPathFactory,
-) -> list[tuple[Path, subprocess.CompletedProcess[str]]]:
-    """Two `velkin demo` runs (lockstep, Task 3), one after the other, as a user starts them:
-    each one's output folder and what the command printed."""
-    runs = []
-    for name in ("a", "b"):
-        out = tmp_path_factory.mktemp("demo") / name
-        result = subprocess.run(
-            velkin_command("demo", "--output-dir", str(out), "--max-run-s", "6"),
-            capture_output=True,
-            text=True,
-            timeout=300,
-            check=False,
-            env={**os.environ, "CI": "true"},
-        )
-        runs.append((out, result))
-    return runs
+) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """One `velkin demo` run (lockstep, Task 3), as a user starts it: its output folder and what
+    the command printed (test_demo checks what it leaves, test_resim re-runs its recording)."""
+    out = tmp_path_factory.mktemp("demo") / "run"
+    result = subprocess.run(
+        velkin_command("demo", "--output-dir", str(out), "--max-run-s", "6"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env={**os.environ, "CI": "true"},
+    )
+    return out, result
 
 
 @pytest.fixture(scope="session")

@@ -1,6 +1,5 @@
 """`velkin demo` end to end, as a user runs it: every file it promises, and a live Rerun view.
-(The run is conftest's `demo_runs`, which tests/stack/control/test_resim.py compares with a
-second one.)"""
+(The run is conftest's `demo_run`, which tests/stack/control/test_resim.py re-runs.)"""
 
 from __future__ import annotations
 
@@ -16,9 +15,9 @@ from rerun.chunk import RrdReader
 
 @pytest.mark.slow
 def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
-    demo_runs: list[tuple[Path, subprocess.CompletedProcess[str]]],
+    demo_run: tuple[Path, subprocess.CompletedProcess[str]],
 ) -> None:
-    out, result = demo_runs[0]
+    out, result = demo_run
     assert result.returncode == 0, result.stderr[-3000:]
     assert "vy RMS error (mm/s)" in result.stdout
     assert f"rerun {out / 'run.rrd'}" in result.stdout

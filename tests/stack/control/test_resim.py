@@ -1,7 +1,7 @@
-"""Reproducible runs, end to end: two `velkin demo` runs in lockstep publish the same joint
-states, drive commands and references (wall-clock stamps apart); `velkin resim` of a demo
-recording re-runs it to a largest difference of 0; and under another profile it prints both
-runs' figures side by side and leaves an overlay plot."""
+"""Reproducible runs, end to end: `velkin resim` of a `velkin demo` recording re-runs it in a
+fresh lockstep stack (real processes, as the demo's) that publishes the same joint states, drive
+commands and references (wall-clock stamps apart), a largest difference of 0; and under another
+profile it prints both runs' figures side by side and leaves an overlay plot."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from velkin.recording.compare import compare_recordings
 from velkin.recording.mcap_io import load_run, run_metadata
 from velkin.stack.launch import velkin_command
 
-DemoRuns = list[tuple[Path, subprocess.CompletedProcess[str]]]
+DemoRun = tuple[Path, subprocess.CompletedProcess[str]]
 STREAMS = {"sim/joint_states", "sim/drive", "controller/reference"}
 
 
@@ -30,36 +30,30 @@ def _resim(*arguments: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.slow
-def test_two_lockstep_demo_runs_publish_the_same_payloads(demo_runs: DemoRuns) -> None:
-    (a, ran_a), (b, ran_b) = demo_runs
-    assert ran_a.returncode == ran_b.returncode == 0, ran_b.stderr[-2000:]
-    differences = compare_recordings(a / "run.mcap", b / "run.mcap")
-    assert {d.stream for d in differences} == STREAMS
-    for difference in differences:
-        assert difference.messages_a > 4000, difference
-        assert difference.identical, difference
-        assert difference.missing <= 2, "a sample or two a recorder lost, at most"
-
-
-@pytest.mark.slow
-def test_resim_of_a_demo_recording_differs_by_nothing(demo_runs: DemoRuns, tmp_path: Path) -> None:
-    recorded = demo_runs[0][0] / "run.mcap"
+def test_resim_of_a_demo_recording_differs_by_nothing(demo_run: DemoRun, tmp_path: Path) -> None:
+    out, ran = demo_run
+    assert ran.returncode == 0, ran.stderr[-2000:]
+    recorded = out / "run.mcap"
     result = _resim(str(recorded), "--output-dir", str(tmp_path))
     assert result.returncode == 0, result.stderr[-3000:]
     assert "largest difference: 0; identical" in result.stdout
     assert "controller/end_effector_velocity" in result.stdout  # the command, given again
     differences = compare_recordings(recorded, tmp_path / "run.mcap")  # read here anew
     assert {d.stream for d in differences} == STREAMS
-    assert all(d.identical and d.largest == 0.0 and d.missing <= 2 for d in differences)
+    for difference in differences:
+        assert difference.messages_a > 4000, difference
+        assert difference.identical, difference
+        assert difference.largest == 0.0, difference
+        assert difference.missing <= 2, "a sample or two a recorder lost, at most"
     calls = load_run(tmp_path / "run.mcap").calls
     assert any(c.query == "run" for c in calls), "driven by sim/run, not by the wall clock"
 
 
 @pytest.mark.slow
 def test_resim_under_the_original_profile_shows_both_runs_side_by_side(
-    demo_runs: DemoRuns, tmp_path: Path
+    demo_run: DemoRun, tmp_path: Path
 ) -> None:
-    recorded = demo_runs[0][0] / "run.mcap"
+    recorded = demo_run[0] / "run.mcap"
     result = _resim(str(recorded), "--profile", "original", "--output-dir", str(tmp_path))
     assert result.returncode == 0, result.stderr[-3000:]
     assert run_metadata(tmp_path / "run.mcap")["profile"] == "original"
