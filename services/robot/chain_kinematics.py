@@ -9,6 +9,7 @@ sit at their locked positions.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,8 @@ def joint_motion(joint: Joint, value: Array) -> Array:
 def quaternion_from_matrix(rotation: Array) -> Array:
     """Unit quaternions (..., 4) as x, y, z, w with w >= 0, of rotation matrices (..., 3, 3)."""
     r = np.asarray(rotation, dtype=np.float64)
+    if r.shape == (3, 3):  # one matrix, every period of the controller's tool stream
+        return _quaternion_of_one(r)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (
         (r[..., i, 0], r[..., i, 1], r[..., i, 2]) for i in range(3)
     )
@@ -74,6 +77,22 @@ def quaternion_from_matrix(rotation: Array) -> Array:
     quaternion = chosen / np.linalg.norm(chosen, axis=-1, keepdims=True)
     result: Array = np.where(quaternion[..., 3:] < 0.0, -quaternion, quaternion)
     return result
+
+
+def _quaternion_of_one(rotation: Array) -> Array:
+    """quaternion_from_matrix of one matrix, the same rule in floats: for one 3x3, numpy's cost
+    per call was nearly all of the batch path's (about 100 us against 5)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation.tolist()
+    rows = (
+        (1 + r00 - r11 - r22, r01 + r10, r02 + r20, r21 - r12),
+        (r01 + r10, 1 - r00 + r11 - r22, r12 + r21, r02 - r20),
+        (r02 + r20, r12 + r21, 1 - r00 - r11 + r22, r10 - r01),
+        (r21 - r12, r02 - r20, r10 - r01, 1 + r00 + r11 + r22),
+    )
+    chosen = rows[max(range(4), key=lambda k: rows[k][k])]  # the first largest, as argmax
+    norm = math.sqrt(sum(v * v for v in chosen))
+    sign = -1.0 if chosen[3] < 0.0 else 1.0
+    return np.array([sign * v / norm for v in chosen])
 
 
 @dataclass(frozen=True)

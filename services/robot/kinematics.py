@@ -42,6 +42,11 @@ def condition_from_singular_values(sigma: Array) -> Array:
         )
 
 
+#: [z]x and [z]x^2 for +z, as axis_rotation builds them (for _forward_one)
+_Z_CROSS = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, -0.0], [-0.0, 0.0, 0.0]])
+_Z_CROSS_SQUARED = _Z_CROSS @ _Z_CROSS
+
+
 @dataclass(frozen=True)
 class ScaraParameters:
     """What the closed form needs, read off the URDF chain at q = 0."""
@@ -92,22 +97,33 @@ class Kinematics:
     def forward_position(self, q: ArrayLike) -> tuple[Array, Array]:
         """Tool position (.., 3) and world_from_tool (.., 4, 4), closed form."""
         batch, batched = as_batch(q)
+        if not batched:  # one configuration, every period of the PID's tool mode
+            return self._forward_one(batch[0])
         a1, a2, z0 = self.scara.a1_m, self.scara.a2_m, self.scara.z0_m
         q12 = batch[:, 0] + batch[:, 1]
-        position = np.stack(
-            [
-                a1 * np.cos(batch[:, 0]) + a2 * np.cos(q12),
-                a1 * np.sin(batch[:, 0]) + a2 * np.sin(q12),
-                z0 + batch[:, 2],
-            ],
-            axis=1,
-        )
+        x = a1 * np.cos(batch[:, 0]) + a2 * np.cos(q12)
+        y = a1 * np.sin(batch[:, 0]) + a2 * np.sin(q12)
+        position = np.stack([x, y, z0 + batch[:, 2]], axis=1)
         transform = np.broadcast_to(np.eye(4), (batch.shape[0], 4, 4)).copy()
         transform[:, :3, :3] = axis_rotation(np.array([0.0, 0.0, 1.0]), q12) @ (
             self.scara.tool_from_flange
         )
         transform[:, :3, 3] = position
-        return unbatch(position, batched), unbatch(transform, batched)
+        return position, transform
+
+    def _forward_one(self, q: Array) -> tuple[Array, Array]:
+        """forward_position of one configuration, the batch's arithmetic to the last bit in
+        floats and 3x3s (numpy's per-call cost was most of the batch path's ~100 us for one)."""
+        a1, a2, z0 = self.scara.a1_m, self.scara.a2_m, self.scara.z0_m
+        q1, q2, q3 = q.tolist()
+        q12 = q1 + q2
+        (c1, c12), (s1, s12) = np.cos([q1, q12]).tolist(), np.sin([q1, q12]).tolist()
+        position = np.array([a1 * c1 + a2 * c12, a1 * s1 + a2 * s12, z0 + q3])
+        turn = np.eye(3) + s12 * _Z_CROSS + (1.0 - c12) * _Z_CROSS_SQUARED
+        transform = np.eye(4)
+        transform[:3, :3] = (turn[None] @ self.scara.tool_from_flange)[0]  # as the batch's
+        transform[:3, 3] = position
+        return position, transform
 
     def inverse_position(self, position: ArrayLike) -> tuple[Array, NDArray[np.int64]]:
         """Every solution for each position: solutions (.., 2, 3) and their count (..,) in 0..2.

@@ -138,6 +138,14 @@ def test_quaternions_near_a_half_turn_and_at_none(axis: tuple[int, int, int], an
     assert np.allclose(quaternion_from_matrix(rotation), expected, atol=1e-15)
 
 
+def test_one_matrix_gives_the_batchs_quaternion(case: Case) -> None:
+    """The tool stream's one-matrix path (floats) is the batch path's rule, to the last bit."""
+    rotations = case.poses[:, :3, :3]
+    batch = quaternion_from_matrix(rotations)
+    one = np.array([quaternion_from_matrix(rotation) for rotation in rotations])
+    assert np.array_equal(one, batch)
+
+
 def test_the_generic_kinematics_equal_rrbots_closed_form() -> None:
     closed = default_kinematics()
     generic = ChainKinematics(load_robot())

@@ -104,6 +104,15 @@ def test_one_configuration_and_a_batch_agree() -> None:
     )
 
 
+def test_one_configurations_forward_kinematics_are_the_batchs_to_the_last_bit() -> None:
+    """forward_position has a path of its own for one configuration (the PID's, each period):
+    the same arithmetic, so that a run is the same run whichever path computed it."""
+    position, transform = K.forward_position(CONFIGURATIONS)
+    for row, (p, t) in enumerate(K.forward_position(q) for q in CONFIGURATIONS):
+        assert np.array_equal(p, position[row])
+        assert np.array_equal(t, transform[row])
+
+
 @settings(max_examples=200, deadline=None)
 @given(q=configuration(), qdot=arrays(np.float64, 3, elements=st.floats(-2.0, 2.0)))
 def test_jacobian_times_qdot_is_the_time_derivative_of_forward_position(
