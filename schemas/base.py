@@ -90,6 +90,7 @@ Vectors3 = Annotated[
     ),
 ]
 PositiveSeconds = Annotated[float, msgspec.Meta(gt=0.0, le=LARGEST_NUMBER)]
+NonNegativeSeconds = Annotated[float, msgspec.Meta(ge=0.0, le=LARGEST_NUMBER)]
 #: The most joints a chain may have: far more than any serial arm, few enough to bound a message.
 MAX_JOINTS = 64
 #: One value per joint of the chain, in the order of the robot's joint names (rad or m, per s, ...).

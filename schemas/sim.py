@@ -12,6 +12,7 @@ from velkin.schemas.base import (
     Endpoint,
     JointVector,
     Message,
+    NonNegativeSeconds,
     PositiveSeconds,
     Request,
     Scheduled,
@@ -77,13 +78,24 @@ class DriveCommand(Message, kw_only=True):
     the drive's own feedback. A controller whose tau_ff holds the reference's acceleration
     (M qdd_ref) sends qdd_ref too: with a constant qd_ref, that force applied past its period ran
     the arm ahead of the reference (a tool commanded at 50 mm/s reached 113 mm/s while each
-    command lived 16 ms). Once the command is older than `valid_s`
+    command lived 16 ms). The acceleration lasts `qdd_for_s` (velkin's controller: four control
+    periods from the update that set it; the whole command when left out): past it, with
+    Ta = qdd_for_s,
+
+        effort = tau_ff - tau_acc + kp (q_ref + qd_ref T + qdd_ref (Ta^2 / 2 + Ta (T - Ta)) - q)
+                 + kd (qd_ref + qdd_ref Ta - qd)
+
+    the reference going on at the velocity it reached, and tau_ff without `tau_acc`, the part of
+    it that held the acceleration (M qdd_ref). Extrapolated for its whole valid_s, a command
+    computed as the arm started from a hold (qdd_ref at the 4 rad/s^2 limit) ran joint 1 to 0.39
+    rad/s, 7 times its command, while 20 ms of delay and 10 % loss kept it the newest for 90 ms.
+    Once the command is older than `valid_s`
     (or than the simulator's --hold-after-s, whichever is shorter) the simulator brakes the arm to
     rest and holds it, until a newer command comes.
 
     Units per joint: rad or m (q_ref), rad/s or m/s (qd_ref), rad/s^2 or m/s^2 (qdd_ref), N m or
-    N (tau_ff), N m/rad or N/m (kp), N m s/rad or N s/m (kd). kp = kd = 0 makes it a raw effort,
-    as EffortCommand.
+    N (tau_ff, tau_acc), N m/rad or N/m (kp), N m s/rad or N s/m (kd); qdd_for_s in s. kp = kd
+    = 0 makes it a raw effort, as EffortCommand.
     """
 
     seq: int
@@ -95,6 +107,8 @@ class DriveCommand(Message, kw_only=True):
     kd: DriveGains
     valid_s: PositiveSeconds
     qdd_ref: JointVector | None = None
+    qdd_for_s: NonNegativeSeconds | None = None
+    tau_acc: JointVector | None = None
 
 
 class LatestStateRequest(Request, kw_only=True):

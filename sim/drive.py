@@ -18,6 +18,11 @@ from velkin.schemas import sim as msg
 Array = NDArray[np.float64]
 
 
+#: Simulation times closer than this are one time (sums of steps round): a step that starts as
+#: the acceleration ends is past it.
+SAME_TIME_S = 1e-9
+
+
 @dataclass(frozen=True)
 class DriveLaw:
     """One drive command's law (velkin.schemas.sim.DriveCommand's formula), T = t - start_s."""
@@ -29,6 +34,8 @@ class DriveLaw:
     qd_ref: Array | None = None
     qdd_ref: Array | None = None  # None: a reference at constant velocity
     start_s: float = 0.0  # the simulation time at which q_ref holds
+    qdd_for_s: float | None = None  # how long qdd_ref lasts (None: the whole command)
+    tau_acc: Array | None = None  # the part of tau_ff that holds qdd_ref, dropped past qdd_for_s
 
     @classmethod
     def constant(cls, effort: list[float]) -> DriveLaw:
@@ -46,6 +53,8 @@ class DriveLaw:
             qd_ref=np.array(command.qd_ref, dtype=np.float64),
             qdd_ref=None if command.qdd_ref is None else np.array(command.qdd_ref, np.float64),
             start_s=start_s,
+            qdd_for_s=command.qdd_for_s,
+            tau_acc=None if command.tau_acc is None else np.array(command.tau_acc, np.float64),
         )
 
     @property
@@ -58,13 +67,21 @@ class DriveLaw:
         if self.kp is None or self.kd is None or self.q_ref is None or self.qd_ref is None:
             return self.tau_ff
         elapsed_s = t_s - self.start_s
-        position, velocity = self.q_ref + self.qd_ref * elapsed_s, self.qd_ref
-        if self.qdd_ref is not None:
+        position, velocity, tau_ff = self.q_ref + self.qd_ref * elapsed_s, self.qd_ref, self.tau_ff
+        lasts_s = self.qdd_for_s
+        if self.qdd_ref is not None and (lasts_s is None or elapsed_s < lasts_s - SAME_TIME_S):
             position = position + 0.5 * self.qdd_ref * elapsed_s**2
             velocity = velocity + self.qdd_ref * elapsed_s
-        result: Array = self.tau_ff + self.kp * (position - q) + self.kd * (velocity - qdot)
+        elif self.qdd_ref is not None and lasts_s is not None:  # past the acceleration: on at
+            # the velocity it reached, without the force that held it
+            gone_s = 0.5 * lasts_s**2 + lasts_s * (elapsed_s - lasts_s)
+            position = position + self.qdd_ref * gone_s
+            velocity = velocity + self.qdd_ref * lasts_s
+            if self.tau_acc is not None:
+                tau_ff = tau_ff - self.tau_acc
+        result: Array = tau_ff + self.kp * (position - q) + self.kd * (velocity - qdot)
         return result
 
 
 #: A drive command's per-joint vectors.
-DRIVE_VECTORS = ("q_ref", "qd_ref", "qdd_ref", "tau_ff", "kp", "kd")
+DRIVE_VECTORS = ("q_ref", "qd_ref", "qdd_ref", "tau_ff", "tau_acc", "kp", "kd")

@@ -6,8 +6,9 @@ The law's effort e was computed for one measured state (q, qdot), toward a joint
 reference r for the end of the period: its feed-forward carries the arm there from the last
 reference r_prev, where the arm should be at that state. The command carries r_prev as qd_ref
 (r itself where the law has no feed-forward), the feed-forward's acceleration as qdd_ref (the
-rate (r - r_prev) / dt, cut near a velocity limit), q_ref = q, gains kp and kd from the
-dynamics model, and
+rate (r - r_prev) / dt, cut near a velocity limit) for ACCELERATION_PERIODS periods from the
+update (qdd_for_s) with its force M qdd_ref (tau_acc, which the drives drop with it), q_ref = q,
+gains kp and kd from the dynamics model, and
 
     tau_ff = e - kd (r_prev - qdot)
 
@@ -37,6 +38,14 @@ from velkin.schemas.sim import DriveCommand, JointState
 
 Array = NDArray[np.float64]
 
+#: A drive command's acceleration lasts this many control periods from the update that set it
+#: (its qdd_for_s): a state or three skipped on a loaded host leave the ramp exact (with the
+#: acceleration ended at its period, a tool with every third state skipped strayed 1 mm off its
+#: line: tests/unit/controller/test_straight_line.py), and a command left the newest for long
+#: carries the reference at most that far past it (at 4 rad/s^2, 0.016 rad/s; extrapolated for
+#: its whole valid_s, 0.36: tests/unit/controller/test_drive.py).
+ACCELERATION_PERIODS = 4
+
 
 def effective_inertia(mass_matrix: Array) -> Array:
     """Each joint's inertia with the other joints free: 1 / (M^-1)_jj (kg m^2 or kg)."""
@@ -59,11 +68,14 @@ def drive_command(
     gains: tuple[Array, Array],
     *,
     valid_s: float,
-    acceleration: Array | None = None,
+    acceleration: tuple[Array, float] | None = None,
+    acceleration_effort: Array | None = None,
 ) -> DriveCommand:
     """The drive command that gives `effort` at `state` and follows `reference` (the velocity
-    the arm should have at `state`) from there, accelerating at `acceleration` (the
-    reference's, whose force the law's effort holds)."""
+    the arm should have at `state`) from there, accelerating as `acceleration` says (the
+    reference's, and for how long from `state`) and then going on at the velocity
+    reached; `acceleration_effort` is the part of `effort` that holds that acceleration (M
+    qdd), which the drives drop with it."""
     kp, kd = gains
     velocity = np.array(state.velocity, dtype=np.float64)
     tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST_NUMBER, LARGEST_NUMBER)
@@ -76,5 +88,7 @@ def drive_command(
         kp=kp.tolist(),
         kd=kd.tolist(),
         valid_s=valid_s,
-        qdd_ref=None if acceleration is None else acceleration.tolist(),
+        qdd_ref=None if acceleration is None else acceleration[0].tolist(),
+        qdd_for_s=None if acceleration is None else acceleration[1],
+        tau_acc=None if acceleration_effort is None else acceleration_effort.tolist(),
     )

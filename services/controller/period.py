@@ -32,7 +32,12 @@ from numpy.typing import NDArray
 
 from velkin.controller.command import NEW_SESSION, Command, RunWatch
 from velkin.controller.counters import LoopCounters
-from velkin.controller.drive import drive_command, drive_gains, effective_inertia
+from velkin.controller.drive import (
+    ACCELERATION_PERIODS,
+    drive_command,
+    drive_gains,
+    effective_inertia,
+)
 from velkin.controller.gain_bounds import GainCheck
 from velkin.controller.gains import Gains, Vector, vector
 from velkin.controller.profiles import Profile
@@ -89,6 +94,8 @@ class CoreBase(ABC):
         self.drive_valid_s = drive_valid_s
         #: how fast the velocity reference changed over the last period (the drives' qdd_ref)
         self._reference_acceleration = np.zeros(len(model.joints))
+        #: the last update's period: the drives' acceleration lasts ACCELERATION_PERIODS of it
+        self._acceleration_s = 0.0
         #: the reference before the last update: where the arm should be at that update's state
         #: (the law's feed-forward carries it from there to the new reference over the period)
         self._carried_from = np.zeros(len(model.joints))
@@ -309,18 +316,26 @@ class CoreBase(ABC):
         """The law's velocity gain per joint (N m s/rad or N s/m), given the joints' effective
         inertias: what the drives damp the error from the reference with."""
 
+    def _acceleration_until_s(self, since_s: float) -> float:
+        """How long from now the drives' acceleration lasts (ACCELERATION_PERIODS periods from
+        the update that set it)."""
+        return ACCELERATION_PERIODS * self._acceleration_s - since_s
+
     def _drive(self, state: JointState) -> DriveCommand:
         """The drive command that gives this period's effort at `state` (controller/drive.py),
         following the velocity the feed-forward carries the arm along from there."""
-        inertia = effective_inertia(self.dynamics.mass_matrix(state.position))
+        mass_matrix = self.dynamics.mass_matrix(state.position)
+        inertia = effective_inertia(mass_matrix)
         since_s = 0.0 if self._last_update_s is None else state.sim_time_s - self._last_update_s
+        acceleration = self._reference_acceleration
         return drive_command(
             state,
             np.array(self._effort, dtype=np.float64),
-            self._carried_from + self._reference_acceleration * since_s,
+            self._carried_from + acceleration * since_s,
             drive_gains(self.velocity_gains(inertia), inertia),
             valid_s=self.drive_valid_s,
-            acceleration=self._reference_acceleration,
+            acceleration=(acceleration, max(self._acceleration_until_s(since_s), 0.0)),
+            acceleration_effort=mass_matrix @ acceleration if self.feedforward else None,
         )
 
     def update(
@@ -374,6 +389,7 @@ class CoreBase(ABC):
         before = self.velocity_reference()
         reference_message = self._control(state, dt_s)
         self._reference_acceleration = self.applied_acceleration(before, dt_s)
+        self._acceleration_s = dt_s
         # where the law measures the arm against: the last reference, which its feed-forward
         # carried it to; without one, the reference itself
         self._carried_from = before if self.feedforward else self.velocity_reference()

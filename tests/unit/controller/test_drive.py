@@ -10,7 +10,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from velkin.controller.drive import drive_gains, effective_inertia
+from velkin.controller.drive import ACCELERATION_PERIODS, drive_gains, effective_inertia
 from velkin.controller.laws import build_core
 from velkin.controller.profiles import (
     computed_torque_profile,
@@ -21,9 +21,10 @@ from velkin.controller.profiles import (
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.dynamics import Dynamics
 from velkin.robot.selection import RobotChoice
-from velkin.scenarios.local_loop import LibraryKinematics, control_loop
+from velkin.scenarios.local_loop import LibraryKinematics, Loop, control_loop
 from velkin.schemas import sim
 from velkin.sim.config import SimConfig
+from velkin.sim.drive import DriveLaw
 from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
 
@@ -131,6 +132,61 @@ def test_a_lost_command_leaves_the_arm_following_the_last_reference_then_held() 
     assert drive.held_later, "past valid_s: held"
     assert drive.speed_later < 1e-3, "at rest"
     assert drive.holds == 1
+
+
+def joint_speeds_under(command: sim.DriveCommand, loop: Loop, seconds: float) -> list[float]:
+    """Each period's largest joint speed while `command` stays the newest for `seconds` (the
+    real physics, stepped as a realtime simulator steps it when no command comes)."""
+    physics, start_s = loop.simulator.physics, loop.simulator.sim_time_s
+    physics.apply(DriveLaw.of(command, start_s))
+    speeds = []
+    for period in range(round(seconds / physics.step_s)):
+        physics.step(1, start_s + period * physics.step_s)
+        speeds.append(float(np.max(np.abs(physics.state()[1]))))
+    return speeds
+
+
+@pytest.mark.parametrize("robot", ["rrbot", "panda"])
+def test_a_late_command_accelerates_for_a_few_periods_alone(robot: str) -> None:
+    """A drive command from the start of a ramp (the reference at the acceleration limit),
+    left the newest for 90 ms, as 20 ms of delay and 10 % loss left one on a realtime stack:
+    the arm accelerates for ACCELERATION_PERIODS periods and goes on at the velocity reached.
+    Extrapolated at qdd_ref for the 90 ms, the same command ran rrbot's joint 1 to 0.36 rad/s
+    (tests/stack/faults/test_hosts.py found it)."""
+    model = RobotChoice(robot).model()
+    profile = velkin_profile() if robot == "rrbot" else sized_for(computed_torque_profile(), model)
+    with control_loop(profile, model=model) as loop:
+        axes = loop.core.tool_axes
+        loop.core.set_command(
+            "end_effector_velocity", [0.05 if a == "vy" else 0.0 for a in axes], None, axes=axes
+        )
+        command, _ = loop.core.update(loop.simulator.state)
+        assert isinstance(command, sim.DriveCommand)
+        assert command.qdd_ref is not None
+        assert command.qdd_for_s == pytest.approx(
+            ACCELERATION_PERIODS * loop.simulator.config.period_s
+        )
+        reached = np.abs(np.array(command.qd_ref) + np.array(command.qdd_ref) * command.qdd_for_s)
+        limits = np.array(loop.core.limits.acceleration)
+        assert np.max(np.abs(command.qdd_ref) / limits) == pytest.approx(1.0), "at the limit"
+        bounded = joint_speeds_under(command, loop, 0.09)
+    with control_loop(profile, model=model) as loop:
+        loop.core.set_command(
+            "end_effector_velocity", [0.05 if a == "vy" else 0.0 for a in axes], None, axes=axes
+        )
+        command, _ = loop.core.update(loop.simulator.state)
+        assert isinstance(command, sim.DriveCommand)
+        extrapolated = joint_speeds_under(
+            msgspec.structs.replace(command, qdd_for_s=None, tau_acc=None), loop, 0.09
+        )
+    print(
+        f"\n{robot}: 90 ms on one command from the start of a ramp: largest joint speed "
+        f"{max(bounded):.4f} (its acceleration reached {np.max(reached):.4f}); extrapolated at "
+        f"qdd_ref {max(extrapolated):.4f}"
+    )
+    assert max(bounded) <= 1.05 * np.max(reached), "no further acceleration"
+    assert bounded[-1] == pytest.approx(np.max(reached), rel=0.1), "on at the reached velocity"
+    assert max(extrapolated) > 5 * np.max(reached), "as the old law did: the fault was real"
 
 
 def one_command(simulator: Simulator, dynamics: Dynamics) -> sim.DriveCommand:
