@@ -217,9 +217,23 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
         ROS2Subscriber("/joint_states", messages.JOINT_STATE, states, router_port=port),
         ROS2Subscriber("/tf", messages.TF_MESSAGE, frames, router_port=port),
     ]
+    sim_times: dict[int, float] = {}  # each joint state's stamp -> its simulation time
+
+    def remember(sample: zenoh.Sample) -> None:
+        state = decode(sample.payload.to_bytes(), sim.JointState)
+        sim_times[state.stamp_ns] = state.sim_time_s
+
     with open_session(bridged.options) as session:
-        wait_for(lambda: len(states.messages) > 200 and len(frames.messages) > 10, 30.0, "")
+        seen = session.declare_subscriber(sim.JOINT_STATES.key_in(bridged.namespace), remember)
+
+        def enough() -> bool:
+            with frames.lock:
+                tf_stamps = [stamp_of(m.transforms[0]) for m in frames.messages]
+            return len(states.messages) > 200 and sum(t in sim_times for t in tf_stamps) > 10
+
+        wait_for(enough, 30.0, "200 joint states and 10 /tf of states seen here too")
         latest = call(session, bridged.namespace, sim.LATEST_STATE, sim.LatestStateRequest())
+        seen.undeclare()  # type: ignore[no-untyped-call]
     for subscription in subscriptions:
         subscription.close()
     with states.lock:
@@ -245,12 +259,17 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
     error = largest_tool_error(model, np.array([state.position]), [{"transforms": as_foxglove}])
     assert error <= 1e-9, "the TFMessage puts the tool where velkin's kinematics does"
     with frames.lock:
-        stamps_s = sorted(
-            m.transforms[0].header.stamp.sec + 1e-9 * m.transforms[0].header.stamp.nanosec
-            for m in frames.messages
-        )
-    interval_s = float(np.median(np.diff(stamps_s)))
-    assert interval_s == pytest.approx(0.02, rel=0.1), "50 Hz (the stack runs at real time)"
+        stamps = [stamp_of(m.transforms[0]) for m in frames.messages]
+    # 50 Hz of simulation time (in wall time too where the machine keeps up: on a loaded one a
+    # realtime simulator falls behind the wall clock, 26 ms a /tf seen once)
+    at_s = sorted(sim_times[stamp] for stamp in stamps if stamp in sim_times)
+    interval_s = float(np.median(np.diff(at_s)))
+    assert interval_s == pytest.approx(0.02, abs=0.0011), "/tf at 50 Hz of simulation time"
+
+
+def stamp_of(transform: Any) -> int:
+    """A ROS message's header stamp in nanoseconds (velkin's stamp_ns of its joint state)."""
+    return int(transform.header.stamp.sec) * 10**9 + int(transform.header.stamp.nanosec)
 
 
 def tool_twists(session: zenoh.Session, namespace: str, seconds: float) -> list[list[float]]:
