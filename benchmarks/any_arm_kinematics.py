@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 import zenoh
-from stats import latency_summary, print_json, print_table
+from stats import latency_summary, latency_text, print_json, print_table
 
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.diffik import Problem, solve_qp
@@ -126,7 +126,7 @@ def main() -> int:
         print_json(result)
         return 0
     rows = [
-        (name, f"median {s['median_us']:.0f} us, p99 {s['p99_us']:.0f} us")
+        (name, latency_text(s))
         for name, s in (
             ("service compute, method qp", result["service_qp_compute"]),
             ("service compute, method damped (baseline)", result["service_damped_compute"]),

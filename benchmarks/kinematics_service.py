@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import zenoh
-from stats import latency_summary, print_json, print_table
+from stats import latency_summary, latency_text, print_json, print_table
 
 from velkin.robot.kinematics import default_kinematics
 from velkin.schemas.base import decode
@@ -138,11 +138,11 @@ def main() -> int:
         [
             (
                 "kinematics/inverse_velocity",
-                f"median {service['median_us']:.0f} us, p99 {service['p99_us']:.0f} us",
+                latency_text(service),
             ),
             (
                 "bare echo queryable",
-                f"median {echo['median_us']:.0f} us, p99 {echo['p99_us']:.0f} us",
+                latency_text(echo),
             ),
             (
                 "ratio service / echo",

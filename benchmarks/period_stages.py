@@ -36,7 +36,7 @@ from types import ModuleType
 from typing import Any
 
 import zenoh
-from stats import latency_summary, print_json, print_table
+from stats import latency_summary, latency_text, print_json, print_table
 
 from velkin.controller.profiles import choose_profile
 from velkin.controller.tool_stream import ToolStream
@@ -240,10 +240,6 @@ def measure(robot: str, periods: int) -> dict[str, Any]:
     }
 
 
-def spread(figures: dict[str, float]) -> str:
-    return f"median {figures['median_us']:7.1f} us  p99 {figures['p99_us']:7.1f} us"
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -260,13 +256,13 @@ def main() -> int:
     rows = [
         (
             stage,
-            f"{spread(figures)}  "
+            f"{latency_text(figures, digits=1, width=7)}  "
             f"{100 * result['stage_mean_us'][stage] / total:4.1f} % of the mean period",
         )
         for stage, figures in result["stages"].items()
     ]
     for name, key in (("period, timed", "period_timed"), ("period, untimed", "period_untimed")):
-        rows.append((name, spread(result[key])))
+        rows.append((name, latency_text(result[key], digits=1, width=7)))
     print_table(
         f"One period of {result['robot']} ({result['law']} law) in one process, "
         f"{result['periods']} periods, per stage",

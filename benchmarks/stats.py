@@ -15,6 +15,12 @@ def latency_summary(samples_s: Sequence[float]) -> dict[str, float]:
     return {"median_us": float(np.median(values)), "p99_us": float(np.percentile(values, 99))}
 
 
+def latency_text(summary: dict[str, float], *, digits: int = 0, width: int = 0) -> str:
+    """A latency_summary as a table shows it: `median 93 us, p99 168 us`."""
+    median, p99 = summary["median_us"], summary["p99_us"]
+    return f"median {median:{width}.{digits}f} us, p99 {p99:{width}.{digits}f} us"
+
+
 def print_table(title: str, rows: list[tuple[str, str]]) -> None:
     """Aligned `name  value` lines under a title."""
     width = max(len(name) for name, _ in rows)
