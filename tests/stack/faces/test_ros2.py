@@ -237,7 +237,7 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
     for subscription in subscriptions:
         subscription.close()
     with states.lock:
-        by_stamp = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m for m in states.messages}
+        by_stamp = {stamp_of(m): m for m in states.messages}
     assert list(states.messages[-1].name) == model.joint_names
     wait_for(lambda: latest.stamp_ns in by_stamp, 5.0, "the latest state reached ROS 2")
     ros = by_stamp[latest.stamp_ns]
@@ -245,8 +245,7 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
     assert list(ros.velocity) == latest.velocity
     transforms = frames.messages[-1].transforms
     assert {t.child_frame_id for t in transforms} == {j.child for j in tree_joints(model.urdf_text)}
-    stamp = transforms[0].header.stamp
-    state = by_stamp[stamp.sec * 10**9 + stamp.nanosec]
+    state = by_stamp[stamp_of(transforms[0])]
     as_foxglove = [
         {
             "parent_frame_id": t.header.frame_id,
@@ -267,9 +266,9 @@ def test_joint_states_and_tf_decode_with_the_right_names_and_values(
     assert interval_s == pytest.approx(0.02, abs=0.0011), "/tf at 50 Hz of simulation time"
 
 
-def stamp_of(transform: Any) -> int:
+def stamp_of(stamped: Any) -> int:
     """A ROS message's header stamp in nanoseconds (velkin's stamp_ns of its joint state)."""
-    return int(transform.header.stamp.sec) * 10**9 + int(transform.header.stamp.nanosec)
+    return int(stamped.header.stamp.sec) * 10**9 + int(stamped.header.stamp.nanosec)
 
 
 def tool_twists(session: zenoh.Session, namespace: str, seconds: float) -> list[list[float]]:
