@@ -185,13 +185,6 @@ class Wire:
         return payload
 
 
-def command_the_tool(loop: Loop) -> None:
-    """vy = 0.05 m/s on the law's tool rows (the linear three, or all six)."""
-    axes = loop.core.tool_axes
-    values = [0.05 if axis == "vy" else 0.0 for axis in axes]
-    loop.core.set_command("end_effector_velocity", values, None, axes=axes)
-
-
 def measure(robot: str, periods: int) -> dict[str, Any]:
     model = load_model(robot)
     profile = choose_profile("auto", model)
@@ -205,7 +198,7 @@ def measure(robot: str, periods: int) -> dict[str, Any]:
     ):
         received = receiver.declare_subscriber("bench/**", zenoh.handlers.RingChannel(16))
         wire = Wire(sender, loop)
-        command_the_tool(loop)
+        loop.command_tool(0.0, 0.05, 0.0)
         for _ in range(200):  # the reference gets under way; the subscriber is known
             wire.period(loop)
         untimed = []

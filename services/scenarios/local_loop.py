@@ -52,6 +52,13 @@ class Loop:
     efforts: list[EffortCommand | DriveCommand] = field(default_factory=list)
     references: list[ControllerReference] = field(default_factory=list)
 
+    def command_tool(self, vx: float, vy: float, vz: float) -> None:
+        """The tool at (vx, vy, vz) m/s on every row the law follows (any angular one at 0)."""
+        linear = {"vx": vx, "vy": vy, "vz": vz}
+        axes = self.core.tool_axes
+        values = [linear.get(axis, 0.0) for axis in axes]
+        self.core.set_command("end_effector_velocity", values, None, axes=axes)
+
     def run(self, seconds: float) -> None:
         for _ in range(round(seconds / self.simulator.config.period_s)):
             state = self.simulator.state

@@ -13,10 +13,10 @@ import pytest
 from velkin.controller.drive import ACCELERATION_PERIODS, drive_gains, effective_inertia
 from velkin.controller.laws import build_core
 from velkin.controller.profiles import (
+    choose_profile,
     computed_torque_profile,
     original_profile,
     sized_for,
-    velkin_profile,
 )
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.dynamics import Dynamics
@@ -35,7 +35,7 @@ KV_PER_S = 50.0
 def test_drive_commands_give_the_laws_effort_exactly_in_lockstep(robot: str) -> None:
     """The same run whether the controller sends drive commands or raw efforts."""
     model = RobotChoice(robot).model()
-    base = velkin_profile() if robot == "rrbot" else sized_for(computed_torque_profile(), model)
+    base = choose_profile("auto", model)  # velkin's PID on rrbot, computed torque elsewhere
     runs = []
     for drive in (True, False):
         with control_loop(replace(base, drive=drive), model=model) as loop:
@@ -134,6 +134,14 @@ def test_a_lost_command_leaves_the_arm_following_the_last_reference_then_held() 
     assert drive.holds == 1
 
 
+def ramp_start(loop: Loop) -> sim.DriveCommand:
+    """The first drive command after the tool is commanded at 0.05 m/s along y from rest."""
+    loop.command_tool(0.0, 0.05, 0.0)
+    command, _ = loop.core.update(loop.simulator.state)
+    assert isinstance(command, sim.DriveCommand)
+    return command
+
+
 def joint_speeds_under(command: sim.DriveCommand, loop: Loop, seconds: float) -> list[float]:
     """Each period's largest joint speed while `command` stays the newest for `seconds` (the
     real physics, stepped as a realtime simulator steps it when no command comes)."""
@@ -154,14 +162,9 @@ def test_a_late_command_accelerates_for_a_few_periods_alone(robot: str) -> None:
     Extrapolated at qdd_ref for the 90 ms, the same command ran rrbot's joint 1 to 0.36 rad/s
     (tests/stack/faults/test_hosts.py found it)."""
     model = RobotChoice(robot).model()
-    profile = velkin_profile() if robot == "rrbot" else sized_for(computed_torque_profile(), model)
+    profile = choose_profile("auto", model)
     with control_loop(profile, model=model) as loop:
-        axes = loop.core.tool_axes
-        loop.core.set_command(
-            "end_effector_velocity", [0.05 if a == "vy" else 0.0 for a in axes], None, axes=axes
-        )
-        command, _ = loop.core.update(loop.simulator.state)
-        assert isinstance(command, sim.DriveCommand)
+        command = ramp_start(loop)
         assert command.qdd_ref is not None
         assert command.qdd_for_s == pytest.approx(
             ACCELERATION_PERIODS * loop.simulator.config.period_s
@@ -171,14 +174,8 @@ def test_a_late_command_accelerates_for_a_few_periods_alone(robot: str) -> None:
         assert np.max(np.abs(command.qdd_ref) / limits) == pytest.approx(1.0), "at the limit"
         bounded = joint_speeds_under(command, loop, 0.09)
     with control_loop(profile, model=model) as loop:
-        loop.core.set_command(
-            "end_effector_velocity", [0.05 if a == "vy" else 0.0 for a in axes], None, axes=axes
-        )
-        command, _ = loop.core.update(loop.simulator.state)
-        assert isinstance(command, sim.DriveCommand)
-        extrapolated = joint_speeds_under(
-            msgspec.structs.replace(command, qdd_for_s=None, tau_acc=None), loop, 0.09
-        )
+        old_law = msgspec.structs.replace(ramp_start(loop), qdd_for_s=None, tau_acc=None)
+        extrapolated = joint_speeds_under(old_law, loop, 0.09)
     print(
         f"\n{robot}: 90 ms on one command from the start of a ramp: largest joint speed "
         f"{max(bounded):.4f} (its acceleration reached {np.max(reached):.4f}); extrapolated at "
