@@ -18,13 +18,13 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from credentials import ACL, credential, router_credentials
+from credentials import credential, secured_stack
 
 from velkin.schemas import controller as control
 from velkin.schemas import kinematics, sim
 from velkin.schemas.base import alive_key, decode
 from velkin.stack.launch import Stack, free_loopback_port, wait_for_router
-from velkin.stack.up import UpConfig, start_stack
+from velkin.stack.up import start_stack
 from velkin.transport.rpc import NoReply, call
 from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import alive_tokens, session_id, wait_for_services
@@ -34,16 +34,7 @@ from velkin.transport.streams import alive_tokens, session_id, wait_for_services
 def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, ZenohOptions]]:
     """A stack behind a router with credentials and the shipped rules; options for each user."""
     tmp = tmp_path_factory.mktemp("acl")
-    credentials, passwords = router_credentials(tmp, ("velkin", "operator", "observer"))
-    up = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        clock="lockstep",
-        log_dir=tmp / "logs",
-        user="velkin",
-        password_file=credential(tmp, "velkin", passwords),
-        credentials=credentials,
-        access_control=ACL,
-    )
+    up, passwords = secured_stack(tmp, ("velkin", "operator", "observer"))
 
     def as_user(user: str | None) -> ZenohOptions:
         file = None if user is None else credential(tmp, user, passwords)

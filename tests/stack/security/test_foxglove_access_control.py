@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator
+from dataclasses import replace
 
 import pytest
-from credentials import ACL, credential, router_credentials
+from credentials import ACL, credential, secured_stack
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient
 from stacks import run_velkin, start_configured_stack
 from websockets.sync.client import connect
@@ -44,16 +45,10 @@ def secured_foxglove(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple
     """`velkin up --foxglove --foxglove-user foxglove ...` behind credentials and the shipped
     rules; the stack's config and the Foxglove server's URL."""
     tmp = tmp_path_factory.mktemp("acl")
-    credentials, passwords = router_credentials(tmp, USERS)
+    secured, passwords = secured_stack(tmp, USERS)
     port = free_loopback_port()
-    config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        clock="lockstep",
-        log_dir=tmp / "logs",
-        user="velkin",
-        password_file=credential(tmp, "velkin", passwords),
-        credentials=credentials,
-        access_control=ACL,
+    config = replace(
+        secured,
         foxglove_port=port,
         foxglove_password_file=credential(tmp, "foxglove", passwords),
     )
