@@ -68,17 +68,17 @@ class DriveLaw:
             return self.tau_ff
         elapsed_s = t_s - self.start_s
         position, velocity, tau_ff = self.q_ref + self.qd_ref * elapsed_s, self.qd_ref, self.tau_ff
-        lasts_s = self.qdd_for_s
-        if self.qdd_ref is not None and (lasts_s is None or elapsed_s < lasts_s - SAME_TIME_S):
-            position = position + 0.5 * self.qdd_ref * elapsed_s**2
-            velocity = velocity + self.qdd_ref * elapsed_s
-        elif self.qdd_ref is not None and lasts_s is not None:  # past the acceleration: on at
-            # the velocity it reached, without the force that held it
-            gone_s = 0.5 * lasts_s**2 + lasts_s * (elapsed_s - lasts_s)
-            position = position + self.qdd_ref * gone_s
-            velocity = velocity + self.qdd_ref * lasts_s
-            if self.tau_acc is not None:
-                tau_ff = tau_ff - self.tau_acc
+        lasts_s, qdd_ref = self.qdd_for_s, self.qdd_ref
+        if qdd_ref is not None:
+            if lasts_s is None or elapsed_s < lasts_s - SAME_TIME_S:
+                position = position + 0.5 * qdd_ref * elapsed_s**2
+                velocity = velocity + qdd_ref * elapsed_s
+            else:  # past the acceleration: on at the velocity reached, without its force
+                gone_s = 0.5 * lasts_s**2 + lasts_s * (elapsed_s - lasts_s)
+                position = position + qdd_ref * gone_s
+                velocity = velocity + qdd_ref * lasts_s
+                if self.tau_acc is not None:
+                    tau_ff = tau_ff - self.tau_acc
         result: Array = tau_ff + self.kp * (position - q) + self.kd * (velocity - qdot)
         return result
 

@@ -316,11 +316,6 @@ class CoreBase(ABC):
         """The law's velocity gain per joint (N m s/rad or N s/m), given the joints' effective
         inertias: what the drives damp the error from the reference with."""
 
-    def _acceleration_until_s(self, since_s: float) -> float:
-        """How long from now the drives' acceleration lasts (ACCELERATION_PERIODS periods from
-        the update that set it)."""
-        return ACCELERATION_PERIODS * self._acceleration_s - since_s
-
     def _drive(self, state: JointState) -> DriveCommand:
         """The drive command that gives this period's effort at `state` (controller/drive.py),
         following the velocity the feed-forward carries the arm along from there."""
@@ -328,13 +323,15 @@ class CoreBase(ABC):
         inertia = effective_inertia(mass_matrix)
         since_s = 0.0 if self._last_update_s is None else state.sim_time_s - self._last_update_s
         acceleration = self._reference_acceleration
+        # it lasts ACCELERATION_PERIODS periods from the update that set it
+        lasts_s = max(ACCELERATION_PERIODS * self._acceleration_s - since_s, 0.0)
         return drive_command(
             state,
             np.array(self._effort, dtype=np.float64),
             self._carried_from + acceleration * since_s,
             drive_gains(self.velocity_gains(inertia), inertia),
             valid_s=self.drive_valid_s,
-            acceleration=(acceleration, max(self._acceleration_until_s(since_s), 0.0)),
+            acceleration=(acceleration, lasts_s),
             acceleration_effort=mass_matrix @ acceleration if self.feedforward else None,
         )
 
