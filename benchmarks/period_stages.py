@@ -10,8 +10,8 @@ another counts for itself, not for its caller):
 - physics: pybullet's steps and the drive law's efforts (sim/physics.py, sim/drive.py)
 - state: the joint state the simulator measures and builds (Simulator._measure)
 - kinematics: forward kinematics, Jacobians and the inverse velocity (robot/kinematics.py,
-  robot/chain_kinematics.py; the kinematics service's answer, computed here)
-- dynamics: the mass matrix, gravity and inverse dynamics (robot/dynamics.py)
+  robot/chain_kinematics.py, robot/rigid_body.py; the kinematics service's answer, computed here)
+- dynamics: the mass matrix, gravity and inverse dynamics (robot/rigid_body.py)
 - limits and QP: the reference limits, the effort budget and the QP (controller/
   reference_limits.py, robot/diffik.py)
 - message build: the drive command (CoreBase._drive) and the tool state for observers
@@ -67,11 +67,13 @@ STAGES: dict[str, tuple[tuple[str, str], ...]] = {
         ("velkin.robot.chain_kinematics", "ChainKinematics.forward_position"),
         ("velkin.robot.chain_kinematics", "ChainKinematics.jacobian"),
         ("velkin.robot.chain_kinematics", "ChainKinematics.pose_and_jacobian"),
+        ("velkin.robot.rigid_body", "RigidBody.pose_and_jacobian"),
+        ("velkin.robot.rigid_body", "RigidBody.tool_pose"),
     ),
     "dynamics": (
-        ("velkin.robot.dynamics", "PybulletClient.inverse_dynamics"),
-        ("velkin.robot.dynamics", "PybulletClient.gravity"),
-        ("velkin.robot.dynamics", "Dynamics.mass_matrix"),
+        ("velkin.robot.rigid_body", "RigidBody.inverse_dynamics"),
+        ("velkin.robot.rigid_body", "RigidBody.gravity"),
+        ("velkin.robot.rigid_body", "RigidBody.mass_matrix"),
     ),
     "limits and QP": (
         ("velkin.controller.reference_limits", "limit_reference"),

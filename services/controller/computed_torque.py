@@ -30,7 +30,6 @@ from velkin.controller.gains import vector
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
-from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.diffik import (
     AXES,
     OFF_DIRECTION,
@@ -40,9 +39,9 @@ from velkin.robot.diffik import (
     Solution,
     solve_qp,
 )
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.joint_bounds import limit_joint_velocity
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import ControllerReference, Frame
 from velkin.schemas.sim import JointState
 
@@ -59,7 +58,7 @@ class ComputedTorqueCore(CoreBase):
         self,
         profile: Profile,
         model: RobotModel,
-        dynamics: Dynamics,
+        dynamics: RigidBody,
         *,
         acceleration_limits: tuple[float, ...],
         effort_valid_s: float,
@@ -74,7 +73,6 @@ class ComputedTorqueCore(CoreBase):
             drive_valid_s=drive_valid_s,
         )
         count = len(model.joints)
-        self.kinematics = ChainKinematics(model)
         self.damping = np.array(model.damping)
         self._reference = np.zeros(count)
         self._integral = np.zeros(count)
@@ -82,6 +80,7 @@ class ComputedTorqueCore(CoreBase):
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = np.zeros(count)
         self._singular = False
+        self._gain_arrays: tuple[object, tuple[Array, Array, Array]] = (None, ())  # type: ignore[assignment]
 
     @property
     def tool_axes(self) -> tuple[str, ...]:
@@ -108,7 +107,8 @@ class ComputedTorqueCore(CoreBase):
 
     def velocity_gains(self, inertia: Array) -> Array:
         """Kv (1/s) times each joint's effective inertia: the law's M(q) Kv, joint by joint."""
-        return np.array(self.gains.kp, dtype=np.float64) * inertia
+        result: Array = self._gain_vectors()[0] * inertia
+        return result
 
     def _restart_from(self, state: JointState) -> None:
         self._reference = self._within_velocity_limits(state.velocity)
@@ -117,14 +117,14 @@ class ComputedTorqueCore(CoreBase):
         self._pose_target = None
 
     def tool_pose(self, q: Sequence[float]) -> Array:
-        return self.kinematics.tool_pose(np.asarray(q, dtype=np.float64))
+        return self.dynamics.tool_pose(q)
 
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:
         command = self.command
         q = np.array(state.position, dtype=np.float64)
         qdot = np.array(state.velocity, dtype=np.float64)
-        pose = self.kinematics.pose_and_jacobian(q)[0]  # (its tool_pose is batched: slower)
-        jacobian = self.kinematics.pose_and_jacobian(self.midway(state))[1]
+        pose = self.dynamics.tool_pose(q)
+        jacobian = self.dynamics.pose_and_jacobian(self.midway(state))[1]
         halted = command.halted(state.sim_time_s)
         scale: float | None = None
         unfollowed: list[float] | None = None
@@ -183,12 +183,13 @@ class ComputedTorqueCore(CoreBase):
             self._target_for, self._posture = rows, q.copy()
         else:
             self._pose_target.move_on(dt_s)
-        to_frame = frame_rotation(pose, command.frame)
         twist = self._twist_of(command, self._pose_target, sim_time_s)
         # a goal is held at its own gain, whatever the profile's line gain (as under the PID)
         gain = self.profile.pose_gain_per_s if command.goal is None else POSE_GAIN_PER_S
-        correction = to_frame @ (gain * self._pose_target.error(pose))
-        framed = to_frame @ jacobian
+        correction, framed = gain * self._pose_target.error(pose), jacobian
+        to_frame = frame_rotation(pose, command.frame)  # None in the world frame
+        if to_frame is not None:
+            correction, framed = to_frame @ correction, to_frame @ jacobian
         solution = solve_qp(
             Problem(
                 jacobian=framed,
@@ -202,16 +203,23 @@ class ComputedTorqueCore(CoreBase):
                 nullspace_damping=NULLSPACE_DAMPING,
             )
         )
-        # The target moves as the arm can: the share of the command followed, less what the
-        # joints cannot give at all (more rows than joints: the least-squares residual), so that
-        # an unreachable part never winds up. Off the direction (a sharp turn under the
-        # acceleration limits) the residual is a transient, and what it leaves is taken back.
+        self._pose_target.rate = self._followed(solution, twist, to_frame, command.goal is None)
+        return solution
+
+    @staticmethod
+    def _followed(solution: Solution, twist: Array, to_frame: Array | None, moves: bool) -> Array:
+        """The world twist the target moves at until the next update (0 under a goal, which
+        places it itself): the share of the command followed, less what the joints cannot give
+        at all (more rows than joints: the least-squares residual), so that an unreachable part
+        never winds up. Off the direction (a sharp turn under the acceleration limits) the
+        residual is a transient, and what it leaves is taken back."""
+        if not moves:
+            return np.zeros(6)
         followed = solution.scale * twist
         if OFF_DIRECTION not in solution.active:
             for axis, value in zip(solution.axes, solution.residual, strict=True):
                 followed[AXES.index(axis)] -= value
-        self._pose_target.rate = to_frame.T @ followed if command.goal is None else np.zeros(6)
-        return solution
+        return followed if to_frame is None else to_frame.T @ followed
 
     @staticmethod
     def _twist_of(command: Command, target: PoseTarget, sim_time_s: float) -> Array:
@@ -226,10 +234,17 @@ class ComputedTorqueCore(CoreBase):
             twist[AXES.index(axis)] = value
         return twist
 
+    def _gain_vectors(self) -> tuple[Array, Array, Array]:
+        """kp, ki and the saturation as arrays, made again only when the gains change."""
+        gains = self.gains
+        if self._gain_arrays[0] is not gains:
+            arrays = (np.array(gains.kp), np.array(gains.ki), np.array(gains.saturation))
+            self._gain_arrays = (gains, arrays)
+        return self._gain_arrays[1]
+
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
         """Computed torque toward `reference`, saturated, with conditional integration."""
-        gains = self.gains
-        ki, saturation = np.array(gains.ki), np.array(gains.saturation)
+        _, ki, saturation = self._gain_vectors()
         error = self._reference - qdot
         integral = self._integral + error * dt_s
         acceleration = (reference - self._reference) / dt_s
@@ -242,21 +257,18 @@ class ComputedTorqueCore(CoreBase):
         if not np.all(np.isfinite(effort)):  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
             return np.array(self._effort)
-        self._static_effort = vector(self.dynamics.gravity(q.tolist()))
+        self._static_effort = vector(self.dynamics.gravity(q))
         clipped: Array = np.clip(effort, -saturation, saturation)
         return clipped
 
     def _model_effort(
         self, q: Array, qdot: Array, acceleration: Array, error: Array, integral: Array
     ) -> Array:
-        gains = self.gains
-        feedback = np.array(gains.kp) * error + np.array(gains.ki) * integral
+        kp, ki, _ = self._gain_vectors()
+        feedback = kp * error + ki * integral
         if not self.feedforward:
-            gravity = np.array(self.dynamics.gravity(q.tolist()))
-            result: Array = self.dynamics.mass_matrix(q.tolist()) @ feedback + gravity
+            result: Array = self.dynamics.mass_matrix(q) @ feedback + self.dynamics.gravity(q)
             return result
-        inertial = self.dynamics.inverse_dynamics(
-            q.tolist(), qdot.tolist(), (acceleration + feedback).tolist()
-        )
-        moving: Array = np.array(inertial) + self.damping * qdot
+        inertial = self.dynamics.inverse_dynamics(q, qdot, acceleration + feedback)
+        moving: Array = inertial + self.damping * qdot
         return moving

@@ -21,9 +21,10 @@ a stale effort.
 The gains are the law's own velocity gain per joint (the PID's kp in N m s/rad; the computed-
 torque law's Kv in 1/s times the joint's inertia), with the position gain that makes the joint
 critically damped: kp = kd^2 / (4 m), m the joint's effective inertia at q, 1 / (M(q)^-1)_jj (what
-the joint moves when the others are free). With that inertia the drives' feedback on all joints
-together is no stiffer than kd / m on any one of them (the eigenvalues of M^-1 diag(m) are at most
-the number of joints), so that it stays stable at the 1 ms physics step.
+the joint moves when the others are free: velkin.robot.rigid_body's joint_inertias). With that
+inertia the drives' feedback on all joints together is no stiffer than kd / m on any one of them
+(the eigenvalues of M^-1 diag(m) are at most the number of joints), so that it stays stable at
+the 1 ms physics step.
 """
 
 from __future__ import annotations
@@ -45,13 +46,6 @@ Array = NDArray[np.float64]
 #: carries the reference at most that far past it (at 4 rad/s^2, 0.016 rad/s; extrapolated for
 #: its whole valid_s, 0.36: tests/unit/controller/test_drive.py).
 ACCELERATION_PERIODS = 4
-
-
-def effective_inertia(mass_matrix: Array) -> Array:
-    """Each joint's inertia with the other joints free: 1 / (M^-1)_jj (kg m^2 or kg)."""
-    inverse = np.linalg.inv(mass_matrix)
-    result: Array = 1.0 / np.diag(inverse)
-    return result
 
 
 def drive_gains(velocity_gain: Array, inertia: Array) -> tuple[Array, Array]:

@@ -13,8 +13,8 @@ import numpy as np
 
 from velkin.controller.gains import Gains, Vector
 from velkin.controller.profiles import PROFILES, Profile
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 
 
 class GainCheck(Protocol):
@@ -47,7 +47,7 @@ def joint_samples(model: RobotModel, *, per_turn: int = 13, per_range: int = 5) 
     return [tuple(float(v) for v in q) for q in itertools.product(*axes)]
 
 
-def sample_inertia(dynamics: Dynamics, samples: Sequence[Vector]) -> JointInertia:
+def sample_inertia(dynamics: RigidBody, samples: Sequence[Vector]) -> JointInertia:
     """The inertia and gravity each joint can meet over `samples`."""
     masses = np.array([dynamics.mass_matrix(q) for q in samples])
     free = 1.0 / np.diagonal(np.linalg.inv(masses), axis1=1, axis2=2)
@@ -113,7 +113,7 @@ class GainBounds:
 
     @classmethod
     def derive(
-        cls, profile: Profile, model: RobotModel, dynamics: Dynamics, acceleration: Vector
+        cls, profile: Profile, model: RobotModel, dynamics: RigidBody, acceleration: Vector
     ) -> GainBounds:
         """`profile`'s bounds at its rate, from the URDF's M(q) and g(q); the defaults let back
         are the shipped profile's, not gains given on a command line."""

@@ -13,9 +13,9 @@ from velkin.controller.profiles import (
     ControllerConfig,
     Profile,
 )
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 
 
 def default_acceleration_limits(profile: Profile, count: int) -> tuple[float, ...]:
@@ -46,7 +46,7 @@ def acceleration_limits_for(
 def build_core(
     profile: Profile,
     model: RobotModel,
-    dynamics: Dynamics,
+    dynamics: RigidBody,
     inverse_velocity: InverseVelocity,
     *,
     acceleration_limits: tuple[float, ...] | None = None,

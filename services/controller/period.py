@@ -36,16 +36,15 @@ from velkin.controller.drive import (
     ACCELERATION_PERIODS,
     drive_command,
     drive_gains,
-    effective_inertia,
 )
 from velkin.controller.gain_bounds import GainCheck
 from velkin.controller.gains import Gains, Vector, vector
 from velkin.controller.profiles import Profile
 from velkin.controller.schedule import Schedule, Submitted
 from velkin.controller.tool_goal import ToolGoal
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import ControllerReference, Frame, Mode, PidTerms
 from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
 
@@ -66,7 +65,7 @@ class CoreBase(ABC):
         self,
         profile: Profile,
         model: RobotModel,
-        dynamics: Dynamics,
+        dynamics: RigidBody,
         *,
         acceleration_limits: Sequence[float],
         effort_valid_s: float,
@@ -319,8 +318,7 @@ class CoreBase(ABC):
     def _drive(self, state: JointState) -> DriveCommand:
         """The drive command that gives this period's effort at `state` (controller/drive.py),
         following the velocity the feed-forward carries the arm along from there."""
-        mass_matrix = self.dynamics.mass_matrix(state.position)
-        inertia = effective_inertia(mass_matrix)
+        inertia = self.dynamics.joint_inertias(state.position)
         since_s = 0.0 if self._last_update_s is None else state.sim_time_s - self._last_update_s
         acceleration = self._reference_acceleration
         # it lasts ACCELERATION_PERIODS periods from the update that set it
@@ -332,7 +330,11 @@ class CoreBase(ABC):
             drive_gains(self.velocity_gains(inertia), inertia),
             valid_s=self.drive_valid_s,
             acceleration=(acceleration, lasts_s),
-            acceleration_effort=mass_matrix @ acceleration if self.feedforward else None,
+            acceleration_effort=(
+                self.dynamics.mass_matrix(state.position) @ acceleration
+                if self.feedforward
+                else None
+            ),
         )
 
     def update(

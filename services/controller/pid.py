@@ -36,8 +36,8 @@ from velkin.controller.reference_limits import (
 )
 from velkin.controller.tool_line import ToolLine
 from velkin.controller.tool_tracking import LINEAR
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, Kinematics
+from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import ControllerReference, Frame, PidTerms
 from velkin.schemas.sim import JointState
 
@@ -56,7 +56,7 @@ class PidCore(CoreBase):
         self,
         profile: Profile,
         kinematics: Kinematics,
-        dynamics: Dynamics,
+        dynamics: RigidBody,
         inverse_velocity: InverseVelocity,
         *,
         acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,

@@ -8,7 +8,7 @@ faster than numpy, and this runs every millisecond.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -104,13 +104,13 @@ def pid_terms(
 
 
 class InverseDynamics(Protocol):
-    """The URDF's dynamics model (velkin.robot.dynamics.Dynamics)."""
+    """The URDF's dynamics model (velkin.robot.rigid_body.RigidBody)."""
 
     def inverse_dynamics(
         self, q: Sequence[float], qdot: Sequence[float], qddot: Sequence[float]
-    ) -> tuple[float, ...]: ...
+    ) -> Iterable[float]: ...
 
-    def gravity(self, q: Sequence[float]) -> tuple[float, ...]: ...
+    def gravity(self, q: Sequence[float]) -> Iterable[float]: ...
 
 
 def model_effort(

@@ -44,8 +44,8 @@ from velkin.process import (
     stop_event_on_signals,
     take_realtime_priority,
 )
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.schemas import controller as msg
 from velkin.transport.rpc import Service
@@ -72,7 +72,7 @@ def run(
     choice = robot or RobotChoice()
     model = choice.model()
     rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
-    with Dynamics(model, choice.package_path) as dynamics, open_session(options) as session:
+    with RigidBody(model) as dynamics, open_session(options) as session:
         simulator = check_same_robot(
             session,
             namespace,

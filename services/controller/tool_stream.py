@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from velkin.controller.period import CoreBase
-from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
+from velkin.robot.chain_kinematics import quaternion_from_matrix
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.kinematics import TWIST_AXES
 from velkin.schemas.sim import JointState
@@ -21,12 +21,12 @@ class ToolStream:
 
     def __init__(self, core: CoreBase) -> None:
         self.core = core
-        self.kinematics = ChainKinematics(core.model)
+        self.rigid_body = core.dynamics  # the loop's own model (Pinocchio), on the loop's thread
 
     def at(self, state: JointState, reference: ControllerReference) -> ToolState:
         """The tool at `state`, under the command `reference` was computed for."""
         q = np.array(state.position, dtype=np.float64)
-        pose, jacobian = self.kinematics.pose_and_jacobian(q)
+        pose, jacobian = self.rigid_body.pose_and_jacobian(q)
         twist = jacobian @ np.array(state.velocity, dtype=np.float64)
         command = self.core.command
         commanded = axes = None

@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio
 from numpy.typing import NDArray
 
-from velkin.robot.inverse_position import rotation_vector
 from velkin.schemas.kinematics import TWIST_AXES
 
 Array = NDArray[np.float64]
@@ -29,14 +29,17 @@ LINEAR, ANGULAR = TWIST_AXES[:3], TWIST_AXES[3:]
 
 
 def axis_angle_rotation(rotation_vector_rad: Array) -> Array:
-    """The rotation matrix of a rotation vector (Rodrigues)."""
-    angle = float(np.linalg.norm(rotation_vector_rad))
-    if angle < 1e-12:
-        return np.eye(3)
-    x, y, z = rotation_vector_rad / angle
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    rotation: Array = np.eye(3) + np.sin(angle) * k + (1.0 - np.cos(angle)) * (k @ k)
+    """The rotation matrix of a rotation vector (Rodrigues; Pinocchio's exp3, 0.3 us where
+    numpy's was 15)."""
+    rotation: Array = pinocchio.exp3(np.asarray(rotation_vector_rad, dtype=np.float64))
     return rotation
+
+
+def rotation_vector_of(rotation: Array) -> Array:
+    """The rotation vector (3,), axis times angle in [0, pi], of one rotation matrix (Pinocchio's
+    log3: 0.7 us, where velkin.robot.inverse_position.rotation_vector's batch of one was 100)."""
+    vector: Array = pinocchio.log3(rotation)
+    return vector
 
 
 @dataclass
@@ -63,13 +66,12 @@ class PoseTarget:
     def error(self, pose: Array) -> Array:
         """(6,) world-frame error target - measured: position, then rotation vector; 0 for a
         group that is not corrected."""
-        linear = self.position - pose[:3, 3] if self.correct_linear else np.zeros(3)
-        angular = (
-            rotation_vector((self.rotation @ pose[:3, :3].T)[None])[0]
-            if self.correct_angular
-            else np.zeros(3)
-        )
-        return np.concatenate((linear, angular))
+        error = np.zeros(6)
+        if self.correct_linear:
+            error[:3] = self.position - pose[:3, 3]
+        if self.correct_angular:
+            error[3:] = rotation_vector_of(self.rotation @ pose[:3, :3].T)
+        return error
 
     def move_on(self, dt_s: float) -> None:
         """Move the target on at its rate for the dt_s since the last update, before its error
@@ -80,10 +82,10 @@ class PoseTarget:
         self.rotation = axis_angle_rotation(self.rate[3:] * dt_s) @ self.rotation
 
 
-def frame_rotation(pose: Array, frame: str) -> Array:
-    """(6, 6) taking a world-frame twist into the command's frame (identity for world)."""
+def frame_rotation(pose: Array, frame: str) -> Array | None:
+    """(6, 6) taking a world-frame twist into the command's frame; None for world (no turn)."""
     if frame == "world":
-        return np.eye(6)
+        return None
     inverse = pose[:3, :3].T
     block = np.zeros((6, 6))
     block[:3, :3] = block[3:, 3:] = inverse

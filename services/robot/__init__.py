@@ -12,11 +12,13 @@ tool and test can use it.
 - model.py: the robot model (RobotModel) parsed from a URDF, and load_robot.
 - tree_poses.py: every joint of the tree as a transform, for /tf.
 - home.py: the home configuration chosen from any URDF.
-- chain_kinematics.py: forward kinematics and the Jacobian of any chain.
+- chain_kinematics.py: forward kinematics and the Jacobian of any chain, vectorised over batches.
+- rigid_body.py: the chain's pose, Jacobian and dynamics at one configuration (Pinocchio): the
+  controller's hot path.
 - inverse_position.py: numerical inverse position kinematics of any chain.
 - kinematics.py: rrbot's closed form, forward and inverse.
 - elementwise.py: the closed form's maths, for one configuration or a batch.
 - diffik.py: differential inverse kinematics, one period at a time (a QP).
 - joint_bounds.py: how fast each joint may move over the next period.
-- dynamics.py: the URDF's dynamics from pybullet, for the feed-forward.
+- dynamics.py: pybullet's client of the URDF (the simulator's) and its dynamics (the tests' check).
 """

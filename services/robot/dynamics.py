@@ -1,4 +1,6 @@
-"""The dynamics model of the URDF, from pybullet: what the controller's feed-forward uses.
+"""pybullet's model of the URDF: the simulator's client (PybulletClient, sim/physics.py) and
+pybullet's own dynamics (PybulletDynamics), the independent check of the controller's
+(velkin.robot.rigid_body, Pinocchio's).
 
 The same URDF as the simulator's, in a pybullet DIRECT client of its own, asked for inverse
 dynamics instead of hand-coded equations. pybullet models every movable joint of the URDF; the
@@ -15,10 +17,10 @@ from numpy.typing import NDArray
 
 from velkin.process import Closable
 from velkin.robot.model import RobotModel, load_robot
+from velkin.robot.rigid_body import GRAVITY_M_S2
 from velkin.robot.selection import loadable_urdf_file
 
 Array = NDArray[np.float64]
-GRAVITY_M_S2 = 9.81
 
 
 class PybulletClient(Closable):
@@ -95,9 +97,11 @@ class PybulletClient(Closable):
             self.client = None
 
 
-class Dynamics(PybulletClient):
-    """Inverse dynamics of the URDF: M(q) qddot + C(q, qdot) qdot + g(q) (joint damping apart),
-    over the chain's joints, the locked ones held still."""
+class PybulletDynamics(PybulletClient):
+    """pybullet's inverse dynamics of the URDF: M(q) qddot + C(q, qdot) qdot + g(q) (joint
+    damping apart), over the chain's joints, the locked ones held still. The controller uses
+    Pinocchio's (velkin.robot.rigid_body: 5 to 10 times faster a call); this is what the tests
+    check it against."""
 
     def mass_matrix(self, q: Sequence[float]) -> Array:
         """M(q) of the chain's joints."""

@@ -14,9 +14,9 @@ from velkin.controller.laws import build_core
 from velkin.controller.period import CoreBase, KinematicsUnavailable
 from velkin.controller.profiles import Profile, velkin_profile
 from velkin.robot.catalog import home_position
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import InverseMethod, default_kinematics
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import ControllerReference
 from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
 from velkin.sim.config import SimConfig
@@ -78,7 +78,7 @@ def control_loop(
 ) -> Iterator[Loop]:
     """A lockstep loop of the real simulator and controller core, all in this process: rrbot
     unless a model is given, from its home unless initial_q is."""
-    with Physics(model) as physics, Dynamics(physics.model) as dynamics:
+    with Physics(model) as physics, RigidBody(physics.model) as dynamics:
         loop_states: list[JointState] = []
         start = initial_q or home_position(physics.model)
         simulator = Simulator(

@@ -18,8 +18,8 @@ import pybullet_data
 import pytest
 import zenoh
 
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.model import parse_urdf, urdf_path
+from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import sim
 from velkin.schemas.base import alive_key, encode
@@ -35,7 +35,7 @@ ARMS = ("panda", "iiwa", "xarm6")
 ONE_SECOND = 1000  # physics steps of 1 ms
 
 
-def settle(physics: Physics, dynamics: Dynamics | None, steps: int) -> float:
+def settle(physics: Physics, dynamics: RigidBody | None, steps: int) -> float:
     """Run `steps` under gravity compensation (or zero effort, without dynamics); the largest
     distance from where the chain started (rad or m)."""
     start = physics.state()[0]
@@ -52,7 +52,7 @@ def test_gravity_compensation_holds_each_arm_at_home_and_zero_effort_lets_it_fal
 ) -> None:
     choice = RobotChoice(robot)
     model, home = choice.model(), choice.home()
-    with Physics(model) as physics, Dynamics(model) as dynamics:
+    with Physics(model) as physics, RigidBody(model) as dynamics:
         physics.reset(home, [0.0] * len(home))
         assert settle(physics, dynamics, ONE_SECOND) < 1e-4, "the model's gravity holds it"
         physics.reset(home, [0.0] * len(home))
@@ -78,7 +78,7 @@ def test_the_brake_stops_every_chain_joint_and_holds_it_against_gravity(robot: s
 def test_the_pandas_locked_fingers_stay_put_while_the_arm_swings() -> None:
     choice = RobotChoice("panda")
     model, home = choice.model(), choice.home()
-    with Physics(model) as physics, Dynamics(model) as dynamics:
+    with Physics(model) as physics, RigidBody(model) as dynamics:
         assert [j.name for j in model.locked] == ["panda_finger_joint1", "panda_finger_joint2"]
         physics.reset(home, [0.0] * 7)
         drift, swing = 0.0, np.array([30.0, 30.0, 30.0, 30.0, 5.0, 5.0, 5.0])
@@ -123,7 +123,7 @@ def test_the_joint_states_name_the_chain_joints(
     assert simulator.state.name == model.joint_names
     assert simulator.state.position == pytest.approx(RobotChoice("panda").home())
     assert simulator.state.velocity == [0.0] * 7
-    with Dynamics(model) as dynamics:
+    with RigidBody(model) as dynamics:
         gravity = dynamics.gravity(simulator.state.position)
     simulator.on_effort(sim.EffortCommand(seq=0, stamp_ns=0, effort=list(gravity)))
     assert published[-1].seq == 1

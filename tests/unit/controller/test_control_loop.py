@@ -11,8 +11,8 @@ import zenoh
 from velkin.controller.loop import ControlLoop
 from velkin.controller.pid import PidCore
 from velkin.controller.profiles import ControllerConfig, velkin_profile
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
+from velkin.robot.rigid_body import RigidBody
 from velkin.scenarios.local_loop import LibraryKinematics
 from velkin.schemas import controller
 from velkin.schemas.base import encode
@@ -47,7 +47,7 @@ def test_every_state_of_the_stream_is_answered_in_order_whatever_its_seq(
         heard.set()
 
     client.declare_subscriber(controller.REFERENCE.key_in(namespace), on_reference)
-    with Dynamics() as dynamics:
+    with RigidBody() as dynamics:
         core = PidCore(
             velkin_profile(),
             default_kinematics(),

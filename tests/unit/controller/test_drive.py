@@ -10,7 +10,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from velkin.controller.drive import ACCELERATION_PERIODS, drive_gains, effective_inertia
+from velkin.controller.drive import ACCELERATION_PERIODS, drive_gains
 from velkin.controller.laws import build_core
 from velkin.controller.profiles import (
     choose_profile,
@@ -19,7 +19,7 @@ from velkin.controller.profiles import (
     sized_for,
 )
 from velkin.robot.chain_kinematics import ChainKinematics
-from velkin.robot.dynamics import Dynamics
+from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.local_loop import LibraryKinematics, Loop, control_loop
 from velkin.schemas import sim
@@ -60,12 +60,12 @@ def test_the_original_profile_sends_raw_efforts() -> None:
         assert all(isinstance(c, sim.EffortCommand) for c in loop.efforts)
 
 
-def panda_simulator() -> tuple[Simulator, Physics, Dynamics]:
+def panda_simulator() -> tuple[Simulator, Physics, RigidBody]:
     """The panda's simulator on a realtime clock, its periods run by hand (simulator.period);
     the wall-clock watchdog out of the way, so that a slow machine cannot trip it."""
     choice = RobotChoice("panda")
     model = choice.model()
-    physics, dynamics = Physics(model), Dynamics(model)
+    physics, dynamics = Physics(model), RigidBody(model)
     config = SimConfig(clock="realtime", initial_q=choice.home(), hold_after_s=10.0)
     return Simulator(physics, config, lambda _: None), physics, dynamics
 
@@ -186,11 +186,11 @@ def test_a_late_command_accelerates_for_a_few_periods_alone(robot: str) -> None:
     assert max(extrapolated) > 5 * np.max(reached), "as the old law did: the fault was real"
 
 
-def one_command(simulator: Simulator, dynamics: Dynamics) -> sim.DriveCommand:
+def one_command(simulator: Simulator, dynamics: RigidBody) -> sim.DriveCommand:
     """A drive command holding the simulator's state: gravity fed forward, the gains of the
     computed-torque law's Kv."""
     state = simulator.state
-    inertia = effective_inertia(dynamics.mass_matrix(state.position))
+    inertia = dynamics.joint_inertias(state.position)
     kp, kd = drive_gains(KV_PER_S * inertia, inertia)
     return sim.DriveCommand(
         seq=state.seq,

@@ -26,8 +26,8 @@ from velkin.controller.profiles import (
     original_profile,
     velkin_profile,
 )
-from velkin.robot.dynamics import Dynamics
 from velkin.robot.kinematics import default_kinematics
+from velkin.robot.rigid_body import RigidBody
 from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -38,7 +38,7 @@ MODEL = K.model
 
 
 def bounds_of(profile: Profile) -> GainBounds:
-    with Dynamics() as dynamics:
+    with RigidBody() as dynamics:
         return GainBounds.derive(profile, MODEL, dynamics, DEFAULT_ACCELERATION_LIMITS)
 
 
@@ -172,7 +172,7 @@ def at_split(bounds: GainBounds, name: str, share_of_joint1: float) -> tuple[flo
 def test_the_linearized_loop_is_stable_at_every_vertex_of_the_bounds(profile: Profile) -> None:
     bounds = bounds_of(profile)
     dt_s = 1.0 / profile.rate_hz
-    with Dynamics() as dynamics:
+    with RigidBody() as dynamics:
         sampled = [dynamics.mass_matrix(q) for q in joint_samples(MODEL)]
     masses = {np.round(m, 9).tobytes(): m for m in sampled}
     worst = 0.0

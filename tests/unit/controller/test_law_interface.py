@@ -19,7 +19,7 @@ from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import velkin_profile
 from velkin.robot.catalog import load_model
-from velkin.robot.dynamics import Dynamics
+from velkin.robot.rigid_body import RigidBody
 from velkin.schemas import controller as msg
 from velkin.schemas.controller import ControllerReference, Frame
 from velkin.schemas.sim import JointState
@@ -83,7 +83,7 @@ def third_law() -> Iterator[VerticalOnly]:
     model = load_model("rrbot")
     profile = velkin_profile()
     profile = replace(profile, gains=profile.gains.with_values(kp=[1.0] * 3))
-    dynamics = Dynamics(model)
+    dynamics = RigidBody(model)
     try:
         yield VerticalOnly(
             profile, model, dynamics, acceleration_limits=(4.0,) * 3, effort_valid_s=0.1,

@@ -13,18 +13,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet
 import pytest
 from pinocchio_reference import (
     Array,
-    Reference,
     configurations,
-    joint_values,
     pinocchio_reference,
     rotation_from_quaternion,
 )
+from pybullet_reference import pybullet_reference
 
-from velkin.robot.catalog import load_model, loadable_urdf
+from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
 from velkin.robot.kinematics import default_kinematics
 from velkin.robot.model import RobotModel, load_robot, parse_urdf
@@ -32,48 +30,6 @@ from velkin.robot.model import RobotModel, load_robot, parse_urdf
 ROBOTS = ("rrbot", "panda", "iiwa", "xarm6")
 EXACT = 1e-9  # Pinocchio, and pybullet's Jacobian
 PYBULLET_FRAMES = 1e-6  # pybullet's link frames (measured about 1.2e-7 m, 5e-7 rotation)
-
-
-def pybullet_reference(model: RobotModel, q: Array, folder: Path) -> Reference:
-    """World-frame link frames (getLinkState) and Jacobians at the link origin, from pybullet,
-    which loads the URDF with its meshes made absolute (so from another folder). pybullet's
-    frames are the root link's: the model's base must be the root."""
-    path = folder / f"{model.name}.urdf"
-    path.write_text(loadable_urdf(model), encoding="utf-8")
-    client = pybullet.connect(pybullet.DIRECT)
-    try:
-        body = pybullet.loadURDF(str(path), useFixedBase=True, physicsClientId=client)
-        infos = [
-            pybullet.getJointInfo(body, i, physicsClientId=client)
-            for i in range(pybullet.getNumJoints(body, physicsClientId=client))
-        ]
-        tool = next(i for i, info in enumerate(infos) if info[12].decode() == model.tool_link)
-        # pybullet's configuration: every non-fixed joint in index order, locked ones included.
-        movable = [info for info in infos if info[2] != pybullet.JOINT_FIXED]
-        names = [info[1].decode() for info in movable]
-        columns = [names.index(name) for name in model.joint_names]
-        poses, jacobians = [], []
-        for row in q:
-            values = joint_values(model, row)
-            for info, name in zip(movable, names, strict=True):
-                pybullet.resetJointState(body, info[0], values[name], physicsClientId=client)
-            state = pybullet.getLinkState(
-                body, tool, computeForwardKinematics=True, physicsClientId=client
-            )
-            pose = np.eye(4)
-            pose[:3, :3] = np.reshape(pybullet.getMatrixFromQuaternion(state[5]), (3, 3))
-            pose[:3, 3] = state[4]  # the URDF link frame, not the inertial one ([0])
-            at = [values[name] for name in names]
-            zero = [0.0] * len(at)
-            # localPosition is taken in the URDF link frame (checked: not the inertial frame).
-            linear, angular = pybullet.calculateJacobian(
-                body, tool, [0.0, 0.0, 0.0], at, zero, zero, physicsClientId=client
-            )
-            poses.append(pose)
-            jacobians.append(np.vstack([linear, angular])[:, columns])
-    finally:
-        pybullet.disconnect(physicsClientId=client)
-    return Reference(np.array(poses), np.array(jacobians))
 
 
 @dataclass(frozen=True)

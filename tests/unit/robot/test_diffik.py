@@ -61,7 +61,7 @@ class Panda:
 
 @pytest.fixture(scope="module")
 def panda() -> Panda:
-    import pinocchio as pin  # type: ignore[import-untyped]  # a dev dependency: never skipped
+    import pinocchio as pin
 
     full = pin.buildModelFromUrdf(
         str(Path(pybullet_data.getDataPath()) / "franka_panda/panda.urdf")

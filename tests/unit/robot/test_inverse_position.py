@@ -11,7 +11,7 @@ import functools
 import re
 
 import numpy as np
-import pinocchio as pin  # type: ignore[import-untyped]
+import pinocchio as pin
 import pytest
 from numpy.typing import NDArray
 from pinocchio_reference import pinocchio_reference

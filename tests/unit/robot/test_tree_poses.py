@@ -4,7 +4,7 @@ carries, to Foxglove and ROS 2), against Pinocchio's forward kinematics of the s
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin  # type: ignore[import-untyped]
+import pinocchio as pin
 import pytest
 from foxglove_checks import matrix
 from pinocchio_reference import configurations, joint_values, pinocchio_configuration

@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import pytest
 
-from velkin.robot.dynamics import Dynamics
+from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.sim import EffortCommand, JointState, ResetRequest
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
@@ -22,7 +22,7 @@ def effort(seq: int, values: tuple[float, float, float]) -> EffortCommand:
 
 
 def test_gravity_feed_forward_holds_joint3_and_zero_effort_lets_it_fall() -> None:
-    with Physics() as physics, Dynamics() as dynamics:
+    with Physics() as physics, RigidBody() as dynamics:
         physics.reset([0.0, 1.0, 1.0], [0.0, 0.0, 0.0])
         gravity = dynamics.gravity([0.0, 1.0, 1.0])
         assert gravity[2] == pytest.approx(9.81, rel=1e-3), "link3's weight, from the URDF"
@@ -38,7 +38,7 @@ def test_gravity_feed_forward_holds_joint3_and_zero_effort_lets_it_fall() -> Non
 
 def test_only_the_urdf_joint_damping_takes_energy_out() -> None:
     """Kinetic energy falls as 0.7 N m s/rad on each joint says (no default link damping)."""
-    with Physics() as physics, Dynamics() as dynamics:
+    with Physics() as physics, RigidBody() as dynamics:
         physics.reset([0.0, 0.5, 1.0], [1.0, 0.5, 0.0])
 
         def energy() -> float:

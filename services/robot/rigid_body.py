@@ -1,0 +1,206 @@
+"""The arm's rigid-body model at one configuration, from Pinocchio: the controller's hot path.
+
+Each control period asks for the tool's pose and Jacobian (twice: where the period starts and
+halfway through it), the mass matrix, the inverse dynamics and gravity. Pinocchio computes each
+in one to four microseconds from Python, where velkin's vectorised numpy (chain_kinematics.py,
+made for the kinematics service's batches) spent about 100 us on one configuration and a pybullet
+client (dynamics.py) 5 to 35 us a call. The tests check this model against those two, each an
+independent implementation: pybullet's mass matrix and inverse dynamics, velkin's own chain
+kinematics (tests/unit/robot/test_rigid_body.py).
+
+The model is the URDF's, built by Pinocchio's own parser from the text velkin has already checked
+(velkin.robot.urdf_checks), with every joint off the chain (a gripper's fingers, a mimic joint,
+another branch) locked at its lock position (or 0), as pybullet's client holds them. Poses and
+Jacobians are in the base link's frame ("world" here), the Jacobian's rows vx, vy, vz, wx, wy, wz
+at the tool frame's origin, as chain_kinematics.py gives them. A continuous joint is two entries
+(cos, sin) of Pinocchio's configuration: velkin's angles are mapped through each joint's idx_q.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio
+from numpy.typing import NDArray
+
+from velkin.process import Closable
+from velkin.robot.model import RobotModel, load_robot
+
+Array = NDArray[np.float64]
+#: one value per chain joint: a list (a message's) or an array
+Values = Sequence[float] | Array
+#: Gravity along the base's -z (m/s^2), as the simulator's (velkin.robot.dynamics).
+GRAVITY_M_S2 = 9.81
+
+
+class RigidBody(Closable):
+    """Tool pose and Jacobian, mass matrix, inverse dynamics and gravity of a model's chain at one
+    configuration (N,), N the chain's joints in order (RobotModel.joint_names). Each thread has a
+    Pinocchio Data of its own (the loop's, a queryable's checking gains), so none waits."""
+
+    def __init__(self, model: RobotModel | None = None) -> None:
+        self.model = model or load_robot()
+        self.pin_model = _chain_model(self.model)
+        self._local = threading.local()
+        self.tool_frame = self._frame(self.model.tool_link)
+        joints = [self.pin_model.joints[self._joint(name)] for name in self.model.joint_names]
+        self._idx_v = np.array([joint.idx_v for joint in joints])
+        identity = list(range(len(joints)))
+        #: velocities in the chain's order, one entry a joint: they pass through as they are
+        self._plain = self._idx_v.tolist() == identity and self.pin_model.nv == len(joints)
+        #: positions too (no continuous joint)
+        self._plain_q = self._plain and all(joint.nq == 1 for joint in joints)
+        #: each joint's first entry in Pinocchio's configuration, and whether it is an angle on
+        #: the circle (a continuous joint: cos, sin)
+        self._entries = [(joint.idx_q, joint.nq == 2) for joint in joints]
+        self._lower = np.tril_indices(self.pin_model.nv, -1)
+        #: the last q converted, and its configuration (read, never written, by Pinocchio)
+        self._last_configuration: tuple[list[float], Array] = ([], np.zeros(0))
+        # the base link's placement in Pinocchio's world (the URDF's root): fixed, since no chain
+        # joint lies between them
+        data = self.data
+        pinocchio.framesForwardKinematics(self.pin_model, data, pinocchio.neutral(self.pin_model))
+        world_from_base = data.oMf[self._frame(self.model.base_link)]
+        self._base_is_root = bool(world_from_base.isIdentity())
+        self._base_from_world = world_from_base.inverse()
+        self._base_rotation = self._base_from_world.rotation.copy()
+
+    @property
+    def data(self) -> pinocchio.Data:
+        """This thread's Pinocchio Data (made at its first call)."""
+        try:
+            return self._local.data
+        except AttributeError:
+            data = self._local.data = self.pin_model.createData()
+            return data
+
+    def _frame(self, link: str) -> int:
+        if not self.pin_model.existFrame(link):  # velkin's parser took what Pinocchio's did not
+            raise ValueError(f"Pinocchio's model of {self.model.name!r} has no link {link!r}")
+        return int(self.pin_model.getFrameId(link))
+
+    def _joint(self, name: str) -> int:
+        if not self.pin_model.existJointName(name):
+            raise ValueError(f"Pinocchio's model of {self.model.name!r} has no joint {name!r}")
+        return int(self.pin_model.getJointId(name))
+
+    def configuration(self, q: Values) -> Array:
+        """Pinocchio's configuration vector of velkin's joint values q (N,)."""
+        if self._plain_q:
+            return np.asarray(q, dtype=np.float64)
+        values = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
+        last_values, last = self._last_configuration
+        if values == last_values:  # a period asks at one q several times (dynamics, gravity)
+            return last
+        entries = [0.0] * self.pin_model.nq
+        for (index, circle), value in zip(self._entries, values, strict=True):
+            if circle:
+                entries[index], entries[index + 1] = math.cos(value), math.sin(value)
+            else:
+                entries[index] = value
+        result = np.array(entries)
+        self._last_configuration = (values, result)
+        return result
+
+    def _tangent(self, values: Values) -> Array:
+        """Pinocchio's velocity (or acceleration) vector of velkin's (N,)."""
+        array = np.asarray(values, dtype=np.float64)
+        if self._plain:
+            return array
+        result = np.zeros(self.pin_model.nv)
+        result[self._idx_v] = array
+        return result
+
+    def pose_and_jacobian(self, q: Values) -> tuple[Array, Array]:
+        """world_from_tool (4, 4) and the geometric Jacobian (6, N) at q."""
+        model, data, frame = self.pin_model, self.data, self.tool_frame
+        pinocchio.computeJointJacobians(model, data, self.configuration(q))
+        placement = pinocchio.updateFramePlacement(model, data, frame)
+        jacobian = pinocchio.getFrameJacobian(model, data, frame, pinocchio.LOCAL_WORLD_ALIGNED)
+        if not self._plain:
+            jacobian = jacobian[:, self._idx_v]
+        if self._base_is_root:
+            return placement.homogeneous, jacobian
+        rotation = self._base_rotation
+        jacobian = np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))
+        return (self._base_from_world * placement).homogeneous, jacobian
+
+    def tool_pose(self, q: Values) -> Array:
+        """world_from_tool (4, 4) at q."""
+        model, data, frame = self.pin_model, self.data, self.tool_frame
+        pinocchio.forwardKinematics(model, data, self.configuration(q))
+        placement = pinocchio.updateFramePlacement(model, data, frame)
+        pose: Array = (
+            placement if self._base_is_root else self._base_from_world * placement
+        ).homogeneous
+        return pose
+
+    def mass_matrix(self, q: Values) -> Array:
+        """M(q) of the chain's joints (N, N)."""
+        upper = pinocchio.crba(self.pin_model, self.data, self.configuration(q))
+        matrix: Array = upper.copy()  # crba fills the upper triangle
+        matrix[self._lower] = matrix.T[self._lower]
+        if not self._plain:
+            matrix = matrix[np.ix_(self._idx_v, self._idx_v)]
+        return matrix
+
+    def joint_inertias(self, q: Values) -> Array:
+        """Each joint's inertia with the other joints free, 1 / (M(q)^-1)_jj (kg m^2 or kg):
+        Pinocchio's M^-1 (its ABA), where numpy's inverse of M cost ten times as much."""
+        inverse = pinocchio.computeMinverse(self.pin_model, self.data, self.configuration(q))
+        diagonal = inverse.diagonal()
+        result: Array = 1.0 / (diagonal if self._plain else diagonal[self._idx_v])
+        return result
+
+    def inverse_dynamics(self, q: Values, qdot: Values, qddot: Values) -> Array:
+        """M(q) qddot + C(q, qdot) qdot + g(q): the joint efforts that give qddot at (q, qdot)
+        (the joints' damping apart)."""
+        efforts: Array = pinocchio.rnea(
+            self.pin_model,
+            self.data,
+            self.configuration(q),
+            self._tangent(qdot),
+            self._tangent(qddot),
+        )
+        return efforts.copy() if self._plain else efforts[self._idx_v]  # rnea returns its tau
+
+    def gravity(self, q: Values) -> Array:
+        """The efforts that hold the arm still at q, g(q)."""
+        efforts: Array = pinocchio.computeGeneralizedGravity(
+            self.pin_model, self.data, self.configuration(q)
+        )
+        return efforts.copy() if self._plain else efforts[self._idx_v]
+
+    def close(self) -> None:
+        """Nothing to release (a context manager, as the pybullet model it replaced)."""
+
+
+def _chain_model(model: RobotModel) -> pinocchio.Model:
+    """Pinocchio's model of the URDF, every joint but the chain's locked where it is held."""
+    try:
+        full = pinocchio.buildModelFromXML(model.urdf_text)
+    except (RuntimeError, ValueError) as error:  # its parser refuses what velkin's took
+        first = str(error).strip().splitlines()[-1] if str(error).strip() else type(error).__name__
+        raise ValueError(f"Pinocchio cannot load {model.name!r}'s URDF: {first}") from None
+    full.gravity.linear = np.array([0.0, 0.0, -GRAVITY_M_S2])
+    chain = set(model.joint_names)
+    locked = model.locked_positions
+    configuration = pinocchio.neutral(full)
+    to_lock: list[int] = []
+    for joint_id in range(1, full.njoints):
+        name = full.names[joint_id]
+        if name in chain:
+            continue
+        to_lock.append(joint_id)
+        joint = full.joints[joint_id]
+        position = locked.get(name, 0.0)
+        if joint.nq == 1:
+            configuration[joint.idx_q] = position
+        elif joint.nq == 2:  # continuous
+            configuration[joint.idx_q : joint.idx_q + 2] = (np.cos(position), np.sin(position))
+    if not to_lock:
+        return full
+    return pinocchio.buildReducedModel(full, to_lock, configuration)
