@@ -30,6 +30,7 @@ from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 
 PROFILED = ("sim", "controller", "kinematics")
+OBSERVERS = ("recorder", "viewer")
 
 
 def py_spy() -> str | None:
@@ -81,6 +82,11 @@ def main() -> int:
     parser.add_argument("--robot", default="rrbot", help="the arm (default: rrbot)")
     parser.add_argument("--top", type=int, default=12, help="functions shown per process")
     parser.add_argument("--output", type=Path, help="where the flame graphs go (default: a temp)")
+    parser.add_argument(
+        "--observers",
+        action="store_true",
+        help="attach the recorder and the viewer too (writing into --output), and profile them",
+    )
     args = parser.parse_args()
     if (spy := py_spy()) is None:
         print("py-spy is not installed: pip install py-spy", file=sys.stderr)
@@ -92,10 +98,13 @@ def main() -> int:
         robot=RobotChoice(args.robot),
         clock="lockstep",
         log_dir=out / "logs",
+        record=out / "run.mcap" if args.observers else None,
+        rrd=out / "run.rrd" if args.observers else None,
     )
+    profiled = PROFILED + (OBSERVERS if args.observers else ())
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
-        pids = {c.name: c.process.pid for c in stack.children if c.name in PROFILED}
+        pids = {c.name: c.process.pid for c in stack.children if c.name in profiled}
         with open_session(config.options) as session:
             command = control.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0)
             call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)

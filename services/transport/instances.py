@@ -30,6 +30,10 @@ log = logging.getLogger(__name__)
 #: token costs its victim this long). A query that reaches a queryable waits for its reply for
 #: the rest of the time; one that ends at once (no route yet, or none at all) is asked again.
 CONFIRM_S = 2.0
+#: How many liveliness queries a starting service makes once its session is connected: the
+#: router (or peer) answers from every token it knows, and the second, 10 ms on, covers a token
+#: whose declaration was on its way.
+CONNECTED_ASKS = 2
 
 
 def other_instances(
@@ -59,12 +63,17 @@ def other_tokens(
 ) -> set[str]:
     """The session ids in other sessions' tokens of `service`. A session that has just opened
     does not know every token yet (a liveliness query a few ms after opening found nothing in
-    most tries here, one ~7 ms later found it): ask again for `within_s`."""
+    most tries here, one ~7 ms later found it): it asks until it is connected (to a router or a
+    peer, which answer from the tokens they know) and then CONNECTED_ASKS times more, or for
+    `within_s` alone (0.5 s for every service's start, when it asked for all of it)."""
     deadline = time.monotonic() + within_s
+    asked_connected = 0
     while True:
+        connected = bool(session.info.routers_zid() or session.info.peers_zid())
         tokens = alive_tokens(session, namespace, service, timeout_s=0.1)
         found = {source or "unknown" for _, source in tokens if source != own_session}
-        if found or time.monotonic() >= deadline:
+        asked_connected += connected
+        if found or asked_connected >= CONNECTED_ASKS or time.monotonic() >= deadline:
             return found
         time.sleep(0.01)
 
