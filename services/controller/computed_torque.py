@@ -7,7 +7,7 @@ Each period, from the joint state:
   velocity and acceleration limits, scaled along the command where it cannot be met; in the
   joint modes, the target clipped joint by joint into the same bounds
   (velkin.robot.joint_bounds);
-- the effort, from the URDF's dynamics (pybullet's inverse dynamics, plus the joint damping):
+- the effort, from the URDF's dynamics (Pinocchio's inverse dynamics, plus the joint damping):
 
       effort = M(q) (a_ref + Kv e + Ki integral(e)) + C(q, qdot) qdot + g(q) + D qdot
 

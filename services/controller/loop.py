@@ -137,7 +137,8 @@ class ControlLoop:
         self.command_publisher.put(self._last_command)
         if reference is not None:
             self.reference_publisher.put(encode(reference))
-            self.tool_publisher.put(encode(self.tool.at(state, reference)))
+            if self.tool_publisher.has_subscriber():  # for observers alone: none, no work
+                self.tool_publisher.put(encode(self.tool.at(state, reference)))
 
     def _answer_states(self, stop: threading.Event) -> None:
         try:

@@ -122,7 +122,7 @@ def model_effort(
     acceleration: Sequence[float],
 ) -> Vector:
     """What the model needs for a motion: inverse dynamics (inertia, Coriolis, gravity) plus the
-    URDF's joint damping, which pybullet's inverse dynamics leaves out."""
+    URDF's joint damping, which the rigid-body inverse dynamics leave out."""
     inertial = model.inverse_dynamics(position, velocity, acceleration)
     return vector(f + d * v for f, d, v in zip(inertial, damping, velocity, strict=True))
 

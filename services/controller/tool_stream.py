@@ -1,6 +1,7 @@
 """NS/controller/tool: the tool's pose and measured twist at each control update, and the tool
 command in force (velkin.schemas.tool.ToolState). Computed after the period's command is sent,
-so that it never delays control."""
+so that it never delays control, and only while something subscribes (controller/loop.py): with
+no viewer, recorder or teleop listening, a period costs nothing for it."""
 
 from __future__ import annotations
 

@@ -24,6 +24,7 @@ from peak_rss import own_peak_kib
 
 from velkin.robot.catalog import loadable_urdf
 from velkin.robot.meshes import mesh_filenames
+from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.sim.physics import Physics
 from velkin.stack.launch import free_loopback_port, velkin_command
@@ -377,13 +378,15 @@ def run_one(*words: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess
 
 
 def load_everything(path: Path) -> dict[str, object]:
-    """What the shared loader and the simulator's physics make of one URDF: `ok` (with every
-    mesh path pybullet gets), `refused` (the one line), or `crash` (anything else)."""
+    """What the shared loader, the simulator's physics and the controller's rigid-body model
+    (Pinocchio's parser) make of one URDF: `ok` (with every mesh path pybullet gets), `refused`
+    (the one line), or `crash` (anything else)."""
     start = time.monotonic()
     try:
         model = RobotChoice(robot=str(path)).model()
         meshes = mesh_filenames(loadable_urdf(model))
         Physics(model).close()
+        RigidBody(model).close()
         outcome: dict[str, object] = {"outcome": "ok", "meshes": meshes}
     except (ValueError, FileNotFoundError) as error:
         outcome = {"outcome": "refused", "line": str(error)}

@@ -1,8 +1,9 @@
 """A seeded fuzz of hostile URDFs (values, sizes, mesh paths, structures) through everything that
-reads a URDF: the shared loader and the simulator's physics, in one process for every case, and a
-handful of real velkin processes (viewer, simulator, kinematics service). Each one either loads
-the URDF or refuses it in one line (exit 2), within the stated time and memory, and the test's
-sentinel file outside the URDF's folder is never read: its unique bytes appear in no output."""
+reads a URDF: the shared loader, the simulator's physics and the controller's rigid-body model
+(Pinocchio), in one process for every case, and a handful of real velkin processes (viewer,
+simulator, kinematics service). Each one either loads the URDF or refuses it in one line (exit 2),
+within the stated time and memory, and the test's sentinel file outside the URDF's folder is
+never read: its unique bytes appear in no output."""
 
 from __future__ import annotations
 
