@@ -1,5 +1,10 @@
 """The chain a kinematics service serves: its model, the kinematics of any chain, and the closed
-form where the chain has rrbot's structure (velkin.robot.kinematics recognises it)."""
+form where the chain has rrbot's structure (velkin.robot.kinematics recognises it).
+
+Which engine answers: the closed form where there is one; otherwise one configuration goes to
+Pinocchio (velkin.robot.rigid_body: 3 us for a Jacobian, where velkin's numpy spent about 100 on
+a batch of one), and a batch to velkin's vectorised numpy (velkin.robot.chain_kinematics: one
+walk of the chain for the whole batch)."""
 
 from __future__ import annotations
 
@@ -11,11 +16,12 @@ from typing import Any
 import numpy as np
 
 from velkin.kinematics.conditioning import default_axes
-from velkin.kinematics.vectors import Array, batch, joint_rows
+from velkin.kinematics.vectors import Array, joint_rows
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
+from velkin.robot.rigid_body import RigidBody
 
 
 def _limits(model: RobotModel, acceleration: Array) -> JointLimits:
@@ -43,10 +49,11 @@ class ServedChain:
     model: RobotModel
     chain: ChainKinematics
     closed: Kinematics | None
+    one: RigidBody  # one configuration at a time, on any thread (a Data per thread)
 
     @classmethod
     def of(cls, model: RobotModel) -> ServedChain:
-        return cls(model, ChainKinematics(model), closed_form(model))
+        return cls(model, ChainKinematics(model), closed_form(model), RigidBody(model))
 
     @property
     def joint_names(self) -> list[str]:
@@ -74,12 +81,17 @@ class ServedChain:
 
     def forward_position(self, q: Array) -> tuple[Array, Array]:
         """Tool position (.., 3) and world_from_tool (.., 4, 4)."""
+        if self.closed is None and q.ndim == 1:
+            pose = self.one.tool_pose(q)
+            return pose[:3, 3].copy(), pose
         return (self.closed or self.chain).forward_position(q)
 
     def jacobian(self, q: Array) -> Array:
         """(.., 6, N), rows vx..wz, in the base frame at the tool origin."""
-        return self.closed.jacobian(q) if self.closed is not None else self.chain.jacobian(q)
+        if self.closed is not None:
+            return self.closed.jacobian(q)
+        return self.one.pose_and_jacobian(q)[1] if q.ndim == 1 else self.chain.jacobian(q)
 
     def jacobians(self, q: Array) -> Array:
         """(M, 6, N) for one configuration (M = 1) or a batch."""
-        return self.jacobian(batch(q))
+        return self.jacobian(q)[None] if q.ndim == 1 else self.jacobian(q)

@@ -1,6 +1,10 @@
 """`velkin kinematics --robot panda` and `--robot iiwa` as real subprocesses on loopback: replies
 held against velkin.robot.chain_kinematics and Pinocchio at a few configurations; twists round
-trip; axes; limits; numerical inverse position; batches; errors; the URDF check at start."""
+trip; axes; limits; numerical inverse position; batches; errors; the URDF check at start.
+
+The service answers one configuration with Pinocchio (velkin.robot.rigid_body) and a batch with
+velkin's numpy chain (velkin.robot.chain_kinematics), so each reply is held to the other engine:
+a batch's to Pinocchio, one configuration's to velkin's numpy (`one_jacobian`)."""
 
 from __future__ import annotations
 
@@ -71,6 +75,13 @@ def refusal(session: zenoh.Session, robot: str, query: str, body: dict[str, Any]
     return str(reply["error"])
 
 
+def one_jacobian(model: RobotModel, q: Array) -> Array:
+    """The Jacobian at one configuration, from velkin's numpy chain: the judge of the service's
+    one-configuration replies, which Pinocchio computes."""
+    jacobian: Array = ChainKinematics(model).jacobian(q)
+    return jacobian
+
+
 def samples(model: RobotModel, count: int = 4, seed: int = 7) -> Array:
     """Configurations a little inside the limits and away from singularities (the smallest
     singular value of the Jacobian at least 0.1, twice where the service starts damping)."""
@@ -98,8 +109,9 @@ def test_forward_position_matches_the_chain_and_pinocchio(
     for ours, rotation in zip(quaternion, reference.poses[:, :3, :3], strict=True):
         theirs = pin.Quaternion(rotation).coeffs()  # x, y, z, w
         assert min(np.abs(ours - theirs).max(), np.abs(ours + theirs).max()) <= EXACT
-    one = answer(session, robot, "forward_position", {"q": q[0].tolist()})
-    assert one["orientation"] == pytest.approx(quaternion[0].tolist(), abs=1e-15)
+    one = answer(session, robot, "forward_position", {"q": q[0].tolist()})  # Pinocchio's
+    assert one["orientation"] == pytest.approx(quaternion[0].tolist(), abs=1e-12)
+    assert np.abs(np.array(one["world_from_tool"]) - pose[0]).max() <= 1e-12
 
 
 @pytest.mark.parametrize("robot", ROBOTS)
@@ -108,8 +120,8 @@ def test_the_jacobian_is_6_by_7_with_the_conditioning_of_the_controlled_rows(
 ) -> None:
     model = load_model(robot)
     q = samples(model, seed=11)
-    expected = pinocchio_reference(model, q).jacobians
-    for row, jacobian in zip(q, expected, strict=True):
+    for row in q:
+        jacobian = one_jacobian(model, row)
         reply = answer(session, robot, "jacobian", {"q": row.tolist()})
         assert np.array(reply["jacobian"]).shape == (6, 7)
         assert np.abs(np.array(reply["jacobian"]) - jacobian).max() <= EXACT
@@ -154,7 +166,7 @@ def test_a_twist_round_trips_through_inverse_velocity(
             session, robot, "forward_velocity", {"q": q.tolist(), "qdot": inverse["qdot"]}
         )
         assert np.abs(np.array(back["twist"]) - twist["twist"]).max() <= EXACT
-        jacobian = pinocchio_reference(model, q[None]).jacobians[0]
+        jacobian = one_jacobian(model, q)
         assert np.abs(jacobian @ np.array(inverse["qdot"]) - twist["twist"]).max() <= EXACT
 
 
@@ -165,7 +177,7 @@ def test_linear_axes_follow_the_velocity_and_leave_the_orientation_free(
     model = load_model("panda")
     q = samples(model, count=1, seed=9)[0]
     velocity = [0.05, -0.02, 0.03]
-    jacobian = pinocchio_reference(model, q[None]).jacobians[0]
+    jacobian = one_jacobian(model, q)
     for body in (
         {"velocity": velocity},
         {"twist": [*velocity, 0.5, -0.5, 0.5], "axes": ["vx", "vy", "vz"]},  # angular: ignored
@@ -198,7 +210,7 @@ def test_qp_keeps_the_velocity_limits_and_scales_the_twist_along_itself(
     assert "scaling" in reply["active"]
     assert any(a.startswith("velocity_limit:panda_joint") for a in reply["active"])
     assert np.all(np.abs(qdot) <= np.array(model.velocity_limits) + 1e-9)
-    jacobian = pinocchio_reference(model, q[None]).jacobians[0]
+    jacobian = one_jacobian(model, q)
     assert jacobian @ qdot == pytest.approx(scale * np.array(twist), abs=1e-9)  # direction held
     assert np.abs(reply["residual"]).max() <= 1e-9
 
