@@ -3,8 +3,12 @@ kinematics service of a lockstep stack (the tool commanded, so that every period
 kinematics service) and prints, per process, the functions that hold the most samples.
 
     python benchmarks/profile_loop.py [--seconds 5] [--robot rrbot] [--top 12] [--output DIR]
+                                       [--observers]
 
-Each process's samples are also written as a flame graph (DIR/NAME.svg) and as collapsed stacks
+First, for CPU_WINDOW_S, each process's CPU time (user and system, from /proc, every thread's,
+Zenoh's and Rerun's native ones too) per period of the loop: on 2 cores, what an observer spends
+is the loop's to lose. Each process's samples are then also written as a flame graph
+(DIR/NAME.svg) and as collapsed stacks
 (DIR/NAME.txt). "self" counts the samples in which a function itself was running; "total" those
 in which it was on the stack. Threads waiting (idle, blocked on a channel) are left out
 (py-spy's default), so the figures are the work done. Needs py-spy (`pip install py-spy`) and the
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
 import shutil
 import subprocess
 import sys
@@ -22,14 +27,18 @@ import tempfile
 import time
 from pathlib import Path
 
+import zenoh
+
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller as control
+from velkin.schemas.sim import JOINT_STATES
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 
 PROFILED = ("sim", "controller", "kinematics")
+CPU_WINDOW_S = 3.0
 OBSERVERS = ("recorder", "viewer")
 
 
@@ -59,6 +68,30 @@ def record(spy: str, pid: int, seconds: float, out: Path, fmt: str) -> subproces
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+
+
+def cpu_seconds(pid: int) -> float:
+    """A process's user and system CPU time so far, every thread's."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cpu_per_period(
+    session: zenoh.Session, namespace: str, pids: dict[str, int], window_s: float
+) -> tuple[float, dict[str, float]]:
+    """Steps per second over window_s, and each process's CPU microseconds per step."""
+    steps = [0]
+    counter = session.declare_subscriber(
+        JOINT_STATES.key_in(namespace), lambda _sample: steps.__setitem__(0, steps[0] + 1)
+    )
+    before = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    first, started = steps[0], time.monotonic()
+    time.sleep(window_s)
+    after = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    counted, elapsed = steps[0] - first, time.monotonic() - started
+    counter.undeclare()  # type: ignore[no-untyped-call]
+    per_step = {name: 1e6 * (after[name] - before[name]) / max(counted, 1) for name in pids}
+    return counted / elapsed, per_step
 
 
 def summarise(collapsed: Path, top: int) -> list[tuple[str, int, int]]:
@@ -109,6 +142,8 @@ def main() -> int:
             command = control.EndEffectorVelocityCommand(vx=0.0, vy=0.05, vz=0.0)
             call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)
             time.sleep(1.0)
+            every = {c.name: c.process.pid for c in stack.children}
+            rate, per_step = cpu_per_period(session, config.namespace, every, CPU_WINDOW_S)
             samplers = [
                 record(spy, pid, args.seconds, out / f"{name}.{ext}", fmt)
                 for name, pid in pids.items()
@@ -116,6 +151,9 @@ def main() -> int:
             ]
             for sampler in samplers:
                 sampler.wait(timeout=args.seconds + 60)
+    print(f"\nCPU per period over {CPU_WINDOW_S:.0f} s, {rate:.0f} steps/s (every thread's)")
+    for name, us in sorted(per_step.items(), key=lambda item: -item[1]):
+        print(f"  {name:<12} {us:6.0f} us a period, {us * rate / 1e4:5.1f} % of a core")
     for name in pids:
         collapsed = out / f"{name}.txt"
         if not collapsed.exists():
