@@ -16,6 +16,7 @@ that Foxglove's playback clock (log time) looks the transforms up where they wer
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -103,10 +104,10 @@ class FoxgloveScene:
     def commanded_twist(self, tool: ToolState) -> bytes:
         """A foxglove.SceneUpdate: the arrow of the commanded tool velocity, in the base frame."""
         arrows = []
-        linear = np.asarray((tool.commanded_twist or [0.0] * 6)[:3], dtype=np.float64)
-        speed = float(np.linalg.norm(linear))
+        vx, vy, vz = (float(v) for v in (tool.commanded_twist or [0.0] * 6)[:3])
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
         if speed > STILL_SPEED_M_S:
-            arrows.append(_arrow(tool.position, _x_onto(linear / speed), speed))
+            arrows.append(_arrow(tool.position, _x_onto(vx / speed, vy / speed, vz / speed), speed))
         entity = {
             "timestamp": timestamp(tool.stamp_ns),
             "frame_id": self.model.base_link,
@@ -138,15 +139,15 @@ def _transform(
     }
 
 
-def _x_onto(direction: Array) -> list[float]:
-    """The quaternion (x, y, z, w) turning the x axis onto the unit `direction` (an arrow's)."""
-    x = np.array([1.0, 0.0, 0.0])
-    w = 1.0 + float(x @ direction)
+def _x_onto(dx: float, dy: float, dz: float) -> list[float]:
+    """The quaternion (x, y, z, w) turning the x axis onto the unit direction (dx, dy, dz), an
+    arrow's: (x cross d, 1 + x . d), normalised. In floats: once per tool message, numpy's cost
+    per call on 3-vectors made it 100 us where this is a few."""
+    w = 1.0 + dx
     if w < 1e-12:  # straight back along -x: half a turn about z
         return [0.0, 0.0, 1.0, 0.0]
-    q = np.array([*np.cross(x, direction), w])
-    unit: list[float] = (q / np.linalg.norm(q)).tolist()
-    return unit
+    norm = math.sqrt(dz * dz + dy * dy + w * w)
+    return [0.0, -dz / norm, dy / norm, w / norm]
 
 
 def _arrow(position: Sequence[float], orientation: list[float], speed_m_s: float) -> dict[str, Any]:
