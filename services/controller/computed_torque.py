@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from velkin.controller.command import Command
 from velkin.controller.gain_bounds import ComputedTorqueGainBounds
-from velkin.controller.gains import vector
+from velkin.controller.gains import Gains, vector
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile
 from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
@@ -80,7 +80,8 @@ class ComputedTorqueCore(CoreBase):
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = np.zeros(count)
         self._singular = False
-        self._gain_arrays: tuple[object, tuple[Array, Array, Array]] = (None, ())  # type: ignore[assignment]
+        #: the gains in force, and their kp, ki and saturation as arrays (made once a change)
+        self._gain_arrays = (self.gains, _arrays_of(self.gains))
 
     @property
     def tool_axes(self) -> tuple[str, ...]:
@@ -236,10 +237,8 @@ class ComputedTorqueCore(CoreBase):
 
     def _gain_vectors(self) -> tuple[Array, Array, Array]:
         """kp, ki and the saturation as arrays, made again only when the gains change."""
-        gains = self.gains
-        if self._gain_arrays[0] is not gains:
-            arrays = (np.array(gains.kp), np.array(gains.ki), np.array(gains.saturation))
-            self._gain_arrays = (gains, arrays)
+        if self._gain_arrays[0] is not self.gains:
+            self._gain_arrays = (self.gains, _arrays_of(self.gains))
         return self._gain_arrays[1]
 
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
@@ -272,3 +271,7 @@ class ComputedTorqueCore(CoreBase):
         inertial = self.dynamics.inverse_dynamics(q, qdot, acceleration + feedback)
         moving: Array = inertial + self.damping * qdot
         return moving
+
+
+def _arrays_of(gains: Gains) -> tuple[Array, Array, Array]:
+    return np.array(gains.kp), np.array(gains.ki), np.array(gains.saturation)
