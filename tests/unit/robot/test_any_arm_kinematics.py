@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mimic_arm import mimic_rrbot
 from pinocchio_reference import (
     Array,
     configurations,
@@ -25,7 +26,7 @@ from pybullet_reference import pybullet_reference
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics, quaternion_from_matrix
 from velkin.robot.kinematics import default_kinematics
-from velkin.robot.model import RobotModel, load_robot, parse_urdf
+from velkin.robot.model import RobotModel, load_robot
 
 ROBOTS = ("rrbot", "panda", "iiwa", "xarm6")
 EXACT = 1e-9  # Pinocchio, and pybullet's Jacobian
@@ -146,16 +147,7 @@ def test_a_chain_from_another_base_to_another_tool_matches_pinocchio() -> None:
 
 def test_a_locked_joint_on_the_chain_moves_the_tool_to_its_locked_position() -> None:
     """A mimic joint on the path is locked at 0 clamped into its limits: here 0.3."""
-    text = load_robot().urdf_text
-    joint2 = text[text.index('<joint name="joint2"') : text.index("</joint>", text.index("joint2"))]
-    mimic = (
-        joint2.replace('type="continuous"', 'type="revolute"')
-        .replace('<limit effort="100"', '<limit lower="0.3" upper="1" effort="100"')
-        .replace("<axis", '<mimic joint="joint1"/><axis')
-    )
-    assert mimic.count("0.3") == 1
-    text = text.replace(joint2, mimic)
-    model = parse_urdf(text)
+    model = mimic_rrbot()
     assert model.joint_names == ["joint1", "joint3"]
     assert model.locked_positions == {"joint2": 0.3}
     q = configurations(model)

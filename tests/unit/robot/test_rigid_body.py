@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mimic_arm import mimic_rrbot
 from numpy.typing import ArrayLike
 from pinocchio_reference import Array, configurations
 from pybullet_reference import pybullet_reference
@@ -23,25 +24,12 @@ from pybullet_reference import pybullet_reference
 from velkin.robot.catalog import load_model
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.dynamics import PybulletDynamics
-from velkin.robot.model import RobotModel, load_robot, parse_urdf
+from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
 
 EXACT = 1e-12  # poses and Jacobians (measured about 1e-15)
 DYNAMICS = 1e-10  # N m, kg m^2 (measured about 2e-14)
 PYBULLET_JACOBIAN = 1e-9  # as tests/unit/robot/test_any_arm_kinematics.py holds it
-
-
-def mimic_rrbot() -> RobotModel:
-    """rrbot with joint 2 a mimic joint (locked at 0.3, its lower limit): a locked joint on the
-    path, in a chain with a continuous joint (two entries of Pinocchio's configuration)."""
-    text = load_robot().urdf_text
-    joint2 = text[text.index('<joint name="joint2"') : text.index("</joint>", text.index("joint2"))]
-    mimic = (
-        joint2.replace('type="continuous"', 'type="revolute"')
-        .replace('<limit effort="100"', '<limit lower="0.3" upper="1" effort="100"')
-        .replace("<axis", '<mimic joint="joint1"/><axis')
-    )
-    return parse_urdf(text.replace(joint2, mimic))
 
 
 MODELS = {
