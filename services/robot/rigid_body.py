@@ -118,21 +118,24 @@ class RigidBody(Closable):
         """world_from_tool (4, 4) and the geometric Jacobian (6, N) at q."""
         model, data, frame = self.pin_model, self.data, self.tool_frame
         pinocchio.computeJointJacobians(model, data, self.configuration(q))
-        placement = pinocchio.updateFramePlacement(model, data, frame)
+        pose = self._tool_in_base()
         jacobian = pinocchio.getFrameJacobian(model, data, frame, pinocchio.LOCAL_WORLD_ALIGNED)
         if not self._plain:
             jacobian = jacobian[:, self._idx_v]
         if self._base_is_root:
-            return placement.homogeneous, jacobian
+            return pose, jacobian
         rotation = self._base_rotation
-        jacobian = np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))
-        return (self._base_from_world * placement).homogeneous, jacobian
+        return pose, np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))
 
     def tool_pose(self, q: Values) -> Array:
         """world_from_tool (4, 4) at q."""
-        model, data, frame = self.pin_model, self.data, self.tool_frame
-        pinocchio.forwardKinematics(model, data, self.configuration(q))
-        placement = pinocchio.updateFramePlacement(model, data, frame)
+        pinocchio.forwardKinematics(self.pin_model, self.data, self.configuration(q))
+        return self._tool_in_base()
+
+    def _tool_in_base(self) -> Array:
+        """The tool frame's placement in the base link's frame (4, 4), from the joint placements
+        this thread's Data holds."""
+        placement = pinocchio.updateFramePlacement(self.pin_model, self.data, self.tool_frame)
         pose: Array = (
             placement if self._base_is_root else self._base_from_world * placement
         ).homogeneous
