@@ -30,10 +30,6 @@ log = logging.getLogger(__name__)
 #: token costs its victim this long). A query that reaches a queryable waits for its reply for
 #: the rest of the time; one that ends at once (no route yet, or none at all) is asked again.
 CONFIRM_S = 2.0
-#: How many liveliness queries a starting service makes once its session is connected: the
-#: router (or peer) answers from every token it knows, and the second, 10 ms on, covers a token
-#: whose declaration was on its way.
-CONNECTED_ASKS = 2
 
 
 def other_instances(
@@ -61,19 +57,19 @@ def other_instances(
 def other_tokens(
     session: zenoh.Session, namespace: str, service: str, own_session: str, *, within_s: float
 ) -> set[str]:
-    """The session ids in other sessions' tokens of `service`. A session that has just opened
-    does not know every token yet (a liveliness query a few ms after opening found nothing in
-    most tries here, one ~7 ms later found it): it asks until it is connected (to a router or a
-    peer, which answer from the tokens they know) and then CONNECTED_ASKS times more, or for
-    `within_s` alone (0.5 s for every service's start, when it asked for all of it)."""
+    """The session ids in other sessions' tokens of `service`, asked for all of `within_s`. A
+    session that has just opened does not know every token yet (a liveliness query a few ms
+    after opening found nothing in most tries here, one ~7 ms later found it), and on a loaded
+    machine a connected session's query went unanswered for longer: a second controller that
+    stopped asking once its session was connected and two queries had found nothing started
+    beside the first (tests/stack/faults/test_hardening.py, two test workers on 2 cores). Each
+    query may take the rest of the window; one that ends at once is asked again."""
     deadline = time.monotonic() + within_s
-    asked_connected = 0
     while True:
-        connected = bool(session.info.routers_zid() or session.info.peers_zid())
-        tokens = alive_tokens(session, namespace, service, timeout_s=0.1)
+        remaining = deadline - time.monotonic()
+        tokens = alive_tokens(session, namespace, service, timeout_s=max(0.1, remaining))
         found = {source or "unknown" for _, source in tokens if source != own_session}
-        asked_connected += connected
-        if found or asked_connected >= CONNECTED_ASKS or time.monotonic() >= deadline:
+        if found or time.monotonic() >= deadline:
             return found
         time.sleep(0.01)
 
