@@ -271,14 +271,25 @@ def stamp_of(stamped: Any) -> int:
     return int(stamped.header.stamp.sec) * 10**9 + int(stamped.header.stamp.nanosec)
 
 
+def sim_sleep(session: zenoh.Session, namespace: str, seconds: float) -> None:
+    """Until the simulation has run `seconds` on (the stack is paced at real time, but a loaded
+    machine runs it slower: Servo's timeout is simulation time)."""
+    status = sim.SimStatusRequest()
+    until_s = call(session, namespace, sim.STATUS, status).sim_time_s + seconds
+    deadline = time.monotonic() + 60.0
+    while call(session, namespace, sim.STATUS, status).sim_time_s < until_s:
+        assert time.monotonic() < deadline, "the simulation stopped"
+        time.sleep(0.02)
+
+
 def tool_twists(session: zenoh.Session, namespace: str, seconds: float) -> list[list[float]]:
-    """The measured tool twists the controller publishes over `seconds` of wall time."""
+    """The measured tool twists the controller publishes over `seconds` of simulation time."""
     seen: list[list[float]] = []
     subscriber = session.declare_subscriber(
         TOOL.key_in(namespace),
         lambda sample: seen.append(decode(sample.payload.to_bytes(), ToolState).twist),
     )
-    time.sleep(seconds)
+    sim_sleep(session, namespace, seconds)
     subscriber.undeclare()  # type: ignore[no-untyped-call]
     return seen
 
@@ -328,20 +339,20 @@ def test_servo_commands_move_the_arm_and_stop_it_when_they_stop(
     jogs = ROS2Publisher("/servo_node/delta_joint_cmds", messages.JOINT_JOG, router_port=port)
     with open_session(bridged.options) as session:
         with Streaming(twists, 50.0, header=header(stamp=stamp, frame_id="nowhere"), twist=twist):
-            time.sleep(0.3)
+            sim_sleep(session, ns, 0.3)
             refused = tool_twists(session, ns, 0.3)  # a frame velkin does not know: refused
         with Streaming(twists, 50.0, header=header(stamp=stamp, frame_id=""), twist=twist):
-            time.sleep(1.5)
+            sim_sleep(session, ns, 1.5)
             moving = tool_twists(session, ns, 0.5)
-        time.sleep(0.5)  # Servo's timeout: 0.1 s after the last command
+        sim_sleep(session, ns, 0.5)  # Servo's timeout: 0.1 s after the last command
         stopped = tool_twists(session, ns, 0.3)
         jog = {"joint_names": ["joint1"], "velocities": np.array([0.2]), "duration": 0.0}
         empty = np.array([], dtype=np.float64)
         with Streaming(jogs, 50.0, header=header(stamp=stamp, frame_id=""), displacements=empty,
                        **jog):  # fmt: skip
-            time.sleep(1.0)
+            sim_sleep(session, ns, 1.0)
             jogged = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
-        time.sleep(0.5)
+        sim_sleep(session, ns, 0.5)
         after = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
     twists.close()
     jogs.close()
