@@ -191,6 +191,7 @@ class CoreBase(ABC):
             submitted.apply()
             if self.command is not before:
                 self._command_given_at = submitted.given_at
+            # the command before its id: a status asked meanwhile reads them the other way round
             self.command_id, self.command_since_s = submitted.command_id, state.sim_time_s
 
         self.schedule.run_due(state.sim_time_s, put_in_force)

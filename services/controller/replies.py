@@ -68,7 +68,11 @@ def gains_reply(
 
 
 def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) -> msg.StatusReply:
-    """What the controller is doing, from its last update and the latest state."""
+    """What the controller is doing, from its last update and the latest state. Asked on a
+    query's thread while the loop runs: the command's id is read before the command, which the
+    loop puts in force before its id (period.py's put_in_force), so that a reply naming the new
+    id never shows the old command's mode."""
+    command_id, command_since_s = core.command_id, core.command_since_s
     last, state, command = core.last_reference, core.last_state, core.command
     counters = core.statistics
     zeros = [0.0] * len(core.joint_names)
@@ -109,7 +113,7 @@ def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) 
             rt_priority=loop.rt_priority,
             rt_note=loop.rt_note,
         ),
-        command_id=core.command_id,
-        command_since_s=core.command_since_s,
+        command_id=command_id,
+        command_since_s=command_since_s,
         pending_commands=core.pending,
     )
