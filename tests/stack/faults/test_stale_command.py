@@ -62,12 +62,15 @@ def test_a_simulator_restarted_under_up_mid_task3_is_not_driven_by_the_old_comma
             while alive(pid) or session_of(session, ns, "sim") == old_sim:
                 assert time.monotonic() < deadline, "up starts a new simulator"
                 time.sleep(0.1)
-            collector.collect()
-            killed_at = len(collector.states)  # the old simulator's states end here
             run_for(session, ns, 1.0)
             status = call(session, ns, control.STATUS, control.StatusRequest())
             collector.collect()
-            new_run = collector.states[killed_at:]
+            # the new run's states: after the old one's, if any came after the collector did
+            states = collector.states
+            starts = [
+                i for i in range(1, len(states)) if states[i].sim_time_s < states[i - 1].sim_time_s
+            ]
+            new_run = states[starts[-1] :] if starts else states
             speeds = [tool_speed(s) for s in new_run]
             print(
                 f"\nnew simulator: {len(new_run)} states, tool at most {max(speeds):.2e} m/s; "

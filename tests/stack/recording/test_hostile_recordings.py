@@ -39,7 +39,9 @@ from velkin.viewing.recorded import recorded_choice
 SEED, RANDOM_CASES = 23, 40
 MEMORY_BOUND_BYTES = 256 << 20  # over the same command's peak on a small valid recording
 TIME_BOUND_S = 30.0  # one command on one file, start-up (rerun, matplotlib) included
-IN_PROCESS_BOUND_S = 10.0  # every in-process reader on one file (the widest: 0.5 s idle)
+#: Every in-process reader on one file, in CPU time (this process's: a loaded machine stretches
+#: the wall time, 2.6 s idle to 18 s beside another test worker); the widest takes 2.7 s.
+IN_PROCESS_BOUND_S = 10.0
 ALL_CASES = cases(SEED, RANDOM_CASES)
 
 
@@ -69,9 +71,9 @@ def _readers(path: Path, out: Path) -> None:
 def test_every_reader_reads_or_refuses_a_hostile_file(case: Case, tmp_path: Path) -> None:
     path = tmp_path / "hostile.mcap"
     path.write_bytes(case.data)
-    started = time.monotonic()
+    started = time.process_time()
     _readers(path, tmp_path / "out")
-    assert time.monotonic() - started < IN_PROCESS_BOUND_S
+    assert time.process_time() - started < IN_PROCESS_BOUND_S
 
 
 @dataclass(frozen=True)
