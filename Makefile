@@ -29,7 +29,7 @@ test: setup lint types pytest
 
 # While working: lint, types and the network-free tests (no real processes, nothing slow).
 quick: setup lint types
-	$(BIN)/python -m pytest -m 'not slow and not stack' --durations=10
+	$(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not slow and not stack' --durations=10
 
 lint:
 	$(BIN)/ruff check .
@@ -39,8 +39,11 @@ types:
 	$(BIN)/mypy -p velkin
 	$(BIN)/mypy tests benchmarks
 
+# Two at a time (pytest-xdist; a module's tests, and the readers of one shared run, on one worker),
+# then alone what measures rates or times in wall time (marked serial).
 pytest:
-	$(BIN)/python -m pytest --durations=15
+	$(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not serial' --durations=15
+	$(BIN)/python -m pytest -m serial --durations=5
 
 schemas: setup
 	$(BIN)/python -m velkin.schemas.generate

@@ -34,23 +34,42 @@ PROCESS_STARTERS = frozenset(
     }
 )
 STACK_FIXTURES = frozenset({"demo_run", "recorded", "lockstep_stack", "stack_session"})
+#: The session-wide runs: under `pytest -n` (pytest-xdist, `--dist loadgroup`) every test that
+#: reads one goes to the same worker, so that each runs once.
+SHARED_RUNS = ("demo_run", "recorded")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark every test under tests/stack/ `stack`, refuse a test under tests/unit/ that starts
-    processes, and skip what needs root where the suite is not root."""
+    processes, skip what needs root where the suite is not root, and group the tests for
+    pytest-xdist (`--dist loadgroup --no-loadscope-reorder`): a module's tests on one worker (its
+    module-wide stack starts once), the readers of a session-wide run together, and the groups
+    with slow tests first, the network-free ones last, so that the workers end together."""
     root = os.geteuid() == 0
+    group_of: dict[str, str] = {}
     for item in items:
+        fixtures = getattr(item, "fixturenames", ())
+        shared = [name for name in SHARED_RUNS if name in fixtures]
+        group_of[item.nodeid] = shared[0] if shared else item.nodeid.split("::")[0]
+        item.add_marker(pytest.mark.xdist_group(group_of[item.nodeid]))
         folder = item.path.resolve().relative_to(TESTS).parts[0]
         if folder == "stack":
             item.add_marker(pytest.mark.stack)
         else:
             module = getattr(item, "module", None)
             starts = module is not None and not PROCESS_STARTERS.isdisjoint(vars(module))
-            if starts or not STACK_FIXTURES.isdisjoint(getattr(item, "fixturenames", ())):
+            if starts or not STACK_FIXTURES.isdisjoint(fixtures):
                 raise pytest.UsageError(f"{item.nodeid} starts processes: move it to tests/stack/")
         if item.get_closest_marker("root") is not None and not root:
             item.add_marker(pytest.mark.skip(reason="needs root (CI runs it as root)"))
+    rank: dict[str, int] = {}
+    for item in items:
+        weight = (
+            0 if item.get_closest_marker("slow") else 1 if item.get_closest_marker("stack") else 2
+        )
+        group = group_of[item.nodeid]
+        rank[group] = min(rank.get(group, 2), weight)
+    items.sort(key=lambda item: rank[group_of[item.nodeid]])
 
 
 @pytest.fixture

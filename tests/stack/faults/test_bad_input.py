@@ -23,6 +23,9 @@ from velkin.transport.rpc import NoReply
 from velkin.transport.session import open_session
 from velkin.transport.streams import wait_for_services
 
+# Its figures are rates or times in wall time: it runs alone, after the parallel tests.
+pytestmark = pytest.mark.serial
+
 SERVICES = ["sim", "kinematics", "controller", "recorder", "viewer"]
 NORMAL_REPLY_S = 1.0  # every answer here takes a few milliseconds; a stuck one takes the timeout
 

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import zenoh
 from stacks import start_up_stack, tool_speed
 
@@ -64,6 +65,7 @@ def start_moving(
     )
 
 
+@pytest.mark.serial  # a realtime stack: it runs alone, after the parallel tests
 def test_a_killed_controller_leaves_the_arm_held_and_a_new_one_takes_over(tmp_path: Path) -> None:
     stack, up = start_up_stack(tmp_path, clock="realtime")
     with stack, open_session(up.options) as session:

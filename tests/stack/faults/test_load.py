@@ -25,6 +25,9 @@ from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 
+# Its figures are rates or times in wall time: it runs alone, after the parallel tests.
+pytestmark = pytest.mark.serial
+
 K = default_kinematics()
 CLIENTS, QUERIES_EACH, RATE_HZ, SECONDS = 10, 1000, 100.0, 10.0
 COMMAND = (0.0, 0.03, 0.0)  # slow enough to stay far from full stretch for the whole run

@@ -21,6 +21,9 @@ from velkin.stack.up import UpConfig
 from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import wait_for_services
 
+# Its figures are rates or times in wall time: it runs alone, after the parallel tests.
+pytestmark = pytest.mark.serial
+
 log = logging.getLogger("test")
 
 

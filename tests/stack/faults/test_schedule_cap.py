@@ -19,6 +19,9 @@ from velkin.schemas import sim
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 
+# Its figures are rates or times in wall time: it runs alone, after the parallel tests.
+pytestmark = pytest.mark.serial
+
 FAR = 1e9  # simulation seconds: never due
 FULL = "1,000 commands are pending already, the most the controller keeps (1,000)"
 

@@ -28,7 +28,9 @@ TASK3 = control.EndEffectorVelocityCommand(vx=0.0, vy=0.2, vz=0.0)  # no timeout
 
 
 def latest(session: zenoh.Session, ns: str) -> sim.JointState:
-    return call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+    """The simulator's latest state. Its stack runs lockstep as fast as it can: on a loaded
+    machine (two test workers) a query waited over 2 s for the racing simulator's reply."""
+    return call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest(), timeout_s=10.0)
 
 
 def run_for(session: zenoh.Session, ns: str, seconds: float) -> sim.JointState:
