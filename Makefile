@@ -39,11 +39,19 @@ types:
 	$(BIN)/mypy -p velkin
 	$(BIN)/mypy tests benchmarks
 
-# Two at a time (pytest-xdist; a module's tests, and the readers of one shared run, on one worker),
-# then alone what measures rates or times in wall time (marked serial).
+# One at a time by default. JOBS=2 (make test JOBS=2) runs the suite two at a time under
+# pytest-xdist (a module's tests, and the readers of one shared run, on one worker), then alone
+# what measures rates or times in wall time (marked serial): 11 minutes here against 14, but on 2
+# cores the loaded stacks still time some tests out (docs/architecture.md), so CI runs one at a time.
+JOBS ?= 1
+XDIST := -n $(JOBS) --dist loadgroup --no-loadscope-reorder
 pytest:
-	$(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not serial' --durations=15
+ifeq ($(JOBS),1)
+	$(BIN)/python -m pytest --durations=15
+else
+	$(BIN)/python -m pytest $(XDIST) -m 'not serial' --durations=15
 	$(BIN)/python -m pytest -m serial --durations=5
+endif
 
 schemas: setup
 	$(BIN)/python -m velkin.schemas.generate

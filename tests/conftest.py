@@ -43,8 +43,9 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark every test under tests/stack/ `stack`, refuse a test under tests/unit/ that starts
     processes, skip what needs root where the suite is not root, and group the tests for
     pytest-xdist (`--dist loadgroup --no-loadscope-reorder`): a module's tests on one worker (its
-    module-wide stack starts once), the readers of a session-wide run together, and the groups
-    with slow tests first, the network-free ones last, so that the workers end together."""
+    module-wide stack starts once), the readers of a session-wide run together, and, under
+    xdist, the groups with slow tests first and the network-free ones last, so that the workers
+    end together."""
     root = os.geteuid() == 0
     group_of: dict[str, str] = {}
     for item in items:
@@ -69,7 +70,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         )
         group = group_of[item.nodeid]
         rank[group] = min(rank.get(group, 2), weight)
-    items.sort(key=lambda item: rank[group_of[item.nodeid]])
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # one at a time, the suite keeps its order
+        items.sort(key=lambda item: rank[group_of[item.nodeid]])
 
 
 @pytest.fixture

@@ -724,11 +724,16 @@ def test_the_bridge_relays_the_live_simulators_states_alone_and_survives_any_byt
             for data in forged_states():
                 session.put(key, data, attachment=simulator,
                             congestion_control=zenoh.CongestionControl.BLOCK)  # fmt: skip
-            after = bridge_counts(bridged)
+            expected = 1 + len(forged_states())
+            after, deadline = bridge_counts(bridged), time.monotonic() + 30.0
+            while after.not_relayed - before.not_relayed < expected:  # a loaded bridge
+                assert time.monotonic() < deadline, after  # counts the last a line later
+                after = bridge_counts(bridged)
             later = bridge_counts(bridged)
     finally:
         subscription.close()
-    assert after.not_relayed - before.not_relayed == 1 + len(forged_states())
+    assert after.not_relayed - before.not_relayed == expected
+    assert later.not_relayed == after.not_relayed, "each counted once"
     assert later.relayed > after.relayed > before.relayed, "relaying goes on"
     with states.lock:
         assert states.messages, "ROS 2 still sees the states"
