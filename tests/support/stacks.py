@@ -155,8 +155,12 @@ def children(pid: int) -> list[int]:
 
 
 def cmdline(pid: int) -> list[str]:
-    path = Path(f"/proc/{pid}/cmdline")
-    return path.read_bytes().decode().split("\0") if path.exists() else []
+    """A process's command line; [] for one that is gone, even while it is read (a killed
+    observer's pid vanished between a look for its /proc entry and the read)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
+    except OSError:  # FileNotFoundError, ProcessLookupError
+        return []
 
 
 def alive(pid: int) -> bool:
