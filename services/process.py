@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import ctypes
+import faulthandler
 import importlib.util
 import logging
 import math
@@ -80,11 +81,17 @@ class Closable:
 EXIT_THREAD_DIED = 70
 
 
+#: A velkin process writes every thread's stack to its log on this signal, and goes on (sent by
+#: launch.stop_process after SIGINT's grace: a Panda demo's controller once hung, saying nothing).
+STACKS_SIGNAL = signal.SIGUSR1
+
+
 def setup_logging(name: str) -> logging.Logger:
     """Log lines `time level name: message` to stderr; VELKIN_LOG_LEVEL sets the level.
 
     From here on a thread that dies of an exception takes the process down (see
     `exit_when_a_thread_dies`): a process is whole or gone, never half alive with a healthy status.
+    STACKS_SIGNAL writes the stacks (faulthandler: even while the main thread waits in native code).
     """
     logging.basicConfig(
         level=os.environ.get("VELKIN_LOG_LEVEL", "INFO").upper(),
@@ -92,6 +99,7 @@ def setup_logging(name: str) -> logging.Logger:
         stream=sys.stderr,
     )
     threading.excepthook = exit_when_a_thread_dies
+    faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
     return logging.getLogger(f"velkin.{name}")
 
 

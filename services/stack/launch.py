@@ -22,7 +22,7 @@ from typing import IO
 
 import zenoh
 
-from velkin.process import PARENT_PID_ENV, RUN_ID_ENV, Closable, StartupError
+from velkin.process import PARENT_PID_ENV, RUN_ID_ENV, STACKS_SIGNAL, Closable, StartupError
 from velkin.transport.session import ZenohOptions
 from velkin.transport.streams import wait_for_services
 
@@ -91,11 +91,16 @@ class Child:
 
 
 def stop_process(process: subprocess.Popen[bytes], *, grace_s: float = 5.0) -> int:
-    """Stop one process we started: SIGINT, then SIGTERM, then SIGKILL. Its exit code."""
+    """Stop one process we started: SIGINT, then SIGTERM, then SIGKILL. Its exit code. One still
+    running after SIGINT's grace is first asked for its threads' stacks (STACKS_SIGNAL, into its
+    log), so that a hang says where it hung."""
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
         if process.poll() is not None:
             break
         with contextlib.suppress(ProcessLookupError):
+            if signum == signal.SIGTERM:
+                process.send_signal(STACKS_SIGNAL)
+                time.sleep(0.1)  # for faulthandler's write, before SIGTERM may end the process
             process.send_signal(signum)
         with contextlib.suppress(subprocess.TimeoutExpired):
             process.wait(timeout=grace_s)

@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 import signal
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,7 +17,7 @@ from stacks import alive, background_up, cmdline, run_velkin, start_configured_s
 
 from velkin.schemas import sim
 from velkin.schemas.base import alive_key
-from velkin.stack.launch import free_loopback_port
+from velkin.stack.launch import free_loopback_port, stop_process
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
@@ -167,3 +169,41 @@ def test_a_stack_is_ready_on_its_own_processes_tokens_not_anothers(
         wait_for_services(client, namespace, ["sim"], timeout_s=1, run="mine0000")
     tokens.append(server.liveliness().declare_token(alive_key(namespace, "sim", zid, "mine0000")))
     wait_for_services(client, namespace, ["sim"], timeout_s=5, run="mine0000")
+
+
+#: A process that set up velkin's logging, then stops for nothing but SIGTERM and SIGKILL: it
+#: ignores SIGINT and waits in native code (a lock no one releases), as a hung process does.
+HANGS = """
+import signal, sys, threading
+from velkin.process import setup_logging
+setup_logging("hangs")
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, lambda *_: sys.exit(3))
+print("ready", flush=True)
+lock = threading.Lock()
+lock.acquire()
+lock.acquire(timeout=30)
+"""
+
+
+def test_a_process_that_hangs_on_its_way_out_leaves_its_threads_stacks_in_its_log(
+    tmp_path: Path,
+) -> None:
+    log = tmp_path / "hangs.log"
+    with log.open("wb") as err:
+        process = subprocess.Popen(
+            [sys.executable, "-c", HANGS], stdout=subprocess.PIPE, stderr=err
+        )
+        try:
+            assert process.stdout is not None
+            assert process.stdout.readline() == b"ready\n"
+            code = stop_process(process, grace_s=0.5)
+        finally:
+            if process.poll() is None:
+                process.kill()
+            process.wait()
+    text = log.read_text()
+    print(text)
+    assert code == 3, "SIGINT left it running; SIGTERM ended it"
+    assert "Current thread" in text
+    assert 'File "<string>", line 10' in text, "where it hung: the second acquire"
