@@ -98,13 +98,26 @@ def stop_process(process: subprocess.Popen[bytes], *, grace_s: float = 5.0) -> i
         if process.poll() is not None:
             break
         with contextlib.suppress(ProcessLookupError):
-            if signum == signal.SIGTERM:
+            if signum == signal.SIGTERM and catches(process.pid, STACKS_SIGNAL):
                 process.send_signal(STACKS_SIGNAL)
                 time.sleep(0.1)  # for faulthandler's write, before SIGTERM may end the process
             process.send_signal(signum)
         with contextlib.suppress(subprocess.TimeoutExpired):
             process.wait(timeout=grace_s)
     return process.wait()
+
+
+def catches(pid: int, signum: int) -> bool:
+    """Whether process `pid` has a handler for `signum` (its SigCgt mask in /proc): a process
+    that is not velkin's would die of STACKS_SIGNAL, not write its stacks."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(
+        (line.split()[1] for line in status.splitlines() if line.startswith("SigCgt")), "0"
+    )
+    return bool(int(caught, 16) >> (signum - 1) & 1)
 
 
 class Stack(Closable):
