@@ -29,7 +29,7 @@ test: setup lint types pytest
 
 # While working: lint, types and the network-free tests (no real processes, nothing slow).
 quick: setup lint types
-	$(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -m 'not slow and not stack' --durations=10
+	$(BIN)/python -m pytest -n 2 $(GROUPED) -m 'not slow and not stack' --durations=10
 
 lint:
 	$(BIN)/ruff check .
@@ -44,12 +44,13 @@ types:
 # what measures rates or times in wall time (marked serial): 11 minutes here against 14, but on 2
 # cores the loaded stacks still time some tests out (docs/architecture.md), so CI runs one at a time.
 JOBS ?= 1
-XDIST := -n $(JOBS) --dist loadgroup --no-loadscope-reorder
+# How xdist hands out the tests: the groups tests/conftest.py makes, in the order it sorts them.
+GROUPED := --dist loadgroup --no-loadscope-reorder
 pytest:
 ifeq ($(JOBS),1)
 	$(BIN)/python -m pytest --durations=15
 else
-	$(BIN)/python -m pytest $(XDIST) -m 'not serial' --durations=15
+	$(BIN)/python -m pytest -n $(JOBS) $(GROUPED) -m 'not serial' --durations=15
 	$(BIN)/python -m pytest -m serial --durations=5
 endif
 
