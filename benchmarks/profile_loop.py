@@ -3,7 +3,7 @@ kinematics service of a lockstep stack (the tool commanded, so that every period
 kinematics service) and prints, per process, the functions that hold the most samples.
 
     python benchmarks/profile_loop.py [--seconds 5] [--robot rrbot] [--top 12] [--output DIR]
-                                       [--observers]
+                                       [--observers] [--native]
 
 First, for CPU_WINDOW_S, each process's CPU time (user and system, from /proc, every thread's,
 Zenoh's and Rerun's native ones too) per period of the loop: on 2 cores, what an observer spends
@@ -48,7 +48,9 @@ def py_spy() -> str | None:
     return shutil.which("py-spy") or (str(beside) if beside.exists() else None)
 
 
-def record(spy: str, pid: int, seconds: float, out: Path, fmt: str) -> subprocess.Popen[bytes]:
+def record(
+    spy: str, pid: int, seconds: float, out: Path, fmt: str, *, native: bool = False
+) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [
             spy,
@@ -63,7 +65,8 @@ def record(spy: str, pid: int, seconds: float, out: Path, fmt: str) -> subproces
             fmt,
             "--output",
             str(out),
-            "--nonblocking",
+            # native frames need the process paused while it is sampled
+            *(["--native"] if native else ["--nonblocking"]),
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -120,6 +123,11 @@ def main() -> int:
         action="store_true",
         help="attach the recorder and the viewer too (writing into --output), and profile them",
     )
+    parser.add_argument(
+        "--native",
+        action="store_true",
+        help="sample native frames too (Zenoh's, numpy's, pybullet's), where Python shows one line",
+    )
     args = parser.parse_args()
     if (spy := py_spy()) is None:
         print("py-spy is not installed: pip install py-spy", file=sys.stderr)
@@ -145,7 +153,7 @@ def main() -> int:
             every = {c.name: c.process.pid for c in stack.children}
             rate, per_step = cpu_per_period(session, config.namespace, every, CPU_WINDOW_S)
             samplers = [
-                record(spy, pid, args.seconds, out / f"{name}.{ext}", fmt)
+                record(spy, pid, args.seconds, out / f"{name}.{ext}", fmt, native=args.native)
                 for name, pid in pids.items()
                 for ext, fmt in (("txt", "raw"), ("svg", "flamegraph"))
             ]

@@ -90,6 +90,9 @@ def _closed_form(
 ) -> msg.InverseVelocityReply:
     assert request.velocity is not None  # and the method is exact or damped
     assert request.method != "qp"
+    if q.ndim == 1 and not isinstance(request.velocity[0], list):
+        one = [float(v) for v in request.velocity]  # type: ignore[arg-type]  # flat: checked
+        return _closed_form_one(kinematics, config, q.tolist(), one, request)
     velocity = matching(rows_of(request.velocity), "velocity", q)
     try:
         solution = kinematics.inverse_velocity(
@@ -116,4 +119,43 @@ def _closed_form(
         residual=unbatched(residual, batched),
         active=unbatched([[SINGULAR] if d else [] for d in damped.tolist()], batched),
         q=q.tolist(),
+    )
+
+
+def _closed_form_one(
+    kinematics: Kinematics,
+    config: KinematicsConfig,
+    q: list[float],
+    velocity: list[float],
+    request: msg.InverseVelocityRequest,
+) -> msg.InverseVelocityReply:
+    """_closed_form for one configuration, on Python floats: the same arithmetic (the library's
+    float path) and the same reply, without a batch's arrays (this is the PID's query every period:
+    ~50 us of numpy glue around ~10 us of maths)."""
+    assert request.method != "qp"
+    try:
+        solution = kinematics.inverse_velocity(
+            q,
+            velocity,
+            method=request.method,
+            damping_threshold=config.damping_threshold,
+            max_damping_m=config.max_damping_m,
+        )
+    except (Singular, ValueError) as error:
+        raise ServiceError(str(error)) from None
+    qdot = solution.qdot.tolist()
+    twist = kinematics.forward_velocity(q, qdot).tolist()
+    damping = float(solution.damping_m)
+    return msg.InverseVelocityReply(
+        qdot=qdot,
+        condition_number=nullable(solution.condition_number),
+        manipulability=float(solution.manipulability),
+        damped=damping > 0.0,
+        damping=damping,
+        method=request.method,
+        axes=axis_names(LINEAR),
+        scale=1.0,
+        residual=[wanted - got for wanted, got in zip(velocity, twist[:3], strict=True)],
+        active=[SINGULAR] if damping > 0.0 else [],
+        q=q,
     )

@@ -119,6 +119,30 @@ def test_a_batch_gets_a_leading_n(kinematics: zenoh.Session, namespace: str) -> 
     assert [len(s) for s in reply["solutions"]] == [2, 1]
 
 
+def test_one_configuration_answers_as_the_same_one_in_a_batch(
+    kinematics: zenoh.Session, namespace: str
+) -> None:
+    """rrbot's inverse velocity for one q (the PID's query every period, on Python floats) gives
+    every field of the batch path's answer for it, to the bit, singular configurations too."""
+    rng = np.random.default_rng(7)
+    q2s = [*rng.uniform(-3.0, 3.0, 6), 0.0, 1e-12, np.pi]  # the last three singular
+    for q2 in q2s:
+        q = [float(rng.uniform(-3.0, 3.0)), float(q2), float(rng.uniform(0.0, 1.0))]
+        velocity = rng.uniform(-0.5, 0.5, 3).tolist()
+        for method in ("damped", "exact"):
+            request = {"q": q, "velocity": velocity, "method": method}
+            one_ok, one = ask(kinematics, namespace, "kinematics/inverse_velocity", request)
+            batch_request = {"q": [q, q], "velocity": [velocity, velocity], "method": method}
+            key = "kinematics/inverse_velocity"
+            batch_ok, batch = ask(kinematics, namespace, key, batch_request)
+            assert one_ok == batch_ok, (q, method, one, batch)
+            if not one_ok:
+                assert method == "exact"
+                assert "singular" in one["error"]
+                continue
+            assert one == {k: v if k in ("method", "axes") else v[0] for k, v in batch.items()}
+
+
 RRBOT_JOINTS = ["joint1", "joint2", "joint3"]
 
 
