@@ -48,18 +48,27 @@ Array = NDArray[np.float64]
 ACCELERATION_PERIODS = 4
 
 
-def drive_gains(velocity_gain: Array, inertia: Array) -> tuple[Array, Array]:
-    """(kp, kd): kd the velocity gain (N m s/rad or N s/m), kp = kd^2 / (4 m)."""
-    kd = np.clip(velocity_gain, 0.0, LARGEST_NUMBER)
-    kp = np.clip(kd * kd / (4.0 * inertia), 0.0, LARGEST_NUMBER)
+def drive_gains(velocity_gain: Array, inertia: Array) -> tuple[list[float], list[float]]:
+    """(kp, kd): kd the velocity gain (N m s/rad or N s/m), kp = kd^2 / (4 m), each within
+    [0, LARGEST_NUMBER] (on floats: a handful of joints, every period)."""
+    kd = [min(max(k, 0.0), LARGEST_NUMBER) for k in velocity_gain.tolist()]
+    kp = [
+        min(max(k * k / (4.0 * m), 0.0), LARGEST_NUMBER) if m != 0.0 else _stiffest(k)
+        for k, m in zip(kd, inertia.tolist(), strict=True)
+    ]
     return kp, kd
+
+
+def _stiffest(kd: float) -> float:
+    """kp over no inertia: the largest gain there is, none without a velocity gain."""
+    return LARGEST_NUMBER if kd > 0.0 else 0.0
 
 
 def drive_command(
     state: JointState,
     effort: Array,
     reference: Array,
-    gains: tuple[Array, Array],
+    gains: tuple[list[float], list[float]],
     *,
     valid_s: float,
     acceleration: tuple[Array, float] | None = None,
@@ -71,16 +80,20 @@ def drive_command(
     reached; `acceleration_effort` is the part of `effort` that holds that acceleration (M
     qdd), which the drives drop with it."""
     kp, kd = gains
-    velocity = np.array(state.velocity, dtype=np.float64)
-    tau_ff = np.clip(effort - kd * (reference - velocity), -LARGEST_NUMBER, LARGEST_NUMBER)
+    qd_ref = reference.tolist()
+    # on floats, as numpy's clip of effort - kd (reference - velocity): a handful of joints
+    tau_ff = [
+        min(max(e - k * (r - v), -LARGEST_NUMBER), LARGEST_NUMBER)
+        for e, k, r, v in zip(effort.tolist(), kd, qd_ref, state.velocity, strict=True)
+    ]
     return DriveCommand(
         seq=state.seq,
         stamp_ns=time.time_ns(),
         q_ref=list(state.position),
-        qd_ref=reference.tolist(),
-        tau_ff=tau_ff.tolist(),
-        kp=kp.tolist(),
-        kd=kd.tolist(),
+        qd_ref=qd_ref,
+        tau_ff=tau_ff,
+        kp=kp,
+        kd=kd,
         valid_s=valid_s,
         qdd_ref=None if acceleration is None else acceleration[0].tolist(),
         qdd_for_s=None if acceleration is None else acceleration[1],

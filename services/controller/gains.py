@@ -12,7 +12,7 @@ Vector = tuple[float, ...]
 
 def vector(values: Iterable[float]) -> Vector:
     """A tuple of floats from any sequence of numbers."""
-    return tuple(float(v) for v in values)
+    return tuple(map(float, values))
 
 
 #: Hz: the low-pass cutoff of the PID's derivative term where a profile names none.

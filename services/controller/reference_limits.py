@@ -14,11 +14,9 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from velkin.controller.gains import Vector, vector
-from velkin.controller.pid_law import InverseDynamics, model_effort
-from velkin.robot.joint_bounds import JointLimits, braking_speeds
+from velkin.controller.pid_law import InverseDynamics, floats, model_effort
+from velkin.robot.joint_bounds import JointLimits, braking_speeds_without_lead
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
     POSITION_LIMIT,
@@ -48,10 +46,10 @@ def position_limited(
 ) -> Vector:
     """Cap each joint's speed toward its limits, so that it can brake in time and stop short
     (braking_speeds with no lead: the reference is limited again every period)."""
-    up, down = braking_speeds(limits, np.asarray(position, dtype=np.float64), 0.0)
+    up, down = braking_speeds_without_lead(limits, position)
     return tuple(
         min(max(speed, -bottom), top)
-        for speed, top, bottom in zip(reference, up.tolist(), down.tolist(), strict=True)
+        for speed, top, bottom in zip(reference, up, down, strict=True)
     )
 
 
@@ -143,7 +141,7 @@ def effort_budget(
         )
 
     ceiling = []
-    for weight, *limits in zip(model.gravity(position), *ceilings, strict=True):
+    for weight, *limits in zip(floats(model.gravity(position)), *ceilings, strict=True):
         ceiling.append(abs(weight) + EFFORT_HEADROOM * max(min(limits) - abs(weight), 0.0))
     return EffortBudget(effort_for, vector(ceiling))
 

@@ -10,6 +10,7 @@ is not to be taken back). Only the linear rows: the PID profiles command no orie
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -48,11 +49,14 @@ class ToolLine:
         velocity the reference gives (m/s)."""
         if self._line is None or self._of is not command:
             return
-        asked = np.array(command.values, dtype=np.float64)
-        norm = float(asked @ asked)
-        followed = np.array(tool_reference) - self._correction
-        share = min(max(float(followed @ asked) / norm, 0.0), 1.0) if norm > 0 else 0.0
-        self._line.rate = np.concatenate((share * asked, np.zeros(3)))
+        asked = [float(v) for v in command.values]  # three floats: numpy costs more than this
+        norm = math.fsum(a * a for a in asked)
+        along = math.fsum(
+            (t - c) * a
+            for t, c, a in zip(tool_reference, self._correction.tolist(), asked, strict=True)
+        )
+        share = min(max(along / norm, 0.0), 1.0) if norm > 0 else 0.0
+        self._line.rate = np.array([share * a for a in asked] + [0.0, 0.0, 0.0])
 
     def drop(self) -> None:
         """Forget the line: the next update starts one where the tool is."""

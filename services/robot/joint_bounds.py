@@ -6,6 +6,8 @@ reference limiter (velkin.controller.reference_limits) all take them from here."
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,6 +65,21 @@ def braking_speeds(limits: JointLimits, q: Array, lead_s: float) -> tuple[Array,
         return up, down
     braking = (2.0 / BRAKING_SHARE) * room / limits.acceleration  # v^2 at b over that room
     up, down = 2.0 * room / (lead_s + np.sqrt(lead_s * lead_s + braking))
+    return up, down
+
+
+def braking_speeds_without_lead(
+    limits: JointLimits, q: Sequence[float]
+) -> tuple[list[float], list[float]]:
+    """braking_speeds with no lead (the PID's limiter, every period), on Python floats: the same
+    arithmetic, v = sqrt(2 b room), without numpy's per-call cost on a handful of joints."""
+    upper_base, lower_base = limits.room_base.tolist()
+    rates = limits.acceleration.tolist()
+    up, down = [], []
+    for value, to_upper, to_lower, rate in zip(q, upper_base, lower_base, rates, strict=True):
+        braking = 2.0 * (BRAKING_SHARE * rate)
+        up.append(math.sqrt(braking * max(to_upper + -1.0 * value, 0.0)))
+        down.append(math.sqrt(braking * max(to_lower + 1.0 * value, 0.0)))
     return up, down
 
 

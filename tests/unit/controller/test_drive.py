@@ -198,8 +198,8 @@ def one_command(simulator: Simulator, dynamics: RigidBody) -> sim.DriveCommand:
         q_ref=list(state.position),
         qd_ref=[0.0] * len(state.position),
         tau_ff=list(dynamics.gravity(state.position)),
-        kp=kp.tolist(),
-        kd=kd.tolist(),
+        kp=kp,
+        kd=kd,
         valid_s=1.0,
     )
 
