@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pybullet
@@ -56,6 +57,7 @@ class Physics(PybulletClient):
         super().__init__(model, package_path)
         self.step_s = step_s
         self.effort_limits = np.array(self.model.effort_limits)
+        self._effort_limits = self.effort_limits.tolist()
         self.hold_forces = [
             limit if math.isfinite(limit) else UNLIMITED_HOLD_FORCE
             for limit in self.model.effort_limits
@@ -154,8 +156,14 @@ class Physics(PybulletClient):
 
     def state(self) -> tuple[Array, Array]:
         """The chain's joint positions and velocities."""
+        q, qdot = self.joint_values()
+        return np.array(q), np.array(qdot)
+
+    def joint_values(self) -> tuple[list[float], list[float]]:
+        """state() as Python floats (every substep's, where numpy's arrays cost more than the
+        values)."""
         states = pybullet.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        return [s[0] for s in states], [s[1] for s in states]
 
     def locked_state(self) -> Array:
         """The locked joints' positions, in the order of `locked_indices`."""
@@ -206,17 +214,15 @@ class Physics(PybulletClient):
         driven = law.needs_state and not self.holding
         substeps = count * self.substeps
         substep_s = self.step_s / self.substeps
-        total = np.zeros(len(self.joint_indices))
+        limits = self._effort_limits
+        total = [0.0] * len(self.joint_indices)
         for i in range(substeps):
             if driven:
-                q, qdot = self.state()
-                forces = np.clip(
-                    law.effort(q, qdot, start_s + i * substep_s),
-                    -self.effort_limits,
-                    self.effort_limits,
-                )
-                total += forces
-                self._forces = forces.tolist()
+                q, qdot = self.joint_values()
+                wanted = law.effort(q, qdot, start_s + i * substep_s)
+                forces = [min(max(e, -m), m) for e, m in zip(wanted, limits, strict=True)]
+                total = [t + f for t, f in zip(total, forces, strict=True)]
+                self._forces = forces
             if not self.holding:  # pybullet applies a torque command for one step only
                 pybullet.setJointMotorControlArray(
                     self.body,
@@ -227,7 +233,7 @@ class Physics(PybulletClient):
                 )
             pybullet.stepSimulation(physicsClientId=self.client)
         if driven:
-            self.applied = total / substeps
+            self.applied = np.array([t / substeps for t in total])
         if self.holding:
             states = pybullet.getJointStates(
                 self.body, self.joint_indices, physicsClientId=self.client
@@ -240,7 +246,6 @@ class Physics(PybulletClient):
 TINY = 1e-300
 
 
-def flush_tiny(values: Array) -> Array:
+def flush_tiny(values: Sequence[float]) -> list[float]:
     """values with every magnitude below TINY made 0."""
-    flushed: Array = np.where(np.abs(values) < TINY, 0.0, values)
-    return flushed
+    return [0.0 if abs(v) < TINY else float(v) for v in values]

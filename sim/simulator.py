@@ -112,15 +112,15 @@ class Simulator:
             )
 
     def _measure(self) -> msg.JointState:
-        q, qdot = (flush_tiny(v) for v in self.physics.state())  # no denormals out
+        q, qdot = (flush_tiny(v) for v in self.physics.joint_values())  # no denormals out
         return msg.JointState(
             seq=self.seq,
             stamp_ns=time.time_ns(),
             sim_time_s=self.sim_time_s,
             name=self.physics.model.joint_names,
-            position=q.tolist(),
-            velocity=qdot.tolist(),
-            effort=flush_tiny(self.physics.applied).tolist(),
+            position=q,
+            velocity=qdot,
+            effort=flush_tiny(self.physics.applied.tolist()),
             held=self.physics.holding,
             epoch=self.epoch,
         )

@@ -79,7 +79,8 @@ class PoseTarget:
         period later than measured, and a skipped state (a period twice as long) read as a
         jump along the command (2 mm/s at 0.2 m/s and 10/s)."""
         self.position = self.position + self.rate[:3] * dt_s
-        self.rotation = axis_angle_rotation(self.rate[3:] * dt_s) @ self.rotation
+        if self.rate[3:].any():  # a line (the PID's) turns nothing: no rotation to make
+            self.rotation = axis_angle_rotation(self.rate[3:] * dt_s) @ self.rotation
 
 
 def frame_rotation(pose: Array, frame: str) -> Array | None:
