@@ -58,6 +58,21 @@ class DriveLaw:
             tau_acc=None if command.tau_acc is None else _floats(command.tau_acc),
         )
 
+    def at(self, start_s: float) -> DriveLaw:
+        """This law with its reference holding at start_s (dataclasses.replace, without its
+        per-call introspection: once a period)."""
+        return DriveLaw(
+            tau_ff=self.tau_ff,
+            kp=self.kp,
+            kd=self.kd,
+            q_ref=self.q_ref,
+            qd_ref=self.qd_ref,
+            qdd_ref=self.qdd_ref,
+            start_s=start_s,
+            qdd_for_s=self.qdd_for_s,
+            tau_acc=self.tau_acc,
+        )
+
     @property
     def needs_state(self) -> bool:
         """Whether the effort depends on the measured state (then it is computed every step)."""

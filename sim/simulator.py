@@ -9,7 +9,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -171,7 +171,7 @@ class Simulator:
             if seq > self.seq:
                 self.rejected(f"a command for state {seq}, newer than the {self.seq} sent")
                 return
-            law = replace(law, start_s=self.sim_time_s - (self.seq - seq) * self.config.period_s)
+            law = law.at(self.sim_time_s - (self.seq - seq) * self.config.period_s)
             self._latest = _Latest(law, seq, time.monotonic(), valid_s, fallback)
             if law.needs_state:
                 self.drive_commands += 1

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -18,9 +17,9 @@ from velkin.controller.gains import Gains, Vector, vector
 from velkin.schemas.controller import PidTerms
 
 
-@dataclass(frozen=True)
-class PidState:
-    """What the loop remembers between periods."""
+class PidState(NamedTuple):
+    """What the loop remembers between periods (a named tuple: made every period, and a frozen
+    dataclass costs several times as much to make)."""
 
     integral: Vector
     filtered_rate: Vector  # low-passed derivative of the measured velocity

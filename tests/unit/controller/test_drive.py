@@ -4,7 +4,7 @@ valid_s; the controller's drive commands give exactly the law's effort in lockst
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import msgspec
 import numpy as np
@@ -221,3 +221,21 @@ def test_drive_efforts_are_clipped_to_the_urdf_limits_and_bad_commands_are_refus
 
 def replace_fields(command: sim.DriveCommand, **changes: object) -> sim.DriveCommand:
     return msgspec.structs.replace(command, **changes)
+
+
+def test_a_law_moved_to_a_start_time_keeps_every_other_field() -> None:
+    """DriveLaw.at (the simulator's, every period) is dataclasses.replace of start_s alone."""
+    law = DriveLaw(
+        tau_ff=(1.0, 2.0),
+        kp=(3.0, 4.0),
+        kd=(5.0, 6.0),
+        q_ref=(7.0, 8.0),
+        qd_ref=(9.0, 10.0),
+        qdd_ref=(11.0, 12.0),
+        start_s=13.0,
+        qdd_for_s=14.0,
+        tau_acc=(15.0, 16.0),
+    )
+    assert law.at(0.5) == replace(law, start_s=0.5)
+    names = ["tau_ff", "kp", "kd", "q_ref", "qd_ref", "qdd_ref", "start_s", "qdd_for_s", "tau_acc"]
+    assert [f.name for f in fields(DriveLaw)] == names, "a new field: DriveLaw.at must carry it"
