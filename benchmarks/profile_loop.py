@@ -6,13 +6,15 @@ kinematics service) and prints, per process, the functions that hold the most sa
                                        [--observers] [--native]
 
 First, for CPU_WINDOW_S, each process's CPU time (user and system, from /proc, every thread's,
-Zenoh's and Rerun's native ones too) per period of the loop: on 2 cores, what an observer spends
-is the loop's to lose. Each process's samples are then also written as a flame graph
+Zenoh's and Rerun's native ones too) per period of the loop, and its busiest threads' (Python's
+own by thread id, Zenoh's runtime threads by name): on 2 cores, what an observer spends is the
+loop's to lose. Each process's samples are then also written as a flame graph
 (DIR/NAME.svg) and as collapsed stacks
 (DIR/NAME.txt). "self" counts the samples in which a function itself was running; "total" those
 in which it was on the stack. Threads waiting (idle, blocked on a channel) are left out
 (py-spy's default), so the figures are the work done. Needs py-spy (`pip install py-spy`) and the
-right to trace the processes (root, or ptrace_scope 0).
+right to trace the processes (root, or ptrace_scope 0). With --native, a thread waiting in native
+code (a Zenoh channel's recv) counts as working: read the CPU figures above for what is spent.
 """
 
 from __future__ import annotations
@@ -79,22 +81,47 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def thread_seconds(pid: int) -> dict[str, float]:
+    """Each thread's user and system CPU time so far, by thread: "python <tid>" for Python's own
+    threads (the main one, a loop, a callback's), Zenoh's runtime threads by their names (tx-0,
+    rx-0, net-0, acc-0, ...)."""
+    times: dict[str, float] = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            text = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        name = text[text.index("(") + 1 : text.rindex(")")]
+        fields = text.rsplit(")", 1)[1].split()
+        label = f"python {tid}" if name in ("python", "velkin") else name
+        times[label] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return times
+
+
 def cpu_per_period(
     session: zenoh.Session, namespace: str, pids: dict[str, int], window_s: float
-) -> tuple[float, dict[str, float]]:
-    """Steps per second over window_s, and each process's CPU microseconds per step."""
+) -> tuple[float, dict[str, float], dict[str, dict[str, float]]]:
+    """Steps per second over window_s, each process's CPU microseconds per step, and each of its
+    threads' (the busiest first)."""
     steps = [0]
     counter = session.declare_subscriber(
         JOINT_STATES.key_in(namespace), lambda _sample: steps.__setitem__(0, steps[0] + 1)
     )
-    before = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    before = {name: thread_seconds(pid) for name, pid in pids.items()}
     first, started = steps[0], time.monotonic()
     time.sleep(window_s)
-    after = {name: cpu_seconds(pid) for name, pid in pids.items()}
+    after = {name: thread_seconds(pid) for name, pid in pids.items()}
     counted, elapsed = steps[0] - first, time.monotonic() - started
     counter.undeclare()  # type: ignore[no-untyped-call]
-    per_step = {name: 1e6 * (after[name] - before[name]) / max(counted, 1) for name in pids}
-    return counted / elapsed, per_step
+    threads = {
+        name: {
+            thread: 1e6 * (spent - before[name].get(thread, 0.0)) / max(counted, 1)
+            for thread, spent in sorted(after[name].items(), key=lambda item: -item[1])
+        }
+        for name in pids
+    }
+    per_step = {name: sum(times.values()) for name, times in threads.items()}
+    return counted / elapsed, per_step, threads
 
 
 def summarise(collapsed: Path, top: int) -> list[tuple[str, int, int]]:
@@ -151,7 +178,7 @@ def main() -> int:
             call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)
             time.sleep(1.0)
             every = {c.name: c.process.pid for c in stack.children}
-            rate, per_step = cpu_per_period(session, config.namespace, every, CPU_WINDOW_S)
+            rate, per_step, threads = cpu_per_period(session, config.namespace, every, CPU_WINDOW_S)
             samplers = [
                 record(spy, pid, args.seconds, out / f"{name}.{ext}", fmt, native=args.native)
                 for name, pid in pids.items()
@@ -161,7 +188,9 @@ def main() -> int:
                 sampler.wait(timeout=args.seconds + 60)
     print(f"\nCPU per period over {CPU_WINDOW_S:.0f} s, {rate:.0f} steps/s (every thread's)")
     for name, us in sorted(per_step.items(), key=lambda item: -item[1]):
-        print(f"  {name:<12} {us:6.0f} us a period, {us * rate / 1e4:5.1f} % of a core")
+        busiest = sorted(threads[name].items(), key=lambda item: -item[1])[:6]
+        spread = ", ".join(f"{thread} {spent:.0f}" for thread, spent in busiest if spent > 0)
+        print(f"  {name:<12} {us:6.0f} us a period, {us * rate / 1e4:5.1f} % of a core: {spread}")
     for name in pids:
         collapsed = out / f"{name}.txt"
         if not collapsed.exists():

@@ -145,6 +145,11 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
         resumed_ns = time.time_ns()
         time.sleep(2.0)
         stand(session, ns)
+        drained(session, ns)
+        # The last states before the stand may be lost on a link still congested by the
+        # backlog (streams drop rather than queue: velkin.transport.streams): the loop then
+        # runs a few periods more on the drained link, and the last of those is the live state.
+        run_on(session, ns, 0.02)
         last_seq = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest()).seq
         status = caught_up(session, ns, last_seq)
         codes = stop_first(stack, ["recorder"])
@@ -177,6 +182,34 @@ def stand(session: zenoh.Session, ns: str) -> None:
     them, went unanswered for 240 s in one full run (and 120 s in another)."""
     now_s = call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s
     call(session, ns, sim.RUN, sim.RunRequest(until_s=now_s))
+
+
+def run_on(session: zenoh.Session, ns: str, seconds: float) -> None:
+    """Let the standing lockstep simulation run `seconds` more, and wait until it stands again."""
+    until_s = call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s + seconds
+    call(session, ns, sim.RUN, sim.RunRequest(until_s=until_s))
+    deadline = time.monotonic() + 60.0
+    while call(session, ns, sim.STATUS, sim.SimStatusRequest()).sim_time_s < until_s - 1e-9:
+        assert time.monotonic() < deadline, "the simulation did not run on to its bound"
+        time.sleep(0.05)
+
+
+def drained(session: zenoh.Session, ns: str, *, timeout_s: float = 120.0) -> None:
+    """Wait until the recorder has written all it had waiting: its last joint state still for
+    0.5 s (the simulation stands; the controller's watchdog goes on sending its last command)
+    and nothing queued. Its status can go unanswered meanwhile (queued behind the backlog on its
+    link): asked again until the deadline."""
+    topic, deadline, before = topic_for_key(sim.JOINT_STATES.key_in(ns)), time.monotonic(), -1
+    deadline += timeout_s
+    while True:
+        with contextlib.suppress(NoReply):
+            status = recorder_status(session, ns, timeout_s=10.0)
+            latest = status.latest_seq.get(topic, -1)
+            if latest == before and status.queued_bytes == 0:
+                return
+            before = latest
+        assert time.monotonic() < deadline, "the recorder never drained its backlog"
+        time.sleep(0.5)
 
 
 def caught_up(

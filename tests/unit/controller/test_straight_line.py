@@ -65,6 +65,10 @@ def test_skipped_states_do_not_shake_the_tool_off_its_line(every: int) -> None:
     the time since the last update; moved on by the period just begun, a skipped state read as
     a jump along the line, and the tool strayed 7 mm (1 mm)."""
     with control_loop(velkin_profile()) as loop:
+        # the unanswered periods are the simulator's own (its realtime path): its wall-clock
+        # hold must not fall on them when this process stalls (a loaded machine held the arm
+        # 0.1 s after the last command came, and the tool strayed 1 mm for it)
+        loop.simulator.config = replace(loop.simulator.config, hold_after_s=3600.0)
         loop.run(0.5)
         since = len(loop.states)
         loop.core.set_command("end_effector_velocity", (0.0, 0.2, 0.0), None)
