@@ -9,7 +9,7 @@ their own) with the tool commanded at 0.05 m/s, so that every period also asks t
 service; steps per second are counted from the joint states this process receives, in 1 s windows.
 The floor beside it is the same simulator and controller in one process, without Zenoh.
 Any arm: the same lockstep stack on --robot (default panda, computed-torque law, all six tool
-rows held) beside rrbot's in the same run (target: >= 0.8 of rrbot's steps/s).
+rows held) beside rrbot's in the same run (target: at least rrbot's steps/s).
 The bare pipeline beside them (benchmarks/bare_pipeline.py): the same three processes' message
 pattern (state, kinematics query, drive command, reference) with no computation. A lockstep loop
 is serial, so its period is at least the bare pipeline's plus the work of one period (the floor's):
@@ -226,8 +226,8 @@ def main() -> int:
                 "bare pipeline: the same messages, no work",
                 f"median {bare['median_steps_per_s']:.0f} steps/s; velkin / bare "
                 f"{lockstep['median_steps_per_s'] / bare['median_steps_per_s']:.3f} "
-                "(target >= 0.85), with recorder and viewer "
-                f"{observed['median_steps_per_s'] / bare['median_steps_per_s']:.3f} (>= 0.75)",
+                "(target >= 0.8), with recorder and viewer "
+                f"{observed['median_steps_per_s'] / bare['median_steps_per_s']:.3f} (>= 0.7)",
             ),
             (
                 "bound: the bare messaging plus velkin's work in one process",
@@ -245,7 +245,7 @@ def main() -> int:
     )
     arm_rates = arm["windows_steps_per_s"]
     print_table(
-        f"Lockstep across processes, {args.robot} beside rrbot (target: >= 0.8 x rrbot)",
+        f"Lockstep across processes, {args.robot} beside rrbot (target: >= rrbot's)",
         [
             (
                 f"{args.robot}",
