@@ -59,10 +59,10 @@ def braking_speeds(limits: JointLimits, q: Array, lead_s: float) -> tuple[Array,
     stop short of it by the margin: the largest v with v lead_s + v^2 / 2b <= room, lead_s at v
     and then braking at b = BRAKING_SHARE a. The QP's bounds lead by a period (the reference
     holds for one); the PID's limiter by none, v = sqrt(a room)."""
-    room = np.maximum(limits.room_base + _TOWARD * q, 0.0)
     if lead_s == 0.0:  # the closed form, v^2 = 2 b room (0, not 0 / 0, with no room left)
-        up, down = np.sqrt(2.0 * (BRAKING_SHARE * limits.acceleration) * room)
-        return up, down
+        up_speeds, down_speeds = braking_speeds_without_lead(limits, np.asarray(q).tolist())
+        return np.array(up_speeds), np.array(down_speeds)
+    room = np.maximum(limits.room_base + _TOWARD * q, 0.0)
     braking = (2.0 / BRAKING_SHARE) * room / limits.acceleration  # v^2 at b over that room
     up, down = 2.0 * room / (lead_s + np.sqrt(lead_s * lead_s + braking))
     return up, down
@@ -71,8 +71,8 @@ def braking_speeds(limits: JointLimits, q: Array, lead_s: float) -> tuple[Array,
 def braking_speeds_without_lead(
     limits: JointLimits, q: Sequence[float]
 ) -> tuple[list[float], list[float]]:
-    """braking_speeds with no lead (the PID's limiter, every period), on Python floats: the same
-    arithmetic, v = sqrt(2 b room), without numpy's per-call cost on a handful of joints."""
+    """braking_speeds with no lead (the PID's limiter, every period), v = sqrt(2 b room), on
+    Python floats: numpy's per-call cost on a handful of joints was most of its time."""
     upper_base, lower_base = limits.room_base.tolist()
     rates = limits.acceleration.tolist()
     up, down = [], []
