@@ -57,7 +57,6 @@ class Physics(PybulletClient):
         super().__init__(model, package_path)
         self.step_s = step_s
         self.effort_limits = np.array(self.model.effort_limits)
-        self._effort_limits = self.effort_limits.tolist()
         self.hold_forces = [
             limit if math.isfinite(limit) else UNLIMITED_HOLD_FORCE
             for limit in self.model.effort_limits
@@ -214,7 +213,7 @@ class Physics(PybulletClient):
         driven = law.needs_state and not self.holding
         substeps = count * self.substeps
         substep_s = self.step_s / self.substeps
-        limits = self._effort_limits
+        limits = self.model.effort_limits
         total = [0.0] * len(self.joint_indices)
         for i in range(substeps):
             if driven:

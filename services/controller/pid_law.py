@@ -11,9 +11,8 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import NamedTuple, Protocol
 
-import numpy as np
-
 from velkin.controller.gains import Gains, Vector, vector
+from velkin.robot.elementwise import float_list
 from velkin.schemas.controller import PidTerms
 
 
@@ -114,11 +113,6 @@ class InverseDynamics(Protocol):
     def gravity(self, q: Sequence[float]) -> Iterable[float]: ...
 
 
-def floats(values: Iterable[float]) -> list[float]:
-    """A model's efforts as Python floats (numpy's scalars cost ten times as much to add)."""
-    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
-
-
 def model_effort(
     model: InverseDynamics,
     damping: Sequence[float],
@@ -129,7 +123,7 @@ def model_effort(
 ) -> Vector:
     """What the model needs for a motion: inverse dynamics (inertia, Coriolis, gravity) plus the
     URDF's joint damping, which the rigid-body inverse dynamics leave out."""
-    inertial = floats(model.inverse_dynamics(position, velocity, acceleration))
+    inertial = float_list(model.inverse_dynamics(position, velocity, acceleration))
     return tuple(f + d * v for f, d, v in zip(inertial, damping, velocity, strict=True))
 
 
@@ -150,7 +144,7 @@ def feedforward_terms(
     """
     if not (dynamic or gravity):
         return (0.0,) * len(position), None
-    static = tuple(floats(model.gravity(position)))
+    static = tuple(float_list(model.gravity(position)))
     if not dynamic:
         return static, static
     moving = model_effort(

@@ -15,7 +15,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from velkin.controller.gains import Vector, vector
-from velkin.controller.pid_law import InverseDynamics, floats, model_effort
+from velkin.controller.pid_law import InverseDynamics, model_effort
+from velkin.robot.elementwise import float_list
 from velkin.robot.joint_bounds import JointLimits, braking_speeds_without_lead
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
@@ -141,7 +142,7 @@ def effort_budget(
         )
 
     ceiling = []
-    for weight, *limits in zip(floats(model.gravity(position)), *ceilings, strict=True):
+    for weight, *limits in zip(float_list(model.gravity(position)), *ceilings, strict=True):
         ceiling.append(abs(weight) + EFFORT_HEADROOM * max(min(limits) - abs(weight), 0.0))
     return EffortBudget(effort_for, vector(ceiling))
 

@@ -49,7 +49,7 @@ class ToolLine:
         velocity the reference gives (m/s)."""
         if self._line is None or self._of is not command:
             return
-        asked = [float(v) for v in command.values]  # three floats: numpy costs more than this
+        asked = command.values  # three floats: numpy costs more than the arithmetic
         norm = math.fsum(a * a for a in asked)
         along = math.fsum(
             (t - c) * a

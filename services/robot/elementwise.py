@@ -4,6 +4,7 @@ services' hot path) or numpy columns for a batch, written once for both."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -70,6 +71,15 @@ def split(
         first, second, third = array.tolist()
         return FLOATS, (first, second, third)
     return ARRAYS, (array[:, 0], array[:, 1], array[:, 2])
+
+
+def float_list(values: Iterable[float]) -> list[float]:
+    """Values as Python floats (an array's by tolist: numpy's scalars cost ten times as much in
+    Python's arithmetic)."""
+    if isinstance(values, np.ndarray):
+        result: list[float] = values.tolist()
+        return result
+    return [float(v) for v in values]
 
 
 def columns(*values: Any) -> Array:

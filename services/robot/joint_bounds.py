@@ -78,8 +78,8 @@ def braking_speeds_without_lead(
     up, down = [], []
     for value, to_upper, to_lower, rate in zip(q, upper_base, lower_base, rates, strict=True):
         braking = 2.0 * (BRAKING_SHARE * rate)
-        up.append(math.sqrt(braking * max(to_upper + -1.0 * value, 0.0)))
-        down.append(math.sqrt(braking * max(to_lower + 1.0 * value, 0.0)))
+        up.append(math.sqrt(braking * max(to_upper - value, 0.0)))
+        down.append(math.sqrt(braking * max(to_lower + value, 0.0)))
     return up, down
 
 

@@ -27,6 +27,7 @@ import pinocchio
 from numpy.typing import NDArray
 
 from velkin.process import Closable
+from velkin.robot.elementwise import float_list
 from velkin.robot.model import RobotModel, load_robot
 
 Array = NDArray[np.float64]
@@ -91,7 +92,7 @@ class RigidBody(Closable):
         """Pinocchio's configuration vector of velkin's joint values q (N,)."""
         if self._plain_q:
             return np.asarray(q, dtype=np.float64)
-        values = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
+        values = float_list(q)
         last_values, last = self._last_configuration
         if values == last_values:  # a period asks at one q several times (dynamics, gravity)
             return last
