@@ -135,9 +135,12 @@ class ControlLoop:
         command, reference = self.core.update(state)
         self._last_command = encode(command)
         self.command_publisher.put(self._last_command)
+        # the reference and the tool stream are for observers alone: with none, no work (a
+        # session routes a sample only to the subscribers it knows of, so none is lost)
         if reference is not None:
-            self.reference_publisher.put(encode(reference))
-            if self.tool_publisher.has_subscriber():  # for observers alone: none, no work
+            if self.reference_publisher.has_subscriber():
+                self.reference_publisher.put(encode(reference))
+            if self.tool_publisher.has_subscriber():
                 self.tool_publisher.put(encode(self.tool.at(state, reference)))
 
     def _answer_states(self, stop: threading.Event) -> None:

@@ -19,9 +19,11 @@ import zenoh
 from velkin.schemas.base import alive_pattern, parse_alive_key
 from velkin.schemas.lifecycle import ProcessRequest, process_endpoint
 from velkin.transport.rpc import NoReply, RemoteError, call
-from velkin.transport.streams import LIVELINESS
+from velkin.transport.streams import LIVELINESS, alive_tokens
 
 PROCESS_TIMEOUT_S = 2.0
+#: How long to ask whether a token that went away is still up.
+TOKEN_TIMEOUT_S = 1.0
 
 
 class StackFailed(RuntimeError):
@@ -36,6 +38,7 @@ class StackWatch:
         self.session, self.namespace, self.services = session, namespace, tuple(services)
         self._lock = threading.Lock()
         self._changes: list[str] = []
+        self._gone: list[tuple[str, str]] = []  # (service, session id) whose token went away
         self._started = {service: self._process(service) for service in self.services}
         self._sessions = {service: session_id for service, (session_id, _) in self._started.items()}
         with LIVELINESS:
@@ -63,19 +66,32 @@ class StackWatch:
             return
         known = self._sessions[service]
         if sample.kind == zenoh.SampleKind.DELETE and session_id == known:
-            change = f"the {service}'s liveliness token went away (session {session_id})"
+            with self._lock:
+                self._gone.append((service, session_id))
         elif sample.kind == zenoh.SampleKind.PUT and session_id != known:
-            change = f"a new {service} started (session {session_id}, not {known})"
-        else:
-            return
-        with self._lock:
-            self._changes.append(change)
+            with self._lock:
+                self._changes.append(f"a new {service} started (session {session_id}, not {known})")
+
+    def _still_gone(self, service: str, session_id: str) -> bool:
+        """Whether a token whose going was seen is still gone. A peer that dies takes with it the
+        tokens this session learnt through it: with the controller SIGKILLed, the kinematics
+        service's token went away here too, though that service ran on unmoved."""
+        up = alive_tokens(self.session, self.namespace, service, timeout_s=TOKEN_TIMEOUT_S)
+        return (service, session_id) not in up
 
     def check(self) -> None:
         """Raise StackFailed when a service's token or process changed, or it stopped
         answering, since the start."""
         with self._lock:
-            changes = list(self._changes)
+            changes, gone = list(self._changes), list(self._gone)
+        for service, session_id in gone:
+            if self._still_gone(service, session_id):
+                changes.insert(
+                    0, f"the {service}'s liveliness token went away (session {session_id})"
+                )
+            else:
+                with self._lock:
+                    self._gone.remove((service, session_id))
         if not changes:
             for service, (_, pid) in self._started.items():
                 try:

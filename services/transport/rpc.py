@@ -3,7 +3,8 @@
 Every request is decoded into its schema class before a handler sees it. Whatever is wrong with it
 (not JSON, a missing field, a wrong type or shape, NaN, over 1 MiB) gets `reply_err` with
 `{"error": "..."}` naming the problem, and the service goes on serving. Each answered call is
-published on `NS/trace/<service>/<query>`.
+published on `NS/trace/<service>/<query>` while anyone subscribes there (the recorder, a
+benchmark); with nobody, no trace is built. Its `seq` numbers every call, traced or not.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
 from velkin.schemas.trace import ServiceCall
 from velkin.transport.instances import other_instances
 from velkin.transport.request_errors import explain
-from velkin.transport.streams import LIVELINESS
+from velkin.transport.streams import LIVELINESS, has_subscriber
 
 log = logging.getLogger(__name__)
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -139,8 +140,13 @@ class Service:
                     query.reply(query.key_expr, body, encoding=JSON)
                 else:
                     query.reply_err(body, encoding=JSON)
+            with self._lock:
+                self.calls_served += 1
+            seq = next(self._sequence)  # every call's number, traced or not
+            if not has_subscriber(tracer):  # nobody watches: no trace to build
+                return
             call = ServiceCall(
-                seq=next(self._sequence),
+                seq=seq,
                 stamp_ns=time.time_ns(),
                 service=endpoint.service,
                 query=endpoint.query,
@@ -164,10 +170,9 @@ class Service:
 
         self._declared += [tracer, self.session.declare_queryable(exact_key, on_query)]
 
-    def _trace(self, tracer: zenoh.Publisher, call: ServiceCall) -> None:
-        """Count an answered call and publish its trace."""
-        with self._lock:
-            self.calls_served += 1
+    @staticmethod
+    def _trace(tracer: zenoh.Publisher, call: ServiceCall) -> None:
+        """Publish an answered call's trace."""
         try:
             tracer.put(encode(call))
         except zenoh.ZError:  # the session closed meanwhile (`velkin down` of up): it is stopping

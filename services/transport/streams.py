@@ -53,8 +53,14 @@ class StreamPublisher:
         self.publisher.put(payload, attachment=self.source)
 
     def has_subscriber(self) -> bool:
-        status: Any = self.publisher.matching_status  # a MatchingStatus (1.10's stub says bool)
-        return bool(getattr(status, "matching", status))
+        return has_subscriber(self.publisher)
+
+
+def has_subscriber(publisher: zenoh.Publisher) -> bool:
+    """Whether the publisher's session knows of a subscriber for it (about 1 us to ask): work
+    done for observers alone is skipped when there are none."""
+    status: Any = publisher.matching_status  # a MatchingStatus (1.10's stub says bool)
+    return bool(getattr(status, "matching", status))
 
 
 def declare_stream_publisher(
