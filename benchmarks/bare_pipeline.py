@@ -1,13 +1,14 @@
-"""The bare three-process pipeline: velkin's lockstep message pattern with no computation, the
-baseline of benchmarks/control_loop.py.
+"""The bare pipeline: velkin's lockstep message pattern with no computation, the baseline of
+benchmarks/control_loop.py.
 
     python benchmarks/bare_pipeline.py sim|controller|kinematics --connect tcp/127.0.0.1:7447
 
 - sim: publishes a joint state (a real JointState's JSON) on NS/sim/joint_states, and the next
   one each time a drive command arrives on NS/sim/drive;
-- controller: on each state, asks NS/kinematics/inverse_velocity (as the tool mode does every
-  period), then publishes a drive command (a real DriveCommand's JSON) and a reference;
-- kinematics: answers that query with a canned reply of the real one's size.
+- controller: on each state, publishes a drive command (a real DriveCommand's JSON). Like
+  velkin's controller, it inverts its kinematics itself and asks no other process; its reference
+  and tool streams go out only to observers, and there are none here;
+- kinematics: up, with the inverse velocity queryable, but asked nothing (as in velkin's stack).
 Each declares NS/alive/<role> when ready; the sim starts once the controller's token is up.
 """
 
@@ -73,9 +74,7 @@ def sim(session: zenoh.Session, ns: str, stop: threading.Event) -> list[object]:
 
 
 def controller(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[object]:
-    querier = session.declare_querier(f"{ns}/kinematics/inverse_velocity", timeout=1.0)
     drive = session.declare_publisher(f"{ns}/sim/drive", **STREAM)
-    reference = session.declare_publisher(f"{ns}/controller/reference", **STREAM)
     states = session.declare_subscriber(
         f"{ns}/sim/joint_states", zenoh.handlers.FifoChannel(10_000)
     )
@@ -83,12 +82,10 @@ def controller(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[
     def answer() -> None:
         while True:
             states.recv()
-            list(querier.get(payload=b'{"q":[0.1,1.2,1.0],"velocity":[0.0,0.05,0.0]}'))
             drive.put(DRIVE)
-            reference.put(STATE)
 
     threading.Thread(target=answer, daemon=True).start()
-    return [querier, drive, reference, states]
+    return [drive, states]
 
 
 def kinematics(session: zenoh.Session, ns: str, _stop: threading.Event) -> list[object]:

@@ -5,13 +5,14 @@ way in the same run (benchmarks/pacing_baseline.py), which shows what the machin
     python benchmarks/control_loop.py [--lockstep-s 5] [--realtime-s 30] [--robot panda] [--json]
 
 Lockstep: `velkin up --clock lockstep` (router, simulator, kinematics, controller as processes of
-their own) with the tool commanded at 0.05 m/s, so that every period also asks the kinematics
-service; steps per second are counted from the joint states this process receives, in 1 s windows.
+their own) with the tool commanded at 0.05 m/s (the controller inverts the kinematics itself
+each period); steps per second are counted from the joint states this process receives, in 1 s
+windows.
 The floor beside it is the same simulator and controller in one process, without Zenoh.
 Any arm: the same lockstep stack on --robot (default panda, computed-torque law, all six tool
 rows held) beside rrbot's in the same run (target: at least rrbot's steps/s).
 The bare pipeline beside them (benchmarks/bare_pipeline.py): the same three processes' message
-pattern (state, kinematics query, drive command, reference) with no computation. A lockstep loop
+pattern (state, drive command) with no computation. A lockstep loop
 is serial, so its period is at least the bare pipeline's plus the work of one period (the floor's):
 the benchmark prints that bound beside the ratio.
 Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
@@ -148,8 +149,8 @@ def run_stack(
 
 
 def run_bare(seconds: float, logs: Path) -> dict[str, Any]:
-    """The bare pipeline (benchmarks/bare_pipeline.py): the same three processes' message
-    pattern behind a router, with no computation; steps per second counted the same way."""
+    """The bare pipeline (benchmarks/bare_pipeline.py): the same processes' message pattern
+    behind a router, with no computation; steps per second counted the same way."""
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     options = ZenohOptions(namespace="bare", connect=(endpoint,))
     script = str(Path(__file__).with_name("bare_pipeline.py"))

@@ -7,10 +7,10 @@ interface.
     python benchmarks/controller_compute.py [--robot panda] [--periods 3000] [--json]
 
 The tool is commanded at 0.05 m/s along y on every row the law follows (the Panda's computed
-torque: the QP each period; rrbot's PID: the closed-form inverse, asked of the kinematics service
-and answered here). Targets (issue 25): the Panda's computed torque with the QP <= 100 us median,
-rrbot's PID <= 50 us. Runs alternate between the two models, so that the machine's drift falls on
-both alike.
+torque: the QP each period; rrbot's PID: the closed-form inverse), both in the controller's
+process as in the stack. Targets (issue 25): the Panda's computed torque with the QP <= 100 us
+median, rrbot's PID <= 50 us. Runs alternate between the two models, so that the machine's
+drift falls on both alike.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.dynamics import PybulletDynamics
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
-from velkin.scenarios.local_loop import LibraryKinematics, Loop
+from velkin.scenarios.local_loop import Loop
 from velkin.sim.config import SimConfig
 from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
@@ -63,8 +63,8 @@ def update_times(model: RobotModel, engine: Any, periods: int) -> list[float]:
     with Physics(model) as physics:
         config = SimConfig(clock="lockstep", initial_q=home_position(model))
         simulator = Simulator(physics, config, lambda _state: None)
-        core = build_core(profile, model, engine, LibraryKinematics())
-        loop = Loop(simulator, core, LibraryKinematics())
+        core = build_core(profile, model, engine)
+        loop = Loop(simulator, core)
         loop.command_tool(0.0, 0.05, 0.0)
         times = []
         for index in range(WARM_UP + periods):

@@ -1,6 +1,7 @@
 """Where the lockstep loop's time goes: py-spy samples the simulator, the controller and the
-kinematics service of a lockstep stack (the tool commanded, so that every period also asks the
-kinematics service) and prints, per process, the functions that hold the most samples.
+kinematics service of a lockstep stack (the tool commanded; the controller inverts the kinematics
+itself, so the kinematics service idles) and prints, per process, the functions that hold the
+most samples.
 
     python benchmarks/profile_loop.py [--seconds 5] [--robot rrbot] [--top 12] [--output DIR]
                                        [--observers] [--native]

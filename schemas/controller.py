@@ -267,7 +267,6 @@ class StatusReply(Message, kw_only=True):
     command: list[float]
     command_timeout_s: float | None
     state_fresh: bool
-    kinematics_available: bool
     seq: int | None
     sim_time_s: float | None
     joint_names: list[str]

@@ -20,7 +20,6 @@ Network-free (a test runs them without Zenoh):
 - tool_stream.py: the tool's commanded and measured motion, for the viewers.
 - replies.py: the gains and status replies.
 On Zenoh:
-- client.py: the kinematics service, as the PID law reaches it.
 - handlers.py: the queryables (commands, gains, status), for any law.
 - loop.py: joint states in, drive commands or efforts out.
 - service.py: the process.

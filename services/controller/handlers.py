@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-from velkin.controller.client import KinematicsClient
 from velkin.controller.gain_bounds import BOUNDED, GainCheck
 from velkin.controller.period import CoreBase
 from velkin.controller.replies import IdleLoop, LoopView, gains_reply, status_reply
@@ -27,12 +26,10 @@ class ControllerHandlers:
     def __init__(
         self,
         core: CoreBase,
-        kinematics: KinematicsClient | None = None,
         *,
         loop: LoopView | None = None,
     ) -> None:
         self.core = core
-        self.kinematics = kinematics
         self.loop: LoopView = loop or IdleLoop()
         self.bounds: GainCheck = core.gain_bounds()
         if complaints := self.bounds.violations(core.gains):  # as given on the command line
@@ -207,5 +204,4 @@ class ControllerHandlers:
         return self.core.schedule.last_promise() or (self.core.gains, self.core.feedforward)
 
     def status(self, _request: msg.StatusRequest) -> msg.StatusReply:
-        available = self.kinematics is not None and self.kinematics.available
-        return status_reply(self.core, self.loop, kinematics_available=available)
+        return status_reply(self.core, self.loop)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from velkin.controller.computed_torque import ComputedTorqueCore
 from velkin.controller.period import CoreBase
-from velkin.controller.pid import InverseVelocity, PidCore
+from velkin.controller.pid import PidCore
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
     DEFAULT_TORQUE_ACCELERATION,
@@ -47,7 +47,6 @@ def build_core(
     profile: Profile,
     model: RobotModel,
     dynamics: RigidBody,
-    inverse_velocity: InverseVelocity,
     *,
     acceleration_limits: tuple[float, ...] | None = None,
     effort_valid_s: float = ControllerConfig.effort_valid_s,
@@ -68,7 +67,6 @@ def build_core(
         profile,
         Kinematics(model),
         dynamics,
-        inverse_velocity,
         acceleration_limits=accelerations,
         effort_valid_s=effort_valid_s,
         drive_valid_s=drive_valid_s,

@@ -52,10 +52,6 @@ Array = NDArray[np.float64]
 log = logging.getLogger("velkin.controller")
 
 
-class KinematicsUnavailable(RuntimeError):
-    """The kinematics service cannot answer (gone, silent or in error); the text says which."""
-
-
 class CoreBase(ABC):
     """One control period at a time: the parts every law shares, and the questions the
     queryables (handlers.py) ask a law: what tool commands it follows, its gain bounds. A new

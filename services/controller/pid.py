@@ -3,14 +3,16 @@
 The velkin and original profiles of the 3-joint arm they were tuned for (rrbot). Each period:
 read the joint state, form the joint-velocity reference of the mode in force, make it safe
 (reference_limits.py), compute efforts (pid_law.py, with feed-forward from the URDF), and say
-what was done. The kinematics service is reached through a callable, so that tests can run this
-alone. What every law shares is in period.py; computed_torque.py is the law for any arm.
+what was done. The tool mode inverts the kinematics here, in the controller's own process, as
+the computed-torque law does: no period waits on another process (the kinematics service answers
+users' queries), so a kinematics service that is gone or slow never halts the arm. What every law
+shares is in period.py; computed_torque.py is the law for any arm.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import cast
 
 import numpy as np
@@ -19,7 +21,7 @@ from numpy.typing import NDArray
 from velkin.controller.command import Command
 from velkin.controller.gain_bounds import GainBounds
 from velkin.controller.gains import Vector, vector
-from velkin.controller.period import CoreBase, KinematicsUnavailable
+from velkin.controller.period import CoreBase
 from velkin.controller.pid_law import PidState, feedforward_terms, pid_step, pid_terms
 from velkin.controller.profiles import (
     DEFAULT_ACCELERATION_LIMITS,
@@ -43,9 +45,7 @@ from velkin.schemas.sim import JointState
 
 Array = NDArray[np.float64]
 ZERO: Vector = (0.0, 0.0, 0.0)
-#: (q, tool velocity, method) -> joint velocities, through the kinematics service.
-InverseVelocity = Callable[[list[float], list[float], InverseMethod], Sequence[float]]
-#: The tool rows the PID law follows, in the world frame (through the kinematics service).
+#: The tool rows the PID law follows, in the world frame.
 PID_AXES = LINEAR
 
 
@@ -57,7 +57,6 @@ class PidCore(CoreBase):
         profile: Profile,
         kinematics: Kinematics,
         dynamics: RigidBody,
-        inverse_velocity: InverseVelocity,
         *,
         acceleration_limits: Vector = DEFAULT_ACCELERATION_LIMITS,
         effort_valid_s: float = ControllerConfig.effort_valid_s,
@@ -72,7 +71,6 @@ class PidCore(CoreBase):
             drive_valid_s=drive_valid_s,
         )
         self.kinematics = kinematics
-        self.inverse_velocity = inverse_velocity
         model = kinematics.model
         self.damping = model.damping
         self.effort_limits = model.effort_limits
@@ -157,11 +155,13 @@ class PidCore(CoreBase):
                     else np.array(command.values)
                     + self._line.pull(self.tool_pose(state.position), command, dt_s)
                 )
-                qdot = self.inverse_velocity(midway.tolist(), velocity.tolist(), method)
-            except KinematicsUnavailable as error:
+                qdot = self.kinematics.inverse_velocity(
+                    midway.tolist(), velocity.tolist(), method=method
+                )
+            except ValueError as error:  # Singular: the exact method at a singular configuration
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None
-            return vector(qdot), None, None
+            return vector(qdot.qdot.tolist()), None, None
         if command.mode == "joint_position":
             target, effort = position_mode(self.profile, command.values, state)
             return target, None, effort

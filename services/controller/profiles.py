@@ -49,9 +49,9 @@ class Profile:
     #: The model's gravity term even with the feed-forward switched off: without it joint 3
     #: falls to its stop (the original had none).
     gravity_compensation: bool = True
-    #: pid: per-joint PID on velocity error with feed-forward, references from the kinematics
-    #: service (pid.py); computed_torque: effort = M(q) (a_ref + Kv e + Ki integral e) + h(q,
-    #: qdot), references from the QP each period (computed_torque.py).
+    #: pid: per-joint PID on velocity error with feed-forward, references from rrbot's
+    #: closed-form inverse (pid.py); computed_torque: effort = M(q) (a_ref + Kv e + Ki
+    #: integral e) + h(q, qdot), references from the QP each period (computed_torque.py).
     law: Law = "pid"
     #: The robot (a velkin.robot.catalog name) whose URDF its per-joint gains were tuned for;
     #: None: gains in 1/s that suit every arm.
@@ -206,15 +206,11 @@ def add_profile_argument(
     )
 
 
-LOCKSTEP_KINEMATICS_TIMEOUT_S = 30.0
-
-
 @dataclass(frozen=True)
 class ControllerConfig:
     """How the controller runs."""
 
     profile: Profile
-    kinematics_timeout_s: float = 0.1
     stale_after_s: float = 0.1
     simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
     #: None: the profile's (velkin.controller.laws.acceleration_limits_for)
@@ -224,19 +220,8 @@ class ControllerConfig:
     drive_valid_s: float = 0.1
     rt_priority: int = 0  # SCHED_FIFO priority of the loop thread (0: normal scheduling)
 
-    def kinematics_timeout(self, lockstep: bool) -> float:
-        """How long a period waits for the kinematics service. In lockstep nothing may hang on
-        the wall clock: a 0.1 s timeout that a loaded machine once hit halted a run that the
-        same inputs had not halted before. A service that is gone still fails at once (its
-        liveliness token is gone)."""
-        return (
-            max(self.kinematics_timeout_s, LOCKSTEP_KINEMATICS_TIMEOUT_S)
-            if lockstep
-            else (self.kinematics_timeout_s)
-        )
-
     def __post_init__(self) -> None:
-        for name in ("kinematics_timeout_s", "stale_after_s", "effort_valid_s", "drive_valid_s"):
+        for name in ("stale_after_s", "effort_valid_s", "drive_valid_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} = {getattr(self, name)} must be > 0")
         if self.acceleration_limits is not None and not all(

@@ -67,7 +67,7 @@ def gains_reply(
     )
 
 
-def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) -> msg.StatusReply:
+def status_reply(core: CoreBase, loop: LoopView) -> msg.StatusReply:
     """What the controller is doing, from its last update and the latest state. Asked on a
     query's thread while the loop runs: the command's id is read before the command, which the
     loop puts in force before its id (period.py's put_in_force), so that a reply naming the new
@@ -84,7 +84,6 @@ def status_reply(core: CoreBase, loop: LoopView, *, kinematics_available: bool) 
         command=list(command.values),
         command_timeout_s=command.timeout_s,
         state_fresh=loop.fresh,
-        kinematics_available=kinematics_available,
         seq=None if state is None else state.seq,
         sim_time_s=None if state is None else state.sim_time_s,
         joint_names=core.joint_names,

@@ -9,10 +9,10 @@ Commands: NS/controller/{joint_velocity, end_effector_velocity, joint_position, 
 cancel, gains, status}.
 
 --profile auto (the default) is the profile tuned for the robot's URDF where there is one
-(velkin, on rrbot: PID on velocity error with feed-forward from the URDF, the tool mode through
-the kinematics service each period), else computed_torque (any arm: effort = M(q) (a_ref + Kv e
-+ Ki integral e) + h(q, qdot) from the URDF's dynamics, the tool mode a QP in this process each
-period that follows the named rows along their direction within every limit).
+(velkin, on rrbot: PID on velocity error with feed-forward from the URDF, the tool mode rrbot's
+closed-form inverse in this process each period), else computed_torque (any arm: effort = M(q)
+(a_ref + Kv e + Ki integral e) + h(q, qdot) from the URDF's dynamics, the tool mode a QP in this
+process each period that follows the named rows along their direction within every limit).
 
 `--profile original` runs the original project's controller instead (its gains, 0.02 deadband, +-20
 clamp, no feed-forward, no limiters, 100 Hz), so that both can be compared on the same run.
@@ -26,7 +26,6 @@ import threading
 from collections.abc import Callable
 from dataclasses import replace
 
-from velkin.controller.client import KinematicsClient
 from velkin.controller.handlers import ControllerHandlers
 from velkin.controller.laws import build_core, default_acceleration_limits
 from velkin.controller.loop import ControlLoop
@@ -73,7 +72,7 @@ def run(
     model = choice.model()
     rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
     with RigidBody(model) as dynamics, open_session(options) as session:
-        simulator = check_same_robot(
+        check_same_robot(
             session,
             namespace,
             urdf_sha256=model.urdf_sha256,
@@ -81,20 +80,17 @@ def run(
             who="the controller",
             wait_s=config.simulator_wait_s,
         )
-        lockstep = simulator is not None and simulator.clock == "lockstep"
-        kinematics = KinematicsClient(session, namespace, config.kinematics_timeout(lockstep))
         core = build_core(
             config.profile,
             model,
             dynamics,
-            kinematics,
             acceleration_limits=config.acceleration_limits,
             effort_valid_s=config.effort_valid_s,
             drive_valid_s=config.drive_valid_s,
         )
         loop = ControlLoop(session, namespace, core, config)
         loop.rt_note = rt_note
-        handlers = ControllerHandlers(core, kinematics, loop=loop)
+        handlers = ControllerHandlers(core, loop=loop)
         service = Service(session, namespace, "controller")
         service.serve(msg.JOINT_VELOCITY, handlers.joint_velocity)
         service.serve(msg.END_EFFECTOR_VELOCITY, handlers.end_effector_velocity)
@@ -204,12 +200,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"joint (default: the profile's: {_each_profile(_acceleration_text)})",
     )
     _add_command_arguments(parser)
-    parser.add_argument(
-        "--kinematics-timeout-s",
-        type=float,
-        default=ControllerConfig.kinematics_timeout_s,
-        help="how long to wait for the kinematics service each period (default: %(default)s)",
-    )
     add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
 
@@ -242,7 +232,6 @@ def main(args: argparse.Namespace) -> int:
     choice = robot_choice(args)
     config = ControllerConfig(
         profile=profile_from_args(args, choice.model()),
-        kinematics_timeout_s=args.kinematics_timeout_s,
         acceleration_limits=None
         if args.acceleration_limits is None
         else tuple(args.acceleration_limits),

@@ -130,7 +130,7 @@ def _closed_form_one(
     request: msg.InverseVelocityRequest,
 ) -> msg.InverseVelocityReply:
     """_closed_form for one configuration, on Python floats: the same arithmetic (the library's
-    float path) and the same reply, without a batch's arrays (this is the PID's query every period:
+    float path) and the same reply, without a batch's arrays (a client's query for one arm pose:
     ~50 us of numpy glue around ~10 us of maths)."""
     assert request.method != "qp"
     try:

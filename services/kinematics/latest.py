@@ -21,7 +21,7 @@ log = logging.getLogger("velkin.kinematics")
 class LatestJointState:
     """The latest joint state, followed only from the first time somebody needs it.
 
-    Most callers give q (the controller always does); following the simulator's 1 kHz stream for
+    Most callers give q; following the simulator's 1 kHz stream for
     them would cost this process a wake-up every period. The first call without q asks the
     simulator for its latest state and from then on follows NS/sim/joint_states. A state of
     another chain (its `name` is not this chain's joint names) is refused, counted and logged.

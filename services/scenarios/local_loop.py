@@ -11,10 +11,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from velkin.controller.laws import build_core
-from velkin.controller.period import CoreBase, KinematicsUnavailable
+from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile, velkin_profile
 from velkin.robot.catalog import home_position
-from velkin.robot.kinematics import InverseMethod, default_kinematics
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import ControllerReference
@@ -24,30 +23,12 @@ from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
 
 
-class LibraryKinematics:
-    """The kinematics service's answer, computed here; `available` switches it off like a crash."""
-
-    def __init__(self) -> None:
-        self.available = True
-        self.calls = 0
-
-    def __call__(self, q: list[float], velocity: list[float], method: InverseMethod) -> list[float]:
-        if not self.available:
-            raise KinematicsUnavailable("the kinematics service is not running")
-        self.calls += 1
-        qdot: list[float] = (
-            default_kinematics().inverse_velocity(q, velocity, method=method).qdot.tolist()
-        )
-        return qdot
-
-
 @dataclass
 class Loop:
     """Run periods and keep what they published."""
 
     simulator: Simulator
     core: CoreBase
-    kinematics: LibraryKinematics
     states: list[JointState] = field(default_factory=list)
     efforts: list[EffortCommand | DriveCommand] = field(default_factory=list)
     references: list[ControllerReference] = field(default_factory=list)
@@ -84,7 +65,6 @@ def control_loop(
         simulator = Simulator(
             physics, SimConfig(clock="lockstep", initial_q=start), loop_states.append
         )
-        kinematics = LibraryKinematics()
-        core = build_core(profile or velkin_profile(), physics.model, dynamics, kinematics)
-        loop = Loop(simulator, core, kinematics, states=loop_states)
+        core = build_core(profile or velkin_profile(), physics.model, dynamics)
+        loop = Loop(simulator, core, states=loop_states)
         yield loop

@@ -52,7 +52,6 @@ def test_a_lockstep_stack_over_udp_follows_joint_and_tool_commands(tmp_path: Pat
     np.testing.assert_allclose(measured, [0.0, 0.1, 0.0], atol=1e-4)  # 0.1 mm/s of 100
     np.testing.assert_allclose(K.forward_velocity(end.position, end.velocity)[:3],
                                [0.0, 0.1, 0.0], atol=1e-4)  # fmt: skip
-    assert status.kinematics_available
     assert status.loop.kinematics_failures == 0
     assert links["router"][0] == [(f"127.0.0.1:{port}", "0.0.0.0:0")], "it listens on udp"
     for name, (_, _, tcp) in links.items():

@@ -171,7 +171,9 @@ def test_without_the_simulator_the_controller_reports_stale_sends_nothing_and_re
         assert restarted, "the states came from the new simulator"
 
 
-def test_without_the_kinematics_service_tool_mode_halts_and_resumes(tmp_path: Path) -> None:
+def test_a_killed_kinematics_service_leaves_the_tool_mode_running(tmp_path: Path) -> None:
+    """The controller inverts the kinematics in its own process: no period waits on the
+    kinematics service, so its death costs the arm nothing."""
     stack, up = start_up_stack(tmp_path)
     ns = up.namespace
     with stack, open_session(up.options) as session:
@@ -181,16 +183,13 @@ def test_without_the_kinematics_service_tool_mode_halts_and_resumes(tmp_path: Pa
         wait_sim_time(collector, 1.0)
         status = call(session, ns, control.STATUS, control.StatusRequest())
         print(
-            f"\nwithout the kinematics service: {status.halted_because}; "
-            f"tool speed {tool_speed(collector.states[-1]):.2e} m/s"
+            f"\nwithout the kinematics service: mode {status.mode}, "
+            f"halted {status.halted_because}; tool speed {tool_speed(collector.states[-1]):.4f} m/s"
         )
-        assert tool_speed(collector.states[-1]) < 1e-4
-        assert "kinematics" in str(status.halted_because)
-        assert status.kinematics_available is False
-        stack.start("kinematics", "kinematics")
-        wait_for_services(session, ns, ["kinematics"], timeout_s=30)
-        wait_sim_time(collector, 1.0)
-        assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "back to the commanded speed"
+        assert status.mode == "end_effector_velocity"
+        assert status.halted_because is None
+        assert status.loop.kinematics_failures == 0
+        assert abs(tool_speed(collector.states[-1]) - 0.05) < 1e-3, "on at the commanded speed"
 
 
 def test_a_killed_recorder_does_not_disturb_the_loop(tmp_path: Path) -> None:

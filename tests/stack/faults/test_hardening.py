@@ -31,7 +31,6 @@ from velkin.process import EXIT_THREAD_DIED
 from velkin.recording.mcap_io import RECORDER_METADATA, start_writer, topic_for_key
 from velkin.robot.kinematics import default_kinematics
 from velkin.robot.rigid_body import RigidBody
-from velkin.scenarios.local_loop import LibraryKinematics
 from velkin.schemas import controller as control
 from velkin.schemas import kinematics, sim
 from velkin.schemas.base import encode
@@ -325,7 +324,7 @@ def test_the_control_loop_survives_any_bytes_as_a_joint_state(
 ) -> None:
     server, _ = session_pair
     with RigidBody() as dynamics:
-        core = PidCore(velkin_profile(), default_kinematics(), dynamics, LibraryKinematics())
+        core = PidCore(velkin_profile(), default_kinematics(), dynamics)
         loop = ControlLoop(server, namespace, core, ControllerConfig(velkin_profile()))
         loop.handle(payload)
         assert loop.rejected == 1

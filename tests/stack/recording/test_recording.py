@@ -73,7 +73,7 @@ def test_every_channel_has_its_checked_in_schema(recorded: dict[str, Any]) -> No
         ("/rrbot/sim/joint_states", sim.JointState),
         ("/rrbot/sim/drive", sim.DriveCommand),
         ("/rrbot/controller/reference", controller.ControllerReference),
-        ("/rrbot/trace/kinematics/inverse_velocity", None),
+        ("/rrbot/trace/controller/end_effector_velocity", None),
     ):
         schema = topics[topic]
         assert schema is not None
@@ -113,8 +113,11 @@ def test_nothing_is_lost_no_seq_gap_and_counts_equal_what_was_published(
         r for r in run.references if r.mode == "end_effector_velocity" and r.halted_because is None
     ]
     assert len(answered) > 0
-    assert counts["/rrbot/trace/kinematics/inverse_velocity"] >= len(answered), (
-        "every inverse velocity the controller got has its trace in the recording"
+    assert counts["/rrbot/trace/controller/end_effector_velocity"] == 1, (
+        "the one tool command given has its trace in the recording"
+    )
+    assert "/rrbot/trace/kinematics/inverse_velocity" not in counts, (
+        "the controller inverts the kinematics itself: it asks the service nothing"
     )
 
 

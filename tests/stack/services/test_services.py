@@ -144,7 +144,6 @@ def test_commands_are_taken_and_reported(
     assert reply["command"] == pytest.approx(before["position"], abs=turned)
     assert status["command"] == pytest.approx(before["position"], abs=turned)
     assert status["state_fresh"] is True
-    assert status["kinematics_available"] is True
     assert status["loop"]["updates"] > 0
     ok, reply = ask(stack_session, ns, "controller/stop", {})
     assert ok

@@ -49,7 +49,7 @@ def test_a_turn_into_a_joint_limit_stops_short_slows_along_the_command_and_names
     model = load_model("panda")
     with control_loop(choose_profile("auto", model), model=model) as loop:
         drive(loop, [0.0, 0.0, 0.0, 0.0, 0.0, 0.8], 4.0)  # joint 7 runs out after ~2.7 s
-        status = status_reply(loop.core, IdleLoop(), kinematics_available=True)
+        status = status_reply(loop.core, IdleLoop())
     limited = [r for r in loop.references if "position_limit:panda_joint7" in r.limiters]
     print(f"panda turn into joint 7's limit: overshoot {overshoot(model, loop):.2e} rad")
     assert overshoot(model, loop) <= 1e-3
@@ -69,7 +69,7 @@ def test_a_push_toward_a_singularity_brings_the_arm_to_rest_and_says_so() -> Non
     model = load_model("panda")
     with control_loop(choose_profile("auto", model), model=model) as loop:
         drive(loop, [0.0, 0.0, 0.15, 0.0, 0.0, 0.0], 6.0)  # straight up: the arm stretches
-        status = status_reply(loop.core, IdleLoop(), kinematics_available=True)
+        status = status_reply(loop.core, IdleLoop())
     final = np.array(loop.states[-1].velocity)
     print(f"panda pushed up: final joint speed {np.abs(final).max():.2e}, {status.limiters}")
     assert overshoot(model, loop) <= 1e-3

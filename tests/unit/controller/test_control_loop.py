@@ -13,7 +13,6 @@ from velkin.controller.pid import PidCore
 from velkin.controller.profiles import ControllerConfig, velkin_profile
 from velkin.robot.kinematics import default_kinematics
 from velkin.robot.rigid_body import RigidBody
-from velkin.scenarios.local_loop import LibraryKinematics
 from velkin.schemas import controller
 from velkin.schemas.base import encode
 from velkin.schemas.sim import JointState
@@ -52,7 +51,6 @@ def test_every_state_of_the_stream_is_answered_in_order_whatever_its_seq(
             velkin_profile(),
             default_kinematics(),
             dynamics,
-            LibraryKinematics(),
         )
         loop = ControlLoop(server, namespace, core, ControllerConfig(velkin_profile()))
         assert wait_for_subscribers([loop.reference_publisher], 5.0) == 1

@@ -44,7 +44,8 @@ def test_end_effector_mode_gets_its_joint_velocities_from_the_kinematics_every_p
         assert tool_velocity(state.position, state.velocity) == pytest.approx(
             [0.0, 0.2, 0.0], abs=1e-4
         )
-        assert loop.kinematics.calls == 1000
+        assert len(loop.references) == 1000
+        assert all(r.end_effector_velocity is not None for r in loop.references), "each inverted"
 
 
 def test_switching_between_equivalent_commands_is_bumpless() -> None:
@@ -85,20 +86,23 @@ def test_a_command_with_timeout_brings_the_arm_to_rest_when_not_renewed() -> Non
         assert "timeout_s = 0.2" in str(last.halted_because)
 
 
-def test_without_the_kinematics_service_tool_mode_halts_and_then_resumes() -> None:
-    with control_loop() as loop:
+def test_an_inversion_that_fails_halts_the_tool_mode_and_counts_it() -> None:
+    """The exact inverse at full stretch (sin q2 = 0) has no answer: the arm is brought to rest,
+    the reason said and counted, and a joint command moves it out again."""
+    with control_loop(
+        replace(velkin_profile(), inverse_method="exact"), initial_q=(0.0, 0.0, 1.0)
+    ) as loop:
         loop.core.set_command("end_effector_velocity", (0.0, 0.1, 0.0), None)
-        loop.run(0.5)
-        loop.kinematics.available = False
         loop.run(0.5)
         assert max(abs(v) for v in loop.simulator.state.velocity) < 1e-4
         last = loop.core.last_reference
         assert last is not None
-        assert "not running" in str(last.halted_because)
-        loop.kinematics.available = True
+        assert str(last.halted_because).startswith("kinematics: ")
+        assert "singular" in str(last.halted_because)
+        assert loop.core.statistics.kinematics_failures == 500
+        loop.core.set_command("joint_velocity", (0.0, 0.3, 0.0), None)
         loop.run(0.5)
-        state = loop.simulator.state
-        assert tool_velocity(state.position, state.velocity)[1] == pytest.approx(0.1, abs=1e-3)
+        assert loop.simulator.state.velocity[1] == pytest.approx(0.3, abs=1e-3)
 
 
 def test_joint_position_mode_goes_there_and_stays() -> None:

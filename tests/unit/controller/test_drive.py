@@ -21,7 +21,7 @@ from velkin.controller.profiles import (
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
-from velkin.scenarios.local_loop import LibraryKinematics, Loop, control_loop
+from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.schemas import sim
 from velkin.sim.config import SimConfig
 from velkin.sim.drive import DriveLaw
@@ -93,7 +93,7 @@ def command_gap(*, drive: bool, gap_s: float) -> Gap:
     kinematics = ChainKinematics(model)
     with physics, dynamics:
         profile = replace(sized_for(computed_torque_profile(), model), drive=drive)
-        core = build_core(profile, model, dynamics, LibraryKinematics())
+        core = build_core(profile, model, dynamics)
         core.set_command("end_effector_velocity", TOOL_VELOCITY, None, axes=("vx", "vy", "vz"))
         for _ in range(500):
             command, _ = core.update(simulator.state)
