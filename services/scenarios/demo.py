@@ -61,13 +61,14 @@ class DemoConfig:
 
 
 def channel_counts(recording: Path) -> dict[str, int]:
-    """Messages per channel, from the finished file's own statistics."""
+    """Messages per channel, from the finished file's own statistics; 0 for a channel declared
+    with no message written (a short run's /tf: `velkin demo --part 1` crashed on it)."""
     with recording.open("rb") as stream:
         summary = make_reader(stream).get_summary()
     if summary is None or summary.statistics is None:
         return {}
     counts = summary.statistics.channel_message_counts
-    return {summary.channels[i].topic: counts[i] for i in sorted(summary.channels)}
+    return {summary.channels[i].topic: counts.get(i, 0) for i in sorted(summary.channels)}
 
 
 def _run_scenario(session: zenoh.Session, config: DemoConfig, law: str, say: Any) -> Any:
