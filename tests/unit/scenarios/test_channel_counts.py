@@ -23,5 +23,5 @@ def test_a_channel_without_messages_counts_zero(tmp_path: Path) -> None:
         writer.register_channel(topic="/tf", message_encoding="json", schema_id=schema)
         for seq in range(3):
             writer.add_message(written, log_time=seq, data=b"{}", publish_time=seq, sequence=seq)
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
     assert channel_counts(path) == {"/written": 3, "/tf": 0}
