@@ -4,7 +4,10 @@
 
 The service (`velkin kinematics`) and the echo (benchmarks/echo_queryable.py) run as processes of
 their own behind one router; this process queries them in turn with the same payload, so that both
-see the same machine load, and reports median and p99 of each and their ratio. Then the library's
+see the same machine load, and reports median and p99 of each and their ratio: first as a client
+pays it with nobody reading the service's traces (the service then builds none), then with this
+process subscribed to them (as a recorder is), which also gives the service's own time per query
+from each trace's compute_s. Then the library's
 Jacobian over one batch, beside a plain Python loop of the same closed form per configuration.
 """
 
@@ -32,21 +35,26 @@ from velkin.transport.streams import wait_for_services
 PAYLOAD = b'{"q": [0.1, 1.2, 1.0], "velocity": [0.0, 0.2, 0.0]}'
 
 
-def round_trips(session: zenoh.Session, namespace: str, queries: int) -> dict[str, list[float]]:
-    """Interleaved round trips (alternating which goes first) to the service and to the echo."""
+def round_trips(
+    session: zenoh.Session, namespace: str, queries: int, *, traced: bool
+) -> dict[str, list[float]]:
+    """Interleaved round trips (alternating which goes first) to the service and to the echo;
+    `traced`: with a subscriber to the service's traces, whose compute_s go in "compute"."""
     queriers = {
         "kinematics": session.declare_querier(INVERSE_VELOCITY.key_in(namespace), timeout=2.0),
         "echo": session.declare_querier(f"{namespace}/echo/echo", timeout=2.0),
     }
     samples: dict[str, list[float]] = {name: [] for name in queriers}
     samples["compute"] = []  # the service's own time per query, from its trace
-    tracer = session.declare_subscriber(
-        INVERSE_VELOCITY.trace_key_in(namespace),
-        lambda sample: samples["compute"].append(
-            decode(sample.payload.to_bytes(), ServiceCall).compute_s
-        ),
-    )
-    time.sleep(0.5)  # the service learns of the trace's subscriber
+    tracer = None
+    if traced:
+        tracer = session.declare_subscriber(
+            INVERSE_VELOCITY.trace_key_in(namespace),
+            lambda sample: samples["compute"].append(
+                decode(sample.payload.to_bytes(), ServiceCall).compute_s
+            ),
+        )
+        time.sleep(0.5)  # the service learns of the trace's subscriber
     order = list(queriers)
     for i in range(queries + 500):
         for name in order if i % 2 else reversed(order):
@@ -116,8 +124,10 @@ def main() -> int:
         stack.start_command("echo", [sys.executable, echo_script, *options.to_flags()])
         with open_session(options) as session:
             wait_for_services(session, "bench", ["kinematics", "echo"], timeout_s=30)
-            samples = round_trips(session, "bench", args.queries)
-    service, echo = latency_summary(samples["kinematics"]), latency_summary(samples["echo"])
+            untraced = round_trips(session, "bench", args.queries, traced=False)
+            samples = round_trips(session, "bench", args.queries, traced=True)
+    service, echo = latency_summary(untraced["kinematics"]), latency_summary(untraced["echo"])
+    traced = latency_summary(samples["kinematics"]), latency_summary(samples["echo"])
     throughput = jacobian_throughput(args.batch)
     result = {
         "queries_each": args.queries,
@@ -125,6 +135,8 @@ def main() -> int:
         "bare_echo": echo,
         "ratio_median": service["median_us"] / echo["median_us"],
         "ratio_p99": service["p99_us"] / echo["p99_us"],
+        "traced": {"kinematics_inverse_velocity": traced[0], "bare_echo": traced[1]},
+        "traced_ratio_median": traced[0]["median_us"] / traced[1]["median_us"],
         "service_compute": latency_summary(samples["compute"]),
         "jacobians": throughput,
         "batch_over_loop": throughput["batch_per_s"] / throughput["plain_loop_per_s"],
@@ -147,6 +159,11 @@ def main() -> int:
             (
                 "ratio service / echo",
                 f"median {result['ratio_median']:.2f}, p99 {result['ratio_p99']:.2f}",
+            ),
+            (
+                "the same with its traces read (as by a recorder)",
+                f"service median {traced[0]['median_us']:.0f} us, echo "
+                f"{traced[1]['median_us']:.0f} us: ratio {result['traced_ratio_median']:.2f}",
             ),
             (
                 "the service's own time (decode, solve, encode: its trace's compute_s)",
