@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import sys
 from collections.abc import Sequence
@@ -99,14 +100,30 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         module.add_arguments(sub)
-        sub.set_defaults(run=module.main)
+        sub.set_defaults(run=module.main, parser=sub)
     return parser
+
+
+def refuse_unknown(parser: argparse.ArgumentParser, unknown: list[str]) -> None:
+    """argparse's "unrecognized arguments" (exit status 2), each mistyped flag with the
+    command's flag it is closest to: `velkin up --clok lockstep` names --clock."""
+    flags = [flag for action in parser._actions for flag in action.option_strings]
+    said = []
+    for word in unknown:
+        close = difflib.get_close_matches(word.partition("=")[0], flags, n=1)
+        said.append(
+            f"{word} (did you mean {close[0]}?)" if word.startswith("-") and close else word
+        )
+    parser.error(f"unrecognized arguments: {' '.join(said)}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
     words = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser(words).parse_args(words)
+    parser = build_parser(words)
+    args, unknown = parser.parse_known_args(words)
+    if unknown:
+        refuse_unknown(getattr(args, "parser", parser), unknown)
     try:
         return int(args.run(args))
     except KeyboardInterrupt:

@@ -31,7 +31,7 @@ from velkin.schemas.base import decode
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.transport.rpc import RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
 
 #: key (as the terminal sends it) -> the tool direction it moves along, world frame
 KEYS: dict[bytes, tuple[float, float, float]] = {
@@ -144,7 +144,13 @@ def main(args: argparse.Namespace) -> int:
     options = zenoh_options(args)
     fd = sys.stdin.fileno()
     with open_session(options) as session:
-        wait_for_services(session, options.namespace, ["controller"], timeout_s=30.0)
+        wait_for_services(
+            session,
+            options.namespace,
+            ["controller"],
+            timeout_s=30.0,
+            no_stack_after_s=NO_STACK_AFTER_S,
+        )
         teleop = Teleop(session, options.namespace, args.speed, args.dead_man_s)
         print(HELP, flush=True)
         with raw_terminal(fd):

@@ -4,6 +4,8 @@ limits. A third law is a CoreBase subclass added here and to profiles.Law; no ha
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from velkin.controller.computed_torque import ComputedTorqueCore
 from velkin.controller.period import CoreBase
 from velkin.controller.pid import PidCore
@@ -31,16 +33,22 @@ def acceleration_limits_for(
     """The reference acceleration limits: as given (one value for every joint, or one each),
     else the profile's default. Their count is checked here, where the robot is known; their
     sign in ControllerConfig, before the controller starts (and JointLimits keeps both)."""
-    count = len(model.joints)
     if given is None:
-        return default_acceleration_limits(profile, count)
-    values = given * count if len(given) == 1 else given
+        return default_acceleration_limits(profile, len(model.joints))
+    return per_joint(given, model, "acceleration limits")
+
+
+def per_joint(given: Sequence[float], model: RobotModel, what: str) -> tuple[float, ...]:
+    """A flag's values for the chain's joints: one for every joint, or one each (else a
+    ValueError that names the joints: a short vector crashed the gain bounds' check)."""
+    count = len(model.joints)
+    values = tuple(given) * count if len(given) == 1 else tuple(given)
     if len(values) != count:
         raise ValueError(
-            f"{len(given)} acceleration limits for {count} joints "
+            f"{len(given)} {what} for {count} joints "
             f"({', '.join(model.joint_names)}): give one, or one per joint"
         )
-    return tuple(values)
+    return values
 
 
 def build_core(

@@ -27,7 +27,7 @@ from collections.abc import Callable
 from dataclasses import replace
 
 from velkin.controller.handlers import ControllerHandlers
-from velkin.controller.laws import build_core, default_acceleration_limits
+from velkin.controller.laws import build_core, default_acceleration_limits, per_joint
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
     PROFILES,
@@ -135,7 +135,7 @@ def _add_gain_arguments(parser: argparse.ArgumentParser) -> None:
             f"--{name}",
             type=numbers(),
             metavar="A,B,...",
-            help=f"{name} per joint (default: the profile's)",
+            help=f"{name}: one for every joint, or one per joint (default: the profile's)",
         )
     parser.add_argument(
         "--derivative-cutoff-hz",
@@ -208,7 +208,7 @@ def profile_from_args(args: argparse.Namespace, model: RobotModel) -> Profile:
     """The chosen profile, for this robot, with any flag overrides applied."""
     profile = choose_profile(args.profile, model)
     values = {
-        n: getattr(args, n)
+        n: per_joint(getattr(args, n), model, f"--{n} values")
         for n in ("kp", "ki", "kd", "saturation", "deadband")
         if getattr(args, n)
     }

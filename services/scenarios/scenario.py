@@ -49,7 +49,7 @@ from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import controller as control
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
 
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
 #: The services a scenario runs on, watched while it runs (part1 needs the kinematics alone).
@@ -207,7 +207,9 @@ def main(args: argparse.Namespace) -> int:
     scenario = args.name
     services = ("kinematics",) if scenario == "part1" else WATCHED
     with open_session(options) as session:
-        wait_for_services(session, namespace, services, timeout_s=30.0)
+        wait_for_services(
+            session, namespace, services, timeout_s=30.0, no_stack_after_s=NO_STACK_AFTER_S
+        )
         try:
             with StackWatch(session, namespace, services) as watch:
                 try:

@@ -90,6 +90,27 @@ class Child:
         return self.process.poll() is None
 
 
+class StackFailedToStart(StartupError, RuntimeError):
+    """A process of the stack exited or never got ready: the text names which, and how (the CLI
+    prints it in one line, exit status 2)."""
+
+
+#: How much of a log's end is read for its last line.
+LOG_TAIL_BYTES = 4096
+
+
+def last_line(path: Path) -> str | None:
+    """The last non-empty line of a log (its end only: a log may be large), None if none."""
+    try:
+        with path.open("rb") as stream:
+            stream.seek(max(0, path.stat().st_size - LOG_TAIL_BYTES))
+            lines = stream.read().decode("utf-8", "replace").splitlines()
+    except OSError:
+        return None
+    said = [line.strip() for line in lines if line.strip()]
+    return said[-1] if said else None
+
+
 def stop_process(process: subprocess.Popen[bytes], *, grace_s: float = 5.0) -> int:
     """Stop one process we started: SIGINT, then SIGTERM, then SIGKILL. Its exit code. One still
     running after SIGINT's grace is first asked for its threads' stacks (STACKS_SIGNAL, into its
@@ -186,13 +207,30 @@ class Stack(Closable):
     def wait_ready(
         self, session: zenoh.Session, services: list[str], *, timeout_s: float = 30.0
     ) -> None:
-        """Block until each service's liveliness token is up, or raise naming what failed."""
+        """Block until each service's liveliness token is up, or raise StackFailedToStart
+        naming what failed: at once when one of the stack's processes exits (a URDF that does
+        not load: each service's one line, then the stack stops), else after timeout_s."""
         try:
             wait_for_services(
-                session, self.options.namespace, services, timeout_s=timeout_s, run=self.run_id
+                session,
+                self.options.namespace,
+                services,
+                timeout_s=timeout_s,
+                run=self.run_id,
+                failed=self.first_exit,
             )
         except TimeoutError as error:
-            raise RuntimeError(f"{error}; {self.describe_failures()}") from None
+            raise StackFailedToStart(f"{error}; {self.describe_failures()}") from None
+
+    def first_exit(self) -> str | None:
+        """The first child that has exited, with its exit code and its log's last line."""
+        for child in self.children:
+            if not child.running():
+                said = last_line(child.log_path) if child.log_path else None
+                return f"{child.name} exited with {child.process.returncode}" + (
+                    f" ({said})" if said else ""
+                )
+        return None
 
     def describe_failures(self) -> str:
         """Which children have exited, and where their logs are."""

@@ -353,6 +353,7 @@ def main(args: argparse.Namespace) -> int:
         access_control=args.access_control,
     )
     check_foxglove_user(config)
+    config.robot.model()  # a URDF that does not load: one line here, not one from each process
     if config.foxglove_port is not None:
         require_extra("foxglove", needed_by="--foxglove")
     if config.ros2_domain_id is not None:

@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import zenoh
 
-from velkin.process import RateLimitedLog
+from velkin.process import RateLimitedLog, StartupError
 from velkin.schemas.base import alive_pattern, parse_alive_key, run_of_alive_key
 
 
@@ -192,6 +192,16 @@ class LiveSources:
             return sorted(self._live)
 
 
+#: How long a client waits for any velkin process under its namespace before it says that no
+#: stack runs there (rather than waiting out its whole timeout in silence).
+NO_STACK_AFTER_S = 3.0
+
+
+class NoStack(StartupError):
+    """Nothing velkin runs under the namespace: the text says where it looked and how to start a
+    stack (the CLI prints it in one line, exit status 2)."""
+
+
 def wait_for_services(
     session: zenoh.Session,
     namespace: str,
@@ -199,20 +209,31 @@ def wait_for_services(
     *,
     timeout_s: float,
     run: str | None = None,
+    failed: Callable[[], str | None] | None = None,
+    no_stack_after_s: float | None = None,
 ) -> None:
     """Block until every service has declared its liveliness token (of the stack `run`, when
     given: another stack's processes under the namespace are not this one's), or raise
-    TimeoutError."""
+    TimeoutError. `failed`, asked at each look, gives a reason to give up at once (a process
+    started for the stack has exited); with `no_stack_after_s`, NoStack is raised once that long
+    has passed with no velkin process at all under the namespace."""
     missing = set(services)
-    deadline = time.monotonic() + timeout_s
+    started = time.monotonic()
+    deadline = started + timeout_s
     while missing:
-        missing -= {
-            service
-            for service, _, token_run in alive_runs(session, namespace, timeout_s=0.5)
-            if run is None or token_run == run
-        }
+        tokens = alive_runs(session, namespace, timeout_s=0.5)
+        missing -= {service for service, _, token_run in tokens if run is None or token_run == run}
         if not missing:
             return
+        if failed is not None and (reason := failed()) is not None:
+            raise TimeoutError(f"{', '.join(sorted(missing))} not ready: {reason}")
+        alone_s = time.monotonic() - started
+        if no_stack_after_s is not None and not tokens and alone_s > no_stack_after_s:
+            raise NoStack(
+                f"nothing answers under {namespace}/ (no velkin process there after "
+                f"{no_stack_after_s:.0f} s): start a stack with `velkin up` (or give its "
+                "--connect ENDPOINT and --namespace)"
+            )
         if time.monotonic() > deadline:
             raise TimeoutError(
                 f"{', '.join(sorted(missing))} not ready under {alive_pattern(namespace)} "

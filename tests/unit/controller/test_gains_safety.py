@@ -7,6 +7,7 @@ back in lockstep, so that the runaway ki = 1e6 showed on a realtime stack shows 
 
 from __future__ import annotations
 
+import argparse
 import itertools
 from collections.abc import Iterator
 from dataclasses import replace
@@ -16,6 +17,7 @@ import numpy as np
 import pytest
 from absurd_gains import REPRODUCTIONS
 
+from velkin.controller import service as controller_service
 from velkin.controller.gain_bounds import BUDGETS, GainBounds, joint_samples
 from velkin.controller.gains import Gains
 from velkin.controller.handlers import ControllerHandlers
@@ -26,6 +28,7 @@ from velkin.controller.profiles import (
     original_profile,
     velkin_profile,
 )
+from velkin.robot.catalog import load_model
 from velkin.robot.kinematics import default_kinematics
 from velkin.robot.rigid_body import RigidBody
 from velkin.scenarios.local_loop import Loop, control_loop
@@ -244,3 +247,18 @@ def test_stop_brings_the_arm_to_rest_whatever_gains_are_in_force(
     assert speed < 1e-4
     assert drift_mm < 0.1
     assert lowest > 0.99, "joint 3 never sagged"
+
+
+@pytest.mark.parametrize("flag", ["--kp", "--ki", "--kd", "--saturation", "--deadband"])
+def test_a_gain_flag_of_the_wrong_length_is_one_line_naming_the_joints(flag: str) -> None:
+    """`velkin controller --kp 1,2` on a 3-joint arm: a ValueError the CLI prints in one line
+    (it had crashed the gain bounds' check with an IndexError); one value is for every joint."""
+    model = load_model("rrbot")
+    parser = argparse.ArgumentParser()
+    controller_service.add_arguments(parser)
+    short = parser.parse_args([flag, "1,2"])
+    with pytest.raises(ValueError, match=r"2 .* values for 3 joints \(joint1, joint2, joint3\)"):
+        controller_service.profile_from_args(short, model)
+    one = controller_service.profile_from_args(parser.parse_args([flag, "0.01"]), model)
+    name = flag.removeprefix("--")
+    assert getattr(one.gains, name) == (0.01, 0.01, 0.01)
