@@ -217,15 +217,16 @@ class Stack(Closable):
                 services,
                 timeout_s=timeout_s,
                 run=self.run_id,
-                failed=self.first_exit,
+                failed=lambda: self.first_exit(("router", *services)),
             )
         except TimeoutError as error:
             raise StackFailedToStart(f"{error}; {self.describe_failures()}") from None
 
-    def first_exit(self) -> str | None:
-        """The first child that has exited, with its exit code and its log's last line."""
+    def first_exit(self, names: tuple[str, ...]) -> str | None:
+        """The first of the named children that has exited, with its exit code and its log's
+        last line (an observer that exits once it was ready is the supervisor's to restart)."""
         for child in self.children:
-            if not child.running():
+            if child.name in names and not child.running():
                 said = last_line(child.log_path) if child.log_path else None
                 return f"{child.name} exited with {child.process.returncode}" + (
                     f" ({said})" if said else ""
