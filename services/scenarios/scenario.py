@@ -26,6 +26,7 @@ speed at rest before the command, how far joint 3 strayed, and how the arm ended
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from dataclasses import asdict
@@ -36,7 +37,13 @@ import zenoh
 
 from velkin.process import numbers
 from velkin.robot.model import RobotModel
-from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.robot.selection import (
+    RobotChoice,
+    add_robot_arguments,
+    choice_from_flags,
+    robot_choice,
+    robot_given,
+)
 from velkin.scenarios.arm_figures import ArmFigures
 from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.scenarios.part1_kinematics import run_part1
@@ -47,7 +54,9 @@ from velkin.scenarios.step_response import table as step_table
 from velkin.scenarios.task3_figures import ScenarioConfig, Task3Figures
 from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import controller as control
-from velkin.transport.rpc import call
+from velkin.schemas import sim
+from velkin.transport.rpc import RemoteError, call
+from velkin.transport.same_robot import ask_robot, check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
 
@@ -122,6 +131,55 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_max_run_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     add_zenoh_arguments(parser)
+
+
+def stack_robot(
+    session: zenoh.Session, namespace: str, args: argparse.Namespace
+) -> tuple[RobotChoice, RobotModel]:
+    """The robot of the stack's simulator (sim/robot), unless --robot, --base or --tool chose one;
+    a chosen one must be the simulator's (one line if not: a scenario for another arm had
+    failed on the stack with `q has 3 entries, but tiago takes 7`)."""
+    if robot_given(args):
+        choice = robot_choice(args)
+        model = choice.model()
+        check_same_robot(
+            session,
+            namespace,
+            urdf_sha256=model.urdf_sha256,
+            joint_names=model.joint_names,
+            who="this scenario",
+        )
+        return choice, model
+    robot = ask_robot(session, namespace, timeout_s=2.0, who="this scenario")
+    if robot is None:  # no simulator (part1 needs only the kinematics service): the default
+        choice = robot_choice(args)
+        return choice, choice.model()
+    choice = choice_from_flags(robot.robot_flags)
+    model = choice.model()
+    if model.urdf_sha256 != robot.urdf_sha256:
+        raise ValueError(
+            f"the simulator under {namespace!r} runs {robot.name!r}, which its flags "
+            f"{robot.robot_flags} do not load here: give this scenario --robot"
+        )
+    return choice, model
+
+
+def run_bound(session: zenoh.Session, namespace: str) -> tuple[bool, float | None]:
+    """Whether the simulator runs lockstep, and where it stands before the scenario (until_s)."""
+    try:
+        status = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
+    except TimeoutError:
+        return False, None
+    return status.clock == "lockstep", status.until_s
+
+
+def restore_bound(session: zenoh.Session, namespace: str, bound: tuple[bool, float | None]) -> None:
+    """Give a lockstep simulator back the bound it had before a scenario that failed: else it
+    stands where the scenario left it, accepting every command and moving nothing."""
+    lockstep, until_s = bound
+    if lockstep:
+        with contextlib.suppress(TimeoutError):  # a stack that stopped answering: nothing to do
+            call(session, namespace, sim.RUN, sim.RunRequest(until_s=until_s))
 
 
 def arm_home(
@@ -202,14 +260,14 @@ def main(args: argparse.Namespace) -> int:
     """The scenario, the stack watched under it: a service that changed or stopped answering
     fails the run in one line (its figures would be those of two runs, or none)."""
     options: ZenohOptions = zenoh_options(args)
-    choice = robot_choice(args)
-    model, namespace = choice.model(), options.namespace
-    scenario = args.name
+    namespace, scenario = options.namespace, args.name
     services = ("kinematics",) if scenario == "part1" else WATCHED
     with open_session(options) as session:
         wait_for_services(
             session, namespace, services, timeout_s=30.0, no_stack_after_s=NO_STACK_AFTER_S
         )
+        choice, model = stack_robot(session, namespace, args)
+        bound = run_bound(session, namespace)
         try:
             with StackWatch(session, namespace, services) as watch:
                 try:
@@ -221,5 +279,12 @@ def main(args: argparse.Namespace) -> int:
         except StackFailed as error:
             print(f"velkin scenario: {error}; no figures", file=sys.stderr)
             return 1
+        except RemoteError as error:  # a request the stack refused (a start outside the limits)
+            restore_bound(session, namespace, bound)
+            print(f"velkin scenario: the stack refused: {error}; no figures", file=sys.stderr)
+            return 1
+        except BaseException:  # a refused command, ^C: the stack is left running as it was
+            restore_bound(session, namespace, bound)
+            raise
     print(text)
     return 0

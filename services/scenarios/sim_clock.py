@@ -134,6 +134,10 @@ def start_at_rest(
     collector = Collector(session, namespace)
     clock = SimClock(session, namespace, collector, timeout_s=timeout_s)
     clock.stand()
-    call(session, namespace, control.STOP, control.StopRequest())
-    reset = clock.reset(sim.ResetRequest(q=list(home), qdot=[0.0] * len(home)))
+    try:
+        call(session, namespace, control.STOP, control.StopRequest())
+        reset = clock.reset(sim.ResetRequest(q=list(home), qdot=[0.0] * len(home)))
+    except BaseException:  # a refused reset (a home of another arm): the stack runs on as it was
+        clock.release()
+        raise
     return collector, clock, reset
