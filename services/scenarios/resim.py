@@ -291,6 +291,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
 
 
+def print_missing(differences: list[StreamDifference], *, same_controller: bool) -> None:
+    """What one recording holds and the other does not: a stream only one run publishes (under
+    the original profile the controller sends raw efforts, not drive commands), then the other
+    messages of one recording only. Re-run as recorded, those are samples a recorder lost; under
+    another profile or gains they are also that controller's own rate (the original's 100 Hz
+    references). All had been called lost samples."""
+    alone = [d for d in differences if not (d.messages_a and d.messages_b)]
+    for d in alone:
+        run = "the recording" if d.messages_a else "the re-run"
+        print(f"{d.stream}: published by {run} only ({d.messages_a or d.messages_b} messages)")
+    if not (lost := sum(d.missing for d in differences if d not in alone)):
+        return
+    why = (
+        "samples its recorder lost"
+        if same_controller
+        else "the re-run's controller is another one (its own rate and streams)"
+    )
+    print(f"{lost} messages are in one recording only: {why}")
+
+
 def main(args: argparse.Namespace) -> int:
     setup_logging("resim")
     output_dir = args.output_dir or Path("runs") / datetime.now().strftime("resim-%Y%m%d-%H%M%S")
@@ -308,8 +328,7 @@ def main(args: argparse.Namespace) -> int:
     largest = max((d.largest for d in differences), default=0.0)
     identical = all(d.identical for d in differences)
     print(f"largest difference: {largest:.3g}; {'identical' if identical else 'they differ'}")
-    if missing := sum(d.missing for d in differences):
-        print(f"{missing} messages are in one recording only: samples its recorder lost")
+    print_missing(differences, same_controller=config.same_controller)
     print(f"new recording: {config.new_recording}")
     realtime = run_metadata(config.recording).get("clock") == "realtime"
     if realtime:

@@ -65,5 +65,11 @@ def test_resim_under_the_original_profile_shows_both_runs_side_by_side(
     rms = next(line for line in lines if line.startswith("vy RMS error (mm/s)"))
     velkin_rms, original_rms = (float(v) for v in rms.split()[-2:])
     assert velkin_rms < 1.0 < original_rms  # the original's error, on the same inputs
+    # the original sends raw efforts, not drive commands: streams of one run, not lost samples
+    assert any(line.startswith("sim/drive: published by the recording only") for line in lines)
+    assert any(line.startswith("sim/effort: published by the re-run only") for line in lines)
+    assert not any(line.endswith("samples its recorder lost") for line in lines)
+    assert any(line.endswith("the re-run's controller is another one (its own rate and streams)")
+               for line in lines)  # fmt: skip
     image = matplotlib.image.imread(tmp_path / "overlay.png")
     assert image.shape[0] > 1000  # a panel per joint and per tool axis
