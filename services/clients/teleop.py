@@ -1,6 +1,6 @@
 """`velkin teleop`: drive the tool from the keyboard, in a plain terminal (over ssh too).
 
-    arrow keys   -y/+y (up, down) and -x/+x (left, right) ... in the world frame
+    arrow keys   +y/-y (up, down) and +x/-x (right, left), in the world frame
     w / s        +z / -z
     space        stop
     + / -        speed up / down (x1.5 each, from --speed)

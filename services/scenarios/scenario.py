@@ -18,8 +18,8 @@ task3 (the default where the controller runs a profile tuned for this robot: vel
 on rrbot): the original project's Task 3. From rest at --start-q, command the tool to move at
 --velocity (default vy = 0.2 m/s) and keep it until the arm comes to rest at full stretch (or
 --max-run-s passes). Every joint state and every controller reference is collected, and the
-figures computed from them: end-effector velocity RMS error over the window from --settle-s
-after the command until the manipulability falls below the controller's slowdown threshold,
+figures computed from them: end-effector velocity RMS error over the window from 0.5 s after
+the command until the manipulability falls below the controller's slowdown threshold,
 speed at rest before the command, how far joint 3 strayed, and how the arm ended.
 """
 

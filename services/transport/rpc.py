@@ -76,9 +76,13 @@ def decode_request(data: bytes, kind: type[Q]) -> Q:
     except msgspec.ValidationError as error:
         raise ServiceError(f"invalid request: {explain(error, kind)}") from None
     except msgspec.DecodeError as error:
-        raise ServiceError(
-            f"request is not valid JSON (NaN and Infinity are not JSON numbers): {error}"
-        ) from None
+        lowered = data.lower()
+        why = (
+            " (NaN and Infinity are not JSON numbers)"
+            if b"nan" in lowered or b"inf" in lowered
+            else ""
+        )
+        raise ServiceError(f"request is not valid JSON{why}: {error}") from None
 
 
 def _raw_for_trace(data: bytes) -> msgspec.Raw:
