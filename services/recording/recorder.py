@@ -217,10 +217,13 @@ def close_output(stream: IO[bytes]) -> None:
 
 
 def report(output: Path, sink: McapSink) -> Outcome:
-    for topic, count in sorted(sink.counts.items()):
+    written = sink.written  # what came, and the Foxglove channels derived from it (/tf, ...)
+    for topic, count in sorted(written.items()):
         log.info("%8d  %s", count, topic)
-    if sink.error is None:
-        log.info("wrote %d messages on %d channels to %s", sink.messages, len(sink.counts), output)
+    if sink.error is None:  # the file's own count, as `velkin demo` reads it from the summary
+        log.info(
+            "wrote %d messages on %d channels to %s", sum(written.values()), len(written), output
+        )
     else:
         log.error("stopped after %d messages: %s", sink.messages, sink.error)
     outcome = Outcome(

@@ -13,8 +13,11 @@ what was measured. Headless by default; --spawn also opens a Rerun viewer where 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import shutil
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
@@ -175,13 +178,26 @@ def report(summary: dict[str, Any]) -> str:
         *(f"  {path}" for path in files["plots"]),
         f"  {files['summary']}",
         "",
-        f"open the view:      rerun {files['rerun']}",
-        f"inspect the record: rerun mcap info {files['recording']}",
-        f"replay it:          velkin replay {files['recording']} --as-namespace replay",
+        f"open the view:      {command('rerun')} {files['rerun']}",
+        f"inspect the record: {command('rerun')} mcap info {files['recording']}",
+        f"replay it:          {command('velkin')} replay {files['recording']} "
+        "--as-namespace replay",
         f"in Foxglove:        open {files['recording']}, import the layout from "
-        "`velkin foxglove-layout` (docs/recordings.md)",
+        f"`{command('velkin')} foxglove-layout` (docs/recordings.md)",
     ]
     return "\n".join(lines)
+
+
+def command(name: str) -> str:
+    """A command of this installation as the user can type it where they are: its bare name when
+    it is on PATH, else its path (after `make demo`, .venv/bin is not on PATH: the hints had said
+    `rerun` and `velkin`, which the shell did not find)."""
+    here = Path(sys.executable).parent / name
+    if shutil.which(name) == str(here) or not here.exists():
+        return name
+    with contextlib.suppress(ValueError):
+        return str(here.relative_to(Path.cwd()))
+    return str(here)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

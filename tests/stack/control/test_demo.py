@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -21,6 +22,13 @@ def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
     assert result.returncode == 0, result.stderr[-3000:]
     assert "vy RMS error (mm/s)" in result.stdout
     assert f"rerun {out / 'run.rrd'}" in result.stdout
+    # each closing hint starts with a command the shell finds where the demo ran (after `make
+    # demo` .venv/bin is not on PATH: the bare `rerun` and `velkin` were not found)
+    hints = [line for line in result.stdout.splitlines() if line.startswith(("open the", "replay"))]
+    assert len(hints) == 2, result.stdout[-2000:]
+    for hint in hints:
+        typed = hint.partition(":")[2].split()[0]
+        assert shutil.which(typed) or Path(typed).is_file(), hint
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["files"]) == {"recording", "rerun", "plots", "summary", "logs"}
     assert summary["figures"]["rms_error_y_mm_s"] <= 1.0
