@@ -56,6 +56,9 @@ class Simulator:
         self.publish = publish
         self.seq = 0
         self.epoch = 0  # resets so far (JointState.epoch)
+        #: the first state of this epoch: a command for a state before it is for the arm as it
+        #: was before the reset (its reference is where the arm no longer is)
+        self.epoch_seq = 0
         self.pacer = Pacer(config.max_rtf, config.period_s)  # lockstep's --max-rtf
         self.steps = 0
         self.lock = threading.Lock()
@@ -188,6 +191,8 @@ class Simulator:
         latest, limit = self._latest, self.config.hold_after_s
         if latest is None or time.monotonic() - latest.arrived_at > limit:
             return None
+        if latest.seq < self.epoch_seq:  # the arm before the reset's: hold it where it was put
+            return None
         age_s = (self.seq - latest.seq) * self.config.period_s
         if age_s > limit:
             return None
@@ -207,6 +212,7 @@ class Simulator:
                 return msg.ResetReply(state=None, at_sim_time_s=at)
             self._reset_arm(request)
             self.seq += 1
+            self.epoch_seq = self.seq
             self.state = self._measure()
             self.publish(self.state)
             return msg.ResetReply(state=self.state, at_sim_time_s=at)
@@ -227,6 +233,8 @@ class Simulator:
             if not self.physics.holding:
                 if self._latest is None:  # the start, before any command: not a fault
                     log.info("holding the arm until the first command")
+                elif self._latest.seq < self.epoch_seq:  # a reset, not yet answered: no fault
+                    log.debug("holding the arm where the reset put it until a command answers")
                 else:
                     self.holds += 1
                     log.warning("no usable effort or drive command: holding the arm")
@@ -237,10 +245,14 @@ class Simulator:
             self.physics.apply(law)
         self.physics.step(self.config.steps_per_period, self.sim_time_s)
         self.steps += self.config.steps_per_period
-        if self._reset_due is not None and self.steps >= self._reset_due[0]:
+        reset_now = self._reset_due is not None and self.steps >= self._reset_due[0]
+        if reset_now:
+            assert self._reset_due is not None
             self._reset_arm(self._reset_due[1])  # the reset replaces the state at its time
             self._reset_due = None
         self.seq += 1
+        if reset_now:
+            self.epoch_seq = self.seq
         self.state = self._measure()
         self.publish(self.state)
 

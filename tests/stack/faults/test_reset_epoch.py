@@ -7,18 +7,27 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pytest
 from stacks import start_up_stack
 
 from velkin.scenarios.task3_figures import ScenarioConfig
 from velkin.scenarios.task3_scenario import run_task3
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.schemas.sim import Clock
 from velkin.transport.rpc import call
 from velkin.transport.session import ZenohOptions, open_session
 
 
-def test_task3_after_a_joint_position_command_measures_from_the_reset(tmp_path: Path) -> None:
-    stack, up = start_up_stack(tmp_path)
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_task3_after_a_joint_position_command_measures_from_the_reset(
+    tmp_path: Path, clock: Clock
+) -> None:
+    """On the realtime clock the drive command in force at the reset (its reference where joint
+    3 was, at 1.7 m) went on pulling the arm until the controller answered the reset's state:
+    1.6 to 3.3 mm of joint-3 deviation. The simulator now holds a reset arm where it was put
+    until a command answers a state of its epoch."""
+    stack, up = start_up_stack(tmp_path, clock=clock)
     options = ZenohOptions(namespace=up.namespace, connect=up.options.connect)
     with stack, open_session(options) as session:
         ns = up.namespace
@@ -37,7 +46,8 @@ def test_task3_after_a_joint_position_command_measures_from_the_reset(tmp_path: 
         figures = run_task3(session, ns, ScenarioConfig())
         after = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
     assert after.epoch == before.epoch + 1, "the scenario's reset began a new epoch"
-    assert figures.joint3_max_deviation_mm <= 1.0, "measured from the reset, not from before it"
+    print(f"\n{clock}: joint 3 strayed {figures.joint3_max_deviation_mm:.4f} mm")
+    assert figures.joint3_max_deviation_mm <= 0.01, "measured from the reset, and held there"
     assert figures.rms_error_y_mm_s <= 1.0
 
 
