@@ -1,5 +1,9 @@
 """The simulator without the network: the physics one control period at a time, its clock and its
-watchdog. `sim/service.py` puts it on Zenoh."""
+watchdog. `sim/service.py` puts it on Zenoh.
+
+Long because: it is one concept, the period under one lock (the command in force, the hold, the
+resets and their epochs, the lockstep bound); split, each part needs the others' state.
+"""
 
 from __future__ import annotations
 
@@ -56,9 +60,7 @@ class Simulator:
         self.publish = publish
         self.seq = 0
         self.epoch = 0  # resets so far (JointState.epoch)
-        #: the first state of this epoch: a command for a state before it is for the arm as it
-        #: was before the reset (its reference is where the arm no longer is)
-        self.epoch_seq = 0
+        self.epoch_seq = 0  # its first state: a command for one before is for the arm un-reset
         self.pacer = Pacer(config.max_rtf, config.period_s)  # lockstep's --max-rtf
         self.steps = 0
         self.lock = threading.Lock()
@@ -245,14 +247,11 @@ class Simulator:
             self.physics.apply(law)
         self.physics.step(self.config.steps_per_period, self.sim_time_s)
         self.steps += self.config.steps_per_period
-        reset_now = self._reset_due is not None and self.steps >= self._reset_due[0]
-        if reset_now:
-            assert self._reset_due is not None
+        if self._reset_due is not None and self.steps >= self._reset_due[0]:
             self._reset_arm(self._reset_due[1])  # the reset replaces the state at its time
             self._reset_due = None
+            self.epoch_seq = self.seq + 1  # the state published below
         self.seq += 1
-        if reset_now:
-            self.epoch_seq = self.seq
         self.state = self._measure()
         self.publish(self.state)
 
