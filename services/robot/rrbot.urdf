@@ -1,7 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  rrbot: the RRP arm of the RBE 500 course project, the arm velkin was first built for (any
-  other comes from its own URDF: velkin.robot.catalog).
+  rrbot: the RRP arm of the RBE 500 course project, the one robot model velkin has.
   The simulator, the kinematics, the controller's feed-forward and the Rerun view all load this file.
 
   Differences from the original URDF, each deliberate:
