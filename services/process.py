@@ -235,7 +235,8 @@ def add_rt_priority_argument(
         "SCHED_FIFO at priority N (1-99), so that other work on the machine cannot delay it; "
         "needs root, CAP_SYS_NICE or an rtprio limit (ulimit -r), and where refused runs at "
         f"normal priority and says so in its status. 0: off. {SUGGESTED_RT_PRIORITY} is a sane "
-        "choice (default: %(default)s)",
+        "choice. The realtime clock only: a lockstep loop has no time to keep, and under "
+        "SCHED_FIFO it runs flat out on every core and starves the rest (default: %(default)s)",
     )
 
 

@@ -80,7 +80,11 @@ def run(
     """Simulate `model` (default: rrbot) until `stop` is set; package:// meshes are looked for
     in `package_path` first (velkin.robot.meshes)."""
     namespace = options.namespace
-    rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
+    if config.clock == "lockstep" and config.rt_priority:
+        rt_note: str | None = "not taken on the lockstep clock (no time to keep; it starves others)"
+        log.info("--rt-priority %d %s", config.rt_priority, rt_note)
+    else:
+        rt_note = take_realtime_priority(config.rt_priority, log)  # first: threads inherit it
     with Physics(model, package_path) as physics, open_session(options) as session:
         log.info("%s", describe(physics.model))
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))

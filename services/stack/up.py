@@ -156,7 +156,10 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             stack.start(name, *words, *config.options_of(name).to_flags(), zenoh_flags=False)
         stack.wait_ready(session, [name for name, _ in config.observers])
         robot = config.robot_arguments
-        rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority else []
+        # realtime only: a lockstep loop under SCHED_FIFO runs flat out and starves the machine
+        # (`velkin up` itself missed a SIGHUP for 30 s beside one on 2 cores)
+        realtime = config.clock == "realtime"
+        rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority and realtime else []
         stack.start(
             "sim",
             "sim",

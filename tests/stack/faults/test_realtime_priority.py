@@ -89,6 +89,40 @@ def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) ->
         assert not fifo_threads(pids["router"])
 
 
+@pytest.mark.root
+@pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
+def test_a_lockstep_stack_takes_no_real_time_priority(tmp_path: Path) -> None:
+    """A lockstep loop has no time to keep, and under SCHED_FIFO it ran flat out on both cores:
+    `velkin up` beside it did not act on a SIGHUP for 30 s. `up --rt-priority 20` (its default)
+    gives the priority on the realtime clock only, and the simulator refuses it in lockstep."""
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock="lockstep",
+        rt_priority=20,
+        log_dir=tmp_path / "logs",
+    )
+    stack, _ = start_configured_stack(config)
+    with stack, open_session(config.options) as session:
+        ok, sim = ask(session, config.namespace, "sim/status", {})
+        assert ok
+        pids = {child.name: child.process.pid for child in stack.children}
+        assert sim["rt_priority"] == 0
+        for name in ("sim", "controller", "kinematics", "router"):
+            assert not fifo_threads(pids[name]), name
+    with Stack(config.options, log_dir=tmp_path / "alone") as alone:  # asked for it directly
+        endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+        options = ZenohOptions(namespace="alone", connect=(endpoint,))
+        alone.start_router(endpoint)
+        command = velkin_command("sim", "--clock", "lockstep", "--rt-priority", "20")
+        alone.start_command("sim", [*command, *options.to_flags()])
+        with open_session(options) as session:
+            wait_for_services(session, "alone", ["sim"], timeout_s=30.0)
+            ok, status = ask(session, "alone", "sim/status", {})
+        assert ok
+        assert status["rt_priority"] == 0
+        assert "not taken on the lockstep clock" in status["rt_note"]
+
+
 @pytest.mark.root  # setpriv drops the right from the bounding set: CAP_SETPCAP
 def test_without_the_right_the_simulator_says_so_and_keeps_time(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
