@@ -156,8 +156,8 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             stack.start(name, *words, *config.options_of(name).to_flags(), zenoh_flags=False)
         stack.wait_ready(session, [name for name, _ in config.observers])
         robot = config.robot_arguments
-        # realtime only: a lockstep loop under SCHED_FIFO runs flat out and starves the machine
-        # (`velkin up` itself missed a SIGHUP for 30 s beside one on 2 cores)
+        # realtime only: a lockstep loop has no time to keep, and runs as fast as the cores allow
+        # (under SCHED_FIFO it would take them from everything at normal priority)
         realtime = config.clock == "realtime"
         rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority and realtime else []
         stack.start(

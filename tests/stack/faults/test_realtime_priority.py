@@ -92,8 +92,8 @@ def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) ->
 @pytest.mark.root
 @pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
 def test_a_lockstep_stack_takes_no_real_time_priority(tmp_path: Path) -> None:
-    """A lockstep loop has no time to keep, and under SCHED_FIFO it ran flat out on both cores:
-    `velkin up` beside it did not act on a SIGHUP for 30 s. `up --rt-priority 20` (its default)
+    """A lockstep loop has no time to keep and runs as fast as the cores allow: under SCHED_FIFO
+    it would take them from every process at normal priority. `up --rt-priority 20` (its default)
     gives the priority on the realtime clock only, and the simulator refuses it in lockstep."""
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",

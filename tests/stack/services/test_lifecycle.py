@@ -28,16 +28,23 @@ from velkin.transport.streams import wait_for_services
 def test_a_killed_up_takes_its_router_and_services_with_it(
     tmp_path: Path, signum: signal.Signals
 ) -> None:
-    with background_up(tmp_path, "--log-dir", str(tmp_path)) as up:
-        started = up.children()
-        assert len(started) == 4, "router, sim, kinematics, controller"
-        up.process.send_signal(signum)
-        up.process.wait(timeout=30)
-        deadline = time.monotonic() + 30
-        while any(alive(pid) for pid in started) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        left = {pid: " ".join(cmdline(pid)[2:5]) for pid in started if alive(pid)}
-        assert not left, f"still running after {signum.name} of velkin up: {left}"
+    # up as a terminal starts it: SIGHUP at its default. A suite run under `nohup` passes SIGHUP
+    # on ignored (its children inherit SIG_IGN across exec), and up then rightly lives on.
+    hangup = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        with background_up(tmp_path, "--log-dir", str(tmp_path)) as up:
+            signal.signal(signal.SIGHUP, hangup)  # up has started: this process as it was
+            started = up.children()
+            assert len(started) == 4, "router, sim, kinematics, controller"
+            up.process.send_signal(signum)
+            up.process.wait(timeout=30)
+            deadline = time.monotonic() + 30
+            while any(alive(pid) for pid in started) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            left = {pid: " ".join(cmdline(pid)[2:5]) for pid in started if alive(pid)}
+            assert not left, f"still running after {signum.name} of velkin up: {left}"
+    finally:
+        signal.signal(signal.SIGHUP, hangup)
 
 
 @pytest.mark.parametrize("command", ["up", "router"])
