@@ -16,6 +16,7 @@ import zenoh
 from stacks import ask, start_configured_stack
 
 from velkin.process import take_realtime_priority
+from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.session import ZenohOptions, open_session
@@ -64,16 +65,22 @@ def can_take_sched_fifo() -> bool:
     return taken.returncode == 0
 
 
+def stack_asking_priority_20(tmp_path: Path, clock: Clock) -> tuple[Stack, UpConfig]:
+    """`velkin up --rt-priority 20`'s processes on `clock`, started and ready."""
+    return start_configured_stack(
+        UpConfig(
+            listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+            clock=clock,
+            rt_priority=20,
+            log_dir=tmp_path / "logs",
+        )
+    )
+
+
 @pytest.mark.root
 @pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
 def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) -> None:
-    config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        clock="realtime",
-        rt_priority=20,
-        log_dir=tmp_path / "logs",
-    )
-    stack, _ = start_configured_stack(config)
+    stack, config = stack_asking_priority_20(tmp_path, "realtime")
     with stack, open_session(config.options) as session:
         ok, sim = ask(session, config.namespace, "sim/status", {})
         assert ok
@@ -95,13 +102,7 @@ def test_a_lockstep_stack_takes_no_real_time_priority(tmp_path: Path) -> None:
     """A lockstep loop has no time to keep and runs as fast as the cores allow: under SCHED_FIFO
     it would take them from every process at normal priority. `up --rt-priority 20` (its default)
     gives the priority on the realtime clock only, and the simulator refuses it in lockstep."""
-    config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        clock="lockstep",
-        rt_priority=20,
-        log_dir=tmp_path / "logs",
-    )
-    stack, _ = start_configured_stack(config)
+    stack, config = stack_asking_priority_20(tmp_path, "lockstep")
     with stack, open_session(config.options) as session:
         ok, sim = ask(session, config.namespace, "sim/status", {})
         assert ok
