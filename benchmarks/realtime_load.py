@@ -60,7 +60,7 @@ def paced_baseline(seconds: float) -> dict[str, Any]:
 
 
 def load_clients(count: int, config: UpConfig) -> list[subprocess.Popen[bytes]]:
-    script = Path(__file__).parent.parent / "tests" / "load_client.py"
+    script = Path(__file__).parent.parent / "tests" / "support" / "load_client.py"
     flags = ["--queries", "1000000", "--rate-hz", "100", *config.options.to_flags()]
     return [
         subprocess.Popen(

@@ -8,7 +8,8 @@ The JSON Schema files in `schemas/json/` are generated from these classes
 - kinematics.py: the kinematics service's messages (`NS/kinematics/`).
 - controller.py: the controller's messages (`NS/controller/`).
 - tool.py: the tool each period: where it is, how it moves, what it was told.
-- trace.py: the trace of service calls, and the recorder's and viewer's status.
+- trace.py: the trace of service calls, the recorder's and viewer's status, and how far a
+  recorder has written.
 - lifecycle.py: what runs under a namespace, and how `velkin up` is stopped.
 - generate.py: writes (or checks) the JSON Schema files.
 - foxglove/: the Foxglove messages' JSON Schemas, as Foxglove publishes them.
@@ -33,7 +34,7 @@ ENDPOINTS: tuple[Endpoint[Any, Any], ...] = (
     + trace.ENDPOINTS
     + lifecycle.ENDPOINTS
 )
-TOPICS: tuple[Topic[Any], ...] = sim.TOPICS + controller.TOPICS
+TOPICS: tuple[Topic[Any], ...] = sim.TOPICS + controller.TOPICS + trace.TOPICS
 
 
 def all_messages() -> list[type[Message]]:

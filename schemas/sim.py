@@ -222,6 +222,8 @@ class SimStatus(Message, kw_only=True):
     rt_note: str | None = None  # why not, where it was asked for and refused (or not asked)
     until_s: float | None = None  # lockstep: the bound it runs to (sim/run), None for none
     standing: bool = False  # lockstep: at that bound, its last state answered
+    recorder_waits: int = 0  # lockstep: times a period stood for a recorder behind (sim.pacing)
+    recorder_timeouts: int = 0  # lockstep: times a recorder that wrote nothing was given up
 
 
 JOINT_STATES = Topic("sim/joint_states", JointState)

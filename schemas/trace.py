@@ -1,11 +1,12 @@
-"""The trace of service calls (every answered query, on `NS/trace/<service>/<query>`), and the
-status of the recorder and the viewer that keep the traffic."""
+"""The trace of service calls (every answered query, on `NS/trace/<service>/<query>`), the
+status of the recorder and the viewer that keep the traffic, and how far a recorder has written
+(which a lockstep simulator waits for)."""
 
 from __future__ import annotations
 
 import msgspec
 
-from velkin.schemas.base import Endpoint, Message, Request, StampNs
+from velkin.schemas.base import Endpoint, Message, Request, StampNs, Topic
 
 
 class ServiceCall(Message, kw_only=True):
@@ -60,6 +61,20 @@ class ViewerStatus(Message, kw_only=True):
     dropped: int
 
 
+class RecorderProgress(Message, kw_only=True):
+    """How far a recorder has written the joint states into its file, sent after each batch it
+    writes. A lockstep simulator runs at most `SimConfig.recorder_window` periods ahead of every
+    live recorder (velkin.sim.pacing.RecorderPace), so that a starved recorder slows the
+    simulation instead of losing its messages."""
+
+    state_seq: int | None  # the seq of the last joint state written; None: none yet
+    leaving: bool = False  # the recorder is closing: no longer wait for it
+
+
 RECORDER_STATUS = Endpoint("recorder/status", RecorderStatusRequest, RecorderStatus)
 VIEWER_STATUS = Endpoint("viewer/status", ViewerStatusRequest, ViewerStatus)
 ENDPOINTS = (RECORDER_STATUS, VIEWER_STATUS)
+#: A verbatim chunk (`@`): `NS/**` does not match it, so that this flow control is neither
+#: recorded nor shown; it is between the recorders and the simulator alone.
+RECORDER_PROGRESS = Topic("@recorder/progress", RecorderProgress)
+TOPICS = (RECORDER_PROGRESS,)

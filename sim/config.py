@@ -31,6 +31,13 @@ class SimConfig:
     #: lockstep: stand at this simulation time until sim/run moves the bound on (None: no
     #: bound). 0 starts the run standing at its first state, for a script to drive.
     until_s: float | None = None
+    #: lockstep: at most this many periods ahead of the last joint state every live recorder has
+    #: written (sim.pacing.RecorderPace): ~0.5 MB of messages in flight for a 7-joint arm, well
+    #: within what a link's sockets hold, so that none is dropped on the way to a slow recorder
+    recorder_window: int = 100
+    #: lockstep: a recorder that wrote nothing for this long while waited for is given up until it
+    #: has caught up again (0: never wait for a recorder)
+    recorder_wait_s: float = 2.0
 
     def __post_init__(self) -> None:
         steps = self.period_s / PHYSICS_STEP_S
@@ -45,6 +52,10 @@ class SimConfig:
             raise ValueError(f"max_rtf = {self.max_rtf} must be > 0")
         if self.until_s is not None and (self.clock != "lockstep" or self.until_s < 0):
             raise ValueError(f"until_s = {self.until_s} needs the lockstep clock and >= 0")
+        if self.recorder_window < 1:
+            raise ValueError(f"recorder_window = {self.recorder_window} must be >= 1")
+        if not 0 <= self.recorder_wait_s < float("inf"):
+            raise ValueError(f"recorder_wait_s = {self.recorder_wait_s} must be >= 0 and finite")
         if self.subscriber_wait_s < 0:
             raise ValueError(f"subscriber_wait_s = {self.subscriber_wait_s} must be >= 0")
 
@@ -78,7 +89,8 @@ def add_period_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def add_lockstep_arguments(parser: argparse.ArgumentParser) -> None:
-    """--max-rtf and --until-s: how fast a lockstep run may go, and where it stands."""
+    """--max-rtf, --until-s and --recorder-wait-s: how fast a lockstep run may go, where it
+    stands, and how long it waits for a recorder."""
     parser.add_argument(
         "--max-rtf",
         type=float,
@@ -95,4 +107,14 @@ def add_lockstep_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="T",
         help="lockstep: stand at simulation time T until sim/run moves the bound on (0: start "
         "standing at the first state, for a script to drive each step; default: no bound)",
+    )
+    parser.add_argument(
+        "--recorder-wait-s",
+        type=float,
+        default=SimConfig.recorder_wait_s,
+        metavar="S",
+        help=f"lockstep: run at most {SimConfig.recorder_window} periods ahead of what each "
+        "recorder has written, so that a recording keeps every message however starved its "
+        "recorder; one that writes nothing for S seconds (frozen) is no longer waited for until "
+        "it has caught up again (0: never wait for a recorder; default: %(default)s)",
     )

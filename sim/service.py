@@ -14,6 +14,10 @@ applies at every physics step, as a real arm's joint drives do: velkin.schemas.s
                     run is the same whatever the machine's load (the tests use this).
   --until-s T       (lockstep) stand at simulation time T, the state there published and
                     answered, until NS/sim/run {"until_s": T2} moves the bound on (null: none).
+  --recorder-wait-s (lockstep) run at most 100 periods ahead of the last joint state each live
+                    recorder has written (NS/@recorder/progress), so that a starved recorder
+                    slows the run instead of losing messages; one that writes nothing for this
+                    long is no longer waited for until it catches up (0: never wait).
 Queryables: NS/sim/joint_states (the latest state), NS/sim/reset, NS/sim/robot, NS/sim/status,
 NS/sim/run.
 """
@@ -30,6 +34,7 @@ import msgspec
 import zenoh
 
 from velkin.process import (
+    RateLimitedLog,
     StartupError,
     add_rt_priority_argument,
     numbers,
@@ -41,6 +46,7 @@ from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
+from velkin.schemas.trace import RECORDER_PROGRESS, RecorderProgress
 from velkin.sim.config import (
     SimConfig,
     add_clock_argument,
@@ -88,11 +94,18 @@ def run(
     with Physics(model, package_path) as physics, open_session(options) as session:
         log.info("%s", describe(physics.model))
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))
-        simulator = Simulator(physics, config, lambda state: publisher.put(encode(state)))
+        recorders = LiveSources(session, namespace, "recorder")
+        simulator = Simulator(
+            physics,
+            config,
+            lambda state: publisher.put(encode(state)),
+            is_recorder=recorders.accepts,
+        )
         simulator.rt_note = rt_note
 
         service = Service(session, namespace, "sim")
         take_commands(session, namespace, service, simulator)
+        follow_recorders(session, namespace, service, simulator, recorders)
         service.serve(msg.LATEST_STATE, lambda _: simulator.state)  # one reference read
         service.serve(msg.RESET, simulator.reset)
         service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config, robot_flags))
@@ -131,6 +144,33 @@ def take_commands(
     drives = taking(msg.DriveCommand, simulator.on_drive)
     service.keep(session.declare_subscriber(msg.EFFORT.key_in(namespace), efforts))
     service.keep(session.declare_subscriber(msg.DRIVE.key_in(namespace), drives))
+
+
+def follow_recorders(
+    session: zenoh.Session,
+    namespace: str,
+    service: Service,
+    simulator: Simulator,
+    recorders: LiveSources,
+) -> None:
+    """Lockstep: take the live recorders' progress, so that the run never outruns them."""
+    if simulator.config.clock != "lockstep" or simulator.config.recorder_wait_s == 0:
+        return
+    rejected = RateLimitedLog(log, "ignoring recorder progress")
+
+    def on_progress(sample: zenoh.Sample) -> None:
+        source = sample_source(sample)
+        if source is None or not recorders.admit(source, rejected):
+            return
+        try:
+            progress = decode(sample.payload.to_bytes(), RecorderProgress)
+        except msgspec.DecodeError as error:
+            rejected(f"one that does not decode: {error}")
+            return
+        simulator.on_recorder_progress(source, progress)
+
+    key = RECORDER_PROGRESS.key_in(namespace)
+    service.keep(session.declare_subscriber(key, on_progress))
 
 
 def log_stop(status: msg.SimStatus) -> None:
@@ -199,6 +239,7 @@ def main(args: argparse.Namespace) -> int:
         rt_priority=args.rt_priority,
         max_rtf=args.max_rtf,
         until_s=args.until_s,
+        recorder_wait_s=args.recorder_wait_s,
     )
     run(
         config,

@@ -17,11 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from velkin.process import RateLimitedLog, wait_until_stopped
+from velkin.process import RateLimitedLog
 from velkin.schemas import sim as msg
+from velkin.schemas.trace import RecorderProgress
 from velkin.sim.config import SimConfig
 from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
-from velkin.sim.pacing import Pacer
+from velkin.sim.pacing import Pacer, RecorderPace
 from velkin.sim.physics import Physics, flush_tiny
 from velkin.sim.reset_check import reset_problem
 from velkin.transport.rpc import ServiceError
@@ -53,7 +54,12 @@ class Simulator:
     """
 
     def __init__(
-        self, physics: Physics, config: SimConfig, publish: Callable[[msg.JointState], None]
+        self,
+        physics: Physics,
+        config: SimConfig,
+        publish: Callable[[msg.JointState], None],
+        *,
+        is_recorder: Callable[[str], bool] = lambda _: False,
     ) -> None:
         self.physics = physics
         self.config = config
@@ -62,6 +68,8 @@ class Simulator:
         self.epoch = 0  # resets so far (JointState.epoch)
         self.epoch_seq = 0  # its first state: a command for one before is for the arm un-reset
         self.pacer = Pacer(config.max_rtf, config.period_s)  # lockstep's --max-rtf
+        #: lockstep: never further ahead of a live recorder (is_recorder: its token) than it keeps
+        self.recorders = RecorderPace(config.recorder_window, config.recorder_wait_s, is_recorder)
         self.steps = 0
         self.lock = threading.Lock()
         self._latest: _Latest | None = None
@@ -108,10 +116,7 @@ class Simulator:
         with self.lock:
             until = request.until_s
             self.until_steps = None if until is None else self._steps_at(until)
-            latest = self._latest
-            if latest is not None and latest.seq == self.seq and self._may_step():
-                self.pacer.wait(self.sim_time_s)
-                self._advance(latest.law)
+            self._step_if_answered()
             return msg.RunReply(
                 sim_time_s=self.sim_time_s, until_s=until, standing=self._standing()
             )
@@ -182,9 +187,27 @@ class Simulator:
                 self.drive_commands += 1
             else:
                 self.effort_commands += 1
-            if self.config.clock == "lockstep" and seq == self.seq and self._may_step():
-                self.pacer.wait(self.sim_time_s)
-                self._advance(law)
+            if self.config.clock == "lockstep":
+                self._step_if_answered()
+
+    def _step_if_answered(self) -> None:
+        """Lockstep: run the next period if the last state's command is in, the bound lets it,
+        and no recorder is too far behind; the caller holds the lock."""
+        latest = self._latest
+        if latest is None or latest.seq != self.seq or not self._may_step():
+            return
+        if self.recorders.holds_back(self.seq):
+            return  # on_recorder_progress, or the lockstep watch, runs it
+        self.pacer.wait(self.sim_time_s)
+        self._advance(latest.law)
+
+    def on_recorder_progress(self, source: str, progress: RecorderProgress) -> None:
+        """A recorder says how far it has written (lockstep waits for it): run on if it lets."""
+        if self.config.clock != "lockstep":
+            return
+        with self.lock:
+            self.recorders.progress(source, progress.state_seq, progress.leaving, self.seq)
+            self._step_if_answered()
 
     def _usable_law(self) -> DriveLaw | None:
         """The law to apply now: the latest command's, its fallback once it is older than its
@@ -266,7 +289,10 @@ class Simulator:
             if self.seq == 0:  # not if an effort (lockstep) or a reset has moved the run on
                 self.publish(self.state)
         if self.config.clock == "lockstep":
-            wait_until_stopped(stop)  # the effort callbacks do the work (no priority needed)
+            # the command callbacks do the work; this only notices a recorder gone quiet
+            while not stop.wait(0.1):
+                with self.lock:
+                    self._step_if_answered()
             return
         started, periods = time.monotonic(), 0
         while not stop.is_set():
@@ -307,4 +333,6 @@ class Simulator:
                 if self.until_steps is None
                 else self.until_steps * self.physics.step_s,
                 standing=self._standing(),
+                recorder_waits=self.recorders.waits,
+                recorder_timeouts=self.recorders.timeouts,
             )

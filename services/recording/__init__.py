@@ -4,6 +4,7 @@ May import velkin.robot, velkin.transport, velkin.schemas and velkin.process.
 
 - recorder.py: `velkin record`: every sample under the namespace into an MCAP file.
 - sink.py: the recorder's MCAP writer, its one thread and its bounded queue.
+- progress.py: what the recorder says while it records: how far it has got, what it lost.
 - mcap_io.py: velkin's MCAP conventions, writing, reading back and recovery.
 - mcap_reader.py: reading an MCAP file that may be hostile, within bounds.
 - foxglove.py: what Foxglove needs to show a recording's arm from the file alone.

@@ -7,11 +7,12 @@ recorder killed with SIGKILL loses at most that much; SIGINT or SIGTERM finishes
 summary and index. The run's configuration (namespace, clock, rate, gains, velkin version) goes
 into the file's metadata and the URDF into an attachment, as soon as the stack answers.
 
-What is lost is counted, never hidden. The senders drop rather than wait for a recorder that
-falls behind or is frozen (SIGSTOP): the recorder counts the messages missing from each stream by
-jumps in their seq, and at most --queue-limit-mb of samples wait for its writer, beyond which it
-drops them and counts them too. `recorder/status` says both (`gaps`, `dropped`), and the file's
-metadata `velkin.recorder.gaps` and `velkin.recorder.dropped` at the end. A write error (a full
+What is lost is counted, never hidden. A lockstep simulator waits for its recorders (progress.py);
+otherwise the senders drop rather than wait for a recorder that falls behind or is frozen: the
+recorder counts the messages missing from each stream by jumps in their seq, and at most
+--queue-limit-mb of samples wait for its writer, beyond which it drops them and counts them too,
+said every 5 s while it happens, in `recorder/status` (`gaps`, `dropped`) and in the file's metadata
+`velkin.recorder.gaps` and `velkin.recorder.dropped` at the end. A write error (a full
 disk) stops the recording: the error is logged with the file and errno and said in status
 (`error`), and the process exits with status 1 a few seconds later, its liveliness token gone.
 
@@ -44,10 +45,11 @@ from velkin.recording.mcap_io import (
     open_private,
     recover,
 )
+from velkin.recording.progress import ProgressReport, report_loss, status_of
 from velkin.recording.sink import DEFAULT_QUEUE_LIMIT_BYTES, McapSink
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.schemas.trace import RECORDER_STATUS, RecorderStatus
+from velkin.schemas.trace import RECORDER_STATUS
 from velkin.transport.rpc import NoReply, RemoteError, Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.transport.streams import wait_for_services
@@ -128,26 +130,6 @@ class Outcome:
     error: str | None  # the write error that ended it, if one did
 
 
-def status_of(sink: McapSink, config: RecorderConfig, started: float) -> RecorderStatus:
-    # dict() copies in one step under the GIL, while the writer thread goes on counting
-    gaps, dropped = dict(sink.gaps.missing), dict(sink.queue.dropped)
-    return RecorderStatus(
-        output=str(config.output),
-        messages=sink.messages,
-        channels=sink.written,
-        flushes=sink.flushes,
-        seconds=time.monotonic() - started,
-        gaps=gaps,
-        gaps_total=sum(gaps.values()),
-        dropped=dropped,
-        dropped_total=sum(dropped.values()),
-        queued_bytes=sink.queue.queued_bytes,
-        queue_limit_bytes=sink.queue.limit_bytes,
-        error=sink.error,
-        latest_seq=sink.gaps.latest,
-    )
-
-
 def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) -> Outcome:
     """Record until `stop` is set or the file cannot be written."""
     namespace = options.namespace
@@ -162,6 +144,8 @@ def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) ->
     )
     try:
         with open_session(options) as session:
+            progress = ProgressReport(session, namespace, sink)
+            sink.on_batch = progress
             sink.submit_metadata(
                 RECORDER_METADATA,
                 {
@@ -174,8 +158,9 @@ def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) ->
             sink.start()
             try:
                 service = Service(session, namespace, "recorder")  # lives as long as `run`
-                service.serve(RECORDER_STATUS, lambda _: status_of(sink, config, started))
+                service.serve(RECORDER_STATUS, lambda _: status_of(sink, config.output, started))
                 service.ready()
+                progress.announce()
                 log.info("recording %s/** to %s", namespace, config.output)
                 threading.Thread(
                     target=record_run_configuration,
@@ -189,6 +174,7 @@ def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) ->
                 ).start()
                 wait_until_stopped(config, sink, stop)
             finally:
+                progress.leave()  # what still comes is written until quiet, not waited for
                 sink.close()
     finally:
         close_output(stream)
@@ -199,6 +185,7 @@ def wait_until_stopped(config: RecorderConfig, sink: McapSink, stop: threading.E
     """Until a signal, or a write error: then linger so that a status query can still say why
     (the error is logged already), and leave, so that the liveliness token goes."""
     next_progress = time.monotonic() + config.progress_interval_s
+    lost_before = 0
     while not stop.wait(0.1):
         if sink.error is not None:
             stop.wait(config.error_linger_s)
@@ -206,6 +193,7 @@ def wait_until_stopped(config: RecorderConfig, sink: McapSink, stop: threading.E
         if time.monotonic() >= next_progress:
             log.info("recorded %d messages on %d channels", sink.messages, len(sink.counts))
             next_progress += config.progress_interval_s
+            lost_before = report_loss(sink, lost_before, config.progress_interval_s)
 
 
 def close_output(stream: IO[bytes]) -> None:

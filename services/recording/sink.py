@@ -25,6 +25,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import IO, Any
 
@@ -128,6 +129,10 @@ class SeqGaps:
     def latest(self) -> dict[str, int]:  # the seq last written per topic: how far it has got
         return dict(self._last)
 
+    def last(self, topic: str) -> int | None:
+        """The seq last written on one topic (None: none yet)."""
+        return self._last.get(topic)
+
     def see(self, topic: str, seq: int) -> None:
         last = self._last.get(topic)
         self._last[topic] = seq
@@ -162,8 +167,10 @@ class McapSink:
         flush_interval_s: float = 1.0,
         batch_interval_s: float = 0.005,
         queue_limit_bytes: int = DEFAULT_QUEUE_LIMIT_BYTES,
+        on_batch: Callable[[], None] | None = None,
     ) -> None:
         self.stream, self.namespace = stream, namespace
+        self.on_batch = on_batch  # after each batch is written, on the writer's thread
         self.name = str(getattr(stream, "name", "the output"))
         self.flush_interval_s = flush_interval_s
         self.batch_interval_s = min(batch_interval_s, flush_interval_s)
@@ -237,6 +244,8 @@ class McapSink:
         next_flush = time.monotonic() + self.flush_interval_s
         while not self._stop.wait(self.batch_interval_s):
             self._write_pending()
+            if self.on_batch is not None:
+                self.on_batch()
             if time.monotonic() >= next_flush:
                 self.writer.flush()  # type: ignore[no-untyped-call]
                 self.flushes += 1

@@ -69,6 +69,7 @@ class UpConfig:
     period_s: float = SimConfig.period_s
     max_rtf: float | None = SimConfig.max_rtf  # lockstep: the simulator's speed cap
     until_s: float | None = SimConfig.until_s  # lockstep: where the simulator stands (sim/run)
+    recorder_wait_s: float = SimConfig.recorder_wait_s  # lockstep: how long it waits for one
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
     controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
     log_dir: Path | None = None
@@ -169,6 +170,8 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             str(config.period_s),
             *([] if config.max_rtf is None else ["--max-rtf", str(config.max_rtf)]),
             *([] if config.until_s is None else ["--until-s", repr(config.until_s)]),
+            "--recorder-wait-s",
+            repr(config.recorder_wait_s),
             *robot,
             *rt,
         )
@@ -341,6 +344,7 @@ def main(args: argparse.Namespace) -> int:
         period_s=args.period_s,
         max_rtf=args.max_rtf,
         until_s=args.until_s,
+        recorder_wait_s=args.recorder_wait_s,
         rt_priority=args.rt_priority,
         log_dir=args.log_dir,
         record=args.record,

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import logging
 import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 import zenoh
+from loaded_session import can_take_sched_fifo
 from stacks import ask, start_configured_stack
 
 from velkin.process import take_realtime_priority
@@ -55,14 +54,6 @@ def test_no_priority_asked_or_one_out_of_range_is_said_and_nothing_changes() -> 
     assert take_realtime_priority(0, log) == "not asked for (--rt-priority 0)"
     assert "outside 1-99" in (take_realtime_priority(150, log) or "")
     assert os.sched_getscheduler(0) == before
-
-
-def can_take_sched_fifo() -> bool:
-    """Whether a process started from here may put itself under SCHED_FIFO (root, or
-    CAP_SYS_NICE, or an RLIMIT_RTPRIO of 1 or more)."""
-    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
-    taken = subprocess.run([sys.executable, "-c", probe], capture_output=True, check=False)
-    return taken.returncode == 0
 
 
 def stack_asking_priority_20(tmp_path: Path, clock: Clock) -> tuple[Stack, UpConfig]:

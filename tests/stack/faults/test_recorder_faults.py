@@ -18,6 +18,7 @@ from small_disk import small_disk
 from stacks import recorder_status, start_observed_stack, stop_first
 
 from velkin.recording.mcap_io import DROPPED_METADATA, GAPS_METADATA, recover, topic_for_key
+from velkin.recording.progress import report_loss
 from velkin.recording.sink import McapSink, SampleQueue
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -116,6 +117,24 @@ def test_the_sink_counts_seq_gaps_per_stream_and_writes_them_at_the_end() -> Non
     assert metadata[DROPPED_METADATA] == {"total": "0"}
 
 
+def test_a_loss_is_said_while_it_happens_once_per_report(caplog: pytest.LogCaptureFixture) -> None:
+    sink = McapSink(io.BytesIO(), "ns")
+    assert report_loss(sink, 0, 5.0) == 0
+    assert not caplog.records, "nothing lost, nothing said"
+    state = b'{"seq": %d, "stamp_ns": 1}'
+    for seq in (0, 4):
+        sink._write_sample("ns/sim/joint_states", state % seq, 10 + seq)
+    sink.queue.limit_bytes = 0
+    sink.queue.put("ns/sim/drive", b"{}", 20)
+    assert report_loss(sink, 0, 5.0) == 4
+    assert "4 messages lost in the last 5 s" in caplog.text
+    assert "'/ns/sim/joint_states': 3" in caplog.text
+    assert "'/ns/sim/drive': 1" in caplog.text
+    caplog.clear()
+    assert report_loss(sink, 4, 5.0) == 4
+    assert not caplog.records, "said once: the next report has nothing new"
+
+
 def freeze(process: subprocess.Popen[bytes], session: zenoh.Session, ns: str) -> tuple[int, float]:
     """SIGSTOP a process we started for FREEZE_S, and on until the loop has run FREEZE_PERIODS
     (at most FREEZE_MAX_S); SIGCONT it whatever happens. The periods run and the seconds."""
@@ -152,6 +171,7 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
         run_on(session, ns, 0.02)
         last_seq = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest()).seq
         status = caught_up(session, ns, last_seq)
+        sim_status = call(session, ns, sim.STATUS, sim.SimStatusRequest())
         codes = stop_first(stack, ["recorder"])
     streams, metadata = file_streams(path)
     recorded_gaps = {t: int(n) for t, n in metadata[GAPS_METADATA].items() if t != "total"}
@@ -166,6 +186,9 @@ def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
     )
     assert codes == {"recorder": 0}
     assert during > 100 * frozen_s, "the loop ran on while the recorder was frozen"
+    # lockstep stood for it (--recorder-wait-s, 2 s), then gave it up until it wrote again
+    assert sim_status.recorder_timeouts >= 1
+    assert sim_status.recorder_waits >= 1
     assert all(n > 100 for n in fresh.values()), "every stream recorded again after the resume"
     assert streams[STREAMS[0]][-1][0] >= last_seq - 50, "caught up to the live state"
     assert status.gaps_total > 0, "the freeze lost messages, and the recorder says how many"

@@ -6,6 +6,7 @@ import json
 
 import msgspec
 import pytest
+import zenoh
 from paths import REPO
 
 from velkin.schemas import (
@@ -21,7 +22,7 @@ from velkin.schemas.base import Message, decode, encode
 from velkin.schemas.controller import REFERENCE
 from velkin.schemas.kinematics import InverseVelocityRequest, JacobianRequest
 from velkin.schemas.sim import JointState
-from velkin.schemas.trace import ServiceCall
+from velkin.schemas.trace import RECORDER_PROGRESS, ServiceCall
 
 
 @pytest.mark.parametrize("message", all_messages(), ids=lambda m: m.__name__)
@@ -53,7 +54,15 @@ def test_every_key_is_unique_and_below_its_service() -> None:
         "sim/drive",
         "controller/reference",
         "controller/tool",
+        "@recorder/progress",
     }
+
+
+def test_the_recorders_progress_is_a_verbatim_key_that_ns_star_star_does_not_match() -> None:
+    """Flow control between the recorders and the simulator: never recorded, never shown."""
+    progress = zenoh.KeyExpr(RECORDER_PROGRESS.key_in("rrbot"))
+    assert not zenoh.KeyExpr("rrbot/**").intersects(progress)
+    assert zenoh.KeyExpr("rrbot/@recorder/progress").intersects(progress)
 
 
 def test_keys_map_back_to_their_message_classes() -> None:
