@@ -198,3 +198,47 @@ def test_plot_run_writes_every_figure(run: Run, tmp_path: Path) -> None:
     assert {p.name for p in paths} == set(figures(run, load_robot()).keys())
     for path in paths:
         assert matplotlib.image.imread(path).shape[1] > 1000
+
+
+def test_a_stretch_with_no_samples_is_a_gap_in_the_line_not_a_straight_one(run: Run) -> None:
+    """Half a second of joint states lost from the tool command's stretch: the actual lines
+    break there, and everywhere else they are the samples as recorded."""
+    import matplotlib.pyplot as plt
+
+    kept = [s for s in run.states if not 1.0 <= s.sim_time_s < 1.5]
+    lost = Run(namespace=run.namespace, states=kept, references=run.references)
+    figure = figures(lost, load_robot())["joint_velocities.png"]
+    try:
+        for i, axis in enumerate(_panels(figure)):
+            times = np.asarray(_line(axis, "actual").get_xdata(), dtype=float)
+            values = np.asarray(_line(axis, "actual").get_ydata(), dtype=float)
+            gaps = np.flatnonzero(np.isnan(values))
+            assert len(gaps) == 1, "one break, at the lost stretch"
+            assert 1.0 <= times[gaps[0]] < 1.5
+            recorded = [s.velocity[i] for s in kept]
+            np.testing.assert_array_equal(np.delete(values, gaps), recorded)
+    finally:
+        plt.close(figure)
+
+
+def test_command_names_close_together_never_overprint() -> None:
+    """Ten commands 20 ms apart on a 3 s panel: the names that stand do not overlap, in up to
+    LABEL_TIERS tiers; the rest are marked by their dotted line alone."""
+    import matplotlib.pyplot as plt
+
+    from velkin.viewing.plot_style import LABEL_TIERS, Marks, draw_marks
+
+    commands = [(1.0 + 0.02 * k, "end_effector_velocity") for k in range(10)]
+    commands.append((2.5, "stop"))
+    figure, axis = plt.subplots(figsize=(11, 2.6))
+    try:
+        axis.plot([0.0, 3.0], [0.0, 1.0])
+        draw_marks(axis, Marks(commands=commands), name_commands=True)
+        figure.canvas.draw()
+        boxes = [text.get_window_extent() for text in axis.texts]
+        names = [text.get_text() for text in axis.texts]
+        assert names == ["end_effector_velocity"] * LABEL_TIERS + ["stop"]
+        for a, b in itertools.combinations(boxes, 2):
+            assert not a.overlaps(b), "two names overprint"
+    finally:
+        plt.close(figure)
