@@ -111,7 +111,8 @@ class EndEffectorVelocityCommand(Scheduled, kw_only=True):
     """Tool velocity: the rows named are controlled, the rows left out are free (so {vx, vy, vz}
     leaves the orientation free, and wx = wy = wz = 0 holds it). Linear rows in m/s, angular in
     rad/s, about the tool frame's origin, in the world frame's axes or the tool's own. Without
-    timeout_s it persists until replaced."""
+    timeout_s it persists until replaced. Any set of rows under the computed-torque law; rrbot's
+    PID profiles take vx, vy, vz together in the world frame (and refuse other sets, saying so)."""
 
     vx: Number | None = None
     vy: Number | None = None
@@ -319,6 +320,9 @@ class ControllerReference(Message, kw_only=True):
     #: scaling
     limiters: list[str]
     halted_because: str | None = None  # why the mode's target is zero (a timeout, no kinematics)
+    #: near a singularity, as the law judges it (the PID: manipulability under its slowdown
+    #: threshold; computed torque: the QP's singularity limiter active): status' `singular`
+    singular: bool = False
     command_id: int = 0  # the last command or gains change in force (CommandReply.command_id)
     #: the PID profiles: what the effort was made of (None where a position PD or the
     #: computed-torque law gave it): the tuning bench's view (velkin scenario step)

@@ -79,7 +79,6 @@ class ComputedTorqueCore(CoreBase):
         self._pose_target: PoseTarget | None = None
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = np.zeros(count)
-        self._singular = False
         #: the gains in force, and their kp, ki and saturation as arrays (made once a change)
         self._gain_arrays = (self.gains, _arrays_of(self.gains))
 
@@ -99,9 +98,6 @@ class ComputedTorqueCore(CoreBase):
 
     def gain_bounds(self) -> ComputedTorqueGainBounds:
         return ComputedTorqueGainBounds.derive(self.profile, self.model)
-
-    def singular(self) -> bool:
-        return self._singular
 
     def velocity_reference(self) -> Array:
         return self._reference
@@ -145,14 +141,14 @@ class ComputedTorqueCore(CoreBase):
                 target, self.limits, q, self._reference, dt_s
             )
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
-        self._singular = SINGULAR in limiters
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
         twist = jacobian @ reference
         return self._reference_message(
             state, command, reference.tolist(), self._effort,
-            manipulability=float(np.prod(sigma)), limiters=limiters, halted=halted,
-            tool=(twist[:3].tolist(), twist[3:].tolist()), scale=scale, unfollowed=unfollowed,
+            manipulability=float(np.prod(sigma)), singular=SINGULAR in limiters,
+            limiters=limiters, halted=halted, tool=(twist[:3].tolist(), twist[3:].tolist()),
+            scale=scale, unfollowed=unfollowed,
         )  # fmt: skip
 
     def _joint_target(self, command: Command, q: Array, halted: str | None) -> Array:

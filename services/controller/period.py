@@ -215,9 +215,10 @@ class CoreBase(ABC):
         """The latest joint state the loop answered."""
         return self._last_state
 
-    @abstractmethod
     def singular(self) -> bool:
-        """Whether the last update found the arm near a singularity."""
+        """Whether the last update found the arm near a singularity (as its law judges it)."""
+        last = self.last_reference
+        return last is not None and last.singular
 
     # -- one period (one thread at a time) ----------------------------------------------------
 
@@ -269,6 +270,7 @@ class CoreBase(ABC):
         effort: Sequence[float],
         *,
         manipulability: float,
+        singular: bool,
         limiters: list[str],
         halted: str | None,
         tool: tuple[list[float] | None, list[float] | None] = (None, None),
@@ -292,6 +294,7 @@ class CoreBase(ABC):
             unfollowed_twist=unfollowed,
             effort=list(effort),
             manipulability=manipulability,
+            singular=singular,
             limiters=limiters,
             halted_because=halted,
             terms=terms,

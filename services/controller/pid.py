@@ -112,10 +112,6 @@ class PidCore(CoreBase):
         pose: Array = self.kinematics.forward_position(q)[1]
         return pose
 
-    def singular(self) -> bool:
-        last = self.last_reference
-        return last is not None and last.manipulability < SLOWDOWN_MANIPULABILITY
-
     def velocity_reference(self) -> Array:
         return np.array(self._reference, dtype=np.float64)
 
@@ -203,7 +199,8 @@ class PidCore(CoreBase):
             self._line.follow(command, tool_reference)
         return self._reference_message(
             state, command, reference, effort, manipulability=manipulability,
-            limiters=limiters, halted=halted, tool=(tool_reference, None), terms=self._terms,
+            singular=manipulability < SLOWDOWN_MANIPULABILITY, limiters=limiters, halted=halted,
+            tool=(tool_reference, None), terms=self._terms,
         )  # fmt: skip
 
     def _safe_reference(

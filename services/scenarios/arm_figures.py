@@ -232,7 +232,7 @@ def arm_figures(
         min_limit_margin_joint=model.joint_names[worst],
         min_scale=min(settled, default=1.0),
         came_to_rest=bool(np.all(np.abs(qdot[-1]) < rest_speed)),
-        final_limiters=list(status.limiters) if status else [],
+        final_limiters=list(status.limiters if status else references[-1].limiters),
         states=len(states),
         limiters_seen=seen,
     )

@@ -136,8 +136,9 @@ def task3_figures(
         came_to_rest=bool(np.all(final_speeds < config.rest_speed)),
         final_manipulability=float(w[-1]),
         final_joint_speeds=final_speeds.tolist(),
-        reported_singular=bool(status.singular) if status else False,
-        final_limiters=list(status.limiters) if status else [],
+        # the live status at the end; from a recording, the last reference (the same fields)
+        reported_singular=status.singular if status else references[-1].singular,
+        final_limiters=list(status.limiters if status else references[-1].limiters),
         states=len(states),
         seq_gaps=int(np.sum(np.diff(seqs) != 1)),
         run_s=float(t[-1] - command_time),

@@ -87,7 +87,10 @@ def can_take_sched_fifo() -> bool:
 def hogs(load: Load) -> list[subprocess.Popen[bytes]]:
     rt = BUSY_RT.format(load.busy_rt_priority)
     scripts = [BUSY] * load.busy_normal + [rt] * load.busy_rt
-    return [subprocess.Popen([sys.executable, "-c", s]) for s in scripts]
+    quiet = subprocess.DEVNULL  # stopped with SIGINT: no KeyboardInterrupt tracebacks
+    return [
+        subprocess.Popen([sys.executable, "-c", s], stdout=quiet, stderr=quiet) for s in scripts
+    ]
 
 
 def user(session: zenoh.Session, ns: str, joints: int, stop: threading.Event) -> None:

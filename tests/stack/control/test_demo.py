@@ -13,6 +13,9 @@ import pytest
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
+from velkin.recording.mcap_io import load_run
+from velkin.scenarios.task3_figures import ScenarioConfig, task3_figures
+
 
 @pytest.mark.slow
 def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
@@ -45,6 +48,13 @@ def test_the_demo_runs_task3_and_leaves_every_file_it_promises(
     assert counts["/rrbot/controller/tool"] == counts["/rrbot/controller/reference"]
     with (out / "run.mcap").open("rb") as stream:
         assert make_reader(stream).get_summary() is not None
+    # the recording alone says what the live status said at the end (velkin resim's figures)
+    run = load_run(out / "run.mcap")
+    recorded = task3_figures(run.states, run.references, config=ScenarioConfig(), profile="")
+    live = summary["figures"]
+    assert live["reported_singular"], "Task 3 ends at the singularity limiter"
+    assert recorded.reported_singular == live["reported_singular"]
+    assert recorded.final_limiters == live["final_limiters"]
     for name in ("joint_velocities", "tool_velocity", "tracking_error", "efforts", "limiters"):
         assert matplotlib.image.imread(out / f"{name}.png").shape[0] > 400
     # the live viewer's file: every joint state it saw, with the arm and the plots

@@ -62,9 +62,6 @@ class VerticalOnly(CoreBase):
         del q
         return np.eye(4)
 
-    def singular(self) -> bool:
-        return False
-
     def _restart_from(self, state: JointState) -> None:
         pass
 
