@@ -12,7 +12,8 @@ kept: messages missing by seq per stream, the recorder's own gaps and drops, and
 session it covers. The runs, in one go:
 - lockstep --max-rtf 1, the simulator waiting for its recorder (the default);
 - the baseline: the same with --recorder-wait-s 0, a simulator that does not wait;
-- realtime, `velkin up`'s default --rt-priority 20 for the loop threads.
+- realtime, `velkin up`'s default --rt-priority 20 for the loop threads, the recorder at nice 10.
+--clock runs one clock's alone.
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ def main() -> int:
         default=1.0,
         help="the share of each 0.2 s the recorder may run (default: 1, left alone)",
     )
+    parser.add_argument("--clock", choices=("lockstep", "realtime"), help="this clock's runs only")
     parser.add_argument("--robot", default="rrbot")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -82,6 +84,8 @@ def main() -> int:
     results: dict[str, Kept] = {}
     with tempfile.TemporaryDirectory(prefix="velkin-recording-load-") as folder:
         for name, fields in RUNS.items():
+            if args.clock is not None and fields["clock"] != args.clock:
+                continue
             print(f"{name}: {args.seconds:.0f} s ...", file=sys.stderr, flush=True)
             config = UpConfig(
                 listen=f"tcp/127.0.0.1:{free_loopback_port()}",

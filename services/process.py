@@ -225,7 +225,8 @@ def add_rt_priority_argument(
     parser: argparse.ArgumentParser, *, default: int = 0, what: str = "this process"
 ) -> None:
     """--rt-priority: real-time scheduling of a process on the loop's path (simulator,
-    controller, kinematics; observers never take it)."""
+    controller, kinematics; of the observers, only the recorder may take one: `velkin record
+    --rt-priority`, below the loop's)."""
     parser.add_argument(
         "--rt-priority",
         type=int,

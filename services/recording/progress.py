@@ -20,17 +20,25 @@ from velkin.transport.streams import declare_stream_publisher
 log = logging.getLogger("velkin.recorder")
 
 
+#: A report once this many joint states more are written (a quarter of the simulator's default
+#: window, so that a simulator keeping up never waits), or this long after the last one: a
+#: report a batch cost the recorder 9 % of its time (py-spy)
+REPORT_EVERY_STATES = 25
+REPORT_AFTER_S = 0.02
+
+
 class ProgressReport:
-    """Says how far the file has got (velkin.schemas.trace.RecorderProgress), after each batch
-    that wrote a joint state, so that a lockstep simulator never runs further ahead of this
-    recorder than it can keep. Reliable and blocking: a lost report would leave the simulator
-    waiting for one that never comes."""
+    """Says how far the file has got (velkin.schemas.trace.RecorderProgress), as batches of joint
+    states are written, so that a lockstep simulator never runs further ahead of this recorder
+    than it can keep. Reliable and blocking: a lost report would leave the simulator waiting for
+    one that never comes."""
 
     def __init__(self, session: zenoh.Session, namespace: str, sink: McapSink) -> None:
         self.sink, self.topic = sink, topic_for_key(sim.JOINT_STATES.key_in(namespace))
         key = RECORDER_PROGRESS.key_in(namespace)
         self.publisher = declare_stream_publisher(session, key, block=True)
         self.sent: int | None = None
+        self.sent_at = 0.0  # monotonic
 
     def announce(self) -> None:
         """Before any joint state: the simulator follows this recorder from its next state."""
@@ -38,9 +46,13 @@ class ProgressReport:
 
     def __call__(self) -> None:  # on the sink's writer thread, after each batch
         seq = self.sink.gaps.last(self.topic)
-        if seq is not None and seq != self.sent:
+        if seq is None or seq == self.sent:
+            return
+        now = time.monotonic()
+        far = self.sent is None or seq - self.sent >= REPORT_EVERY_STATES
+        if far or now - self.sent_at >= REPORT_AFTER_S:
             self.publisher.put(encode(RecorderProgress(state_seq=seq)))
-            self.sent = seq
+            self.sent, self.sent_at = seq, now
 
     def leave(self) -> None:
         self.publisher.put(encode(RecorderProgress(state_seq=self.sent, leaving=True)))

@@ -36,7 +36,13 @@ import msgspec
 import zenoh
 
 from velkin import __version__
-from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
+from velkin.process import (
+    add_nice_argument,
+    lower_priority,
+    setup_logging,
+    stop_event_on_signals,
+    take_realtime_priority,
+)
 from velkin.recording.foxglove import scene_of_robot
 from velkin.recording.mcap_io import (
     RECORDER_METADATA,
@@ -239,6 +245,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_nice_argument(parser, default=10)
     parser.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority N (1-99) instead of --nice, for a machine with other real-time "
+        "work: below the loop's and above that work's (default: 0, off)",
+    )
+    parser.add_argument(
         "--queue-limit-mb",
         type=float,
         default=DEFAULT_QUEUE_LIMIT_BYTES / MIB,
@@ -255,8 +269,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-foxglove",
         dest="foxglove",
         action="store_false",
-        help="leave out the channels Foxglove shows the arm from (/tf, /robot_description, "
-        "/commanded_twist)",
+        help="leave out Foxglove's channels (/tf, /robot_description, /commanded_twist)",
     )
     add_zenoh_arguments(parser, observer=True)
 
@@ -275,7 +288,8 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError("--flush-interval-s must be > 0")
     if not 0 < args.queue_limit_mb < math.inf:
         raise ValueError("--queue-limit-mb must be a positive number")
-    lower_priority(args.nice)
+    if not args.rt_priority or take_realtime_priority(args.rt_priority, log) is not None:
+        lower_priority(args.nice)  # not asked for, or refused (said)
     config = RecorderConfig(
         output=args.output,
         flush_interval_s=args.flush_interval_s,

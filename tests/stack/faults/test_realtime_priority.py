@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.session import ZenohOptions, open_session
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import alive_tokens, wait_for_services
 
 # Its figures are rates or times in wall time: it runs alone, after the parallel tests.
 pytestmark = pytest.mark.serial
@@ -143,3 +144,29 @@ def status_after_a_while(session: zenoh.Session) -> dict[str, Any]:
         if status["periods"] > 0 or time.monotonic() > deadline:
             return dict(status)
         time.sleep(0.1)
+
+
+@pytest.mark.root
+@pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
+def test_a_recorder_asked_for_a_priority_records_under_it_and_one_not_asked_is_niced(
+    tmp_path: Path,
+) -> None:
+    """`velkin record --rt-priority N`, for a machine with other real-time work (above which a
+    recorder at normal priority starves: benchmarks/recording_load.py); without it, nice 10."""
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    options = ZenohOptions(namespace="rt", connect=(endpoint,))
+    other = replace(options, namespace="rt2")  # one recorder a namespace
+    with Stack(options, log_dir=tmp_path) as stack, open_session(options) as session:
+        stack.start_router(endpoint)
+        output = ["--output", str(tmp_path / "a.mcap")]
+        fifo = stack.start("fifo", "record", *output, "--rt-priority", "5")
+        output = ["--output", str(tmp_path / "b.mcap"), *other.to_flags()]
+        niced = stack.start("niced", "record", *output, zenoh_flags=False)
+        deadline = time.monotonic() + 30.0
+        for namespace in ("rt", "rt2"):
+            while not alive_tokens(session, namespace, "recorder", timeout_s=1.0):
+                assert time.monotonic() < deadline, f"no recorder came up under {namespace}"
+        assert normal_threads(fifo.process.pid) == [], "every thread, the writer's and Zenoh's"
+        assert os.sched_getparam(fifo.process.pid).sched_priority == 5
+        assert fifo_threads(niced.process.pid) == []
+        assert os.getpriority(os.PRIO_PROCESS, niced.process.pid) == 10

@@ -111,3 +111,11 @@ def test_the_realtime_clock_never_waits_for_a_recorder() -> None:
             simulator.period()
         assert simulator.seq == 5
         assert simulator.status().recorder_waits == 0
+
+
+def test_a_recorder_reports_well_within_the_simulators_window() -> None:
+    """A recorder that keeps up reports before the simulator reaches its window (a quarter of
+    it: the recorder cannot import the simulator's config, so this ties the two numbers)."""
+    from velkin.recording.progress import REPORT_EVERY_STATES
+
+    assert 4 * REPORT_EVERY_STATES <= SimConfig().recorder_window
