@@ -15,7 +15,8 @@ One sub-package per role, each importing only the roles below it
 - scenarios/: what runs on a stack and how it is measured: Task 3, the parts, the demo, resim.
 - clients/: a user's clients of a running stack: `velkin call`, `velkin teleop`.
 - cli.py: the `velkin` command, a subcommand per process and per client action.
-- process.py: what every process does alike: logging, signals, realtime priority.
+- process.py: what every process does alike: logging, signals, exit codes, its parent.
+- scheduling.py: how a process takes the CPU: niced observers, SCHED_FIFO for the loop.
 
 Installed under velkin too, from folders of their own: velkin.schemas (schemas/, the wire
 contract) and velkin.sim (sim/, the simulated arm).

@@ -1,5 +1,6 @@
 """What every velkin process does alike: logging, stopping cleanly on SIGINT or SIGTERM, and
-saying which extra to install when an optional dependency is missing."""
+saying which extra to install when an optional dependency is missing (how it takes the CPU is
+velkin.scheduling)."""
 
 from __future__ import annotations
 
@@ -196,72 +197,6 @@ def numbers(count: int | None = None) -> Callable[[str], tuple[float, ...]]:
         return values
 
     return parse
-
-
-def add_nice_argument(parser: argparse.ArgumentParser, *, default: int) -> None:
-    """--nice: how much lower than the control loop this observer runs (CPU priority)."""
-    parser.add_argument(
-        "--nice",
-        type=int,
-        default=default,
-        metavar="N",
-        help="run at this much lower CPU priority, so that the control loop comes first "
-        "(default: %(default)s; 0 keeps the normal priority)",
-    )
-
-
-def lower_priority(niceness: int) -> None:
-    """Give the CPU to the control loop first; this process catches up while the loop waits."""
-    if niceness > 0:
-        os.nice(niceness)
-
-
-#: The SCHED_FIFO priority `velkin up --rt-priority` suggests: above every normal process, below
-#: the kernel's own threads (which run at 50 and up on PREEMPT_RT kernels).
-SUGGESTED_RT_PRIORITY = 20
-
-
-def add_rt_priority_argument(
-    parser: argparse.ArgumentParser, *, default: int = 0, what: str = "this process"
-) -> None:
-    """--rt-priority: real-time scheduling of a process on the loop's path (simulator,
-    controller, kinematics; of the observers, only the recorder may take one: `velkin record
-    --rt-priority`, below the loop's)."""
-    parser.add_argument(
-        "--rt-priority",
-        type=int,
-        default=default,
-        metavar="N",
-        help=f"run {what} (the loop and the Zenoh threads that carry its messages) under "
-        "SCHED_FIFO at priority N (1-99), so that other work on the machine cannot delay it; "
-        "needs root, CAP_SYS_NICE or an rtprio limit (ulimit -r), and where refused runs at "
-        f"normal priority and says so in its status. 0: off. {SUGGESTED_RT_PRIORITY} is a sane "
-        "choice. The realtime clock only: a lockstep loop has no time to keep, and under "
-        "SCHED_FIFO it runs flat out on every core and starves the rest (default: %(default)s)",
-    )
-
-
-def take_realtime_priority(priority: int, logger: logging.Logger) -> str | None:
-    """Put the whole process under SCHED_FIFO at `priority`: every thread up now, and every one
-    started later (glibc gives a new thread its creator's policy); None when it runs so, else
-    why not (logged as a warning: the process goes on at normal priority)."""
-    if priority <= 0:
-        return "not asked for (--rt-priority 0)"
-    if not 1 <= priority <= 99:
-        return f"--rt-priority {priority} is outside 1-99"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        for task in os.listdir("/proc/self/task"):  # the threads already up (numpy's BLAS...)
-            with contextlib.suppress(ProcessLookupError):  # one that ended meanwhile
-                os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(priority))
-    except OSError as error:  # PermissionError without the right, others where unsupported
-        why = (
-            f"SCHED_FIFO {priority} refused ({error.strerror or error}): running at normal priority"
-        )
-        logger.warning("%s; run as root, with CAP_SYS_NICE, or raise `ulimit -r`", why)
-        return why
-    logger.info("under SCHED_FIFO at priority %d", priority)
-    return None
 
 
 #: Set by velkin.stack.launch in each child it starts: the pid the child must not outlive.

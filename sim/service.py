@@ -36,14 +36,13 @@ import zenoh
 from velkin.process import (
     RateLimitedLog,
     StartupError,
-    add_rt_priority_argument,
     numbers,
     setup_logging,
     stop_event_on_signals,
-    take_realtime_priority,
 )
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
+from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
 from velkin.schemas.trace import RECORDER_PROGRESS, RecorderProgress

@@ -36,16 +36,11 @@ from velkin.controller.profiles import (
     add_profile_argument,
     choose_profile,
 )
-from velkin.process import (
-    add_rt_priority_argument,
-    numbers,
-    setup_logging,
-    stop_event_on_signals,
-    take_realtime_priority,
-)
+from velkin.process import numbers, setup_logging, stop_event_on_signals
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import controller as msg
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot

@@ -16,15 +16,10 @@ import zenoh
 from velkin.kinematics.config import KinematicsConfig
 from velkin.kinematics.handlers import KinematicsHandlers
 from velkin.kinematics.latest import LatestJointState
-from velkin.process import (
-    add_rt_priority_argument,
-    setup_logging,
-    stop_event_on_signals,
-    take_realtime_priority,
-    wait_until_stopped,
-)
+from velkin.process import setup_logging, stop_event_on_signals, wait_until_stopped
 from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
+from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import kinematics as msg
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot

@@ -36,13 +36,7 @@ import msgspec
 import zenoh
 
 from velkin import __version__
-from velkin.process import (
-    add_nice_argument,
-    lower_priority,
-    setup_logging,
-    stop_event_on_signals,
-    take_realtime_priority,
-)
+from velkin.process import setup_logging, stop_event_on_signals
 from velkin.recording.foxglove import scene_of_robot
 from velkin.recording.mcap_io import (
     RECORDER_METADATA,
@@ -53,6 +47,12 @@ from velkin.recording.mcap_io import (
 )
 from velkin.recording.progress import ProgressReport, report_loss, status_of
 from velkin.recording.sink import DEFAULT_QUEUE_LIMIT_BYTES, McapSink
+from velkin.scheduling import (
+    add_nice_argument,
+    add_rt_priority_argument,
+    lower_priority,
+    take_realtime_priority,
+)
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.trace import RECORDER_STATUS
@@ -244,13 +244,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="instead of recording, turn an unfinished file into a complete one",
     )
     add_nice_argument(parser, default=10)
-    parser.add_argument(
-        "--rt-priority",
-        type=int,
-        default=0,
-        metavar="N",
-        help="SCHED_FIFO priority N (1-99) instead of --nice, for a machine with other real-time "
-        "work: below the loop's and above that work's (default: 0, off)",
+    add_rt_priority_argument(
+        parser,
+        what="the recorder",
+        why="instead of --nice, on a machine with other real-time work: below the loop's "
+        "priority and above that work's, which otherwise starves it",
     )
     parser.add_argument(
         "--queue-limit-mb",

@@ -34,13 +34,7 @@ from typing import Any
 
 import zenoh
 
-from velkin.process import (
-    StartupError,
-    add_nice_argument,
-    lower_priority,
-    setup_logging,
-    stop_event_on_signals,
-)
+from velkin.process import StartupError, setup_logging, stop_event_on_signals
 from velkin.robot.selection import described_model
 from velkin.ros2 import messages
 from velkin.ros2.commands import CommandForwarder, TwistRows
@@ -51,6 +45,7 @@ from velkin.ros2.graph import (
     subscription_key,
 )
 from velkin.ros2.relay import JOINT_STATES_TOPIC, TF_TOPIC, StateRelay
+from velkin.scheduling import add_nice_argument, lower_priority
 from velkin.schemas import sim
 from velkin.transport.rpc import Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options

@@ -20,15 +20,10 @@ from pathlib import Path
 import zenoh
 
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument
-from velkin.process import (
-    SUGGESTED_RT_PRIORITY,
-    add_rt_priority_argument,
-    require_extra,
-    setup_logging,
-    stop_event_on_signals,
-)
+from velkin.process import require_extra, setup_logging, stop_event_on_signals
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.ros2.graph import check_domain_id, default_domain_id
+from velkin.scheduling import SUGGESTED_RT_PRIORITY, add_rt_priority_argument
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.lifecycle import DOWN, DownReply, DownRequest
 from velkin.schemas.sim import Clock

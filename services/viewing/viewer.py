@@ -24,9 +24,10 @@ import msgspec
 import rerun as rr
 import zenoh
 
-from velkin.process import add_nice_argument, lower_priority, setup_logging, stop_event_on_signals
+from velkin.process import setup_logging, stop_event_on_signals
 from velkin.recording.mcap_io import Run, load_run, open_private, run_metadata
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice, robot_given
+from velkin.scheduling import add_nice_argument, lower_priority
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import decode, trace_pattern

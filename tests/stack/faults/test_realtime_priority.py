@@ -15,7 +15,7 @@ import zenoh
 from loaded_session import can_take_sched_fifo
 from stacks import ask, start_configured_stack
 
-from velkin.process import take_realtime_priority
+from velkin.scheduling import take_realtime_priority
 from velkin.schemas.sim import Clock
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig

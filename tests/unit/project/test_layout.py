@@ -17,7 +17,7 @@ from velkin.cli import COMMANDS
 ROOT = REPO
 #: Source folder -> the import name it is installed under (pyproject.toml's package-dir).
 FOLDERS = {"services": "velkin", "schemas": "velkin.schemas", "sim": "velkin.sim"}
-BASE = {"velkin", "velkin.process"}  # the version, logging and signals: anyone may use them
+BASE = {"velkin", "velkin.process", "velkin.scheduling"}  # version, logging, signals, priority
 LIBRARY = {"robot", "schemas"}
 PROCESS_ROLES = {"kinematics", "controller", "sim", "recording", "ros2"}
 #: role -> the roles it may import (besides itself and BASE).

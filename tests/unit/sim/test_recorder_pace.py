@@ -118,4 +118,4 @@ def test_a_recorder_reports_well_within_the_simulators_window() -> None:
     it: the recorder cannot import the simulator's config, so this ties the two numbers)."""
     from velkin.recording.progress import REPORT_EVERY_STATES
 
-    assert 4 * REPORT_EVERY_STATES <= SimConfig().recorder_window
+    assert SimConfig().recorder_window >= 4 * REPORT_EVERY_STATES
