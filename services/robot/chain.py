@@ -6,6 +6,11 @@ A URDF is a tree of links joined by joints. velkin controls one path through it:
 - tool (the controlled frame) unless given, by walking from the base towards the leaves:
   - while exactly one child branch holds movable joints, follow it (fixed side branches such as
     a sensor's link are passed by);
+  - once an arm joint is passed, a movable joint whose name or child link's name says it is an
+    end effector's (END_EFFECTOR_WORDS: a gripper, a finger, a jaw) is not the arm's: the walk
+    stops at the link it moves from, the hand (the Unitree Z1's `gripperStator`, its one-jaw
+    `jointGripper` locked, where the rule before took the jaw for a seventh arm joint). Only the
+    default is named so: `--tool` chooses any link;
   - where no child branch holds a movable joint, follow the fixed joints to their one leaf (the
     rrbot's `tool`, the iiwa's `lbr_iiwa_link_7`, the xarm6's `link6`); several leaves there
     are ambiguous;
@@ -144,11 +149,25 @@ def _ambiguous(tree: Tree, link: str, why: str) -> ChainError:
     )
 
 
+#: Words vendors name an end effector's joints or links with (lower case, within the name):
+#: such a joint is a gripper's, not the arm's (Franka `panda_finger_joint1`, Unitree
+#: `jointGripper`, Kinova `finger_joint`, Robotiq `..._finger_...`)
+END_EFFECTOR_WORDS = ("gripper", "finger", "jaw")
+
+
+def end_effector_joint(joint: Joint) -> bool:
+    """Whether a movable joint moves an end effector (its name or child link's says so)."""
+    names = f"{joint.name} {joint.child}".lower()
+    return joint.actuated and any(word in names for word in END_EFFECTOR_WORDS)
+
+
 def default_tool(tree: Tree, base: str) -> str:
     """The tool link when none is given (the rule is in this module's docstring)."""
     link, walked = base, 0
     while True:
         branches = [j for j in tree.children(link) if tree.branch_depth(j) > 0]
+        if walked > 0 and branches and all(end_effector_joint(j) for j in branches):
+            return link  # the hand: what moves from here is a gripper's
         if len(branches) == 1:
             walked += int(branches[0].actuated)
             link = branches[0].child

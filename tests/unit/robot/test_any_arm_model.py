@@ -214,6 +214,53 @@ def test_a_gripper_stops_the_default_tool_at_the_hand() -> None:
     assert set(model.locked_positions) == {"left", "right"}
 
 
+def test_a_one_jaw_gripper_is_the_end_effector_not_a_joint_of_the_arm() -> None:
+    """As the Unitree Z1's: the flange, a fixed stator, one revolute jaw. The default tool is the
+    stator (the hand), the jaw locked; the same joint named as an arm joint would be one."""
+    jaw = [
+        joint("stator_mount", "c", "gripperStator", "fixed", limits=None),
+        joint("jointGripper", "gripperStator", "gripperMover", limits=(-1.57, 0.0)),
+    ]
+    model = parse_urdf(
+        robot(joint("j1", "base", "a"), joint("j2", "a", "b"), joint("j3", "b", "c"), *jaw)
+    )
+    assert (model.tool_link, model.joint_names) == ("gripperStator", ["j1", "j2", "j3"])
+    assert model.locked_positions == {"jointGripper": 0.0}
+    plain = robot(
+        joint("j1", "base", "a"),
+        joint("j2", "a", "b"),
+        joint("j3", "b", "c"),
+        joint("j4", "c", "d"),
+    )
+    assert parse_urdf(plain).tool_link == "d", "a joint not named an end effector's is the arm's"
+    assert parse_urdf(robot(*jaw[1:])).joint_names == ["jointGripper"], "no arm joint before it"
+    chosen = parse_urdf(
+        robot(joint("j1", "base", "a"), joint("j2", "a", "b"), joint("j3", "b", "c"), *jaw),
+        tool="gripperMover",
+    )
+    assert chosen.joint_names == ["j1", "j2", "j3", "jointGripper"], "--tool chooses any link"
+
+
+def test_a_real_arm_with_a_one_jaw_gripper_ends_at_the_gripper() -> None:
+    """The xArm 6 of pybullet_data with a Z1-like jaw on its flange: six arm joints, the jaw
+    locked, the tool the gripper's stator (before, a seventh joint and the jaw as the tool)."""
+    text = resolve_robot("xarm6").read_text(encoding="utf-8")
+    inertia = '<inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/>'
+    inertial = f'<inertial><mass value="0.2"/>{inertia}</inertial>'
+    gripper = (
+        f'<link name="gripperStator">{inertial}</link><link name="gripperMover">{inertial}</link>'
+        '<joint name="gripper_mount" type="fixed"><parent link="link6"/>'
+        '<child link="gripperStator"/></joint>'
+        '<joint name="jointGripper" type="revolute"><parent link="gripperStator"/>'
+        '<child link="gripperMover"/><origin xyz="0.049 0 0"/><axis xyz="0 1 0"/>'
+        '<limit effort="30" velocity="3.14" lower="-1.57" upper="0"/></joint>'
+    )
+    model = parse_urdf(text.replace("</robot>", gripper + "</robot>"))
+    assert model.tool_link == "gripperStator"
+    assert model.joint_names == load_model("xarm6").joint_names
+    assert model.locked_positions == {"jointGripper": 0.0}
+
+
 def test_a_mimic_joint_is_locked_even_on_the_chain() -> None:
     text = robot(
         joint("j1", "base", "a"),
