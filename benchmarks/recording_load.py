@@ -10,7 +10,7 @@ for --seconds; with --recorder-share below 1 the recorder itself runs only that 
 (SIGSTOP and SIGCONT in turn), a recorder starved outright. Then the file alone says what it
 kept: messages missing by seq per stream, the recorder's own gaps and drops, and how much of the
 session it covers. The runs, in one go:
-- lockstep --max-rtf 1, the simulator waiting for its recorder (the default);
+- lockstep --max-rtf 1 (--max-rtf), the simulator waiting for its recorder (the default);
 - the baseline: the same with --recorder-wait-s 0, a simulator that does not wait;
 - realtime, `velkin up`'s default --rt-priority 20 for the loop threads, the recorder at nice 10.
 --clock runs one clock's alone.
@@ -68,6 +68,12 @@ def main() -> int:
         help="the share of each 0.2 s the recorder may run (default: 1, left alone)",
     )
     parser.add_argument("--clock", choices=("lockstep", "realtime"), help="this clock's runs only")
+    parser.add_argument(
+        "--max-rtf",
+        type=float,
+        default=1.0,
+        help="the lockstep runs' speed cap (default: 1, interactive; 0: as fast as they go)",
+    )
     parser.add_argument("--robot", default="rrbot")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -93,6 +99,8 @@ def main() -> int:
                 log_dir=Path(folder) / "logs" / str(len(results)),
             )
             config = replace(config, **fields)  # type: ignore[arg-type]
+            if config.clock == "lockstep":
+                config = replace(config, max_rtf=args.max_rtf or None)
             results[name] = recorded_session(config, load, Path(folder) / f"{len(results)}.mcap")
     if args.json:
         print_json({name: asdict(kept) for name, kept in results.items()})

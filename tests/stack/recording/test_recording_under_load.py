@@ -3,8 +3,9 @@ of CPU: the simulator never runs further ahead of its recorder than the recorder
 (sim.pacing.RecorderPace). Here the recorder runs a tenth of the time (stopped and let go on in
 turn) beside a busy process, while a user changes the command every 0.5 s and a client floods
 the stack with requests that do not decode. The same session with a simulator that does not wait
-(--recorder-wait-s 0) lost 40,863 messages in 20 s on this machine (benchmarks/recording_load.py
-measures both, on both clocks, for 5 minutes)."""
+(--recorder-wait-s 0) lost 25,814 messages in 20 s on this machine, and none waiting
+(`python benchmarks/recording_load.py --seconds 20 --recorder-share 0.1 --busy-rt 0 --clock
+lockstep --max-rtf 0`; without those flags it measures 5-minute sessions on both clocks)."""
 
 from __future__ import annotations
 
