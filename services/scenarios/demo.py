@@ -8,6 +8,8 @@ moves the tool along +y, then -z, holding its orientation, then turns it in plac
 everything cleanly and leaves in --output-dir
 (default runs/<timestamp>/): run.mcap, run.rrd, the PNG plots and summary.json, with a table of
 what was measured. Headless by default; --spawn also opens a Rerun viewer where there is a display.
+Its keys live under the robot's name (rrbot/, panda/, a URDF's robot name), so that a recording
+says whose arm it holds.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import argparse
 import contextlib
 import json
 import logging
+import re
 import shutil
 import sys
 import time
@@ -30,6 +33,7 @@ from mcap.reader import make_reader
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument, choose_profile
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
+from velkin.robot.catalog import robot_names
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.scenarios.arm_figures import ArmFigures
 from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
@@ -38,6 +42,7 @@ from velkin.scenarios.part2_joint_steps import Part2Config, run_part2
 from velkin.scenarios.task3_figures import ScenarioConfig
 from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import sim
+from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.sim import Clock
 from velkin.sim.config import add_clock_argument
 from velkin.stack.launch import Stack, free_loopback_port
@@ -74,10 +79,17 @@ def channel_counts(recording: Path) -> dict[str, int]:
     return {summary.channels[i].topic: counts.get(i, 0) for i in sorted(summary.channels)}
 
 
-def _run_scenario(session: zenoh.Session, config: DemoConfig, law: str, say: Any) -> Any:
+def robot_namespace(robot: RobotChoice) -> str:
+    """The namespace of a robot's demo: the robot's name (a URDF's, as one key chunk)."""
+    name = robot.robot if robot.robot in robot_names() else robot.model().name
+    return re.sub(r"[^a-z0-9_-]+", "_", name.lower()).strip("_") or DEFAULT_NAMESPACE
+
+
+def _run_scenario(
+    session: zenoh.Session, namespace: str, config: DemoConfig, law: str, say: Any
+) -> Any:
     """Part 1 or 2 when asked; else the arm scenario under the computed-torque law, or the
     original's Task 3."""
-    namespace = UpConfig().namespace
     model, home = config.robot.model(), config.robot.home()
     if config.part == 1:
         say(f"running Part 1 (kinematics) on {config.robot.robot}")
@@ -100,6 +112,7 @@ def _stack_config(config: DemoConfig) -> UpConfig:
     to drive every step (velkin.scenarios.sim_clock)."""
     out = config.output_dir
     return UpConfig(
+        namespace=robot_namespace(config.robot),
         listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=config.robot,
         clock=config.clock,
@@ -120,12 +133,15 @@ def run_demo(config: DemoConfig, *, say: Any = print) -> dict[str, Any]:
     up = _stack_config(config)
     recording, view, namespace = out / "run.mcap", out / "run.rrd", up.namespace
     with Stack(up.options, log_dir=up.log_dir) as stack:
-        say(f"starting router, recorder, viewer, simulator, kinematics, controller on {up.listen}")
+        say(
+            "starting router, recorder, viewer, simulator, kinematics, controller on "
+            f"{up.listen}, under {namespace}/"
+        )
         start_stack(up, stack)
         with open_session(up.options) as session:
             before = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
             started = time.monotonic()
-            figures = _run_scenario(session, config, law, say)
+            figures = _run_scenario(session, namespace, config, law, say)
             elapsed = time.monotonic() - started
             after = call(session, namespace, sim.STATUS, sim.SimStatusRequest())
         say("stopping the stack")

@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 from numpy.typing import NDArray
 
 from velkin.recording.foxglove import COMMANDED_TWIST_TOPIC, ROBOT_DESCRIPTION_TOPIC, TF_TOPIC
+from velkin.recording.mcap_io import recorded_namespace
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.inverse_position import quaternion_matrix
 from velkin.robot.model import RobotModel
@@ -98,7 +99,7 @@ def check_recording(path: Path, model: RobotModel) -> dict[str, float]:
     assert schemas[TF_TOPIC] == ("foxglove.FrameTransforms", "jsonschema")
     assert schemas[COMMANDED_TWIST_TOPIC] == ("foxglove.SceneUpdate", "jsonschema")
     assert schemas[ROBOT_DESCRIPTION_TOPIC] == ("std_msgs/msg/String", "jsonschema")
-    found = foxglove_messages(path)
+    found = foxglove_messages(path, recorded_namespace(path))
     (description,) = found[ROBOT_DESCRIPTION_TOPIC]
     assert f'<robot name="{model.name}"' in description[2]["data"]
     frames = validator("foxglove.FrameTransforms")

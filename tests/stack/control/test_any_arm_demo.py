@@ -47,6 +47,7 @@ def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
     assert set(summary["exit_codes"].values()) == {0}, summary["exit_codes"]
     model = load_model("panda")
     metadata = run_metadata(out / "run.mcap")
+    assert metadata["namespace"] == "panda", "the recording says whose arm it holds"
     assert metadata["urdf_sha256"] == model.urdf_sha256
     assert json.loads(metadata["joints"]) == model.joint_names
     assert json.loads(metadata["robot_flags"]) == ["--robot", "panda"]
