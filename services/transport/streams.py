@@ -197,6 +197,20 @@ class LiveSources:
 NO_STACK_AFTER_S = 3.0
 
 
+def stack_namespaces(session: zenoh.Session, *, timeout_s: float = 1.0) -> list[str]:
+    """The namespaces a velkin simulator runs under, as far as this session reaches, sorted (a
+    client without --namespace names them when nothing answers under its own)."""
+    with LIVELINESS:
+        replies = session.liveliness().get("**/alive/sim/**", timeout=timeout_s)
+    found = set()
+    for reply in replies:
+        if reply.ok is not None:
+            namespace, _, _ = str(reply.ok.key_expr).rpartition("/alive/sim/")
+            if namespace:
+                found.add(namespace)
+    return sorted(found)
+
+
 class NoStack(StartupError):
     """Nothing velkin runs under the namespace: the text says where it looked and how to start a
     stack (the CLI prints it in one line, exit status 2)."""
@@ -229,10 +243,17 @@ def wait_for_services(
             raise TimeoutError(f"{', '.join(sorted(missing))} not ready: {reason}")
         alone_s = time.monotonic() - started
         if no_stack_after_s is not None and not tokens and alone_s > no_stack_after_s:
+            elsewhere = stack_namespaces(session)
+            where = (
+                f"a stack runs under {', '.join(f'{n}/' for n in elsewhere)}: give "
+                f"--namespace {elsewhere[0]} (or set VELKIN_NAMESPACE)"
+                if elsewhere
+                else "start a stack with `velkin up` (or give its --connect ENDPOINT and "
+                "--namespace)"
+            )
             raise NoStack(
                 f"nothing answers under {namespace}/ (no velkin process there after "
-                f"{no_stack_after_s:.0f} s): start a stack with `velkin up` (or give its "
-                "--connect ENDPOINT and --namespace)"
+                f"{no_stack_after_s:.0f} s): {where}"
             )
         if time.monotonic() > deadline:
             raise TimeoutError(

@@ -1,6 +1,7 @@
 """Every mistake gets one line, at once: a URDF that does not load stops `velkin up` before
 anything starts; a stack process that refuses to start stops the stack as soon as it exits, with
-its own line; a client with no stack to talk to says so within seconds. Each had printed a
+its own line; a client with no stack to talk to says so within seconds, and names the namespaces
+where one runs. Each had printed a
 traceback after 30 s of silence (or the same error three times, once from each service)."""
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from stacks import run_velkin
 
 from velkin.stack.launch import Stack, StackFailedToStart, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.session import ZenohOptions, open_session
+from velkin.transport.streams import wait_for_services
 
 
 def one_line(stderr: str, command: str) -> str:
@@ -73,3 +76,18 @@ def test_a_client_with_no_stack_says_so_within_seconds(words: tuple[str, ...]) -
     assert "nothing answers under rrbot/" in said
     assert "velkin up" in said
     assert took_s < 15.0, f"{took_s:.1f} s"
+
+
+def test_a_client_under_the_wrong_namespace_is_told_where_a_stack_runs(tmp_path: Path) -> None:
+    """A simulator under lab3/, a client without --namespace (rrbot/): its one line names lab3."""
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    options = ZenohOptions(namespace="lab3", connect=(endpoint,))
+    with Stack(options, log_dir=tmp_path) as stack, open_session(options) as session:
+        stack.start_router(endpoint)
+        stack.start("sim", "sim", "--clock", "lockstep")
+        wait_for_services(session, "lab3", ["sim"], timeout_s=30.0)
+        result = run_velkin("teleop", "--connect", endpoint, timeout_s=60)
+    assert result.returncode == 2, result.stderr[-2000:]
+    said = one_line(result.stderr, "teleop")
+    assert "nothing answers under rrbot/" in said
+    assert "a stack runs under lab3/: give --namespace lab3" in said
