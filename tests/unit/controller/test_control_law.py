@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from velkin.controller.gains import Gains
@@ -128,6 +128,7 @@ VECTORS = st.lists(st.floats(-3, 3), min_size=3, max_size=3)
 
 
 @given(VECTORS, VECTORS)
+@example([0.0, 0.0, -1.0], [0.0, 0.0, 0.01])  # the largest share is 0: the braking's full dt
 def test_a_tool_ramp_keeps_to_the_targets_direction_within_the_acceleration_limits(
     target: list[float], previous: list[float]
 ) -> None:
@@ -146,7 +147,8 @@ def test_a_tool_ramp_keeps_to_the_targets_direction_within_the_acceleration_limi
     assert max(shares) == pytest.approx(min(shares), abs=1e-12), "the target's direction"
     for new, old, rate in zip(scaled, previous, LIMITS.acceleration, strict=True):
         assert abs(new - old) <= rate * dt_s + 1e-12
-    larger = [share * 1.0001 * t for t in target]
+    # any larger share breaks a limit (at a share of 0 a factor would not be larger)
+    larger = [max(share * 1.0001, share + 1e-6) * t for t in target]
     assert any(
         abs(new - old) > rate * dt_s
         for new, old, rate in zip(larger, previous, LIMITS.acceleration, strict=True)
