@@ -289,10 +289,14 @@ class Simulator:
             if self.seq == 0:  # not if an effort (lockstep) or a reset has moved the run on
                 self.publish(self.state)
         if self.config.clock == "lockstep":
-            # the command callbacks do the work; this only notices a recorder gone quiet
+            # the command callbacks do the work; this only notices a recorder gone quiet, and
+            # never waits long for the lock, so that a signal's handler here still sets `stop`
             while not stop.wait(0.1):
-                with self.lock:
-                    self._step_if_answered()
+                if self.lock.acquire(timeout=0.1):
+                    try:
+                        self._step_if_answered()
+                    finally:
+                        self.lock.release()
             return
         started, periods = time.monotonic(), 0
         while not stop.is_set():

@@ -15,6 +15,7 @@ import pytest
 import zenoh
 from stacks import alive, background_up, cmdline, run_velkin, start_configured_stack
 
+from velkin.process import STACKS_SIGNAL
 from velkin.schemas import sim
 from velkin.schemas.base import alive_key
 from velkin.stack.launch import free_loopback_port, stop_process
@@ -42,6 +43,12 @@ def test_a_killed_up_takes_its_router_and_services_with_it(
             while any(alive(pid) for pid in started) and time.monotonic() < deadline:
                 time.sleep(0.1)
             left = {pid: " ".join(cmdline(pid)[2:5]) for pid in started if alive(pid)}
+            if left:  # where each one hangs, into its log (failed once in 3 fresh clones)
+                for pid in left:
+                    os.kill(pid, STACKS_SIGNAL)
+                time.sleep(1.0)
+                logs = {p.name: p.read_text()[-3000:] for p in tmp_path.glob("*.log")}
+                print(f"\nthe logs' ends, with the stacks of what still ran: {logs}")
             assert not left, f"still running after {signum.name} of velkin up: {left}"
     finally:
         signal.signal(signal.SIGHUP, hangup)
