@@ -55,7 +55,9 @@ def test_a_controller_killed_mid_task3_fails_the_scenario_in_one_line(tmp_path: 
     assert scenario.returncode == 1, err[-2000:]
     assert len(said) == 1, err[-2000:]
     assert said[0].startswith("velkin scenario: the stack failed under the run: ")
-    assert "the controller's liveliness token went away" in said[0]
+    # which it notices first is a race: the token gone, or the controller up restarted (1 s on)
+    gone = "the controller's liveliness token went away" in said[0]
+    assert gone or "a new controller started" in said[0], said[0]
     assert said[0].endswith("; no figures")
     assert "Traceback" not in err
     assert "came_to_rest" not in out, "no figures"
