@@ -39,12 +39,10 @@ types:
 	$(BIN)/mypy -p velkin
 	$(BIN)/mypy tests benchmarks
 
-# One at a time by default. JOBS=2 (make test JOBS=2) runs the suite two at a time under
-# pytest-xdist (a module's tests, and the readers of one shared run, on one worker), then alone
-# what measures rates or times in wall time (marked serial): pytest 9.2 minutes here against
-# 13.8, but on 2 cores the loaded stacks have timed some tests out (docs/architecture.md), so CI
-# runs one at a time.
-JOBS ?= 1
+# Two at a time by default, under pytest-xdist (a module's tests, and the readers of one shared
+# run, on one worker; the slow groups first), then alone what measures rates or times in wall
+# time (marked serial). JOBS=1 runs everything one at a time (docs/architecture.md: how long).
+JOBS ?= 2
 # How xdist hands out the tests: the groups tests/conftest.py makes, in the order it sorts them.
 GROUPED := --dist loadgroup --no-loadscope-reorder
 pytest:
