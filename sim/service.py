@@ -242,7 +242,7 @@ def main(args: argparse.Namespace) -> int:
     )
     run(
         config,
-        zenoh_options(args),
+        zenoh_options(args).for_robot(choice.name()),
         stop_event_on_signals(),
         model=model,
         package_path=choice.package_path,

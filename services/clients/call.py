@@ -33,7 +33,7 @@ from velkin.transport.session import (
     open_session,
     zenoh_options,
 )
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import follow_the_stack, stacks_elsewhere, wait_for_services
 
 
 def _number(text: str) -> float | None:
@@ -146,6 +146,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"velkin call: {error}", file=sys.stderr)
         return 3
     with session:
+        options = follow_the_stack(session, options)
         try:
             wait_for_services(
                 session, options.namespace, [args.key.split("/")[0]], timeout_s=args.timeout_s
@@ -154,7 +155,9 @@ def main(args: argparse.Namespace) -> int:
                 session, f"{options.namespace}/{args.key}", body, timeout_s=args.timeout_s
             )
         except (NoReply, TimeoutError) as error:
-            print(f"velkin call: {error}{not_reached(session, options)}", file=sys.stderr)
+            elsewhere = stacks_elsewhere(session, options.namespace)
+            hint = f"; {elsewhere}" if elsewhere else not_reached(session, options)
+            print(f"velkin call: {error}{hint}", file=sys.stderr)
             return 3
     if not ok:
         print(f"error: {error_text(reply)}", file=sys.stderr)

@@ -31,7 +31,7 @@ from velkin.schemas.base import decode
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.transport.rpc import RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
+from velkin.transport.streams import NO_STACK_AFTER_S, follow_the_stack, wait_for_services
 
 #: key (as the terminal sends it) -> the tool direction it moves along, world frame
 KEYS: dict[bytes, tuple[float, float, float]] = {
@@ -144,13 +144,18 @@ def main(args: argparse.Namespace) -> int:
     options = zenoh_options(args)
     fd = sys.stdin.fileno()
     with open_session(options) as session:
-        wait_for_services(
-            session,
-            options.namespace,
-            ["controller"],
-            timeout_s=30.0,
-            no_stack_after_s=NO_STACK_AFTER_S,
-        )
+        options = follow_the_stack(session, options)
+        try:
+            wait_for_services(
+                session,
+                options.namespace,
+                ["controller"],
+                timeout_s=30.0,
+                no_stack_after_s=NO_STACK_AFTER_S,
+            )
+        except TimeoutError as error:  # a stack without a controller: one line, as velkin call
+            print(f"velkin teleop: {error}", file=sys.stderr)
+            return 3
         teleop = Teleop(session, options.namespace, args.speed, args.dead_man_s)
         print(HELP, flush=True)
         with raw_terminal(fd):

@@ -62,9 +62,10 @@ def run(
     robot: RobotChoice | None = None,
 ) -> None:
     """Control until `stop` is set."""
-    namespace = options.namespace
     choice = robot or RobotChoice()
     model = choice.model()
+    options = options.for_robot(choice.name())
+    namespace = options.namespace
     rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
     with RigidBody(model) as dynamics, open_session(options) as session:
         check_same_robot(

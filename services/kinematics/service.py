@@ -63,6 +63,7 @@ def serve(
 def run(config: KinematicsConfig, options: ZenohOptions, stop: threading.Event) -> None:
     """Serve until `stop` is set; OtherRobot (exit 2) while a simulator runs another URDF."""
     model = config.robot.model()
+    options = options.for_robot(config.robot.name())
     take_realtime_priority(config.rt_priority, log)  # before any thread: all inherit it
     with open_session(options) as session:
         # Made first: it looks for other instances for 0.5 s, time in which the new session

@@ -58,7 +58,7 @@ from velkin.schemas import sim
 from velkin.schemas.trace import RECORDER_STATUS
 from velkin.transport.rpc import NoReply, RemoteError, Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import observed_namespace, wait_for_services
 
 log = logging.getLogger("velkin.recorder")
 MIB = 1 << 20
@@ -138,7 +138,7 @@ class Outcome:
 
 def run(config: RecorderConfig, options: ZenohOptions, stop: threading.Event) -> Outcome:
     """Record until `stop` is set or the file cannot be written."""
-    namespace = options.namespace
+    namespace = observed_namespace(options)
     config.output.parent.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
     stream = open_private(config.output)

@@ -43,6 +43,11 @@ class RobotChoice:
         FileNotFoundError or ChainError saying what is wrong)."""
         return _checked_model(self)
 
+    def name(self) -> str:
+        """The robot's name: the catalog's where it is one of them, else the URDF's own (what a
+        process that runs this arm takes for its namespace unless told one)."""
+        return self.robot if self.robot in robot_names() else self.model().name
+
     def home(self) -> tuple[float, ...]:
         """Where the arm starts unless told (velkin.robot.catalog.home_position)."""
         return home_position(self.model())

@@ -49,7 +49,7 @@ from velkin.scheduling import add_nice_argument, lower_priority
 from velkin.schemas import sim
 from velkin.transport.rpc import Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import wait_for_services
+from velkin.transport.streams import follow_the_stack, wait_for_services
 
 log = logging.getLogger("velkin.ros2")
 
@@ -91,8 +91,8 @@ def refuse_a_second_node(session: zenoh.Session, node: Node) -> None:
 
 
 def run(args: argparse.Namespace, options: ZenohOptions, stop: threading.Event) -> int:
-    namespace = options.namespace
     with open_session(options) as session:
+        namespace = follow_the_stack(session, options).namespace
         wait_for_services(session, namespace, ["sim", "controller"], timeout_s=args.wait_s)
         model, _ = described_model(call(session, namespace, sim.ROBOT, sim.RobotRequest()))
         service = Service(session, namespace, "ros2")  # one bridge per namespace

@@ -18,7 +18,6 @@ import argparse
 import contextlib
 import json
 import logging
-import re
 import shutil
 import sys
 import time
@@ -33,7 +32,6 @@ from mcap.reader import make_reader
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument, choose_profile
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
-from velkin.robot.catalog import robot_names
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.scenarios.arm_figures import ArmFigures
 from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
@@ -42,13 +40,12 @@ from velkin.scenarios.part2_joint_steps import Part2Config, run_part2
 from velkin.scenarios.task3_figures import ScenarioConfig
 from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import sim
-from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.sim import Clock
 from velkin.sim.config import add_clock_argument
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import call
-from velkin.transport.session import open_session
+from velkin.transport.session import open_session, robot_namespace
 from velkin.viewing.plot import plot_run
 
 log = logging.getLogger("velkin.demo")
@@ -79,12 +76,6 @@ def channel_counts(recording: Path) -> dict[str, int]:
     return {summary.channels[i].topic: counts.get(i, 0) for i in sorted(summary.channels)}
 
 
-def robot_namespace(robot: RobotChoice) -> str:
-    """The namespace of a robot's demo: the robot's name (a URDF's, as one key chunk)."""
-    name = robot.robot if robot.robot in robot_names() else robot.model().name
-    return re.sub(r"[^a-z0-9_-]+", "_", name.lower()).strip("_") or DEFAULT_NAMESPACE
-
-
 def _run_scenario(
     session: zenoh.Session, namespace: str, config: DemoConfig, law: str, say: Any
 ) -> Any:
@@ -112,7 +103,7 @@ def _stack_config(config: DemoConfig) -> UpConfig:
     to drive every step (velkin.scenarios.sim_clock)."""
     out = config.output_dir
     return UpConfig(
-        namespace=robot_namespace(config.robot),
+        namespace=robot_namespace(config.robot.name()),
         listen=config.listen or f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=config.robot,
         clock=config.clock,

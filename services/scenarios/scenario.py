@@ -58,7 +58,7 @@ from velkin.schemas import sim
 from velkin.transport.rpc import RemoteError, call
 from velkin.transport.same_robot import ask_robot, check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
+from velkin.transport.streams import NO_STACK_AFTER_S, follow_the_stack, wait_for_services
 
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
 #: The services a scenario runs on, watched while it runs (part1 needs the kinematics alone).
@@ -260,12 +260,18 @@ def main(args: argparse.Namespace) -> int:
     """The scenario, the stack watched under it: a service that changed or stopped answering
     fails the run in one line (its figures would be those of two runs, or none)."""
     options: ZenohOptions = zenoh_options(args)
-    namespace, scenario = options.namespace, args.name
+    scenario = args.name
     services = ("kinematics",) if scenario == "part1" else WATCHED
     with open_session(options) as session:
-        wait_for_services(
-            session, namespace, services, timeout_s=30.0, no_stack_after_s=NO_STACK_AFTER_S
-        )
+        options = follow_the_stack(session, options)
+        namespace = options.namespace
+        try:
+            wait_for_services(
+                session, namespace, services, timeout_s=30.0, no_stack_after_s=NO_STACK_AFTER_S
+            )
+        except TimeoutError as error:  # a stack without a service it needs: one line
+            print(f"velkin scenario: {error}", file=sys.stderr)
+            return 3
         choice, model = stack_robot(session, namespace, args)
         bound = run_bound(session, namespace)
         try:

@@ -29,7 +29,7 @@ from velkin.schemas.lifecycle import (
 )
 from velkin.transport.rpc import NoReply, RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import alive_tokens
+from velkin.transport.streams import alive_tokens, follow_the_stack
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,8 +61,9 @@ def wait_until(done: Callable[[], bool], deadline: float) -> bool:
 
 def main(args: argparse.Namespace) -> int:
     options = zenoh_options(args)
-    namespace = options.namespace
     with open_session(options) as session:
+        options = follow_the_stack(session, options)
+        namespace = options.namespace
         up = up_process(session, namespace)
         try:
             if up is None:

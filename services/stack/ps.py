@@ -23,7 +23,7 @@ from velkin.transport.session import (
     open_session,
     zenoh_options,
 )
-from velkin.transport.streams import alive_tokens
+from velkin.transport.streams import alive_tokens, follow_the_stack
 
 SETTLE_S = 0.5
 COLUMNS = ("SERVICE", "PID", "HOST", "UPTIME", "CALLS", "SESSION", "RUN")
@@ -31,8 +31,8 @@ COLUMNS = ("SERVICE", "PID", "HOST", "UPTIME", "CALLS", "SESSION", "RUN")
 
 def running(options: ZenohOptions, timeout_s: float) -> list[tuple[str, ...]]:
     """One row per live service instance, sorted by service."""
-    namespace = options.namespace
     with open_session(options) as session:
+        namespace = follow_the_stack(session, options).namespace
         # A session that has just opened learns the tokens over its first moments: gather
         # them for SETTLE_S (and on, up to the timeout, while there are none).
         deadline = time.monotonic() + timeout_s

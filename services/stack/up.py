@@ -43,6 +43,7 @@ from velkin.transport.session import (
     add_router_security_arguments,
     add_user_arguments,
     check_namespace,
+    robot_namespace,
 )
 from velkin.transport.session import open_session as open_zenoh_session
 
@@ -330,10 +331,12 @@ def checked_domain_id(domain_id: int) -> int:
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("up")
+    choice = robot_choice(args)
+    choice.model()  # a URDF that does not load: one line here, not one from each process
     config = UpConfig(
-        namespace=check_namespace(args.namespace),
+        namespace=check_namespace(args.namespace or robot_namespace(choice.name())),
         listen=args.listen,
-        robot=robot_choice(args),
+        robot=choice,
         clock=args.clock,
         profile=args.profile,
         period_s=args.period_s,
@@ -355,7 +358,6 @@ def main(args: argparse.Namespace) -> int:
         access_control=args.access_control,
     )
     check_foxglove_user(config)
-    config.robot.model()  # a URDF that does not load: one line here, not one from each process
     if config.foxglove_port is not None:
         require_extra("foxglove", needed_by="--foxglove")
     if config.ros2_domain_id is not None:

@@ -16,6 +16,8 @@ access control; this keeps strays, replays and a second simulator out.)
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -25,6 +27,9 @@ import zenoh
 
 from velkin.process import RateLimitedLog, StartupError
 from velkin.schemas.base import alive_pattern, parse_alive_key, run_of_alive_key
+from velkin.transport.session import ZenohOptions, open_session
+
+log = logging.getLogger("velkin.transport")
 
 
 def session_id(session: zenoh.Session) -> str:
@@ -211,6 +216,50 @@ def stack_namespaces(session: zenoh.Session, *, timeout_s: float = 1.0) -> list[
     return sorted(found)
 
 
+def follow_the_stack(
+    session: zenoh.Session, options: ZenohOptions, *, timeout_s: float = 1.0
+) -> ZenohOptions:
+    """A client's options under the stack it finds, where no namespace was given (neither
+    --namespace nor $VELKIN_NAMESPACE): the one namespace a simulator runs under, so that
+    `velkin teleop` finds the stack `velkin up --robot panda` started under panda/. Where one
+    runs under the default namespace, or several run, or none within timeout_s, the options
+    stay as they are (and the client's wait says where stacks run)."""
+    if options.namespace_given:
+        return options
+    deadline = time.monotonic() + timeout_s
+    found = stack_namespaces(session, timeout_s=0.5)
+    while not found and time.monotonic() < deadline:  # a new session may not see them at once
+        time.sleep(0.1)
+        found = stack_namespaces(session, timeout_s=0.5)
+    if len(found) != 1 or found[0] == options.namespace:
+        return options
+    log.info("no --namespace: following the stack under %s/", found[0])
+    return dataclasses.replace(options, namespace=found[0], namespace_given=True)
+
+
+def observed_namespace(options: ZenohOptions) -> str:
+    """An observer's namespace (a recorder's, a Foxglove server's started on their own): the one
+    given, else the stack's it finds (follow_the_stack) through a session of its own, since
+    what it records or serves is named before its own session opens."""
+    if options.namespace_given:
+        return options.namespace
+    with open_session(options) as session:
+        return follow_the_stack(session, options).namespace
+
+
+def stacks_elsewhere(session: zenoh.Session, namespace: str) -> str:
+    """Where velkin stacks run, when none runs under `namespace` ("a stack runs under panda/:
+    give --namespace panda ..."), else "": what a client that found nothing says."""
+    found = stack_namespaces(session)
+    elsewhere = [n for n in found if n != namespace]
+    if not elsewhere or namespace in found:
+        return ""
+    return (
+        f"a stack runs under {', '.join(f'{n}/' for n in elsewhere)}: give "
+        f"--namespace {elsewhere[0]} (or set VELKIN_NAMESPACE)"
+    )
+
+
 class NoStack(StartupError):
     """Nothing velkin runs under the namespace: the text says where it looked and how to start a
     stack (the CLI prints it in one line, exit status 2)."""
@@ -243,13 +292,8 @@ def wait_for_services(
             raise TimeoutError(f"{', '.join(sorted(missing))} not ready: {reason}")
         alone_s = time.monotonic() - started
         if no_stack_after_s is not None and not tokens and alone_s > no_stack_after_s:
-            elsewhere = stack_namespaces(session)
-            where = (
-                f"a stack runs under {', '.join(f'{n}/' for n in elsewhere)}: give "
-                f"--namespace {elsewhere[0]} (or set VELKIN_NAMESPACE)"
-                if elsewhere
-                else "start a stack with `velkin up` (or give its --connect ENDPOINT and "
-                "--namespace)"
+            where = stacks_elsewhere(session, namespace) or (
+                "start a stack with `velkin up` (or give its --connect ENDPOINT and --namespace)"
             )
             raise NoStack(
                 f"nothing answers under {namespace}/ (no velkin process there after "

@@ -36,6 +36,7 @@ from foxglove.websocket import Capability, WebSocketServer
 from velkin.process import StartupError, setup_logging, stop_event_on_signals
 from velkin.transport.rpc import Service
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
+from velkin.transport.streams import observed_namespace
 from velkin.viewing.foxglove_feeds import LiveChannels, TfFeed
 from velkin.viewing.foxglove_services import Listener, velkin_services
 from velkin.viewing.origin_gate import (
@@ -122,7 +123,7 @@ def run(config: FoxgloveConfig, options: ZenohOptions, stop: threading.Event) ->
     # The SDK's Rust threads logged through Python's logging, taking the GIL while holding
     # their client's lock: with a client that stopped reading, every thread ended up waiting.
     foxglove.set_log_level(logging.CRITICAL)  # the SDK logs nothing at CRITICAL: off
-    namespace = options.namespace
+    namespace = observed_namespace(options)
     context = foxglove.Context()
     channels = LiveChannels(namespace, context)
     feed = TfFeed(channels, context)

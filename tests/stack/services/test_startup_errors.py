@@ -79,14 +79,15 @@ def test_a_client_with_no_stack_says_so_within_seconds(words: tuple[str, ...]) -
 
 
 def test_a_client_under_the_wrong_namespace_is_told_where_a_stack_runs(tmp_path: Path) -> None:
-    """A simulator under lab3/, a client without --namespace (rrbot/): its one line names lab3."""
+    """A simulator under lab3/, a client asked for rrbot/: its one line names lab3."""
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     options = ZenohOptions(namespace="lab3", connect=(endpoint,))
     with Stack(options, log_dir=tmp_path) as stack, open_session(options) as session:
         stack.start_router(endpoint)
         stack.start("sim", "sim", "--clock", "lockstep")
         wait_for_services(session, "lab3", ["sim"], timeout_s=30.0)
-        result = run_velkin("teleop", "--connect", endpoint, timeout_s=60)
+        # one it finds is followed where no namespace is given (test_namespace); here one is
+        result = run_velkin("teleop", "--namespace", "rrbot", "--connect", endpoint, timeout_s=60)
     assert result.returncode == 2, result.stderr[-2000:]
     said = one_line(result.stderr, "teleop")
     assert "nothing answers under rrbot/" in said

@@ -26,18 +26,3 @@ def test_a_channel_without_messages_counts_zero(tmp_path: Path) -> None:
             writer.add_message(written, log_time=seq, data=b"{}", publish_time=seq, sequence=seq)
         writer.finish()  # type: ignore[no-untyped-call]  # mcap leaves it unannotated
     assert channel_counts(path) == {"/written": 3, "/tf": 0}
-
-
-def test_a_demos_namespace_is_its_robots_name_as_one_key_chunk(tmp_path: Path) -> None:
-    from velkin.robot.selection import RobotChoice
-    from velkin.scenarios.demo import robot_namespace
-
-    assert robot_namespace(RobotChoice()) == "rrbot"
-    assert robot_namespace(RobotChoice(robot="panda")) == "panda"
-    urdf = tmp_path / "arm.urdf"
-    urdf.write_text(
-        '<robot name="My Arm 2!"><link name="a"/><link name="b"/>'
-        '<joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
-        '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
-    )
-    assert robot_namespace(RobotChoice(robot=str(urdf))) == "my_arm_2"
