@@ -1,13 +1,15 @@
 """What a recording keeps of an interactive session on a busy machine, on each clock.
 
     python benchmarks/recording_load.py [--seconds 300] [--busy-normal 1] [--busy-rt 1]
-                                        [--recorder-share 1] [--robot rrbot] [--json]
+                                        [--recorder-share 1] [--teleop] [--robot rrbot] [--json]
 
 Each run is tests/support/loaded_session.py's session: `velkin up` with a recorder (nice 10, its
 default), beside --busy-normal busy processes at normal priority and --busy-rt at SCHED_FIFO 10
 (root), a user changing the command every 0.5 s and a flood of 200 undecodable requests a second,
 for --seconds; with --recorder-share below 1 the recorder itself runs only that share of the time
-(SIGSTOP and SIGCONT in turn), a recorder starved outright. Then the file alone says what it
+(SIGSTOP and SIGCONT in turn), a recorder starved outright. With --teleop a person's
+`velkin teleop` runs too, typed into through a pseudo-terminal (a key every 0.25 s: every
+direction and back, then a stop), and quits on q at the end. Then the file alone says what it
 kept: messages missing by seq per stream, the recorder's own gaps and drops, and how much of the
 session it covers. The runs, in one go:
 - lockstep --max-rtf 1 (--max-rtf), the simulator waiting for its recorder (the default);
@@ -51,6 +53,12 @@ def row(kept: Kept) -> str:
         f"dropped {kept.recorder_dropped}; {kept.states} states over {kept.recorded_s:.0f} s of "
         f"a {kept.seconds:.0f} s session; the simulator stood for it {kept.sim_waits} times "
         f"(gave it up {kept.sim_timeouts}); run metadata {'kept' if kept.run_metadata else 'LOST'}"
+        f"; {kept.bad_requests} bad requests"
+        + (
+            f"; {kept.keys_typed} keys typed into teleop ({kept.teleop_said!r})"
+            if kept.keys_typed
+            else ""
+        )
     )
 
 
@@ -74,6 +82,9 @@ def main() -> int:
         default=1.0,
         help="the lockstep runs' speed cap (default: 1, interactive; 0: as fast as they go)",
     )
+    parser.add_argument(
+        "--teleop", action="store_true", help="velkin teleop typed into as well (a pty)"
+    )
     parser.add_argument("--robot", default="rrbot")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -86,6 +97,7 @@ def main() -> int:
         busy_normal=args.busy_normal,
         busy_rt=args.busy_rt,
         recorder_share=args.recorder_share,
+        teleop=args.teleop,
     )
     results: dict[str, Kept] = {}
     with tempfile.TemporaryDirectory(prefix="velkin-recording-load-") as folder:

@@ -3,10 +3,12 @@
 A `velkin up` stack with a recorder, which may be starved of CPU (stopped and let go on in
 turn); beside it, busy processes at normal and at real-time priority; a user who changes the
 command every half second (joint velocities and tool twists, each with a timeout, so that the
-limiters keep any arm in range) while a client floods the controller and the kinematics service
-with requests that do not decode. At the end the simulation stands (lockstep) and the recorder is
-stopped; the file alone then says what it kept: per stream, the messages missing by their seq,
-the recorder's own counts from its metadata, and whether the run's metadata is there.
+limiters keep any arm in range), with Load.teleop also `velkin teleop` typed into through a
+pseudo-terminal as a person types (a key every 0.25 s), while a client floods the controller
+and the kinematics service with requests that do not decode. At the end the simulation stands
+(lockstep) and the recorder is stopped; the file alone then says what it kept: per stream, the
+messages missing by their seq, the recorder's own counts from its metadata, and whether the
+run's metadata is there.
 benchmarks/recording_load.py and tests/stack/recording/test_recording_under_load.py share it.
 """
 
@@ -14,6 +16,8 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import os
+import pty
 import signal
 import subprocess
 import sys
@@ -31,7 +35,7 @@ from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import Topic
 from velkin.schemas.tool import TOOL
-from velkin.stack.launch import Stack, stop_process
+from velkin.stack.launch import Stack, stop_process, velkin_command
 from velkin.stack.up import UpConfig, start_stack
 from velkin.transport.rpc import NoReply, RemoteError, call, call_raw
 from velkin.transport.session import open_session
@@ -53,6 +57,7 @@ class Load:
     #: the share of each 0.2 s the recorder may run (SIGSTOP, SIGCONT): a recorder starved of
     #: CPU, as one is beside work at higher priority; 1: left alone
     recorder_share: float = 1.0
+    teleop: bool = False  # `velkin teleop` typed into beside the scripted user
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,8 @@ class Kept:
     sim_waits: int  # times the lockstep simulator stood for the recorder
     sim_timeouts: int
     bad_requests: int
+    keys_typed: int = 0  # into `velkin teleop`, when it ran
+    teleop_said: str = ""  # its last screen line: what the last key did
 
     @property
     def missing_total(self) -> int:
@@ -109,6 +116,47 @@ def user(session: zenoh.Session, ns: str, joints: int, stop: threading.Event) ->
                 call(session, ns, control.END_EFFECTOR_VELOCITY, twist, timeout_s=5.0)
         except (NoReply, RemoteError):
             pass  # refused (at a limit) or slow under the load: the next one comes
+
+
+#: What the person at `velkin teleop` types, in turn: every direction and back, then a stop.
+TELEOP_KEYS = (b"\x1b[A", b"\x1b[C", b"\x1b[B", b"\x1b[D", b"w", b"s", b" ")
+
+
+def teleop(flags: list[str], stop: threading.Event, typed: list[int], said: list[str]) -> None:
+    """`velkin teleop FLAGS` on a pseudo-terminal, a key every 0.25 s until `stop`, then q: the
+    keys typed into `typed`, its last screen line into `said` (it must have quit on q)."""
+    ours, its = pty.openpty()
+    process = subprocess.Popen(
+        velkin_command("teleop", *flags), stdin=its, stdout=its, stderr=its, close_fds=True
+    )
+    os.close(its)
+    screen = bytearray()
+
+    def read() -> None:  # its screen, drained so that it never blocks on a full terminal
+        with contextlib.suppress(OSError):
+            while chunk := os.read(ours, 4096):
+                screen.extend(chunk)
+                del screen[: max(len(screen) - 4096, 0)]
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    count = 0
+    try:
+        while not stop.wait(0.25):
+            os.write(ours, TELEOP_KEYS[count % len(TELEOP_KEYS)])
+            count += 1
+        os.write(ours, b"q")
+        process.wait(timeout=10)
+    finally:
+        stop_process(process)
+        os.close(ours)
+        reader.join(timeout=5)
+    typed.append(count)
+    text = bytes(screen).decode(errors="replace").replace("\x1b[K", "").replace("\r", "\n")
+    lines = [line.strip() for line in text.splitlines()]
+    said.append(next((line for line in reversed(lines) if line), ""))
+    if process.returncode != 0:
+        raise RuntimeError(f"velkin teleop exited {process.returncode}: {bytes(screen)[-500:]!r}")
 
 
 def flood(session: zenoh.Session, ns: str, hz: float, stop: threading.Event) -> int:
@@ -181,6 +229,8 @@ def recorded_session(config: UpConfig, load: Load, path: Path) -> Kept:
             joints = len(call(session, ns, sim.ROBOT, sim.RobotRequest()).joints)
             busy = hogs(load)
             sent: list[int] = []
+            typed: list[int] = []
+            said: list[str] = []
             recorder = next(c for c in stack.children if c.name == "recorder")
             workers = [
                 threading.Thread(target=user, args=(session, ns, joints, stop)),
@@ -188,6 +238,9 @@ def recorded_session(config: UpConfig, load: Load, path: Path) -> Kept:
                     target=lambda: sent.append(flood(session, ns, load.flood_hz, stop))
                 ),
             ]
+            if load.teleop:
+                flags = ["--namespace", ns, "--connect", config.options.connect[0]]
+                workers.append(threading.Thread(target=teleop, args=(flags, stop, typed, said)))
             if load.recorder_share < 1.0:
                 starving = (recorder.process, load.recorder_share, stop)
                 workers.append(threading.Thread(target=starve, args=starving))
@@ -222,6 +275,8 @@ def recorded_session(config: UpConfig, load: Load, path: Path) -> Kept:
         sim_waits=status.recorder_waits,
         sim_timeouts=status.recorder_timeouts,
         bad_requests=sent[0] if sent else 0,
+        keys_typed=typed[0] if typed else 0,
+        teleop_said=said[0] if said else "",
     )
 
 

@@ -41,6 +41,8 @@ def test_up_runs_an_arm_under_its_name_and_clients_without_a_namespace_find_it(
         assert up.process.wait(timeout=30) == 0
     assert run_metadata(path)["namespace"] == "panda", "the recording says whose arm it holds"
     with path.open("rb") as stream:
-        topics = {channel.topic for channel in make_reader(stream).get_summary().channels.values()}
+        summary = make_reader(stream).get_summary()
+    assert summary is not None, "the recorder finished its file"
+    topics = {channel.topic for channel in summary.channels.values()}
     assert "/panda/sim/joint_states" in topics
     assert not [topic for topic in topics if topic.startswith("/rrbot/")]

@@ -130,12 +130,12 @@ def test_a_client_without_a_namespace_follows_the_one_stack_it_finds(
     other = server.liveliness().declare_token(alive_key("iiwa", "sim", "s2"))
     seen("lab/panda", "iiwa")
     assert follow_the_stack(client, free).namespace == "rrbot", "several: the default"
-    other.undeclare()
+    other.undeclare()  # type: ignore[no-untyped-call]  # zenoh leaves it unannotated
     rrbot = server.liveliness().declare_token(alive_key("rrbot", "sim", "s3"))
     seen("lab/panda", "rrbot")
     assert follow_the_stack(client, free).namespace == "rrbot", "one under the default: it"
-    rrbot.undeclare()
-    panda.undeclare()
+    rrbot.undeclare()  # type: ignore[no-untyped-call]  # zenoh leaves it unannotated
+    panda.undeclare()  # type: ignore[no-untyped-call]  # zenoh leaves it unannotated
 
 
 @pytest.mark.parametrize("namespace", ["", "a/*", "a/**", "a//b", "a$b", "/a", "a?"])
