@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
-from typing import Self
+from typing import NoReturn, Self, TypeVar
 
 
 def process_gone(pid: int) -> bool:
@@ -80,6 +80,7 @@ class Closable:
 
 #: The exit status of a process one of whose threads died (sysexits' EX_SOFTWARE).
 EXIT_THREAD_DIED = 70
+T = TypeVar("T")
 
 
 #: A velkin process writes every thread's stack to its log on this signal, and goes on (sent by
@@ -114,14 +115,35 @@ def exit_when_a_thread_dies(hook: threading.ExceptHookArgs) -> None:
     """
     if hook.exc_type is SystemExit:
         return
+    name = hook.thread.name if hook.thread else "?"
+    die_loudly(f"thread {name}", hook.exc_value or hook.exc_type())
+
+
+def die_loudly(what: str, error: BaseException) -> NoReturn:
+    """Log `what` died of `error` (its traceback) as critical, and end the process at once with
+    EXIT_THREAD_DIED (exit_when_a_thread_dies says why at once)."""
     logging.getLogger("velkin").critical(
-        "thread %s died: the process exits with status %d",
-        hook.thread.name if hook.thread else "?",
+        "%s died: the process exits with status %d",
+        what,
         EXIT_THREAD_DIED,
-        exc_info=(hook.exc_type, hook.exc_value or hook.exc_type(), hook.exc_traceback),
+        exc_info=(type(error), error, error.__traceback__),
     )
     logging.shutdown()
     os._exit(EXIT_THREAD_DIED)
+
+
+def dies_loudly(what: str, work: Callable[[T], None]) -> Callable[[T], None]:
+    """`work` as a Zenoh callback that takes its process down loudly when it raises: Zenoh
+    would print the error and go on calling it, a simulator then serving queries and holding
+    its token while it no longer steps (work must handle what bad input it expects itself)."""
+
+    def called(argument: T) -> None:
+        try:
+            work(argument)
+        except Exception as error:  # whatever it was, the process ends on it
+            die_loudly(what, error)
+
+    return called
 
 
 class RateLimitedLog:

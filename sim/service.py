@@ -36,6 +36,7 @@ import zenoh
 from velkin.process import (
     RateLimitedLog,
     StartupError,
+    dies_loudly,
     numbers,
     setup_logging,
     stop_event_on_signals,
@@ -137,7 +138,7 @@ def take_commands(
             except msgspec.DecodeError as error:
                 simulator.rejected(f"one that does not decode: {error}")
 
-        return on_command
+        return dies_loudly(f"the simulator's {kind.__name__} callback", on_command)
 
     efforts = taking(msg.EffortCommand, simulator.on_effort)
     drives = taking(msg.DriveCommand, simulator.on_drive)

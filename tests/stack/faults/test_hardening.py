@@ -318,6 +318,27 @@ def test_a_thread_that_dies_takes_its_process_down_loudly() -> None:
     assert "ZeroDivisionError" in died.stderr
 
 
+def test_a_zenoh_callback_that_raises_takes_its_process_down_loudly() -> None:
+    """Zenoh prints what a callback raises and goes on calling it: a simulator whose command
+    callback failed served queries and held its token while it stepped no more."""
+    program = (
+        "import threading, zenoh\n"
+        "from velkin.process import dies_loudly, setup_logging\n"
+        "from velkin.transport.session import ZenohOptions, open_session\n"
+        "setup_logging('doomed')\n"
+        "session = open_session(ZenohOptions())\n"
+        "def step(sample): raise RuntimeError('pybullet said no')\n"
+        "session.declare_subscriber('doomed/drive', dies_loudly('the drive callback', step))\n"
+        "while True: session.put('doomed/drive', b'{}'); threading.Event().wait(0.05)\n"
+    )
+    died = subprocess.run(
+        [sys.executable, "-c", program], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert died.returncode == EXIT_THREAD_DIED, died.stderr[-2000:]
+    assert "the drive callback died" in died.stderr
+    assert "RuntimeError: pybullet said no" in died.stderr
+
+
 @pytest.mark.parametrize("payload", POISON)
 def test_the_control_loop_survives_any_bytes_as_a_joint_state(
     session_pair: tuple[zenoh.Session, zenoh.Session], namespace: str, payload: bytes
