@@ -56,6 +56,7 @@ from velkin.sim.config import (
 from velkin.sim.physics import Physics
 from velkin.sim.robot_info import describe, robot_reply
 from velkin.sim.simulator import Simulator
+from velkin.transport.namespaces import for_robot
 from velkin.transport.rpc import Service
 from velkin.transport.session import (
     ZenohOptions,
@@ -243,7 +244,7 @@ def main(args: argparse.Namespace) -> int:
     )
     run(
         config,
-        zenoh_options(args).for_robot(choice.name()),
+        for_robot(zenoh_options(args), choice.name()),
         stop_event_on_signals(),
         model=model,
         package_path=choice.package_path,

@@ -25,6 +25,7 @@ import zenoh
 
 from velkin.process import StartupError
 from velkin.schemas import ENDPOINTS
+from velkin.transport.namespaces import follow_the_stack
 from velkin.transport.rpc import NoReply, call_raw, error_text
 from velkin.transport.session import (
     START_A_ROUTER,
@@ -33,7 +34,7 @@ from velkin.transport.session import (
     open_session,
     zenoh_options,
 )
-from velkin.transport.streams import follow_the_stack, stacks_elsewhere, wait_for_services
+from velkin.transport.streams import stacks_elsewhere, wait_for_services
 
 
 def _number(text: str) -> float | None:

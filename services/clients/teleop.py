@@ -29,9 +29,10 @@ from velkin.process import setup_logging
 from velkin.schemas import controller as control
 from velkin.schemas.base import decode
 from velkin.schemas.tool import TOOL, ToolState
+from velkin.transport.namespaces import follow_the_stack
 from velkin.transport.rpc import RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import NO_STACK_AFTER_S, follow_the_stack, wait_for_services
+from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
 
 #: key (as the terminal sends it) -> the tool direction it moves along, world frame
 KEYS: dict[bytes, tuple[float, float, float]] = {

@@ -42,6 +42,7 @@ from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import controller as msg
+from velkin.transport.namespaces import for_robot
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import (
@@ -64,7 +65,7 @@ def run(
     """Control until `stop` is set."""
     choice = robot or RobotChoice()
     model = choice.model()
-    options = options.for_robot(choice.name())
+    options = for_robot(options, choice.name())
     namespace = options.namespace
     rt_note = take_realtime_priority(config.rt_priority, log)  # first: every thread inherits it
     with RigidBody(model) as dynamics, open_session(options) as session:

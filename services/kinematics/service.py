@@ -21,6 +21,7 @@ from velkin.robot.model import RobotModel
 from velkin.robot.selection import add_robot_arguments, robot_choice
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import kinematics as msg
+from velkin.transport.namespaces import for_robot
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -63,7 +64,7 @@ def serve(
 def run(config: KinematicsConfig, options: ZenohOptions, stop: threading.Event) -> None:
     """Serve until `stop` is set; OtherRobot (exit 2) while a simulator runs another URDF."""
     model = config.robot.model()
-    options = options.for_robot(config.robot.name())
+    options = for_robot(options, config.robot.name())
     take_realtime_priority(config.rt_priority, log)  # before any thread: all inherit it
     with open_session(options) as session:
         # Made first: it looks for other instances for 0.5 s, time in which the new session

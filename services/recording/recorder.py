@@ -56,9 +56,10 @@ from velkin.scheduling import (
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.trace import RECORDER_STATUS
+from velkin.transport.namespaces import observed_namespace
 from velkin.transport.rpc import NoReply, RemoteError, Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import observed_namespace, wait_for_services
+from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("velkin.recorder")
 MIB = 1 << 20

@@ -47,9 +47,10 @@ from velkin.ros2.graph import (
 from velkin.ros2.relay import JOINT_STATES_TOPIC, TF_TOPIC, StateRelay
 from velkin.scheduling import add_nice_argument, lower_priority
 from velkin.schemas import sim
+from velkin.transport.namespaces import follow_the_stack
 from velkin.transport.rpc import Service, call
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import follow_the_stack, wait_for_services
+from velkin.transport.streams import wait_for_services
 
 log = logging.getLogger("velkin.ros2")
 

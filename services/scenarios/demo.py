@@ -44,8 +44,9 @@ from velkin.schemas.sim import Clock
 from velkin.sim.config import add_clock_argument
 from velkin.stack.launch import Stack, free_loopback_port
 from velkin.stack.up import UpConfig, start_stack
+from velkin.transport.namespaces import robot_namespace
 from velkin.transport.rpc import call
-from velkin.transport.session import open_session, robot_namespace
+from velkin.transport.session import open_session
 from velkin.viewing.plot import plot_run
 
 log = logging.getLogger("velkin.demo")

@@ -55,10 +55,11 @@ from velkin.scenarios.task3_figures import ScenarioConfig, Task3Figures
 from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import controller as control
 from velkin.schemas import sim
+from velkin.transport.namespaces import follow_the_stack
 from velkin.transport.rpc import RemoteError, call
 from velkin.transport.same_robot import ask_robot, check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import NO_STACK_AFTER_S, follow_the_stack, wait_for_services
+from velkin.transport.streams import NO_STACK_AFTER_S, wait_for_services
 
 SCENARIOS = ("auto", "task3", "arm", "part1", "part2", "step")
 #: The services a scenario runs on, watched while it runs (part1 needs the kinematics alone).

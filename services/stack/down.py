@@ -27,9 +27,10 @@ from velkin.schemas.lifecycle import (
     ProcessRequest,
     process_endpoint,
 )
+from velkin.transport.namespaces import follow_the_stack
 from velkin.transport.rpc import NoReply, RemoteError, call
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import alive_tokens, follow_the_stack
+from velkin.transport.streams import alive_tokens
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -17,13 +17,14 @@ import time
 from velkin.schemas.base import alive_pattern
 from velkin.schemas.lifecycle import ProcessInfo
 from velkin.transport.instances import process_infos
+from velkin.transport.namespaces import follow_the_stack
 from velkin.transport.session import (
     ZenohOptions,
     add_zenoh_arguments,
     open_session,
     zenoh_options,
 )
-from velkin.transport.streams import alive_tokens, follow_the_stack
+from velkin.transport.streams import alive_tokens
 
 SETTLE_S = 0.5
 COLUMNS = ("SERVICE", "PID", "HOST", "UPTIME", "CALLS", "SESSION", "RUN")

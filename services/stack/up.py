@@ -35,6 +35,7 @@ from velkin.sim.config import (
 )
 from velkin.stack.launch import Stack, connect_endpoint_for
 from velkin.stack.supervise import Supervisor
+from velkin.transport.namespaces import robot_namespace
 from velkin.transport.rpc import Service
 from velkin.transport.session import (
     DEFAULT_ROUTER_ENDPOINT,
@@ -43,7 +44,6 @@ from velkin.transport.session import (
     add_router_security_arguments,
     add_user_arguments,
     check_namespace,
-    robot_namespace,
 )
 from velkin.transport.session import open_session as open_zenoh_session
 

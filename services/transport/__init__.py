@@ -8,4 +8,5 @@ May import velkin.schemas and velkin.process; never a process or a tool.
 - instances.py: which other instances of a service really run.
 - same_robot.py: every process runs on the simulator's URDF or not at all.
 - streams.py: the control loop's streams (states, efforts, references) and who may send them.
+- namespaces.py: the namespace where none is given: the robot's, or the one stack found.
 """

@@ -9,11 +9,9 @@ off, and nothing listens beyond 127.0.0.1.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, cast, get_args
@@ -51,7 +49,7 @@ class ZenohOptions:
 
     namespace: str = DEFAULT_NAMESPACE
     #: False where neither --namespace nor $VELKIN_NAMESPACE said it: a process that runs an arm
-    #: then takes the robot's name (for_robot), a client the stack it finds (follow_the_stack).
+    #: then takes the robot's name (transport.namespaces).
     namespace_given: bool = True
     mode: ZenohMode | None = None  # None: the config file's mode, else peer
     #: The lease this session announces (None: Zenoh's 10 s): how long the others keep their
@@ -66,16 +64,6 @@ class ZenohOptions:
     password_file: Path | None = None  # ...the password read from a file, never a flag
     credentials_file: Path | None = None  # a router's `user:password` lines it accepts
     access_control_file: Path | None = None  # a router's access_control rules (JSON5)
-
-    def for_robot(self, robot_name: str) -> ZenohOptions:
-        """These options for a process that runs the arm `robot_name`: under the robot's own
-        namespace unless one was given, so that `velkin up --robot panda` runs under panda/
-        and its recordings say whose arm they hold."""
-        if self.namespace_given:
-            return self
-        return dataclasses.replace(
-            self, namespace=robot_namespace(robot_name), namespace_given=True
-        )
 
     def resolved_mode(self) -> ZenohMode:
         if self.mode is not None:
@@ -235,12 +223,6 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, *, observer: bool = Fal
         help="a Zenoh JSON5 config file; the flags above override its values",
     )
     add_user_arguments(group)
-
-
-def robot_namespace(robot_name: str) -> str:
-    """The namespace of an arm's stack: its name as one key chunk (lower case; anything but
-    letters, digits, `_` and `-` made `_`), rrbot for a name with none of those."""
-    return re.sub(r"[^a-z0-9_-]+", "_", robot_name.lower()).strip("_") or DEFAULT_NAMESPACE
 
 
 def add_namespace_argument(parser: ArgumentContainer) -> None:

@@ -16,8 +16,6 @@ access control; this keeps strays, replays and a second simulator out.)
 
 from __future__ import annotations
 
-import dataclasses
-import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -27,9 +25,6 @@ import zenoh
 
 from velkin.process import RateLimitedLog, StartupError
 from velkin.schemas.base import alive_pattern, parse_alive_key, run_of_alive_key
-from velkin.transport.session import ZenohOptions, open_session
-
-log = logging.getLogger("velkin.transport")
 
 
 def session_id(session: zenoh.Session) -> str:
@@ -214,37 +209,6 @@ def stack_namespaces(session: zenoh.Session, *, timeout_s: float = 1.0) -> list[
             if namespace:
                 found.add(namespace)
     return sorted(found)
-
-
-def follow_the_stack(
-    session: zenoh.Session, options: ZenohOptions, *, timeout_s: float = 1.0
-) -> ZenohOptions:
-    """A client's options under the stack it finds, where no namespace was given (neither
-    --namespace nor $VELKIN_NAMESPACE): the one namespace a simulator runs under, so that
-    `velkin teleop` finds the stack `velkin up --robot panda` started under panda/. Where one
-    runs under the default namespace, or several run, or none within timeout_s, the options
-    stay as they are (and the client's wait says where stacks run)."""
-    if options.namespace_given:
-        return options
-    deadline = time.monotonic() + timeout_s
-    found = stack_namespaces(session, timeout_s=0.5)
-    while not found and time.monotonic() < deadline:  # a new session may not see them at once
-        time.sleep(0.1)
-        found = stack_namespaces(session, timeout_s=0.5)
-    if len(found) != 1 or found[0] == options.namespace:
-        return options
-    log.info("no --namespace: following the stack under %s/", found[0])
-    return dataclasses.replace(options, namespace=found[0], namespace_given=True)
-
-
-def observed_namespace(options: ZenohOptions) -> str:
-    """An observer's namespace (a recorder's, a Foxglove server's started on their own): the one
-    given, else the stack's it finds (follow_the_stack) through a session of its own, since
-    what it records or serves is named before its own session opens."""
-    if options.namespace_given:
-        return options.namespace
-    with open_session(options) as session:
-        return follow_the_stack(session, options).namespace
 
 
 def stacks_elsewhere(session: zenoh.Session, namespace: str) -> str:

@@ -34,9 +34,9 @@ import zenoh
 from foxglove.websocket import Capability, WebSocketServer
 
 from velkin.process import StartupError, setup_logging, stop_event_on_signals
+from velkin.transport.namespaces import observed_namespace
 from velkin.transport.rpc import Service
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
-from velkin.transport.streams import observed_namespace
 from velkin.viewing.foxglove_feeds import LiveChannels, TfFeed
 from velkin.viewing.foxglove_services import Listener, velkin_services
 from velkin.viewing.origin_gate import (

@@ -33,6 +33,7 @@ from velkin.schemas import sim
 from velkin.schemas.base import decode, trace_pattern
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
+from velkin.transport.namespaces import for_robot
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
@@ -198,7 +199,7 @@ class LiveView:
 
 def run(config: ViewerConfig, options: ZenohOptions, stop: threading.Event) -> ViewerStatus:
     """Stream the live run under the namespace to Rerun until `stop` is set."""
-    namespace, model = options.for_robot(config.robot.name()).namespace, config.robot.model()
+    namespace, model = for_robot(options, config.robot.name()).namespace, config.robot.model()
     with open_session(options) as session:
         # A simulator started later (the usual order: observers first) is caught by its states'
         # joint names instead, which RerunLogger checks.
