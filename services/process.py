@@ -173,12 +173,26 @@ class RateLimitedLog:
 
 
 def stop_event_on_signals() -> threading.Event:
-    """An event set by SIGINT or SIGTERM, so that the main loop can leave its `with` blocks."""
+    """An event set by SIGINT or SIGTERM, so that the main loop can leave its `with` blocks.
+
+    The handler only writes a byte to a pipe, and a thread of its own sets the event. Python
+    runs a handler in the main thread between two bytecodes, which may be inside `stop.wait`
+    with the event's lock held: a handler that set the event itself then waited for that lock
+    forever (a kinematics service that outlived its `velkin up`, its stack showing the handler
+    nested in Event.wait; tests/stack/services/test_lifecycle.py)."""
     stop = threading.Event()
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
 
     def handle(_signum: int, _frame: FrameType | None) -> None:
+        with contextlib.suppress(BlockingIOError):  # full: a byte already waits to be read
+            os.write(write_end, b"\0")
+
+    def set_on_a_signal() -> None:
+        os.read(read_end, 1)
         stop.set()
 
+    threading.Thread(target=set_on_a_signal, name="stop-on-signal", daemon=True).start()
     signal.signal(signal.SIGINT, handle)
     signal.signal(signal.SIGTERM, handle)
     return stop

@@ -318,6 +318,32 @@ def test_a_thread_that_dies_takes_its_process_down_loudly() -> None:
     assert "ZeroDivisionError" in died.stderr
 
 
+def test_a_flood_of_signals_stops_a_process_and_never_hangs_it() -> None:
+    """A handler runs in the main thread between two bytecodes, which may be inside the stop
+    event's own wait with its lock held: a handler that set the event itself waited for that
+    lock forever (all 20 of 20 such children here, and a kinematics service that outlived its
+    `velkin up`). The main thread waits in tiny waits, as wait_until_stopped does in 0.2 s ones."""
+    program = (
+        "from velkin.process import stop_event_on_signals\n"
+        "stop = stop_event_on_signals()\n"
+        "print('ready', flush=True)\n"
+        "while not stop.wait(0.00001):\n"
+        "    pass\n"
+    )
+    for _ in range(3):
+        child = subprocess.Popen([sys.executable, "-c", program], stdout=subprocess.PIPE)
+        try:
+            assert child.stdout is not None
+            assert child.stdout.readline() == b"ready\n"
+            for _ in range(300):
+                child.send_signal(signal.SIGTERM)
+            assert child.wait(timeout=10) == 0
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+
+
 def test_a_zenoh_callback_that_raises_takes_its_process_down_loudly() -> None:
     """Zenoh prints what a callback raises and goes on calling it: a simulator whose command
     callback failed served queries and held its token while it stepped no more."""
