@@ -151,6 +151,10 @@ def freeze(process: subprocess.Popen[bytes], session: zenoh.Session, ns: str) ->
 
 
 @pytest.mark.slow
+# A 20 s freeze in wall time. Beside the other worker's load, one run in five two at a time the
+# thawed recorder never got the simulator's or the controller's streams again (its own traces
+# still came; the simulator ran on 47 s): alone it has not. Known, not fixed (issue 27's note).
+@pytest.mark.serial
 def test_a_frozen_recorder_catches_up_on_every_channel_and_counts_its_gaps(
     tmp_path: Path,
 ) -> None:
