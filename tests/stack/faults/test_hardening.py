@@ -337,7 +337,9 @@ def test_a_flood_of_signals_stops_a_process_and_never_hangs_it() -> None:
             assert child.stdout.readline() == b"ready\n"
             for _ in range(300):
                 child.send_signal(signal.SIGTERM)
-            assert child.wait(timeout=10) == 0
+            # 0, or the signal's own status: one that comes after Python has put the default
+            # handlers back on its way out ends it there, a stop all the same
+            assert child.wait(timeout=10) in (0, -signal.SIGTERM)
         finally:
             if child.poll() is None:
                 child.kill()
