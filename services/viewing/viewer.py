@@ -199,7 +199,8 @@ class LiveView:
 
 def run(config: ViewerConfig, options: ZenohOptions, stop: threading.Event) -> ViewerStatus:
     """Stream the live run under the namespace to Rerun until `stop` is set."""
-    namespace, model = for_robot(options, config.robot.name()).namespace, config.robot.model()
+    options = for_robot(options, config.robot.name())
+    namespace, model = options.namespace, config.robot.model()
     with open_session(options) as session:
         # A simulator started later (the usual order: observers first) is caught by its states'
         # joint names instead, which RerunLogger checks.

@@ -302,6 +302,13 @@ def resident_mb(pid: int) -> float:
     raise AssertionError("no VmRSS")
 
 
+def run_program(program: str) -> subprocess.CompletedProcess[str]:
+    """`python -c program` to its end (a minute at most), its output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-c", program], capture_output=True, text=True, timeout=60, check=False
+    )
+
+
 def test_a_thread_that_dies_takes_its_process_down_loudly() -> None:
     program = (
         "import threading, time\n"
@@ -310,9 +317,7 @@ def test_a_thread_that_dies_takes_its_process_down_loudly() -> None:
         "threading.Thread(target=lambda: 1 / 0, name='worker').start()\n"
         "time.sleep(30)\n"
     )
-    died = subprocess.run(
-        [sys.executable, "-c", program], capture_output=True, text=True, timeout=60, check=False
-    )
+    died = run_program(program)
     assert died.returncode == EXIT_THREAD_DIED
     assert "thread worker died" in died.stderr
     assert "ZeroDivisionError" in died.stderr
@@ -359,9 +364,7 @@ def test_a_zenoh_callback_that_raises_takes_its_process_down_loudly() -> None:
         "session.declare_subscriber('doomed/drive', dies_loudly('the drive callback', step))\n"
         "while True: session.put('doomed/drive', b'{}'); threading.Event().wait(0.05)\n"
     )
-    died = subprocess.run(
-        [sys.executable, "-c", program], capture_output=True, text=True, timeout=60, check=False
-    )
+    died = run_program(program)
     assert died.returncode == EXIT_THREAD_DIED, died.stderr[-2000:]
     assert "the drive callback died" in died.stderr
     assert "RuntimeError: pybullet said no" in died.stderr
