@@ -38,8 +38,9 @@ from velkin.controller.reference_limits import (
 )
 from velkin.controller.tool_line import ToolLine
 from velkin.controller.tool_tracking import LINEAR
-from velkin.robot.kinematics import InverseMethod, Kinematics
+from velkin.robot.kinematics import Kinematics
 from velkin.robot.rigid_body import RigidBody
+from velkin.robot.scara_floats import InverseMethod, Planar
 from velkin.schemas.controller import ControllerReference, Frame, PidTerms
 from velkin.schemas.sim import JointState
 
@@ -132,32 +133,29 @@ class PidCore(CoreBase):
         self._line.drop()
 
     def _target(
-        self, state: JointState, command: Command, dt_s: float, midway: Array
+        self, state: JointState, command: Command, dt_s: float, midway: Planar
     ) -> tuple[Vector, str | None, Vector | None]:
         """The mode's joint-velocity target, why it halted (if it did), and any effort override
-        (a tool mode's inverted at `midway`)."""
+        (a tool mode's inverted at the `midway` configuration)."""
         if (why := command.halted(state.sim_time_s)) is not None:
             return ZERO, why, None
         if command.mode == "joint_velocity":
             return command.values, None, None
         if command.mode == "end_effector_velocity":
+            method = cast(InverseMethod, self.profile.inverse_method)  # PID profiles: no qp
+            position = self.kinematics.tool_position(state.position)
+            velocity: Sequence[float]
+            if command.goal is not None:
+                goal = command.goal.linear_velocity(np.array(position), state.sim_time_s)
+                velocity = goal.tolist()
+            else:
+                pull = self._line.pull(position, command, dt_s)
+                velocity = [v + p for v, p in zip(command.values, pull, strict=True)]
             try:
-                method = cast(InverseMethod, self.profile.inverse_method)  # PID profiles: no qp
-                velocity = (
-                    command.goal.linear_velocity(
-                        self.tool_pose(state.position)[:3, 3], state.sim_time_s
-                    )
-                    if command.goal is not None
-                    else np.array(command.values)
-                    + self._line.pull(self.tool_pose(state.position), command, dt_s)
-                )
-                qdot = self.kinematics.inverse_velocity(
-                    midway.tolist(), velocity.tolist(), method=method
-                )
+                return midway.joint_velocity(velocity, method=method), None, None
             except ValueError as error:  # Singular: the exact method at a singular configuration
                 self.statistics.kinematics_failures += 1
                 return ZERO, f"kinematics: {error}", None
-            return vector(qdot.qdot.tolist()), None, None
         if command.mode == "joint_position":
             target, effort = position_mode(self.profile, command.values, state)
             return target, None, effort
@@ -174,10 +172,10 @@ class PidCore(CoreBase):
         """One control update: target, safe reference, effort; what it came from."""
         command = self.command
         q = state.position
-        midway = self.midway(state)
+        midway = self.kinematics.at(self.midway(state).tolist())
         # the command's joint step (zero once halted: a timeout, no kinematics)
         target, halted, effort_override = self._target(state, command, dt_s, midway)
-        manipulability = float(self.kinematics.manipulability(q))
+        manipulability = self.kinematics.at(q).manipulability
         tool_mode = command.mode == "end_effector_velocity"
         # the limits: singularity, position, velocity, acceleration, the effort budget
         reference, limiters = self._safe_reference(
@@ -187,11 +185,7 @@ class PidCore(CoreBase):
         braking = command.mode == "stop" or halted is not None
         effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
-        tool_reference = (
-            list(self.kinematics.forward_velocity(midway, reference)[:3].tolist())
-            if tool_mode
-            else None
-        )
+        tool_reference = list(midway.tool_velocity(reference)) if tool_mode else None
         # the tool's line moves on as the reference followed it (dropped once halted)
         if halted is not None:
             self._line.drop()

@@ -13,51 +13,54 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-from numpy.typing import NDArray
-
 from velkin.controller.command import Command
-from velkin.controller.tool_tracking import LINEAR, PoseTarget
 
-Array = NDArray[np.float64]
+Triple = tuple[float, float, float]
+ZERO: Triple = (0.0, 0.0, 0.0)
 
 
 class ToolLine:
-    """The line of the tool command in force, one control update at a time."""
+    """The line of the tool command in force, one control update at a time (on floats: three
+    of them, every period)."""
 
     def __init__(self, gain_per_s: float) -> None:
         self.gain_per_s = gain_per_s  # 0: velocity alone (the original)
-        self._line: PoseTarget | None = None
+        self._point: Triple | None = None  # where the line says the tool is
+        self._rate = ZERO  # m/s the point moves on at until the next update
         self._of: Command | None = None  # the command the line is of
-        self._correction = np.zeros(3)  # this update's pull back onto the line, m/s
+        self._correction = ZERO  # this update's pull back onto the line, m/s
 
-    def pull(self, pose: Array, command: Command, dt_s: float) -> Array:
-        """The tool velocity (m/s) that takes the tool at `pose` (4x4) back onto the command's
+    def pull(self, position: Sequence[float], command: Command, dt_s: float) -> Triple:
+        """The tool velocity (m/s) that takes the tool at `position` back onto the command's
         line: the gain times where the line says the tool is, less where it is, dt_s after the
-        last update."""
+        last update (the point moved on first: moved after, by the period just begun, it stood
+        where the tool should be a period later than measured)."""
         if self.gain_per_s <= 0.0:
-            return np.zeros(3)
-        if self._line is None or self._of is not command:
-            self._line, self._of = PoseTarget.start(pose, LINEAR), command
+            return ZERO
+        x, y, z = position
+        if self._point is None or self._of is not command:
+            self._point, self._rate, self._of = (x, y, z), ZERO, command
         else:
-            self._line.move_on(dt_s)
-        self._correction = self.gain_per_s * self._line.error(pose)[:3]
+            (px, py, pz), (rx, ry, rz) = self._point, self._rate
+            self._point = (px + rx * dt_s, py + ry * dt_s, pz + rz * dt_s)
+        gain, (px, py, pz) = self.gain_per_s, self._point
+        self._correction = (gain * (px - x), gain * (py - y), gain * (pz - z))
         return self._correction
 
     def follow(self, command: Command, tool_reference: Sequence[float]) -> None:
         """Set the rate the line's point moves on at until the next update, from the tool
         velocity the reference gives (m/s)."""
-        if self._line is None or self._of is not command:
+        if self._point is None or self._of is not command:
             return
-        asked = command.values  # three floats: numpy costs more than the arithmetic
+        asked = command.values
         norm = math.fsum(a * a for a in asked)
         along = math.fsum(
-            (t - c) * a
-            for t, c, a in zip(tool_reference, self._correction.tolist(), asked, strict=True)
+            (t - c) * a for t, c, a in zip(tool_reference, self._correction, asked, strict=True)
         )
         share = min(max(along / norm, 0.0), 1.0) if norm > 0 else 0.0
-        self._line.rate = np.array([share * a for a in asked] + [0.0, 0.0, 0.0])
+        rx, ry, rz = (share * a for a in asked)
+        self._rate = (rx, ry, rz)
 
     def drop(self) -> None:
         """Forget the line: the next update starts one where the tool is."""
-        self._line = None
+        self._point = None

@@ -11,7 +11,8 @@ from velkin.kinematics.served import ServedChain
 from velkin.kinematics.vectors import Array, batch, count, matching, nullable, rows_of, unbatched
 from velkin.kinematics.velocity import Bounds, VelocityAnswer, VelocityTask, invert, invert_qp
 from velkin.robot.diffik import SINGULAR
-from velkin.robot.kinematics import Kinematics, Singular
+from velkin.robot.elementwise import Singular
+from velkin.robot.kinematics import Kinematics
 from velkin.schemas import kinematics as msg
 from velkin.transport.rpc import ServiceError
 

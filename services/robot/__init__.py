@@ -17,6 +17,7 @@ tool and test can use it.
   controller's hot path.
 - inverse_position.py: numerical inverse position kinematics of any chain.
 - kinematics.py: rrbot's closed form, forward and inverse.
+- scara_floats.py: rrbot's closed-form velocity kinematics at one configuration, on floats.
 - elementwise.py: the closed form's maths, for one configuration or a batch.
 - diffik.py: differential inverse kinematics, one period at a time (a QP).
 - joint_bounds.py: how fast each joint may move over the next period.

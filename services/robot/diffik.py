@@ -29,14 +29,13 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.robot.elementwise import SINGULAR_MANIPULABILITY
+from velkin.robot.elementwise import SINGULAR_MANIPULABILITY, Singular
 from velkin.robot.joint_bounds import (
     ACTIVE_TOLERANCE,
     JointLimits,
     active_limits,
     velocity_bounds,
 )
-from velkin.robot.kinematics import Singular
 
 Array = NDArray[np.float64]
 __all__ = [

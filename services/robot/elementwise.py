@@ -17,6 +17,18 @@ Array = NDArray[np.float64]
 SINGULAR_MANIPULABILITY = 1e-9
 
 
+class Singular(ValueError):
+    """An exact inversion asked for at a singular configuration."""
+
+
+def singular_error(q: list[float], manipulability: float) -> Singular:
+    """The error of an exact inversion at the singular configuration q."""
+    return Singular(
+        f"configuration {q} is singular (manipulability {abs(manipulability):.3g}): the exact "
+        "inverse does not exist; use method 'damped'"
+    )
+
+
 def singular_values_p1(ops: Backend, a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any, Any]:
     """Singular values of blockdiag(P, 1), largest first: those of P = [[a, b], [c, d]], and 1."""
     total, det = a * a + b * b + c * c + d * d, a * d - b * c
@@ -95,3 +107,39 @@ def configurations(values: ArrayLike, name: str) -> Array:
     if array.ndim not in (1, 2) or array.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (3,) or (N, 3), got {array.shape}")
     return array
+
+
+# -- rrbot's linear Jacobian blockdiag(P, 1), P = [[a, b], [c, d]] (velkin.robot.kinematics) ---
+
+
+#: P's (a, b, c, d) and a vector's three entries: floats, or numpy columns
+Quad = tuple[Any, Any, Any, Any]
+Trio = tuple[Any, Any, Any]
+
+
+def planar_block(ops: Backend, a1: float, a2: float, q1: Any, q2: Any) -> Quad:
+    """a, b, c, d of P at joint angles q1, q2, for links a1 and a2 (m)."""
+    s1, c1, s12, c12 = ops.sin(q1), ops.cos(q1), ops.sin(q1 + q2), ops.cos(q1 + q2)
+    return -(a2 * s12 + a1 * s1), -a2 * s12, a2 * c12 + a1 * c1, a2 * c12
+
+
+def exact_inverse(planar: Quad, velocity: Trio) -> Trio:
+    """qdot with blockdiag(P, 1) qdot = v (det P != 0), P = (a, b, c, d)."""
+    (a, b, c, d), (v1, v2, v3) = planar, velocity
+    det = a * d - b * c
+    return (d * v1 - b * v2) / det, (a * v2 - c * v1) / det, v3
+
+
+def damping_squared(ops: Backend, det: Any, damping_threshold: float, max_damping_m: float) -> Any:
+    """l^2 = max_damping^2 (1 - (w / threshold)^2) below the manipulability threshold, 0 above."""
+    ratio = ops.minimum(ops.abs(det) / damping_threshold, 1.0)
+    return max_damping_m**2 * (1.0 - ratio * ratio)
+
+
+def damped_inverse(planar: Quad, velocity: Trio, damping_sq: Any) -> Trio:
+    """Damped least squares, qdot = Jv^T (Jv Jv^T + l^2 I)^-1 v, l^2 = damping_sq."""
+    (a, b, c, d), (v1, v2, v3) = planar, velocity
+    g11, g12, g22 = a * a + b * b + damping_sq, a * c + b * d, c * c + d * d + damping_sq
+    gram_det = g11 * g22 - g12 * g12  # > 0: the damping is > 0 wherever det P = 0
+    y1, y2 = (g22 * v1 - g12 * v2) / gram_det, (g11 * v2 - g12 * v1) / gram_det
+    return a * y1 + c * y2, b * y1 + d * y2, v3 / (1.0 + damping_sq)

@@ -8,8 +8,9 @@ chain (velkin.robot.chain_kinematics) are tested equal to it on rrbot.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,17 +22,18 @@ from velkin.robot.elementwise import (
     Backend,
     columns,
     configurations,
+    damped_inverse,
+    damping_squared,
+    exact_inverse,
+    planar_block,
+    singular_error,
     singular_values_p1,
     split,
 )
 from velkin.robot.model import RobotModel, load_robot
+from velkin.robot.scara_floats import InverseMethod, Planar, Triple, tool_position
 
 Array = NDArray[np.float64]
-InverseMethod = Literal["exact", "damped"]
-
-
-class Singular(ValueError):
-    """An exact inversion asked for at a singular configuration."""
 
 
 def condition_from_singular_values(sigma: Array) -> Array:
@@ -125,6 +127,14 @@ class Kinematics:
         transform[:3, 3] = position
         return position, transform
 
+    def tool_position(self, q: Sequence[float]) -> Triple:
+        """The tool's position at one configuration, on floats (scara_floats.py)."""
+        return tool_position(self.scara.a1_m, self.scara.a2_m, self.scara.z0_m, q)
+
+    def at(self, q: Sequence[float]) -> Planar:
+        """The velocity kinematics at one configuration, on floats (scara_floats.py)."""
+        return Planar.at(self.scara.a1_m, self.scara.a2_m, q)
+
     def inverse_position(self, position: ArrayLike) -> tuple[Array, NDArray[np.int64]]:
         """Every solution for each position: solutions (.., 2, 3) and their count (..,) in 0..2.
 
@@ -180,9 +190,7 @@ class Kinematics:
 
     def _planar(self, q: ArrayLike) -> tuple[Backend, Any, Any, Any, Any]:
         ops, (q1, q2, _) = split(q, "q")
-        a1, a2 = self.scara.a1_m, self.scara.a2_m
-        s1, c1, s12, c12 = ops.sin(q1), ops.cos(q1), ops.sin(q1 + q2), ops.cos(q1 + q2)
-        return ops, -(a2 * s12 + a1 * s1), -a2 * s12, a2 * c12 + a1 * c1, a2 * c12
+        return ops, *planar_block(ops, self.scara.a1_m, self.scara.a2_m, q1, q2)
 
     def jacobian(self, q: ArrayLike) -> Array:
         """6x3 geometric Jacobian (rows vx, vy, vz, wx, wy, wz), closed form."""
@@ -259,20 +267,12 @@ class Kinematics:
             if np.any(np.abs(det) < SINGULAR_MANIPULABILITY):
                 index = int(np.argmin(np.abs(np.atleast_1d(det))))
                 where = np.atleast_2d(configurations(q, "q"))[index]
-                raise Singular(
-                    f"configuration {where.tolist()} is singular (manipulability "
-                    f"{abs(float(np.atleast_1d(det)[index])):.3g}): the exact inverse does not "
-                    "exist; use method 'damped'"
-                )
+                raise singular_error(where.tolist(), float(np.atleast_1d(det)[index]))
             damping_sq = 0.0 * det
-            qdot = ((d * v1 - b * v2) / det, (a * v2 - c * v1) / det, v3)
+            qdot = exact_inverse((a, b, c, d), (v1, v2, v3))
         else:
-            ratio = ops.minimum(ops.abs(det) / damping_threshold, 1.0)
-            damping_sq = max_damping_m**2 * (1.0 - ratio * ratio)
-            g11, g12, g22 = a * a + b * b + damping_sq, a * c + b * d, c * c + d * d + damping_sq
-            gram_det = g11 * g22 - g12 * g12  # > 0: the damping is > 0 wherever det P = 0
-            y1, y2 = (g22 * v1 - g12 * v2) / gram_det, (g11 * v2 - g12 * v1) / gram_det
-            qdot = (a * y1 + c * y2, b * y1 + d * y2, v3 / (1.0 + damping_sq))
+            damping_sq = damping_squared(ops, det, damping_threshold, max_damping_m)
+            qdot = damped_inverse((a, b, c, d), (v1, v2, v3), damping_sq)
         top, _, bottom = singular_values_p1(ops, a, b, c, d)
         return VelocitySolution(
             qdot=columns(*qdot),

@@ -27,7 +27,6 @@ import pinocchio
 from numpy.typing import NDArray
 
 from velkin.process import Closable
-from velkin.robot.elementwise import float_list
 from velkin.robot.model import RobotModel, load_robot
 
 Array = NDArray[np.float64]
@@ -58,8 +57,6 @@ class RigidBody(Closable):
         #: the circle (a continuous joint: cos, sin)
         self._entries = [(joint.idx_q, joint.nq == 2) for joint in joints]
         self._lower = np.tril_indices(self.pin_model.nv, -1)
-        #: the last q converted, and its configuration (read, never written, by Pinocchio)
-        self._last_configuration: tuple[list[float], Array] = ([], np.zeros(0))
         # the base link's placement in Pinocchio's world (the URDF's root): fixed, since no chain
         # joint lies between them
         data = self.data
@@ -78,6 +75,15 @@ class RigidBody(Closable):
             data = self._local.data = self.pin_model.createData()
             return data
 
+    def _at(self, q: Values) -> _At:
+        """This thread's last configuration, if it is q, else q's (a period asks at one q for
+        the gravity twice, the mass matrix twice, the inverse dynamics three times)."""
+        values: list[float] = q.tolist() if isinstance(q, np.ndarray) else list(q)
+        at: _At | None = getattr(self._local, "at", None)
+        if at is None or at.values != values:
+            at = self._local.at = _At(values, self._configuration_of(values))
+        return at
+
     def _frame(self, link: str) -> int:
         if not self.pin_model.existFrame(link):  # velkin's parser took what Pinocchio's did not
             raise ValueError(f"Pinocchio's model of {self.model.name!r} has no link {link!r}")
@@ -90,21 +96,18 @@ class RigidBody(Closable):
 
     def configuration(self, q: Values) -> Array:
         """Pinocchio's configuration vector of velkin's joint values q (N,)."""
+        return self._at(q).q
+
+    def _configuration_of(self, values: list[float]) -> Array:
         if self._plain_q:
-            return np.asarray(q, dtype=np.float64)
-        values = float_list(q)
-        last_values, last = self._last_configuration
-        if values == last_values:  # a period asks at one q several times (dynamics, gravity)
-            return last
+            return np.array(values, dtype=np.float64)
         entries = [0.0] * self.pin_model.nq
         for (index, circle), value in zip(self._entries, values, strict=True):
             if circle:
                 entries[index], entries[index + 1] = math.cos(value), math.sin(value)
             else:
                 entries[index] = value
-        result = np.array(entries)
-        self._last_configuration = (values, result)
-        return result
+        return np.array(entries)
 
     def _tangent(self, values: Values) -> Array:
         """Pinocchio's velocity (or acceleration) vector of velkin's (N,)."""
@@ -144,42 +147,53 @@ class RigidBody(Closable):
 
     def mass_matrix(self, q: Values) -> Array:
         """M(q) of the chain's joints (N, N)."""
-        upper = pinocchio.crba(self.pin_model, self.data, self.configuration(q))
-        matrix: Array = upper.copy()  # crba fills the upper triangle
-        matrix[self._lower] = matrix.T[self._lower]
-        if not self._plain:
-            matrix = matrix[np.ix_(self._idx_v, self._idx_v)]
-        return matrix
+        at = self._at(q)
+        if at.mass is None:
+            upper = pinocchio.crba(self.pin_model, self.data, at.q)
+            matrix: Array = upper.copy()  # crba fills the upper triangle
+            matrix[self._lower] = matrix.T[self._lower]
+            at.mass = matrix if self._plain else matrix[np.ix_(self._idx_v, self._idx_v)]
+        return at.mass.copy()
 
     def joint_inertias(self, q: Values) -> Array:
         """Each joint's inertia with the other joints free, 1 / (M(q)^-1)_jj (kg m^2 or kg):
         Pinocchio's M^-1 (its ABA), where numpy's inverse of M cost ten times as much."""
-        inverse = pinocchio.computeMinverse(self.pin_model, self.data, self.configuration(q))
-        diagonal = inverse.diagonal()
-        result: Array = 1.0 / (diagonal if self._plain else diagonal[self._idx_v])
-        return result
+        at = self._at(q)
+        if at.inertias is None:
+            diagonal = pinocchio.computeMinverse(self.pin_model, self.data, at.q).diagonal()
+            at.inertias = 1.0 / (diagonal if self._plain else diagonal[self._idx_v])
+        return at.inertias.copy()
 
     def inverse_dynamics(self, q: Values, qdot: Values, qddot: Values) -> Array:
         """M(q) qddot + C(q, qdot) qdot + g(q): the joint efforts that give qddot at (q, qdot)
         (the joints' damping apart)."""
         efforts: Array = pinocchio.rnea(
-            self.pin_model,
-            self.data,
-            self.configuration(q),
-            self._tangent(qdot),
-            self._tangent(qddot),
+            self.pin_model, self.data, self._at(q).q, self._tangent(qdot), self._tangent(qddot)
         )
         return efforts.copy() if self._plain else efforts[self._idx_v]  # rnea returns its tau
 
     def gravity(self, q: Values) -> Array:
         """The efforts that hold the arm still at q, g(q)."""
-        efforts: Array = pinocchio.computeGeneralizedGravity(
-            self.pin_model, self.data, self.configuration(q)
-        )
-        return efforts.copy() if self._plain else efforts[self._idx_v]
+        at = self._at(q)
+        if at.gravity is None:
+            efforts = pinocchio.computeGeneralizedGravity(self.pin_model, self.data, at.q)
+            at.gravity = efforts.copy() if self._plain else efforts[self._idx_v]
+        return at.gravity.copy()
 
     def close(self) -> None:
         """Nothing to release (a context manager, as the pybullet model it replaced)."""
+
+
+class _At:
+    """One configuration, and what has been computed at it (on one thread)."""
+
+    __slots__ = ("gravity", "inertias", "mass", "q", "values")
+
+    def __init__(self, values: list[float], q: Array) -> None:
+        self.values, self.q = values, q  # velkin's joint values; Pinocchio's configuration
+        self.gravity: Array | None = None
+        self.mass: Array | None = None
+        self.inertias: Array | None = None
 
 
 def _chain_model(model: RobotModel) -> pinocchio.Model:

@@ -18,8 +18,9 @@ from hypothesis import strategies as st
 
 from velkin.controller.profiles import DEFAULT_ACCELERATION_LIMITS
 from velkin.robot import diffik
+from velkin.robot.elementwise import Singular
 from velkin.robot.joint_bounds import JointLimits
-from velkin.robot.kinematics import Singular, default_kinematics
+from velkin.robot.kinematics import default_kinematics
 
 Array = np.ndarray[Any, np.dtype[np.float64]]
 PANDA_ACCELERATION = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)  # rad/s^2, Franka's datasheet

@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from velkin.robot.chain_kinematics import generic_jacobian
-from velkin.robot.kinematics import Singular, default_kinematics
+from velkin.robot.elementwise import Singular
+from velkin.robot.kinematics import default_kinematics
 from velkin.sim.physics import Physics
 
 K = default_kinematics()
@@ -111,6 +112,31 @@ def test_one_configurations_forward_kinematics_are_the_batchs_to_the_last_bit() 
     for row, (p, t) in enumerate(K.forward_position(q) for q in CONFIGURATIONS):
         assert np.array_equal(p, position[row])
         assert np.array_equal(t, transform[row])
+
+
+def test_one_configuration_on_floats_is_the_batch_path() -> None:
+    """The PID's per-period path (scara_floats.py, on Python floats) gives what the batch path
+    gives: the tool's position and velocity, the manipulability and both inversions, at 1000
+    configurations (the damped one near the singularity too)."""
+    rates, velocities = RNG.normal(size=(1000, 3)), RNG.normal(size=(1000, 3))
+    near = CONFIGURATIONS.copy()
+    near[::2, 1] = RNG.uniform(-0.05, 0.05, size=500)  # half of them inside the damping
+    positions = K.forward_position(near)[0]
+    tool_velocities = K.forward_velocity(near, rates)[:, :3]
+    manipulability = K.manipulability(near)
+    damped = K.inverse_velocity(near, velocities).qdot
+    exact = K.inverse_velocity(CONFIGURATIONS[1::2], velocities[1::2], method="exact").qdot
+    for row, q in enumerate(near):
+        at = K.at(q.tolist())
+        assert np.allclose(K.tool_position(q.tolist()), positions[row], rtol=0, atol=1e-12)
+        assert np.allclose(at.tool_velocity(rates[row].tolist()), tool_velocities[row], atol=1e-12)
+        assert at.manipulability == pytest.approx(manipulability[row], rel=1e-12, abs=1e-15)
+        assert np.allclose(at.joint_velocity(velocities[row]), damped[row], rtol=1e-9, atol=1e-9)
+        if row % 2:
+            qdot = at.joint_velocity(velocities[row], method="exact")
+            assert np.allclose(qdot, exact[row // 2], rtol=1e-9, atol=1e-9)
+    with pytest.raises(Singular, match="is singular"):
+        K.at([0.3, 0.0, 1.0]).joint_velocity([0.1, 0.0, 0.0], method="exact")
 
 
 @settings(max_examples=200, deadline=None)

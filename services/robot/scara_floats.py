@@ -1,0 +1,92 @@
+"""rrbot's closed-form velocity kinematics at one configuration, on Python floats: the PID's tool
+mode, every period (a few microseconds, where the batch path's numpy cost 4 to 9 us a call on
+one configuration).
+
+Planar.at evaluates the planar block P = [[a, b], [c, d]] of the linear Jacobian blockdiag(P, 1)
+once; the manipulability, the inverse velocity and the tool velocity at that configuration all
+come from it. The formulas are elementwise.py's, the ones velkin.robot.kinematics.Kinematics
+runs on numpy columns for a batch: the tests hold the two paths equal.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal, NamedTuple
+
+from velkin.robot.elementwise import (
+    FLOATS,
+    SINGULAR_MANIPULABILITY,
+    damped_inverse,
+    damping_squared,
+    exact_inverse,
+    planar_block,
+    singular_error,
+)
+
+InverseMethod = Literal["exact", "damped"]
+Triple = tuple[float, float, float]
+#: The damped inversion's defaults (Kinematics.inverse_velocity's): the manipulability below
+#: which it damps, and the largest damping (m).
+DAMPING_THRESHOLD = 0.1
+MAX_DAMPING_M = 0.1
+
+
+class Planar(NamedTuple):
+    """P at one configuration q (rad, rad, m)."""
+
+    a: float
+    b: float
+    c: float
+    d: float
+    q: tuple[float, ...]
+
+    @classmethod
+    def at(cls, a1_m: float, a2_m: float, q: Sequence[float]) -> Planar:
+        """P of links a1_m, a2_m at q."""
+        values = tuple(float(v) for v in q)
+        if len(values) != 3:
+            raise ValueError(f"q must have 3 values, got {len(values)}")
+        return cls(*planar_block(FLOATS, a1_m, a2_m, values[0], values[1]), values)
+
+    @property
+    def manipulability(self) -> float:
+        """w = |det P|."""
+        return abs(self.a * self.d - self.b * self.c)
+
+    def joint_velocity(
+        self,
+        velocity: Sequence[float],
+        *,
+        method: InverseMethod = "damped",
+        damping_threshold: float = DAMPING_THRESHOLD,
+        max_damping_m: float = MAX_DAMPING_M,
+    ) -> Triple:
+        """qdot for the tool's linear velocity (m/s), as Kinematics.inverse_velocity's."""
+        v1, v2, v3 = (float(v) for v in velocity)
+        a, b, c, d = self.a, self.b, self.c, self.d
+        if method == "exact":
+            det = a * d - b * c
+            if abs(det) < SINGULAR_MANIPULABILITY:
+                raise singular_error(list(self.q), det)
+            return exact_inverse((a, b, c, d), (v1, v2, v3))
+        if method != "damped":
+            raise ValueError(f"method must be 'exact' or 'damped', got {method!r}")
+        damping_sq = damping_squared(FLOATS, a * d - b * c, damping_threshold, max_damping_m)
+        return damped_inverse((a, b, c, d), (v1, v2, v3), damping_sq)
+
+    def tool_velocity(self, qdot: Sequence[float]) -> Triple:
+        """The tool's linear velocity (m/s) for joint velocities qdot."""
+        r1, r2, r3 = qdot
+        return self.a * r1 + self.b * r2, self.c * r1 + self.d * r2, float(r3)
+
+
+def tool_position(a1_m: float, a2_m: float, z0_m: float, q: Sequence[float]) -> Triple:
+    """The tool's position (m) at q, forward_position's closed form on floats."""
+    q1, q2, q3 = q
+    q12 = q1 + q2
+    return (
+        a1_m * math.cos(q1) + a2_m * math.cos(q12),
+        a1_m * math.sin(q1) + a2_m * math.sin(q12),
+        z0_m + q3,
+    )
