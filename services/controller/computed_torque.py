@@ -19,6 +19,7 @@ Each period, from the joint state:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -81,6 +82,8 @@ class ComputedTorqueCore(CoreBase):
         self._posture = np.zeros(count)
         #: the gains in force, and their kp, ki and saturation as arrays (made once a change)
         self._gain_arrays = (self.gains, _arrays_of(self.gains))
+        #: the tool command in force, and its twist (6,)
+        self._twist: tuple[Command | None, Array] = (None, np.zeros(6))
 
     @property
     def tool_axes(self) -> tuple[str, ...]:
@@ -132,8 +135,8 @@ class ComputedTorqueCore(CoreBase):
             reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
             sigma = solution.singular_values  # of the controlled rows, from the QP's own SVD
             unfollowed = [0.0] * 6
-            for axis, value in zip(solution.axes, solution.residual, strict=True):
-                unfollowed[AXES.index(axis)] = float(value)
+            for axis, value in zip(solution.axes, solution.residual.tolist(), strict=True):
+                unfollowed[AXES.index(axis)] = value
         else:
             self._pose_target = None
             target = self._joint_target(command, q, halted)
@@ -143,11 +146,11 @@ class ComputedTorqueCore(CoreBase):
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
-        twist = jacobian @ reference
+        twist = (jacobian @ reference).tolist()
         return self._reference_message(
             state, command, reference.tolist(), self._effort,
-            manipulability=float(np.prod(sigma)), singular=SINGULAR in limiters,
-            limiters=limiters, halted=halted, tool=(twist[:3].tolist(), twist[3:].tolist()),
+            manipulability=math.prod(sigma.tolist()), singular=SINGULAR in limiters,
+            limiters=limiters, halted=halted, tool=(twist[:3], twist[3:]),
             scale=scale, unfollowed=unfollowed,
         )  # fmt: skip
 
@@ -218,18 +221,19 @@ class ComputedTorqueCore(CoreBase):
                 followed[AXES.index(axis)] -= value
         return followed if to_frame is None else to_frame.T @ followed
 
-    @staticmethod
-    def _twist_of(command: Command, target: PoseTarget, sim_time_s: float) -> Array:
+    def _twist_of(self, command: Command, target: PoseTarget, sim_time_s: float) -> Array:
         """The command's twist (6,); under a goal the goal's, the pose target put on its point
         (along its line, then held)."""
         goal = command.goal
         if goal is not None:
             target.position, target.rotation = goal.point(sim_time_s), goal.rotation(sim_time_s)
             return goal.twist(sim_time_s)
-        twist = np.zeros(6)
-        for axis, value in zip(command.axes, command.values, strict=True):
-            twist[AXES.index(axis)] = value
-        return twist
+        if self._twist[0] is not command:  # a command is replaced whole: its twist made once
+            twist = np.zeros(6)
+            for axis, value in zip(command.axes, command.values, strict=True):
+                twist[AXES.index(axis)] = value
+            self._twist = (command, twist)
+        return self._twist[1]
 
     def _gain_vectors(self) -> tuple[Array, Array, Array]:
         """kp, ki and the saturation as arrays, made again only when the gains change."""
@@ -244,16 +248,18 @@ class ComputedTorqueCore(CoreBase):
         integral = self._integral + error * dt_s
         acceleration = (reference - self._reference) / dt_s
         effort = self._model_effort(q, qdot, acceleration, error, integral)
-        winding = (np.abs(effort) > saturation) & (np.sign(effort) == np.sign(error)) & (ki > 0)
-        if winding.any():  # hold those joints' integrals
-            integral = np.where(winding, self._integral, integral)
-            effort = self._model_effort(q, qdot, acceleration, error, integral)
+        saturated = np.abs(effort) > saturation
+        if saturated.any():  # winding up: hold those joints' integrals
+            winding = saturated & (np.sign(effort) == np.sign(error)) & (ki > 0)
+            if winding.any():
+                integral = np.where(winding, self._integral, integral)
+                effort = self._model_effort(q, qdot, acceleration, error, integral)
         self._integral = integral
-        if not np.all(np.isfinite(effort)):  # never send what the simulator cannot take
+        if not np.isfinite(effort).all():  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
             return np.array(self._effort)
         self._static_effort = vector(self.dynamics.gravity(q))
-        clipped: Array = np.clip(effort, -saturation, saturation)
+        clipped: Array = np.minimum(np.maximum(effort, -saturation), saturation)  # np.clip's
         return clipped
 
     def _model_effort(

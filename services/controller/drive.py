@@ -30,6 +30,7 @@ the 1 ms physics step.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,8 +67,8 @@ def _stiffest(kd: float) -> float:
 
 def drive_command(
     state: JointState,
-    effort: Array,
-    reference: Array,
+    effort: Sequence[float],
+    reference: list[float],
     gains: tuple[list[float], list[float]],
     *,
     valid_s: float,
@@ -80,11 +81,11 @@ def drive_command(
     reached; `acceleration_effort` is the part of `effort` that holds that acceleration (M
     qdd), which the drives drop with it."""
     kp, kd = gains
-    qd_ref = reference.tolist()
+    qd_ref = reference
     # on floats, as numpy's clip of effort - kd (reference - velocity): a handful of joints
     tau_ff = [
         min(max(e - k * (r - v), -LARGEST_NUMBER), LARGEST_NUMBER)
-        for e, k, r, v in zip(effort.tolist(), kd, qd_ref, state.velocity, strict=True)
+        for e, k, r, v in zip(effort, kd, qd_ref, state.velocity, strict=True)
     ]
     return DriveCommand(
         seq=state.seq,

@@ -7,11 +7,16 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
+
 Vector = tuple[float, ...]
 
 
 def vector(values: Iterable[float]) -> Vector:
-    """A tuple of floats from any sequence of numbers."""
+    """A tuple of floats from any sequence of numbers (an array's by tolist: float() of each of
+    numpy's scalars costs several times as much)."""
+    if isinstance(values, np.ndarray):
+        return tuple(values.tolist())
     return tuple(map(float, values))
 
 

@@ -155,19 +155,17 @@ class CoreBase(ABC):
     def tool_pose(self, q: Sequence[float]) -> Array:
         """world_from_tool (4, 4) at q."""
 
-    def midway(self, state: JointState) -> Array:
+    def midway(self, state: JointState) -> list[float]:
         """Where the joints are halfway through the period the next reference is for: where
         the tool modes invert the kinematics. The physics steps the joint velocity, then the
         position, so the tool moves along a chord each period at the joint velocity reached in
         it; inverted where the period starts, each chord leaned by half a period of the
         Jacobian's change, and Task 3's tool drifted 0.11 mm off its line by full stretch (the
         panda's 1.4 um in 2 s at 0.1 m/s)."""
-        q = np.array(state.position, dtype=np.float64)
         if not self.profile.invert_midway:
-            return q
-        half_period_s = 0.5 * max(1.0 / self.profile.rate_hz, self._state_period_s)
-        result: Array = q + half_period_s * np.array(state.velocity, dtype=np.float64)
-        return result
+            return list(state.position)
+        half_s = 0.5 * max(1.0 / self.profile.rate_hz, self._state_period_s)
+        return [q + half_s * v for q, v in zip(state.position, state.velocity, strict=True)]
 
     def submit(self, apply: Callable[[], object], at_sim_time_s: float | None = None) -> int:
         """Queue a command (any thread) for the first control update at or after at_sim_time_s
@@ -323,10 +321,14 @@ class CoreBase(ABC):
         acceleration = self._reference_acceleration
         # it lasts ACCELERATION_PERIODS periods from the update that set it
         lasts_s = max(ACCELERATION_PERIODS * self._acceleration_s - since_s, 0.0)
+        carried = [  # on floats: the numpy sum's arithmetic, a handful of joints
+            v + a * since_s
+            for v, a in zip(self._carried_from.tolist(), acceleration.tolist(), strict=True)
+        ]
         return drive_command(
             state,
-            np.array(self._effort, dtype=np.float64),
-            self._carried_from + acceleration * since_s,
+            self._effort,
+            carried,
             drive_gains(self.velocity_gains(inertia), inertia),
             valid_s=self.drive_valid_s,
             acceleration=(acceleration, lasts_s),

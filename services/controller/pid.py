@@ -106,7 +106,7 @@ class PidCore(CoreBase):
         return None
 
     def gain_bounds(self) -> GainBounds:
-        accelerations = vector(self.limits.acceleration.tolist())
+        accelerations = self.limits.floats.acceleration
         return GainBounds.derive(self.profile, self.model, self.dynamics, accelerations)
 
     def tool_pose(self, q: Sequence[float]) -> Array:
@@ -172,7 +172,7 @@ class PidCore(CoreBase):
         """One control update: target, safe reference, effort; what it came from."""
         command = self.command
         q = state.position
-        midway = self.kinematics.at(self.midway(state).tolist())
+        midway = self.kinematics.at(self.midway(state))
         # the command's joint step (zero once halted: a timeout, no kinematics)
         target, halted, effort_override = self._target(state, command, dt_s, midway)
         manipulability = self.kinematics.at(q).manipulability

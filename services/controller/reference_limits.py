@@ -56,7 +56,7 @@ def position_limited(
 
 def velocity_limited(reference: Sequence[float], limits: JointLimits) -> Vector:
     """Scale the whole vector so that no joint exceeds its limit, keeping its direction."""
-    speeds = limits.velocity.tolist()
+    speeds = limits.floats.velocity
     ratio = max(abs(v) / limit for v, limit in zip(reference, speeds, strict=True))
     return tuple(v / ratio for v in reference) if ratio > 1.0 else tuple(reference)
 
@@ -69,7 +69,7 @@ def acceleration_limited(
     The change is scaled as a whole, so that the reference turns without changing its direction.
     """
     change = [new - old for new, old in zip(reference, previous, strict=True)]
-    rates = limits.acceleration.tolist()
+    rates = limits.floats.acceleration
     ratio = max(abs(c) / (a * dt_s) for c, a in zip(change, rates, strict=True))
     if ratio <= 1.0:
         return tuple(reference)
@@ -83,7 +83,7 @@ def scaled_within_acceleration(
     within its acceleration limit, times the reference: a ramp along the reference's own
     direction, where acceleration_limited keeps the change's. Unchanged where no share does."""
     low, high = 0.0, 1.0
-    for new, old, rate in zip(reference, previous, limits.acceleration.tolist(), strict=True):
+    for new, old, rate in zip(reference, previous, limits.floats.acceleration, strict=True):
         step = rate * dt_s
         if new > 0.0:
             low, high = max(low, (old - step) / new), min(high, (old + step) / new)
@@ -184,7 +184,7 @@ def feedforward_acceleration(
     and only toward the limit: a braking joint keeps all its deceleration.
     """
     guarded = []
-    for speed, rate, limit in zip(velocity, acceleration, limits.velocity.tolist(), strict=True):
+    for speed, rate, limit in zip(velocity, acceleration, limits.floats.velocity, strict=True):
         if abs(speed + rate * dt_s) > limit and (rate > 0.0) == (speed > 0.0):
             guarded.append(math.copysign(max(limit - abs(speed), 0.0) / dt_s, rate))
         else:
@@ -219,25 +219,24 @@ def limit_reference(
             reference = tuple(v * scale for v in reference)
             active.append(SINGULARITY)
 
-    def by_acceleration(r: Vector) -> Vector:
-        tool = approach_rate is not None
-        along = scaled_within_acceleration(r, previous, dt_s, limits) if tool else r
-        return acceleration_limited(along, previous, dt_s, limits)
-
-    steps: tuple[tuple[str, Callable[[Vector], Vector]], ...] = (
-        (POSITION_LIMIT, lambda r: position_limited(r, position, limits)),
-        (VELOCITY_LIMIT, lambda r: velocity_limited(r, limits)),
-        (ACCELERATION_LIMIT, by_acceleration),
-        (
-            ACCELERATION_LIMIT,
-            lambda r: r if budget is None else effort_limited(r, previous, dt_s, budget),
-        ),
-    )
-    for name, step in steps:
-        limited = step(reference)
-        if limited != reference and name not in active:
+    def noted(name: str, before: Vector, after: Vector) -> Vector:
+        if after != before and name not in active:
             active.append(name)
-        reference = limited
+        return after
+
+    # each limiter in turn, named where it changed the reference
+    reference = noted(POSITION_LIMIT, reference, position_limited(reference, position, limits))
+    reference = noted(VELOCITY_LIMIT, reference, velocity_limited(reference, limits))
+    along = (
+        scaled_within_acceleration(reference, previous, dt_s, limits)
+        if approach_rate is not None
+        else reference
+    )
+    limited = acceleration_limited(along, previous, dt_s, limits)
+    reference = noted(ACCELERATION_LIMIT, reference, limited)
+    if budget is not None:
+        limited = effort_limited(reference, previous, dt_s, budget)
+        reference = noted(ACCELERATION_LIMIT, reference, limited)
     return reference, active
 
 

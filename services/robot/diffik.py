@@ -20,6 +20,7 @@ gives way as little as they allow ("off_direction"). benchmarks/diffik.py chose 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -77,6 +78,15 @@ class Posture:
     gain_per_s: float = 1.0
 
 
+@functools.lru_cache(maxsize=256)
+def _axes_in_order(axes: tuple[str, ...]) -> tuple[str, ...]:
+    """The rows named, in AXES order; ValueError for none or one that is not a row."""
+    wanted = set(axes)
+    if not wanted or not wanted <= set(AXES):
+        raise ValueError(f"axes must be a non-empty subset of {AXES}, got {sorted(wanted)}")
+    return tuple(a for a in AXES if a in wanted)
+
+
 @dataclass(frozen=True)
 class Problem:
     """One period's inputs; arrays are taken as float64, N = len(limits.names)."""
@@ -94,18 +104,22 @@ class Problem:
     nullspace_damping: float = 1e-3  # e (m^2/rad^2): null-space motion only where speed gains
 
     def __post_init__(self) -> None:
-        count, total = len(self.limits.names), 0.0
-        shapes = {"jacobian": (6, count), "twist": (6,), "q": (count,), "qdot_prev": (count,)}
-        for name, shape in shapes.items():
+        count, values = len(self.limits.names), []
+        shapes = (
+            ("jacobian", (6, count)),
+            ("twist", (6,)),
+            ("q", (count,)),
+            ("qdot_prev", (count,)),
+        )
+        for name, shape in shapes:
             value = np.asarray(getattr(self, name), dtype=np.float64)
             if value.shape != shape:
                 raise ValueError(f"{name} must have shape {shape}, got {value.shape}")
-            total += float(value.sum())  # inf or nan anywhere makes the sum so
+            values.append(value.ravel())
             object.__setattr__(self, name, value)
-        wanted = set(self.axes)
-        if not wanted or not wanted <= set(AXES):
-            raise ValueError(f"axes must be a non-empty subset of {AXES}, got {sorted(wanted)}")
-        object.__setattr__(self, "axes", tuple(a for a in AXES if a in wanted))
+        # inf or nan anywhere makes the sum so (one sum: numpy's cost is per call, every period)
+        total = float(np.add.reduce(np.concatenate(values)))
+        object.__setattr__(self, "axes", _axes_in_order(tuple(self.axes)))
         positive = min(self.dt_s, self.singular_threshold) > 0.0 and self.damping >= 0.0
         if not (math.isfinite(total) and positive):
             raise ValueError("arrays must be finite, dt_s, singular_threshold > 0, damping >= 0")

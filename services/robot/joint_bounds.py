@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +39,8 @@ class JointLimits:
     names: tuple[str, ...] = ()  # joint1..jointN when left out
     position_margin: float = 0.002  # rad or m: stop this far short of a position limit
     room_base: Array = field(init=False, repr=False)  # room to each limit = base + [-q, q]
+    #: the same as Python floats, for the loops that run every period on a handful of joints
+    floats: LimitFloats = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         given = (self.lower, self.upper, self.velocity, self.acceleration)
@@ -50,8 +53,25 @@ class JointLimits:
             raise ValueError("limits need lower <= upper, velocity, acceleration > 0, margin >= 0")
         base = np.minimum([high - margin, -low - margin], UNLIMITED_ROOM)
         values = {"lower": low, "upper": high, "velocity": speed, "acceleration": rate}
-        for name, value in {**values, "names": names, "room_base": base}.items():
+        floats = LimitFloats(
+            velocity=tuple(speed.tolist()),
+            acceleration=tuple(rate.tolist()),
+            room_upper=tuple(base[0].tolist()),
+            room_lower=tuple(base[1].tolist()),
+        )
+        every = {**values, "names": names, "room_base": base, "floats": floats}
+        for name, value in every.items():
             object.__setattr__(self, name, value)
+
+
+class LimitFloats(NamedTuple):
+    """JointLimits' vectors as tuples of floats: the velocity and acceleration limits, and the
+    room to the upper and the lower limit at q = 0 (room_base's rows)."""
+
+    velocity: tuple[float, ...]
+    acceleration: tuple[float, ...]
+    room_upper: tuple[float, ...]
+    room_lower: tuple[float, ...]
 
 
 def braking_speeds(limits: JointLimits, q: Array, lead_s: float) -> tuple[Array, Array]:
@@ -73,10 +93,11 @@ def braking_speeds_without_lead(
 ) -> tuple[list[float], list[float]]:
     """braking_speeds with no lead (the PID's limiter, every period), v = sqrt(2 b room), on
     Python floats: numpy's per-call cost on a handful of joints was most of its time."""
-    upper_base, lower_base = limits.room_base.tolist()
-    rates = limits.acceleration.tolist()
+    floats = limits.floats
     up, down = [], []
-    for value, to_upper, to_lower, rate in zip(q, upper_base, lower_base, rates, strict=True):
+    for value, to_upper, to_lower, rate in zip(
+        q, floats.room_upper, floats.room_lower, floats.acceleration, strict=True
+    ):
         braking = 2.0 * (BRAKING_SHARE * rate)
         up.append(math.sqrt(braking * max(to_upper - value, 0.0)))
         down.append(math.sqrt(braking * max(to_lower + value, 0.0)))
@@ -91,11 +112,12 @@ def velocity_bounds(
     velocity hold over acceleration."""
     up, down = braking_speeds(limits, q, dt_s)
     step = limits.acceleration * dt_s
-    own_lower = np.array([-down, -limits.velocity, qdot_prev - step])
-    own_upper = np.array([up, limits.velocity, qdot_prev + step])
-    low, high = np.maximum(-down, -limits.velocity), np.minimum(up, limits.velocity)  # hold 0
-    lower = np.minimum(np.maximum(own_lower[2], low), high)
-    return lower, np.minimum(np.maximum(own_upper[2], low), high), own_lower, own_upper
+    below, slowest, faster, slower = -down, -limits.velocity, qdot_prev + step, qdot_prev - step
+    own_lower = np.array([below, slowest, slower])
+    own_upper = np.array([up, limits.velocity, faster])
+    low, high = np.maximum(below, slowest), np.minimum(up, limits.velocity)  # hold 0
+    lower = np.minimum(np.maximum(slower, low), high)
+    return lower, np.minimum(np.maximum(faster, low), high), own_lower, own_upper
 
 
 def active_limits(

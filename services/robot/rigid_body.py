@@ -76,11 +76,12 @@ class RigidBody(Closable):
             return data
 
     def _at(self, q: Values) -> _At:
-        """This thread's last configuration, if it is q, else q's (a period asks at one q for
-        the gravity twice, the mass matrix twice, the inverse dynamics three times)."""
-        values: list[float] = q.tolist() if isinstance(q, np.ndarray) else list(q)
+        """This thread's last configuration, if it is q, else q's (a period asks at the state's q
+        for the gravity, the mass matrix and the joint inertias, the PID's the gravity twice)."""
         at: _At | None = getattr(self._local, "at", None)
-        if at is None or at.values != values:
+        values = q.tolist() if isinstance(q, np.ndarray) else q if isinstance(q, list) else list(q)
+        if at is None or at.values != values:  # a list's, or an array's: compared by value
+            values = [float(v) for v in values]  # a copy: q may change after
             at = self._local.at = _At(values, self._configuration_of(values))
         return at
 
@@ -96,7 +97,9 @@ class RigidBody(Closable):
 
     def configuration(self, q: Values) -> Array:
         """Pinocchio's configuration vector of velkin's joint values q (N,)."""
-        return self._at(q).q
+        if self._plain_q and isinstance(q, np.ndarray):  # an array passes through as it is
+            return np.asarray(q, dtype=np.float64)
+        return self._at(q).q  # a list is converted once per configuration
 
     def _configuration_of(self, values: list[float]) -> Array:
         if self._plain_q:
@@ -168,7 +171,11 @@ class RigidBody(Closable):
         """M(q) qddot + C(q, qdot) qdot + g(q): the joint efforts that give qddot at (q, qdot)
         (the joints' damping apart)."""
         efforts: Array = pinocchio.rnea(
-            self.pin_model, self.data, self._at(q).q, self._tangent(qdot), self._tangent(qddot)
+            self.pin_model,
+            self.data,
+            self.configuration(q),
+            self._tangent(qdot),
+            self._tangent(qddot),
         )
         return efforts.copy() if self._plain else efforts[self._idx_v]  # rnea returns its tau
 

@@ -44,7 +44,7 @@ class Planar(NamedTuple):
     @classmethod
     def at(cls, a1_m: float, a2_m: float, q: Sequence[float]) -> Planar:
         """P of links a1_m, a2_m at q."""
-        values = tuple(float(v) for v in q)
+        values = tuple(map(float, q))
         if len(values) != 3:
             raise ValueError(f"q must have 3 values, got {len(values)}")
         return cls(*planar_block(FLOATS, a1_m, a2_m, values[0], values[1]), values)

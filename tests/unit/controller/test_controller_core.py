@@ -165,4 +165,4 @@ def test_tool_modes_invert_halfway_through_the_period_the_reference_is_for(
         loop.core.set_command("joint_velocity", (0.3, -0.2, 0.1), None)
         loop.run(0.2)
         state = loop.simulator.state
-        assert loop.core.midway(state).tolist() == state.position
+        assert loop.core.midway(state) == state.position
