@@ -3,6 +3,8 @@ inversions of velkin.kinematics.velocity for everything else on any chain."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from velkin.kinematics.conditioning import LINEAR, axis_names, chosen_axes
@@ -134,23 +136,22 @@ def _closed_form_one(
     float path) and the same reply, without a batch's arrays (a client's query for one arm pose:
     ~50 us of numpy glue around ~10 us of maths)."""
     assert request.method != "qp"
+    at, method = kinematics.at(q), request.method
+    thresholds = {
+        "damping_threshold": config.damping_threshold,
+        "max_damping_m": config.max_damping_m,
+    }
     try:
-        solution = kinematics.inverse_velocity(
-            q,
-            velocity,
-            method=request.method,
-            damping_threshold=config.damping_threshold,
-            max_damping_m=config.max_damping_m,
-        )
+        qdot = list(at.joint_velocity(velocity, method=method, **thresholds))
     except (Singular, ValueError) as error:
         raise ServiceError(str(error)) from None
-    qdot = solution.qdot.tolist()
-    twist = kinematics.forward_velocity(q, qdot).tolist()
-    damping = float(solution.damping_m)
+    twist = at.tool_velocity(qdot)
+    damping = at.damping_m(method=method, **thresholds)
+    condition = at.condition_number
     return msg.InverseVelocityReply(
         qdot=qdot,
-        condition_number=nullable(solution.condition_number),
-        manipulability=float(solution.manipulability),
+        condition_number=condition if math.isfinite(condition) else None,
+        manipulability=at.manipulability,
         damped=damping > 0.0,
         damping=damping,
         method=request.method,

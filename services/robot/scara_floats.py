@@ -22,6 +22,7 @@ from velkin.robot.elementwise import (
     exact_inverse,
     planar_block,
     singular_error,
+    singular_values_p1,
 )
 
 InverseMethod = Literal["exact", "damped"]
@@ -74,6 +75,26 @@ class Planar(NamedTuple):
             raise ValueError(f"method must be 'exact' or 'damped', got {method!r}")
         damping_sq = damping_squared(FLOATS, a * d - b * c, damping_threshold, max_damping_m)
         return damped_inverse((a, b, c, d), (v1, v2, v3), damping_sq)
+
+    def damping_m(
+        self,
+        *,
+        method: InverseMethod = "damped",
+        damping_threshold: float = DAMPING_THRESHOLD,
+        max_damping_m: float = MAX_DAMPING_M,
+    ) -> float:
+        """The damping (m) joint_velocity inverts with: 0 for the exact method."""
+        if method == "exact":
+            return 0.0
+        det = self.a * self.d - self.b * self.c
+        return math.sqrt(damping_squared(FLOATS, det, damping_threshold, max_damping_m))
+
+    @property
+    def condition_number(self) -> float:
+        """sigma_max / sigma_min of the linear block; inf at a singularity."""
+        top, _, bottom = singular_values_p1(FLOATS, self.a, self.b, self.c, self.d)
+        ratio: float = FLOATS.ratio_or_inf(top, bottom)
+        return ratio
 
     def tool_velocity(self, qdot: Sequence[float]) -> Triple:
         """The tool's linear velocity (m/s) for joint velocities qdot."""
