@@ -79,7 +79,7 @@ class ComputedTorqueCore(CoreBase):
         self._integral = np.zeros(count)
         self._pose_target: PoseTarget | None = None
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
-        self._posture = np.zeros(count)
+        self._posture = Posture(np.zeros(count))  # where the null space drifts toward
         #: the gains in force, and their kp, ki and saturation as arrays (made once a change)
         self._gain_arrays = (self.gains, _arrays_of(self.gains))
         #: the tool command in force, and its twist (6,)
@@ -180,7 +180,7 @@ class ComputedTorqueCore(CoreBase):
         rows = (command.axes, command.frame)
         if self._pose_target is None or self._target_for != rows:
             self._pose_target = PoseTarget.start(pose, command.axes)
-            self._target_for, self._posture = rows, q.copy()
+            self._target_for, self._posture = rows, Posture(q.copy())
         else:
             self._pose_target.move_on(dt_s)
         twist = self._twist_of(command, self._pose_target, sim_time_s)
@@ -199,7 +199,7 @@ class ComputedTorqueCore(CoreBase):
                 qdot_prev=self._reference,
                 dt_s=dt_s,
                 limits=self.limits,
-                posture=Posture(self._posture),
+                posture=self._posture,
                 nullspace_damping=NULLSPACE_DAMPING,
             )
         )

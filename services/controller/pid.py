@@ -231,8 +231,8 @@ class PidCore(CoreBase):
     ) -> tuple[Vector, Vector]:
         """The reference's acceleration over the period (guarded), and the model's effort for
         it (keeping the gravity term, the effort safe to hold)."""
-        acceleration = vector(
-            (new - old) / dt_s for new, old in zip(reference, self._reference, strict=True)
+        acceleration = tuple(
+            [(new - old) / dt_s for new, old in zip(reference, self._reference, strict=True)]
         )
         if self.profile.limiters:
             acceleration = feedforward_acceleration(state.velocity, acceleration, dt_s, self.limits)
@@ -276,7 +276,7 @@ class PidCore(CoreBase):
         )
         self._acceleration = acceleration
         self._terms = pid_terms(self.gains, self._pid, carried, state.velocity, feedforward)
-        if not all(math.isfinite(e) for e in effort):  # never send what the simulator cannot take
+        if not all(map(math.isfinite, effort)):  # never send what the simulator cannot take
             self.statistics.nonfinite_efforts += 1
             effort = self._effort
         if effort_override is not None:

@@ -124,7 +124,7 @@ def model_effort(
     """What the model needs for a motion: inverse dynamics (inertia, Coriolis, gravity) plus the
     URDF's joint damping, which the rigid-body inverse dynamics leave out."""
     inertial = float_list(model.inverse_dynamics(position, velocity, acceleration))
-    return tuple(f + d * v for f, d, v in zip(inertial, damping, velocity, strict=True))
+    return tuple([f + d * v for f, d, v in zip(inertial, damping, velocity, strict=True)])
 
 
 def feedforward_terms(

@@ -49,16 +49,18 @@ def position_limited(
     (braking_speeds with no lead: the reference is limited again every period)."""
     up, down = braking_speeds_without_lead(limits, position)
     return tuple(
-        min(max(speed, -bottom), top)
-        for speed, top, bottom in zip(reference, up, down, strict=True)
+        [
+            min(max(speed, -bottom), top)
+            for speed, top, bottom in zip(reference, up, down, strict=True)
+        ]
     )
 
 
 def velocity_limited(reference: Sequence[float], limits: JointLimits) -> Vector:
     """Scale the whole vector so that no joint exceeds its limit, keeping its direction."""
     speeds = limits.floats.velocity
-    ratio = max(abs(v) / limit for v, limit in zip(reference, speeds, strict=True))
-    return tuple(v / ratio for v in reference) if ratio > 1.0 else tuple(reference)
+    ratio = max([abs(v) / limit for v, limit in zip(reference, speeds, strict=True)])
+    return tuple([v / ratio for v in reference]) if ratio > 1.0 else tuple(reference)
 
 
 def acceleration_limited(
@@ -70,10 +72,10 @@ def acceleration_limited(
     """
     change = [new - old for new, old in zip(reference, previous, strict=True)]
     rates = limits.floats.acceleration
-    ratio = max(abs(c) / (a * dt_s) for c, a in zip(change, rates, strict=True))
+    ratio = max([abs(c) / (a * dt_s) for c, a in zip(change, rates, strict=True)])
     if ratio <= 1.0:
         return tuple(reference)
-    return tuple(old + c / ratio for old, c in zip(previous, change, strict=True))
+    return tuple([old + c / ratio for old, c in zip(previous, change, strict=True)])
 
 
 def scaled_within_acceleration(
@@ -93,7 +95,7 @@ def scaled_within_acceleration(
             return tuple(reference)
     if low > high:
         return tuple(reference)
-    return tuple(high * v for v in reference)
+    return tuple([high * v for v in reference])
 
 
 #: reference acceleration -> the efforts the model needs for it, along the previous reference.
@@ -160,8 +162,8 @@ def effort_limited(
     change = [new - old for new, old in zip(reference, previous, strict=True)]
     if not any(change):
         return tuple(reference)
-    at_rest = budget.effort_for(tuple(0.0 for _ in change))
-    full = budget.effort_for(tuple(c / dt_s for c in change))
+    at_rest = budget.effort_for((0.0,) * len(change))
+    full = budget.effort_for(tuple([c / dt_s for c in change]))
     fraction = 1.0
     for base, whole, ceiling in zip(at_rest, full, budget.ceiling, strict=True):
         if abs(base) <= ceiling < abs(whole):  # so whole != base
@@ -169,7 +171,7 @@ def effort_limited(
             fraction = min(fraction, (bound - base) / (whole - base))
     if fraction >= 1.0:
         return tuple(reference)
-    return tuple(old + fraction * c for old, c in zip(previous, change, strict=True))
+    return tuple([old + fraction * c for old, c in zip(previous, change, strict=True)])
 
 
 def feedforward_acceleration(
@@ -216,7 +218,7 @@ def limit_reference(
     if approach_rate is not None:
         scale = singularity_scale(manipulability, approach_rate)
         if scale < 1.0:
-            reference = tuple(v * scale for v in reference)
+            reference = tuple([v * scale for v in reference])
             active.append(SINGULARITY)
 
     def noted(name: str, before: Vector, after: Vector) -> Vector:

@@ -53,12 +53,12 @@ class ToolLine:
         if self._point is None or self._of is not command:
             return
         asked = command.values
-        norm = math.fsum(a * a for a in asked)
+        norm = math.fsum([a * a for a in asked])
         along = math.fsum(
-            (t - c) * a for t, c, a in zip(tool_reference, self._correction, asked, strict=True)
+            [(t - c) * a for t, c, a in zip(tool_reference, self._correction, asked, strict=True)]
         )
         share = min(max(along / norm, 0.0), 1.0) if norm > 0 else 0.0
-        rx, ry, rz = (share * a for a in asked)
+        rx, ry, rz = [share * a for a in asked]
         self._rate = (rx, ry, rz)
 
     def drop(self) -> None:

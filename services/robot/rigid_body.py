@@ -56,7 +56,8 @@ class RigidBody(Closable):
         #: each joint's first entry in Pinocchio's configuration, and whether it is an angle on
         #: the circle (a continuous joint: cos, sin)
         self._entries = [(joint.idx_q, joint.nq == 2) for joint in joints]
-        self._lower = np.tril_indices(self.pin_model.nv, -1)
+        #: where crba fills M (its upper triangle, the diagonal with it)
+        self._upper = np.triu(np.ones((self.pin_model.nv, self.pin_model.nv), dtype=bool))
         # the base link's placement in Pinocchio's world (the URDF's root): fixed, since no chain
         # joint lies between them
         data = self.data
@@ -152,9 +153,8 @@ class RigidBody(Closable):
         """M(q) of the chain's joints (N, N)."""
         at = self._at(q)
         if at.mass is None:
-            upper = pinocchio.crba(self.pin_model, self.data, at.q)
-            matrix: Array = upper.copy()  # crba fills the upper triangle
-            matrix[self._lower] = matrix.T[self._lower]
+            upper = pinocchio.crba(self.pin_model, self.data, at.q)  # its upper triangle
+            matrix: Array = np.where(self._upper, upper, upper.T)
             at.mass = matrix if self._plain else matrix[np.ix_(self._idx_v, self._idx_v)]
         return at.mass.copy()
 

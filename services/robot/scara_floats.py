@@ -64,7 +64,7 @@ class Planar(NamedTuple):
         max_damping_m: float = MAX_DAMPING_M,
     ) -> Triple:
         """qdot for the tool's linear velocity (m/s), as Kinematics.inverse_velocity's."""
-        v1, v2, v3 = (float(v) for v in velocity)
+        v1, v2, v3 = map(float, velocity)
         a, b, c, d = self.a, self.b, self.c, self.d
         if method == "exact":
             det = a * d - b * c
