@@ -194,6 +194,8 @@ def loss_rules(path: Path, device: str, percent: int) -> Path:
 
 @pytest.mark.root
 @pytest.mark.slow
+@pytest.mark.serial  # a realtime stack: beside the Panda's demo on the other worker, the host
+# itself fell behind (1,435 states in the 2 s healthy phase, 17 % of them held)
 def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) -> None:
     if shutil.which("nft") is None:
         pytest.skip("no `nft` command (nftables): cannot drop packets on the test link")
