@@ -52,6 +52,9 @@ class EnginesBefore(PybulletDynamics):
     def tool_pose(self, q: ArrayLike) -> Array:
         return self.pose_and_jacobian(q)[0]
 
+    def jacobian(self, q: ArrayLike) -> Array:
+        return self.pose_and_jacobian(q)[1]
+
     def joint_inertias(self, q: ArrayLike) -> Array:
         result: Array = 1.0 / np.diag(np.linalg.inv(self.mass_matrix(list(q))))  # type: ignore[arg-type]
         return result

@@ -124,7 +124,7 @@ class ComputedTorqueCore(CoreBase):
         q = np.array(state.position, dtype=np.float64)
         qdot = np.array(state.velocity, dtype=np.float64)
         pose = self.dynamics.tool_pose(q)
-        jacobian = self.dynamics.pose_and_jacobian(self.midway(state))[1]
+        jacobian = self.dynamics.jacobian(np.array(self.midway(state)))
         halted = command.halted(state.sim_time_s)
         scale: float | None = None
         unfollowed: list[float] | None = None
@@ -134,9 +134,13 @@ class ComputedTorqueCore(CoreBase):
             )
             reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
             sigma = solution.singular_values  # of the controlled rows, from the QP's own SVD
-            unfollowed = [0.0] * 6
-            for axis, value in zip(solution.axes, solution.residual.tolist(), strict=True):
-                unfollowed[AXES.index(axis)] = value
+            residual = solution.residual.tolist()
+            if solution.axes == AXES:
+                unfollowed = residual
+            else:
+                unfollowed = [0.0] * 6
+                for axis, value in zip(solution.axes, residual, strict=True):
+                    unfollowed[AXES.index(axis)] = value
         else:
             self._pose_target = None
             target = self._joint_target(command, q, halted)
@@ -217,8 +221,11 @@ class ComputedTorqueCore(CoreBase):
             return np.zeros(6)
         followed = solution.scale * twist
         if OFF_DIRECTION not in solution.active:
-            for axis, value in zip(solution.axes, solution.residual, strict=True):
-                followed[AXES.index(axis)] -= value
+            if solution.axes == AXES:  # every row: the residual is the twist's own shape
+                followed -= solution.residual
+            else:
+                for axis, value in zip(solution.axes, solution.residual.tolist(), strict=True):
+                    followed[AXES.index(axis)] -= value
         return followed if to_frame is None else to_frame.T @ followed
 
     def _twist_of(self, command: Command, target: PoseTarget, sim_time_s: float) -> Array:
@@ -235,15 +242,16 @@ class ComputedTorqueCore(CoreBase):
             self._twist = (command, twist)
         return self._twist[1]
 
-    def _gain_vectors(self) -> tuple[Array, Array, Array]:
-        """kp, ki and the saturation as arrays, made again only when the gains change."""
+    def _gain_vectors(self) -> tuple[Array, Array, Array, Array]:
+        """kp, ki, the saturation and its negative as arrays, made again only when the gains
+        change."""
         if self._gain_arrays[0] is not self.gains:
             self._gain_arrays = (self.gains, _arrays_of(self.gains))
         return self._gain_arrays[1]
 
     def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
         """Computed torque toward `reference`, saturated, with conditional integration."""
-        _, ki, saturation = self._gain_vectors()
+        _, ki, saturation, least = self._gain_vectors()
         error = self._reference - qdot
         integral = self._integral + error * dt_s
         acceleration = (reference - self._reference) / dt_s
@@ -259,13 +267,13 @@ class ComputedTorqueCore(CoreBase):
             self.statistics.nonfinite_efforts += 1
             return np.array(self._effort)
         self._static_effort = vector(self.dynamics.gravity(q))
-        clipped: Array = np.minimum(np.maximum(effort, -saturation), saturation)  # np.clip's
+        clipped: Array = np.minimum(np.maximum(effort, least), saturation)  # np.clip's
         return clipped
 
     def _model_effort(
         self, q: Array, qdot: Array, acceleration: Array, error: Array, integral: Array
     ) -> Array:
-        kp, ki, _ = self._gain_vectors()
+        kp, ki, _, _ = self._gain_vectors()
         feedback = kp * error + ki * integral
         if not self.feedforward:
             result: Array = self.dynamics.mass_matrix(q) @ feedback + self.dynamics.gravity(q)
@@ -275,5 +283,6 @@ class ComputedTorqueCore(CoreBase):
         return moving
 
 
-def _arrays_of(gains: Gains) -> tuple[Array, Array, Array]:
-    return np.array(gains.kp), np.array(gains.ki), np.array(gains.saturation)
+def _arrays_of(gains: Gains) -> tuple[Array, Array, Array, Array]:
+    saturation = np.array(gains.saturation)
+    return np.array(gains.kp), np.array(gains.ki), saturation, -saturation

@@ -26,6 +26,7 @@ Array = NDArray[np.float64]
 #: 1/s: how fast a pose error is taken back (a 0.1 s time constant, well inside the loop's).
 POSE_GAIN_PER_S = 10.0
 LINEAR, ANGULAR = TWIST_AXES[:3], TWIST_AXES[3:]
+_NONE = np.zeros(3)  # the error of a group that is not corrected (never written)
 
 
 def axis_angle_rotation(rotation_vector_rad: Array) -> Array:
@@ -66,12 +67,11 @@ class PoseTarget:
     def error(self, pose: Array) -> Array:
         """(6,) world-frame error target - measured: position, then rotation vector; 0 for a
         group that is not corrected."""
-        error = np.zeros(6)
-        if self.correct_linear:
-            error[:3] = self.position - pose[:3, 3]
-        if self.correct_angular:
-            error[3:] = rotation_vector_of(self.rotation @ pose[:3, :3].T)
-        return error
+        linear = self.position - pose[:3, 3] if self.correct_linear else _NONE
+        angular = (
+            rotation_vector_of(self.rotation @ pose[:3, :3].T) if self.correct_angular else _NONE
+        )
+        return np.concatenate((linear, angular))
 
     def move_on(self, dt_s: float) -> None:
         """Move the target on at its rate for the dt_s since the last update, before its error

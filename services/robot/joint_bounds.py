@@ -125,6 +125,8 @@ def active_limits(
 ) -> list[str]:
     """ "limit:joint" for each bound qdot is at (velocity_bounds' own bounds, 3 x N)."""
     hit = (qdot >= own_upper - ACTIVE_TOLERANCE) | (qdot <= own_lower + ACTIVE_TOLERANCE)
+    if not hit.any():  # most periods: nothing binds
+        return []
     return [
         f"{LIMIT_NAMES[limit]}:{names[joint]}" for limit, joint in zip(*hit.nonzero(), strict=True)
     ]

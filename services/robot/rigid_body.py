@@ -124,16 +124,22 @@ class RigidBody(Closable):
 
     def pose_and_jacobian(self, q: Values) -> tuple[Array, Array]:
         """world_from_tool (4, 4) and the geometric Jacobian (6, N) at q."""
+        jacobian = self.jacobian(q)
+        return self._tool_in_base(), jacobian
+
+    def jacobian(self, q: Values) -> Array:
+        """The geometric Jacobian (6, N) at q."""
         model, data, frame = self.pin_model, self.data, self.tool_frame
         pinocchio.computeJointJacobians(model, data, self.configuration(q))
-        pose = self._tool_in_base()
-        jacobian = pinocchio.getFrameJacobian(model, data, frame, pinocchio.LOCAL_WORLD_ALIGNED)
+        jacobian: Array = pinocchio.getFrameJacobian(
+            model, data, frame, pinocchio.LOCAL_WORLD_ALIGNED
+        )
         if not self._plain:
             jacobian = jacobian[:, self._idx_v]
         if self._base_is_root:
-            return pose, jacobian
+            return jacobian
         rotation = self._base_rotation
-        return pose, np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))
+        return np.vstack((rotation @ jacobian[:3], rotation @ jacobian[3:]))
 
     def tool_pose(self, q: Values) -> Array:
         """world_from_tool (4, 4) at q."""
