@@ -34,10 +34,10 @@ from velkin.transport.streams import (
 )
 
 STREAMS = ("/rrbot/sim/joint_states", "/rrbot/sim/drive", "/rrbot/controller/reference")
-#: Past Zenoh's default lease (10 s): a recorder that announced it lost its links under the
-#: freeze and then never got the simulator's joint states again (2 runs in 3); the recorder's own
-#: 60 s lease keeps them.
-FREEZE_S = 20.0
+#: Past Zenoh's default lease (10 s), with room: a recorder that announced it lost its links
+#: under the freeze and then never got the simulator's joint states again (2 runs in 3); the
+#: recorder's own 60 s lease keeps them. (20 s before: 8 s of the suite's serial phase.)
+FREEZE_S = 12.0
 #: Enough traffic to overflow the sockets of a frozen reader (~5.6 MB a link here; 16,000 periods
 #: are ~10 MB on the controller's link).
 FREEZE_PERIODS = 16_000
