@@ -123,3 +123,31 @@ def test_results_are_the_callers_and_each_thread_has_its_own_data() -> None:
     for thread in threads:
         thread.join()
     assert wrong == []
+
+
+@pytest.mark.parametrize("name", ["panda", "rrbot with a mimic joint"])
+def test_what_is_kept_for_a_configuration_is_never_another_configurations(name: str) -> None:
+    """RigidBody keeps the gravity, M and the joint inertias of each thread's last configuration:
+    asked again at a configuration that differs (a list changed in place, an array, a tuple of
+    the same values), each answer is that configuration's, as a fresh model computes it, and
+    the caller may change what it was given without touching what is kept."""
+    model = MODELS[name]()
+    body = RigidBody(model)
+
+    def fresh() -> RigidBody:
+        return RigidBody(model)
+
+    rows = configurations(model)[:3]
+    values = rows[0].tolist()
+    for quantity in ("gravity", "mass_matrix", "joint_inertias"):
+        first = getattr(body, quantity)(values)
+        first += 1.0  # the caller's copy
+        assert worst(getattr(body, quantity)(values), getattr(fresh(), quantity)(rows[0])) == 0.0
+    values[:] = rows[1].tolist()  # the same list, other values
+    for quantity in ("gravity", "mass_matrix", "joint_inertias"):
+        assert worst(getattr(body, quantity)(values), getattr(fresh(), quantity)(rows[1])) == 0.0
+        assert (
+            worst(getattr(body, quantity)(tuple(rows[2])), getattr(fresh(), quantity)(rows[2]))
+            == 0.0
+        )
+        assert worst(getattr(body, quantity)(rows[1]), getattr(fresh(), quantity)(rows[1])) == 0.0
