@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from velkin.robot.elementwise import DAMPING_THRESHOLD, MAX_DAMPING_M
 from velkin.robot.selection import RobotChoice
 
 
@@ -16,8 +17,8 @@ class KinematicsConfig:
     singular value of the controlled rows. Both reach max_damping_m at the singularity itself.
     """
 
-    damping_threshold: float = 0.1  # closed form: manipulability below which damping starts
-    max_damping_m: float = 0.1  # damping at the singularity itself
+    damping_threshold: float = DAMPING_THRESHOLD  # closed form: where damping starts
+    max_damping_m: float = MAX_DAMPING_M  # damping at the singularity itself
     singular_threshold: float = 0.05  # any chain: smallest singular value below which it damps
     robot: RobotChoice = field(default_factory=RobotChoice)
     rt_priority: int = 0  # SCHED_FIFO priority of the whole process (0: normal scheduling)

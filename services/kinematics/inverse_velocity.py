@@ -132,9 +132,9 @@ def _closed_form_one(
     velocity: list[float],
     request: msg.InverseVelocityRequest,
 ) -> msg.InverseVelocityReply:
-    """_closed_form for one configuration, on Python floats: the same arithmetic (the library's
-    float path) and the same reply, without a batch's arrays (a client's query for one arm pose:
-    ~50 us of numpy glue around ~10 us of maths)."""
+    """_closed_form for one configuration, on Python floats (velkin.robot.scara_floats): the
+    same formulas and the same reply, without a batch's arrays (a client's query for one arm
+    pose: 10 us in one process, where numpy's glue made it 15)."""
     assert request.method != "qp"
     at, method = kinematics.at(q), request.method
     thresholds = {

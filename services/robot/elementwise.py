@@ -130,6 +130,20 @@ def exact_inverse(planar: Quad, velocity: Trio) -> Trio:
     return (d * v1 - b * v2) / det, (a * v2 - c * v1) / det, v3
 
 
+#: The damped inversion's defaults: the manipulability below which it damps, and the largest
+#: damping (m), at the singularity itself.
+DAMPING_THRESHOLD = 0.1
+MAX_DAMPING_M = 0.1
+
+
+def check_inversion(method: str, damping_threshold: float, max_damping_m: float) -> None:
+    """ValueError for a method that is not one, or a damped one that cannot damp."""
+    if method not in ("exact", "damped"):
+        raise ValueError(f"method must be 'exact' or 'damped', got {method!r}")
+    if method == "damped" and not (damping_threshold > 0.0 and max_damping_m > 0.0):
+        raise ValueError("damped inversion needs damping_threshold > 0 and max_damping_m > 0")
+
+
 def damping_squared(ops: Backend, det: Any, damping_threshold: float, max_damping_m: float) -> Any:
     """l^2 = max_damping^2 (1 - (w / threshold)^2) below the manipulability threshold, 0 above."""
     ratio = ops.minimum(ops.abs(det) / damping_threshold, 1.0)

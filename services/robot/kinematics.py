@@ -17,9 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from velkin.robot.chain_kinematics import as_batch, axis_rotation, chain_frames, unbatch
 from velkin.robot.elementwise import (
+    DAMPING_THRESHOLD,
     FLOATS,
+    MAX_DAMPING_M,
     SINGULAR_MANIPULABILITY,
     Backend,
+    check_inversion,
     columns,
     configurations,
     damped_inverse,
@@ -245,8 +248,8 @@ class Kinematics:
         velocity: ArrayLike,
         *,
         method: InverseMethod = "damped",
-        damping_threshold: float = 0.1,
-        max_damping_m: float = 0.1,
+        damping_threshold: float = DAMPING_THRESHOLD,
+        max_damping_m: float = MAX_DAMPING_M,
     ) -> VelocitySolution:
         """Joint velocities (.., 3) for a linear tool velocity, with the damping used and how
         near to singular q is, all from one evaluation of the Jacobian.
@@ -256,10 +259,7 @@ class Kinematics:
         l^2 = max_damping^2 (1 - (w / threshold)^2) below the manipulability threshold and 0 above
         it, so that it equals the exact solution away from singularities.
         """
-        if method not in ("exact", "damped"):
-            raise ValueError(f"method must be 'exact' or 'damped', got {method!r}")
-        if method == "damped" and not (damping_threshold > 0.0 and max_damping_m > 0.0):
-            raise ValueError("damped inversion needs damping_threshold > 0 and max_damping_m > 0")
+        check_inversion(method, damping_threshold, max_damping_m)
         ops, a, b, c, d = self._planar(q)
         v1, v2, v3 = split(velocity, "velocity", like=a)[1]
         det = a * d - b * c

@@ -15,8 +15,11 @@ from collections.abc import Sequence
 from typing import Literal, NamedTuple
 
 from velkin.robot.elementwise import (
+    DAMPING_THRESHOLD,
     FLOATS,
+    MAX_DAMPING_M,
     SINGULAR_MANIPULABILITY,
+    check_inversion,
     damped_inverse,
     damping_squared,
     exact_inverse,
@@ -27,10 +30,6 @@ from velkin.robot.elementwise import (
 
 InverseMethod = Literal["exact", "damped"]
 Triple = tuple[float, float, float]
-#: The damped inversion's defaults (Kinematics.inverse_velocity's): the manipulability below
-#: which it damps, and the largest damping (m).
-DAMPING_THRESHOLD = 0.1
-MAX_DAMPING_M = 0.1
 
 
 class Planar(NamedTuple):
@@ -64,6 +63,7 @@ class Planar(NamedTuple):
         max_damping_m: float = MAX_DAMPING_M,
     ) -> Triple:
         """qdot for the tool's linear velocity (m/s), as Kinematics.inverse_velocity's."""
+        check_inversion(method, damping_threshold, max_damping_m)
         v1, v2, v3 = map(float, velocity)
         a, b, c, d = self.a, self.b, self.c, self.d
         if method == "exact":
@@ -71,8 +71,6 @@ class Planar(NamedTuple):
             if abs(det) < SINGULAR_MANIPULABILITY:
                 raise singular_error(list(self.q), det)
             return exact_inverse((a, b, c, d), (v1, v2, v3))
-        if method != "damped":
-            raise ValueError(f"method must be 'exact' or 'damped', got {method!r}")
         damping_sq = damping_squared(FLOATS, a * d - b * c, damping_threshold, max_damping_m)
         return damped_inverse((a, b, c, d), (v1, v2, v3), damping_sq)
 
@@ -84,6 +82,7 @@ class Planar(NamedTuple):
         max_damping_m: float = MAX_DAMPING_M,
     ) -> float:
         """The damping (m) joint_velocity inverts with: 0 for the exact method."""
+        check_inversion(method, damping_threshold, max_damping_m)
         if method == "exact":
             return 0.0
         det = self.a * self.d - self.b * self.c

@@ -282,6 +282,26 @@ def test_bad_input_gets_an_error_reply_and_the_service_keeps_serving(
     assert "jacobian" in after
 
 
+def test_a_service_told_a_damping_that_cannot_damp_says_so_for_one_pose_and_a_batch(
+    session_pair: Sessions, own_namespace: str
+) -> None:
+    """`velkin kinematics --damping-threshold 0`: every damped closed-form query, one
+    configuration (the float path) or a batch, is refused in words, and exact ones are answered."""
+    server, client = session_pair
+    serve(server, own_namespace, KinematicsConfig(damping_threshold=0.0)).ready()
+    wait_for_services(client, own_namespace, ["kinematics"], timeout_s=10)
+    for q in ([0.3, 1.2, 1.0], [[0.3, 1.2, 1.0], [0.1, 0.5, 0.2]]):
+        ok, reply = ask(
+            client, own_namespace, "kinematics/inverse_velocity", {"q": q, "velocity": [0, 0.2, 0]}
+        )
+        assert not ok
+        assert "damped inversion needs damping_threshold > 0" in str(reply["error"]), reply
+    exact = {"q": [0.3, 1.2, 1.0], "velocity": [0, 0.2, 0], "method": "exact"}
+    ok, reply = ask(client, own_namespace, "kinematics/inverse_velocity", exact)
+    assert ok, reply
+    assert reply["damping"] == 0.0
+
+
 def test_every_answered_call_is_traced(kinematics: zenoh.Session, namespace: str) -> None:
     calls: list[ServiceCall] = []
     got_error = threading.Event()
