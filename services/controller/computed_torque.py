@@ -30,7 +30,12 @@ from velkin.controller.gain_bounds import ComputedTorqueGainBounds
 from velkin.controller.gains import Gains, vector
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile
-from velkin.controller.tool_tracking import POSE_GAIN_PER_S, PoseTarget, frame_rotation
+from velkin.controller.tool_tracking import (
+    POSE_GAIN_PER_S,
+    PoseTarget,
+    frame_rotation,
+    on_rows,
+)
 from velkin.robot.diffik import (
     AXES,
     OFF_DIRECTION,
@@ -129,18 +134,12 @@ class ComputedTorqueCore(CoreBase):
         scale: float | None = None
         unfollowed: list[float] | None = None
         if command.mode == "end_effector_velocity" and halted is None:
-            solution = self._tool_reference(
+            solution, residual = self._tool_reference(
                 command, q, (pose, jacobian), dt_s, sim_time_s=state.sim_time_s
             )
             reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
             sigma = solution.singular_values  # of the controlled rows, from the QP's own SVD
-            residual = solution.residual.tolist()
-            if solution.axes == AXES:
-                unfollowed = residual
-            else:
-                unfollowed = [0.0] * 6
-                for axis, value in zip(solution.axes, residual, strict=True):
-                    unfollowed[AXES.index(axis)] = value
+            unfollowed = residual.tolist()
         else:
             self._pose_target = None
             target = self._joint_target(command, q, halted)
@@ -176,8 +175,9 @@ class ComputedTorqueCore(CoreBase):
         dt_s: float,
         *,
         sim_time_s: float,
-    ) -> Solution:
-        """The QP's solution for the command's rows, in its frame."""
+    ) -> tuple[Solution, Array]:
+        """The QP's solution for the command's rows, in its frame, and its residual on all six
+        rows (0 on the free ones)."""
         pose, jacobian = pose_and_jacobian
         # One target while tool commands on the same rows and frame follow each other (a
         # teleoperator streaming twists): what a transition leaves is taken back, never kept.
@@ -207,11 +207,16 @@ class ComputedTorqueCore(CoreBase):
                 nullspace_damping=NULLSPACE_DAMPING,
             )
         )
-        self._pose_target.rate = self._followed(solution, twist, to_frame, command.goal is None)
-        return solution
+        residual = on_rows(solution.axes, solution.residual)
+        self._pose_target.rate = self._followed(
+            solution, residual, twist, to_frame, moves=command.goal is None
+        )
+        return solution, residual
 
     @staticmethod
-    def _followed(solution: Solution, twist: Array, to_frame: Array | None, moves: bool) -> Array:
+    def _followed(
+        solution: Solution, residual: Array, twist: Array, to_frame: Array | None, *, moves: bool
+    ) -> Array:
         """The world twist the target moves at until the next update (0 under a goal, which
         places it itself): the share of the command followed, less what the joints cannot give
         at all (more rows than joints: the least-squares residual), so that an unreachable part
@@ -221,11 +226,7 @@ class ComputedTorqueCore(CoreBase):
             return np.zeros(6)
         followed = solution.scale * twist
         if OFF_DIRECTION not in solution.active:
-            if solution.axes == AXES:  # every row: the residual is the twist's own shape
-                followed -= solution.residual
-            else:
-                for axis, value in zip(solution.axes, solution.residual.tolist(), strict=True):
-                    followed[AXES.index(axis)] -= value
+            followed -= residual
         return followed if to_frame is None else to_frame.T @ followed
 
     def _twist_of(self, command: Command, target: PoseTarget, sim_time_s: float) -> Array:
@@ -236,10 +237,7 @@ class ComputedTorqueCore(CoreBase):
             target.position, target.rotation = goal.point(sim_time_s), goal.rotation(sim_time_s)
             return goal.twist(sim_time_s)
         if self._twist[0] is not command:  # a command is replaced whole: its twist made once
-            twist = np.zeros(6)
-            for axis, value in zip(command.axes, command.values, strict=True):
-                twist[AXES.index(axis)] = value
-            self._twist = (command, twist)
+            self._twist = (command, on_rows(command.axes, command.values))
         return self._twist[1]
 
     def _gain_vectors(self) -> tuple[Array, Array, Array, Array]:

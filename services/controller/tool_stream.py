@@ -10,9 +10,9 @@ import time
 import numpy as np
 
 from velkin.controller.period import CoreBase
+from velkin.controller.tool_tracking import on_rows
 from velkin.robot.chain_kinematics import quaternion_from_matrix
 from velkin.schemas.controller import ControllerReference
-from velkin.schemas.kinematics import TWIST_AXES
 from velkin.schemas.sim import JointState
 from velkin.schemas.tool import ToolState
 
@@ -35,8 +35,7 @@ class ToolStream:
             # going to a pose: the goal's own twist now, along its line (0 once there)
             commanded, axes = command.goal.twist(state.sim_time_s).tolist(), list(command.axes)
         elif command.mode == "end_effector_velocity":
-            rows = dict(zip(command.axes, command.values, strict=True))
-            values = np.array([float(rows.get(axis, 0.0)) for axis in TWIST_AXES])
+            values = on_rows(command.axes, command.values)
             if command.frame == "tool":  # into the base frame's axes, as the measured twist
                 values = np.concatenate((pose[:3, :3] @ values[:3], pose[:3, :3] @ values[3:]))
             commanded = values.tolist()

@@ -14,6 +14,7 @@ follows the velocity alone: its free motion would otherwise leak into the contro
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +28,17 @@ Array = NDArray[np.float64]
 POSE_GAIN_PER_S = 10.0
 LINEAR, ANGULAR = TWIST_AXES[:3], TWIST_AXES[3:]
 _NONE = np.zeros(3)  # the error of a group that is not corrected (never written)
+
+
+def on_rows(axes: Sequence[str], values: Sequence[float] | Array) -> Array:
+    """`values`, one for each of the rows `axes`, as a twist (6,) in TWIST_AXES' order: 0 on
+    the rows left out."""
+    if tuple(axes) == TWIST_AXES:
+        return np.array(values, dtype=np.float64)
+    twist = np.zeros(6)
+    for axis, value in zip(axes, values, strict=True):
+        twist[TWIST_AXES.index(axis)] = value
+    return twist
 
 
 def axis_angle_rotation(rotation_vector_rad: Array) -> Array:
