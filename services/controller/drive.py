@@ -81,17 +81,16 @@ def drive_command(
     reached; `acceleration_effort` is the part of `effort` that holds that acceleration (M
     qdd), which the drives drop with it."""
     kp, kd = gains
-    qd_ref = reference
     # on floats, as numpy's clip of effort - kd (reference - velocity): a handful of joints
     tau_ff = [
         min(max(e - k * (r - v), -LARGEST_NUMBER), LARGEST_NUMBER)
-        for e, k, r, v in zip(effort, kd, qd_ref, state.velocity, strict=True)
+        for e, k, r, v in zip(effort, kd, reference, state.velocity, strict=True)
     ]
     return DriveCommand(
         seq=state.seq,
         stamp_ns=time.time_ns(),
         q_ref=list(state.position),
-        qd_ref=qd_ref,
+        qd_ref=reference,
         tau_ff=tau_ff,
         kp=kp,
         kd=kd,
