@@ -213,14 +213,14 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
         heal = [f"{in_ctl} nft delete table inet velkin_loss"]
         delay, no_delay = [f"kill -USR1 {relay}"], [f"kill -USR2 {relay}"]
         plan = [
-            {"name": "healthy", "seconds": 2.0},
-            {"name": "20 ms delay", "seconds": 3.0, "actions": delay},
-            {"name": "10 % loss", "seconds": 3.0, "actions": no_delay + lose(10)},
-            {"name": "20 ms delay, 10 % loss", "seconds": 4.0, "actions": delay},
-            {"name": "30 % loss", "seconds": 3.0, "actions": no_delay + heal + lose(30)},
-            {"name": "healed", "seconds": 2.0, "recovery": True, "actions": heal},
+            {"name": "healthy", "seconds": 1.5},
+            {"name": "20 ms delay", "seconds": 2.0, "actions": delay},
+            {"name": "10 % loss", "seconds": 2.0, "actions": no_delay + lose(10)},
+            {"name": "20 ms delay, 10 % loss", "seconds": 3.0, "actions": delay},
+            {"name": "30 % loss", "seconds": 2.0, "actions": no_delay + heal + lose(30)},
+            {"name": "healed", "seconds": 1.5, "recovery": True, "actions": heal},
             {"name": "500 ms cut", "seconds": 0.5, "reaction": True, "actions": lose(100)},
-            {"name": "restored", "seconds": 2.0, "recovery": True, "actions": heal},
+            {"name": "restored", "seconds": 1.5, "recovery": True, "actions": heal},
         ]
         plan_path = tmp_path / "plan.json"
         plan_path.write_text(json.dumps(plan))

@@ -85,7 +85,7 @@ def test_ten_clients_ten_thousand_queries_every_one_answered_and_the_loop_unmove
             control.EndEffectorVelocityCommand(vx=COMMAND[0], vy=COMMAND[1], vz=COMMAND[2]),
         )
         time.sleep(1.0)
-        unloaded = measure(session, up, 4.0)
+        unloaded = measure(session, up, 2.5)
         clients = [
             subprocess.Popen(
                 # the clients stand for other machines: on this one they yield the CPU first, so

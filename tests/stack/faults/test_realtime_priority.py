@@ -16,14 +16,15 @@ from loaded_session import can_take_sched_fifo
 from stacks import ask, start_configured_stack
 
 from velkin.scheduling import take_realtime_priority
-from velkin.schemas.sim import Clock
+from velkin.schemas.sim import JOINT_STATES, Clock
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig
 from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import alive_tokens, wait_for_services
 
-# Its figures are rates or times in wall time: it runs alone, after the parallel tests.
-pytestmark = pytest.mark.serial
+#: A stack whose loop takes SCHED_FIFO takes the cores from the other worker's tests (and their
+#: timing from it): those run alone, after the parallel tests.
+alone = pytest.mark.serial
 
 log = logging.getLogger("test")
 
@@ -69,6 +70,7 @@ def stack_asking_priority_20(tmp_path: Path, clock: Clock) -> tuple[Stack, UpCon
     )
 
 
+@alone
 @pytest.mark.root
 @pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
 def test_a_realtime_stack_runs_its_loop_path_under_sched_fifo(tmp_path: Path) -> None:
@@ -128,6 +130,9 @@ def test_without_the_right_the_simulator_says_so_and_keeps_time(tmp_path: Path) 
         )
         stack.start_command("sim", [*no_nice, *command])
         with open_session(options) as session:
+            # a listener (until the session closes), so that the paced loop starts at once: it
+            # waits for one, up to 5 s
+            session.declare_subscriber(JOINT_STATES.key_in("rt"), lambda _: None)
             wait_for_services(session, "rt", ["sim"], timeout_s=30.0)
             status = status_after_a_while(session)
     assert status["rt_priority"] == 0
@@ -136,7 +141,7 @@ def test_without_the_right_the_simulator_says_so_and_keeps_time(tmp_path: Path) 
 
 
 def status_after_a_while(session: zenoh.Session) -> dict[str, Any]:
-    """The status once the paced loop runs (it waits up to 5 s for a subscriber first)."""
+    """The status once the paced loop runs."""
     deadline = time.monotonic() + 20.0
     while True:
         ok, status = ask(session, "rt", "sim/status", {})
@@ -146,6 +151,7 @@ def status_after_a_while(session: zenoh.Session) -> dict[str, Any]:
         time.sleep(0.1)
 
 
+@alone
 @pytest.mark.root
 @pytest.mark.skipif(not can_take_sched_fifo(), reason="this user may not take SCHED_FIFO")
 def test_a_recorder_asked_for_a_priority_records_under_it_and_one_not_asked_is_niced(

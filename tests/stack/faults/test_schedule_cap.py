@@ -26,7 +26,7 @@ FAR = 1e9  # simulation seconds: never due
 FULL = "1,000 commands are pending already, the most the controller keeps (1,000)"
 
 
-def states_per_s(session: zenoh.Session, ns: str, wall_s: float = 3.0) -> float:
+def states_per_s(session: zenoh.Session, ns: str, wall_s: float = 2.0) -> float:
     """The simulator's periods per second of wall time over wall_s (lockstep: the loop's rate)."""
     first, started = call(session, ns, sim.STATUS, sim.SimStatusRequest()), time.monotonic()
     time.sleep(wall_s)

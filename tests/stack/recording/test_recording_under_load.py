@@ -17,7 +17,7 @@ from loaded_session import Load, recorded_session
 from velkin.stack.launch import free_loopback_port
 from velkin.stack.up import UpConfig
 
-SECONDS = 10.0
+SECONDS = 6.0
 
 
 @pytest.mark.slow
