@@ -1,5 +1,5 @@
 """The kinematics service on a 7-joint arm: service-side compute of `inverse_velocity` with the
-QP, beside damped least squares in the same service and the bare library QP in this process.
+QP, beside damped least squares in the same service and the service's own handler in this process.
 
     python benchmarks/any_arm_kinematics.py [--robot panda] [--queries N] [--json]
 
@@ -10,6 +10,12 @@ each call's service-side time from the trace the service publishes for it
 (that and Zenoh's reply). The configurations
 are the robot's home plus seeded perturbations of 0.2 rad, the twist all six rows (target: qp p50
 <= 100 us).
+
+Beside it, the same requests through the service's own code in this process (decode, the
+handler, encode: what `compute_s` times), back to back and after an idle pause of IDLE_S before
+each, as a service that waits for its next query is: on this machine code woken from a wait runs
+about half as fast for its first hundred microseconds, which is most of the service's factor over
+the back-to-back figure.
 """
 
 from __future__ import annotations
@@ -26,18 +32,20 @@ import numpy as np
 import zenoh
 from stats import latency_summary, latency_text, print_json, print_table
 
-from velkin.robot.chain_kinematics import ChainKinematics
-from velkin.robot.diffik import Problem, solve_qp
-from velkin.robot.joint_bounds import JointLimits
+from velkin.kinematics.config import KinematicsConfig
+from velkin.kinematics.handlers import KinematicsHandlers
 from velkin.robot.selection import RobotChoice
-from velkin.schemas.base import decode
-from velkin.schemas.kinematics import INVERSE_VELOCITY
+from velkin.schemas.base import decode, encode
+from velkin.schemas.kinematics import INVERSE_VELOCITY, InverseVelocityRequest
 from velkin.schemas.trace import ServiceCall
 from velkin.stack.launch import Stack, free_loopback_port
+from velkin.transport.rpc import decode_request
 from velkin.transport.session import ZenohOptions, open_session
 from velkin.transport.streams import wait_for_services
 
 TWIST = [0.0, 0.05, 0.0, 0.0, 0.0, 0.1]
+#: the pause before each call of the in-process "after idle" figure (a query every millisecond)
+IDLE_S = 0.001
 
 
 def configurations(choice: RobotChoice, count: int) -> np.ndarray:
@@ -70,31 +78,17 @@ def service_times(session: zenoh.Session, namespace: str, qs: np.ndarray) -> dic
     return {m: t[200:] for m, t in times.items()}  # the first 200 warm up
 
 
-def library_times(choice: RobotChoice, qs: np.ndarray) -> list[float]:
-    """The same QP step in this process: Jacobian, problem, solve."""
-    model = choice.model()
-    kinematics = ChainKinematics(model)
-    limits = JointLimits(
-        np.array(model.position_lower),
-        np.array(model.position_upper),
-        np.array(model.velocity_limits),
-        np.full(len(model.joints), np.inf),
-        names=tuple(model.joint_names),
-    )
+def handler_times(choice: RobotChoice, qs: np.ndarray, *, idle_s: float) -> list[float]:
+    """The service's own code for each qp request in this process: decode, handler, encode
+    (what its trace's compute_s times), each after a pause of idle_s (0: back to back)."""
+    handlers = KinematicsHandlers(KinematicsConfig(robot=choice), lambda: None)
     times = []
     for q in qs:
+        data = json.dumps({"q": q.tolist(), "twist": TWIST, "method": "qp"}).encode()
+        if idle_s > 0.0:
+            time.sleep(idle_s)
         started = time.perf_counter()
-        solve_qp(
-            Problem(
-                jacobian=kinematics.jacobian(q),
-                twist=np.array(TWIST),
-                axes=("vx", "vy", "vz", "wx", "wy", "wz"),
-                q=q,
-                qdot_prev=np.zeros(q.size),
-                dt_s=0.001,
-                limits=limits,
-            )
-        )
+        encode(handlers.inverse_velocity(decode_request(data, InverseVelocityRequest)))
         times.append(time.perf_counter() - started)
     return times[200:]
 
@@ -120,7 +114,8 @@ def main() -> int:
     result: dict[str, Any] = {
         "robot": args.robot,
         **{f"service_{name}": latency_summary(times) for name, times in served.items()},
-        "library_qp": latency_summary(library_times(choice, qs)),
+        "handler_qp": latency_summary(handler_times(choice, qs, idle_s=0.0)),
+        "handler_qp_after_idle": latency_summary(handler_times(choice, qs, idle_s=IDLE_S)),
     }
     if args.json:
         print_json(result)
@@ -131,7 +126,11 @@ def main() -> int:
             ("service compute, method qp", result["service_qp_compute"]),
             ("service compute, method damped (baseline)", result["service_damped_compute"]),
             ("service with Zenoh's reply, method qp", result["service_qp_with_reply"]),
-            ("library QP step in this process", result["library_qp"]),
+            ("the same code in this process, back to back", result["handler_qp"]),
+            (
+                f"the same code in this process, after {IDLE_S * 1e3:g} ms idle",
+                result["handler_qp_after_idle"],
+            ),
         )
     ]
     print_table(
