@@ -162,12 +162,23 @@ Q = TypeVar("Q", bound=Request)
 R = TypeVar("R", bound=Message)
 
 
+#: What a vector's entries may be (bool, a subclass of int, is not a number here).
+_NUMBER = (int, float)
+
+
+def _all_numbers(values: list[Any]) -> bool:
+    """Whether every entry is a number (a list of those that are not: a request's vectors are
+    checked on every query, where all() over a generator making `int | float` at each entry cost
+    twice as much)."""
+    return not [v for v in values if not isinstance(v, _NUMBER) or v.__class__ is bool]
+
+
 def check_vectors3(name: str, value: list[float | list[float]] | None) -> None:
     """Raise ValueError unless value is None, one vector of 3 or a non-empty list of them."""
     if value is None:
         return
-    flat = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-    nested = all(isinstance(v, list) for v in value)
+    flat = _all_numbers(value)
+    nested = not [v for v in value if not isinstance(v, list)]
     if not ((flat and len(value) == 3) or (nested and value)):
         raise ValueError(f"`{name}` must be [a, b, c] or a list of such triples")
 
@@ -176,8 +187,8 @@ def check_vectors(name: str, value: list[float | list[float]] | None) -> None:
     """Raise ValueError unless value is None, one vector, or a non-empty list of vectors."""
     if value is None:
         return
-    flat = all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-    nested = all(isinstance(v, list) for v in value)
+    flat = _all_numbers(value)
+    nested = not [v for v in value if not isinstance(v, list)]
     if not (flat or (nested and value)):
         raise ValueError(f"`{name}` must be one vector [a, b, ...] or a list of such vectors")
 

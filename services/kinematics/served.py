@@ -90,7 +90,7 @@ class ServedChain:
         """(.., 6, N), rows vx..wz, in the base frame at the tool origin."""
         if self.closed is not None:
             return self.closed.jacobian(q)
-        return self.one.pose_and_jacobian(q)[1] if q.ndim == 1 else self.chain.jacobian(q)
+        return self.one.jacobian(q) if q.ndim == 1 else self.chain.jacobian(q)
 
     def jacobians(self, q: Array) -> Array:
         """(M, 6, N) for one configuration (M = 1) or a batch."""
