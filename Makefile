@@ -9,6 +9,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 # setuptools' notices (the strict editable install's banner) are UserWarnings: not ours to act on.
 QUIET  := PYTHONWARNINGS=ignore::UserWarning
+# Python's bytecode cache on, where the environment turns it off (PYTHONDONTWRITEBYTECODE=1):
+# without it every process the suite starts compiles velkin's modules anew, and each collection
+# rewrites every test module's asserts anew (a collection 4.2-5.3 s against 2.9 s cached, here).
+CACHED := PYTHONDONTWRITEBYTECODE=
 
 .PHONY: demo test quick setup lint types pytest schemas foxglove-schemas bench clean
 
@@ -29,7 +33,7 @@ test: setup lint types pytest
 
 # While working: lint, types and the network-free tests (no real processes, nothing slow).
 quick: setup lint types
-	$(BIN)/python -m pytest -n 2 $(GROUPED) -m 'not slow and not stack' --durations=10
+	$(CACHED) $(BIN)/python -m pytest -n 2 $(GROUPED) -m 'not slow and not stack' --durations=10
 
 lint:
 	$(BIN)/ruff check .
@@ -47,10 +51,10 @@ JOBS ?= 2
 GROUPED := --dist loadgroup --no-loadscope-reorder
 pytest:
 ifeq ($(JOBS),1)
-	$(BIN)/python -m pytest --durations=15
+	$(CACHED) $(BIN)/python -m pytest --durations=15
 else
-	$(BIN)/python -m pytest -n $(JOBS) $(GROUPED) -m 'not serial' --durations=15
-	$(BIN)/python -m pytest -m serial --durations=5
+	$(CACHED) $(BIN)/python -m pytest -n $(JOBS) $(GROUPED) -m 'not serial' --durations=15
+	$(CACHED) $(BIN)/python -m pytest -m serial --durations=5
 endif
 
 schemas: setup
