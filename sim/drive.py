@@ -78,8 +78,14 @@ class DriveLaw:
         """Whether the effort depends on the measured state (then it is computed every step)."""
         return self.kp is not None
 
-    def effort(self, q: Sequence[float], qdot: Sequence[float], t_s: float) -> list[float]:
-        """The effort at simulation time t_s and state (q, qdot), before the effort limits."""
+    def effort(
+        self, q: Sequence[float], qdot: Sequence[float], t_s: float, step_s: float = 0.0
+    ) -> list[float]:
+        """The effort at simulation time t_s and state (q, qdot), before the effort limits, held
+        for a physics step of step_s: where the acceleration ends within that step, its force
+        (tau_acc) is applied for the share of the step it lasts, so that the arm stops
+        accelerating where the reference does (a whole step's force had run a Panda's tool to
+        52 mm/s at the end of a ramp to 50)."""
         if self.kp is None or self.kd is None or self.q_ref is None or self.qd_ref is None:
             return list(self.tau_ff)
         elapsed_s = t_s - self.start_s
@@ -91,6 +97,14 @@ class DriveLaw:
                 squared = elapsed_s**2
                 position = [p + 0.5 * a * squared for p, a in zip(position, qdd_ref, strict=True)]
                 velocity = [v + a * elapsed_s for v, a in zip(velocity, qdd_ref, strict=True)]
+                ends_s = elapsed_s + step_s
+                if (
+                    lasts_s is not None
+                    and self.tau_acc is not None
+                    and ends_s > lasts_s + SAME_TIME_S
+                ):
+                    gone = 1.0 - (lasts_s - elapsed_s) / step_s  # of the step, past the end
+                    tau_ff = [f - gone * a for f, a in zip(tau_ff, self.tau_acc, strict=True)]
             else:  # past the acceleration: on at the velocity reached, without its force
                 gone_s = 0.5 * lasts_s**2 + lasts_s * (elapsed_s - lasts_s)
                 position = [p + a * gone_s for p, a in zip(position, qdd_ref, strict=True)]

@@ -218,7 +218,7 @@ class Physics(PybulletClient):
         for i in range(substeps):
             if driven:
                 q, qdot = self.joint_values()
-                wanted = law.effort(q, qdot, start_s + i * substep_s)
+                wanted = law.effort(q, qdot, start_s + i * substep_s, substep_s)
                 forces = [min(max(e, -m), m) for e, m in zip(wanted, limits, strict=True)]
                 total = [t + f for t, f in zip(total, forces, strict=True)]
                 self._forces = forces

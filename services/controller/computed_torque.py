@@ -60,6 +60,8 @@ NULLSPACE_DAMPING = 0.1
 class ComputedTorqueCore(CoreBase):
     """One control period at a time of the computed-torque law, for any chain."""
 
+    _scale: float | None = None  # the last update's share of the twist (a tool mode's)
+
     def __init__(
         self,
         profile: Profile,
@@ -120,6 +122,7 @@ class ComputedTorqueCore(CoreBase):
         self._integral = np.zeros_like(self._reference)
         self._effort = vector(state.effort)
         self._pose_target = None
+        self._scale = None
 
     def tool_pose(self, q: Sequence[float]) -> Array:
         return self.dynamics.tool_pose(q)
@@ -139,13 +142,14 @@ class ComputedTorqueCore(CoreBase):
             )
             reference, limiters, scale = solution.qdot, list(solution.active), solution.scale
             sigma = solution.singular_values  # of the controlled rows, from the QP's own SVD
-            unfollowed = residual.tolist()
+            unfollowed, self._ramp_target = residual.tolist(), self._ramp_end(solution)
         else:
             self._pose_target = None
             target = self._joint_target(command, q, halted)
             reference, limiters = limit_joint_velocity(
                 target, self.limits, q, self._reference, dt_s
             )
+            self._ramp_target, self._scale = target.tolist(), None
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
@@ -156,6 +160,16 @@ class ComputedTorqueCore(CoreBase):
             limiters=limiters, halted=halted, tool=(twist[:3], twist[3:]),
             scale=scale, unfollowed=unfollowed,
         )  # fmt: skip
+
+    def _ramp_end(self, solution: Solution) -> list[float] | None:
+        """Where the tool's ramp ends: the velocity this update's step reaches, carried on, at
+        the twist's scale cap; r where the scale does not rise; None at a command's first."""
+        before, self._scale = self._scale, solution.scale
+        if before is None or solution.scale <= before:
+            return None if before is None else solution.qdot.tolist()
+        share = (solution.scale_cap - before) / (solution.scale - before)
+        previous, reached = self._reference.tolist(), solution.qdot.tolist()  # r_prev, r
+        return [old + (new - old) * share for old, new in zip(previous, reached, strict=True)]
 
     def _joint_target(self, command: Command, q: Array, halted: str | None) -> Array:
         """The joint modes' velocity target (zero once halted or stopped)."""

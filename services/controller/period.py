@@ -45,7 +45,13 @@ from velkin.controller.tool_goal import ToolGoal
 from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
-from velkin.schemas.controller import ControllerReference, Frame, Mode, PidTerms
+from velkin.schemas.controller import (
+    ACCELERATION_LIMIT,
+    ControllerReference,
+    Frame,
+    Mode,
+    PidTerms,
+)
 from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
 
 Array = NDArray[np.float64]
@@ -56,6 +62,13 @@ class CoreBase(ABC):
     """One control period at a time: the parts every law shares, and the questions the
     queryables (handlers.py) ask a law: what tool commands it follows, its gain bounds. A new
     law answers them here, and no handler changes."""
+
+    #: what the last update's reference ramps toward (its target within every limit but the
+    #: acceleration's; None: the law does not say), how long its acceleration lasts in the
+    #: drives (_ramp_duration), whether an acceleration limit shaped its step
+    _ramp_target: Sequence[float] | None = None
+    _ramp_s = 0.0
+    _ramping = False
 
     def __init__(
         self,
@@ -319,8 +332,8 @@ class CoreBase(ABC):
         inertia = self.dynamics.joint_inertias(state.position)
         since_s = 0.0 if self._last_update_s is None else state.sim_time_s - self._last_update_s
         acceleration = self._reference_acceleration
-        # it lasts ACCELERATION_PERIODS periods from the update that set it
-        lasts_s = max(ACCELERATION_PERIODS * self._acceleration_s - since_s, 0.0)
+        # it lasts until the ramp's target, at most ACCELERATION_PERIODS periods from the update
+        lasts_s = max(self._ramp_s - since_s, 0.0)
         carried = [  # on floats: the numpy sum's arithmetic, a handful of joints
             v + a * since_s
             for v, a in zip(self._carried_from.tolist(), acceleration.tolist(), strict=True)
@@ -394,8 +407,33 @@ class CoreBase(ABC):
         # where the law measures the arm against: the last reference, which its feed-forward
         # carried it to; without one, the reference itself
         self._carried_from = before if self.feedforward else self.velocity_reference()
+        # a ramp, as the acceleration's limits shape it, ends at its target; a reference on its
+        # target moves on as that does (a tool's line: a skipped state or three leave it exact)
+        was_ramping, self._ramping = self._ramping, _accelerating(reference_message.limiters)
+        ramps = was_ramping or self._ramping
+        self._ramp_s = self._ramp_duration(dt_s, self._ramp_target if ramps else None)
         self.last_reference = reference_message
         return reference_message
+
+    def _ramp_duration(self, dt_s: float, toward: Sequence[float] | None) -> float:
+        """How long the drives carry this update's acceleration: ACCELERATION_PERIODS periods
+        (a state or three skipped leave a ramp exact), but only until the velocity reaches the
+        ramp's target (the law's _ramp_target), so that a late command holds the velocity the
+        arm was told, never one past it: a ramp's last acceleration carried for the loop's
+        latency had run the tool at 59 mm/s where 50 was commanded (benchmarks/freeze.py). The
+        time is the target's along the acceleration, a (target - v) / |a|^2: a ramp along its
+        target (a tool command's, a share at a time) reaches it then on every joint at once. A
+        target past a joint's velocity limit ends at the limit."""
+        longest = ACCELERATION_PERIODS * dt_s
+        if toward is None:
+            return longest
+        rates, fastest = self._reference_acceleration.tolist(), self.limits.floats.velocity
+        ends = [min(max(end, -top), top) for end, top in zip(toward, fastest, strict=True)]
+        ahead = [end - start for end, start in zip(ends, self._carried_from.tolist(), strict=True)]
+        along = sum([rate * gap for rate, gap in zip(rates, ahead, strict=True)])
+        if along <= 0.0:  # not heading to it (or there already): as before
+            return longest
+        return min(longest, along / sum([rate * rate for rate in rates]))
 
     def _effort_command(self, state: JointState) -> EffortCommand:
         """This period's raw effort, with the static part a late one falls back to."""
@@ -407,3 +445,8 @@ class CoreBase(ABC):
             static_effort=None if static is None else list(static),
             valid_s=None if static is None else self.effort_valid_s,
         )
+
+
+def _accelerating(limiters: Sequence[str]) -> bool:
+    """Whether an acceleration limit shaped the step ("acceleration_limit", or ":<joint>")."""
+    return bool([name for name in limiters if name.startswith(ACCELERATION_LIMIT)])

@@ -31,6 +31,7 @@ from velkin.controller.profiles import (
 )
 from velkin.controller.reference_limits import (
     SLOWDOWN_MANIPULABILITY,
+    Limited,
     effort_budget,
     feedforward_acceleration,
     held_at_end_stops,
@@ -178,7 +179,7 @@ class PidCore(CoreBase):
         manipulability = self.kinematics.at(q).manipulability
         tool_mode = command.mode == "end_effector_velocity"
         # the limits: singularity, position, velocity, acceleration, the effort budget
-        reference, limiters = self._safe_reference(
+        reference, limiters, self._ramp_target = self._safe_reference(
             q, target, manipulability, dt_s, tool_mode=tool_mode
         )
         # the effort: PID plus feed-forward toward it (no deadband hold while braking)
@@ -205,10 +206,10 @@ class PidCore(CoreBase):
         dt_s: float,
         *,
         tool_mode: bool,
-    ) -> tuple[Vector, list[str]]:
+    ) -> Limited:
         """The target made safe by the limiters (the original profile has none)."""
         if not self.profile.limiters:
-            return target, []
+            return Limited(target, [], target)
         return limit_reference(
             target,
             self._reference,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from velkin.controller.gains import Vector, vector
 from velkin.controller.pid_law import InverseDynamics, model_effort
@@ -194,6 +195,15 @@ def feedforward_acceleration(
     return tuple(guarded)
 
 
+class Limited(NamedTuple):
+    """A safe reference, the limiters that changed it, and the velocity it ramps toward (the
+    target within every limit but the acceleration's: where the drives stop accelerating)."""
+
+    reference: Vector
+    active: list[str]
+    toward: Vector
+
+
 def limit_reference(
     target: Sequence[float],
     previous: Sequence[float],
@@ -204,7 +214,7 @@ def limit_reference(
     dt_s: float,
     limits: JointLimits,
     budget: EffortBudget | None = None,
-) -> tuple[Vector, list[str]]:
+) -> Limited:
     """The target joint velocity made safe, and the names of the limiters that changed it.
 
     `approach_rate` (dw/dt along the target) is given where the target comes from an end-effector
@@ -229,6 +239,7 @@ def limit_reference(
     # each limiter in turn, named where it changed the reference
     reference = noted(POSITION_LIMIT, reference, position_limited(reference, position, limits))
     reference = noted(VELOCITY_LIMIT, reference, velocity_limited(reference, limits))
+    toward = reference  # what the acceleration's limits ramp toward
     along = (
         scaled_within_acceleration(reference, previous, dt_s, limits)
         if approach_rate is not None
@@ -239,7 +250,7 @@ def limit_reference(
     if budget is not None:
         limited = effort_limited(reference, previous, dt_s, budget)
         reference = noted(ACCELERATION_LIMIT, reference, limited)
-    return reference, active
+    return Limited(reference, active, toward)
 
 
 def held_at_end_stops(

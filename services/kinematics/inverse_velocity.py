@@ -189,34 +189,9 @@ def qp_one(
     one row, their broadcasts and the conditioning's array arithmetic (a client's query of one
     pose: benchmarks/any_arm_kinematics.py). None where a row is given as a batch of one: the
     general path says how that fits q."""
-    given = request.twist if request.twist is not None else request.velocity
-    previous = request.qdot_prev
-    assert given is not None  # the request's __post_init__ holds one of twist and velocity
-    if isinstance(given[0], list) or (previous is not None and isinstance(previous[0], list)):
+    problem = _one_problem(served, config, q, request, axes)
+    if problem is None:
         return None
-    twist = list(given) if request.twist is not None else [*given, 0.0, 0.0, 0.0]
-    qdot_prev = np.zeros(q.size) if previous is None else served.joint_rows(previous, "qdot_prev")
-    acceleration = None
-    if request.acceleration_limit is not None:
-        acceleration = served.joint_rows(request.acceleration_limit, "acceleration_limit")
-    try:
-        limits = served.limits(acceleration)
-    except ValueError as error:
-        raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
-    try:
-        problem = Problem(
-            jacobian=served.jacobian(q),
-            twist=np.array(twist, dtype=np.float64),
-            axes=axes,
-            q=q,
-            qdot_prev=qdot_prev,
-            dt_s=request.dt_s,
-            limits=limits,
-            damping=config.max_damping_m,
-            singular_threshold=config.singular_threshold,
-        )
-    except ValueError as error:
-        raise ServiceError(f"qp: {error}") from None
     solution = solve_qp(problem)
     sigma = solution.singular_values
     largest, smallest = float(sigma[0]), float(sigma[-1])
@@ -235,3 +210,42 @@ def qp_one(
         active=list(solution.active),
         q=q.tolist(),
     )
+
+
+def _one_problem(
+    served: ServedChain,
+    config: KinematicsConfig,
+    q: Array,
+    request: msg.InverseVelocityRequest,
+    axes: tuple[str, ...],
+) -> Problem | None:
+    """The QP's problem for one configuration and one twist, as invert_qp makes it; None where
+    a row is given as a batch (of one)."""
+    given = request.twist if request.twist is not None else request.velocity
+    previous = request.qdot_prev
+    assert given is not None  # the request's __post_init__ holds one of twist and velocity
+    if isinstance(given[0], list) or (previous is not None and isinstance(previous[0], list)):
+        return None
+    twist = list(given) if request.twist is not None else [*given, 0.0, 0.0, 0.0]
+    qdot_prev = np.zeros(q.size) if previous is None else served.joint_rows(previous, "qdot_prev")
+    acceleration = None
+    if request.acceleration_limit is not None:
+        acceleration = served.joint_rows(request.acceleration_limit, "acceleration_limit")
+    try:
+        limits = served.limits(acceleration)
+    except ValueError as error:
+        raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
+    try:
+        return Problem(
+            jacobian=served.jacobian(q),
+            twist=np.array(twist, dtype=np.float64),
+            axes=axes,
+            q=q,
+            qdot_prev=qdot_prev,
+            dt_s=request.dt_s,
+            limits=limits,
+            damping=config.max_damping_m,
+            singular_threshold=config.singular_threshold,
+        )
+    except ValueError as error:
+        raise ServiceError(f"qp: {error}") from None

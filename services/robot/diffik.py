@@ -135,6 +135,8 @@ class Solution:
     axes: tuple[str, ...]
     active: tuple[str, ...]
     singular_values: Array  # of the controlled rows, largest first (the solver's own SVD)
+    #: the largest scale the singular directions allow (1 away from them): what a ramp heads to
+    scale_cap: float = 1.0
 
     @property
     def min_singular_value(self) -> float:
@@ -267,7 +269,7 @@ def _solve(p: Problem, inv: _Inversion) -> Solution:
     if inv.sigma_min < p.singular_threshold:
         active.append(SINGULAR)
     residual = scale * inv.vc - inv.jc @ qdot
-    return Solution(qdot, scale, residual, tuple(p.axes), tuple(active), inv.sigma)
+    return Solution(qdot, scale, residual, tuple(p.axes), tuple(active), inv.sigma, inv.scale_cap)
 
 
 def solve_qp(problem: Problem) -> Solution:

@@ -190,7 +190,7 @@ def test_singularity_scaling_only_slows_motion_toward_it() -> None:
 
 
 def test_limit_reference_names_what_acted() -> None:
-    reference, active = limit_reference(
+    reference, active, _ = limit_reference(
         (0.0, 0.0, 0.0),
         (0.0, 0.0, 0.0),
         position=(0.0, 1.0, 1.0),
@@ -201,7 +201,7 @@ def test_limit_reference_names_what_acted() -> None:
     )
     assert reference == (0.0, 0.0, 0.0)
     assert active == []
-    reference, active = limit_reference(
+    reference, active, _ = limit_reference(
         (4.0, 0.0, 0.0),
         (2.0, 0.0, 0.0),
         position=(0.0, 0.1, 1.0),
@@ -211,7 +211,7 @@ def test_limit_reference_names_what_acted() -> None:
         limits=LIMITS,
     )
     assert active == [SINGULARITY, ACCELERATION_LIMIT]
-    reference, active = limit_reference(
+    reference, active, _ = limit_reference(
         (4.0, 0.0, 0.0),
         (2.0, 0.0, 0.0),
         position=(0.0, 1.0, 1.0),
@@ -222,7 +222,7 @@ def test_limit_reference_names_what_acted() -> None:
     )
     assert active == [VELOCITY_LIMIT]
     assert reference == (2.0, 0.0, 0.0)
-    _, active = limit_reference(
+    _, active, _ = limit_reference(
         (0.0, 0.0, 1.0),
         (0.0, 0.0, 0.0),
         position=(0.0, 1.0, 2.0995),
