@@ -79,7 +79,8 @@ class DriveCommand(Message, kw_only=True):
     (M qdd_ref) sends qdd_ref too: with a constant qd_ref, that force applied past its period ran
     the arm ahead of the reference (a tool commanded at 50 mm/s reached 113 mm/s while each
     command lived 16 ms). The acceleration lasts `qdd_for_s` (velkin's controller: four control
-    periods from the update that set it; the whole command when left out): past it, with
+    periods from the update that set it, or less, until a ramp's target; the whole command when
+    left out; within the physics step where it ends, tau_acc applies for its share): past it, with
     Ta = qdd_for_s,
 
         effort = tau_ff - tau_acc + kp (q_ref + qd_ref T + qdd_ref (Ta^2 / 2 + Ta (T - Ta)) - q)
