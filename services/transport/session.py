@@ -27,6 +27,8 @@ DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
 START_A_ROUTER = "start `velkin router` or `velkin up`"
 TX_QUEUE_BATCHES = 16
+#: How long (microseconds) a dropping put waits for room in a full transmit queue before it drops.
+DROP_WAIT_US = 50
 OBSERVER_LEASE_S = 60.0
 ZenohMode = Literal["peer", "client", "router"]
 MODES: tuple[ZenohMode, ...] = get_args(ZenohMode)
@@ -100,6 +102,11 @@ class ZenohOptions:
         # with 2, a recorder that was a client of the router lost runs of joint states in most
         # runs of tests/stack/recording/test_recording.py (with 16, none).
         config.insert_json5("transport/link/tx/queue/size/data", str(TX_QUEUE_BATCHES))
+        # A put that finds its queue full waits this long for room before it drops (Zenoh's
+        # default 1 ms): the control loop's puts to a stalled observer's link must not wait for it
+        config.insert_json5(
+            "transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(DROP_WAIT_US)
+        )
         if self.lease_s is not None:
             config.insert_json5("transport/link/tx/lease", str(round(self.lease_s * 1000)))
         return config
