@@ -419,8 +419,8 @@ class CoreBase(ABC):
         """How long the drives carry this update's acceleration: ACCELERATION_PERIODS periods
         (a state or three skipped leave a ramp exact), but only until the velocity reaches the
         ramp's target (the law's _ramp_target), so that a late command holds the velocity the
-        arm was told, never one past it: a ramp's last acceleration carried for the loop's
-        latency had run the tool at 59 mm/s where 50 was commanded (benchmarks/freeze.py). The
+        arm was told, never one past it: a ramp's command held 20 ms had run the tool to 59.6 mm/s
+        where 50 was commanded (tests/unit/controller/test_ramp_end.py). The
         time is the target's along the acceleration, a (target - v) / |a|^2: a ramp along its
         target (a tool command's, a share at a time) reaches it then on every joint at once. A
         target past a joint's velocity limit ends at the limit."""
