@@ -27,8 +27,10 @@ DEFAULT_ROUTER_ENDPOINT = "tcp/127.0.0.1:7447"
 LOOPBACK_FREE_PORT = "tcp/127.0.0.1:0"
 START_A_ROUTER = "start `velkin router` or `velkin up`"
 TX_QUEUE_BATCHES = 16
-#: How long (microseconds) a dropping put waits for room in a full transmit queue before it drops.
+#: How long (us) a dropping put waits for room in a full transmit queue before it drops (Zenoh's
+#: default 1 ms): the control loop's puts must not wait for a stalled observer's link.
 DROP_WAIT_US = 50
+TX_QUEUE = "transport/link/tx/queue"
 OBSERVER_LEASE_S = 60.0
 ZenohMode = Literal["peer", "client", "router"]
 MODES: tuple[ZenohMode, ...] = get_args(ZenohMode)
@@ -97,16 +99,12 @@ class ZenohOptions:
         self._secure(config)
         _limit_message_size(config)
         _allow_a_udp_link_beside(config, mode)
-        # Zenoh's largest transmit queue (16 batches, of 2 by default) for the priority velkin's
-        # samples go at: the streams are express (a batch a message) and drop on a full queue;
-        # with 2, a recorder that was a client of the router lost runs of joint states in most
-        # runs of tests/stack/recording/test_recording.py (with 16, none).
-        config.insert_json5("transport/link/tx/queue/size/data", str(TX_QUEUE_BATCHES))
-        # A put that finds its queue full waits this long for room before it drops (Zenoh's
-        # default 1 ms): the control loop's puts to a stalled observer's link must not wait for it
-        config.insert_json5(
-            "transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(DROP_WAIT_US)
-        )
+        # Zenoh's largest transmit queue (16 batches, of 2 by default) at velkin's priority: the
+        # streams are express and drop on a full queue; with 2, a recorder client of the router
+        # lost runs of joint states in most runs of tests/stack/recording/test_recording.py.
+        config.insert_json5(f"{TX_QUEUE}/size/data", str(TX_QUEUE_BATCHES))
+        drop_wait = f"{TX_QUEUE}/congestion_control/drop/wait_before_drop"
+        config.insert_json5(drop_wait, str(DROP_WAIT_US))  # then a put to a full queue drops
         if self.lease_s is not None:
             config.insert_json5("transport/link/tx/lease", str(round(self.lease_s * 1000)))
         return config

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import zenoh
 
 from velkin.stack.launch import free_loopback_port
@@ -20,7 +21,7 @@ from velkin.transport.streams import declare_stream_publisher, wait_for_subscrib
 
 #: How often the reader stops; each time its link fills (the socket's buffer, then Zenoh's queue)
 #: and puts meet the full queue.
-EPISODES = 3
+EPISODES = 5
 PUTS = 20_000  # of 400 bytes an episode: 8 MB, past the loopback socket's buffer
 ZENOH_DEFAULT_WAIT_US = 1000
 
@@ -71,6 +72,7 @@ def slowest_puts(wait_us: int | None) -> list[float]:
     return slowest
 
 
+@pytest.mark.serial  # times in wall time: beside the other worker, puts met its 2-3 ms stalls
 def test_a_put_to_a_stalled_readers_full_link_waits_at_most_velkins_drop_wait() -> None:
     assert DROP_WAIT_US <= 100
     ours, theirs = slowest_puts(None), slowest_puts(ZENOH_DEFAULT_WAIT_US)
@@ -80,5 +82,5 @@ def test_a_put_to_a_stalled_readers_full_link_waits_at_most_velkins_drop_wait() 
         f"{ZENOH_DEFAULT_WAIT_US} us"
     )
     assert min(theirs) >= 0.95 * ZENOH_DEFAULT_WAIT_US, "the default waits 1 ms: the fault"
-    # the middle episode's: one put may meet a stall of this loaded machine's own
+    # the middle episode's: a put or two may meet a stall of the machine's own
     assert sorted(ours)[EPISODES // 2] < 500.0
