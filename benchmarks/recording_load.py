@@ -85,6 +85,15 @@ def main() -> int:
     parser.add_argument(
         "--teleop", action="store_true", help="velkin teleop typed into as well (a pty)"
     )
+    parser.add_argument(
+        "--recorder-rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="the realtime run's recorder under SCHED_FIFO N, between the busy work's (10) and "
+        "the loop's (20): what docs/recordings.md tells a machine with other real-time work "
+        "(default: 0, niced)",
+    )
     parser.add_argument("--robot", default="rrbot")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -113,6 +122,8 @@ def main() -> int:
             config = replace(config, **fields)  # type: ignore[arg-type]
             if config.clock == "lockstep":
                 config = replace(config, max_rtf=args.max_rtf or None)
+            else:
+                config = replace(config, recorder_rt_priority=args.recorder_rt_priority)
             results[name] = recorded_session(config, load, Path(folder) / f"{len(results)}.mcap")
     if args.json:
         print_json({name: asdict(kept) for name, kept in results.items()})

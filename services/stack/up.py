@@ -70,6 +70,7 @@ class UpConfig:
     controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
     log_dir: Path | None = None
     record: Path | None = None  # also run a recorder writing here
+    recorder_rt_priority: int = 0  # ...under SCHED_FIFO at this priority (0: niced)
     rrd: Path | None = None  # also run a viewer saving here
     spawn_viewer: bool = False  # and have that viewer open a Rerun window
     foxglove_port: int | None = None  # also run `velkin foxglove` on this port (127.0.0.1)
@@ -93,7 +94,11 @@ class UpConfig:
     def observers(self) -> list[tuple[str, list[str]]]:
         """The recorder and viewer to start before the stack, as (name, velkin words)."""
         spawn = ["--spawn"] if self.spawn_viewer else []
-        recorder = [("recorder", ["record", "--output", str(self.record)])] if self.record else []
+        priority = self.recorder_rt_priority
+        rt = ["--rt-priority", str(priority)] if priority else []
+        recorder = (
+            [("recorder", ["record", "--output", str(self.record), *rt])] if self.record else []
+        )
         viewer = (
             [("viewer", ["view", "--save", str(self.rrd), *spawn, *self.robot_arguments])]
             if self.rrd
@@ -271,6 +276,7 @@ def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
     """The observers `velkin up` may start before the stack (recorder, viewer, Foxglove), and
     the ROS 2 bridge it starts after."""
     parser.add_argument("--record", type=Path, metavar="FILE.mcap", help="also record everything")
+    add_recorder_priority_argument(parser)
     parser.add_argument("--rrd", type=Path, metavar="FILE.rrd", help="also save a Rerun view")
     parser.add_argument(
         "--foxglove",
@@ -313,6 +319,21 @@ def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_recorder_priority_argument(parser: argparse.ArgumentParser) -> None:
+    """--recorder-rt-priority: the recorder's SCHED_FIFO priority, for a machine with other
+    real-time work (docs/recordings.md: where the line is)."""
+    parser.add_argument(
+        "--recorder-rt-priority",
+        type=int,
+        default=UpConfig.recorder_rt_priority,
+        metavar="N",
+        help="run that recorder under SCHED_FIFO at priority N, below the loop's --rt-priority "
+        "and above any other real-time work on the machine, which a recorder at normal "
+        "priority cannot keep up beside (velkin record --rt-priority; default: %(default)s, "
+        "the recorder niced)",
+    )
+
+
 def check_foxglove_user(config: UpConfig) -> None:
     """Under access control the Foxglove server needs a user of its own: as `velkin` it could
     do everything the velkin processes do, whatever its clients may."""
@@ -346,6 +367,7 @@ def main(args: argparse.Namespace) -> int:
         rt_priority=args.rt_priority,
         log_dir=args.log_dir,
         record=args.record,
+        recorder_rt_priority=args.recorder_rt_priority,
         rrd=args.rrd,
         foxglove_port=args.foxglove_port if args.foxglove else None,
         foxglove_control=args.foxglove_control,
@@ -357,9 +379,15 @@ def main(args: argparse.Namespace) -> int:
         credentials=args.credentials,
         access_control=args.access_control,
     )
+    return run(checked(config), stop_event_on_signals())
+
+
+def checked(config: UpConfig) -> UpConfig:
+    """The configuration, once the Foxglove user and the extras the faces need are checked (one
+    line each, before anything starts)."""
     check_foxglove_user(config)
     if config.foxglove_port is not None:
         require_extra("foxglove", needed_by="--foxglove")
     if config.ros2_domain_id is not None:
         require_extra("rosbags", needed_by="--ros2")
-    return run(config, stop_event_on_signals())
+    return config
