@@ -1,6 +1,6 @@
-"""Inverse velocity requests: rrbot's closed form for a linear `velocity` (exact or damped), the
-QP for one configuration without a batch's arrays, the inversions of velkin.kinematics.velocity
-for everything else on any chain."""
+"""Inverse velocity requests: rrbot's closed form for a linear `velocity` (exact or damped), one
+configuration of any chain without a batch's arrays (inverse_velocity_one.py), the inversions of
+velkin.kinematics.velocity for batches."""
 
 from __future__ import annotations
 
@@ -10,11 +10,12 @@ import numpy as np
 
 from velkin.kinematics.conditioning import LINEAR, axis_names, chosen_axes
 from velkin.kinematics.config import KinematicsConfig
+from velkin.kinematics.inverse_velocity_one import inverted_one
 from velkin.kinematics.served import ServedChain
 from velkin.kinematics.vectors import Array, batch, count, matching, nullable, rows_of, unbatched
 from velkin.kinematics.velocity import Bounds, VelocityAnswer, VelocityTask, invert, invert_qp
-from velkin.robot.diffik import SINGULAR, Problem, solve_qp
-from velkin.robot.elementwise import SINGULAR_MANIPULABILITY, Singular
+from velkin.robot.diffik import SINGULAR
+from velkin.robot.elementwise import Singular
 from velkin.robot.kinematics import Kinematics
 from velkin.schemas import kinematics as msg
 from velkin.transport.rpc import ServiceError
@@ -28,7 +29,7 @@ def inverse_velocity(
     axes = chosen_axes(request.axes, LINEAR if linear else served.default_axes)
     if served.closed is not None and linear and axes == LINEAR and request.method != "qp":
         return _closed_form(served.closed, config, q, request)
-    if request.method == "qp" and q.ndim == 1 and (one := qp_one(served, config, q, request, axes)):
+    if q.ndim == 1 and (one := inverted_one(served, config, q, request, axes)) is not None:
         return one
     return inverted(served, config, q, request, axes)
 
@@ -175,77 +176,3 @@ def _closed_form_one(
         active=[SINGULAR] if damping > 0.0 else [],
         q=q,
     )
-
-
-def qp_one(
-    served: ServedChain,
-    config: KinematicsConfig,
-    q: Array,
-    request: msg.InverseVelocityRequest,
-    axes: tuple[str, ...],
-) -> msg.InverseVelocityReply | None:
-    """invert_qp for one configuration (N,) with one twist: the same Problem, solve and reply to
-    the bit (tests/unit/kinematics/test_inverse_velocity_one.py), without the batch's arrays of
-    one row, their broadcasts and the conditioning's array arithmetic (a client's query of one
-    pose: benchmarks/any_arm_kinematics.py). None where a row is given as a batch of one: the
-    general path says how that fits q."""
-    problem = _one_problem(served, config, q, request, axes)
-    if problem is None:
-        return None
-    solution = solve_qp(problem)
-    sigma = solution.singular_values
-    largest, smallest = float(sigma[0]), float(sigma[-1])
-    ratio = min(smallest / config.singular_threshold, 1.0)  # as conditioning.damping_for
-    damping = config.max_damping_m * math.sqrt(1.0 - ratio * ratio)
-    return msg.InverseVelocityReply(
-        qdot=solution.qdot.tolist(),
-        condition_number=largest / smallest if smallest > SINGULAR_MANIPULABILITY else None,
-        manipulability=float(np.prod(sigma)),
-        damped=damping > 0.0,
-        damping=damping,
-        method=request.method,
-        axes=axis_names(axes),
-        scale=float(solution.scale),
-        residual=solution.residual.tolist(),
-        active=list(solution.active),
-        q=q.tolist(),
-    )
-
-
-def _one_problem(
-    served: ServedChain,
-    config: KinematicsConfig,
-    q: Array,
-    request: msg.InverseVelocityRequest,
-    axes: tuple[str, ...],
-) -> Problem | None:
-    """The QP's problem for one configuration and one twist, as invert_qp makes it; None where
-    a row is given as a batch (of one)."""
-    given = request.twist if request.twist is not None else request.velocity
-    previous = request.qdot_prev
-    assert given is not None  # the request's __post_init__ holds one of twist and velocity
-    if isinstance(given[0], list) or (previous is not None and isinstance(previous[0], list)):
-        return None
-    twist = list(given) if request.twist is not None else [*given, 0.0, 0.0, 0.0]
-    qdot_prev = np.zeros(q.size) if previous is None else served.joint_rows(previous, "qdot_prev")
-    acceleration = None
-    if request.acceleration_limit is not None:
-        acceleration = served.joint_rows(request.acceleration_limit, "acceleration_limit")
-    try:
-        limits = served.limits(acceleration)
-    except ValueError as error:
-        raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
-    try:
-        return Problem(
-            jacobian=served.jacobian(q),
-            twist=np.array(twist, dtype=np.float64),
-            axes=axes,
-            q=q,
-            qdot_prev=qdot_prev,
-            dt_s=request.dt_s,
-            limits=limits,
-            damping=config.max_damping_m,
-            singular_threshold=config.singular_threshold,
-        )
-    except ValueError as error:
-        raise ServiceError(f"qp: {error}") from None

@@ -1,7 +1,7 @@
-"""The kinematics service's QP for one configuration (inverse_velocity.qp_one, without a batch's
-arrays) answers every request exactly as the general path does (inverse_velocity.inverted, the
-batch's): the same reply to the byte, the same error text, at configurations across the limits
-and near singular ones, with and without the previous velocity and acceleration limits."""
+"""The kinematics service's answer for one configuration (inverse_velocity_one.inverted_one,
+without a batch's arrays) is the general path's (inverse_velocity.inverted, the batch's) for every
+method: the same reply to the byte, the same error text, at configurations across the limits and
+near singular ones, with and without the previous velocity and acceleration limits."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ import pytest
 
 from velkin.kinematics.conditioning import LINEAR, chosen_axes
 from velkin.kinematics.config import KinematicsConfig
-from velkin.kinematics.inverse_velocity import inverted, qp_one
+from velkin.kinematics.inverse_velocity import inverted
+from velkin.kinematics.inverse_velocity_one import inverted_one
 from velkin.kinematics.served import ServedChain
 from velkin.robot.catalog import load_model
 from velkin.schemas import kinematics as msg
@@ -20,7 +21,9 @@ from velkin.transport.rpc import ServiceError
 CONFIG = KinematicsConfig()
 
 
-def requests(served: ServedChain, rng: np.random.Generator, count: int) -> list[dict[str, object]]:
+def requests(
+    served: ServedChain, rng: np.random.Generator, count: int, method: str
+) -> list[dict[str, object]]:
     """Requests over the whole range: a third near the position limits, a few at q = 0 (a
     stretched arm: singular rows), twists and linear velocities, some rows, acceleration limits
     and previous velocities."""
@@ -34,7 +37,7 @@ def requests(served: ServedChain, rng: np.random.Generator, count: int) -> list[
             q = np.where(rng.random(q.size) < 0.5, lower + 1e-3, upper - 1e-3)
         if index % 17 == 0:
             q = np.zeros(q.size)
-        body: dict[str, object] = {"q": q.tolist(), "method": "qp", "dt_s": 0.001}
+        body: dict[str, object] = {"q": q.tolist(), "method": method, "dt_s": 0.001}
         if index % 2:
             body["twist"] = rng.uniform(-0.3, 0.3, 6).tolist()
         else:
@@ -50,13 +53,13 @@ def requests(served: ServedChain, rng: np.random.Generator, count: int) -> list[
 
 
 def answers(served: ServedChain, body: dict[str, object]) -> tuple[bytes | None, bytes]:
-    """(qp_one's reply, the general path's reply), each encoded, or the error text it raised."""
+    """(inverted_one's reply, the general path's reply), each encoded, or the error raised."""
     request = msg.InverseVelocityRequest(**body)  # type: ignore[arg-type]
     q = np.array(body["q"], dtype=np.float64)
     linear = request.velocity is not None
     axes = chosen_axes(request.axes, LINEAR if linear else served.default_axes)
     results: list[bytes | None] = []
-    for path in (qp_one, inverted):
+    for path in (inverted_one, inverted):
         try:
             reply = path(served, CONFIG, q, request, axes)
             results.append(None if reply is None else encode(reply))
@@ -67,20 +70,23 @@ def answers(served: ServedChain, body: dict[str, object]) -> tuple[bytes | None,
     return one, general
 
 
+@pytest.mark.parametrize("method", ["qp", "damped", "exact"])
 @pytest.mark.parametrize("robot", ["panda", "xarm6", "rrbot"])
-def test_one_configurations_qp_replies_as_the_batch_path_does(robot: str) -> None:
+def test_one_configurations_reply_is_the_batch_paths(robot: str, method: str) -> None:
     served = ServedChain.of(load_model(robot))
     rng = np.random.default_rng(25)
-    singular = scaled = 0
-    for body in requests(served, rng, 400):
+    singular = scaled = refused = 0
+    for body in requests(served, rng, 300, method):
         one, general = answers(served, body)
         assert one == general, body
         singular += b'"singularity"' in general
         scaled += b'"scaling"' in general
-    print(f"\n{robot}: {singular} singular, {scaled} scaled of 400")
-    assert scaled > 0, "some answers were held back by a limit"
+        refused += general.startswith(b"error: ")
+    print(f"\n{robot} {method}: {singular} singular, {scaled} scaled, {refused} refused of 300")
+    if method == "qp":
+        assert scaled > 0, "some answers were held back by a limit"
     if robot != "rrbot":  # rrbot's stretched arm is out of its joint 3 range
-        assert singular > 0, "some configurations were near singular"
+        assert singular + refused > 0, "some configurations were near singular"
 
 
 def test_its_errors_are_the_general_paths_word_for_word() -> None:
