@@ -77,11 +77,7 @@ def _bounds(served: ServedChain, request: msg.InverseVelocityRequest, q: Array) 
     if request.qdot_prev is not None:
         rows = served.joint_rows(request.qdot_prev, "qdot_prev")
         previous = matching(rows, "qdot_prev", q)
-    try:
-        limits = served.limits(acceleration)
-    except ValueError as error:
-        raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
-    return Bounds(limits=limits, dt_s=request.dt_s, qdot_prev=previous)
+    return Bounds(limits=served.qp_limits(acceleration), dt_s=request.dt_s, qdot_prev=previous)
 
 
 def _reply(

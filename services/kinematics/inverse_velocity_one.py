@@ -7,6 +7,7 @@ benchmarks/any_arm_kinematics.py)."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -14,10 +15,22 @@ from velkin.kinematics.conditioning import axis_names, row_indices
 from velkin.kinematics.config import KinematicsConfig
 from velkin.kinematics.served import ServedChain
 from velkin.kinematics.vectors import Array
+from velkin.kinematics.velocity import check_exact
 from velkin.robot.diffik import SINGULAR, Problem, solve_qp
 from velkin.robot.elementwise import SINGULAR_MANIPULABILITY
 from velkin.schemas import kinematics as msg
 from velkin.transport.rpc import ServiceError
+
+
+class _Query(NamedTuple):
+    """One configuration's request, and what it is asked of."""
+
+    served: ServedChain
+    config: KinematicsConfig
+    q: Array  # (N,)
+    request: msg.InverseVelocityRequest
+    axes: tuple[str, ...]  # the controlled rows
+    twist: list[float]  # (6,): a `velocity` is (velocity, 0, 0, 0)
 
 
 def inverted_one(
@@ -33,9 +46,8 @@ def inverted_one(
     previous = request.qdot_prev
     if twist is None or (previous is not None and isinstance(previous[0], list)):
         return None
-    if request.method == "qp":
-        return qp_one(served, config, q, request, axes, twist=twist)
-    return _plain_one(served, config, q, request, axes, twist=twist)
+    query = _Query(served, config, q, request, axes, twist)
+    return _qp_one(query) if request.method == "qp" else _plain_one(query)
 
 
 def _one_twist(request: msg.InverseVelocityRequest) -> list[float] | None:
@@ -48,54 +60,70 @@ def _one_twist(request: msg.InverseVelocityRequest) -> list[float] | None:
     return values + ([] if request.twist is not None else [0.0, 0.0, 0.0])
 
 
-def _plain_one(
-    served: ServedChain,
-    config: KinematicsConfig,
-    q: Array,
-    request: msg.InverseVelocityRequest,
-    axes: tuple[str, ...],
-    *,
-    twist: list[float],
-) -> msg.InverseVelocityReply:
+def _damping(smallest: float, config: KinematicsConfig) -> float:
+    """conditioning.damping_for on one smallest singular value."""
+    ratio = min(smallest / config.singular_threshold, 1.0)
+    return config.max_damping_m * math.sqrt(1.0 - ratio * ratio)
+
+
+def _plain_one(query: _Query) -> msg.InverseVelocityReply:
     """velocity.invert (exact or damped) for one configuration, operation by operation."""
+    served, config, q, request, axes, twist = query
     rows = row_indices(axes)
     controlled, velocity = served.jacobian(q)[rows, :], np.array(twist)[rows]
     u, sigma, vt = np.linalg.svd(controlled, full_matrices=False)
     smallest = float(sigma[-1])
     if request.method == "exact":
-        _check_exact(controlled.shape, smallest, q, axes)
+        check_exact(controlled.shape[0], controlled.shape[1], axes, q, smallest)
         damping = 0.0
-    else:  # as conditioning.damping_for
-        ratio = min(smallest / config.singular_threshold, 1.0)
-        damping = config.max_damping_m * math.sqrt(1.0 - ratio * ratio)
+    else:
+        damping = _damping(smallest, config)
     denominator = sigma * sigma + damping * damping  # as velocity.least_squares
     gain = np.divide(sigma, denominator, out=np.zeros_like(sigma), where=denominator > 0.0)
     qdot = np.einsum("kn,k->n", vt, gain * np.einsum("rk,r->k", u, velocity))
     residual = velocity - np.einsum("rn,n->r", controlled, qdot)
     near = [SINGULAR] if smallest < config.singular_threshold else []
-    return _reply(request, axes, q, (qdot, residual, 1.0), (sigma, damping), active=near)
+    return _reply(query, (qdot, residual, 1.0), (sigma, damping), active=near)
 
 
-def _check_exact(shape: tuple[int, ...], smallest: float, q: Array, axes: tuple[str, ...]) -> None:
-    """velocity._check_exact's refusals, word for word."""
-    count, joints = shape
-    if count > joints:
-        raise ServiceError(
-            f"exact inversion needs at most a controlled row per joint: {count} rows "
-            f"({', '.join(axes)}), {joints} joints; use method 'damped' or 'qp', or fewer axes"
+def _qp_one(query: _Query) -> msg.InverseVelocityReply:
+    """velocity.invert_qp for one configuration: the same Problem and solve, and the damping
+    the batch path reports from the QP's own singular values."""
+    solution = solve_qp(_one_problem(query))
+    sigma = solution.singular_values
+    solved = (solution.qdot, solution.residual, float(solution.scale))
+    conditioning = (sigma, _damping(float(sigma[-1]), query.config))
+    return _reply(query, solved, conditioning, active=list(solution.active))
+
+
+def _one_problem(query: _Query) -> Problem:
+    """The QP's problem for one configuration and one twist, as invert_qp makes it (and its
+    refusals, in the batch path's order: acceleration limits, qdot_prev, the URDF's limits)."""
+    served, config, q, request, axes, twist = query
+    acceleration = None
+    if request.acceleration_limit is not None:
+        acceleration = served.joint_rows(request.acceleration_limit, "acceleration_limit")
+    previous = request.qdot_prev
+    qdot_prev = np.zeros(q.size) if previous is None else served.joint_rows(previous, "qdot_prev")
+    limits = served.qp_limits(acceleration)
+    try:
+        return Problem(
+            jacobian=served.jacobian(q),
+            twist=np.array(twist, dtype=np.float64),
+            axes=axes,
+            q=q,
+            qdot_prev=qdot_prev,
+            dt_s=request.dt_s,
+            limits=limits,
+            damping=config.max_damping_m,
+            singular_threshold=config.singular_threshold,
         )
-    if smallest < SINGULAR_MANIPULABILITY:
-        raise ServiceError(
-            f"configuration {q.tolist()} is singular on the rows "
-            f"{', '.join(axes)} (smallest singular value {smallest:.3g}): the "
-            "exact inverse does not exist; use method 'damped' or 'qp'"
-        )
+    except ValueError as error:
+        raise ServiceError(f"qp: {error}") from None
 
 
 def _reply(
-    request: msg.InverseVelocityRequest,
-    axes: tuple[str, ...],
-    q: Array,
+    query: _Query,
     solved: tuple[Array, Array, float],
     conditioning: tuple[Array, float],
     *,
@@ -111,64 +139,10 @@ def _reply(
         manipulability=float(np.prod(sigma)),
         damped=damping > 0.0,
         damping=damping,
-        method=request.method,
-        axes=axis_names(axes),
+        method=query.request.method,
+        axes=axis_names(query.axes),
         scale=scale,
         residual=residual.tolist(),
         active=active,
-        q=q.tolist(),
+        q=query.q.tolist(),
     )
-
-
-def qp_one(
-    served: ServedChain,
-    config: KinematicsConfig,
-    q: Array,
-    request: msg.InverseVelocityRequest,
-    axes: tuple[str, ...],
-    *,
-    twist: list[float],
-) -> msg.InverseVelocityReply:
-    """velocity.invert_qp for one configuration: the same Problem and solve, and the damping
-    the batch path reports from the QP's own singular values."""
-    solution = solve_qp(_one_problem(served, config, q, request, axes, twist=twist))
-    ratio = min(float(solution.singular_values[-1]) / config.singular_threshold, 1.0)
-    damping = config.max_damping_m * math.sqrt(1.0 - ratio * ratio)  # conditioning.damping_for
-    solved = (solution.qdot, solution.residual, float(solution.scale))
-    conditioning = (solution.singular_values, damping)
-    return _reply(request, axes, q, solved, conditioning, active=list(solution.active))
-
-
-def _one_problem(
-    served: ServedChain,
-    config: KinematicsConfig,
-    q: Array,
-    request: msg.InverseVelocityRequest,
-    axes: tuple[str, ...],
-    *,
-    twist: list[float],
-) -> Problem:
-    """The QP's problem for one configuration and one twist, as invert_qp makes it."""
-    previous = request.qdot_prev
-    qdot_prev = np.zeros(q.size) if previous is None else served.joint_rows(previous, "qdot_prev")
-    acceleration = None
-    if request.acceleration_limit is not None:
-        acceleration = served.joint_rows(request.acceleration_limit, "acceleration_limit")
-    try:
-        limits = served.limits(acceleration)
-    except ValueError as error:
-        raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
-    try:
-        return Problem(
-            jacobian=served.jacobian(q),
-            twist=np.array(twist, dtype=np.float64),
-            axes=axes,
-            q=q,
-            qdot_prev=qdot_prev,
-            dt_s=request.dt_s,
-            limits=limits,
-            damping=config.max_damping_m,
-            singular_threshold=config.singular_threshold,
-        )
-    except ValueError as error:
-        raise ServiceError(f"qp: {error}") from None

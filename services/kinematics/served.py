@@ -22,6 +22,7 @@ from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.kinematics import Kinematics
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
+from velkin.transport.rpc import ServiceError
 
 
 def _limits(model: RobotModel, acceleration: Array) -> JointLimits:
@@ -65,6 +66,13 @@ class ServedChain:
         if acceleration is None:
             return self._unaccelerated
         return _limits(self.model, acceleration)
+
+    def qp_limits(self, acceleration: Array | None = None) -> JointLimits:
+        """limits(acceleration) for a qp request, or ServiceError where the URDF's will not do."""
+        try:
+            return self.limits(acceleration)
+        except ValueError as error:
+            raise ServiceError(f"qp cannot use the URDF's limits: {error}") from None
 
     @functools.cached_property
     def _unaccelerated(self) -> JointLimits:

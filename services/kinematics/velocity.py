@@ -4,6 +4,7 @@ configuration within the URDF's limits."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,20 +69,25 @@ def least_squares(svd: tuple[Array, Array, Array], velocity: Array, damping: Arr
     return qdot
 
 
-def _check_exact(task: VelocityTask, shape: tuple[int, ...], sigma_min: Array) -> None:
-    count, joints = shape[1], shape[2]
-    if count > joints:
+def check_exact(rows: int, joints: int, axes: Sequence[str], q: Array, smallest: float) -> None:
+    """ServiceError where an exact inversion does not exist: more controlled rows than joints,
+    or q (the configuration whose smallest singular value is `smallest`) singular on them."""
+    if rows > joints:
         raise ServiceError(
-            f"exact inversion needs at most a controlled row per joint: {count} rows "
-            f"({', '.join(task.axes)}), {joints} joints; use method 'damped' or 'qp', or fewer axes"
+            f"exact inversion needs at most a controlled row per joint: {rows} rows "
+            f"({', '.join(axes)}), {joints} joints; use method 'damped' or 'qp', or fewer axes"
         )
-    if np.any(sigma_min < SINGULAR_MANIPULABILITY):
-        index = int(np.argmin(sigma_min))
+    if smallest < SINGULAR_MANIPULABILITY:
         raise ServiceError(
-            f"configuration {task.q[index].tolist()} is singular on the rows "
-            f"{', '.join(task.axes)} (smallest singular value {float(sigma_min[index]):.3g}): the "
+            f"configuration {q.tolist()} is singular on the rows "
+            f"{', '.join(axes)} (smallest singular value {smallest:.3g}): the "
             "exact inverse does not exist; use method 'damped' or 'qp'"
         )
+
+
+def _check_exact(task: VelocityTask, shape: tuple[int, ...], sigma_min: Array) -> None:
+    index = int(np.argmin(sigma_min))  # the batch's most singular configuration
+    check_exact(shape[1], shape[2], task.axes, task.q[index], float(sigma_min[index]))
 
 
 def invert(task: VelocityTask, method: str) -> VelocityAnswer:

@@ -95,6 +95,13 @@ def test_its_errors_are_the_general_paths_word_for_word() -> None:
     bodies: list[dict[str, object]] = [
         {"q": q, "twist": [0.1] * 6, "method": "qp", "qdot_prev": [0.0] * 3},
         {"q": q, "twist": [0.1] * 6, "method": "qp", "acceleration_limit": [1.0] * 6},
+        {  # both wrong: the same one is named first
+            "q": q,
+            "twist": [0.1] * 6,
+            "method": "qp",
+            "qdot_prev": [0.0] * 3,
+            "acceleration_limit": [1.0] * 6,
+        },
     ]
     for body in bodies:
         one, general = answers(served, body)
