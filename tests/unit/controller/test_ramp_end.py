@@ -19,6 +19,7 @@ from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.local_loop import control_loop
 from velkin.schemas import sim
+from velkin.sim.config import SimConfig
 from velkin.sim.drive import DriveLaw
 
 SPEED = 0.05  # m/s along y, from rest
@@ -83,7 +84,7 @@ def held_speed(robot: str, update: int, *, old_rule: bool) -> float:
 def test_a_ramps_commands_held_never_take_the_tool_past_its_command(robot: str) -> None:
     body = RigidBody(RobotChoice(robot).model())
     commands = ramp_commands(robot, 40)
-    period_s = 0.001
+    period_s = SimConfig.period_s  # control_loop's simulator's
     now = [reference_speed(body, q, c) for q, c in commands]
     before = [reference_speed(body, q, with_old_rule(c, period_s)) for q, c in commands]
     worst = int(np.argmax(before))
