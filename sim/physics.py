@@ -24,8 +24,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from velkin.robot.dynamics import PybulletClient
 from velkin.robot.model import RobotModel
+from velkin.schemas.scene import Obstacle
 from velkin.sim.config import PHYSICS_STEP_S
 from velkin.sim.drive import DriveLaw
+from velkin.sim.scene import SceneBodies
 
 Array = NDArray[np.float64]
 #: The position motor's force cap on a locked joint (N or N m): far above what the arm's motion
@@ -71,10 +73,16 @@ class Physics(PybulletClient):
             )
         for index in self.locked_indices:  # held by their motors: their damping does nothing
             pybullet.changeDynamics(self.body, index, jointDamping=0.0, physicsClientId=self.client)
+        self.scene: SceneBodies | None = None  # the obstacles (add_scene), none at first
         self.substeps = self.stable_substeps()
         pybullet.setTimeStep(step_s / self.substeps, physicsClientId=self.client)
         self._lock()
         self._release()
+
+    def add_scene(self, obstacles: Sequence[Obstacle]) -> None:
+        """Put a scene's obstacles into the physics, as fixed bodies (velkin.sim.scene)."""
+        assert self.client is not None
+        self.scene = SceneBodies(self.client, self.body, self.model.base_link, obstacles)
 
     def stable_substeps(self) -> int:
         """The fewest substeps a step needs for the explicit damping not to overshoot: the
@@ -231,6 +239,8 @@ class Physics(PybulletClient):
                     physicsClientId=self.client,
                 )
             pybullet.stepSimulation(physicsClientId=self.client)
+            if self.scene is not None:
+                self.scene.count_contacts()
         if driven:
             self.applied = np.array([t / substeps for t in total])
         if self.holding:

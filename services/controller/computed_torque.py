@@ -83,6 +83,10 @@ class ComputedTorqueCore(CoreBase):
         count = len(model.joints)
         self.damping = np.array(model.damping)
         self._reference = np.zeros(count)
+        #: the law's own last reference, before the distances' dampers slowed it (the same
+        #: without a scene): its ramps go on from it, so that a damper that takes a direction
+        #: away leaves the rest of the command to ramp up as it would
+        self._law_reference = self._reference
         self._integral = np.zeros(count)
         self._pose_target: PoseTarget | None = None
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
@@ -119,6 +123,7 @@ class ComputedTorqueCore(CoreBase):
 
     def _restart_from(self, state: JointState) -> None:
         self._reference = self._within_velocity_limits(state.velocity)
+        self._law_reference = self._reference
         self._integral = np.zeros_like(self._reference)
         self._effort = vector(state.effort)
         self._pose_target = None
@@ -147,10 +152,17 @@ class ComputedTorqueCore(CoreBase):
             self._pose_target = None
             target = self._joint_target(command, q, halted)
             reference, limiters = limit_joint_velocity(
-                target, self.limits, q, self._reference, dt_s
+                target, self.limits, q, self._law_reference, dt_s
             )
             self._ramp_target, self._scale = target.tolist(), None
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
+        self._law_reference = reference
+        kept = self._clear(reference, q, dt_s, self._metric(command, pose, jacobian, halted))
+        if kept.binding:  # slowed toward what it would hit: the tool's target follows the arm
+            reference, limiters = kept.qdot, [*limiters, *kept.binding]
+            self._ramp_target = reference.tolist()
+            if self._pose_target is not None:
+                self._pose_target.rate = jacobian @ reference
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
         twist = (jacobian @ reference).tolist()
@@ -161,6 +173,16 @@ class ComputedTorqueCore(CoreBase):
             scale=scale, unfollowed=unfollowed,
         )  # fmt: skip
 
+    @staticmethod
+    def _metric(command: Command, pose: Array, jacobian: Array, halted: str | None) -> Array | None:
+        """What a distance's damper keeps nearest: a tool mode's controlled rows of the
+        Jacobian, in its frame (None in a joint mode: the joint velocities themselves)."""
+        if command.mode != "end_effector_velocity" or halted is not None:
+            return None
+        to_frame = frame_rotation(pose, command.frame)
+        framed = jacobian if to_frame is None else to_frame @ jacobian
+        return framed[[AXES.index(axis) for axis in command.axes]]
+
     def _ramp_end(self, solution: Solution) -> list[float] | None:
         """Where the tool's ramp ends: the velocity this update's step reaches, carried on, at
         the twist's scale cap; r where the scale does not rise; None at a command's first."""
@@ -168,7 +190,7 @@ class ComputedTorqueCore(CoreBase):
         if before is None or solution.scale <= before:
             return None if before is None else solution.qdot.tolist()
         share = (solution.scale_cap - before) / (solution.scale - before)
-        previous, reached = self._reference.tolist(), solution.qdot.tolist()  # r_prev, r
+        previous, reached = self._law_reference.tolist(), solution.qdot.tolist()  # r_prev, r
         return [old + (new - old) * share for old, new in zip(previous, reached, strict=True)]
 
     def _joint_target(self, command: Command, q: Array, halted: str | None) -> Array:
@@ -214,7 +236,7 @@ class ComputedTorqueCore(CoreBase):
                 twist=twist + correction,
                 axes=command.axes,
                 q=q,
-                qdot_prev=self._reference,
+                qdot_prev=self._law_reference,
                 dt_s=dt_s,
                 limits=self.limits,
                 posture=self._posture,

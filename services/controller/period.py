@@ -42,7 +42,9 @@ from velkin.controller.gains import Gains, Vector, vector
 from velkin.controller.profiles import Profile
 from velkin.controller.schedule import Schedule, Submitted
 from velkin.controller.tool_goal import ToolGoal
-from velkin.robot.joint_bounds import JointLimits
+from velkin.robot.clearance import Cleared, cleared
+from velkin.robot.collision import COLLISION, CollisionModel
+from velkin.robot.joint_bounds import JointLimits, velocity_bounds
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import (
@@ -69,6 +71,10 @@ class CoreBase(ABC):
     _ramp_target: Sequence[float] | None = None
     _ramp_s = 0.0
     _ramping = False
+    #: the scene's distance constraints (velkin.robot.collision; None: no scene), and the
+    #: nearest pair the last update measured with its distance (m)
+    collisions: CollisionModel | None = None
+    nearest_pair: tuple[str, float] | None = None
 
     def __init__(
         self,
@@ -269,6 +275,22 @@ class CoreBase(ABC):
         if gap_s > 0.0 and (self._state_period_s == 0.0 or gap_s < self._state_period_s):
             self._state_period_s = gap_s
 
+    def _clear(self, reference: Array, q: Array, dt_s: float, metric: Array | None) -> Cleared:
+        """The reference kept clear of the arm itself and the scene (velkin.robot.clearance),
+        within the joint bounds of the next period, from the last update's reference; `metric`
+        the controlled rows of the tool's Jacobian in a tool mode, None in a joint mode."""
+        if self.collisions is None:
+            return Cleared(reference, ())
+        clearance = self.collisions.clearance(q)
+        self.nearest_pair = clearance.nearest
+        if not clearance.names:
+            return Cleared(reference, ())
+        previous = self.velocity_reference()
+        lower, upper, own_lower, own_upper = velocity_bounds(self.limits, q, previous, dt_s)
+        high = np.minimum(own_upper[0], own_upper[1])  # position and velocity: they hold 0
+        low = np.maximum(own_lower[0], own_lower[1])
+        return cleared(reference, clearance, (lower, upper), (low, high), metric)
+
     @abstractmethod
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:
         """One control update: reference and effort (stored in _effort), and what they came from."""
@@ -448,5 +470,6 @@ class CoreBase(ABC):
 
 
 def _accelerating(limiters: Sequence[str]) -> bool:
-    """Whether an acceleration limit shaped the step ("acceleration_limit", or ":<joint>")."""
-    return bool([name for name in limiters if name.startswith(ACCELERATION_LIMIT)])
+    """Whether an acceleration limit or a distance's damper shaped the step
+    ("acceleration_limit", or ":<joint>"; "collision:A:B")."""
+    return bool([name for name in limiters if name.startswith((ACCELERATION_LIMIT, COLLISION))])

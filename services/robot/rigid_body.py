@@ -122,6 +122,11 @@ class RigidBody(Closable):
         result[self._idx_v] = array
         return result
 
+    def chain_columns(self, matrix: Array) -> Array:
+        """The columns of a matrix over Pinocchio's velocity (a joint's Jacobian, M x nv) in
+        the chain's order (M x N)."""
+        return matrix if self._plain else matrix[:, self._idx_v]
+
     def pose_and_jacobian(self, q: Values) -> tuple[Array, Array]:
         """world_from_tool (4, 4) and the geometric Jacobian (6, N) at q."""
         jacobian = self.jacobian(q)
@@ -211,12 +216,28 @@ class _At:
 
 def _chain_model(model: RobotModel) -> pinocchio.Model:
     """Pinocchio's model of the URDF, every joint but the chain's locked where it is held."""
+    full = full_model(model.urdf_text, model.name)
+    to_lock, configuration = chain_locks(full, model)
+    if not to_lock:
+        return full
+    return pinocchio.buildReducedModel(full, to_lock, configuration)
+
+
+def full_model(urdf_text: str, name: str) -> pinocchio.Model:
+    """Pinocchio's model of a URDF's whole tree, under velkin's gravity (a one-line ValueError
+    where its parser refuses what velkin's took)."""
     try:
-        full = pinocchio.buildModelFromXML(model.urdf_text)
-    except (RuntimeError, ValueError) as error:  # its parser refuses what velkin's took
+        full = pinocchio.buildModelFromXML(urdf_text)
+    except (RuntimeError, ValueError) as error:
         first = str(error).strip().splitlines()[-1] if str(error).strip() else type(error).__name__
-        raise ValueError(f"Pinocchio cannot load {model.name!r}'s URDF: {first}") from None
+        raise ValueError(f"Pinocchio cannot load {name!r}'s URDF: {first}") from None
     full.gravity.linear = np.array([0.0, 0.0, -GRAVITY_M_S2])
+    return full
+
+
+def chain_locks(full: pinocchio.Model, model: RobotModel) -> tuple[list[int], Array]:
+    """The joints of the whole tree off the chain (Pinocchio's ids), and a configuration that
+    holds each at its lock position (or 0): what buildReducedModel takes."""
     chain = set(model.joint_names)
     locked = model.locked_positions
     configuration = pinocchio.neutral(full)
@@ -232,6 +253,4 @@ def _chain_model(model: RobotModel) -> pinocchio.Model:
             configuration[joint.idx_q] = position
         elif joint.nq == 2:  # continuous
             configuration[joint.idx_q : joint.idx_q + 2] = (np.cos(position), np.sin(position))
-    if not to_lock:
-        return full
-    return pinocchio.buildReducedModel(full, to_lock, configuration)
+    return to_lock, configuration

@@ -1,0 +1,126 @@
+"""The world around the arm: obstacles, as a scene file (`--scene FILE`) gives them.
+
+A scene file is JSON, `{"obstacles": [...]}`, each obstacle one shape at one pose in the world
+frame of the robot's base (metres):
+- `box`: its full side lengths [x, y, z];
+- `cylinder`: [radius, length], the length along the obstacle's own z;
+- `sphere`: its radius;
+- `mesh`: a mesh file's path, relative to the scene file and inside its folder, with `scale`;
+`position` [x, y, z] and `quaternion` [x, y, z, w] (identity when left out). Names are unique:
+they name a collision pair (`collision:panda_hand:table`).
+
+A scene file is untrusted input: at most MAX_SCENE_BYTES, MAX_OBSTACLES obstacles, every size
+positive and at most MAX_EXTENT_M, a mesh at most MAX_SCENE_MESH_BYTES and never outside the
+scene's folder (before or after symbolic links are followed). Every refusal is one SceneError
+line that names the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import msgspec
+
+from velkin.schemas.base import Message, Vector3
+
+#: The largest scene file read (bytes), the most obstacles, the largest size of one (m).
+MAX_SCENE_BYTES = 1 << 20
+MAX_OBSTACLES = 256
+MAX_EXTENT_M = 100.0
+#: The largest mesh an obstacle may name (bytes).
+MAX_SCENE_MESH_BYTES = 64 << 20
+
+Extent = Annotated[float, msgspec.Meta(gt=0.0, le=MAX_EXTENT_M)]
+Name = Annotated[str, msgspec.Meta(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.\-]+$")]
+SHAPES = ("box", "cylinder", "sphere", "mesh")
+
+
+class Obstacle(Message, kw_only=True, forbid_unknown_fields=True):
+    """One fixed obstacle: exactly one of box, cylinder, sphere and mesh, at a pose."""
+
+    name: Name
+    box: Annotated[list[Extent], msgspec.Meta(min_length=3, max_length=3)] | None = None
+    cylinder: Annotated[list[Extent], msgspec.Meta(min_length=2, max_length=2)] | None = None
+    sphere: Extent | None = None
+    mesh: Annotated[str, msgspec.Meta(min_length=1, max_length=4096)] | None = None
+    scale: Annotated[list[Extent], msgspec.Meta(min_length=3, max_length=3)] = msgspec.field(
+        default_factory=lambda: [1.0, 1.0, 1.0]
+    )
+    position: Vector3
+    quaternion: Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)] = msgspec.field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 1.0]
+    )
+
+    def __post_init__(self) -> None:
+        given = [shape for shape in SHAPES if getattr(self, shape) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                f"obstacle {self.name!r} must have exactly one of {', '.join(SHAPES)}, "
+                f"has {', '.join(given) or 'none'}"
+            )
+        norm = math.sqrt(sum(v * v for v in self.quaternion))
+        if not 0.5 < norm < 2.0 or not math.isfinite(norm):
+            raise ValueError(f"obstacle {self.name!r}: quaternion [x, y, z, w] of length {norm}")
+        self.quaternion = [v / norm for v in self.quaternion]
+
+    @property
+    def shape(self) -> str:
+        """Which of SHAPES it is."""
+        return next(shape for shape in SHAPES if getattr(self, shape) is not None)
+
+
+class Scene(Message, kw_only=True, forbid_unknown_fields=True):
+    """The obstacles of a scene file (`--scene FILE`), by unique name."""
+
+    obstacles: Annotated[list[Obstacle], msgspec.Meta(max_length=MAX_OBSTACLES)] = msgspec.field(
+        default_factory=list
+    )
+
+    def __post_init__(self) -> None:
+        names = [obstacle.name for obstacle in self.obstacles]
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise ValueError(f"obstacle names must be unique: {', '.join(repeated)} repeated")
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be used: one line naming the file and the fault."""
+
+
+def load_scene(path: str | Path) -> Scene:
+    """The scene in a file, each mesh made an absolute path inside the file's folder."""
+    source = Path(path).expanduser()
+    try:
+        with source.open("rb") as file:
+            data = file.read(MAX_SCENE_BYTES + 1)
+    except OSError as error:
+        raise SceneError(f"scene {str(source)!r}: cannot read it ({error.strerror})") from None
+    if len(data) > MAX_SCENE_BYTES:
+        raise SceneError(f"scene {str(source)!r}: larger than {MAX_SCENE_BYTES} bytes")
+    try:
+        scene = msgspec.json.decode(data, type=Scene)
+    except msgspec.DecodeError as error:  # ValidationError is one: its message names the path
+        raise SceneError(f"scene {str(source)!r}: {error}") from None
+    for obstacle in scene.obstacles:
+        if obstacle.mesh is not None:
+            obstacle.mesh = str(_mesh_inside(source, obstacle))
+    return scene
+
+
+def _mesh_inside(source: Path, obstacle: Obstacle) -> Path:
+    """The obstacle's mesh, resolved, if it is a file inside the scene's folder of a fit size."""
+    assert obstacle.mesh is not None
+    folder = source.resolve().parent
+    given = folder / obstacle.mesh
+    resolved = given.resolve()
+    where = f"scene {str(source)!r}: obstacle {obstacle.name!r}'s mesh {obstacle.mesh!r}"
+    inside = given.absolute().is_relative_to(folder) and resolved.is_relative_to(folder)
+    if Path(obstacle.mesh).is_absolute() or not inside:
+        raise SceneError(f"{where} is outside the scene's folder {str(folder)!r}")
+    if not resolved.is_file():
+        raise SceneError(f"{where} is not a file")
+    if resolved.stat().st_size > MAX_SCENE_MESH_BYTES:
+        raise SceneError(f"{where} is larger than {MAX_SCENE_MESH_BYTES} bytes")
+    return resolved

@@ -1,0 +1,285 @@
+"""How near the arm is to itself and to the world, and how fast each pair closes: the rows of the
+QP's distance constraints (velkin.robot.clearance), every control period.
+
+The arm's geometry is its URDF's `<collision>` elements, loaded by Pinocchio onto the chain's
+model (the joints off the chain locked, as velkin.robot.rigid_body's); each mesh is taken as its
+convex hull, which holds the mesh, so that a distance is never larger than the mesh's. Obstacles
+(a scene's: velkin.schemas.scene) are fixed shapes at poses in the base's frame. Distances and
+witness points are coal's (GJK and EPA), through Pinocchio.
+
+A pair's distance d closes at d_dot = n . (v2 - v1), n the unit normal from the first witness
+point to the second and v the witness points' velocities: linear in qdot through the joints'
+Jacobians, so that a velocity damper keeps it, d_dot >= -gain (d - margin) with
+gain = approach_m_s / (influence - margin), on every pair nearer than `influence`.
+
+The broad phase is a margin: the pairs within influence + SLACK_M are found (coal's collision
+test with that security margin, for every pair in one call) and only they are measured, until the
+joints have moved far enough for a point of the arm to have travelled SLACK_M / 2 (the bound: each
+joint's travel times its lever, the farthest any geometry reaches from its axis).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import coal
+import numpy as np
+import pinocchio
+from numpy.typing import NDArray
+
+from velkin.robot.catalog import home_position, loadable_urdf
+from velkin.robot.collision_pairs import LinkPair, self_pairs
+from velkin.robot.meshes import PackagePath
+from velkin.robot.rigid_body import RigidBody, chain_locks, full_model
+
+Array = NDArray[np.float64]
+#: How much farther than the influence distance the broad phase looks (m).
+SLACK_M = 0.05
+#: The defaults: the distance kept, where the damper starts, its approach speed at the influence.
+DEFAULT_MARGIN_M = 0.01
+DEFAULT_INFLUENCE_M = 0.1
+DEFAULT_APPROACH_M_S = 1.0
+#: The prefix of a pair's name where it limits the reference: `collision:panda_hand:table`.
+COLLISION = "collision"
+
+
+class ObstacleLike(Protocol):
+    """An obstacle as a scene gives it (velkin.schemas.scene.Obstacle)."""
+
+    name: str
+    box: list[float] | None
+    cylinder: list[float] | None
+    sphere: float | None
+    mesh: str | None
+    scale: list[float]
+    position: list[float]
+    quaternion: list[float]
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """One period's distance constraints, matrix @ qdot >= lower, one row per pair within the
+    influence distance, and the nearest pair of all measured."""
+
+    matrix: Array  # (k, N)
+    lower: Array  # (k,)
+    names: tuple[str, ...]  # `collision:A:B` per row
+    nearest: tuple[str, float] | None  # (`A:B`, its distance) of the nearest measured pair
+
+
+def obstacle_geometry(obstacle: ObstacleLike) -> coal.CollisionGeometry:
+    """coal's shape of an obstacle (a mesh: its convex hull)."""
+    if obstacle.box is not None:
+        return coal.Box(*obstacle.box)
+    if obstacle.cylinder is not None:
+        return coal.Cylinder(*obstacle.cylinder)
+    if obstacle.sphere is not None:
+        return coal.Sphere(obstacle.sphere)
+    assert obstacle.mesh is not None
+    try:
+        mesh = coal.MeshLoader().load(obstacle.mesh, np.array(obstacle.scale, dtype=np.float64))
+    except (RuntimeError, ValueError) as error:
+        raise ValueError(f"obstacle {obstacle.name!r}: cannot load its mesh: {error}") from None
+    return _convex(mesh)
+
+
+def _convex(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry:
+    """A mesh's convex hull; any other shape as it is."""
+    if isinstance(geometry, coal.BVHModelBase) and geometry.num_vertices >= 4:
+        geometry.buildConvexHull(True, "Qt")
+        return geometry.convex
+    return geometry
+
+
+def obstacle_placement(obstacle: ObstacleLike) -> pinocchio.SE3:
+    """The obstacle's pose in the base's frame."""
+    x, y, z, w = obstacle.quaternion
+    rotation = pinocchio.Quaternion(w, x, y, z).toRotationMatrix()
+    return pinocchio.SE3(rotation, np.array(obstacle.position, dtype=np.float64))
+
+
+class CollisionModel:
+    """The arm's collision geometry on `body`'s chain, the obstacles, the pairs that are checked,
+    and each period's Clearance (`clearance(q)`)."""
+
+    def __init__(
+        self,
+        body: RigidBody,
+        obstacles: Sequence[ObstacleLike] = (),
+        *,
+        margin_m: float = DEFAULT_MARGIN_M,
+        influence_m: float = DEFAULT_INFLUENCE_M,
+        approach_m_s: float = DEFAULT_APPROACH_M_S,
+        self_collision: bool = True,
+        disabled: Sequence[LinkPair] = (),
+        package_path: PackagePath = None,
+    ) -> None:
+        if not 0.0 <= margin_m < influence_m or approach_m_s <= 0.0:
+            raise ValueError("need 0 <= margin < influence distance and an approach speed > 0")
+        self.body, self.margin_m, self.influence_m = body, margin_m, influence_m
+        self.gain_per_s = approach_m_s / (influence_m - margin_m)
+        self.model, self.geometry = _chain_geometry(body, package_path)
+        self.links = len(self.geometry.geometryObjects)  # the arm's geometries, then obstacles
+        world_from_base = _world_from_base(body)
+        for obstacle in obstacles:
+            placement = world_from_base * obstacle_placement(obstacle)
+            shape = obstacle_geometry(obstacle)
+            self.geometry.addGeometryObject(
+                pinocchio.GeometryObject(obstacle.name, 0, 0, placement, shape)
+            )
+        self.names = [self._name(g) for g in range(len(self.geometry.geometryObjects))]
+        moving = [g for g in range(self.links) if self._joint(g) > 0]
+        pairs = [(g, o) for g in moving for o in range(self.links, len(self.names))]
+        if self_collision:
+            home = body.configuration(np.array(home_position(body.model)))
+            pairs += self_pairs(
+                self.model, self.geometry, self.links, self.names, disabled=disabled, home=home
+            )
+        for first, second in pairs:
+            self.geometry.addCollisionPair(pinocchio.CollisionPair(first, second))
+        self.pair_names = [f"{self.names[a]}:{self.names[b]}" for a, b in pairs]
+        self.data = self.model.createData()
+        self.geometry_data = pinocchio.GeometryData(self.geometry)
+        for request in self.geometry_data.collisionRequests:
+            request.security_margin = influence_m + SLACK_M
+            request.enable_contact = False
+        self._levers = _levers(body, self.model)
+        #: each pair's two joints (Pinocchio's ids), and per joint its Jacobian and origin
+        self._pair_joints = np.array(
+            [[self._joint(a), self._joint(b)] for a, b in pairs], dtype=np.intp
+        ).reshape(-1, 2)
+        self._jacobians = np.zeros((self.model.njoints, 6, self.model.nv))
+        self._origins = np.zeros((self.model.njoints, 3))
+        self._checked_at: Array | None = None
+        self._candidates: list[int] = []
+
+    def _joint(self, geometry: int) -> int:
+        return int(self.geometry.geometryObjects[geometry].parentJoint)
+
+    def _name(self, geometry: int) -> str:
+        item = self.geometry.geometryObjects[geometry]
+        return str(
+            item.name if geometry >= self.links else self.model.frames[item.parentFrame].name
+        )
+
+    @property
+    def pairs(self) -> int:
+        """How many pairs are checked."""
+        return len(self.pair_names)
+
+    def clearance(self, q: Sequence[float] | Array) -> Clearance:
+        """The constraints at configuration q (the chain's joint values)."""
+        configuration = self.body.configuration(np.asarray(q, dtype=np.float64))
+        model, data, geometry, gdata = self.model, self.data, self.geometry, self.geometry_data
+        if self._moved_far(configuration):
+            pinocchio.computeCollisions(model, data, geometry, gdata, configuration, False)
+            results = gdata.collisionResults
+            self._candidates = [k for k in range(len(results)) if results[k].isCollision()]
+            self._checked_at = configuration.copy()
+        else:
+            pinocchio.forwardKinematics(model, data, configuration)
+            pinocchio.updateGeometryPlacements(model, data, geometry, gdata)
+        if not self._candidates:
+            return self._none(None)
+        near, nearest = [], None
+        for k in self._candidates:
+            result = pinocchio.computeDistance(geometry, gdata, k)
+            distance = float(result.min_distance)
+            if nearest is None or distance < nearest[1]:
+                nearest = (self.pair_names[k], distance)
+            if distance < self.influence_m:
+                near.append((k, distance, result))
+        if not near:
+            return self._none(nearest)
+        pairs = [k for k, _, _ in near]
+        normals = np.array([result.normal for _, _, result in near])
+        firsts = np.array([result.getNearestPoint1() for _, _, result in near])
+        seconds = np.array([result.getNearestPoint2() for _, _, result in near])
+        joints: NDArray[np.intp] = self._pair_joints[pairs]
+        self._joint_frames(configuration, set(joints.ravel().tolist()))
+        rows = self._point_rows(normals, seconds, joints[:, 1])
+        rows -= self._point_rows(normals, firsts, joints[:, 0])
+        lower = -self.gain_per_s * (np.array([d for _, d, _ in near]) - self.margin_m)
+        names = tuple([f"{COLLISION}:{self.pair_names[k]}" for k in pairs])
+        return Clearance(self.body.chain_columns(rows), lower, names, nearest)
+
+    def _none(self, nearest: tuple[str, float] | None) -> Clearance:
+        count = len(self.body.model.joints)
+        return Clearance(np.zeros((0, count)), np.zeros(0), (), nearest)
+
+    def _joint_frames(self, configuration: Array, joints: set[int]) -> None:
+        """Each moving joint's Jacobian and origin at the configuration, into the buffers."""
+        pinocchio.computeJointJacobians(self.model, self.data, configuration)
+        for joint in joints - {0}:
+            self._jacobians[joint] = pinocchio.getJointJacobian(
+                self.model, self.data, joint, pinocchio.LOCAL_WORLD_ALIGNED
+            )
+            self._origins[joint] = self.data.oMi[joint].translation
+
+    def _point_rows(self, normals: Array, points: Array, joints: NDArray[np.intp]) -> Array:
+        """n . (each point's velocity, fixed to its joint's body) per velocity entry (m, nv):
+        v = v_joint + w x r, r the point from the joint's origin, so n . v = n . v_joint +
+        (r x n) . w (the base's joint 0 has a zero Jacobian)."""
+        r = points - self._origins[joints]
+        n = normals
+        turning = np.stack(
+            (
+                r[:, 1] * n[:, 2] - r[:, 2] * n[:, 1],
+                r[:, 2] * n[:, 0] - r[:, 0] * n[:, 2],
+                r[:, 0] * n[:, 1] - r[:, 1] * n[:, 0],
+            ),
+            axis=1,
+        )
+        along = np.concatenate((n, turning), axis=1)
+        rows: Array = np.einsum("mk,mkv->mv", along, self._jacobians[joints])
+        return rows
+
+    def _moved_far(self, configuration: Array) -> bool:
+        """Whether a point of the arm may have moved SLACK_M / 2 since the last broad phase."""
+        if self._checked_at is None or configuration.shape != self._checked_at.shape:
+            return True
+        travel = float(np.abs(configuration - self._checked_at) @ self._levers)
+        return travel > SLACK_M / 2
+
+
+def _chain_geometry(
+    body: RigidBody, package_path: PackagePath
+) -> tuple[pinocchio.Model, pinocchio.GeometryModel]:
+    """The chain's model (body's, built again) with the URDF's collision geometry on it."""
+    text = loadable_urdf(body.model, package_path)
+    full = full_model(text, body.model.name)
+    try:
+        geometry = pinocchio.buildGeomFromUrdfString(full, text, pinocchio.GeometryType.COLLISION)
+    except (RuntimeError, ValueError) as error:
+        first = str(error).strip().splitlines()[-1] if str(error).strip() else "no reason given"
+        raise ValueError(f"cannot load {body.model.name!r}'s collision geometry: {first}") from None
+    to_lock, configuration = chain_locks(full, body.model)
+    model = full
+    if to_lock:
+        model, geometry = pinocchio.buildReducedModel(full, geometry, to_lock, configuration)
+    for item in geometry.geometryObjects:
+        item.geometry = _convex(item.geometry)
+    return model, geometry
+
+
+def _world_from_base(body: RigidBody) -> pinocchio.SE3:
+    data = body.pin_model.createData()
+    pinocchio.framesForwardKinematics(body.pin_model, data, pinocchio.neutral(body.pin_model))
+    return data.oMf[body.pin_model.getFrameId(body.model.base_link)].copy()
+
+
+def _levers(body: RigidBody, model: pinocchio.Model) -> Array:
+    """Per entry of Pinocchio's configuration: how far a unit of it may move a point of the arm
+    (m per rad: the arm's reach, twice the largest distance of any joint from the base, plus a
+    metre of geometry; 1 for a prismatic joint's metre)."""
+    data = model.createData()
+    pinocchio.forwardKinematics(model, data, pinocchio.neutral(model))
+    joints = [data.oMi[j].translation for j in range(1, model.njoints)]
+    reach = 2.0 * max([float(np.linalg.norm(t)) for t in joints], default=0.0) + 1.0
+    levers = np.full(model.nq, reach)
+    for joint in body.model.joints:
+        if joint.type == "prismatic" and model.existJointName(joint.name):
+            levers[model.joints[model.getJointId(joint.name)].idx_q] = 1.0
+    return levers
