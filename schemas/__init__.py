@@ -8,6 +8,7 @@ The JSON Schema files in `schemas/json/` are generated from these classes
 - kinematics.py: the kinematics service's messages (`NS/kinematics/`).
 - controller.py: the controller's messages (`NS/controller/`).
 - tool.py: the tool each period: where it is, how it moves, what it was told.
+- scene.py: the world around the arm: the scene file's obstacles (`--scene FILE`).
 - trace.py: the trace of service calls, the recorder's and viewer's status, and how far a
   recorder has written.
 - lifecycle.py: what runs under a namespace, and how `velkin up` is stopped.

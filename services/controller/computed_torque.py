@@ -28,17 +28,18 @@ from numpy.typing import NDArray
 from velkin.controller.command import Command
 from velkin.controller.gain_bounds import ComputedTorqueGainBounds
 from velkin.controller.gains import Gains, vector
+from velkin.controller.keep_clear import tool_rows
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile
 from velkin.controller.tool_tracking import (
     POSE_GAIN_PER_S,
     PoseTarget,
+    followed_twist,
     frame_rotation,
     on_rows,
 )
 from velkin.robot.diffik import (
     AXES,
-    OFF_DIRECTION,
     SINGULAR,
     Posture,
     Problem,
@@ -89,6 +90,7 @@ class ComputedTorqueCore(CoreBase):
         self._law_reference = self._reference
         self._integral = np.zeros(count)
         self._pose_target: PoseTarget | None = None
+        self._correction = np.zeros(6)  # the last update's pull onto the pose target (world)
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = Posture(np.zeros(count))  # where the null space drifts toward
         #: the gains in force, and their kp, ki and saturation as arrays (made once a change)
@@ -157,12 +159,12 @@ class ComputedTorqueCore(CoreBase):
             self._ramp_target, self._scale = target.tolist(), None
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
         self._law_reference = reference
-        kept = self._clear(reference, q, dt_s, self._metric(command, pose, jacobian, halted))
+        kept = self._clear(reference, q, dt_s, tool_rows(command, pose, jacobian, halted))
         if kept.binding:  # slowed toward what it would hit: the tool's target follows the arm
             reference, limiters = kept.qdot, [*limiters, *kept.binding]
             self._ramp_target = reference.tolist()
             if self._pose_target is not None:
-                self._pose_target.rate = jacobian @ reference
+                self._pose_target.rate = jacobian @ reference - self._correction
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
         twist = (jacobian @ reference).tolist()
@@ -172,16 +174,6 @@ class ComputedTorqueCore(CoreBase):
             limiters=limiters, halted=halted, tool=(twist[:3], twist[3:]),
             scale=scale, unfollowed=unfollowed,
         )  # fmt: skip
-
-    @staticmethod
-    def _metric(command: Command, pose: Array, jacobian: Array, halted: str | None) -> Array | None:
-        """What a distance's damper keeps nearest: a tool mode's controlled rows of the
-        Jacobian, in its frame (None in a joint mode: the joint velocities themselves)."""
-        if command.mode != "end_effector_velocity" or halted is not None:
-            return None
-        to_frame = frame_rotation(pose, command.frame)
-        framed = jacobian if to_frame is None else to_frame @ jacobian
-        return framed[[AXES.index(axis) for axis in command.axes]]
 
     def _ramp_end(self, solution: Solution) -> list[float] | None:
         """Where the tool's ramp ends: the velocity this update's step reaches, carried on, at
@@ -227,6 +219,7 @@ class ComputedTorqueCore(CoreBase):
         # a goal is held at its own gain, whatever the profile's line gain (as under the PID)
         gain = self.profile.pose_gain_per_s if command.goal is None else POSE_GAIN_PER_S
         correction, framed = gain * self._pose_target.error(pose), jacobian
+        self._correction = correction  # world: what a damper's target rate leaves out
         to_frame = frame_rotation(pose, command.frame)  # None in the world frame
         if to_frame is not None:
             correction, framed = to_frame @ correction, to_frame @ jacobian
@@ -244,26 +237,10 @@ class ComputedTorqueCore(CoreBase):
             )
         )
         residual = on_rows(solution.axes, solution.residual)
-        self._pose_target.rate = self._followed(
+        self._pose_target.rate = followed_twist(
             solution, residual, twist, to_frame, moves=command.goal is None
         )
         return solution, residual
-
-    @staticmethod
-    def _followed(
-        solution: Solution, residual: Array, twist: Array, to_frame: Array | None, *, moves: bool
-    ) -> Array:
-        """The world twist the target moves at until the next update (0 under a goal, which
-        places it itself): the share of the command followed, less what the joints cannot give
-        at all (more rows than joints: the least-squares residual), so that an unreachable part
-        never winds up. Off the direction (a sharp turn under the acceleration limits) the
-        residual is a transient, and what it leaves is taken back."""
-        if not moves:
-            return np.zeros(6)
-        followed = solution.scale * twist
-        if OFF_DIRECTION not in solution.active:
-            followed -= residual
-        return followed if to_frame is None else to_frame.T @ followed
 
     def _twist_of(self, command: Command, target: PoseTarget, sim_time_s: float) -> Array:
         """The command's twist (6,); under a goal the goal's, the pose target put on its point

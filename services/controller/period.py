@@ -39,12 +39,13 @@ from velkin.controller.drive import (
 )
 from velkin.controller.gain_bounds import GainCheck
 from velkin.controller.gains import Gains, Vector, vector
+from velkin.controller.keep_clear import keep_clear
 from velkin.controller.profiles import Profile
 from velkin.controller.schedule import Schedule, Submitted
 from velkin.controller.tool_goal import ToolGoal
-from velkin.robot.clearance import Cleared, cleared
+from velkin.robot.clearance import Cleared
 from velkin.robot.collision import COLLISION, CollisionModel
-from velkin.robot.joint_bounds import JointLimits, velocity_bounds
+from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import (
@@ -276,20 +277,15 @@ class CoreBase(ABC):
             self._state_period_s = gap_s
 
     def _clear(self, reference: Array, q: Array, dt_s: float, metric: Array | None) -> Cleared:
-        """The reference kept clear of the arm itself and the scene (velkin.robot.clearance),
-        within the joint bounds of the next period, from the last update's reference; `metric`
-        the controlled rows of the tool's Jacobian in a tool mode, None in a joint mode."""
+        """The reference kept clear of the arm itself and the scene (keep_clear.py), in the
+        metric of the mode (`metric`: a tool mode's rows of the Jacobian, else None)."""
         if self.collisions is None:
             return Cleared(reference, ())
-        clearance = self.collisions.clearance(q)
-        self.nearest_pair = clearance.nearest
-        if not clearance.names:
-            return Cleared(reference, ())
-        previous = self.velocity_reference()
-        lower, upper, own_lower, own_upper = velocity_bounds(self.limits, q, previous, dt_s)
-        high = np.minimum(own_upper[0], own_upper[1])  # position and velocity: they hold 0
-        low = np.maximum(own_lower[0], own_lower[1])
-        return cleared(reference, clearance, (lower, upper), (low, high), metric)
+        kept, self.nearest_pair = keep_clear(
+            self.collisions, self.limits, reference,
+            previous=self.velocity_reference(), q=q, dt_s=dt_s, metric=metric,
+        )  # fmt: skip
+        return kept
 
     @abstractmethod
     def _control(self, state: JointState, dt_s: float) -> ControllerReference:

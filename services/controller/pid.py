@@ -78,6 +78,9 @@ class PidCore(CoreBase):
         self.effort_limits = model.effort_limits
         self._pid = PidState.zero()
         self._reference = ZERO
+        #: the limiters' own last reference, before the distances' dampers slowed it (the same
+        #: without a scene): the ramps go on from it (computed_torque.py's _law_reference)
+        self._law_reference = ZERO
         self._line = ToolLine(profile.pose_gain_per_s)  # tool mode: the commanded line
         self._terms: PidTerms | None = None  # what the last effort was made of
         self._acceleration = ZERO  # this update's feed-forward acceleration (applied_acceleration)
@@ -130,6 +133,7 @@ class PidCore(CoreBase):
         self._pid = PidState.zero(effort=state.effort)
         within = self._within_velocity_limits(state.velocity)
         self._reference = vector(within) if self.profile.limiters else ZERO
+        self._law_reference = self._reference
         self._effort = vector(state.effort)
         self._line.drop()
 
@@ -182,16 +186,20 @@ class PidCore(CoreBase):
         reference, limiters, self._ramp_target = self._safe_reference(
             q, target, manipulability, dt_s, tool_mode=tool_mode
         )
+        self._law_reference = reference
+        if self.collisions is not None:  # kept clear of the arm itself and the scene
+            metric = self.dynamics.jacobian(q)[:3] if tool_mode else None  # PID_AXES' rows
+            kept = self._clear(np.array(reference), np.array(q, dtype=np.float64), dt_s, metric)
+            if kept.binding:
+                reference, self._ramp_target = vector(kept.qdot.tolist()), kept.qdot.tolist()
+                limiters = [*limiters, *kept.binding]
         # the effort: PID plus feed-forward toward it (no deadband hold while braking)
         braking = command.mode == "stop" or halted is not None
         effort = self._effort_for(state, reference, dt_s, effort_override, braking=braking)
         self._reference, self._effort = reference, effort
         tool_reference = list(midway.tool_velocity(reference)) if tool_mode else None
         # the tool's line moves on as the reference followed it (dropped once halted)
-        if halted is not None:
-            self._line.drop()
-        elif tool_reference is not None:
-            self._line.follow(command, tool_reference)
+        self._line.move_on(command, tool_reference, halted=halted is not None, limiters=limiters)
         return self._reference_message(
             state, command, reference, effort, manipulability=manipulability,
             singular=manipulability < SLOWDOWN_MANIPULABILITY, limiters=limiters, halted=halted,
@@ -212,7 +220,7 @@ class PidCore(CoreBase):
             return Limited(target, [], target)
         return limit_reference(
             target,
-            self._reference,
+            self._law_reference,
             position=q,
             manipulability=manipulability,
             approach_rate=self._approach_rate(q, target, manipulability) if tool_mode else None,
@@ -222,7 +230,7 @@ class PidCore(CoreBase):
                 self.dynamics,
                 self.damping,
                 position=q,
-                previous=self._reference,
+                previous=self._law_reference,
                 ceilings=(self.gains.saturation, self.effort_limits),
             ),
         )

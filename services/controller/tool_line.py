@@ -14,6 +14,7 @@ import math
 from collections.abc import Sequence
 
 from velkin.controller.command import Command
+from velkin.controller.keep_clear import cleared_by_damper
 
 Triple = tuple[float, float, float]
 ZERO: Triple = (0.0, 0.0, 0.0)
@@ -47,6 +48,23 @@ class ToolLine:
         self._correction = (gain * (px - x), gain * (py - y), gain * (pz - z))
         return self._correction
 
+    def move_on(
+        self,
+        command: Command,
+        tool_reference: Sequence[float] | None,
+        *,
+        halted: bool,
+        limiters: Sequence[str],
+    ) -> None:
+        """After an update: dropped once halted; else moving on as the reference followed the
+        command (follow), or as the tool goes where a distance's damper slowed it."""
+        if halted:
+            self.drop()
+        elif tool_reference is not None and cleared_by_damper(limiters):
+            self.follow_achieved(tool_reference)
+        elif tool_reference is not None:
+            self.follow(command, tool_reference)
+
     def follow(self, command: Command, tool_reference: Sequence[float]) -> None:
         """Set the rate the line's point moves on at until the next update, from the tool
         velocity the reference gives (m/s)."""
@@ -59,6 +77,15 @@ class ToolLine:
         )
         share = min(max(along / norm, 0.0), 1.0) if norm > 0 else 0.0
         rx, ry, rz = [share * a for a in asked]
+        self._rate = (rx, ry, rz)
+
+    def follow_achieved(self, tool_reference: Sequence[float]) -> None:
+        """Set the rate to the tool velocity the reference gives less the pull back, whatever
+        its direction: where a distance's damper took part of the command away, the line goes
+        where the tool goes, and keeps no wound-up part toward the obstacle."""
+        if self._point is None:
+            return
+        rx, ry, rz = [t - c for t, c in zip(tool_reference, self._correction, strict=True)]
         self._rate = (rx, ry, rz)
 
     def drop(self) -> None:

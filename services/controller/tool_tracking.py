@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio
 from numpy.typing import NDArray
 
+from velkin.robot.diffik import OFF_DIRECTION, Solution
 from velkin.schemas.kinematics import TWIST_AXES
 
 Array = NDArray[np.float64]
@@ -103,3 +104,19 @@ def frame_rotation(pose: Array, frame: str) -> Array | None:
     block = np.zeros((6, 6))
     block[:3, :3] = block[3:, 3:] = inverse
     return block
+
+
+def followed_twist(
+    solution: Solution, residual: Array, twist: Array, to_frame: Array | None, *, moves: bool
+) -> Array:
+    """The world twist the target moves at until the next update (0 under a goal, which
+    places it itself): the share of the command followed, less what the joints cannot give
+    at all (more rows than joints: the least-squares residual), so that an unreachable part
+    never winds up. Off the direction (a sharp turn under the acceleration limits) the
+    residual is a transient, and what it leaves is taken back."""
+    if not moves:
+        return np.zeros(6)
+    followed = solution.scale * twist
+    if OFF_DIRECTION not in solution.active:
+        followed -= residual
+    return followed if to_frame is None else to_frame.T @ followed

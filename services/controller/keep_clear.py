@@ -1,0 +1,63 @@
+"""What keeps a law's reference clear of the arm itself and of the scene: every law's reference,
+in every mode, passes through keep_clear after its own limits (CoreBase._clear), which slows only
+what approaches a pair nearer than the influence distance (velkin.robot.clearance), within the
+joint bounds of the next period.
+
+A law ramps on from its own last reference, the one before the dampers (`_law_reference` in
+pid.py and computed_torque.py): where a damper took the part of a command toward an obstacle,
+the rest ramps up as it would, and the tool's target (the PID's line, computed torque's pose
+target) moves on as the tool does, keeping no wound-up part toward the obstacle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from velkin.controller.command import Command
+from velkin.controller.tool_tracking import frame_rotation
+from velkin.robot.clearance import Cleared, cleared
+from velkin.robot.collision import COLLISION, CollisionModel
+from velkin.robot.diffik import AXES
+from velkin.robot.joint_bounds import JointLimits, velocity_bounds
+
+Array = NDArray[np.float64]
+
+
+def keep_clear(
+    collisions: CollisionModel,
+    limits: JointLimits,
+    reference: Array,
+    *,
+    previous: Array,
+    q: Array,
+    dt_s: float,
+    metric: Array | None,
+) -> tuple[Cleared, tuple[str, float] | None]:
+    """The reference kept clear at q, moving on from `previous` (the last reference sent), and
+    the nearest pair measured with its distance; `metric` the controlled rows of the tool's
+    Jacobian in a tool mode, None in a joint mode."""
+    clearance = collisions.clearance(q)
+    if not clearance.names:
+        return Cleared(reference, ()), clearance.nearest
+    lower, upper, own_lower, own_upper = velocity_bounds(limits, q, previous, dt_s)
+    high = np.minimum(own_upper[0], own_upper[1])  # position and velocity: they hold 0
+    low = np.maximum(own_lower[0], own_lower[1])
+    return cleared(reference, clearance, (lower, upper), (low, high), metric), clearance.nearest
+
+
+def tool_rows(command: Command, pose: Array, jacobian: Array, halted: str | None) -> Array | None:
+    """What a damper keeps nearest in a tool mode: the command's rows of the Jacobian, in its
+    frame (None in a joint mode, or halted: the joint velocities themselves)."""
+    if command.mode != "end_effector_velocity" or halted is not None:
+        return None
+    to_frame = frame_rotation(pose, command.frame)
+    framed = jacobian if to_frame is None else to_frame @ jacobian
+    return framed[[AXES.index(axis) for axis in command.axes]]
+
+
+def cleared_by_damper(limiters: Sequence[str]) -> bool:
+    """Whether a distance's damper slowed the reference ("collision:A:B")."""
+    return bool([name for name in limiters if name.startswith(COLLISION)])
