@@ -26,6 +26,7 @@ import msgspec
 
 from velkin.schemas import controller, kinematics, lifecycle, sim, trace
 from velkin.schemas.base import Endpoint, ErrorReply, Message, Topic
+from velkin.schemas.scene import Scene
 from velkin.schemas.trace import ServiceCall
 
 ENDPOINTS: tuple[Endpoint[Any, Any], ...] = (
@@ -40,7 +41,7 @@ TOPICS: tuple[Topic[Any], ...] = sim.TOPICS + controller.TOPICS + trace.TOPICS
 
 def all_messages() -> list[type[Message]]:
     """Every message class that crosses the wire, each once, sorted by name."""
-    classes: set[type[Message]] = {ErrorReply, ServiceCall}
+    classes: set[type[Message]] = {ErrorReply, ServiceCall, Scene}  # Scene: the scene file
     classes.update(t.message for t in TOPICS)
     for endpoint in ENDPOINTS:
         classes.update((endpoint.request, endpoint.reply))

@@ -40,6 +40,7 @@ VELOCITY_LIMIT = "velocity_limit"
 ACCELERATION_LIMIT = "acceleration_limit"
 SCALING = "scaling"  # the twist is followed slower, along its direction
 OFF_DIRECTION = "off_direction"  # no speed along the direction met the limits: it gave way
+COLLISION = "collision"  # "collision:A:B": a distance's damper slowed the approach of A and B
 LIMITERS = (
     SINGULARITY,
     POSITION_LIMIT,
@@ -47,6 +48,7 @@ LIMITERS = (
     ACCELERATION_LIMIT,
     SCALING,
     OFF_DIRECTION,
+    COLLISION,
 )
 
 
@@ -285,6 +287,11 @@ class StatusReply(Message, kw_only=True):
     command_id: int = 0  # the last command or gains change in force
     command_since_s: float | None = None  # the simulation time it took effect
     pending_commands: int = 0  # taken, waiting for their at_sim_time_s
+    #: distances kept (--scene, --self-collision): the pairs checked, and the nearest one the
+    #: last update measured ("panda_hand:table") with its distance (m; < 0: they overlap)
+    collision_pairs: int = 0
+    nearest_pair: str | None = None
+    nearest_distance_m: float | None = None
 
 
 class PidTerms(Message, kw_only=True):

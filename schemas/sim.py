@@ -225,6 +225,11 @@ class SimStatus(Message, kw_only=True):
     standing: bool = False  # lockstep: at that bound, its last state answered
     recorder_waits: int = 0  # lockstep: times a period stood for a recorder behind (sim.pacing)
     recorder_timeouts: int = 0  # lockstep: times a recorder that wrote nothing was given up
+    #: with a scene (--scene): physics steps at which the arm touched an obstacle, and how many
+    #: per obstacle (pybullet's contacts: the simulator's own judge of a collision)
+    obstacles: int = 0
+    contact_steps: int = 0
+    contacts: dict[str, int] = msgspec.field(default_factory=dict)
 
 
 JOINT_STATES = Topic("sim/joint_states", JointState)

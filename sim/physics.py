@@ -83,6 +83,7 @@ class Physics(PybulletClient):
         """Put a scene's obstacles into the physics, as fixed bodies (velkin.sim.scene)."""
         assert self.client is not None
         self.scene = SceneBodies(self.client, self.body, self.model.base_link, obstacles)
+        log.info("scene: %d obstacles in the physics", len(obstacles))
 
     def stable_substeps(self) -> int:
         """The fewest substeps a step needs for the explicit damping not to overshoot: the

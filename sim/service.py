@@ -42,10 +42,11 @@ from velkin.process import (
     stop_event_on_signals,
 )
 from velkin.robot.model import RobotModel
-from velkin.robot.selection import add_robot_arguments, robot_choice
+from velkin.robot.selection import add_robot_arguments, add_scene_argument, robot_choice
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
+from velkin.schemas.scene import Scene, load_scene
 from velkin.schemas.trace import RECORDER_PROGRESS, RecorderProgress
 from velkin.sim.config import (
     SimConfig,
@@ -83,6 +84,7 @@ def run(
     model: RobotModel | None = None,
     package_path: str | None = None,
     robot_flags: list[str] | None = None,
+    scene: Scene | None = None,
 ) -> None:
     """Simulate `model` (default: rrbot) until `stop` is set; package:// meshes are looked for
     in `package_path` first (velkin.robot.meshes)."""
@@ -94,6 +96,8 @@ def run(
         rt_note = take_realtime_priority(config.rt_priority, log)  # first: threads inherit it
     with Physics(model, package_path) as physics, open_session(options) as session:
         log.info("%s", describe(physics.model))
+        if scene is not None:
+            physics.add_scene(scene.obstacles)
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))
         recorders = LiveSources(session, namespace, "recorder")
         simulator = Simulator(
@@ -209,6 +213,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "states, at most this long, so that a recorder started first misses nothing "
         "(default: %(default)s)",
     )
+    add_scene_argument(
+        parser,
+        "put into the physics as fixed bodies; the status counts the steps at which the arm "
+        "touches one",
+    )
     add_robot_arguments(parser)
     add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
@@ -249,5 +258,6 @@ def main(args: argparse.Namespace) -> int:
         model=model,
         package_path=choice.package_path,
         robot_flags=choice.as_args(),
+        scene=None if args.scene is None else load_scene(args.scene),
     )
     return 0

@@ -14,6 +14,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -339,4 +340,16 @@ class Simulator:
                 standing=self._standing(),
                 recorder_waits=self.recorders.waits,
                 recorder_timeouts=self.recorders.timeouts,
+                **self._contacts(),
             )
+
+    def _contacts(self) -> dict[str, Any]:
+        """What the scene's status fields say (none without a scene)."""
+        scene = self.physics.scene
+        if scene is None:
+            return {}
+        return {
+            "obstacles": len(scene.bodies),
+            "contact_steps": scene.contact_steps,
+            "contacts": dict(scene.contacts),
+        }

@@ -12,6 +12,8 @@ target) moves on as the tool does, keeping no wound-up part toward the obstacle.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,11 +21,52 @@ from numpy.typing import NDArray
 from velkin.controller.command import Command
 from velkin.controller.tool_tracking import frame_rotation
 from velkin.robot.clearance import Cleared, cleared
-from velkin.robot.collision import COLLISION, CollisionModel
+from velkin.robot.collision import (
+    COLLISION,
+    DEFAULT_INFLUENCE_M,
+    DEFAULT_MARGIN_M,
+    CollisionModel,
+)
+from velkin.robot.collision_pairs import srdf_disabled
 from velkin.robot.diffik import AXES
 from velkin.robot.joint_bounds import JointLimits, velocity_bounds
+from velkin.robot.rigid_body import RigidBody
+from velkin.schemas.scene import load_scene
 
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CollisionSettings:
+    """What the controller keeps clear of (`--scene`, `--self-collision`, `--srdf`) and by how
+    much (`--collision-margin`, `--collision-influence`)."""
+
+    scene: Path | None = None
+    self_collision: bool = False
+    srdf: Path | None = None
+    margin_m: float = DEFAULT_MARGIN_M
+    influence_m: float = DEFAULT_INFLUENCE_M
+
+    @property
+    def active(self) -> bool:
+        """Whether any distance is kept (a scene given, or the arm's own links)."""
+        return self.scene is not None or self.self_collision
+
+    def model(self, body: RigidBody, package_path: str | None = None) -> CollisionModel | None:
+        """The collision model of the arm and the scene (None when nothing is kept); ValueError,
+        one line, for a scene, SRDF or geometry that cannot be used."""
+        if not self.active:
+            return None
+        obstacles = [] if self.scene is None else load_scene(self.scene).obstacles
+        return CollisionModel(
+            body,
+            obstacles,
+            margin_m=self.margin_m,
+            influence_m=self.influence_m,
+            self_collision=self.self_collision or self.scene is not None,
+            disabled=[] if self.srdf is None else srdf_disabled(self.srdf),
+            package_path=package_path,
+        )
 
 
 def keep_clear(

@@ -4,7 +4,7 @@ last update's reference, the command in force)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -115,4 +115,17 @@ def status_reply(core: CoreBase, loop: LoopView) -> msg.StatusReply:
         command_id=command_id,
         command_since_s=command_since_s,
         pending_commands=core.pending,
+        **_nearest(core),
     )
+
+
+def _nearest(core: CoreBase) -> dict[str, Any]:
+    """The status' distance fields: the pairs checked, the nearest and its distance."""
+    if core.collisions is None:
+        return {}
+    nearest = core.nearest_pair
+    return {
+        "collision_pairs": core.collisions.pairs,
+        "nearest_pair": None if nearest is None else nearest[0],
+        "nearest_distance_m": None if nearest is None else nearest[1],
+    }

@@ -25,8 +25,10 @@ import logging
 import threading
 from collections.abc import Callable
 from dataclasses import replace
+from pathlib import Path
 
 from velkin.controller.handlers import ControllerHandlers
+from velkin.controller.keep_clear import CollisionSettings
 from velkin.controller.laws import build_core, default_acceleration_limits, per_joint
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
@@ -39,7 +41,12 @@ from velkin.controller.profiles import (
 from velkin.process import numbers, setup_logging, stop_event_on_signals
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
-from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.robot.selection import (
+    RobotChoice,
+    add_robot_arguments,
+    add_scene_argument,
+    robot_choice,
+)
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import controller as msg
 from velkin.transport.namespaces import for_robot
@@ -61,8 +68,9 @@ def run(
     stop: threading.Event,
     *,
     robot: RobotChoice | None = None,
+    collisions: CollisionSettings | None = None,
 ) -> None:
-    """Control until `stop` is set."""
+    """Control until `stop` is set, keeping clear of what `collisions` names."""
     choice = robot or RobotChoice()
     model = choice.model()
     options = for_robot(options, choice.name())
@@ -85,6 +93,7 @@ def run(
             effort_valid_s=config.effort_valid_s,
             drive_valid_s=config.drive_valid_s,
         )
+        core.collisions = (collisions or CollisionSettings()).model(dynamics, choice.package_path)
         loop = ControlLoop(session, namespace, core, config)
         loop.rt_note = rt_note
         handlers = ControllerHandlers(core, loop=loop)
@@ -174,6 +183,47 @@ def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_collision_arguments(parser: argparse.ArgumentParser) -> None:
+    """What the references keep clear of (docs/safety.md)."""
+    add_scene_argument(parser, "keep the arm clear of its obstacles, and of itself")
+    parser.add_argument(
+        "--self-collision",
+        action="store_true",
+        help="keep the arm clear of itself, with or without a scene (on with --scene)",
+    )
+    parser.add_argument(
+        "--srdf",
+        type=Path,
+        metavar="FILE",
+        help="an SRDF whose <disable_collisions> pairs are not checked (MoveIt's)",
+    )
+    parser.add_argument(
+        "--collision-margin",
+        type=float,
+        default=CollisionSettings.margin_m,
+        metavar="M",
+        help="the distance every pair keeps, m (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--collision-influence",
+        type=float,
+        default=CollisionSettings.influence_m,
+        metavar="M",
+        help="pairs nearer than this slow their approach, m (default: %(default)s)",
+    )
+
+
+def collision_settings(args: argparse.Namespace) -> CollisionSettings:
+    """The distances the flags ask to keep."""
+    return CollisionSettings(
+        scene=args.scene,
+        self_collision=args.self_collision,
+        srdf=args.srdf,
+        margin_m=args.collision_margin,
+        influence_m=args.collision_influence,
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
     add_profile_argument(parser)
@@ -197,6 +247,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"joint (default: the profile's: {_each_profile(_acceleration_text)})",
     )
     _add_command_arguments(parser)
+    _add_collision_arguments(parser)
     add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
 
@@ -236,5 +287,6 @@ def main(args: argparse.Namespace) -> int:
         drive_valid_s=args.drive_valid_s,
         rt_priority=args.rt_priority,
     )
-    run(config, zenoh_options(args), stop_event_on_signals(), robot=choice)
+    collisions = collision_settings(args)
+    run(config, zenoh_options(args), stop_event_on_signals(), robot=choice, collisions=collisions)
     return 0

@@ -76,6 +76,17 @@ def _checked_model(choice: RobotChoice) -> RobotModel:
     return model
 
 
+def add_scene_argument(parser: argparse.ArgumentParser, use: str) -> None:
+    """`--scene FILE`: the world around the robot (a scene file: velkin.schemas.scene), which
+    each process uses as `use` says."""
+    parser.add_argument(
+        "--scene",
+        type=Path,
+        metavar="FILE",
+        help=f"a scene file (JSON obstacles around the arm: docs/safety.md): {use}",
+    )
+
+
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     """--robot, --base, --tool and --package-path."""
     group = parser.add_argument_group("robot")

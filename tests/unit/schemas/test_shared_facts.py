@@ -10,7 +10,7 @@ import pytest
 
 from velkin.controller import service
 from velkin.controller.profiles import PROFILES, Profile
-from velkin.robot import diffik, joint_bounds
+from velkin.robot import collision, diffik, joint_bounds
 from velkin.schemas import controller as msg
 from velkin.schemas.kinematics import TWIST_AXES
 
@@ -31,6 +31,7 @@ def test_the_robot_names_the_limiters_as_the_wire_does() -> None:
         msg.OFF_DIRECTION,
     )
     assert {*joint_bounds.LIMIT_NAMES, diffik.SCALED, diffik.SINGULAR} <= set(msg.LIMITERS)
+    assert collision.COLLISION == msg.COLLISION
 
 
 def _help(flag: str) -> str:
