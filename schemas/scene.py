@@ -29,6 +29,8 @@ from velkin.schemas.base import Message, Vector3
 MAX_SCENE_BYTES = 1 << 20
 MAX_OBSTACLES = 256
 MAX_EXTENT_M = 100.0
+#: How far from 1 a quaternion's length may be (it is then made 1).
+QUATERNION_SLACK = 0.01
 #: The largest mesh an obstacle may name (bytes).
 MAX_SCENE_MESH_BYTES = 64 << 20
 
@@ -61,8 +63,10 @@ class Obstacle(Message, kw_only=True, forbid_unknown_fields=True):
                 f"has {', '.join(given) or 'none'}"
             )
         norm = math.sqrt(sum(v * v for v in self.quaternion))
-        if not 0.5 < norm < 2.0 or not math.isfinite(norm):
-            raise ValueError(f"obstacle {self.name!r}: quaternion [x, y, z, w] of length {norm}")
+        if not abs(norm - 1.0) <= QUATERNION_SLACK:  # a typo, degrees, or NaN
+            raise ValueError(
+                f"obstacle {self.name!r}: quaternion [x, y, z, w] of length {norm:.6g}, not 1"
+            )
         self.quaternion = [v / norm for v in self.quaternion]
 
     @property

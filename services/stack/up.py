@@ -21,7 +21,12 @@ import zenoh
 
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument
 from velkin.process import require_extra, setup_logging, stop_event_on_signals
-from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.robot.selection import (
+    RobotChoice,
+    add_robot_arguments,
+    add_scene_argument,
+    robot_choice,
+)
 from velkin.ros2.graph import check_domain_id, default_domain_id
 from velkin.scheduling import SUGGESTED_RT_PRIORITY, add_rt_priority_argument
 from velkin.schemas.base import DEFAULT_NAMESPACE
@@ -68,6 +73,7 @@ class UpConfig:
     recorder_wait_s: float = SimConfig.recorder_wait_s  # lockstep: how long it waits for one
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
     controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
+    scene: Path | None = None  # obstacles in the physics, kept clear of by the controller
     log_dir: Path | None = None
     record: Path | None = None  # also run a recorder writing here
     recorder_rt_priority: int = 0  # ...under SCHED_FIFO at this priority (0: niced)
@@ -162,6 +168,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         # (under SCHED_FIFO it would take them from everything at normal priority)
         realtime = config.clock == "realtime"
         rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority and realtime else []
+        scene = [] if config.scene is None else ["--scene", str(config.scene.resolve())]
         stack.start(
             "sim",
             "sim",
@@ -175,6 +182,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             repr(config.recorder_wait_s),
             *robot,
             *rt,
+            *scene,
         )
         stack.start("kinematics", "kinematics", *robot, *rt)  # on the tool mode's path
         stack.start(
@@ -184,6 +192,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             config.profile,
             *robot,
             *rt,
+            *scene,
             *config.controller_arguments,
         )
         stack.wait_ready(session, list(SERVICES))
@@ -266,6 +275,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_rt_priority_argument(
         parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
     )
+    add_scene_argument(parser, "the simulator's physics holds it, the controller keeps clear of it")
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
     add_user_arguments(parser)
     add_router_security_arguments(parser)
@@ -365,6 +375,7 @@ def main(args: argparse.Namespace) -> int:
         until_s=args.until_s,
         recorder_wait_s=args.recorder_wait_s,
         rt_priority=args.rt_priority,
+        scene=args.scene,
         log_dir=args.log_dir,
         record=args.record,
         recorder_rt_priority=args.recorder_rt_priority,

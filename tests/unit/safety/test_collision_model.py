@@ -1,0 +1,150 @@
+"""The distances the controller keeps (velkin.robot.collision: coal through Pinocchio) against
+pybullet's closest points, an implementation that shares none of its code, on real arms and their
+meshes; each pair's row against the distance's own change; the pairs left out.
+
+Measured here (30 configurations drawn within the limits, a box, a ball and a tilted post): coal's
+distance is pybullet's plus pybullet's 1 mm margin (it reports a convex shape's distance less it)
+to 0.02-0.08 mm median, never more than 0.003 mm farther, and at most 0.74 mm nearer on the Panda
+and the iiwa. On the xArm 6 one pair of 434 read 22 mm nearer than pybullet's: nearer is the safe
+side (each mesh is its convex hull, which holds the mesh).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import msgspec
+import numpy as np
+import pybullet
+import pytest
+
+from velkin.robot.catalog import home_position, load_model
+from velkin.robot.collision import CollisionModel
+from velkin.robot.collision_pairs import srdf_disabled
+from velkin.robot.dynamics import PybulletClient
+from velkin.robot.rigid_body import RigidBody
+from velkin.schemas.scene import Scene
+from velkin.sim.scene import SceneBodies
+
+#: pybullet reports a convex shape's distance less its collision margin (1 mm)
+PYBULLET_MARGIN_M = 0.001
+OBSTACLES = {
+    "obstacles": [
+        {"name": "box", "box": [0.3, 0.2, 0.1], "position": [0.45, 0.1, 0.3],
+         "quaternion": [0.0937, 0.1873, 0.281, 0.9366]},
+        {"name": "ball", "sphere": 0.07, "position": [0.3, -0.3, 0.5]},
+        {"name": "post", "cylinder": [0.05, 0.6], "position": [-0.35, 0.3, 0.3],
+         "quaternion": [0.2873, 0.0, 0.0, 0.9578]},
+    ]
+}  # fmt: skip
+
+
+def scene() -> Scene:
+    return msgspec.convert(OBSTACLES, type=Scene)
+
+
+def distances(model: CollisionModel, q: np.ndarray) -> dict[str, float]:
+    """The nearest distance of each link-obstacle pair within the influence distance."""
+    model._checked_at = None  # a broad phase at every call: q jumps
+    clearance = model.clearance(q)
+    found: dict[str, float] = {}
+    for name, lower in zip(clearance.names, clearance.lower.tolist(), strict=True):
+        pair = name.split(":", 1)[1]
+        found[pair] = min(found.get(pair, np.inf), model.margin_m - lower / model.gain_per_s)
+    return found
+
+
+def pybullet_distance(client: PybulletClient, bodies: SceneBodies, pair: str) -> float | None:
+    link, obstacle = pair.split(":")
+    links = {
+        pybullet.getJointInfo(client.body, j, physicsClientId=client.client)[12].decode(): j
+        for j in range(pybullet.getNumJoints(client.body, physicsClientId=client.client))
+    }
+    body = next(b for b, name in bodies.bodies.items() if name == obstacle)
+    points = pybullet.getClosestPoints(
+        client.body, body, 1.0, linkIndexA=links.get(link, -1), physicsClientId=client.client
+    )
+    return min(p[8] for p in points) if points else None
+
+
+@pytest.mark.parametrize("robot", ["panda", "xarm6", "iiwa"])
+def test_distances_agree_with_pybullet(robot: str) -> None:
+    model = load_model(robot)
+    collisions = CollisionModel(RigidBody(model), scene().obstacles, self_collision=False,
+                                influence_m=0.5)  # fmt: skip
+    client = PybulletClient(model)
+    assert client.client is not None
+    bodies = SceneBodies(client.client, client.body, model.base_link, scene().obstacles)
+    random = np.random.default_rng(3)
+    gaps = []
+    for _ in range(30):
+        q = random.uniform(model.position_lower, model.position_upper)
+        for value, joint in zip(q, client.joint_indices, strict=True):
+            pybullet.resetJointState(client.body, joint, value, physicsClientId=client.client)
+        for pair, ours in distances(collisions, q).items():
+            theirs = pybullet_distance(client, bodies, pair)
+            if theirs is not None and ours > 0.005:  # apart: both measure a distance
+                gaps.append(ours - theirs - PYBULLET_MARGIN_M)
+    client.close()
+    assert len(gaps) > 300
+    assert abs(float(np.median(gaps))) < 1e-4
+    assert max(gaps) < 3e-4  # never farther than pybullet says
+    if robot != "xarm6":
+        assert min(gaps) > -1e-3
+
+
+@pytest.mark.parametrize("robot", ["panda", "xarm6", "rrbot"])
+def test_each_row_is_its_distances_rate(robot: str) -> None:
+    """d(q + h v) - d(q) = h row . v: the witness points' Jacobians along the normal (h = 1e-5:
+    smaller steps meet GJK's tolerance)."""
+    model = load_model(robot)
+    body = RigidBody(model)
+    q = np.array(home_position(model))
+    tool = body.tool_pose(q)[:3, 3]
+    obstacles = msgspec.convert({"obstacles": [
+        {"name": "ball", "sphere": 0.05, "position": [float(tool[0]) + 0.1, float(tool[1]),
+                                                     float(tool[2])]},
+    ]}, type=Scene).obstacles  # fmt: skip
+    collisions = CollisionModel(body, obstacles)
+    random, step, checked = np.random.default_rng(0), 1e-5, 0
+    clearance = collisions.clearance(q)
+    before = distances(collisions, q)
+    for _ in range(5):
+        v = random.normal(size=len(q))
+        ahead, behind = distances(collisions, q + step * v), distances(collisions, q - step * v)
+        for row, name in zip(clearance.matrix, clearance.names, strict=True):
+            pair = name.split(":", 1)[1]
+            forward = (ahead[pair] - before[pair]) / step
+            backward = (before[pair] - behind[pair]) / step
+            if abs(forward - backward) > 1e-3:  # a kink: two faces parallel, the nearest switches
+                continue
+            assert forward == pytest.approx(float(row @ v), abs=1e-3), pair
+            checked += 1
+    assert checked >= 5
+
+
+def test_pairs_leave_out_adjacent_links_and_an_srdfs(tmp_path: Path) -> None:
+    model = load_model("panda")
+    body = RigidBody(model)
+    pairs = set(CollisionModel(body).pair_names)
+    assert "panda_link2:panda_link4" in pairs
+    assert "panda_link3:panda_link4" not in pairs  # adjacent: they touch at their joint
+    assert "panda_link7:panda_hand" not in pairs  # one body: the hand is fixed to link 7
+    srdf = tmp_path / "panda.srdf"
+    srdf.write_text(
+        '<robot name="panda"><disable_collisions link1="panda_link4" link2="panda_link2" '
+        'reason="Never"/></robot>'
+    )
+    disabled = srdf_disabled(srdf)
+    fewer = set(CollisionModel(body, disabled=disabled).pair_names)
+    assert fewer == pairs - {"panda_link2:panda_link4"}
+
+
+def test_a_bad_srdf_is_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.srdf"
+    bad.write_text("<robot><disable_collisions")
+    with pytest.raises(ValueError, match=r"^SRDF .*bad\.srdf.*not well-formed") as error:
+        srdf_disabled(bad)
+    assert "\n" not in str(error.value)
+    with pytest.raises(ValueError, match="cannot read it"):
+        srdf_disabled(tmp_path / "missing.srdf")

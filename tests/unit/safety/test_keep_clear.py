@@ -1,0 +1,178 @@
+"""The arm never hits the world or itself, and is slowed only toward what it would hit: the real
+controller core and the real simulator's physics, in lockstep in one process, with the scene's
+obstacles as fixed bodies in pybullet.
+
+Judged by pybullet, which shares no code with the controller's distances (coal): its contact
+points between the arm and each obstacle at every physics step (SceneBodies' count), its closest
+points between the arm's links, and the tool's speed from the measured joint velocities.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import msgspec
+import numpy as np
+import pybullet
+import pytest
+
+from velkin.controller.keep_clear import CollisionSettings
+from velkin.controller.profiles import choose_profile
+from velkin.robot.catalog import home_position
+from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
+from velkin.robot.rigid_body import RigidBody
+from velkin.robot.selection import RobotChoice
+from velkin.scenarios.local_loop import Loop, control_loop
+from velkin.schemas.scene import Obstacle, Scene
+
+MARGIN = DEFAULT_MARGIN_M
+SPEED = 0.1  # m/s, as the issue commands it
+
+
+def table_at(body: RigidBody, gap_m: float) -> list[Obstacle]:
+    """A table (0.5 x 0.6 x 0.04 m) under the tool, its top `gap_m` below the arm's lowest
+    point at home (the arm's distance to it, as the controller's model measures it)."""
+    q = np.array(home_position(body.model))
+    tool = body.tool_pose(q)[:3, 3]
+    top = float(tool[2]) - gap_m
+    for _ in range(6):  # the arm's nearest point to the table, not the tool's frame
+        obstacles = msgspec.convert({"obstacles": [{
+            "name": "table", "box": [0.5, 0.6, 0.04],
+            "position": [float(tool[0]) + 0.1, float(tool[1]), top - 0.02]}]}, type=Scene
+        ).obstacles  # fmt: skip
+        nearest = CollisionModel(body, obstacles, self_collision=False).clearance(q).nearest
+        top += (nearest[1] if nearest else 1.0) - gap_m
+    return obstacles
+
+
+@dataclass
+class Run:
+    """Each period's tool velocity (measured) and the controller's limiters."""
+
+    tool: list[np.ndarray]
+    limiters: list[list[str]]
+    contact_steps: int
+    self_contacts: int = 0
+
+
+@contextmanager
+def guarded(robot: str, obstacles: list[Obstacle]) -> Iterator[tuple[Loop, RigidBody]]:
+    model = RobotChoice(robot).model()
+    with control_loop(choose_profile("auto", model), model=model) as loop:
+        loop.simulator.physics.add_scene(obstacles)
+        loop.core.collisions = CollisionModel(loop.core.dynamics, obstacles)
+        yield loop, loop.core.dynamics
+
+
+def run_for(loop: Loop, body: RigidBody, seconds: float) -> Run:
+    physics, tool, limiters = loop.simulator.physics, [], []
+    for _ in range(round(seconds / loop.simulator.config.period_s)):
+        loop.run(loop.simulator.config.period_s)
+        q, qdot = physics.state()[:2]
+        tool.append((body.jacobian(np.array(q)) @ np.array(qdot))[:3])
+        limiters.append(loop.references[-1].limiters)
+    assert physics.scene is not None
+    return Run(tool, limiters, physics.scene.contact_steps)
+
+
+def table_distance(loop: Loop, obstacles: list[Obstacle]) -> float:
+    """The arm's distance to the table at the measured q, as a model of the test's own measures
+    it (coal's, as the controller's; pybullet's contacts are the independent judge)."""
+    q = np.array(loop.simulator.physics.state()[0])
+    judge = CollisionModel(loop.core.dynamics, obstacles, self_collision=False)
+    clearance = judge.clearance(q)
+    near = [
+        judge.margin_m - lower / judge.gain_per_s
+        for name, lower in zip(clearance.names, clearance.lower.tolist(), strict=True)
+        if name.endswith(":table")
+    ]
+    return min(near, default=np.inf)
+
+
+@pytest.mark.parametrize("robot", ["panda", "rrbot"])
+def test_commanded_down_onto_a_table_it_rests_at_the_margin(robot: str) -> None:
+    body = RigidBody(RobotChoice(robot).model())
+    table = table_at(body, 0.05)
+    with guarded(robot, table) as (loop, body):
+        loop.command_tool(0.0, 0.0, -SPEED)
+        closest, run = np.inf, Run([], [], 0)
+        for _ in range(25):  # 2.5 s: at 0.1 m/s the table was 0.5 s away
+            part = run_for(loop, body, 0.1)
+            run.tool += part.tool
+            run.limiters += part.limiters
+            run.contact_steps = part.contact_steps
+            closest = min(closest, table_distance(loop, table))
+        assert run.contact_steps == 0  # pybullet: the arm never touched the table
+        assert closest >= MARGIN - 0.001
+        assert table_distance(loop, table) == pytest.approx(MARGIN, abs=0.001)  # at rest there
+        assert float(np.linalg.norm(run.tool[-1])) < 0.001
+        assert next(n for n in run.limiters[-1] if n.startswith("collision:")).endswith(":table")
+
+
+@pytest.mark.parametrize("robot", ["panda", "rrbot"])
+def test_along_the_table_it_goes_on_while_down_stops(robot: str) -> None:
+    body = RigidBody(RobotChoice(robot).model())
+    with guarded(robot, table_at(body, 0.05)) as (loop, body):
+        loop.command_tool(0.5 * SPEED, 0.0, -SPEED)
+        run = run_for(loop, body, 1.5)
+    at_rest = np.array(run.tool[-300:])  # the last 0.3 s, down long stopped at the margin
+    assert run.contact_steps == 0
+    assert at_rest[:, 0].min() >= 0.95 * 0.5 * SPEED
+    assert np.abs(at_rest[:, 2]).max() < 0.001
+
+
+@pytest.mark.parametrize("robot", ["panda", "rrbot"])
+def test_away_from_a_near_obstacle_it_is_not_slowed(robot: str) -> None:
+    body = RigidBody(RobotChoice(robot).model())
+    with guarded(robot, table_at(body, 0.03)) as (loop, body):  # inside the influence distance
+        loop.command_tool(0.0, 0.0, SPEED)
+        run = run_for(loop, body, 0.6)
+    ramped = np.array(run.tool[300:])  # once the acceleration's ramp is over
+    assert ramped[:, 2].min() >= 0.99 * SPEED
+    assert not [n for names in run.limiters for n in names if n.startswith("collision:")]
+
+
+def pybullet_self_distance(loop: Loop, pairs: list[str]) -> float:
+    """pybullet's nearest distance between the links of the pairs the controller checks."""
+    physics = loop.simulator.physics
+    client, arm = physics.client, physics.body
+    links = {
+        pybullet.getJointInfo(arm, j, physicsClientId=client)[12].decode(): j
+        for j in range(pybullet.getNumJoints(arm, physicsClientId=client))
+    }
+    nearest = np.inf
+    for pair in pairs:
+        first, second = pair.split(":")
+        points = pybullet.getClosestPoints(
+            arm, arm, 0.05, linkIndexA=links.get(first, -1), linkIndexB=links.get(second, -1),
+            physicsClientId=client,
+        )  # fmt: skip
+        nearest = min([nearest, *[p[8] for p in points]])
+    return nearest
+
+
+def test_a_joint_command_that_folds_the_wrist_into_the_arm_stops_at_the_margin() -> None:
+    """The Panda's joint 6 at -1 rad/s from home puts its hand into link 5 after 1.02 rad."""
+    with guarded("panda", []) as (loop, _):
+        collisions = loop.core.collisions
+        assert collisions is not None
+        self_pairs = [p for p in collisions.pair_names if p.count(":") == 1]
+        loop.core.set_command("joint_velocity", [0, 0, 0, 0, 0, -1.0, 0], None)
+        closest = np.inf
+        for _ in range(20):  # 2 s: twice what it needs to hit
+            loop.run(0.1)
+            closest = min(closest, pybullet_self_distance(loop, self_pairs))
+        limiters = loop.references[-1].limiters
+        speed = abs(loop.simulator.physics.state()[1][5])
+    assert "collision:panda_link5:panda_hand" in limiters
+    assert closest > 0.0  # pybullet: the links never met
+    assert closest >= MARGIN - 0.002  # pybullet's distance is coal's less its 1 mm margin
+    assert speed < 1e-3
+
+
+def test_the_settings_make_no_model_unless_asked() -> None:
+    body = RigidBody(RobotChoice("rrbot").model())
+    assert CollisionSettings().model(body) is None
+    assert CollisionSettings(self_collision=True).model(body) is not None
