@@ -49,6 +49,7 @@ from velkin.robot.selection import (
 )
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import controller as msg
+from velkin.schemas.scene import load_scene
 from velkin.transport.namespaces import for_robot
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
@@ -214,7 +215,10 @@ def _add_collision_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def collision_settings(args: argparse.Namespace) -> CollisionSettings:
-    """The distances the flags ask to keep."""
+    """The distances the flags ask to keep (a scene that cannot be used: one line now, before
+    any session opens)."""
+    if args.scene is not None:
+        load_scene(args.scene)
     return CollisionSettings(
         scene=args.scene,
         self_collision=args.self_collision,

@@ -31,6 +31,7 @@ from velkin.ros2.graph import check_domain_id, default_domain_id
 from velkin.scheduling import SUGGESTED_RT_PRIORITY, add_rt_priority_argument
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.lifecycle import DOWN, DownReply, DownRequest
+from velkin.schemas.scene import load_scene
 from velkin.schemas.sim import Clock
 from velkin.sim.config import (
     SimConfig,
@@ -364,6 +365,8 @@ def main(args: argparse.Namespace) -> int:
     setup_logging("up")
     choice = robot_choice(args)
     choice.model()  # a URDF that does not load: one line here, not one from each process
+    if args.scene is not None:
+        load_scene(args.scene)  # and a scene
     config = UpConfig(
         namespace=check_namespace(args.namespace or robot_namespace(choice.name())),
         listen=args.listen,

@@ -92,3 +92,19 @@ def test_a_client_under_the_wrong_namespace_is_told_where_a_stack_runs(tmp_path:
     said = one_line(result.stderr, "teleop")
     assert "nothing answers under rrbot/" in said
     assert "a stack runs under lab3/: give --namespace lab3" in said
+
+
+@pytest.mark.parametrize("command", ["up", "sim", "controller"])
+def test_a_scene_that_cannot_be_used_is_one_line_and_starts_nothing(
+    tmp_path: Path, command: str
+) -> None:
+    scene = tmp_path / "scene.json"
+    scene.write_text('{"obstacles": [{"name": "table", "box": [1, 1], "position": [0, 0, 0]}]}')
+    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    where = ["--listen", endpoint, "--log-dir", str(tmp_path)] if command == "up" else []
+    result = run_velkin(command, "--scene", str(scene), *where, timeout_s=30)
+    assert result.returncode == 2, result.stderr[-2000:]
+    said = one_line(result.stderr, command)
+    assert "scene.json" in said
+    assert "$.obstacles[0].box" in said
+    assert not list(tmp_path.glob("*.log")), "nothing was started"

@@ -13,38 +13,21 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
-import msgspec
 import numpy as np
 import pybullet
 import pytest
+from scenes import table_at
 
 from velkin.controller.keep_clear import CollisionSettings
 from velkin.controller.profiles import choose_profile
-from velkin.robot.catalog import home_position
 from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.local_loop import Loop, control_loop
-from velkin.schemas.scene import Obstacle, Scene
+from velkin.schemas.scene import Obstacle
 
 MARGIN = DEFAULT_MARGIN_M
 SPEED = 0.1  # m/s, as the issue commands it
-
-
-def table_at(body: RigidBody, gap_m: float) -> list[Obstacle]:
-    """A table (0.5 x 0.6 x 0.04 m) under the tool, its top `gap_m` below the arm's lowest
-    point at home (the arm's distance to it, as the controller's model measures it)."""
-    q = np.array(home_position(body.model))
-    tool = body.tool_pose(q)[:3, 3]
-    top = float(tool[2]) - gap_m
-    for _ in range(6):  # the arm's nearest point to the table, not the tool's frame
-        obstacles = msgspec.convert({"obstacles": [{
-            "name": "table", "box": [0.5, 0.6, 0.04],
-            "position": [float(tool[0]) + 0.1, float(tool[1]), top - 0.02]}]}, type=Scene
-        ).obstacles  # fmt: skip
-        nearest = CollisionModel(body, obstacles, self_collision=False).clearance(q).nearest
-        top += (nearest[1] if nearest else 1.0) - gap_m
-    return obstacles
 
 
 @dataclass
