@@ -43,13 +43,15 @@ class SceneBodies:
         self.contacts: dict[str, int] = {}
 
     def count_contacts(self) -> None:
-        """After a physics step: count it if the arm touches any obstacle."""
-        touching = False
-        for body, name in self.bodies.items():
-            if pybullet.getContactPoints(self.arm, body, physicsClientId=self.client):
-                self.contacts[name] = self.contacts.get(name, 0) + 1
-                touching = True
-        self.contact_steps += touching
+        """After a physics step: count it if the arm touches any obstacle (one query for all of
+        the arm's contacts: most steps it has none)."""
+        points = pybullet.getContactPoints(self.arm, physicsClientId=self.client)
+        if not points:
+            return
+        touched = {self.bodies[p[2]] for p in points if p[2] in self.bodies}
+        for name in touched:
+            self.contacts[name] = self.contacts.get(name, 0) + 1
+        self.contact_steps += bool(touched)
 
 
 def _shape(client: int, obstacle: Obstacle) -> int:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from velkin.controller.command import Command
 from velkin.controller.tool_tracking import frame_rotation
-from velkin.robot.clearance import Cleared, cleared
+from velkin.robot.clearance import Cleared, cleared, keeps_every_damper
 from velkin.robot.collision import (
     COLLISION,
     DEFAULT_INFLUENCE_M,
@@ -83,7 +83,7 @@ def keep_clear(
     the nearest pair measured with its distance; `metric` the controlled rows of the tool's
     Jacobian in a tool mode, None in a joint mode."""
     clearance = collisions.clearance(q)
-    if not clearance.names:
+    if keeps_every_damper(reference, clearance):  # most periods: no bounds to work out
         return Cleared(reference, ()), clearance.nearest
     lower, upper, own_lower, own_upper = velocity_bounds(limits, q, previous, dt_s)
     high = np.minimum(own_upper[0], own_upper[1])  # position and velocity: they hold 0

@@ -42,6 +42,13 @@ class Cleared:
     braked: bool = False
 
 
+def keeps_every_damper(qdot: Array, clearance: Clearance) -> bool:
+    """Whether qdot closes no pair faster than its damper allows (most periods: nothing to do)."""
+    if not clearance.names:
+        return True
+    return bool((clearance.matrix @ qdot >= clearance.lower - BINDING_M_S).all())
+
+
 def cleared(
     qdot: Array,
     clearance: Clearance,
@@ -52,10 +59,7 @@ def cleared(
     """qdot, or the nearest joint velocity within `bounds` (each joint's lower and upper) that
     keeps every damper; `safe_bounds` are the bounds without the acceleration's; `metric` the
     controlled rows of the tool's Jacobian (a tool mode) or None (a joint mode)."""
-    if not clearance.names:
-        return Cleared(qdot, ())
-    closing = clearance.matrix @ qdot
-    if bool((closing >= clearance.lower - BINDING_M_S).all()):
+    if keeps_every_damper(qdot, clearance):
         return Cleared(qdot, ())
     identity = np.eye(qdot.size)
     hessian = identity if metric is None else metric.T @ metric + JOINT_WEIGHT * identity

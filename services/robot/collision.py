@@ -140,18 +140,18 @@ class CollisionModel:
         for first, second in pairs:
             self.geometry.addCollisionPair(pinocchio.CollisionPair(first, second))
         self.pair_names = [f"{self.names[a]}:{self.names[b]}" for a, b in pairs]
+        self._limiters = [f"{COLLISION}:{name}" for name in self.pair_names]  # as references say
         self.data = self.model.createData()
         self.geometry_data = pinocchio.GeometryData(self.geometry)
         for request in self.geometry_data.collisionRequests:
             request.security_margin = influence_m + SLACK_M
             request.enable_contact = False
         self._levers = _levers(body, self.model)
-        #: each pair's two joints (Pinocchio's ids), and per joint its Jacobian and origin
+        #: each pair's two joints (Pinocchio's ids), and which velocity entries move each joint
         self._pair_joints = np.array(
             [[self._joint(a), self._joint(b)] for a, b in pairs], dtype=np.intp
         ).reshape(-1, 2)
-        self._jacobians = np.zeros((self.model.njoints, 6, self.model.nv))
-        self._origins = np.zeros((self.model.njoints, 3))
+        self._support = _supports(self.model)
         self._checked_at: Array | None = None
         self._candidates: list[int] = []
 
@@ -194,46 +194,45 @@ class CollisionModel:
         if not near:
             return self._none(nearest)
         pairs = [k for k, _, _ in near]
+        gaps = np.array([d for _, d, _ in near])
         normals = np.array([result.normal for _, _, result in near])
         firsts = np.array([result.getNearestPoint1() for _, _, result in near])
-        seconds = np.array([result.getNearestPoint2() for _, _, result in near])
+        seconds = firsts + gaps[:, None] * normals  # p2 - p1 = d n, apart or overlapping
         joints: NDArray[np.intp] = self._pair_joints[pairs]
-        self._joint_frames(configuration, set(joints.ravel().tolist()))
-        rows = self._point_rows(normals, seconds, joints[:, 1])
-        rows -= self._point_rows(normals, firsts, joints[:, 0])
-        lower = -self.gain_per_s * (np.array([d for _, d, _ in near]) - self.margin_m)
-        names = tuple([f"{COLLISION}:{self.pair_names[k]}" for k in pairs])
+        jacobian = pinocchio.computeJointJacobians(model, data, configuration)  # world frame
+        count = len(pairs)  # both points of every pair at once: the second's less the first's
+        both = self._point_rows(
+            np.concatenate((normals, normals)),
+            np.concatenate((seconds, firsts)),
+            np.concatenate((joints[:, 1], joints[:, 0])),
+            jacobian,
+        )
+        rows = both[:count] - both[count:]
+        lower = -self.gain_per_s * (gaps - self.margin_m)
+        names = tuple([self._limiters[k] for k in pairs])
         return Clearance(self.body.chain_columns(rows), lower, names, nearest)
 
     def _none(self, nearest: tuple[str, float] | None) -> Clearance:
         count = len(self.body.model.joints)
         return Clearance(np.zeros((0, count)), np.zeros(0), (), nearest)
 
-    def _joint_frames(self, configuration: Array, joints: set[int]) -> None:
-        """Each moving joint's Jacobian and origin at the configuration, into the buffers."""
-        pinocchio.computeJointJacobians(self.model, self.data, configuration)
-        for joint in joints - {0}:
-            self._jacobians[joint] = pinocchio.getJointJacobian(
-                self.model, self.data, joint, pinocchio.LOCAL_WORLD_ALIGNED
-            )
-            self._origins[joint] = self.data.oMi[joint].translation
-
-    def _point_rows(self, normals: Array, points: Array, joints: NDArray[np.intp]) -> Array:
-        """n . (each point's velocity, fixed to its joint's body) per velocity entry (m, nv):
-        v = v_joint + w x r, r the point from the joint's origin, so n . v = n . v_joint +
-        (r x n) . w (the base's joint 0 has a zero Jacobian)."""
-        r = points - self._origins[joints]
-        n = normals
+    def _point_rows(
+        self, normals: Array, points: Array, joints: NDArray[np.intp], jacobian: Array
+    ) -> Array:
+        """n . (each point's velocity, fixed to its joint's body) per velocity entry (m, nv).
+        The joints' Jacobian in the world frame gives the velocity at the world's origin v0 and
+        the turn w, so v = v0 + w x p and n . v = n . v0 + (p x n) . w; only the joints that
+        carry the body count (its support; none for the base's joint 0)."""
+        p, n = points, normals
         turning = np.stack(
             (
-                r[:, 1] * n[:, 2] - r[:, 2] * n[:, 1],
-                r[:, 2] * n[:, 0] - r[:, 0] * n[:, 2],
-                r[:, 0] * n[:, 1] - r[:, 1] * n[:, 0],
+                p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1],
+                p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2],
+                p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0],
             ),
             axis=1,
         )
-        along = np.concatenate((n, turning), axis=1)
-        rows: Array = np.einsum("mk,mkv->mv", along, self._jacobians[joints])
+        rows: Array = (np.concatenate((n, turning), axis=1) @ jacobian) * self._support[joints]
         return rows
 
     def _moved_far(self, configuration: Array) -> bool:
@@ -262,6 +261,17 @@ def _chain_geometry(
     for item in geometry.geometryObjects:
         item.geometry = _convex(item.geometry)
     return model, geometry
+
+
+def _supports(model: pinocchio.Model) -> Array:
+    """(njoints, nv): 1 where a velocity entry moves the joint (its own, its ancestors')."""
+    support = np.zeros((model.njoints, model.nv))
+    for joint in range(1, model.njoints):
+        for carrier in model.supports[joint]:
+            if carrier > 0:
+                start = model.joints[carrier].idx_v
+                support[joint, start : start + model.joints[carrier].nv] = 1.0
+    return support
 
 
 def _world_from_base(body: RigidBody) -> pinocchio.SE3:
