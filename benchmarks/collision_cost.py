@@ -125,8 +125,12 @@ def main() -> int:
         rows.append((f"{name}: pairs checked, periods slowed, contact steps",
                      f"{case['pairs']}, {case['periods_slowed_by_a_damper']}, "
                      f"{case['contact_steps']}"))  # fmt: skip
-    rows.append(("compute with / without, median (p99)",
-                 f"{result['compute_ratio']:.2f}x ({result['compute_ratio_p99']:.2f}x)"))
+    rows.append(
+        (
+            "compute with / without, median (p99)",
+            f"{result['compute_ratio']:.2f}x ({result['compute_ratio_p99']:.2f}x)",
+        )
+    )
     rows.append(("steps/s with / without", f"{result['steps_ratio']:.2f}"))
     print_table(f"Keeping clear, {result['robot']}, {result['periods']} periods per case", rows)
     return 0
