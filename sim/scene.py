@@ -41,6 +41,7 @@ class SceneBodies:
         #: physics steps at which the arm touched an obstacle, and per obstacle
         self.contact_steps = 0
         self.contacts: dict[str, int] = {}
+        self.last_contact: list[tuple[int, str, float]] = []
 
     def count_contacts(self) -> None:
         """After a physics step: count it if the arm touches any obstacle (one query for all of
@@ -48,7 +49,12 @@ class SceneBodies:
         points = pybullet.getContactPoints(self.arm, physicsClientId=self.client)
         if not points:
             return
-        touched = {self.bodies[p[2]] for p in points if p[2] in self.bodies}
+        # pybullet keeps manifold points up to its margin apart: only those at or past 0 touch
+        touched = {self.bodies[p[2]] for p in points if p[2] in self.bodies and p[8] <= 0.0}
+        if touched:  # the arm's link index, the obstacle, the depth: for a test's message
+            self.last_contact = [
+                (p[3], self.bodies[p[2]], p[8]) for p in points if p[2] in self.bodies and p[8] <= 0
+            ]
         for name in touched:
             self.contacts[name] = self.contacts.get(name, 0) + 1
         self.contact_steps += bool(touched)

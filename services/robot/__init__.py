@@ -22,6 +22,7 @@ tool and test can use it.
 - diffik.py: differential inverse kinematics, one period at a time (a QP).
 - joint_bounds.py: how fast each joint may move over the next period.
 - collision.py: the arm's collision geometry, the obstacles, and each period's distance constraints.
+- collision_shapes.py: the shapes collisions are measured between: the arm's and the obstacles'.
 - collision_pairs.py: which link pairs are checked (as MoveIt's setup assistant, and an SRDF).
 - clearance.py: a joint velocity made to keep every distance constraint (a QP).
 - dynamics.py: pybullet's client of the URDF (the simulator's) and its dynamics (the tests' check).

@@ -1,16 +1,15 @@
 """How near the arm is to itself and to the world, and how fast each pair closes: the rows of the
 QP's distance constraints (velkin.robot.clearance), every control period.
 
-The arm's geometry is its URDF's `<collision>` elements, loaded by Pinocchio onto the chain's
-model (the joints off the chain locked, as velkin.robot.rigid_body's); each mesh is taken as its
-convex hull, which holds the mesh, so that a distance is never larger than the mesh's. Obstacles
-(a scene's: velkin.schemas.scene) are fixed shapes at poses in the base's frame. Distances and
-witness points are coal's (GJK and EPA), through Pinocchio.
+The shapes are collision_shapes.py's (the URDF's `<collision>` elements, convex hulls of meshes,
+and the scene's obstacles); the pairs collision_pairs.py's. Distances and witness points are
+coal's (GJK and EPA), through Pinocchio.
 
 A pair's distance d closes at d_dot = n . (v2 - v1), n the unit normal from the first witness
 point to the second and v the witness points' velocities: linear in qdot through the joints'
 Jacobians, so that a velocity damper keeps it, d_dot >= -gain (d - margin) with
-gain = approach_m_s / (influence - margin), on every pair nearer than `influence`.
+gain = approach_m_s / (influence - margin), on every pair nearer than `influence` (inside the
+margin, the pair parts at no more than RESTORE_M_S).
 
 The broad phase is a margin: the pairs within influence + SLACK_M are found (coal's collision
 test with that security margin, for every pair in one call) and only they are measured, until the
@@ -22,17 +21,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
 
-import coal
 import numpy as np
 import pinocchio
 from numpy.typing import NDArray
 
-from velkin.robot.catalog import home_position, loadable_urdf
+from velkin.robot.catalog import home_position
 from velkin.robot.collision_pairs import LinkPair, self_pairs
+from velkin.robot.collision_shapes import (
+    ObstacleLike,
+    chain_geometry,
+    obstacle_geometry,
+    obstacle_placement,
+    world_from_base,
+)
 from velkin.robot.meshes import PackagePath
-from velkin.robot.rigid_body import RigidBody, chain_locks, full_model
+from velkin.robot.rigid_body import RigidBody
 
 Array = NDArray[np.float64]
 #: How much farther than the influence distance the broad phase looks (m).
@@ -41,21 +45,12 @@ SLACK_M = 0.05
 DEFAULT_MARGIN_M = 0.01
 DEFAULT_INFLUENCE_M = 0.1
 DEFAULT_APPROACH_M_S = 1.0
+#: The most a damper asks a pair inside the margin to part at (m/s): a start inside is not a
+#: deadlock, the arm may move out, but it is not flung out (at the damper's gain, a start 3.5 cm
+#: into a table had parted at 0.5 m/s and thrown the iiwa's wrist into a ball beside it).
+RESTORE_M_S = 0.01
 #: The prefix of a pair's name where it limits the reference: `collision:panda_hand:table`.
 COLLISION = "collision"
-
-
-class ObstacleLike(Protocol):
-    """An obstacle as a scene gives it (velkin.schemas.scene.Obstacle)."""
-
-    name: str
-    box: list[float] | None
-    cylinder: list[float] | None
-    sphere: float | None
-    mesh: str | None
-    scale: list[float]
-    position: list[float]
-    quaternion: list[float]
 
 
 @dataclass(frozen=True)
@@ -66,38 +61,8 @@ class Clearance:
     matrix: Array  # (k, N)
     lower: Array  # (k,)
     names: tuple[str, ...]  # `collision:A:B` per row
+    distances: Array  # (k,) each row's pair's distance (m; < 0 overlapping)
     nearest: tuple[str, float] | None  # (`A:B`, its distance) of the nearest measured pair
-
-
-def obstacle_geometry(obstacle: ObstacleLike) -> coal.CollisionGeometry:
-    """coal's shape of an obstacle (a mesh: its convex hull)."""
-    if obstacle.box is not None:
-        return coal.Box(*obstacle.box)
-    if obstacle.cylinder is not None:
-        return coal.Cylinder(*obstacle.cylinder)
-    if obstacle.sphere is not None:
-        return coal.Sphere(obstacle.sphere)
-    assert obstacle.mesh is not None
-    try:
-        mesh = coal.MeshLoader().load(obstacle.mesh, np.array(obstacle.scale, dtype=np.float64))
-    except (RuntimeError, ValueError) as error:
-        raise ValueError(f"obstacle {obstacle.name!r}: cannot load its mesh: {error}") from None
-    return _convex(mesh)
-
-
-def _convex(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry:
-    """A mesh's convex hull; any other shape as it is."""
-    if isinstance(geometry, coal.BVHModelBase) and geometry.num_vertices >= 4:
-        geometry.buildConvexHull(True, "Qt")
-        return geometry.convex
-    return geometry
-
-
-def obstacle_placement(obstacle: ObstacleLike) -> pinocchio.SE3:
-    """The obstacle's pose in the base's frame."""
-    x, y, z, w = obstacle.quaternion
-    rotation = pinocchio.Quaternion(w, x, y, z).toRotationMatrix()
-    return pinocchio.SE3(rotation, np.array(obstacle.position, dtype=np.float64))
 
 
 class CollisionModel:
@@ -120,11 +85,11 @@ class CollisionModel:
             raise ValueError("need 0 <= margin < influence distance and an approach speed > 0")
         self.body, self.margin_m, self.influence_m = body, margin_m, influence_m
         self.gain_per_s = approach_m_s / (influence_m - margin_m)
-        self.model, self.geometry = _chain_geometry(body, package_path)
+        self.model, self.geometry = chain_geometry(body, package_path)
         self.links = len(self.geometry.geometryObjects)  # the arm's geometries, then obstacles
-        world_from_base = _world_from_base(body)
+        base_placement = world_from_base(body)
         for obstacle in obstacles:
-            placement = world_from_base * obstacle_placement(obstacle)
+            placement = base_placement * obstacle_placement(obstacle)
             shape = obstacle_geometry(obstacle)
             self.geometry.addGeometryObject(
                 pinocchio.GeometryObject(obstacle.name, 0, 0, placement, shape)
@@ -208,13 +173,14 @@ class CollisionModel:
             jacobian,
         )
         rows = both[:count] - both[count:]
-        lower = -self.gain_per_s * (gaps - self.margin_m)
+        # inside the margin (a start there, an obstacle added on the arm) it is let out gently
+        lower = np.minimum(-self.gain_per_s * (gaps - self.margin_m), RESTORE_M_S)
         names = tuple([self._limiters[k] for k in pairs])
-        return Clearance(self.body.chain_columns(rows), lower, names, nearest)
+        return Clearance(self.body.chain_columns(rows), lower, names, gaps, nearest)
 
     def _none(self, nearest: tuple[str, float] | None) -> Clearance:
         count = len(self.body.model.joints)
-        return Clearance(np.zeros((0, count)), np.zeros(0), (), nearest)
+        return Clearance(np.zeros((0, count)), np.zeros(0), (), np.zeros(0), nearest)
 
     def _point_rows(
         self, normals: Array, points: Array, joints: NDArray[np.intp], jacobian: Array
@@ -243,26 +209,6 @@ class CollisionModel:
         return travel > SLACK_M / 2
 
 
-def _chain_geometry(
-    body: RigidBody, package_path: PackagePath
-) -> tuple[pinocchio.Model, pinocchio.GeometryModel]:
-    """The chain's model (body's, built again) with the URDF's collision geometry on it."""
-    text = loadable_urdf(body.model, package_path)
-    full = full_model(text, body.model.name)
-    try:
-        geometry = pinocchio.buildGeomFromUrdfString(full, text, pinocchio.GeometryType.COLLISION)
-    except (RuntimeError, ValueError) as error:
-        first = str(error).strip().splitlines()[-1] if str(error).strip() else "no reason given"
-        raise ValueError(f"cannot load {body.model.name!r}'s collision geometry: {first}") from None
-    to_lock, configuration = chain_locks(full, body.model)
-    model = full
-    if to_lock:
-        model, geometry = pinocchio.buildReducedModel(full, geometry, to_lock, configuration)
-    for item in geometry.geometryObjects:
-        item.geometry = _convex(item.geometry)
-    return model, geometry
-
-
 def _supports(model: pinocchio.Model) -> Array:
     """(njoints, nv): 1 where a velocity entry moves the joint (its own, its ancestors')."""
     support = np.zeros((model.njoints, model.nv))
@@ -272,12 +218,6 @@ def _supports(model: pinocchio.Model) -> Array:
                 start = model.joints[carrier].idx_v
                 support[joint, start : start + model.joints[carrier].nv] = 1.0
     return support
-
-
-def _world_from_base(body: RigidBody) -> pinocchio.SE3:
-    data = body.pin_model.createData()
-    pinocchio.framesForwardKinematics(body.pin_model, data, pinocchio.neutral(body.pin_model))
-    return data.oMf[body.pin_model.getFrameId(body.model.base_link)].copy()
 
 
 def _levers(body: RigidBody, model: pinocchio.Model) -> Array:

@@ -1,16 +1,23 @@
-"""Scenes for the safety tests: a table placed under an arm's tool at a chosen distance."""
+"""Scenes for the safety tests: a table placed under an arm's tool at a chosen distance, the real
+controller core and physics with a scene in one process, and pybullet's distances between links."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import msgspec
 import numpy as np
+import pybullet
 
+from velkin.controller.profiles import choose_profile
 from velkin.robot.catalog import home_position
 from velkin.robot.collision import CollisionModel
 from velkin.robot.rigid_body import RigidBody
+from velkin.robot.selection import RobotChoice
+from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.schemas.scene import Obstacle, Scene
 
 
@@ -38,3 +45,31 @@ def table_at(body: RigidBody, gap_m: float) -> list[Obstacle]:
 def written_scene(path: Path, document: dict[str, object]) -> Path:
     path.write_text(json.dumps(document))
     return path
+
+
+@contextmanager
+def guarded(robot: str, obstacles: list[Obstacle]) -> Iterator[tuple[Loop, RigidBody]]:
+    model = RobotChoice(robot).model()
+    with control_loop(choose_profile("auto", model), model=model) as loop:
+        loop.simulator.physics.add_scene(obstacles)
+        loop.core.collisions = CollisionModel(loop.core.dynamics, obstacles)
+        yield loop, loop.core.dynamics
+
+
+def pybullet_self_distance(loop: Loop, pairs: list[str]) -> float:
+    """pybullet's nearest distance between the links of the pairs the controller checks."""
+    physics = loop.simulator.physics
+    client, arm = physics.client, physics.body
+    links = {
+        pybullet.getJointInfo(arm, j, physicsClientId=client)[12].decode(): j
+        for j in range(pybullet.getNumJoints(arm, physicsClientId=client))
+    }
+    nearest = np.inf
+    for pair in pairs:
+        first, second = pair.split(":")
+        points = pybullet.getClosestPoints(
+            arm, arm, 0.05, linkIndexA=links.get(first, -1), linkIndexB=links.get(second, -1),
+            physicsClientId=client,
+        )  # fmt: skip
+        nearest = min([nearest, *[p[8] for p in points]])
+    return nearest

@@ -48,9 +48,9 @@ def distances(model: CollisionModel, q: np.ndarray) -> dict[str, float]:
     model._checked_at = None  # a broad phase at every call: q jumps
     clearance = model.clearance(q)
     found: dict[str, float] = {}
-    for name, lower in zip(clearance.names, clearance.lower.tolist(), strict=True):
+    for name, distance in zip(clearance.names, clearance.distances.tolist(), strict=True):
         pair = name.split(":", 1)[1]
-        found[pair] = min(found.get(pair, np.inf), model.margin_m - lower / model.gain_per_s)
+        found[pair] = min(found.get(pair, np.inf), distance)
     return found
 
 

@@ -9,21 +9,17 @@ points between the arm's links, and the tool's speed from the measured joint vel
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet
 import pytest
-from scenes import table_at
+from scenes import guarded, pybullet_self_distance, table_at
 
 from velkin.controller.keep_clear import CollisionSettings
-from velkin.controller.profiles import choose_profile
 from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
-from velkin.scenarios.local_loop import Loop, control_loop
+from velkin.scenarios.local_loop import Loop
 from velkin.schemas.scene import Obstacle
 
 MARGIN = DEFAULT_MARGIN_M
@@ -38,15 +34,6 @@ class Run:
     limiters: list[list[str]]
     contact_steps: int
     self_contacts: int = 0
-
-
-@contextmanager
-def guarded(robot: str, obstacles: list[Obstacle]) -> Iterator[tuple[Loop, RigidBody]]:
-    model = RobotChoice(robot).model()
-    with control_loop(choose_profile("auto", model), model=model) as loop:
-        loop.simulator.physics.add_scene(obstacles)
-        loop.core.collisions = CollisionModel(loop.core.dynamics, obstacles)
-        yield loop, loop.core.dynamics
 
 
 def run_for(loop: Loop, body: RigidBody, seconds: float) -> Run:
@@ -67,8 +54,8 @@ def table_distance(loop: Loop, obstacles: list[Obstacle]) -> float:
     judge = CollisionModel(loop.core.dynamics, obstacles, self_collision=False)
     clearance = judge.clearance(q)
     near = [
-        judge.margin_m - lower / judge.gain_per_s
-        for name, lower in zip(clearance.names, clearance.lower.tolist(), strict=True)
+        distance
+        for name, distance in zip(clearance.names, clearance.distances.tolist(), strict=True)
         if name.endswith(":table")
     ]
     return min(near, default=np.inf)
@@ -115,25 +102,6 @@ def test_away_from_a_near_obstacle_it_is_not_slowed(robot: str) -> None:
     ramped = np.array(run.tool[300:])  # once the acceleration's ramp is over
     assert ramped[:, 2].min() >= 0.99 * SPEED
     assert not [n for names in run.limiters for n in names if n.startswith("collision:")]
-
-
-def pybullet_self_distance(loop: Loop, pairs: list[str]) -> float:
-    """pybullet's nearest distance between the links of the pairs the controller checks."""
-    physics = loop.simulator.physics
-    client, arm = physics.client, physics.body
-    links = {
-        pybullet.getJointInfo(arm, j, physicsClientId=client)[12].decode(): j
-        for j in range(pybullet.getNumJoints(arm, physicsClientId=client))
-    }
-    nearest = np.inf
-    for pair in pairs:
-        first, second = pair.split(":")
-        points = pybullet.getClosestPoints(
-            arm, arm, 0.05, linkIndexA=links.get(first, -1), linkIndexB=links.get(second, -1),
-            physicsClientId=client,
-        )  # fmt: skip
-        nearest = min([nearest, *[p[8] for p in points]])
-    return nearest
 
 
 def test_a_joint_command_that_folds_the_wrist_into_the_arm_stops_at_the_margin() -> None:

@@ -1,0 +1,87 @@
+"""The shapes collisions are measured between: the arm's URDF `<collision>` elements on the chain's
+model (the joints off the chain locked, as velkin.robot.rigid_body's), and a scene's obstacles
+(velkin.schemas.scene), each as coal's shape. A mesh is taken as its convex hull, which holds
+the mesh, so that a distance is never larger than the mesh's.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import coal
+import numpy as np
+import pinocchio
+
+from velkin.robot.catalog import loadable_urdf
+from velkin.robot.meshes import PackagePath
+from velkin.robot.rigid_body import RigidBody, chain_locks, full_model
+
+
+class ObstacleLike(Protocol):
+    """An obstacle as a scene gives it (velkin.schemas.scene.Obstacle)."""
+
+    name: str
+    box: list[float] | None
+    cylinder: list[float] | None
+    sphere: float | None
+    mesh: str | None
+    scale: list[float]
+    position: list[float]
+    quaternion: list[float]
+
+
+def obstacle_geometry(obstacle: ObstacleLike) -> coal.CollisionGeometry:
+    """coal's shape of an obstacle (a mesh: its convex hull)."""
+    if obstacle.box is not None:
+        return coal.Box(*obstacle.box)
+    if obstacle.cylinder is not None:
+        return coal.Cylinder(*obstacle.cylinder)
+    if obstacle.sphere is not None:
+        return coal.Sphere(obstacle.sphere)
+    assert obstacle.mesh is not None
+    try:
+        mesh = coal.MeshLoader().load(obstacle.mesh, np.array(obstacle.scale, dtype=np.float64))
+    except (RuntimeError, ValueError) as error:
+        raise ValueError(f"obstacle {obstacle.name!r}: cannot load its mesh: {error}") from None
+    return _convex(mesh)
+
+
+def _convex(geometry: coal.CollisionGeometry) -> coal.CollisionGeometry:
+    """A mesh's convex hull; any other shape as it is."""
+    if isinstance(geometry, coal.BVHModelBase) and geometry.num_vertices >= 4:
+        geometry.buildConvexHull(True, "Qt")
+        return geometry.convex
+    return geometry
+
+
+def obstacle_placement(obstacle: ObstacleLike) -> pinocchio.SE3:
+    """The obstacle's pose in the base's frame."""
+    x, y, z, w = obstacle.quaternion
+    rotation = pinocchio.Quaternion(w, x, y, z).toRotationMatrix()
+    return pinocchio.SE3(rotation, np.array(obstacle.position, dtype=np.float64))
+
+
+def chain_geometry(
+    body: RigidBody, package_path: PackagePath
+) -> tuple[pinocchio.Model, pinocchio.GeometryModel]:
+    """The chain's model (body's, built again) with the URDF's collision geometry on it."""
+    text = loadable_urdf(body.model, package_path)
+    full = full_model(text, body.model.name)
+    try:
+        geometry = pinocchio.buildGeomFromUrdfString(full, text, pinocchio.GeometryType.COLLISION)
+    except (RuntimeError, ValueError) as error:
+        first = str(error).strip().splitlines()[-1] if str(error).strip() else "no reason given"
+        raise ValueError(f"cannot load {body.model.name!r}'s collision geometry: {first}") from None
+    to_lock, configuration = chain_locks(full, body.model)
+    model = full
+    if to_lock:
+        model, geometry = pinocchio.buildReducedModel(full, geometry, to_lock, configuration)
+    for item in geometry.geometryObjects:
+        item.geometry = _convex(item.geometry)
+    return model, geometry
+
+
+def world_from_base(body: RigidBody) -> pinocchio.SE3:
+    data = body.pin_model.createData()
+    pinocchio.framesForwardKinematics(body.pin_model, data, pinocchio.neutral(body.pin_model))
+    return data.oMf[body.pin_model.getFrameId(body.model.base_link)].copy()
