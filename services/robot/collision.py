@@ -40,7 +40,7 @@ from velkin.robot.rigid_body import RigidBody
 
 Array = NDArray[np.float64]
 #: How much farther than the influence distance the broad phase looks (m).
-SLACK_M = 0.05
+SLACK_M = 0.02
 #: The defaults: the distance kept, where the damper starts, its approach speed at the influence.
 DEFAULT_MARGIN_M = 0.01
 DEFAULT_INFLUENCE_M = 0.1
