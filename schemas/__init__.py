@@ -8,7 +8,7 @@ The JSON Schema files in `schemas/json/` are generated from these classes
 - kinematics.py: the kinematics service's messages (`NS/kinematics/`).
 - controller.py: the controller's messages (`NS/controller/`).
 - tool.py: the tool each period: where it is, how it moves, what it was told.
-- scene.py: the world around the arm: the scene file's obstacles (`--scene FILE`).
+- scene.py: the world around the arm: the scene file's obstacles (`--scene FILE`), `NS/scene`.
 - trace.py: the trace of service calls, the recorder's and viewer's status, and how far a
   recorder has written.
 - lifecycle.py: what runs under a namespace, and how `velkin up` is stopped.
@@ -24,9 +24,8 @@ from typing import Any
 
 import msgspec
 
-from velkin.schemas import controller, kinematics, lifecycle, sim, trace
+from velkin.schemas import controller, kinematics, lifecycle, scene, sim, trace
 from velkin.schemas.base import Endpoint, ErrorReply, Message, Topic
-from velkin.schemas.scene import Scene
 from velkin.schemas.trace import ServiceCall
 
 ENDPOINTS: tuple[Endpoint[Any, Any], ...] = (
@@ -35,13 +34,14 @@ ENDPOINTS: tuple[Endpoint[Any, Any], ...] = (
     + controller.ENDPOINTS
     + trace.ENDPOINTS
     + lifecycle.ENDPOINTS
+    + scene.ENDPOINTS
 )
-TOPICS: tuple[Topic[Any], ...] = sim.TOPICS + controller.TOPICS + trace.TOPICS
+TOPICS: tuple[Topic[Any], ...] = sim.TOPICS + controller.TOPICS + trace.TOPICS + scene.TOPICS
 
 
 def all_messages() -> list[type[Message]]:
     """Every message class that crosses the wire, each once, sorted by name."""
-    classes: set[type[Message]] = {ErrorReply, ServiceCall, Scene}  # Scene: the scene file
+    classes: set[type[Message]] = {ErrorReply, ServiceCall}
     classes.update(t.message for t in TOPICS)
     for endpoint in ENDPOINTS:
         classes.update((endpoint.request, endpoint.reply))

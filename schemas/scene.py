@@ -9,6 +9,10 @@ frame of the robot's base (metres):
 `position` [x, y, z] and `quaternion` [x, y, z, w] (identity when left out). Names are unique:
 they name a collision pair (`collision:panda_hand:table`).
 
+The scene is on the wire too, at NS/sim/scene: its owner (the simulator, in simulation; on a real
+arm, whatever perceives the world would answer the same key) publishes it as it starts and
+answers it to whoever asks, so that the recorder keeps it and the viewer draws it.
+
 A scene file is untrusted input: at most MAX_SCENE_BYTES, MAX_OBSTACLES obstacles, every size
 positive and at most MAX_EXTENT_M, a mesh at most MAX_SCENE_MESH_BYTES and never outside the
 scene's folder (before or after symbolic links are followed). Every refusal is one SceneError
@@ -23,7 +27,7 @@ from typing import Annotated
 
 import msgspec
 
-from velkin.schemas.base import Message, Vector3
+from velkin.schemas.base import Endpoint, Message, Request, Topic, Vector3
 
 #: The largest scene file read (bytes), the most obstacles, the largest size of one (m).
 MAX_SCENE_BYTES = 1 << 20
@@ -87,6 +91,18 @@ class Scene(Message, kw_only=True, forbid_unknown_fields=True):
         repeated = sorted({name for name in names if names.count(name) > 1})
         if repeated:
             raise ValueError(f"obstacle names must be unique: {', '.join(repeated)} repeated")
+
+
+class SceneRequest(Request, kw_only=True):
+    """Ask for the scene in force (its owner: the simulator, in simulation)."""
+
+
+#: The scene in force: published by its owner when it starts (the recorder, which starts first,
+#: keeps it; the viewer draws it), and answered to whoever asks later (empty: no scene).
+SCENE = Topic("sim/scene", Scene)
+SCENE_NOW = Endpoint("sim/scene", SceneRequest, Scene)
+TOPICS = (SCENE,)
+ENDPOINTS = (SCENE_NOW,)
 
 
 class SceneError(ValueError):

@@ -46,7 +46,7 @@ from velkin.robot.selection import add_robot_arguments, add_scene_argument, robo
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
-from velkin.schemas.scene import Scene, load_scene
+from velkin.schemas.scene import SCENE, SCENE_NOW, Scene, load_scene
 from velkin.schemas.trace import RECORDER_PROGRESS, RecorderProgress
 from velkin.sim.config import (
     SimConfig,
@@ -96,8 +96,6 @@ def run(
         rt_note = take_realtime_priority(config.rt_priority, log)  # first: threads inherit it
     with Physics(model, package_path) as physics, open_session(options) as session:
         log.info("%s", describe(physics.model))
-        if scene is not None:
-            physics.add_scene(scene.obstacles)
         publisher = declare_stream_publisher(session, msg.JOINT_STATES.key_in(namespace))
         recorders = LiveSources(session, namespace, "recorder")
         simulator = Simulator(
@@ -116,13 +114,12 @@ def run(
         service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config, robot_flags))
         service.serve(msg.STATUS, lambda _: simulator.status())
         service.serve(msg.RUN, simulator.run_until)
+        publish_scene = put_scene(session, service, physics, scene or Scene())
         service.ready()
         if not wait_for_subscribers([publisher], config.subscriber_wait_s):
-            log.warning(
-                "nobody listens to %s after %.1f s; starting anyway",
-                msg.JOINT_STATES.key_in(namespace),
-                config.subscriber_wait_s,
-            )
+            log.warning("nobody listens to %s after %.1f s; starting anyway",
+                        msg.JOINT_STATES.key_in(namespace), config.subscriber_wait_s)  # fmt: skip
+        publish_scene()  # once they listen: the recorder keeps it
         log.info("simulating, clock %s, period %.4g s", config.clock, config.period_s)
         simulator.run(stop)
         log_stop(simulator.status())
@@ -186,6 +183,21 @@ def log_stop(status: msg.SimStatus) -> None:
         status.late_periods,
         status.holds,
     )
+
+
+def put_scene(
+    session: zenoh.Session, service: Service, physics: Physics, scene: Scene
+) -> Callable[[], None]:
+    """Put the scene's obstacles into the physics, answer the scene to whoever asks, and return
+    what publishes it once (for the observers listening when the run starts: the recorder keeps
+    it, the viewer draws it; velkin.schemas.scene)."""
+    if scene.obstacles:
+        physics.add_scene(scene.obstacles)
+    service.serve(SCENE_NOW, lambda _: scene)
+    publisher = session.declare_publisher(
+        SCENE.key_in(service.namespace), encoding=zenoh.Encoding.APPLICATION_JSON
+    )
+    return lambda: publisher.put(encode(scene))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

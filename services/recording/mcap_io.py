@@ -30,6 +30,7 @@ from velkin.recording.mcap_reader import (
 )
 from velkin.schemas import controller, sim
 from velkin.schemas.base import DEFAULT_NAMESPACE, decode, trace_prefix
+from velkin.schemas.scene import SCENE, Scene
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.schemas.trace import ServiceCall
 
@@ -153,14 +154,15 @@ def read_messages(path: Path) -> Iterator[Recorded]:
 
 @dataclass
 class Run:
-    """A recorded run, decoded: joint states, controller references, the tool stream and
-    service calls."""
+    """A recorded run, decoded: joint states, controller references, the tool stream, service
+    calls and the scene."""
 
     namespace: str
     states: list[sim.JointState] = field(default_factory=list)
     references: list[controller.ControllerReference] = field(default_factory=list)
     tools: list[ToolState] = field(default_factory=list)
     calls: list[ServiceCall] = field(default_factory=list)
+    scenes: list[Scene] = field(default_factory=list)  # as the simulator published it
     metadata: dict[str, str] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
 
@@ -175,6 +177,7 @@ def load_run(path: Path, *, namespace: str | None = None) -> Run:
             run.references,
         ),
         topic_for_key(TOOL.key_in(run.namespace)): (ToolState, run.tools),
+        topic_for_key(SCENE.key_in(run.namespace)): (Scene, run.scenes),
     }
     traces = topic_for_key(trace_prefix(run.namespace))
     for message in read_messages(path):

@@ -5,6 +5,8 @@ velkin.process.
 
 - viewer.py: `velkin view`: a run to Rerun, live over Zenoh or from a recording.
 - rerun_log.py: what a run looks like on a Rerun timeline.
+- rerun_sinks.py: where a Rerun view goes (the viewer's config), and the stream that sends it.
+- scene_view.py: a scene's obstacles in the Rerun view.
 - arm.py: the arm in Rerun: its URDF's geometry moved by the joint states.
 - blueprint.py: the Rerun layout, for an arm of any number of joints.
 - recorded.py: which arm a recording or a message is of.

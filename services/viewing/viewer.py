@@ -16,21 +16,21 @@ import argparse
 import logging
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import msgspec
-import rerun as rr
 import zenoh
 
 from velkin.process import setup_logging, stop_event_on_signals
-from velkin.recording.mcap_io import Run, load_run, open_private, run_metadata
-from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice, robot_given
+from velkin.recording.mcap_io import Run, load_run, run_metadata
+from velkin.robot.selection import add_robot_arguments, robot_choice, robot_given
 from velkin.scheduling import add_nice_argument, lower_priority
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import decode, trace_pattern
+from velkin.schemas.scene import SCENE, Scene
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.schemas.trace import VIEWER_STATUS, ServiceCall, ViewerStatus
 from velkin.transport.namespaces import for_robot
@@ -38,54 +38,11 @@ from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
 from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_session, zenoh_options
 from velkin.viewing.recorded import check_recorded_robot, recorded_choice
-from velkin.viewing.rerun_log import APPLICATION_ID, RerunLogger
+from velkin.viewing.rerun_log import RerunLogger
+from velkin.viewing.rerun_sinks import ViewerConfig, open_recording
+from velkin.viewing.scene_view import log_scene
 
 log = logging.getLogger("velkin.viewer")
-
-
-@dataclass(frozen=True)
-class ViewerConfig:
-    """Where the view goes, and of which arm."""
-
-    robot: RobotChoice = field(default_factory=RobotChoice)
-    spawn: bool = False
-    connect: str | None = None
-    serve_port: int | None = None
-    save: Path | None = None
-    batch_interval_s: float = 0.1
-    queue_limit: int = 100_000  # frames kept waiting, per stream, before the oldest are dropped
-
-    def describe(self) -> list[str]:
-        return [
-            *(["spawned viewer"] if self.spawn else []),
-            *([f"viewer at {self.connect}"] if self.connect else []),
-            *([f"gRPC server on 127.0.0.1:{self.serve_port}"] if self.serve_port else []),
-            *([f"file {self.save}"] if self.save else []),
-        ]
-
-
-def open_recording(config: ViewerConfig, *, recording_id: str | None = None) -> rr.RecordingStream:
-    """A RecordingStream with the configured sinks."""
-    # Chunks of a quarter second: fewer, larger chunks cost the viewer less CPU, and a live view
-    # that lags by that much is still live.
-    batching = rr.ChunkBatcherConfig(flush_tick=0.25, flush_num_bytes=4 << 20)
-    recording = rr.RecordingStream(
-        APPLICATION_ID, recording_id=recording_id, batcher_config=batching
-    )
-    sinks: list[Any] = []
-    if config.spawn:
-        recording.spawn(connect=False)
-        sinks.append(rr.GrpcSink())
-    if config.connect:
-        sinks.append(rr.GrpcSink(config.connect))
-    if config.serve_port:
-        sinks.append(rr.GrpcServerSink(bind_ip="127.0.0.1", port=config.serve_port))
-    if config.save:
-        config.save.parent.mkdir(parents=True, exist_ok=True)
-        open_private(config.save).close()  # 0600 before Rerun writes into it: it holds the run
-        sinks.append(rr.FileSink(str(config.save)))
-    recording.set_sinks(*sinks)
-    return recording
 
 
 def _until(messages: list[Any], start: int, end_s: float) -> tuple[list[Any], int]:
@@ -104,6 +61,8 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
     recording = open_recording(config, recording_id=str(recording_path))
     logger = RerunLogger(recording, model, package_path=config.robot.package_path)
     logger.log_static()
+    for scene in run.scenes:
+        log_scene(recording, scene, model.base_link)
     states, references, tools, calls = run.states, run.references, run.tools, run.calls
     start = states[0].sim_time_s if states else 0.0
     i = j = m = k = 0
@@ -149,6 +108,7 @@ class LiveView:
             (control.ControllerReference, control.REFERENCE.key_in(namespace)),
             (ToolState, TOOL.key_in(namespace)),
             (ServiceCall, trace_pattern(namespace)),
+            (Scene, SCENE.key_in(namespace)),
         ):
             self.subscribers[kind] = session.declare_subscriber(
                 key, zenoh.handlers.RingChannel(capacity)
@@ -174,6 +134,8 @@ class LiveView:
         self.logger.log_references(self._drain(control.ControllerReference))
         self.logger.log_tools(self._drain(ToolState))
         self.logger.log_calls(self._drain(ServiceCall))
+        for scene in self._drain(Scene):
+            log_scene(self.logger.recording, scene, self.logger.arm.model.base_link)
 
     def run(self, stop: threading.Event, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
         """Log batches until `stop`, then what is in flight until nothing comes for quiet_s."""

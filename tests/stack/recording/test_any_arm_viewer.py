@@ -47,7 +47,8 @@ from velkin.transport.streams import (
 )
 from velkin.viewing.plot import plot_run
 from velkin.viewing.rerun_log import RerunLogger
-from velkin.viewing.viewer import ViewerConfig, convert, run
+from velkin.viewing.rerun_sinks import ViewerConfig
+from velkin.viewing.viewer import convert, run
 
 PANDA = RobotChoice("panda")
 PERIOD_S = 0.01

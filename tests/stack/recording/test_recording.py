@@ -32,7 +32,8 @@ from velkin.schemas import checked_in_schema_text, controller, sim
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
 from velkin.viewing.plot import plot_run
-from velkin.viewing.viewer import ViewerConfig, convert
+from velkin.viewing.rerun_sinks import ViewerConfig
+from velkin.viewing.viewer import convert
 
 
 def test_the_sink_writes_schemas_stamps_and_sequences() -> None:

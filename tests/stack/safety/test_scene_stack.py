@@ -1,7 +1,9 @@
 """`velkin up --scene` with real processes in lockstep: the Panda's hand commanded straight down at
 0.1 m/s onto a table 5 cm below it comes to rest at the margin, and the simulator, whose physics
 holds the table as a fixed body, reports no contact between the arm and it at any step; the
-controller's status names the pair and its distance, its references the limiter."""
+controller's status names the pair and its distance, its references the limiter. The scene is on
+the wire (NS/sim/scene): the recording keeps it, and the Rerun view, live and from the recording,
+draws the table where it is."""
 
 from __future__ import annotations
 
@@ -10,9 +12,11 @@ from pathlib import Path
 import msgspec
 import numpy as np
 import pytest
+from rrd import column, entity_batches
 from scenes import table_document, written_scene
-from stacks import start_configured_stack
+from stacks import recorder_settled, start_configured_stack, stop_first
 
+from velkin.recording.mcap_io import load_run, topic_for_key
 from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
@@ -20,11 +24,20 @@ from velkin.scenarios.collect import Collector
 from velkin.scenarios.sim_clock import SimClock
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.schemas.scene import Scene
+from velkin.schemas.scene import SCENE_NOW, Scene, SceneRequest
 from velkin.stack.launch import free_loopback_port
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
+from velkin.viewing.rerun_sinks import ViewerConfig
+from velkin.viewing.viewer import convert
+
+
+def document_position(document: dict[str, object]) -> list[float]:
+    obstacles = document["obstacles"]
+    assert isinstance(obstacles, list)
+    position: list[float] = obstacles[0]["position"]
+    return position
 
 
 def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
@@ -39,6 +52,8 @@ def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
         profile="auto",
         scene=scene,
         log_dir=tmp_path / "logs",
+        record=tmp_path / "run.mcap",
+        rrd=tmp_path / "live.rrd",
     )
     stack, config = start_configured_stack(config)
     with stack, open_session(config.options) as session:
@@ -51,8 +66,22 @@ def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
         clock.advance_to(start + 1.5)  # the table was 0.4 s away
         status = call(session, ns, control.STATUS, control.StatusRequest())
         sim_status = call(session, ns, sim.STATUS, sim.SimStatusRequest())
+        asked = call(session, ns, SCENE_NOW, SceneRequest())
         clock.release()
         collector.collect()
+        last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        stop_first(stack, ["controller", "kinematics", "sim"])
+        recorder_settled(session, ns, topic_for_key(sim.JOINT_STATES.key_in(ns)), last.seq)
+    run = load_run(tmp_path / "run.mcap")
+    assert [o.name for o in asked.obstacles] == ["table"]
+    assert run.scenes == [asked]  # the recording keeps the scene the simulator answers
+    offline = tmp_path / "offline.rrd"
+    convert(tmp_path / "run.mcap", ViewerConfig(robot=choice, save=offline))
+    for rrd in (tmp_path / "live.rrd", offline):
+        table = entity_batches(rrd)["/world/scene/table"]
+        half = column(table, "Boxes3D:half_sizes")
+        assert half == [[pytest.approx([0.25, 0.3, 0.02])]], rrd.name
+        assert column(table, "Boxes3D:centers") == [[pytest.approx(document_position(document))]]
     assert sim_status.obstacles == 1
     assert sim_status.contact_steps == 0  # pybullet: the arm never touched the table
     assert status.nearest_pair is not None

@@ -1,0 +1,54 @@
+"""A scene's obstacles in the Rerun view: each a solid shape at its pose in the base link's frame,
+under `world/scene/<name>`, labelled with its name (what `collision:<link>:<name>` names).
+
+A mesh obstacle is drawn from its file where this process may read it (the viewer runs beside the
+simulator, and the scene file's checks kept the mesh inside its folder), else as nothing: the
+shapes are logged from the scene the simulator published (NS/sim/scene).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import rerun as rr
+
+from velkin.schemas.scene import Obstacle, Scene
+
+#: The obstacles' colour: a translucent grey, so that the arm shows through them.
+OBSTACLE_RGBA = (150, 150, 160, 140)
+SCENE_ENTITY = "world/scene"
+
+
+def log_scene(recording: rr.RecordingStream, scene: Scene, base_link: str) -> None:
+    """Every obstacle of the scene, static (the scene is fixed for the run)."""
+    for obstacle in scene.obstacles:
+        entity = f"{SCENE_ENTITY}/{obstacle.name}"
+        recording.log(entity, rr.CoordinateFrame(base_link), static=True)
+        for drawing in _shape(obstacle):
+            recording.log(entity, drawing, static=True)
+
+
+def _shape(obstacle: Obstacle) -> list[rr.AsComponents]:
+    """What draws the obstacle (nothing for a mesh this process cannot read)."""
+    centre, turn = [obstacle.position], [rr.Quaternion(xyzw=obstacle.quaternion)]
+    colours, labels = [OBSTACLE_RGBA], [obstacle.name]
+    if obstacle.box is not None:
+        half = [side / 2.0 for side in obstacle.box]
+        return [rr.Boxes3D(half_sizes=[half], centers=centre, quaternions=turn,
+                           colors=colours, labels=labels, fill_mode="solid")]  # fmt: skip
+    if obstacle.cylinder is not None:
+        radius, length = obstacle.cylinder
+        return [rr.Cylinders3D(lengths=[length], radii=[radius], centers=centre, quaternions=turn,
+                               colors=colours, labels=labels, fill_mode="solid")]  # fmt: skip
+    if obstacle.sphere is not None:
+        radii = [[obstacle.sphere] * 3]
+        return [rr.Ellipsoids3D(half_sizes=radii, centers=centre, colors=colours, labels=labels,
+                                fill_mode="solid")]  # fmt: skip
+    if obstacle.mesh is None or not Path(obstacle.mesh).is_file():
+        return []
+    pose = rr.Transform3D(
+        translation=obstacle.position,
+        quaternion=rr.Quaternion(xyzw=obstacle.quaternion),
+        scale=obstacle.scale,
+    )
+    return [pose, rr.Asset3D(path=obstacle.mesh)]
