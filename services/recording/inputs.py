@@ -1,12 +1,14 @@
 """The inputs of a recorded run, and where each took effect: every command and gains change the
 controller took (its trace, with the reply's command_id) and every reset (a new epoch in the
 joint states). A command took effect at the first reference that names its command_id, a reset
-at the first state of its epoch; `velkin resim` gives each again at that same state.
+at the first state of its epoch; `velkin resim` gives each again at that same state. And the
+scene the run had (NS/sim/scene), written back as a scene file for the new stack (scene_file).
 """
 
 from __future__ import annotations
 
 import itertools
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +19,7 @@ from velkin.recording.mcap_io import Run, load_run
 from velkin.schemas import controller as control
 from velkin.schemas import sim
 from velkin.schemas.base import Endpoint, Scheduled, decode
+from velkin.schemas.scene import Scene
 from velkin.schemas.trace import ServiceCall
 
 RESET, COMMAND = 1, 0  # at the same state, a command is given before a reset: it came first
@@ -123,3 +126,20 @@ def recording(path: Path) -> Run:
                 "its commands took effect is not known"
             )
     return run
+
+
+def scene_file(run: Run, folder: Path) -> Path | None:
+    """The run's scene (the last the simulator published) as a scene file in `folder`, with
+    each mesh copied beside it; None for a run without obstacles."""
+    if not run.scenes or not run.scenes[-1].obstacles:
+        return None
+    scene = msgspec.json.decode(msgspec.json.encode(run.scenes[-1]), type=Scene)  # a copy
+    folder.mkdir(parents=True, exist_ok=True)
+    for index, obstacle in enumerate(scene.obstacles):
+        if obstacle.mesh is not None:  # an absolute path where it was recorded: copied here
+            copy = folder / f"mesh{index}_{Path(obstacle.mesh).name}"
+            shutil.copyfile(obstacle.mesh, copy)
+            obstacle.mesh = copy.name
+    path = folder / "scene.json"
+    path.write_bytes(msgspec.json.encode(scene))
+    return path

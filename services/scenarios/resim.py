@@ -44,7 +44,7 @@ import zenoh
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument
 from velkin.process import numbers, setup_logging
 from velkin.recording.compare import StreamDifference, compare_recordings, table
-from velkin.recording.inputs import COMMANDS, Input, recorded_inputs, recording
+from velkin.recording.inputs import COMMANDS, Input, recorded_inputs, recording, scene_file
 from velkin.recording.mcap_io import Run, load_run, run_metadata
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.model import RobotModel
@@ -119,7 +119,8 @@ def give(session: zenoh.Session, namespace: str, clock: SimClock, item: Input) -
         call(session, namespace, COMMANDS[item.key], item.request)
 
 
-def _stack_config(config: ResimConfig, metadata: dict[str, str], namespace: str) -> UpConfig:
+def _stack_config(config: ResimConfig, run: Run) -> UpConfig:
+    metadata, namespace = run.metadata, run.namespace
     return UpConfig(
         namespace=namespace,
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
@@ -130,13 +131,14 @@ def _stack_config(config: ResimConfig, metadata: dict[str, str], namespace: str)
         until_s=0.0,
         log_dir=config.output_dir / "logs",
         record=config.new_recording,
+        scene=scene_file(run, config.output_dir / "scene"),  # the world the run had
     )
 
 
 def resim(config: ResimConfig, *, say: Any = print) -> list[StreamDifference]:
     """Re-run the recording's inputs; how the new run's streams differ from the recorded ones."""
     run = recording(config.recording)
-    up = _stack_config(config, run.metadata, run.namespace)
+    up = _stack_config(config, run)
     inputs, missed = recorded_inputs(run, up.period_s)
     for note in missed:
         say(f"left out: {note}")

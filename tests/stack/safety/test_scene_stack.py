@@ -3,7 +3,8 @@
 holds the table as a fixed body, reports no contact between the arm and it at any step; the
 controller's status names the pair and its distance, its references the limiter. The scene is on
 the wire (NS/sim/scene): the recording keeps it, and the Rerun view, live and from the recording,
-draws the table where it is."""
+draws the table where it is; `velkin resim` of the recording runs it again, the scene with it, to
+the bit."""
 
 from __future__ import annotations
 
@@ -14,8 +15,9 @@ import numpy as np
 import pytest
 from rrd import column, entity_batches
 from scenes import table_document, written_scene
-from stacks import recorder_settled, start_configured_stack, stop_first
+from stacks import recorder_settled, run_velkin, start_configured_stack, stop_first
 
+from velkin.recording.compare import compare_recordings
 from velkin.recording.mcap_io import load_run, topic_for_key
 from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
@@ -96,3 +98,12 @@ def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
         distances.append(np.inf if near is None else near[1])
     assert len(distances) > 1400
     assert min(distances) >= DEFAULT_MARGIN_M - 0.001
+
+    # velkin resim runs the recording again with the scene it had: the same run, to the bit
+    result = run_velkin("resim", str(tmp_path / "run.mcap"), "--output-dir", str(tmp_path / "re"),
+                        timeout_s=240)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "largest difference: 0; identical" in result.stdout
+    assert load_run(tmp_path / "re" / "run.mcap").scenes == [asked]
+    for difference in compare_recordings(tmp_path / "run.mcap", tmp_path / "re" / "run.mcap"):
+        assert difference.largest == 0.0, difference
