@@ -190,10 +190,12 @@ def put_scene(
 ) -> Callable[[], None]:
     """Put the scene's obstacles into the physics, answer the scene to whoever asks, and return
     what publishes it once (for the observers listening when the run starts: the recorder keeps
-    it, the viewer draws it; velkin.schemas.scene)."""
+    it, the viewer draws it; velkin.schemas.scene), where it has any obstacle."""
     if scene.obstacles:
         physics.add_scene(scene.obstacles)
     service.serve(SCENE_NOW, lambda _: scene)
+    if not scene.obstacles:  # nothing to keep or draw: nothing published
+        return lambda: None
     publisher = session.declare_publisher(
         SCENE.key_in(service.namespace), encoding=zenoh.Encoding.APPLICATION_JSON
     )

@@ -28,9 +28,11 @@ from velkin.recording.foxglove import (
     TF_TOPIC,
     FoxgloveScene,
 )
+from velkin.recording.foxglove_scene import SCENE_TOPIC, scene_update
 from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas import sim
 from velkin.schemas.base import Message, StampNs, decode
+from velkin.schemas.scene import SCENE, Scene
 from velkin.schemas.tool import TOOL, ToolState
 
 log = logging.getLogger("velkin.recorder")
@@ -57,6 +59,7 @@ class FoxgloveChannels:
         self.writer, self.scene = writer, scene
         self.joint_states_key = sim.JOINT_STATES.key_in(namespace)
         self.tool_key = TOOL.key_in(namespace)
+        self.scene_key = SCENE.key_in(namespace)
         self.counts: dict[str, int] = {}
         self.unfit = 0  # joint states of other joints than the robot's
         self._pending: list[tuple[_Positions, int]] = []  # joint states waiting for their /tf
@@ -73,6 +76,7 @@ class FoxgloveChannels:
                 (TF_TOPIC, FRAME_TRANSFORMS),
                 (ROBOT_DESCRIPTION_TOPIC, STRING),
                 (COMMANDED_TWIST_TOPIC, SCENE_UPDATE),
+                (SCENE_TOPIC, SCENE_UPDATE),
             )
         }
 
@@ -80,7 +84,8 @@ class FoxgloveChannels:
         self._add(ROBOT_DESCRIPTION_TOPIC, self.scene.robot_description(), now_ns, now_ns)
 
     def write(self, entries: Sequence[Entry]) -> None:
-        """The /tf of every joint state in `entries`, the arrow of every tool state."""
+        """The /tf of every joint state in `entries`, the arrow of every tool state, the
+        obstacles of every scene."""
         states: list[tuple[_Positions, int]] = []
         for key, payload, received_ns in entries:
             try:
@@ -90,6 +95,10 @@ class FoxgloveChannels:
                     tool = decode(payload, ToolState)
                     data = self.scene.commanded_twist(tool)
                     self._add(COMMANDED_TWIST_TOPIC, data, received_ns, tool.stamp_ns)
+                elif key == self.scene_key:
+                    scene = decode(payload, Scene)
+                    data = scene_update(scene, self.scene.model.base_link, received_ns)
+                    self._add(SCENE_TOPIC, data, received_ns, received_ns)
             except msgspec.DecodeError:
                 continue  # the sink has recorded it as it came; nothing to draw from it
         self._pending += states

@@ -43,6 +43,7 @@ from velkin.recording.mcap_io import (
 )
 from velkin.schemas import json_schema_text, schema_for_key
 from velkin.schemas.base import Message, decode, trace_prefix
+from velkin.schemas.scene import SCENE
 
 log = logging.getLogger("velkin.recorder")
 
@@ -183,6 +184,10 @@ class McapSink:
         self.error: str | None = None
         self.subscriber: Any = None
         self.foxglove: FoxgloveChannels | None = None  # from submit_scene on
+        #: the obstacles' scene (published once, as the simulator starts), kept for the Foxglove
+        #: channels when it comes before they start
+        self._scene_key = SCENE.key_in(namespace)
+        self._early_scene: list[Entry] = []
         self._trace_prefix = trace_prefix(namespace)
         self._channels: dict[str, _Channel] = {}
         self._schemas: dict[type[Message], int] = {}
@@ -280,6 +285,10 @@ class McapSink:
             self._write_sample(key, payload, received_ns)
         if self.foxglove is not None:
             self.foxglove.write(entries)
+        else:
+            self._early_scene = [e for e in entries if e[0] == self._scene_key][-1:] or (
+                self._early_scene
+            )
         del entries  # let go of the payloads before the queue may take as many again
         self.queue.release(size_bytes)
 
@@ -287,6 +296,7 @@ class McapSink:
         if extra.scene is not None:
             self.foxglove = FoxgloveChannels(self.writer, self.namespace, extra.scene)
             self.foxglove.write_description(time.time_ns())
+            self.foxglove.write(self._early_scene)
         elif extra.metadata is not None:
             self.writer.add_metadata(extra.name, extra.metadata)
         elif extra.attachment is not None:

@@ -32,7 +32,12 @@ from mcap.reader import make_reader
 from velkin.controller.profiles import DEFAULT_PROFILE, add_profile_argument, choose_profile
 from velkin.process import setup_logging
 from velkin.recording.mcap_io import load_run
-from velkin.robot.selection import RobotChoice, add_robot_arguments, robot_choice
+from velkin.robot.selection import (
+    RobotChoice,
+    add_robot_arguments,
+    add_scene_argument,
+    robot_choice,
+)
 from velkin.scenarios.arm_figures import ArmFigures
 from velkin.scenarios.arm_scenario import ArmScenarioConfig, run_arm_scenario
 from velkin.scenarios.part1_kinematics import run_part1
@@ -40,6 +45,7 @@ from velkin.scenarios.part2_joint_steps import Part2Config, run_part2
 from velkin.scenarios.task3_figures import ScenarioConfig
 from velkin.scenarios.task3_scenario import add_max_run_argument, run_task3
 from velkin.schemas import sim
+from velkin.schemas.scene import load_scene
 from velkin.schemas.sim import Clock
 from velkin.sim.config import add_clock_argument
 from velkin.stack.launch import Stack, free_loopback_port
@@ -64,6 +70,7 @@ class DemoConfig:
     listen: str | None = None  # None: a free loopback port
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     part: int = 3  # of the original project: 1 kinematics, 2 joint positions, 3 velocities
+    scene: Path | None = None  # obstacles the arm is kept clear of (docs/safety.md)
 
 
 def channel_counts(recording: Path) -> dict[str, int]:
@@ -114,6 +121,7 @@ def _stack_config(config: DemoConfig) -> UpConfig:
         record=out / "run.mcap",
         rrd=out / "run.rrd",
         spawn_viewer=config.spawn,
+        scene=config.scene,
     )
 
 
@@ -232,11 +240,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the router's endpoint (default: a free port on 127.0.0.1)",
     )
     add_max_run_argument(parser)
+    add_scene_argument(parser, "the run's world: in the physics, kept clear of, drawn, recorded")
 
 
 def main(args: argparse.Namespace) -> int:
     setup_logging("demo")
     output_dir = args.output_dir or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    if args.scene is not None:
+        load_scene(args.scene)  # a scene that cannot be used: one line, before anything starts
     config = DemoConfig(
         output_dir=output_dir,
         robot=robot_choice(args),
@@ -246,6 +257,7 @@ def main(args: argparse.Namespace) -> int:
         listen=args.listen,
         scenario=ScenarioConfig(max_run_s=args.max_run_s),
         part=args.part,
+        scene=args.scene,
     )
     summary = run_demo(config, say=lambda text: print(f"velkin demo: {text}", flush=True))
     print(report(summary))

@@ -2,9 +2,9 @@
 0.1 m/s onto a table 5 cm below it comes to rest at the margin, and the simulator, whose physics
 holds the table as a fixed body, reports no contact between the arm and it at any step; the
 controller's status names the pair and its distance, its references the limiter. The scene is on
-the wire (NS/sim/scene): the recording keeps it, and the Rerun view, live and from the recording,
-draws the table where it is; `velkin resim` of the recording runs it again, the scene with it, to
-the bit."""
+the wire (NS/sim/scene): the recording keeps it, with its `/scene` for Foxglove; the Rerun view,
+live and from the recording, draws the table where it is; and `velkin resim` of the recording
+runs it again, the scene with it, to the bit."""
 
 from __future__ import annotations
 
@@ -13,11 +13,13 @@ from pathlib import Path
 import msgspec
 import numpy as np
 import pytest
+from foxglove_checks import foxglove_messages, validator
 from rrd import column, entity_batches
 from scenes import table_document, written_scene
 from stacks import recorder_settled, run_velkin, start_configured_stack, stop_first
 
 from velkin.recording.compare import compare_recordings
+from velkin.recording.foxglove_scene import SCENE_TOPIC
 from velkin.recording.mcap_io import load_run, topic_for_key
 from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
@@ -77,6 +79,12 @@ def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
     run = load_run(tmp_path / "run.mcap")
     assert [o.name for o in asked.obstacles] == ["table"]
     assert run.scenes == [asked]  # the recording keeps the scene the simulator answers
+    (update,) = [m for _, _, m in foxglove_messages(tmp_path / "run.mcap", ns)[SCENE_TOPIC]]
+    validator("foxglove.SceneUpdate").validate(update)  # Foxglove's own schema
+    (entity,) = update["entities"]
+    assert entity["id"] == "obstacle/table"
+    assert entity["frame_id"] == choice.model().base_link
+    assert entity["cubes"][0]["size"] == {"x": 0.5, "y": 0.6, "z": 0.04}
     offline = tmp_path / "offline.rrd"
     convert(tmp_path / "run.mcap", ViewerConfig(robot=choice, save=offline))
     for rrd in (tmp_path / "live.rrd", offline):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 import pytest
 from scenes import guarded, pybullet_self_distance, table_at
@@ -20,7 +21,7 @@ from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.local_loop import Loop
-from velkin.schemas.scene import Obstacle
+from velkin.schemas.scene import Obstacle, Scene
 
 MARGIN = DEFAULT_MARGIN_M
 SPEED = 0.1  # m/s, as the issue commands it
@@ -127,3 +128,26 @@ def test_the_settings_make_no_model_unless_asked() -> None:
     body = RigidBody(RobotChoice("rrbot").model())
     assert CollisionSettings().model(body) is None
     assert CollisionSettings(self_collision=True).model(body) is not None
+
+
+def test_rrbots_task3_stops_short_of_a_post_on_its_line() -> None:
+    """Task 3's command (vy = 0.2 m/s from home, the tool at (0.9, 1.0, 1.0)) with a post on its
+    line 0.25 m ahead: the tool's rod stops at the margin toward it, the status names the post."""
+    post = msgspec.convert({"obstacles": [
+        {"name": "post", "cylinder": [0.04, 0.6], "position": [0.9, 1.3, 0.9]},
+    ]}, type=Scene).obstacles  # fmt: skip
+    with guarded("rrbot", post) as (loop, body):
+        loop.command_tool(0.0, 0.2, 0.0)
+        run = run_for(loop, body, 3.0)
+        tool_y = float(body.tool_pose(np.array(loop.simulator.physics.state()[0]))[1, 3])
+        nearest = loop.core.nearest_pair
+    assert run.contact_steps == 0
+    assert nearest is not None
+    assert nearest[0].endswith(":post")
+    assert nearest[1] == pytest.approx(MARGIN, abs=0.001)
+    assert tool_y < 1.3 - 0.04 - MARGIN + 1e-3  # short of the post's face
+    assert abs(float(run.tool[-1][1])) < 0.001  # no speed toward it left
+    # what is left of the command is along the post's face: the tool's rod, a box turned a
+    # little off square by the time it arrives, creeps round the post at 2 mm/s (measured)
+    assert float(np.linalg.norm(run.tool[-1])) < 0.005
+    assert [n for n in run.limiters[-1] if n.endswith(":post")]

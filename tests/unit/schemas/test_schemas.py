@@ -55,6 +55,7 @@ def test_every_key_is_unique_and_below_its_service() -> None:
         "controller/reference",
         "controller/tool",
         "@recorder/progress",
+        "sim/scene",
     }
 
 
