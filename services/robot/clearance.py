@@ -5,7 +5,9 @@ A reference that keeps every pair's damper is sent as it is. One that does not i
 nearest that does, within the same joint bounds (position, velocity, acceleration), nearest in
 the metric the mode gives: in a tool mode |J_c (x - qdot)|^2 + e |x - qdot|^2, the tool's twist
 on the commanded rows, so that the part of the twist along an obstacle is kept while the part
-toward it goes; in a joint mode |x - qdot|^2. One QP (DAQP):
+toward it goes; in a joint mode |x - qdot|^2 with each joint only slowed, between 0 and its asked
+velocity (a jog moves no joint it did not ask for: the nearest velocity alone had turned the
+xArm 6's shoulder to let a jogged elbow on). One QP (DAQP):
 
     minimise (x - qdot)^T H (x - qdot) / 2   subject to  lower <= x <= upper,  A x >= b
 
@@ -63,6 +65,8 @@ def cleared(
         return Cleared(qdot, ())
     identity = np.eye(qdot.size)
     hessian = identity if metric is None else metric.T @ metric + JOINT_WEIGHT * identity
+    if metric is None:  # a joint mode: each joint only slowed, none moved that was not asked
+        bounds, safe_bounds = _slowing(bounds, qdot), _slowing(safe_bounds, qdot)
     for low, high in (bounds, safe_bounds):
         qp = QuadraticProgram(
             hessian,
@@ -76,6 +80,12 @@ def cleared(
             return Cleared(x, _binding(x, clearance), braked=low is safe_bounds[0])
     stopped = np.minimum(np.maximum(0.0, safe_bounds[0]), safe_bounds[1])
     return Cleared(stopped, clearance.names, braked=True)
+
+
+def _slowing(bounds: tuple[Array, Array], qdot: Array) -> tuple[Array, Array]:
+    """The bounds, each joint kept between 0 and its asked velocity as well."""
+    low, high = bounds
+    return np.maximum(low, np.minimum(qdot, 0.0)), np.minimum(high, np.maximum(qdot, 0.0))
 
 
 def _binding(qdot: Array, clearance: Clearance) -> tuple[str, ...]:

@@ -105,22 +105,33 @@ def test_away_from_a_near_obstacle_it_is_not_slowed(robot: str) -> None:
     assert not [n for names in run.limiters for n in names if n.startswith("collision:")]
 
 
-def test_a_joint_command_that_folds_the_wrist_into_the_arm_stops_at_the_margin() -> None:
-    """The Panda's joint 6 at -1 rad/s from home puts its hand into link 5 after 1.02 rad."""
-    with guarded("panda", []) as (loop, _):
+FOLDS = {  # a joint jog from home that folds the arm into itself, and the pair it closes
+    "panda": ([0, 0, 0, 0, 0, -1.0, 0], "collision:panda_link5:panda_hand"),  # after 1.02 rad
+    "xarm6": ([0, 0, 1.0, 0, 0, 0], "collision:link1:link4"),  # after 0.82 rad
+}
+
+
+@pytest.mark.parametrize("robot", sorted(FOLDS))
+def test_a_joint_command_that_folds_the_wrist_into_the_arm_stops_at_the_margin(robot: str) -> None:
+    """The Panda's joint 6 at -1 rad/s from home puts its hand into link 5; the xArm 6's joint 3
+    at +1 rad/s its forearm into its shoulder (as a UR's would)."""
+    command, pair = FOLDS[robot]
+    with guarded(robot, []) as (loop, _):
         collisions = loop.core.collisions
         assert collisions is not None
         self_pairs = [p for p in collisions.pair_names if p.count(":") == 1]
-        loop.core.set_command("joint_velocity", [0, 0, 0, 0, 0, -1.0, 0], None)
+        loop.core.set_command("joint_velocity", command, None)
         closest = np.inf
         for _ in range(20):  # 2 s: twice what it needs to hit
             loop.run(0.1)
             closest = min(closest, pybullet_self_distance(loop, self_pairs))
         limiters = loop.references[-1].limiters
-        speed = abs(loop.simulator.physics.state()[1][5])
-    assert "collision:panda_link5:panda_hand" in limiters
+        speed = float(np.abs(loop.simulator.physics.state()[1]).max())
+    assert pair in limiters
     assert closest > 0.0  # pybullet: the links never met
-    assert closest >= MARGIN - 0.002  # pybullet's distance is coal's less its 1 mm margin
+    # pybullet's distance is coal's less its 1 mm margin, and its hulls of the xArm's meshes
+    # differ from coal's by up to 2 mm more (test_collision_model.py)
+    assert closest >= MARGIN - 0.003
     assert speed < 1e-3
 
 
