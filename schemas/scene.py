@@ -79,12 +79,18 @@ class Obstacle(Message, kw_only=True, forbid_unknown_fields=True):
         return next(shape for shape in SHAPES if getattr(self, shape) is not None)
 
 
-class Scene(Message, kw_only=True, forbid_unknown_fields=True):
-    """The obstacles of a scene file (`--scene FILE`), by unique name."""
+Obstacles = Annotated[list[Obstacle], msgspec.Meta(max_length=MAX_OBSTACLES)]
+UnitQuaternion = Annotated[list[float], msgspec.Meta(min_length=4, max_length=4)]
 
-    obstacles: Annotated[list[Obstacle], msgspec.Meta(max_length=MAX_OBSTACLES)] = msgspec.field(
-        default_factory=list
-    )
+
+class Scene(Message, kw_only=True, forbid_unknown_fields=True):
+    """The obstacles of a scene file (`--scene FILE`), by unique name; on the wire, also which
+    change of the scene it is (`version`, 0 as the simulator started; each joint state names the
+    version in force) and the simulation time it took effect at."""
+
+    obstacles: Obstacles = msgspec.field(default_factory=list)
+    version: Annotated[int, msgspec.Meta(ge=0)] = 0
+    sim_time_s: Annotated[float, msgspec.Meta(ge=0.0)] = 0.0
 
     def __post_init__(self) -> None:
         names = [obstacle.name for obstacle in self.obstacles]
@@ -97,12 +103,71 @@ class SceneRequest(Request, kw_only=True):
     """Ask for the scene in force (its owner: the simulator, in simulation)."""
 
 
+class ObstacleMove(Message, kw_only=True, forbid_unknown_fields=True):
+    """An obstacle put at a new pose (its quaternion as it was when left out)."""
+
+    name: Name
+    position: Vector3
+    quaternion: UnitQuaternion | None = None
+
+
+class SceneChange(Request, kw_only=True):
+    """Change the scene while the arm runs: every obstacle replaced (`obstacles`), then some
+    added, moved or removed by name. It takes effect with the simulator's next state, whose
+    `scene` names the new version; the reply is the scene as it will be. An obstacle added this
+    way is a box, cylinder or sphere: a mesh comes from a scene file only (a path in a request
+    would name any file on the simulator's machine)."""
+
+    obstacles: Obstacles | None = None
+    add: Obstacles = msgspec.field(default_factory=list)
+    move: Annotated[list[ObstacleMove], msgspec.Meta(max_length=MAX_OBSTACLES)] = msgspec.field(
+        default_factory=list
+    )
+    remove: Annotated[list[Name], msgspec.Meta(max_length=MAX_OBSTACLES)] = msgspec.field(
+        default_factory=list
+    )
+
+
+def changed(scene: Scene, change: SceneChange, sim_time_s: float) -> Scene:
+    """The scene after `change`, one version on; ValueError, one line, for a change that does
+    not fit it (a name not there, one already there, a mesh, too many obstacles)."""
+    given = [*(change.obstacles or []), *change.add]
+    if [o.name for o in given if o.mesh is not None]:
+        raise ValueError("an obstacle added at run time is a box, cylinder or sphere, not a mesh")
+    obstacles = {o.name: o for o in (scene.obstacles if change.obstacles is None else [])}
+    for obstacle in change.obstacles or []:
+        obstacles[obstacle.name] = obstacle
+    for obstacle in change.add:
+        if obstacle.name in obstacles:
+            raise ValueError(f"obstacle {obstacle.name!r} is already in the scene: move it")
+        obstacles[obstacle.name] = obstacle
+    for move in change.move:
+        if move.name not in obstacles:
+            raise ValueError(
+                f"no obstacle {move.name!r} to move: the scene has {sorted(obstacles)}"
+            )
+        turn = obstacles[move.name].quaternion if move.quaternion is None else move.quaternion
+        obstacles[move.name] = Obstacle(
+            **{**msgspec.structs.asdict(obstacles[move.name]), "position": move.position,
+               "quaternion": turn}
+        )  # fmt: skip
+    for name in change.remove:
+        if obstacles.pop(name, None) is None:
+            raise ValueError(f"no obstacle {name!r} to remove: the scene has {sorted(obstacles)}")
+    if len(obstacles) > MAX_OBSTACLES:
+        raise ValueError(f"a scene holds at most {MAX_OBSTACLES} obstacles")
+    return Scene(
+        obstacles=list(obstacles.values()), version=scene.version + 1, sim_time_s=sim_time_s
+    )
+
+
 #: The scene in force: published by its owner when it starts (the recorder, which starts first,
 #: keeps it; the viewer draws it), and answered to whoever asks later (empty: no scene).
 SCENE = Topic("sim/scene", Scene)
 SCENE_NOW = Endpoint("sim/scene", SceneRequest, Scene)
+SCENE_CHANGE = Endpoint("sim/scene_change", SceneChange, Scene, actuates=True)
 TOPICS = (SCENE,)
-ENDPOINTS = (SCENE_NOW,)
+ENDPOINTS = (SCENE_NOW, SCENE_CHANGE)
 
 
 class SceneError(ValueError):

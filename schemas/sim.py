@@ -40,6 +40,9 @@ class JointState(Message, kw_only=True):
     #: reset does not move sim_time_s, so the state before it and the one after it share a time;
     #: a consumer measuring from a reset keeps the states of its epoch (its seq on).
     epoch: int = 0
+    #: the scene in force at this state: its version (NS/sim/scene; 0 as the simulator started,
+    #: one more at each change), so that a controller keeps clear of the world this state is in
+    scene: int = 0
 
 
 class EffortCommand(Message, kw_only=True):

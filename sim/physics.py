@@ -85,6 +85,13 @@ class Physics(PybulletClient):
         self.scene = SceneBodies(self.client, self.body, self.model.base_link, obstacles)
         log.info("scene: %d obstacles in the physics", len(obstacles))
 
+    def set_scene(self, obstacles: Sequence[Obstacle]) -> None:
+        """The scene's obstacles now these (a change at run time), the contacts counted on."""
+        if self.scene is None:
+            self.add_scene(obstacles)
+        else:
+            self.scene.replace(obstacles)
+
     def stable_substeps(self) -> int:
         """The fewest substeps a step needs for the explicit damping not to overshoot: the
         substep h with h * lambda <= 1 for the fastest damping mode, lambda the largest

@@ -23,10 +23,22 @@ class SceneBodies:
         self, client: int, arm: int, base_link: str, obstacles: Sequence[Obstacle]
     ) -> None:
         self.client, self.arm = client, arm
-        position, orientation = _base_pose(client, arm, base_link)
+        self._base = _base_pose(client, arm, base_link)
         self.bodies: dict[int, str] = {}
+        self.replace(obstacles)
+        #: physics steps at which the arm touched an obstacle, and per obstacle
+        self.contact_steps = 0
+        self.contacts: dict[str, int] = {}
+        self.last_contact: list[tuple[int, str, float]] = []
+
+    def replace(self, obstacles: Sequence[Obstacle]) -> None:
+        """Every obstacle's body removed, and these put in (a scene changed at run time)."""
+        for body in self.bodies:
+            pybullet.removeBody(body, physicsClientId=self.client)
+        self.bodies = {}
+        position, orientation = self._base
         for obstacle in obstacles:
-            shape = _shape(client, obstacle)
+            shape = _shape(self.client, obstacle)
             where, turn = pybullet.multiplyTransforms(
                 position, orientation, obstacle.position, obstacle.quaternion
             )
@@ -35,13 +47,9 @@ class SceneBodies:
                 baseCollisionShapeIndex=shape,
                 basePosition=where,
                 baseOrientation=turn,
-                physicsClientId=client,
+                physicsClientId=self.client,
             )
             self.bodies[body] = obstacle.name
-        #: physics steps at which the arm touched an obstacle, and per obstacle
-        self.contact_steps = 0
-        self.contacts: dict[str, int] = {}
-        self.last_contact: list[tuple[int, str, float]] = []
 
     def count_contacts(self) -> None:
         """After a physics step: count it if the arm touches any obstacle (one query for all of

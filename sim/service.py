@@ -46,7 +46,7 @@ from velkin.robot.selection import add_robot_arguments, add_scene_argument, robo
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import sim as msg
 from velkin.schemas.base import decode, encode
-from velkin.schemas.scene import SCENE, SCENE_NOW, Scene, load_scene
+from velkin.schemas.scene import SCENE, SCENE_CHANGE, SCENE_NOW, Scene, load_scene
 from velkin.schemas.trace import RECORDER_PROGRESS, RecorderProgress
 from velkin.sim.config import (
     SimConfig,
@@ -114,7 +114,7 @@ def run(
         service.serve(msg.ROBOT, lambda _: robot_reply(physics.model, config, robot_flags))
         service.serve(msg.STATUS, lambda _: simulator.status())
         service.serve(msg.RUN, simulator.run_until)
-        publish_scene = put_scene(session, service, physics, scene or Scene())
+        publish_scene = put_scene(session, service, simulator, scene or Scene())
         service.ready()
         if not wait_for_subscribers([publisher], config.subscriber_wait_s):
             log.warning("nobody listens to %s after %.1f s; starting anyway",
@@ -186,19 +186,23 @@ def log_stop(status: msg.SimStatus) -> None:
 
 
 def put_scene(
-    session: zenoh.Session, service: Service, physics: Physics, scene: Scene
+    session: zenoh.Session, service: Service, simulator: Simulator, scene: Scene
 ) -> Callable[[], None]:
-    """Put the scene's obstacles into the physics, answer the scene to whoever asks, and return
-    what publishes it once (for the observers listening when the run starts: the recorder keeps
-    it, the viewer draws it; velkin.schemas.scene), where it has any obstacle."""
+    """Put the scene's obstacles into the physics; answer the scene in force to whoever asks
+    (sim/scene) and take changes to it (sim/scene_change), each published as it takes effect;
+    return what publishes the first once (for the observers listening when the run starts: the
+    recorder keeps it, the viewer draws it; velkin.schemas.scene), where it has any obstacle."""
     if scene.obstacles:
-        physics.add_scene(scene.obstacles)
-    service.serve(SCENE_NOW, lambda _: scene)
-    if not scene.obstacles:  # nothing to keep or draw: nothing published
-        return lambda: None
+        simulator.physics.add_scene(scene.obstacles)
+    simulator.scene = scene
+    service.serve(SCENE_NOW, lambda _: simulator.scene)
+    service.serve(SCENE_CHANGE, simulator.change_scene)
     publisher = session.declare_publisher(
         SCENE.key_in(service.namespace), encoding=zenoh.Encoding.APPLICATION_JSON
     )
+    simulator.on_scene = lambda changed: publisher.put(encode(changed))
+    if not scene.obstacles:  # nothing to keep or draw: nothing published
+        return lambda: None
     return lambda: publisher.put(encode(scene))
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from velkin.process import RateLimitedLog
 from velkin.schemas import sim as msg
+from velkin.schemas.scene import Scene, SceneChange, changed
 from velkin.schemas.trace import RecorderProgress
 from velkin.sim.config import SimConfig
 from velkin.sim.drive import DRIVE_VECTORS, DriveLaw
@@ -76,6 +77,11 @@ class Simulator:
         self._latest: _Latest | None = None
         self.until_steps = None if config.until_s is None else self._steps_at(config.until_s)
         self._reset_due: tuple[int, msg.ResetRequest] | None = None  # a reset scheduled ahead
+        #: the scene in force, the change that takes effect with the next state, and what
+        #: publishes a new one (velkin.schemas.scene)
+        self.scene = Scene()
+        self._scene_due: Scene | None = None
+        self.on_scene: Callable[[Scene], None] = lambda _scene: None
         self.effort_commands = 0
         self.drive_commands = 0
         self.late_periods = 0
@@ -134,6 +140,7 @@ class Simulator:
             effort=flush_tiny(self.physics.applied.tolist()),
             held=self.physics.holding,
             epoch=self.epoch,
+            scene=self.scene.version,
         )
 
     def on_effort(self, command: msg.EffortCommand) -> None:
@@ -276,8 +283,22 @@ class Simulator:
             self._reset_due = None
             self.epoch_seq = self.seq + 1  # the state published below
         self.seq += 1
+        if self._scene_due is not None:  # in the physics from the next step, in this state
+            self.scene, self._scene_due = self._scene_due, None
+            self.physics.set_scene(self.scene.obstacles)
+            self.on_scene(self.scene)  # before the state that names it
         self.state = self._measure()
         self.publish(self.state)
+
+    def change_scene(self, change: SceneChange) -> Scene:
+        """Take a scene change: in force with the next state (sim/scene_change)."""
+        with self.lock:
+            try:
+                due = changed(self._scene_due or self.scene, change, self.sim_time_s)
+            except ValueError as error:
+                raise ServiceError(str(error)) from None
+            self._scene_due = due
+            return due
 
     def period(self) -> None:
         """Run one realtime period under the command in force (or the hold)."""

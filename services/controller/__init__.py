@@ -10,6 +10,7 @@ Network-free (a test runs them without Zenoh):
 - gain_bounds.py: the bounds that keep each law's gains stable on a robot.
 - reference_limits.py: what keeps the PID's reference safe (singularity, limits, effort budget).
 - keep_clear.py: what keeps every law's reference clear of the arm itself and the scene.
+- scene_follow.py: the scene each joint state is in, put into the law's distances.
 - profiles.py: the profiles (velkin's, the original's, computed torque) and the run config.
 - command.py: the command in force, and the runs of the arm it is for.
 - schedule.py: the commands submitted for a later control update.

@@ -12,6 +12,7 @@ import zenoh
 
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import ControllerConfig
+from velkin.controller.scene_follow import SceneFollower
 from velkin.controller.tool_stream import ToolStream
 from velkin.process import RateLimitedLog
 from velkin.schemas import controller as msg
@@ -71,6 +72,7 @@ class ControlLoop:
         )
         self.tool = ToolStream(core)
         self.tool_publisher = declare_stream_publisher(session, TOOL.key_in(namespace))
+        self.scenes = SceneFollower(session, namespace, core)
         self.states = session.declare_subscriber(
             JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(10_000)
         )
@@ -132,6 +134,7 @@ class ControlLoop:
             return
         self._last = state
         self.core.runs.from_simulator(source)
+        self.scenes.follow(state, source)  # the world this state is in
         command, reference = self.core.update(state)
         self._last_command = encode(command)
         self.command_publisher.put(self._last_command)

@@ -1,7 +1,8 @@
 """`/scene` (foxglove.SceneUpdate) of a recording: each obstacle of the scene the simulator
 published (NS/sim/scene) as an entity in the base link's frame, a cube, sphere or cylinder of its
 size at its pose (a mesh obstacle as a model, by its file's URL), so that Foxglove's 3D panel
-shows the world the arm was kept clear of. One message per scene published, at its log time.
+shows the world the arm was kept clear of. One message per scene published, at its log time,
+replacing the one before it.
 """
 
 from __future__ import annotations
@@ -16,13 +17,16 @@ from velkin.schemas.scene import Obstacle, Scene
 SCENE_TOPIC = "/scene"
 OBSTACLE_COLOUR = {"r": 0.6, "g": 0.6, "b": 0.65, "a": 0.6}
 _ENCODER = msgspec.json.Encoder()
+DELETE_ALL = 1  # foxglove.SceneEntityDeletion's type: every entity before
 _EMPTY = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
 
 
 def scene_update(scene: Scene, base_link: str, stamp_ns: int) -> bytes:
-    """The SceneUpdate of every obstacle (entities replaced whole: a later scene replaces it)."""
+    """The SceneUpdate of every obstacle: every entity before deleted, then these (a changed
+    scene replaces the one before it whole)."""
     entities = [_entity(obstacle, base_link, stamp_ns) for obstacle in scene.obstacles]
-    return _ENCODER.encode({"deletions": [], "entities": entities})
+    deletions = [{"timestamp": timestamp(stamp_ns), "type": DELETE_ALL, "id": ""}]
+    return _ENCODER.encode({"deletions": deletions, "entities": entities})
 
 
 def _entity(obstacle: Obstacle, base_link: str, stamp_ns: int) -> dict[str, Any]:

@@ -18,12 +18,14 @@ import msgspec
 from velkin.recording.mcap_io import Run, load_run
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.schemas.base import Endpoint, Scheduled, decode
-from velkin.schemas.scene import Scene
+from velkin.schemas.base import Endpoint, Request, decode
+from velkin.schemas.scene import SCENE_CHANGE, Scene, SceneChange
 from velkin.schemas.trace import ServiceCall
 
-RESET, COMMAND = 1, 0  # at the same state, a command is given before a reset: it came first
-COMMANDS: dict[str, Endpoint[Any, Any]] = {e.key: e for e in control.ENDPOINTS if e.actuates}
+RESET, COMMAND, SCENE = 1, 0, -1  # at one state: a scene change, a command, then a reset
+COMMANDS: dict[str, Endpoint[Any, Any]] = {
+    e.key: e for e in (*control.ENDPOINTS, SCENE_CHANGE) if e.actuates
+}
 
 
 @dataclass(frozen=True)
@@ -33,7 +35,7 @@ class Input:
     seq: int  # the state it took effect at
     order: int  # COMMAND or RESET: their order at the same state
     key: str  # the endpoint's key below the namespace
-    request: Scheduled
+    request: Request
     stand_s: float  # the simulation time to stand at before giving it (the state before)
     sim_time_s: float  # the simulation time it took effect at
 
@@ -102,11 +104,31 @@ def _reset_inputs(run: Run) -> list[Input]:
     return resets
 
 
+def _scene_inputs(run: Run) -> list[Input]:
+    """Each change of the scene, given again whole at the state before the first that names it
+    (it takes effect with the simulator's next state)."""
+    states = sorted(run.states, key=lambda s: s.seq)
+    firsts: dict[int, sim.JointState] = {}
+    for before, state in itertools.pairwise(states):
+        if state.scene != before.scene and state.scene not in firsts:
+            firsts[state.scene] = before
+    inputs = []
+    for scene in run.scenes:
+        last = firsts.get(scene.version)  # the state before the first in the scene
+        if scene.version == 0 or last is None:
+            continue
+        change = SceneChange(obstacles=scene.obstacles)
+        inputs.append(
+            Input(last.seq + 1, SCENE, SCENE_CHANGE.key, change, last.sim_time_s, last.sim_time_s)
+        )
+    return inputs
+
+
 def recorded_inputs(run: Run, period_s: float) -> tuple[list[Input], list[str]]:
     """Every input of a recorded run in the order it took effect; and what could not be placed."""
     commands, missed = _command_inputs(run, period_s)
-    inputs = sorted(commands + _reset_inputs(run), key=lambda i: (i.seq, i.order))
-    return inputs, missed
+    given = commands + _reset_inputs(run) + _scene_inputs(run)
+    return sorted(given, key=lambda i: (i.seq, i.order)), missed
 
 
 def recording(path: Path) -> Run:
@@ -129,11 +151,12 @@ def recording(path: Path) -> Run:
 
 
 def scene_file(run: Run, folder: Path) -> Path | None:
-    """The run's scene (the last the simulator published) as a scene file in `folder`, with
-    each mesh copied beside it; None for a run without obstacles."""
-    if not run.scenes or not run.scenes[-1].obstacles:
+    """The scene the run started in (its version 0) as a scene file in `folder`, with each mesh
+    copied beside it; None for a run that started without obstacles."""
+    first = next((scene for scene in run.scenes if scene.version == 0), None)
+    if first is None or not first.obstacles:
         return None
-    scene = msgspec.json.decode(msgspec.json.encode(run.scenes[-1]), type=Scene)  # a copy
+    scene = msgspec.json.decode(msgspec.json.encode(first), type=Scene)  # a copy
     folder.mkdir(parents=True, exist_ok=True)
     for index, obstacle in enumerate(scene.obstacles):
         if obstacle.mesh is not None:  # an absolute path where it was recorded: copied here

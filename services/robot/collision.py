@@ -65,6 +65,34 @@ class Clearance:
     nearest: tuple[str, float] | None  # (`A:B`, its distance) of the nearest measured pair
 
 
+@dataclass(frozen=True)
+class ArmGeometry:
+    """The arm's side of every pair, built once (a changed scene keeps it): the chain's model,
+    the arm's collision geometry alone, and the pairs of its own links that are checked."""
+
+    model: pinocchio.Model
+    geometry: pinocchio.GeometryModel
+    self_pairs: tuple[tuple[int, int], ...]
+
+    @classmethod
+    def of(
+        cls,
+        body: RigidBody,
+        *,
+        self_collision: bool,
+        disabled: Sequence[LinkPair],
+        package_path: PackagePath,
+    ) -> ArmGeometry:
+        model, geometry = chain_geometry(body, package_path)
+        if not self_collision:
+            return cls(model, geometry, ())
+        items = geometry.geometryObjects
+        names = [str(model.frames[item.parentFrame].name) for item in items]
+        home = body.configuration(np.array(home_position(body.model)))
+        pairs = self_pairs(model, geometry, len(names), names, disabled=disabled, home=home)
+        return cls(model, geometry, tuple(pairs))
+
+
 class CollisionModel:
     """The arm's collision geometry on `body`'s chain, the obstacles, the pairs that are checked,
     and each period's Clearance (`clearance(q)`)."""
@@ -80,30 +108,18 @@ class CollisionModel:
         self_collision: bool = True,
         disabled: Sequence[LinkPair] = (),
         package_path: PackagePath = None,
+        arm: ArmGeometry | None = None,
     ) -> None:
         if not 0.0 <= margin_m < influence_m or approach_m_s <= 0.0:
             raise ValueError("need 0 <= margin < influence distance and an approach speed > 0")
         self.body, self.margin_m, self.influence_m = body, margin_m, influence_m
+        self.approach_m_s = approach_m_s
         self.gain_per_s = approach_m_s / (influence_m - margin_m)
-        self.model, self.geometry = chain_geometry(body, package_path)
-        self.links = len(self.geometry.geometryObjects)  # the arm's geometries, then obstacles
-        base_placement = world_from_base(body)
-        for obstacle in obstacles:
-            placement = base_placement * obstacle_placement(obstacle)
-            shape = obstacle_geometry(obstacle)
-            self.geometry.addGeometryObject(
-                pinocchio.GeometryObject(obstacle.name, 0, 0, placement, shape)
-            )
-        self.names = [self._name(g) for g in range(len(self.geometry.geometryObjects))]
-        moving = [g for g in range(self.links) if self._joint(g) > 0]
-        pairs = [(g, o) for g in moving for o in range(self.links, len(self.names))]
-        if self_collision:
-            home = body.configuration(np.array(home_position(body.model)))
-            pairs += self_pairs(
-                self.model, self.geometry, self.links, self.names, disabled=disabled, home=home
-            )
-        for first, second in pairs:
-            self.geometry.addCollisionPair(pinocchio.CollisionPair(first, second))
+        self.arm = arm or ArmGeometry.of(
+            body, self_collision=self_collision, disabled=disabled, package_path=package_path
+        )
+        self.model = self.arm.model
+        pairs = self._pairs(obstacles)
         self.pair_names = [f"{self.names[a]}:{self.names[b]}" for a, b in pairs]
         self._limiters = [f"{COLLISION}:{name}" for name in self.pair_names]  # as references say
         self.data = self.model.createData()
@@ -120,6 +136,26 @@ class CollisionModel:
         self._checked_at: Array | None = None
         self._candidates: list[int] = []
 
+    def _pairs(self, obstacles: Sequence[ObstacleLike]) -> list[tuple[int, int]]:
+        """The arm's geometry with the obstacles after it (self.geometry), and every pair checked:
+        each moving link against each obstacle, then the arm's own."""
+        self.geometry = pinocchio.GeometryModel(self.arm.geometry)  # a copy: obstacles join it
+        self.links = len(self.geometry.geometryObjects)  # the arm's geometries, then obstacles
+        base_placement = world_from_base(self.body)
+        for obstacle in obstacles:
+            placement = base_placement * obstacle_placement(obstacle)
+            shape = obstacle_geometry(obstacle)
+            self.geometry.addGeometryObject(
+                pinocchio.GeometryObject(obstacle.name, 0, 0, placement, shape)
+            )
+        self.names = [self._name(g) for g in range(len(self.geometry.geometryObjects))]
+        moving = [g for g in range(self.links) if self._joint(g) > 0]
+        pairs = [(g, o) for g in moving for o in range(self.links, len(self.names))]
+        pairs += list(self.arm.self_pairs)
+        for first, second in pairs:
+            self.geometry.addCollisionPair(pinocchio.CollisionPair(first, second))
+        return pairs
+
     def _joint(self, geometry: int) -> int:
         return int(self.geometry.geometryObjects[geometry].parentJoint)
 
@@ -128,6 +164,14 @@ class CollisionModel:
         return str(
             item.name if geometry >= self.links else self.model.frames[item.parentFrame].name
         )
+
+    def with_obstacles(self, obstacles: Sequence[ObstacleLike]) -> CollisionModel:
+        """The same arm, margins and pairs of its own, among other obstacles (a changed scene:
+        the arm's geometry and its sampled pairs are not made again)."""
+        return CollisionModel(
+            self.body, obstacles, margin_m=self.margin_m, influence_m=self.influence_m,
+            approach_m_s=self.approach_m_s, arm=self.arm,
+        )  # fmt: skip
 
     @property
     def pairs(self) -> int:

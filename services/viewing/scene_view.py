@@ -1,5 +1,6 @@
 """A scene's obstacles in the Rerun view: each a solid shape at its pose in the base link's frame,
-under `world/scene/<name>`, labelled with its name (what `collision:<link>:<name>` names).
+under `world/scene/<name>`, labelled with its name (what `collision:<link>:<name>` names), from
+the simulation time its scene took effect at.
 
 A mesh obstacle is drawn from its file where this process may read it (the viewer runs beside the
 simulator, and the scene file's checks kept the mesh inside its folder), else as nothing: the
@@ -19,13 +20,26 @@ OBSTACLE_RGBA = (150, 150, 160, 140)
 SCENE_ENTITY = "world/scene"
 
 
-def log_scene(recording: rr.RecordingStream, scene: Scene, base_link: str) -> None:
-    """Every obstacle of the scene, static (the scene is fixed for the run)."""
-    for obstacle in scene.obstacles:
-        entity = f"{SCENE_ENTITY}/{obstacle.name}"
-        recording.log(entity, rr.CoordinateFrame(base_link), static=True)
-        for drawing in _shape(obstacle):
-            recording.log(entity, drawing, static=True)
+class SceneView:
+    """The scenes of a run on the timeline, each from the simulation time it took effect at: an
+    obstacle drawn anew where it moved, cleared where it went."""
+
+    def __init__(self, recording: rr.RecordingStream, base_link: str) -> None:
+        self.recording, self.base_link = recording, base_link
+        self.drawn: set[str] = set()
+
+    def log(self, scene: Scene) -> None:
+        recording = self.recording
+        recording.set_time("sim_time", duration=scene.sim_time_s)
+        names = {obstacle.name for obstacle in scene.obstacles}
+        for gone in sorted(self.drawn - names):
+            recording.log(f"{SCENE_ENTITY}/{gone}", rr.Clear(recursive=True))
+        for obstacle in scene.obstacles:
+            entity = f"{SCENE_ENTITY}/{obstacle.name}"
+            recording.log(entity, rr.CoordinateFrame(self.base_link), static=True)
+            for drawing in _shape(obstacle):
+                recording.log(entity, drawing)
+        self.drawn = names
 
 
 def _shape(obstacle: Obstacle) -> list[rr.AsComponents]:

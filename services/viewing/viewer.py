@@ -40,7 +40,7 @@ from velkin.transport.session import ZenohOptions, add_zenoh_arguments, open_ses
 from velkin.viewing.recorded import check_recorded_robot, recorded_choice
 from velkin.viewing.rerun_log import RerunLogger
 from velkin.viewing.rerun_sinks import ViewerConfig, open_recording
-from velkin.viewing.scene_view import log_scene
+from velkin.viewing.scene_view import SceneView
 
 log = logging.getLogger("velkin.viewer")
 
@@ -61,8 +61,9 @@ def convert(recording_path: Path, config: ViewerConfig, *, window_s: float = 0.0
     recording = open_recording(config, recording_id=str(recording_path))
     logger = RerunLogger(recording, model, package_path=config.robot.package_path)
     logger.log_static()
-    for scene in run.scenes:
-        log_scene(recording, scene, model.base_link)
+    scenes = SceneView(recording, model.base_link)
+    for scene in sorted(run.scenes, key=lambda scene: scene.version):
+        scenes.log(scene)
     states, references, tools, calls = run.states, run.references, run.tools, run.calls
     start = states[0].sim_time_s if states else 0.0
     i = j = m = k = 0
@@ -97,6 +98,7 @@ class LiveView:
 
     def __init__(self, logger: RerunLogger, config: ViewerConfig) -> None:
         self.logger, self.config = logger, config
+        self.scenes = SceneView(logger.recording, logger.arm.model.base_link)
         self.subscribers: dict[type[Any], Any] = {}
         self.dropped = 0
         self._last_seq: dict[type[Any], int] = {}
@@ -135,7 +137,7 @@ class LiveView:
         self.logger.log_tools(self._drain(ToolState))
         self.logger.log_calls(self._drain(ServiceCall))
         for scene in self._drain(Scene):
-            log_scene(self.logger.recording, scene, self.logger.arm.model.base_link)
+            self.scenes.log(scene)
 
     def run(self, stop: threading.Event, *, quiet_s: float = 0.2, limit_s: float = 2.0) -> None:
         """Log batches until `stop`, then what is in flight until nothing comes for quiet_s."""

@@ -28,7 +28,7 @@ from velkin.scenarios.collect import Collector
 from velkin.scenarios.sim_clock import SimClock
 from velkin.schemas import controller as control
 from velkin.schemas import sim
-from velkin.schemas.scene import SCENE_NOW, Scene, SceneRequest
+from velkin.schemas.scene import SCENE_CHANGE, SCENE_NOW, Obstacle, Scene, SceneChange, SceneRequest
 from velkin.stack.launch import free_loopback_port
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
@@ -115,3 +115,69 @@ def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
     assert load_run(tmp_path / "re" / "run.mcap").scenes == [asked]
     for difference in compare_recordings(tmp_path / "run.mcap", tmp_path / "re" / "run.mcap"):
         assert difference.largest == 0.0, difference
+
+
+def wall_ahead(body: RigidBody, q: list[float], gap_m: float) -> dict[str, object]:
+    """A wall across y, `gap_m` ahead of the arm's nearest point along +y at q (coal's)."""
+    x, y, z = body.tool_pose(np.array(q))[:3, 3].tolist()
+    face = y + gap_m
+    for _ in range(6):
+        wall: dict[str, object] = {
+            "name": "wall",
+            "box": [0.6, 0.02, 0.6],
+            "position": [x, face + 0.01, z],
+        }
+        obstacles = msgspec.convert({"obstacles": [wall]}, type=Scene).obstacles
+        near = CollisionModel(body, obstacles, self_collision=False).clearance(np.array(q))
+        face += gap_m - (near.nearest[1] if near.nearest else 1.0)
+    return wall
+
+
+def test_a_wall_put_before_the_moving_hand_is_kept_clear_of_from_its_first_state(
+    tmp_path: Path,
+) -> None:
+    """sim/scene_change at run time: the reference answering the first state in the new scene
+    already slows the hand for the wall 1.5 cm ahead of it; the hand stops at the margin, the
+    physics never touches the wall; `velkin resim` gives the change again, to the bit."""
+    choice = RobotChoice("panda")
+    body = RigidBody(choice.model())
+    scene = written_scene(tmp_path / "table.json", table_document(body, 0.05))
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}", robot=choice, clock="lockstep",
+        profile="auto", scene=scene, log_dir=tmp_path / "logs", record=tmp_path / "run.mcap",
+    )  # fmt: skip
+    stack, config = start_configured_stack(config)
+    with stack, open_session(config.options) as session:
+        ns = config.namespace
+        collector = Collector(session, ns)
+        clock = SimClock(session, ns, collector)
+        start = clock.stand()
+        along = control.EndEffectorVelocityCommand(vx=0, vy=0.1, vz=0, wx=0, wy=0, wz=0)
+        call(session, ns, control.END_EFFECTOR_VELOCITY, along)
+        clock.advance_to(start + 0.5)  # under way at 0.1 m/s
+        here = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        wall = msgspec.convert(wall_ahead(body, here.position, 0.015), type=Obstacle)
+        changed = call(session, ns, SCENE_CHANGE, SceneChange(add=[wall]))
+        clock.advance_to(start + 1.5)
+        sim_status = call(session, ns, sim.STATUS, sim.SimStatusRequest())
+        clock.release()
+        collector.collect()
+        last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
+        stop_first(stack, ["controller", "kinematics", "sim"])
+        recorder_settled(session, ns, topic_for_key(sim.JOINT_STATES.key_in(ns)), last.seq)
+    assert changed.version == 1
+    assert [o.name for o in changed.obstacles] == ["table", "wall"]
+    first = min(s.seq for s in collector.states if s.scene == 1)
+    answer = next(r for r in collector.references if r.seq == first)
+    assert [n for n in answer.limiters if n.endswith(":wall")], answer.limiters
+    assert sim_status.contact_steps == 0
+    judge = CollisionModel(body, changed.obstacles, self_collision=False)
+    after = [s for s in collector.states if s.scene == 1]
+    nearest = [judge.clearance(np.array(s.position)).nearest for s in after]
+    assert min(n[1] for n in nearest if n is not None) >= DEFAULT_MARGIN_M - 0.001
+    result = run_velkin("resim", str(tmp_path / "run.mcap"), "--output-dir", str(tmp_path / "re"),
+                        timeout_s=240)  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "largest difference: 0; identical" in result.stdout
+    assert "sim/scene_change" in result.stdout  # the change, given again
+    assert [s.version for s in load_run(tmp_path / "re" / "run.mcap").scenes] == [0, 1]
