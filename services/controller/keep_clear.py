@@ -11,6 +11,7 @@ target) moves on as the tool does, keeping no wound-up part toward the obstacle.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.scene import load_scene
 
 Array = NDArray[np.float64]
+log = logging.getLogger("velkin.controller")
 
 
 @dataclass(frozen=True)
@@ -58,15 +60,25 @@ class CollisionSettings:
         if not self.active:
             return None
         obstacles = [] if self.scene is None else load_scene(self.scene).obstacles
-        return CollisionModel(
-            body,
-            obstacles,
-            margin_m=self.margin_m,
-            influence_m=self.influence_m,
-            self_collision=self.self_collision or self.scene is not None,
-            disabled=[] if self.srdf is None else srdf_disabled(self.srdf),
-            package_path=package_path,
+        return warned(
+            CollisionModel(
+                body,
+                obstacles,
+                margin_m=self.margin_m,
+                influence_m=self.influence_m,
+                self_collision=self.self_collision or self.scene is not None,
+                disabled=[] if self.srdf is None else srdf_disabled(self.srdf),
+                package_path=package_path,
+            )
         )
+
+
+def warned(model: CollisionModel) -> CollisionModel:
+    """The model, once every obstacle through a link fixed to the base is warned of: contact no
+    motion undoes, and no pair checks it."""
+    for pair in model.fixed_overlaps():
+        log.warning("%s overlap: the obstacle is through a link fixed to the base", pair)
+    return model
 
 
 def keep_clear(

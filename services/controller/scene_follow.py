@@ -16,6 +16,7 @@ import threading
 import msgspec
 import zenoh
 
+from velkin.controller.keep_clear import warned
 from velkin.controller.period import CoreBase
 from velkin.process import RateLimitedLog
 from velkin.schemas.base import decode
@@ -69,7 +70,7 @@ class SceneFollower:
         if scene is None or scene.version != state.scene:
             self.missing(f"state {state.seq} is in scene {state.scene}")
             return
-        self.core.collisions = self.core.collisions.with_obstacles(scene.obstacles)
+        self.core.collisions = warned(self.core.collisions.with_obstacles(scene.obstacles))
         self.version, self.changes = (source, state.scene), self.changes + 1
         log.info("scene %d: %d obstacles", scene.version, len(scene.obstacles))
 

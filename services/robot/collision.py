@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import coal
 import numpy as np
 import pinocchio
 from numpy.typing import NDArray
@@ -165,6 +166,24 @@ class CollisionModel:
             item.name if geometry >= self.links else self.model.frames[item.parentFrame].name
         )
 
+    def fixed_overlaps(self) -> list[str]:
+        """The obstacles that overlap a link fixed to the base (`link:obstacle`): contact no
+        motion can undo, so no pair checks it (a table through the arm's base column)."""
+        fixed = [g for g in range(self.links) if self._joint(g) == 0]
+        found = []
+        for link in fixed:
+            for obstacle in range(self.links, len(self.names)):
+                # placements in the world: joint 0's is the world's, and an obstacle's too
+                first = self.geometry.geometryObjects[link]
+                second = self.geometry.geometryObjects[obstacle]
+                distance = coal.distance(
+                    first.geometry, _transform(first.placement), second.geometry,
+                    _transform(second.placement), coal.DistanceRequest(), coal.DistanceResult(),
+                )  # fmt: skip
+                if distance <= 0.0:
+                    found.append(f"{self.names[link]}:{self.names[obstacle]}")
+        return found
+
     def with_obstacles(self, obstacles: Sequence[ObstacleLike]) -> CollisionModel:
         """The same arm, margins and pairs of its own, among other obstacles (a changed scene:
         the arm's geometry and its sampled pairs are not made again)."""
@@ -251,6 +270,10 @@ class CollisionModel:
             return True
         travel = float(np.abs(configuration - self._checked_at) @ self._levers)
         return travel > SLACK_M / 2
+
+
+def _transform(placement: pinocchio.SE3) -> coal.Transform3s:
+    return coal.Transform3s(placement.rotation, placement.translation)
 
 
 def _supports(model: pinocchio.Model) -> Array:

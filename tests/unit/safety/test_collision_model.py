@@ -148,3 +148,16 @@ def test_a_bad_srdf_is_one_line(tmp_path: Path) -> None:
     assert "\n" not in str(error.value)
     with pytest.raises(ValueError, match="cannot read it"):
         srdf_disabled(tmp_path / "missing.srdf")
+
+
+def test_an_obstacle_through_the_fixed_base_is_named() -> None:
+    """No motion undoes it, so no pair checks it: the controller warns of it instead."""
+    body = RigidBody(load_model("xarm6"))
+    through = msgspec.convert({"obstacles": [
+        {"name": "table", "box": [1.0, 1.0, 0.04], "position": [0.0, 0.0, 0.05]},
+        {"name": "ball", "sphere": 0.05, "position": [0.5, 0.5, 0.5]},
+    ]}, type=Scene).obstacles  # fmt: skip
+    assert CollisionModel(body, through, self_collision=False).fixed_overlaps() == [
+        "link_base:table"
+    ]
+    assert CollisionModel(body, through[1:], self_collision=False).fixed_overlaps() == []
