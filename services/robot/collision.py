@@ -27,11 +27,10 @@ import numpy as np
 import pinocchio
 from numpy.typing import NDArray
 
-from velkin.robot.catalog import home_position
-from velkin.robot.collision_pairs import LinkPair, self_pairs
+from velkin.robot.collision_pairs import LinkPair
 from velkin.robot.collision_shapes import (
+    ArmGeometry,
     ObstacleLike,
-    chain_geometry,
     obstacle_geometry,
     obstacle_placement,
     world_from_base,
@@ -64,34 +63,6 @@ class Clearance:
     names: tuple[str, ...]  # `collision:A:B` per row
     distances: Array  # (k,) each row's pair's distance (m; < 0 overlapping)
     nearest: tuple[str, float] | None  # (`A:B`, its distance) of the nearest measured pair
-
-
-@dataclass(frozen=True)
-class ArmGeometry:
-    """The arm's side of every pair, built once (a changed scene keeps it): the chain's model,
-    the arm's collision geometry alone, and the pairs of its own links that are checked."""
-
-    model: pinocchio.Model
-    geometry: pinocchio.GeometryModel
-    self_pairs: tuple[tuple[int, int], ...]
-
-    @classmethod
-    def of(
-        cls,
-        body: RigidBody,
-        *,
-        self_collision: bool,
-        disabled: Sequence[LinkPair],
-        package_path: PackagePath,
-    ) -> ArmGeometry:
-        model, geometry = chain_geometry(body, package_path)
-        if not self_collision:
-            return cls(model, geometry, ())
-        items = geometry.geometryObjects
-        names = [str(model.frames[item.parentFrame].name) for item in items]
-        home = body.configuration(np.array(home_position(body.model)))
-        pairs = self_pairs(model, geometry, len(names), names, disabled=disabled, home=home)
-        return cls(model, geometry, tuple(pairs))
 
 
 class CollisionModel:

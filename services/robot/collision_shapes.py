@@ -1,18 +1,22 @@
 """The shapes collisions are measured between: the arm's URDF `<collision>` elements on the chain's
-model (the joints off the chain locked, as velkin.robot.rigid_body's), and a scene's obstacles
-(velkin.schemas.scene), each as coal's shape. A mesh is taken as its convex hull, which holds
+model (the joints off the chain locked, as velkin.robot.rigid_body's) with the pairs of its own
+links that are checked (ArmGeometry), and a scene's obstacles (velkin.schemas.scene), each as
+coal's shape. A mesh is taken as its convex hull, which holds
 the mesh, so that a distance is never larger than the mesh's.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Protocol
 
 import coal
 import numpy as np
 import pinocchio
 
-from velkin.robot.catalog import loadable_urdf
+from velkin.robot.catalog import home_position, loadable_urdf
+from velkin.robot.collision_pairs import LinkPair, self_pairs
 from velkin.robot.meshes import PackagePath
 from velkin.robot.rigid_body import RigidBody, chain_locks, full_model
 
@@ -85,3 +89,31 @@ def world_from_base(body: RigidBody) -> pinocchio.SE3:
     data = body.pin_model.createData()
     pinocchio.framesForwardKinematics(body.pin_model, data, pinocchio.neutral(body.pin_model))
     return data.oMf[body.pin_model.getFrameId(body.model.base_link)].copy()
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """The arm's side of every pair, built once (a changed scene keeps it): the chain's model,
+    the arm's collision geometry alone, and the pairs of its own links that are checked."""
+
+    model: pinocchio.Model
+    geometry: pinocchio.GeometryModel
+    self_pairs: tuple[tuple[int, int], ...]
+
+    @classmethod
+    def of(
+        cls,
+        body: RigidBody,
+        *,
+        self_collision: bool,
+        disabled: Sequence[LinkPair],
+        package_path: PackagePath,
+    ) -> ArmGeometry:
+        model, geometry = chain_geometry(body, package_path)
+        if not self_collision:
+            return cls(model, geometry, ())
+        items = geometry.geometryObjects
+        names = [str(model.frames[item.parentFrame].name) for item in items]
+        home = body.configuration(np.array(home_position(body.model)))
+        pairs = self_pairs(model, geometry, len(names), names, disabled=disabled, home=home)
+        return cls(model, geometry, tuple(pairs))

@@ -1,10 +1,13 @@
-"""`velkin up --scene` with real processes in lockstep: the Panda's hand commanded straight down at
-0.1 m/s onto a table 5 cm below it comes to rest at the margin, and the simulator, whose physics
-holds the table as a fixed body, reports no contact between the arm and it at any step; the
-controller's status names the pair and its distance, its references the limiter. The scene is on
-the wire (NS/sim/scene): the recording keeps it, with its `/scene` for Foxglove; the Rerun view,
-live and from the recording, draws the table where it is; and `velkin resim` of the recording
-runs it again, the scene with it, to the bit."""
+"""`velkin up --scene` with real processes in lockstep, one run of the Panda:
+1. its hand commanded straight down at 0.1 m/s onto a table 5 cm below comes to rest at the
+   margin; the controller's status names the pair and its distance, its references the limiter;
+2. commanded along y, it goes on along the table at the command's speed;
+3. a wall put 1.5 cm before the moving hand (sim/scene_change) is kept clear of from the first
+   state in the new scene: the reference answering that state already names it;
+and the simulator, whose physics holds both as fixed bodies, reports no contact at any step. The
+scene is on the wire (NS/sim/scene): the recording keeps both versions, with `/scene` for
+Foxglove; the Rerun view, live and from the recording, draws them; and `velkin resim` of the
+recording runs it again, the change given at the same state, to the bit."""
 
 from __future__ import annotations
 
@@ -44,79 +47,6 @@ def document_position(document: dict[str, object]) -> list[float]:
     return position
 
 
-def test_the_hand_rests_on_its_margin_above_the_table(tmp_path: Path) -> None:
-    choice = RobotChoice("panda")
-    body = RigidBody(choice.model())
-    document = table_document(body, 0.05)
-    scene = written_scene(tmp_path / "table.json", document)
-    config = UpConfig(
-        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
-        robot=choice,
-        clock="lockstep",
-        profile="auto",
-        scene=scene,
-        log_dir=tmp_path / "logs",
-        record=tmp_path / "run.mcap",
-        rrd=tmp_path / "live.rrd",
-    )
-    stack, config = start_configured_stack(config)
-    with stack, open_session(config.options) as session:
-        ns = config.namespace
-        collector = Collector(session, ns)
-        clock = SimClock(session, ns, collector)
-        start = clock.stand()
-        down = control.EndEffectorVelocityCommand(vx=0, vy=0, vz=-0.1, wx=0, wy=0, wz=0)
-        call(session, ns, control.END_EFFECTOR_VELOCITY, down)
-        clock.advance_to(start + 1.5)  # the table was 0.4 s away
-        status = call(session, ns, control.STATUS, control.StatusRequest())
-        sim_status = call(session, ns, sim.STATUS, sim.SimStatusRequest())
-        asked = call(session, ns, SCENE_NOW, SceneRequest())
-        clock.release()
-        collector.collect()
-        last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
-        stop_first(stack, ["controller", "kinematics", "sim"])
-        recorder_settled(session, ns, topic_for_key(sim.JOINT_STATES.key_in(ns)), last.seq)
-    run = load_run(tmp_path / "run.mcap")
-    assert [o.name for o in asked.obstacles] == ["table"]
-    assert run.scenes == [asked]  # the recording keeps the scene the simulator answers
-    (update,) = [m for _, _, m in foxglove_messages(tmp_path / "run.mcap", ns)[SCENE_TOPIC]]
-    validator("foxglove.SceneUpdate").validate(update)  # Foxglove's own schema
-    (entity,) = update["entities"]
-    assert entity["id"] == "obstacle/table"
-    assert entity["frame_id"] == choice.model().base_link
-    assert entity["cubes"][0]["size"] == {"x": 0.5, "y": 0.6, "z": 0.04}
-    offline = tmp_path / "offline.rrd"
-    convert(tmp_path / "run.mcap", ViewerConfig(robot=choice, save=offline))
-    for rrd in (tmp_path / "live.rrd", offline):
-        table = entity_batches(rrd)["/world/scene/table"]
-        half = column(table, "Boxes3D:half_sizes")
-        assert half == [[pytest.approx([0.25, 0.3, 0.02])]], rrd.name
-        assert column(table, "Boxes3D:centers") == [[pytest.approx(document_position(document))]]
-    assert sim_status.obstacles == 1
-    assert sim_status.contact_steps == 0  # pybullet: the arm never touched the table
-    assert status.nearest_pair is not None
-    assert status.nearest_pair.endswith(":table")
-    assert status.nearest_distance_m == pytest.approx(DEFAULT_MARGIN_M, abs=0.001)
-    assert [n for n in status.limiters if n.startswith("collision:") and n.endswith(":table")]
-    obstacles = msgspec.convert(document, type=Scene).obstacles
-    judge = CollisionModel(body, obstacles, self_collision=False)
-    distances = []
-    for state in collector.states:
-        near = judge.clearance(np.array(state.position)).nearest
-        distances.append(np.inf if near is None else near[1])
-    assert len(distances) > 1400
-    assert min(distances) >= DEFAULT_MARGIN_M - 0.001
-
-    # velkin resim runs the recording again with the scene it had: the same run, to the bit
-    result = run_velkin("resim", str(tmp_path / "run.mcap"), "--output-dir", str(tmp_path / "re"),
-                        timeout_s=240)  # fmt: skip
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "largest difference: 0; identical" in result.stdout
-    assert load_run(tmp_path / "re" / "run.mcap").scenes == [asked]
-    for difference in compare_recordings(tmp_path / "run.mcap", tmp_path / "re" / "run.mcap"):
-        assert difference.largest == 0.0, difference
-
-
 def wall_ahead(body: RigidBody, q: list[float], gap_m: float) -> dict[str, object]:
     """A wall across y, `gap_m` ahead of the arm's nearest point along +y at q (coal's)."""
     x, y, z = body.tool_pose(np.array(q))[:3, 3].tolist()
@@ -133,18 +63,14 @@ def wall_ahead(body: RigidBody, q: list[float], gap_m: float) -> dict[str, objec
     return wall
 
 
-def test_a_wall_put_before_the_moving_hand_is_kept_clear_of_from_its_first_state(
-    tmp_path: Path,
-) -> None:
-    """sim/scene_change at run time: the reference answering the first state in the new scene
-    already slows the hand for the wall 1.5 cm ahead of it; the hand stops at the margin, the
-    physics never touches the wall; `velkin resim` gives the change again, to the bit."""
+def test_the_arm_is_kept_clear_of_a_scene_and_of_its_change(tmp_path: Path) -> None:
     choice = RobotChoice("panda")
     body = RigidBody(choice.model())
-    scene = written_scene(tmp_path / "table.json", table_document(body, 0.05))
+    document = table_document(body, 0.05)
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}", robot=choice, clock="lockstep",
-        profile="auto", scene=scene, log_dir=tmp_path / "logs", record=tmp_path / "run.mcap",
+        profile="auto", scene=written_scene(tmp_path / "table.json", document),
+        log_dir=tmp_path / "logs", record=tmp_path / "run.mcap", rrd=tmp_path / "live.rrd",
     )  # fmt: skip
     stack, config = start_configured_stack(config)
     with stack, open_session(config.options) as session:
@@ -152,32 +78,81 @@ def test_a_wall_put_before_the_moving_hand_is_kept_clear_of_from_its_first_state
         collector = Collector(session, ns)
         clock = SimClock(session, ns, collector)
         start = clock.stand()
-        along = control.EndEffectorVelocityCommand(vx=0, vy=0.1, vz=0, wx=0, wy=0, wz=0)
-        call(session, ns, control.END_EFFECTOR_VELOCITY, along)
-        clock.advance_to(start + 0.5)  # under way at 0.1 m/s
+        down = control.EndEffectorVelocityCommand(vx=0, vy=0, vz=-0.1, wx=0, wy=0, wz=0)
+        call(session, ns, control.END_EFFECTOR_VELOCITY, down)
+        clock.advance_to(start + 1.0)  # the table was 0.4 s away
+        at_rest = call(session, ns, control.STATUS, control.StatusRequest())
+        along = control.EndEffectorVelocityCommand(vx=0, vy=0.1, vz=-0.1, wx=0, wy=0, wz=0)
+        call(session, ns, control.END_EFFECTOR_VELOCITY, along)  # still pressed down
+        clock.advance_to(start + 1.5)
         here = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
         wall = msgspec.convert(wall_ahead(body, here.position, 0.015), type=Obstacle)
         changed = call(session, ns, SCENE_CHANGE, SceneChange(add=[wall]))
-        clock.advance_to(start + 1.5)
+        clock.advance_to(start + 2.0)
         sim_status = call(session, ns, sim.STATUS, sim.SimStatusRequest())
+        asked = call(session, ns, SCENE_NOW, SceneRequest())
         clock.release()
         collector.collect()
         last = call(session, ns, sim.LATEST_STATE, sim.LatestStateRequest())
         stop_first(stack, ["controller", "kinematics", "sim"])
         recorder_settled(session, ns, topic_for_key(sim.JOINT_STATES.key_in(ns)), last.seq)
+    # 1. at rest on the table's margin
+    assert at_rest.nearest_pair is not None
+    assert at_rest.nearest_pair.endswith(":table")
+    assert at_rest.nearest_distance_m == pytest.approx(DEFAULT_MARGIN_M, abs=0.001)
+    assert [n for n in at_rest.limiters if n.startswith("collision:") and n.endswith(":table")]
+    # 2. along it at the command's speed, down still held off
+    sliding = [s for s in collector.states if start + 1.3 <= s.sim_time_s < start + 1.5]
+    speeds = [body.jacobian(np.array(s.position)) @ np.array(s.velocity) for s in sliding]
+    assert min(float(v[1]) for v in speeds) >= 0.95 * 0.1
+    assert max(abs(float(v[2])) for v in speeds) < 0.001
+    # 3. the wall, from the first state in its scene
     assert changed.version == 1
+    assert asked == changed
     assert [o.name for o in changed.obstacles] == ["table", "wall"]
     first = min(s.seq for s in collector.states if s.scene == 1)
     answer = next(r for r in collector.references if r.seq == first)
     assert [n for n in answer.limiters if n.endswith(":wall")], answer.limiters
+    # never touched, never nearer than the margin less a millimetre (coal's judge, the test's)
+    assert sim_status.obstacles == 2
     assert sim_status.contact_steps == 0
     judge = CollisionModel(body, changed.obstacles, self_collision=False)
-    after = [s for s in collector.states if s.scene == 1]
-    nearest = [judge.clearance(np.array(s.position)).nearest for s in after]
-    assert min(n[1] for n in nearest if n is not None) >= DEFAULT_MARGIN_M - 0.001
+    distances = [judge.clearance(np.array(s.position)).distances for s in collector.states]
+    assert len(distances) > 1900
+    assert min(float(d.min(initial=np.inf)) for d in distances) >= DEFAULT_MARGIN_M - 0.001
+    check_recorded_scene(tmp_path, choice, ns, document, [asked])
+
+
+def check_recorded_scene(
+    tmp_path: Path, choice: RobotChoice, ns: str, document: dict[str, object], last: list[Scene]
+) -> None:
+    """The recording, its /scene, both .rrd files and a resim hold the run's two scenes."""
+    run = load_run(tmp_path / "run.mcap")
+    assert [s.version for s in run.scenes] == [0, 1]
+    assert run.scenes[1:] == last
+    updates = [m for _, _, m in foxglove_messages(tmp_path / "run.mcap", ns)[SCENE_TOPIC]]
+    assert len(updates) == 2
+    for update in updates:
+        validator("foxglove.SceneUpdate").validate(update)  # Foxglove's own schema
+    assert [e["id"] for e in updates[1]["entities"]] == ["obstacle/table", "obstacle/wall"]
+    table = updates[0]["entities"][0]
+    assert table["frame_id"] == choice.model().base_link
+    assert table["cubes"][0]["size"] == {"x": 0.5, "y": 0.6, "z": 0.04}
+    offline = tmp_path / "offline.rrd"
+    convert(tmp_path / "run.mcap", ViewerConfig(robot=choice, save=offline))
+    for rrd in (tmp_path / "live.rrd", offline):
+        batches = entity_batches(rrd)
+        half = column(batches["/world/scene/table"], "Boxes3D:half_sizes")
+        assert half == [[pytest.approx([0.25, 0.3, 0.02])]] * 2, rrd.name  # in both scenes
+        centre = column(batches["/world/scene/table"], "Boxes3D:centers")[0]
+        assert centre == [pytest.approx(document_position(document))]
+        assert column(batches["/world/scene/wall"], "Boxes3D:half_sizes")  # from its scene on
     result = run_velkin("resim", str(tmp_path / "run.mcap"), "--output-dir", str(tmp_path / "re"),
                         timeout_s=240)  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     assert "largest difference: 0; identical" in result.stdout
     assert "sim/scene_change" in result.stdout  # the change, given again
-    assert [s.version for s in load_run(tmp_path / "re" / "run.mcap").scenes] == [0, 1]
+    again = load_run(tmp_path / "re" / "run.mcap")
+    assert [s.obstacles for s in again.scenes] == [s.obstacles for s in run.scenes]
+    for difference in compare_recordings(tmp_path / "run.mcap", tmp_path / "re" / "run.mcap"):
+        assert difference.largest == 0.0, difference
