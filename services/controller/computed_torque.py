@@ -159,12 +159,13 @@ class ComputedTorqueCore(CoreBase):
             self._ramp_target, self._scale = target.tolist(), None
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
         self._law_reference = reference
-        kept = self._clear(reference, q, dt_s, tool_rows(command, pose, jacobian, halted))
-        if kept.binding:  # slowed toward what it would hit: the tool's target follows the arm
-            reference, limiters = kept.qdot, [*limiters, *kept.binding]
-            self._ramp_target = reference.tolist()
-            if self._pose_target is not None:
-                self._pose_target.rate = jacobian @ reference - self._correction
+        if self.collisions is not None:  # kept clear; slowed, the tool's target follows the arm
+            kept = self._clear(reference, q, dt_s, tool_rows(command, pose, jacobian, halted))
+            if kept.binding:
+                reference, limiters = kept.qdot, [*limiters, *kept.binding]
+                self._ramp_target = reference.tolist()
+                if self._pose_target is not None:
+                    self._pose_target.rate = jacobian @ reference - self._correction
         effort = self._effort_for(q, qdot, reference, dt_s)
         self._reference, self._effort = reference, vector(effort)
         twist = (jacobian @ reference).tolist()
