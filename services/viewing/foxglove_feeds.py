@@ -1,5 +1,6 @@
 """What `velkin foxglove` shows: a channel per key under the namespace, fed from the Zenoh
-callback, and /tf, /robot_description and /commanded_twist computed on a thread of their own."""
+callback, and /tf, /robot_description, /commanded_twist and /scene (the obstacles) computed on a
+thread of their own."""
 
 from __future__ import annotations
 
@@ -24,9 +25,11 @@ from velkin.recording.foxglove import (
     FoxgloveScene,
     scene_of_robot,
 )
+from velkin.recording.foxglove_scene import SCENE_TOPIC, scene_update
 from velkin.schemas import TOPICS, json_schema_text, schema_for_key, sim
 from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas.base import Message, decode, is_json
+from velkin.schemas.scene import SCENE, SCENE_NOW, Scene, SceneRequest
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.transport.rpc import NoReply, RemoteError, call
 
@@ -66,6 +69,9 @@ class LiveChannels:
         self.pending: collections.deque[Pending] = collections.deque(maxlen=TF_BACKLOG)
         self.tools: collections.deque[tuple[ToolState, int]] = collections.deque(maxlen=TF_BACKLOG)
         self.tool_key = TOOL.key_in(namespace)
+        self.scene_key = SCENE.key_in(namespace)
+        #: the scenes published (NS/sim/scene), for /scene
+        self.scenes: collections.deque[tuple[Scene, int]] = collections.deque(maxlen=16)
         self.undecodable = RateLimitedLog(log, "samples that do not decode: not shown")
         self.unshown = RateLimitedLog(log, f"more than {MAX_CHANNELS} keys: samples not shown")
         self._lock = threading.Lock()
@@ -108,6 +114,8 @@ class LiveChannels:
             self.pending.append((message, received_ns))
         elif key == self.tool_key and isinstance(message, ToolState):
             self.tools.append((message, received_ns))
+        elif key == self.scene_key and isinstance(message, Scene):
+            self.scenes.append((message, received_ns))
 
 
 class TfFeed:
@@ -118,6 +126,9 @@ class TfFeed:
         self.tf = foxglove_channel(TF_TOPIC, FRAME_TRANSFORMS, context)
         self.description = foxglove_channel(ROBOT_DESCRIPTION_TOPIC, STRING, context)
         self.arrow = foxglove_channel(COMMANDED_TWIST_TOPIC, SCENE_UPDATE, context)
+        self.obstacles = foxglove_channel(SCENE_TOPIC, SCENE_UPDATE, context)
+        self._scene: tuple[Scene, int] | None = None  # the last, for a new /scene subscriber
+        self._rescene = threading.Event()
         self.scene: FoxgloveScene | None = None
         self.sent = 0
         self.unfit = RateLimitedLog(log, "joint states of other joints than the robot's: no /tf")
@@ -128,6 +139,8 @@ class TfFeed:
         """The server's on_subscribe: a new /robot_description subscriber gets it again."""
         if topic == ROBOT_DESCRIPTION_TOPIC:
             self._describe.set()
+        elif topic == SCENE_TOPIC:
+            self._rescene.set()
 
     def run(self, session: zenoh.Session, stop: threading.Event, *, timeout_s: float) -> None:
         """Until `stop`: learn the robot (sim/robot), then publish /tf every TF_INTERVAL_S."""
@@ -147,20 +160,43 @@ class TfFeed:
                 self.failed(f"the simulator's robot: {error}")
                 continue
             self._describe.set()
-            log.info("serving /tf and /robot_description of %s", robot.name)
+            self._ask_scene(session, timeout_s)
+            log.info("serving /tf, /robot_description and /scene of %s", robot.name)
         while not stop.wait(TF_INTERVAL_S):
             try:
                 self.publish()
             except Exception as error:  # one bad batch must not end /tf for good: counted
                 self.failed(f"{type(error).__name__}: {error}")
 
+    def _ask_scene(self, session: zenoh.Session, timeout_s: float) -> None:
+        """The scene in force when the face starts (one published before it is not heard)."""
+        try:
+            scene = call(
+                session, self.channels.namespace, SCENE_NOW, SceneRequest(), timeout_s=timeout_s
+            )
+        except (NoReply, RemoteError):
+            return
+        if scene.obstacles:
+            self.channels.scenes.appendleft((scene, time.time_ns()))
+
     def publish(self) -> None:
-        """The description if it is due, and the /tf of the joint states received since."""
+        """The description if it is due, the scene if it changed or was asked for, and the /tf
+        of the joint states received since."""
         if self.scene is None:
             return
         if self._describe.is_set():
             self._describe.clear()
             self.description.log(self.scene.robot_description(), log_time=time.time_ns())
+        scenes = self.channels.scenes
+        for scene, received_ns in [scenes.popleft() for _ in range(len(scenes))]:
+            if self._scene is None or scene.version >= self._scene[0].version:
+                self._scene = (scene, received_ns)
+                self._rescene.set()
+        if self._rescene.is_set() and self._scene is not None:
+            self._rescene.clear()
+            scene, received_ns = self._scene
+            update = scene_update(scene, self.scene.model.base_link, received_ns)
+            self.obstacles.log(update, log_time=time.time_ns())
         tools = self.channels.tools
         for tool, received_ns in [tools.popleft() for _ in range(len(tools))]:
             if self.arrow.has_sinks():

@@ -14,6 +14,7 @@ import pytest
 import zenoh
 from foxglove_checks import validator
 from foxglove_client import SUBPROTOCOLS, FoxgloveClient, foxglove_server
+from stacks import ask
 from websockets.sync.client import connect
 
 from velkin.robot.inverse_position import quaternion_matrix
@@ -22,6 +23,7 @@ from velkin.schemas import json_schema_text, sim
 from velkin.stack.launch import stop_process
 from velkin.stack.up import UpConfig
 from velkin.transport.rpc import call
+from velkin.transport.session import open_session
 
 
 @pytest.fixture(scope="module")
@@ -215,3 +217,24 @@ def test_the_gains_are_parameters(
 def test_up_starts_foxglove_as_an_observer_only_when_asked() -> None:
     assert UpConfig().observers == []
     assert UpConfig(foxglove_port=9000).observers == [("foxglove", ["foxglove", "--port", "9000"])]
+
+
+@pytest.mark.slow
+def test_a_scene_change_shows_in_the_3d_panel(
+    client: FoxgloveClient, lockstep_stack: UpConfig
+) -> None:
+    """An obstacle added at run time (sim/scene_change, far from rrbot, which this stack's
+    controller does not keep clear of) arrives on /scene as Foxglove's SceneUpdate."""
+    client.wait_for(["/scene"], [], timeout_s=10)
+    assert client.channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+    updates = client.subscribe("/scene")
+    far = {"name": "far_box", "box": [0.1, 0.1, 0.1], "position": [5.0, 5.0, 0.05]}
+    with open_session(lockstep_stack.options) as session:
+        changed = ask(session, lockstep_stack.namespace, "sim/scene_change", {"add": [far]})
+    assert changed[0], changed
+    client.pump(1.0)
+    received = [json.loads(data) for _, data in client.received.data.get(updates, [])]
+    assert received, "the scene, drawn"
+    validator("foxglove.SceneUpdate").validate(received[-1])
+    assert [e["id"] for e in received[-1]["entities"]] == ["obstacle/far_box"]
+    assert received[-1]["entities"][0]["cubes"][0]["size"] == {"x": 0.1, "y": 0.1, "z": 0.1}
