@@ -212,7 +212,8 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
 
         heal = [f"{in_ctl} nft delete table inet velkin_loss"]
         delay, no_delay = [f"kill -USR1 {relay}"], [f"kill -USR2 {relay}"]
-        plan = [
+        plan = [  # a second to settle first: a full suite's host once stalled 1 s at the start
+            {"name": "settling", "seconds": 1.0},
             {"name": "healthy", "seconds": 1.5},
             {"name": "20 ms delay", "seconds": 2.0, "actions": delay},
             {"name": "10 % loss", "seconds": 2.0, "actions": no_delay + lose(10)},
