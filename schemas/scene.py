@@ -27,6 +27,7 @@ from typing import Annotated
 
 import msgspec
 
+from velkin.process import read_bounded
 from velkin.schemas.base import Endpoint, Message, Request, Topic, Vector3
 
 #: The largest scene file read (bytes), the most obstacles, the largest size of one (m).
@@ -177,13 +178,7 @@ class SceneError(ValueError):
 def load_scene(path: str | Path) -> Scene:
     """The scene in a file, each mesh made an absolute path inside the file's folder."""
     source = Path(path).expanduser()
-    try:
-        with source.open("rb") as file:
-            data = file.read(MAX_SCENE_BYTES + 1)
-    except OSError as error:
-        raise SceneError(f"scene {str(source)!r}: cannot read it ({error.strerror})") from None
-    if len(data) > MAX_SCENE_BYTES:
-        raise SceneError(f"scene {str(source)!r}: larger than {MAX_SCENE_BYTES} bytes")
+    data = read_bounded(source, MAX_SCENE_BYTES, "scene", SceneError)
     try:
         scene = msgspec.json.decode(data, type=Scene)
     except msgspec.DecodeError as error:  # ValidationError is one: its message names the path

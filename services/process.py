@@ -214,6 +214,19 @@ def wait_until_stopped(stop: threading.Event) -> None:
         pass
 
 
+def read_bounded(path: Path, limit: int, what: str, error: type[ValueError] = ValueError) -> bytes:
+    """An untrusted file's bytes, at most `limit` of them (never more read), or `error` in one
+    line naming `what` and the file: it cannot be read, or it is larger."""
+    try:
+        with path.open("rb") as file:
+            data = file.read(limit + 1)
+    except OSError as failure:
+        raise error(f"{what} {str(path)!r}: cannot read it ({failure.strerror})") from None
+    if len(data) > limit:
+        raise error(f"{what} {str(path)!r}: larger than {limit} bytes")
+    return data
+
+
 def numbers(count: int | None = None) -> Callable[[str], tuple[float, ...]]:
     """An argparse type: `count` finite numbers written a,b,c (None: one or more; the robot's
     joint count is checked once the robot is known)."""

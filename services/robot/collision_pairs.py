@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio
 from numpy.typing import NDArray
 
+from velkin.process import read_bounded
 from velkin.robot.urdf_checks import UrdfError, read_xml
 
 #: A pair of link names.
@@ -96,13 +97,7 @@ def srdf_disabled(path: str | Path) -> list[LinkPair]:
     """The link pairs an SRDF file's `<disable_collisions>` elements name (ValueError, one line,
     for a file that cannot be read or is not an SRDF)."""
     source = Path(path).expanduser()
-    try:
-        with source.open("rb") as file:
-            data = file.read(MAX_SRDF_BYTES + 1)
-    except OSError as error:
-        raise ValueError(f"SRDF {str(source)!r}: cannot read it ({error.strerror})") from None
-    if len(data) > MAX_SRDF_BYTES:
-        raise ValueError(f"SRDF {str(source)!r}: larger than {MAX_SRDF_BYTES} bytes")
+    data = read_bounded(source, MAX_SRDF_BYTES, "SRDF")
     try:
         root = read_xml(data.decode("utf-8"))
     except (UrdfError, UnicodeDecodeError) as error:
