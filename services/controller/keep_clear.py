@@ -32,7 +32,7 @@ from velkin.robot.collision_pairs import srdf_disabled
 from velkin.robot.diffik import AXES
 from velkin.robot.joint_bounds import JointLimits, velocity_bounds
 from velkin.robot.rigid_body import RigidBody
-from velkin.schemas.scene import load_scene
+from velkin.schemas.scene import Scene
 
 Array = NDArray[np.float64]
 log = logging.getLogger("velkin.controller")
@@ -43,7 +43,7 @@ class CollisionSettings:
     """What the controller keeps clear of (`--scene`, `--self-collision`, `--srdf`) and by how
     much (`--collision-margin`, `--collision-influence`)."""
 
-    scene: Path | None = None
+    scene: Scene | None = None  # the scene file's, read once (velkin.schemas.scene)
     self_collision: bool = False
     srdf: Path | None = None
     margin_m: float = DEFAULT_MARGIN_M
@@ -56,10 +56,10 @@ class CollisionSettings:
 
     def model(self, body: RigidBody, package_path: str | None = None) -> CollisionModel | None:
         """The collision model of the arm and the scene (None when nothing is kept); ValueError,
-        one line, for a scene, SRDF or geometry that cannot be used."""
+        one line, for an SRDF or geometry that cannot be used."""
         if not self.active:
             return None
-        obstacles = [] if self.scene is None else load_scene(self.scene).obstacles
+        obstacles = [] if self.scene is None else self.scene.obstacles
         return warned(
             CollisionModel(
                 body,

@@ -217,10 +217,8 @@ def _add_collision_arguments(parser: argparse.ArgumentParser) -> None:
 def collision_settings(args: argparse.Namespace) -> CollisionSettings:
     """The distances the flags ask to keep (a scene that cannot be used: one line now, before
     any session opens)."""
-    if args.scene is not None:
-        load_scene(args.scene)
     return CollisionSettings(
-        scene=args.scene,
+        scene=None if args.scene is None else load_scene(args.scene),
         self_collision=args.self_collision,
         srdf=args.srdf,
         margin_m=args.collision_margin,

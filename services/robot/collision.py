@@ -120,7 +120,7 @@ class CollisionModel:
             self.geometry.addGeometryObject(
                 pinocchio.GeometryObject(obstacle.name, 0, 0, placement, shape)
             )
-        self.names = [self._name(g) for g in range(len(self.geometry.geometryObjects))]
+        self.names = [*self.arm.names, *[obstacle.name for obstacle in obstacles]]
         moving = [g for g in range(self.links) if self._joint(g) > 0]
         pairs = [(g, o) for g in moving for o in range(self.links, len(self.names))]
         pairs += list(self.arm.self_pairs)
@@ -130,12 +130,6 @@ class CollisionModel:
 
     def _joint(self, geometry: int) -> int:
         return int(self.geometry.geometryObjects[geometry].parentJoint)
-
-    def _name(self, geometry: int) -> str:
-        item = self.geometry.geometryObjects[geometry]
-        return str(
-            item.name if geometry >= self.links else self.model.frames[item.parentFrame].name
-        )
 
     def fixed_overlaps(self) -> list[str]:
         """The obstacles that overlap a link fixed to the base (`link:obstacle`): contact no

@@ -94,10 +94,12 @@ def world_from_base(body: RigidBody) -> pinocchio.SE3:
 @dataclass(frozen=True)
 class ArmGeometry:
     """The arm's side of every pair, built once (a changed scene keeps it): the chain's model,
-    the arm's collision geometry alone, and the pairs of its own links that are checked."""
+    the arm's collision geometry alone, each geometry's link, and the pairs of its own links that
+    are checked."""
 
     model: pinocchio.Model
     geometry: pinocchio.GeometryModel
+    names: tuple[str, ...]  # the link of each geometry, in order
     self_pairs: tuple[tuple[int, int], ...]
 
     @classmethod
@@ -110,10 +112,9 @@ class ArmGeometry:
         package_path: PackagePath,
     ) -> ArmGeometry:
         model, geometry = chain_geometry(body, package_path)
+        names = tuple([str(model.frames[g.parentFrame].name) for g in geometry.geometryObjects])
         if not self_collision:
-            return cls(model, geometry, ())
-        items = geometry.geometryObjects
-        names = [str(model.frames[item.parentFrame].name) for item in items]
+            return cls(model, geometry, names, ())
         home = body.configuration(np.array(home_position(body.model)))
         pairs = self_pairs(model, geometry, len(names), names, disabled=disabled, home=home)
-        return cls(model, geometry, tuple(pairs))
+        return cls(model, geometry, names, tuple(pairs))
