@@ -72,7 +72,7 @@ class ControlLoop:
         )
         self.tool = ToolStream(core)
         self.tool_publisher = declare_stream_publisher(session, TOOL.key_in(namespace))
-        self.scenes = SceneFollower(session, namespace, core)
+        self.scenes = SceneFollower(session, namespace, core, self.sources)
         self.states = session.declare_subscriber(
             JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(10_000)
         )

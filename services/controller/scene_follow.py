@@ -2,10 +2,10 @@
 scene in force (JointState.scene), and the controller keeps clear of that one.
 
 The simulator publishes a changed scene on NS/sim/scene before the state that names it, so it is
-here, kept by version, when that state comes; one that did not come is asked for (sim/scene),
-once. A new simulator session starts its versions at 0 again, so a version is that of its
-session. Only the obstacles change: the arm's geometry and its own pairs are kept
-(CollisionModel.with_obstacles).
+here, kept by version, when that state comes (taken only from the live simulator's session, as
+its states are); one that did not come is asked for (sim/scene), once. A new simulator session
+starts its versions at 0 again, so a version is that of its session. Only the obstacles change:
+the arm's geometry and its own pairs are kept (CollisionModel.with_obstacles).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from velkin.schemas.base import decode
 from velkin.schemas.scene import SCENE, SCENE_NOW, Scene, SceneRequest
 from velkin.schemas.sim import JointState
 from velkin.transport.rpc import RemoteError, call
+from velkin.transport.streams import LiveSources, sample_source
 
 log = logging.getLogger("velkin.controller")
 #: Scenes kept by version, newest first: enough for changes that come faster than states.
@@ -33,8 +34,12 @@ ASK_TIMEOUT_S = 0.5
 class SceneFollower:
     """Puts the scene a state names into the core's collision model before the law's update."""
 
-    def __init__(self, session: zenoh.Session, namespace: str, core: CoreBase) -> None:
+    def __init__(
+        self, session: zenoh.Session, namespace: str, core: CoreBase, sources: LiveSources
+    ) -> None:
         self.session, self.namespace, self.core = session, namespace, core
+        self.sources = sources  # the live simulator's sessions: a scene from no other is taken
+        self.strangers = RateLimitedLog(log, "ignoring scenes not from the live simulator")
         self.version: tuple[str | None, int] = (None, 0)  # (simulator session, scene version)
         self._received: dict[int, Scene] = {}
         self._lock = threading.Lock()
@@ -44,6 +49,8 @@ class SceneFollower:
         self.subscriber = session.declare_subscriber(SCENE.key_in(namespace), self._on_scene)
 
     def _on_scene(self, sample: zenoh.Sample) -> None:
+        if not self.sources.admit(sample_source(sample), self.strangers):
+            return
         try:
             scene = decode(sample.payload.to_bytes(), Scene)
         except msgspec.DecodeError as error:
