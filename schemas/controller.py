@@ -38,6 +38,7 @@ SINGULARITY = "singularity"
 POSITION_LIMIT = "position_limit"
 VELOCITY_LIMIT = "velocity_limit"
 ACCELERATION_LIMIT = "acceleration_limit"
+JERK_LIMIT = "jerk_limit"  # a jerk-limited ramp (--jerk-limits) shaped the step
 SCALING = "scaling"  # the twist is followed slower, along its direction
 OFF_DIRECTION = "off_direction"  # no speed along the direction met the limits: it gave way
 COLLISION = "collision"  # "collision:A:B": a distance's damper slowed the approach of A and B
@@ -46,6 +47,7 @@ LIMITERS = (
     POSITION_LIMIT,
     VELOCITY_LIMIT,
     ACCELERATION_LIMIT,
+    JERK_LIMIT,
     SCALING,
     OFF_DIRECTION,
     COLLISION,

@@ -5,10 +5,12 @@ Network-free (a test runs them without Zenoh):
 - pid.py: the PID law's period (PidCore), for the arm its profiles were tuned for (rrbot).
 - pid_law.py: the PID's maths: PID on velocity error, feed-forward from the URDF.
 - computed_torque.py: the computed-torque law's period (ComputedTorqueCore), for any arm.
-- laws.py: the core a profile's law asks for (the factory), and its acceleration limits.
+- torque_effort.py: the computed-torque law's effort toward its reference (TorqueEffort).
+- laws.py: the core a profile's law asks for (the factory), its acceleration and jerk limits.
 - gains.py: the gains every law is tuned by, and the per-joint vectors.
 - gain_bounds.py: the bounds that keep each law's gains stable on a robot.
 - reference_limits.py: what keeps the PID's reference safe (singularity, limits, effort budget).
+- jerk_limits.py: every law's jerk-limited ramp toward its target (JerkLimiter, ruckig).
 - keep_clear.py: what keeps every law's reference clear of the arm itself and the scene.
 - scene_follow.py: the scene each joint state is in, put into the law's distances.
 - profiles.py: the profiles (velkin's, the original's, computed torque) and the run config.

@@ -6,15 +6,14 @@ Each period, from the joint state:
   Jacobian halfway through the period (CoreBase.midway), within every joint's position,
   velocity and acceleration limits, scaled along the command where it cannot be met; in the
   joint modes, the target clipped joint by joint into the same bounds
-  (velkin.robot.joint_bounds);
-- the effort, from the URDF's dynamics (Pinocchio's inverse dynamics, plus the joint damping):
+  (velkin.robot.joint_bounds). Under jerk limits the QP's bounds leave the acceleration out,
+  and jerk_limits.py's ramp takes the reference there;
+- the effort toward it, from the URDF's dynamics (torque_effort.py):
 
       effort = M(q) (a_ref + Kv e + Ki integral(e)) + C(q, qdot) qdot + g(q) + D qdot
 
-  with a_ref = (r - r_prev) / dt and e = r_prev - qdot (where the arm should be now). With the
-  model exact, e shrinks by (1 - Kv dt) each period: Kv and Ki are in 1/s and 1/s^2, the same for
-  every arm. The effort saturates at the URDF's effort limits, where the integral stops growing
-  (anti-windup). With the feed-forward off only M(q) (Kv e + Ki integral(e)) + g(q) is left.
+  With the model exact, e shrinks by (1 - Kv dt) each period: Kv and Ki are in 1/s and 1/s^2,
+  the same for every arm.
 """
 
 from __future__ import annotations
@@ -27,7 +26,8 @@ from numpy.typing import NDArray
 
 from velkin.controller.command import Command
 from velkin.controller.gain_bounds import ComputedTorqueGainBounds
-from velkin.controller.gains import Gains, vector
+from velkin.controller.gains import Vector, vector
+from velkin.controller.jerk_limits import ramped_within
 from velkin.controller.keep_clear import tool_rows
 from velkin.controller.period import CoreBase
 from velkin.controller.profiles import Profile
@@ -38,6 +38,7 @@ from velkin.controller.tool_tracking import (
     frame_rotation,
     on_rows,
 )
+from velkin.controller.torque_effort import TorqueEffort
 from velkin.robot.diffik import (
     AXES,
     SINGULAR,
@@ -49,7 +50,7 @@ from velkin.robot.diffik import (
 from velkin.robot.joint_bounds import limit_joint_velocity
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
-from velkin.schemas.controller import ControllerReference, Frame
+from velkin.schemas.controller import JERK_LIMIT, ControllerReference, Frame
 from velkin.schemas.sim import JointState
 
 Array = NDArray[np.float64]
@@ -88,13 +89,11 @@ class ComputedTorqueCore(CoreBase):
         #: without a scene): its ramps go on from it, so that a damper that takes a direction
         #: away leaves the rest of the command to ramp up as it would
         self._law_reference = self._reference
-        self._integral = np.zeros(count)
+        self.torque = TorqueEffort(dynamics, self.damping)
         self._pose_target: PoseTarget | None = None
         self._correction = np.zeros(6)  # the last update's pull onto the pose target (world)
         self._target_for: tuple[tuple[str, ...], str] | None = None  # its rows and frame
         self._posture = Posture(np.zeros(count))  # where the null space drifts toward
-        #: the gains in force, and their kp, ki and saturation as arrays (made once a change)
-        self._gain_arrays = (self.gains, _arrays_of(self.gains))
         #: the tool command in force, and its twist (6,)
         self._twist: tuple[Command | None, Array] = (None, np.zeros(6))
 
@@ -120,13 +119,13 @@ class ComputedTorqueCore(CoreBase):
 
     def velocity_gains(self, inertia: Array) -> Array:
         """Kv (1/s) times each joint's effective inertia: the law's M(q) Kv, joint by joint."""
-        result: Array = self._gain_vectors()[0] * inertia
+        result: Array = self.torque.gain_vectors(self.gains)[0] * inertia
         return result
 
     def _restart_from(self, state: JointState) -> None:
         self._reference = self._within_velocity_limits(state.velocity)
         self._law_reference = self._reference
-        self._integral = np.zeros_like(self._reference)
+        self.torque.restart()
         self._effort = vector(state.effort)
         self._pose_target = None
         self._scale = None
@@ -153,21 +152,16 @@ class ComputedTorqueCore(CoreBase):
         else:
             self._pose_target = None
             target = self._joint_target(command, q, halted)
+            lead = None if self.jerk is None else self.jerk.lead_s
             reference, limiters = limit_joint_velocity(
-                target, self.limits, q, self._law_reference, dt_s
+                target, self.limits, q, self._law_reference, dt_s, ramp_lead_s=lead
             )
             self._ramp_target, self._scale = target.tolist(), None
             sigma = np.asarray(np.linalg.svd(jacobian, compute_uv=False), dtype=np.float64)
-        self._law_reference = reference
-        if self.collisions is not None:  # kept clear; slowed, the tool's target follows the arm
-            kept = self._clear(reference, q, dt_s, tool_rows(command, pose, jacobian, halted))
-            if kept.binding:
-                reference, limiters = kept.qdot, [*limiters, *kept.binding]
-                self._ramp_target = reference.tolist()
-                if self._pose_target is not None:
-                    self._pose_target.rate = jacobian @ reference - self._correction
-        effort = self._effort_for(q, qdot, reference, dt_s)
-        self._reference, self._effort = reference, vector(effort)
+        reference, limiters = self._shaped(
+            reference, limiters, q, dt_s, frame=(command, pose, jacobian, halted)
+        )
+        self._reference, self._effort = reference, self._effort_toward(q, qdot, reference, dt_s)
         twist = (jacobian @ reference).tolist()
         return self._reference_message(
             state, command, reference.tolist(), self._effort,
@@ -175,6 +169,55 @@ class ComputedTorqueCore(CoreBase):
             limiters=limiters, halted=halted, tool=(twist[:3], twist[3:]),
             scale=scale, unfollowed=unfollowed,
         )  # fmt: skip
+
+    def _shaped(
+        self,
+        reference: Array,
+        limiters: list[str],
+        q: Array,
+        dt_s: float,
+        *,
+        frame: tuple[Command, Array, Array, str | None],
+    ) -> tuple[Array, list[str]]:
+        """The law's reference through the jerk-limited ramp (jerk_limits.py, where there are
+        jerk limits), then kept clear (keep_clear.py), and the limiters that shaped it; where
+        either did, the tool's pose target moves as the tool does (`frame`: the command, the
+        tool's pose and Jacobian, why the command halted)."""
+        command, pose, jacobian, halted = frame
+        if self.jerk is not None:  # the jerk-limited ramp toward that
+            self._ramp_target, bounds = reference.tolist(), (self.limits, q, dt_s)
+            tool_mode = command.mode == "end_effector_velocity" and halted is None
+            reference, ramp = ramped_within(
+                self.jerk, reference, self._law_reference, bounds=bounds, synchronized=tool_mode
+            )
+            limiters = list(dict.fromkeys([*limiters, *ramp]))
+            if JERK_LIMIT in ramp:
+                self._follow_the_tool(jacobian @ reference)
+        self._law_reference = reference
+        if self.collisions is not None:  # kept clear of the arm itself and the scene
+            kept = self._clear(reference, q, dt_s, tool_rows(command, pose, jacobian, halted))
+            if kept.binding:
+                reference, limiters = kept.qdot, [*limiters, *kept.binding]
+                self._ramp_target = reference.tolist()
+                self._follow_the_tool(jacobian @ reference)
+        return reference, limiters
+
+    def _follow_the_tool(self, twist: Array) -> None:
+        """The pose target moves on at the tool's `twist`, less its pull back (no wound-up part
+        of a command a ramp or a damper held back, and nothing taken back faster than asked)."""
+        if self._pose_target is not None:
+            self._pose_target.rate = twist - self._correction
+
+    def _effort_toward(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Vector:
+        """torque_effort.py's effort toward `reference`; the last one where the model gives no
+        finite one (never sent what the simulator cannot take)."""
+        law = (self.gains, self.feedforward)
+        effort = self.torque.toward(law, (q, qdot), (self._reference, reference), dt_s)
+        if not np.isfinite(effort).all():
+            self.statistics.nonfinite_efforts += 1
+            return self._effort
+        self._static_effort = vector(self.dynamics.gravity(q))
+        return vector(effort)
 
     def _ramp_end(self, solution: Solution) -> list[float] | None:
         """Where the tool's ramp ends: the velocity this update's step reaches, carried on, at
@@ -235,6 +278,7 @@ class ComputedTorqueCore(CoreBase):
                 limits=self.limits,
                 posture=self._posture,
                 nullspace_damping=NULLSPACE_DAMPING,
+                ramp_lead_s=None if self.jerk is None else self.jerk.lead_s,
             )
         )
         residual = on_rows(solution.axes, solution.residual)
@@ -253,48 +297,3 @@ class ComputedTorqueCore(CoreBase):
         if self._twist[0] is not command:  # a command is replaced whole: its twist made once
             self._twist = (command, on_rows(command.axes, command.values))
         return self._twist[1]
-
-    def _gain_vectors(self) -> tuple[Array, Array, Array, Array]:
-        """kp, ki, the saturation and its negative as arrays, made again only when the gains
-        change."""
-        if self._gain_arrays[0] is not self.gains:
-            self._gain_arrays = (self.gains, _arrays_of(self.gains))
-        return self._gain_arrays[1]
-
-    def _effort_for(self, q: Array, qdot: Array, reference: Array, dt_s: float) -> Array:
-        """Computed torque toward `reference`, saturated, with conditional integration."""
-        _, ki, saturation, least = self._gain_vectors()
-        error = self._reference - qdot
-        integral = self._integral + error * dt_s
-        acceleration = (reference - self._reference) / dt_s
-        effort = self._model_effort(q, qdot, acceleration, error, integral)
-        saturated = np.abs(effort) > saturation
-        if saturated.any():  # winding up: hold those joints' integrals
-            winding = saturated & (np.sign(effort) == np.sign(error)) & (ki > 0)
-            if winding.any():
-                integral = np.where(winding, self._integral, integral)
-                effort = self._model_effort(q, qdot, acceleration, error, integral)
-        self._integral = integral
-        if not np.isfinite(effort).all():  # never send what the simulator cannot take
-            self.statistics.nonfinite_efforts += 1
-            return np.array(self._effort)
-        self._static_effort = vector(self.dynamics.gravity(q))
-        clipped: Array = np.minimum(np.maximum(effort, least), saturation)  # np.clip's
-        return clipped
-
-    def _model_effort(
-        self, q: Array, qdot: Array, acceleration: Array, error: Array, integral: Array
-    ) -> Array:
-        kp, ki, _, _ = self._gain_vectors()
-        feedback = kp * error + ki * integral
-        if not self.feedforward:
-            result: Array = self.dynamics.mass_matrix(q) @ feedback + self.dynamics.gravity(q)
-            return result
-        inertial = self.dynamics.inverse_dynamics(q, qdot, acceleration + feedback)
-        moving: Array = inertial + self.damping * qdot
-        return moving
-
-
-def _arrays_of(gains: Gains) -> tuple[Array, Array, Array, Array]:
-    saturation = np.array(gains.saturation)
-    return np.array(gains.kp), np.array(gains.ki), saturation, -saturation

@@ -11,6 +11,7 @@ target) moves on as the tool does, keeping no wound-up part toward the obstacle.
 
 from __future__ import annotations
 
+import argparse
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,7 +33,8 @@ from velkin.robot.collision_pairs import srdf_disabled
 from velkin.robot.diffik import AXES
 from velkin.robot.joint_bounds import JointLimits, velocity_bounds
 from velkin.robot.rigid_body import RigidBody
-from velkin.schemas.scene import Scene
+from velkin.robot.selection import add_scene_argument
+from velkin.schemas.scene import Scene, load_scene
 
 Array = NDArray[np.float64]
 log = logging.getLogger("velkin.controller")
@@ -116,3 +118,45 @@ def tool_rows(command: Command, pose: Array, jacobian: Array, halted: str | None
 def cleared_by_damper(limiters: Sequence[str]) -> bool:
     """Whether a distance's damper slowed the reference ("collision:A:B")."""
     return bool([name for name in limiters if name.startswith(COLLISION)])
+
+
+def add_collision_arguments(parser: argparse.ArgumentParser) -> None:
+    """What the references keep clear of (docs/safety.md)."""
+    add_scene_argument(parser, "keep the arm clear of its obstacles, and of itself")
+    parser.add_argument(
+        "--self-collision",
+        action="store_true",
+        help="keep the arm clear of itself, with or without a scene (on with --scene)",
+    )
+    parser.add_argument(
+        "--srdf",
+        type=Path,
+        metavar="FILE",
+        help="an SRDF whose <disable_collisions> pairs are not checked (MoveIt's)",
+    )
+    parser.add_argument(
+        "--collision-margin",
+        type=float,
+        default=CollisionSettings.margin_m,
+        metavar="M",
+        help="the distance every pair keeps, m (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--collision-influence",
+        type=float,
+        default=CollisionSettings.influence_m,
+        metavar="M",
+        help="pairs nearer than this slow their approach, m (default: %(default)s)",
+    )
+
+
+def collision_settings(args: argparse.Namespace) -> CollisionSettings:
+    """The distances the flags ask to keep (a scene that cannot be used: one line now, before
+    any session opens)."""
+    return CollisionSettings(
+        scene=None if args.scene is None else load_scene(args.scene),
+        self_collision=args.self_collision,
+        srdf=args.srdf,
+        margin_m=args.collision_margin,
+        influence_m=args.collision_influence,
+    )

@@ -1,12 +1,14 @@
 """The factory: the controller core a profile's law asks for, on a robot (the PID law, for the
-profiles tuned for one arm, or the computed-torque law, for any arm), and its acceleration
-limits. A third law is a CoreBase subclass added here and to profiles.Law; no handler changes."""
+profiles tuned for one arm, or the computed-torque law, for any arm), its acceleration limits
+and its jerk limits, where there are any. A third law is a CoreBase subclass added here and to
+profiles.Law; no handler changes."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 from velkin.controller.computed_torque import ComputedTorqueCore
+from velkin.controller.jerk_limits import JerkLimiter
 from velkin.controller.period import CoreBase
 from velkin.controller.pid import PidCore
 from velkin.controller.profiles import (
@@ -57,13 +59,15 @@ def build_core(
     dynamics: RigidBody,
     *,
     acceleration_limits: tuple[float, ...] | None = None,
+    jerk_limits: tuple[float, ...] | None = None,
     effort_valid_s: float = ControllerConfig.effort_valid_s,
     drive_valid_s: float = ControllerConfig.drive_valid_s,
 ) -> CoreBase:
-    """The core for the profile's law."""
+    """The core for the profile's law, with `jerk_limits` (None: the profile's; (): none)."""
     accelerations = acceleration_limits_for(profile, model, acceleration_limits)
+    core: CoreBase
     if profile.law == "computed_torque":
-        return ComputedTorqueCore(
+        core = ComputedTorqueCore(
             profile,
             model,
             dynamics,
@@ -71,11 +75,16 @@ def build_core(
             effort_valid_s=effort_valid_s,
             drive_valid_s=drive_valid_s,
         )
-    return PidCore(
-        profile,
-        Kinematics(model),
-        dynamics,
-        acceleration_limits=accelerations,
-        effort_valid_s=effort_valid_s,
-        drive_valid_s=drive_valid_s,
-    )
+    else:
+        core = PidCore(
+            profile,
+            Kinematics(model),
+            dynamics,
+            acceleration_limits=accelerations,
+            effort_valid_s=effort_valid_s,
+            drive_valid_s=drive_valid_s,
+        )
+    jerk = profile.jerk_limits if jerk_limits is None else jerk_limits
+    if jerk:
+        core.jerk = JerkLimiter(core.limits, per_joint(jerk, model, "jerk limits"))
+    return core

@@ -39,6 +39,7 @@ from velkin.controller.drive import (
 )
 from velkin.controller.gain_bounds import GainCheck
 from velkin.controller.gains import Gains, Vector, vector
+from velkin.controller.jerk_limits import JerkLimiter
 from velkin.controller.keep_clear import keep_clear
 from velkin.controller.profiles import Profile
 from velkin.controller.schedule import Schedule, Submitted
@@ -50,6 +51,7 @@ from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
+    JERK_LIMIT,
     ControllerReference,
     Frame,
     Mode,
@@ -76,6 +78,8 @@ class CoreBase(ABC):
     #: nearest pair the last update measured with its distance (m)
     collisions: CollisionModel | None = None
     nearest_pair: tuple[str, float] | None = None
+    #: the reference's jerk limits (jerk_limits.py; None: its acceleration's limits alone)
+    jerk: JerkLimiter | None = None
 
     def __init__(
         self,
@@ -402,6 +406,8 @@ class CoreBase(ABC):
             # starts again from what is measured: the reference ramps up from there once the
             # efforts apply again, instead of pushing to catch up with where it would have been.
             self._restart_from(state)
+            if self.jerk is not None:
+                self.jerk.restart()
             self._last_update_s = None
             self._reference_acceleration = np.zeros(len(self.model.joints))
         self._last_state = state
@@ -466,6 +472,7 @@ class CoreBase(ABC):
 
 
 def _accelerating(limiters: Sequence[str]) -> bool:
-    """Whether an acceleration limit or a distance's damper shaped the step
-    ("acceleration_limit", or ":<joint>"; "collision:A:B")."""
-    return bool([name for name in limiters if name.startswith((ACCELERATION_LIMIT, COLLISION))])
+    """Whether an acceleration or jerk limit or a distance's damper shaped the step
+    ("acceleration_limit", or ":<joint>"; "jerk_limit"; "collision:A:B")."""
+    ramps = (ACCELERATION_LIMIT, JERK_LIMIT, COLLISION)
+    return bool([name for name in limiters if name.startswith(ramps)])

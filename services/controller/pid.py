@@ -4,9 +4,8 @@ The velkin and original profiles of the 3-joint arm they were tuned for (rrbot).
 read the joint state, form the joint-velocity reference of the mode in force, make it safe
 (reference_limits.py), compute efforts (pid_law.py, with feed-forward from the URDF), and say
 what was done. The tool mode inverts the kinematics here, in the controller's own process, as
-the computed-torque law does: no period waits on another process (the kinematics service answers
-users' queries), so a kinematics service that is gone or slow never halts the arm. What every law
-shares is in period.py; computed_torque.py is the law for any arm.
+the computed-torque law does: no period waits on another process, so a kinematics service that
+is gone or slow never halts the arm. period.py: what every law shares.
 """
 
 from __future__ import annotations
@@ -233,6 +232,7 @@ class PidCore(CoreBase):
                 previous=self._law_reference,
                 ceilings=(self.gains.saturation, self.effort_limits),
             ),
+            jerk=self.jerk,
         )
 
     def _feedforward(

@@ -66,6 +66,9 @@ class Profile:
     #: Tool modes invert the kinematics halfway through the period a reference is for
     #: (CoreBase.midway); False: where the arm is (the original)
     invert_midway: bool = True
+    #: The reference's jerk limits (rad/s^3 or m/s^3: one for every joint, or one each;
+    #: velkin.controller.jerk_limits), on unless `--jerk-limits` says otherwise; None: off
+    jerk_limits: tuple[float, ...] | None = None
 
 
 def velkin_profile() -> Profile:
@@ -215,6 +218,8 @@ class ControllerConfig:
     simulator_wait_s: float = 2.0  # the loop waits this long for the simulator to hear it
     #: None: the profile's (velkin.controller.laws.acceleration_limits_for)
     acceleration_limits: tuple[float, ...] | None = None
+    #: None: the profile's (Profile.jerk_limits); () switches a profile's off
+    jerk_limits: tuple[float, ...] | None = None
     effort_valid_s: float = 0.01  # a realtime simulator applies only static_effort after this
     #: a drive command's valid_s: past it a realtime simulator brakes the arm and holds it
     drive_valid_s: float = 0.1
@@ -228,5 +233,7 @@ class ControllerConfig:
             a > 0 for a in self.acceleration_limits
         ):
             raise ValueError(f"acceleration limits {self.acceleration_limits} must all be > 0")
+        if self.jerk_limits and not all(j > 0 for j in self.jerk_limits):
+            raise ValueError(f"jerk limits {self.jerk_limits} must all be > 0")
         if not self.profile.rate_hz > 0:
             raise ValueError(f"the control rate {self.profile.rate_hz} Hz must be > 0")

@@ -1,11 +1,10 @@
 """What keeps the PID's joint-velocity reference safe: singularity, position, speed,
-acceleration and the effort budget, and the PID's own guards (the feed-forward's acceleration at
-the velocity limits, the original's hold at the end stops).
+acceleration (or jerk: jerk_limits.py) and the effort budget, and the PID's own guards (the
+feed-forward's acceleration at the velocity limits, the original's hold at the end stops).
 
 The limits are the robot's JointLimits (velkin.robot.joint_bounds, the one set, with its one
 position-braking rule); this limiter scales the whole reference (its direction kept) where the
-computed-torque law's QP clips joint by joint. Vectors are tuples of floats, one entry per joint
-(see pid_law.py for why not numpy).
+computed-torque law's QP clips joint by joint. Vectors are tuples of floats (pid_law.py: why).
 """
 
 from __future__ import annotations
@@ -15,17 +14,23 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+from numpy.typing import NDArray
+
 from velkin.controller.gains import Vector, vector
+from velkin.controller.jerk_limits import JerkLimiter
 from velkin.controller.pid_law import InverseDynamics, model_effort
 from velkin.robot.elementwise import float_list
-from velkin.robot.joint_bounds import JointLimits, braking_speeds_without_lead
+from velkin.robot.joint_bounds import JointLimits, braking_speeds, braking_speeds_without_lead
 from velkin.schemas.controller import (
     ACCELERATION_LIMIT,
+    JERK_LIMIT,
     POSITION_LIMIT,
     SINGULARITY,
     VELOCITY_LIMIT,
 )
 
+Array = NDArray[np.float64]
 #: Below this manipulability a tool command that lowers it slows, to rest at STOP_MANIPULABILITY.
 SLOWDOWN_MANIPULABILITY = 0.3
 STOP_MANIPULABILITY = 0.05
@@ -44,11 +49,19 @@ def singularity_scale(manipulability: float, approach_rate: float) -> float:
 
 
 def position_limited(
-    reference: Sequence[float], position: Sequence[float], limits: JointLimits
+    reference: Sequence[float],
+    position: Sequence[float],
+    limits: JointLimits,
+    lead_s: Array | None = None,
 ) -> Vector:
     """Cap each joint's speed toward its limits, so that it can brake in time and stop short
-    (braking_speeds with no lead: the reference is limited again every period)."""
-    up, down = braking_speeds_without_lead(limits, position)
+    (braking_speeds with no lead: the reference is limited again every period; a jerk-limited
+    ramp's `lead_s`, JerkLimiter.lead_s, where one follows)."""
+    if lead_s is None:
+        up, down = braking_speeds_without_lead(limits, position)
+    else:
+        arrays = braking_speeds(limits, np.array(position, dtype=np.float64), lead_s)
+        up, down = arrays[0].tolist(), arrays[1].tolist()
     return tuple(
         [
             min(max(speed, -bottom), top)
@@ -214,6 +227,7 @@ def limit_reference(
     dt_s: float,
     limits: JointLimits,
     budget: EffortBudget | None = None,
+    jerk: JerkLimiter | None = None,
 ) -> Limited:
     """The target joint velocity made safe, and the names of the limiters that changed it.
 
@@ -221,7 +235,7 @@ def limit_reference(
     command; it is None where joint velocities are commanded directly (no inversion to blow up).
     Its ramp is a share of its target where one is within reach (the tool keeps to the command's
     direction). With an effort budget, the acceleration is also what the actuators can give
-    (named as the acceleration limit).
+    (named as the acceleration limit). With jerk limits, the ramp is jerk_limits.py's.
     """
     active: list[str] = []
     reference = tuple(target)
@@ -237,20 +251,44 @@ def limit_reference(
         return after
 
     # each limiter in turn, named where it changed the reference
-    reference = noted(POSITION_LIMIT, reference, position_limited(reference, position, limits))
+    lead = None if jerk is None else jerk.lead_s
+    limited = position_limited(reference, position, limits, lead)
+    reference = noted(POSITION_LIMIT, reference, limited)
     reference = noted(VELOCITY_LIMIT, reference, velocity_limited(reference, limits))
     toward = reference  # what the acceleration's limits ramp toward
-    along = (
-        scaled_within_acceleration(reference, previous, dt_s, limits)
-        if approach_rate is not None
-        else reference
-    )
-    limited = acceleration_limited(along, previous, dt_s, limits)
-    reference = noted(ACCELERATION_LIMIT, reference, limited)
+    ramp = (previous, position, dt_s, limits)
+    for name, after in _ramped(reference, ramp, along=approach_rate is not None, jerk=jerk):
+        reference = noted(name, reference, after)
     if budget is not None:
         limited = effort_limited(reference, previous, dt_s, budget)
         reference = noted(ACCELERATION_LIMIT, reference, limited)
     return Limited(reference, active, toward)
+
+
+def _ramped(
+    reference: Vector,
+    ramp: tuple[Sequence[float], Sequence[float], float, JointLimits],
+    *,
+    along: bool,
+    jerk: JerkLimiter | None,
+) -> list[tuple[str, Vector]]:
+    """The steps of the ramp toward `reference` from the previous one (`ramp`: it, the position,
+    the period, the limits), each with the limiter it is named for: within the acceleration
+    limits (along the reference's direction for a tool command), or the jerk-limited ramp and
+    the hard bounds again."""
+    previous, position, dt_s, limits = ramp
+    if jerk is None:
+        shared = (
+            scaled_within_acceleration(reference, previous, dt_s, limits) if along else reference
+        )
+        return [(ACCELERATION_LIMIT, acceleration_limited(shared, previous, dt_s, limits))]
+    ramped = vector(jerk.step(previous, reference, dt_s, synchronized=True))
+    clipped = position_limited(ramped, position, limits)
+    return [
+        (JERK_LIMIT, ramped),
+        (POSITION_LIMIT, clipped),
+        (VELOCITY_LIMIT, velocity_limited(clipped, limits)),
+    ]
 
 
 def held_at_end_stops(

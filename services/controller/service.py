@@ -25,10 +25,13 @@ import logging
 import threading
 from collections.abc import Callable
 from dataclasses import replace
-from pathlib import Path
 
 from velkin.controller.handlers import ControllerHandlers
-from velkin.controller.keep_clear import CollisionSettings
+from velkin.controller.keep_clear import (
+    CollisionSettings,
+    add_collision_arguments,
+    collision_settings,
+)
 from velkin.controller.laws import build_core, default_acceleration_limits, per_joint
 from velkin.controller.loop import ControlLoop
 from velkin.controller.profiles import (
@@ -44,12 +47,10 @@ from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import (
     RobotChoice,
     add_robot_arguments,
-    add_scene_argument,
     robot_choice,
 )
 from velkin.scheduling import add_rt_priority_argument, take_realtime_priority
 from velkin.schemas import controller as msg
-from velkin.schemas.scene import load_scene
 from velkin.transport.namespaces import for_robot
 from velkin.transport.rpc import Service
 from velkin.transport.same_robot import check_same_robot
@@ -91,6 +92,7 @@ def run(
             model,
             dynamics,
             acceleration_limits=config.acceleration_limits,
+            jerk_limits=config.jerk_limits,
             effort_valid_s=config.effort_valid_s,
             drive_valid_s=config.drive_valid_s,
         )
@@ -184,48 +186,6 @@ def _add_command_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_collision_arguments(parser: argparse.ArgumentParser) -> None:
-    """What the references keep clear of (docs/safety.md)."""
-    add_scene_argument(parser, "keep the arm clear of its obstacles, and of itself")
-    parser.add_argument(
-        "--self-collision",
-        action="store_true",
-        help="keep the arm clear of itself, with or without a scene (on with --scene)",
-    )
-    parser.add_argument(
-        "--srdf",
-        type=Path,
-        metavar="FILE",
-        help="an SRDF whose <disable_collisions> pairs are not checked (MoveIt's)",
-    )
-    parser.add_argument(
-        "--collision-margin",
-        type=float,
-        default=CollisionSettings.margin_m,
-        metavar="M",
-        help="the distance every pair keeps, m (default: %(default)s)",
-    )
-    parser.add_argument(
-        "--collision-influence",
-        type=float,
-        default=CollisionSettings.influence_m,
-        metavar="M",
-        help="pairs nearer than this slow their approach, m (default: %(default)s)",
-    )
-
-
-def collision_settings(args: argparse.Namespace) -> CollisionSettings:
-    """The distances the flags ask to keep (a scene that cannot be used: one line now, before
-    any session opens)."""
-    return CollisionSettings(
-        scene=None if args.scene is None else load_scene(args.scene),
-        self_collision=args.self_collision,
-        srdf=args.srdf,
-        margin_m=args.collision_margin,
-        influence_m=args.collision_influence,
-    )
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_robot_arguments(parser)
     add_profile_argument(parser)
@@ -248,8 +208,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="reference acceleration limits, rad/s^2 or m/s^2: one for every joint, or one per "
         f"joint (default: the profile's: {_each_profile(_acceleration_text)})",
     )
+    parser.add_argument(
+        "--jerk-limits",
+        type=numbers(),
+        metavar="J[,J...]",
+        help="reference jerk limits, rad/s^3 or m/s^3: one for every joint, or one per joint; "
+        "the reference ramps to each command without a step in its acceleration (ruckig), and "
+        "never past it (default: none; docs/control.md)",
+    )
     _add_command_arguments(parser)
-    _add_collision_arguments(parser)
+    add_collision_arguments(parser)
     add_rt_priority_argument(parser)
     add_zenoh_arguments(parser)
 
@@ -285,6 +253,9 @@ def main(args: argparse.Namespace) -> int:
         acceleration_limits=None
         if args.acceleration_limits is None
         else tuple(args.acceleration_limits),
+        jerk_limits=None
+        if args.jerk_limits is None
+        else per_joint(args.jerk_limits, choice.model(), "--jerk-limits values"),
         effort_valid_s=args.effort_valid_s,
         drive_valid_s=args.drive_valid_s,
         rt_priority=args.rt_priority,

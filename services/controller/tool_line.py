@@ -75,7 +75,7 @@ class ToolLine:
         along = math.fsum(
             [(t - c) * a for t, c, a in zip(tool_reference, self._correction, asked, strict=True)]
         )
-        share = min(max(along / norm, 0.0), 1.0) if norm > 0 else 0.0
+        share = min(along / norm, 1.0) if norm > 0 else 0.0
         rx, ry, rz = [share * a for a in asked]
         self._rate = (rx, ry, rz)
 

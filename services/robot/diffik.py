@@ -31,12 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from velkin.robot.elementwise import SINGULAR_MANIPULABILITY, Singular
-from velkin.robot.joint_bounds import (
-    ACTIVE_TOLERANCE,
-    JointLimits,
-    active_limits,
-    velocity_bounds,
-)
+from velkin.robot.joint_bounds import ACTIVE_TOLERANCE, JointLimits, active_limits, velocity_bounds
 
 Array = NDArray[np.float64]
 __all__ = [
@@ -102,6 +97,8 @@ class Problem:
     posture: Posture | None = None
     singular_threshold: float = 0.05  # singular values below it slow, are damped, are named
     nullspace_damping: float = 1e-3  # e (m^2/rad^2): null-space motion only where speed gains
+    #: a jerk-limited ramp takes the step on (joint_bounds.velocity_bounds): None, it is bounded
+    ramp_lead_s: Array | None = None
 
     def __post_init__(self) -> None:
         count, values = len(self.limits.names), []
@@ -195,7 +192,7 @@ def _invert(p: Problem, damping: float, threshold: float, *, null_space: bool) -
 
 
 def _bounds(p: Problem) -> tuple[Array, Array, Array, Array]:
-    return velocity_bounds(p.limits, p.q, p.qdot_prev, p.dt_s)
+    return velocity_bounds(p.limits, p.q, p.qdot_prev, p.dt_s, p.ramp_lead_s)
 
 
 def _posture(p: Problem, inv: _Inversion) -> tuple[float, Array]:

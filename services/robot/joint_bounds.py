@@ -74,12 +74,13 @@ class LimitFloats(NamedTuple):
     room_lower: tuple[float, ...]
 
 
-def braking_speeds(limits: JointLimits, q: Array, lead_s: float) -> tuple[Array, Array]:
+def braking_speeds(limits: JointLimits, q: Array, lead_s: float | Array) -> tuple[Array, Array]:
     """The fastest each joint may move toward its upper and its lower limit (>= 0) and still
     stop short of it by the margin: the largest v with v lead_s + v^2 / 2b <= room, lead_s at v
     and then braking at b = BRAKING_SHARE a. The QP's bounds lead by a period (the reference
-    holds for one); the PID's limiter by none, v = sqrt(a room)."""
-    if lead_s == 0.0:  # the closed form, v^2 = 2 b room (0, not 0 / 0, with no room left)
+    holds for one); the PID's limiter by none, v = sqrt(a room); a jerk-limited ramp by the time
+    it takes to reach b too (jerk_lead, one per joint)."""
+    if isinstance(lead_s, float) and lead_s == 0.0:  # the closed form, v^2 = 2 b room
         up_speeds, down_speeds = braking_speeds_without_lead(limits, np.asarray(q).tolist())
         return np.array(up_speeds), np.array(down_speeds)
     room = np.maximum(limits.room_base + _TOWARD * q, 0.0)
@@ -104,14 +105,28 @@ def braking_speeds_without_lead(
     return up, down
 
 
+def jerk_lead(limits: JointLimits, jerk: Array) -> Array:
+    """The time a jerk-limited ramp takes to reach the braking acceleration b from none, b / j:
+    what its position bounds lead by, besides a period (it brakes that much later)."""
+    lead: Array = BRAKING_SHARE * limits.acceleration / jerk
+    return lead
+
+
 def velocity_bounds(
-    limits: JointLimits, q: Array, qdot_prev: Array, dt_s: float
+    limits: JointLimits,
+    q: Array,
+    qdot_prev: Array,
+    dt_s: float,
+    ramp_lead_s: Array | None = None,
 ) -> tuple[Array, Array, Array, Array]:
     """The bounds on qdot, and each limit's own (3, N): position (braking_speeds, a period
     ahead), velocity and acceleration; where an arm is too fast to stop in time, position and
-    velocity hold over acceleration."""
-    up, down = braking_speeds(limits, q, dt_s)
-    step = limits.acceleration * dt_s
+    velocity hold over acceleration. With `ramp_lead_s` (jerk_lead: a jerk-limited ramp takes
+    the step on from these bounds, velkin.controller.jerk_limits), no acceleration bound, and the
+    position bounds lead by it too."""
+    lead = dt_s if ramp_lead_s is None else dt_s + ramp_lead_s
+    up, down = braking_speeds(limits, q, lead)
+    step = limits.acceleration * dt_s if ramp_lead_s is None else np.full(q.shape, np.inf)
     below, slowest, faster, slower = -down, -limits.velocity, qdot_prev + step, qdot_prev - step
     own_lower = np.array([below, slowest, slower])
     own_upper = np.array([up, limits.velocity, faster])
@@ -133,10 +148,18 @@ def active_limits(
 
 
 def limit_joint_velocity(
-    target: Array, limits: JointLimits, q: Array, qdot_prev: Array, dt_s: float
+    target: Array,
+    limits: JointLimits,
+    q: Array,
+    qdot_prev: Array,
+    dt_s: float,
+    *,
+    ramp_lead_s: Array | None = None,
 ) -> tuple[Array, list[str]]:
     """A joint-velocity target clipped, joint by joint, into the bounds of the next period, and
-    the limits that bind (a joint mode's reference: each joint stops at its own limit)."""
-    lower, upper, own_lower, own_upper = velocity_bounds(limits, q, qdot_prev, dt_s)
+    the limits that bind (a joint mode's reference: each joint stops at its own limit);
+    velocity_bounds says what `ramp_lead_s` changes."""
+    bounds = velocity_bounds(limits, q, qdot_prev, dt_s, ramp_lead_s)
+    lower, upper, own_lower, own_upper = bounds
     qdot: Array = np.minimum(np.maximum(np.asarray(target, dtype=np.float64), lower), upper)
     return qdot, active_limits(qdot, own_lower, own_upper, limits.names)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import shlex
 import threading
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -73,7 +74,7 @@ class UpConfig:
     until_s: float | None = SimConfig.until_s  # lockstep: where the simulator stands (sim/run)
     recorder_wait_s: float = SimConfig.recorder_wait_s  # lockstep: how long it waits for one
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
-    controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags (benchmarks)
+    controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags
     scene: Path | None = None  # obstacles in the physics, kept clear of by the controller
     log_dir: Path | None = None
     record: Path | None = None  # also run a recorder writing here
@@ -277,6 +278,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
     )
     add_scene_argument(parser, "the simulator's physics holds it, the controller keeps clear of it")
+    parser.add_argument(
+        "--controller-flags",
+        type=shlex.split,
+        default=[],
+        metavar="'FLAGS'",
+        help="more flags for the controller, as one quoted string, e.g. '--jerk-limits 50 "
+        "--collision-margin 0.02 --srdf arm.srdf' (velkin controller --help lists them)",
+    )
     parser.add_argument("--log-dir", type=Path, help="write each process's log to DIR/NAME.log")
     add_user_arguments(parser)
     add_router_security_arguments(parser)
@@ -379,6 +388,7 @@ def main(args: argparse.Namespace) -> int:
         recorder_wait_s=args.recorder_wait_s,
         rt_priority=args.rt_priority,
         scene=args.scene,
+        controller_arguments=tuple(args.controller_flags),
         log_dir=args.log_dir,
         record=args.record,
         recorder_rt_priority=args.recorder_rt_priority,
