@@ -4,19 +4,23 @@
 
 Each run: `velkin up --clock realtime --rt-priority 20`, the tool moving at --speed m/s toward -y
 (far from both singularities of rrbot for the whole run), then the controller SIGSTOPped for
-50 ms, and later for 2 s, and SIGCONTed. Once with drive commands (velkin's default) and once with
-raw efforts (`velkin controller --raw-efforts`, as the original sent), the same freezes.
+50 ms, later for 500 ms, and later for 2 s, and SIGCONTed each time. To the simulator a freeze is
+a lost link: no command comes, the last one runs out (its valid_s) and the arm is held. Once with
+drive commands (velkin's default) and once with raw efforts (`velkin controller --raw-efforts`,
+as the original sent), the same freezes; `--controller-flags` gives the controller more flags
+(e.g. '--jerk-limits 50').
 
 Reported beside a baseline from the same run: the largest tool-velocity error over a window of
 the same length with nobody frozen. For the 2 s freeze: the share of it the arm was held, how far
-joint 3 moved, and the fastest tool speed in the second after SIGCONT (no lunge: at most the
-commanded speed and the baseline's error).
+joint 3 moved. After the 500 ms and the 2 s freeze: the fastest tool speed in the second after
+SIGCONT over the commanded speed (no lunge: at most 1.01).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import signal
 import sys
 import tempfile
@@ -63,13 +67,23 @@ def freeze(pid: int, seconds: float) -> tuple[int, int]:
     return stopped, time.time_ns()
 
 
-def run_once(raw: bool, speed: float, logs: Path) -> dict[str, Any]:
+def fastest_after(states: list[sim.JointState], resumed_ns: int) -> float:
+    """The fastest tool speed (m/s) in the second after `resumed_ns`."""
+    resumed = between(states, resumed_ns, resumed_ns + int(1e9))
+    if not resumed:
+        return float("nan")
+    q = np.array([s.position for s in resumed])
+    qdot = np.array([s.velocity for s in resumed])
+    return float(np.max(np.linalg.norm(K.forward_velocity(q, qdot)[:, :3], axis=1)))
+
+
+def run_once(raw: bool, speed: float, logs: Path, flags: list[str]) -> dict[str, Any]:
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         clock="realtime",
         rt_priority=20,
         log_dir=logs / ("raw" if raw else "drive"),
-        controller_arguments=("--raw-efforts",) if raw else (),
+        controller_arguments=(*(("--raw-efforts",) if raw else ()), *flags),
     )
     commanded = np.array([0.0, -speed, 0.0])
     with Stack(config.options, log_dir=config.log_dir) as stack:
@@ -85,6 +99,8 @@ def run_once(raw: bool, speed: float, logs: Path) -> dict[str, Any]:
             time.sleep(WINDOW_S)
             short = freeze(controller, 0.05)
             time.sleep(WINDOW_S + 0.7)
+            cut = freeze(controller, 0.5)
+            time.sleep(1.5)
             long = freeze(controller, 2.0)
             time.sleep(1.5)
             collector.collect()
@@ -93,11 +109,7 @@ def run_once(raw: bool, speed: float, logs: Path) -> dict[str, Any]:
     quiet = between(states, quiet_start, quiet_start + int(WINDOW_S * 1e9))
     after_short = between(states, short[0], short[0] + int(WINDOW_S * 1e9))
     frozen = between(states, long[0], long[1])
-    resumed = between(states, long[1], long[1] + int(1e9))
     q3_start = frozen[0].position[2] if frozen else float("nan")
-    q = np.array([s.position for s in resumed])
-    qdot = np.array([s.velocity for s in resumed])
-    speeds = np.linalg.norm(K.forward_velocity(q, qdot)[:, :3], axis=1) if resumed else [np.nan]
     return {
         "commands": "raw efforts" if raw else "drive commands",
         "baseline_error_mm_s": 1e3 * tool_error(quiet, commanded),
@@ -106,7 +118,8 @@ def run_once(raw: bool, speed: float, logs: Path) -> dict[str, Any]:
         "freeze_2s_joint3_mm": 1e3 * max(abs(s.position[2] - q3_start) for s in frozen)
         if frozen
         else float("nan"),
-        "after_2s_fastest_mm_s": 1e3 * float(np.max(speeds)),
+        "after_500ms_over_commanded": fastest_after(states, cut[1]) / speed,
+        "after_2s_over_commanded": fastest_after(states, long[1]) / speed,
         "commanded_mm_s": 1e3 * speed,
         "holds": status.holds,
         "rt_priority": status.rt_priority,
@@ -118,10 +131,15 @@ def main() -> int:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--speed", type=float, default=0.05, help="tool speed, m/s (0.05)")
+    parser.add_argument(
+        "--controller-flags", type=shlex.split, default=[], help="more controller flags, quoted"
+    )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as logs:
-        runs = [run_once(raw, args.speed, Path(logs)) for raw in (False, True)]
+        runs = [
+            run_once(raw, args.speed, Path(logs), args.controller_flags) for raw in (False, True)
+        ]
     if args.json:
         print_json({"runs": runs})
         return 0
@@ -131,9 +149,10 @@ def main() -> int:
             f"50 ms freeze: error {run['freeze_50ms_error_mm_s']:.2f} mm/s (baseline "
             f"{run['baseline_error_mm_s']:.2f}); 2 s freeze: held "
             f"{100 * run['freeze_2s_held_fraction']:.0f} %, joint 3 "
-            f"{run['freeze_2s_joint3_mm']:.3f} mm, fastest after SIGCONT "
-            f"{run['after_2s_fastest_mm_s']:.1f} mm/s (commanded {run['commanded_mm_s']:.0f}); "
-            f"rt_priority {run['rt_priority']}",
+            f"{run['freeze_2s_joint3_mm']:.3f} mm; fastest after SIGCONT, over the commanded "
+            f"{run['commanded_mm_s']:.0f} mm/s: {run['after_500ms_over_commanded']:.4f} (500 ms "
+            f"freeze), {run['after_2s_over_commanded']:.4f} (2 s); rt_priority "
+            f"{run['rt_priority']}",
         )
         for run in runs
     ]

@@ -228,6 +228,17 @@ class GainsRequest(Scheduled, kw_only=True):
     ) = None
 
 
+class ReferenceLimits(Message, kw_only=True):
+    """What bounds the references besides the URDF's limits, as the controller's flags set it:
+    in a recording's metadata (the gains), so that `velkin resim` runs with the same."""
+
+    acceleration: JointVector  # rad/s^2 or m/s^2 (--acceleration-limits, or the profile's)
+    jerk: JointVector | None = None  # rad/s^3 or m/s^3 (--jerk-limits; None: none)
+    collision_margin_m: float | None = None  # None: no distances kept (no scene, no self)
+    collision_influence_m: float | None = None
+    self_collision: bool = False  # the arm's own pairs are kept apart too
+
+
 class GainsReply(Message, kw_only=True):
     """The gains in force (after a change: the gains it puts in force, from its period on)."""
 
@@ -242,6 +253,7 @@ class GainsReply(Message, kw_only=True):
     feedforward: bool
     rate_hz: float
     command_id: int | None = None  # a change's number, as a command's (None: a read)
+    limits: ReferenceLimits | None = None  # None: not said (a controller before it)
 
 
 class StatusRequest(Request, kw_only=True):

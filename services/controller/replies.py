@@ -64,6 +64,19 @@ def gains_reply(
         feedforward=core.feedforward if feedforward is None else feedforward,
         rate_hz=core.profile.rate_hz,
         command_id=command_id,
+        limits=reference_limits(core),
+    )
+
+
+def reference_limits(core: CoreBase) -> msg.ReferenceLimits:
+    """The limits the core's references keep besides the URDF's (its flags')."""
+    collisions, jerk = core.collisions, core.jerk
+    return msg.ReferenceLimits(
+        acceleration=list(core.limits.floats.acceleration),
+        jerk=None if jerk is None else jerk.jerk.tolist(),
+        collision_margin_m=None if collisions is None else collisions.margin_m,
+        collision_influence_m=None if collisions is None else collisions.influence_m,
+        self_collision=collisions is not None and bool(collisions.arm.self_pairs),
     )
 
 

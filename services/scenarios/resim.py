@@ -99,6 +99,24 @@ def _recorded_gains(metadata: dict[str, str], given: dict[str, list[float]]) -> 
     return {name: recorded[name] for name in (*GAIN_FIELDS, "feedforward") if name in recorded}
 
 
+def recorded_limit_flags(metadata: dict[str, str]) -> tuple[str, ...]:
+    """The controller flags that give the recorded run's reference limits (its acceleration and
+    jerk limits, the distances it kept: ReferenceLimits, in the recorded gains); none where the
+    recording does not say them."""
+    recorded = recorded_json(metadata, "gains", "{}")
+    given = recorded.get("limits") if isinstance(recorded, dict) else None
+    if not given:
+        return ()
+    limits = msgspec.convert(given, type=control.ReferenceLimits)
+    flags = ["--acceleration-limits", ",".join(map(repr, limits.acceleration))]
+    if limits.jerk is not None:
+        flags += ["--jerk-limits", ",".join(map(repr, limits.jerk))]
+    if limits.collision_margin_m is not None and limits.collision_influence_m is not None:
+        flags += ["--collision-margin", repr(limits.collision_margin_m)]
+        flags += ["--collision-influence", repr(limits.collision_influence_m)]
+    return (*flags, *(["--self-collision"] if limits.self_collision else []))
+
+
 def _set_gains(session: zenoh.Session, namespace: str, wanted: dict[str, Any]) -> None:
     """Put the gains in force where they differ from the controller's (before the first input)."""
     now = msgspec.structs.asdict(call(session, namespace, control.GAINS, control.GainsRequest()))
@@ -132,6 +150,8 @@ def _stack_config(config: ResimConfig, run: Run) -> UpConfig:
         log_dir=config.output_dir / "logs",
         record=config.new_recording,
         scene=scene_file(run, config.output_dir / "scene"),  # the world the run had
+        # its limits, under the recorded controller (another profile brings its own)
+        controller_arguments=recorded_limit_flags(metadata) if config.profile is None else (),
     )
 
 

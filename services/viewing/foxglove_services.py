@@ -115,10 +115,17 @@ def velkin_services(
 
 
 def gains_parameters(gains: control.GainsReply) -> list[Parameter]:
-    """The gains in force as parameters `controller/gains/<field>`."""
+    """The gains in force as parameters `controller/gains/<field>`, the reference limits as
+    `controller/gains/limits/<field>` (a parameter holds no object; one not said is left out)."""
     values: dict[str, Any] = msgspec.to_builtins(gains)
     values.pop("command_id", None)
-    return [Parameter(GAINS_PREFIX + name, value=value) for name, value in values.items()]
+    for name, value in (values.pop("limits", None) or {}).items():
+        values[f"limits/{name}"] = value
+    return [
+        Parameter(GAINS_PREFIX + name, value=value)
+        for name, value in values.items()
+        if value is not None
+    ]
 
 
 def error_parameter(text: str) -> Parameter:
