@@ -41,8 +41,8 @@ def test_jerk_limits_given_to_velkin_up_hold_on_every_reference(tmp_path: Path) 
             clock = SimClock(session, ns, collector)
             start, ends = clock.stand(), []
             for k, (vx, vy, vz) in enumerate(TWISTS):
-                twist = control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz, wx=0, wy=0, wz=0)
-                call(session, ns, control.END_EFFECTOR_VELOCITY, twist)
+                given = control.EndEffectorVelocityCommand(vx=vx, vy=vy, vz=vz, wx=0, wy=0, wz=0)
+                call(session, ns, control.END_EFFECTOR_VELOCITY, given)
                 ends.append(start + (k + 1) * HELD_S)
                 clock.advance_to(ends[-1])
             clock.release()
