@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from velkin.controller.command import Command
 from velkin.controller.keep_clear import cleared_by_damper
+from velkin.schemas.controller import JERK_LIMIT
 
 Triple = tuple[float, float, float]
 ZERO: Triple = (0.0, 0.0, 0.0)
@@ -57,10 +58,11 @@ class ToolLine:
         limiters: Sequence[str],
     ) -> None:
         """After an update: dropped once halted; else moving on as the reference followed the
-        command (follow), or as the tool goes where a distance's damper slowed it."""
+        command (follow), or as the tool goes where a distance's damper or a jerk-limited ramp
+        shaped it (what either held back is not taken back faster than commanded)."""
         if halted:
             self.drop()
-        elif tool_reference is not None and cleared_by_damper(limiters):
+        elif tool_reference is not None and (cleared_by_damper(limiters) or JERK_LIMIT in limiters):
             self.follow_achieved(tool_reference)
         elif tool_reference is not None:
             self.follow(command, tool_reference)
@@ -75,7 +77,7 @@ class ToolLine:
         along = math.fsum(
             [(t - c) * a for t, c, a in zip(tool_reference, self._correction, asked, strict=True)]
         )
-        share = min(along / norm, 1.0) if norm > 0 else 0.0
+        share = min(max(along / norm, 0.0), 1.0) if norm > 0 else 0.0
         rx, ry, rz = [share * a for a in asked]
         self._rate = (rx, ry, rz)
 
