@@ -195,7 +195,8 @@ class ComputedTorqueCore(CoreBase):
                 self._follow_the_tool(jacobian @ reference)
         self._law_reference = reference
         if self.collisions is not None:  # kept clear of the arm itself and the scene
-            kept = self._clear(reference, q, dt_s, tool_rows(command, pose, jacobian, halted))
+            rows = lambda: tool_rows(command, pose, jacobian, halted)  # noqa: E731 (asked late)
+            kept = self._clear(reference, q, dt_s, rows)
             if kept.binding:
                 reference, limiters = kept.qdot, [*limiters, *kept.binding]
                 self._ramp_target = reference.tolist()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,18 +91,19 @@ def keep_clear(
     previous: Array,
     q: Array,
     dt_s: float,
-    metric: Array | None,
+    metric: Callable[[], Array | None],
 ) -> tuple[Cleared, tuple[str, float] | None]:
     """The reference kept clear at q, moving on from `previous` (the last reference sent), and
-    the nearest pair measured with its distance; `metric` the controlled rows of the tool's
-    Jacobian in a tool mode, None in a joint mode."""
+    the nearest pair measured with its distance; `metric` gives the controlled rows of the
+    tool's Jacobian in a tool mode, None in a joint mode (asked only where a damper binds)."""
     clearance = collisions.clearance(q)
     if keeps_every_damper(reference, clearance):  # most periods: no bounds to work out
         return Cleared(reference, ()), clearance.nearest
     lower, upper, own_lower, own_upper = velocity_bounds(limits, q, previous, dt_s)
     high = np.minimum(own_upper[0], own_upper[1])  # position and velocity: they hold 0
     low = np.maximum(own_lower[0], own_lower[1])
-    return cleared(reference, clearance, (lower, upper), (low, high), metric), clearance.nearest
+    kept = cleared(reference, clearance, (lower, upper), (low, high), metric())
+    return kept, clearance.nearest
 
 
 def tool_rows(command: Command, pose: Array, jacobian: Array, halted: str | None) -> Array | None:

@@ -280,9 +280,11 @@ class CoreBase(ABC):
         if gap_s > 0.0 and (self._state_period_s == 0.0 or gap_s < self._state_period_s):
             self._state_period_s = gap_s
 
-    def _clear(self, reference: Array, q: Array, dt_s: float, metric: Array | None) -> Cleared:
+    def _clear(
+        self, reference: Array, q: Array, dt_s: float, metric: Callable[[], Array | None]
+    ) -> Cleared:
         """The reference kept clear of the arm itself and the scene (keep_clear.py), in the
-        metric of the mode (`metric`: a tool mode's rows of the Jacobian, else None)."""
+        metric of the mode (`metric` gives a tool mode's rows of the Jacobian, else None)."""
         if self.collisions is None:
             return Cleared(reference, ())
         kept, self.nearest_pair = keep_clear(

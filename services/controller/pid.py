@@ -187,7 +187,7 @@ class PidCore(CoreBase):
         )
         self._law_reference = reference
         if self.collisions is not None:  # kept clear of the arm itself and the scene
-            metric = self.dynamics.jacobian(q)[:3] if tool_mode else None  # PID_AXES' rows
+            metric = lambda: self.dynamics.jacobian(q)[:3] if tool_mode else None  # noqa: E731
             kept = self._clear(np.array(reference), np.array(q, dtype=np.float64), dt_s, metric)
             if kept.binding:
                 reference, self._ramp_target = vector(kept.qdot.tolist()), kept.qdot.tolist()

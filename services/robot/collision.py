@@ -100,11 +100,12 @@ class CollisionModel:
             request.security_margin = influence_m + SLACK_M
             request.enable_contact = False
         self._levers = _levers(body, self.model)
-        #: each pair's two joints (Pinocchio's ids), and which velocity entries move each joint
-        self._pair_joints = np.array(
-            [[self._joint(a), self._joint(b)] for a, b in pairs], dtype=np.intp
-        ).reshape(-1, 2)
-        self._support = _supports(self.model)
+        #: per pair, which velocity entries move its second body (+1) and its first (-1): its
+        #: distance's rate is n . (v2 - v1), each point's velocity carried by its own joints
+        support = _supports(self.model)
+        self._pair_support = np.array(
+            [support[self._joint(b)] - support[self._joint(a)] for a, b in pairs]
+        ).reshape(len(pairs), self.model.nv)
         self._checked_at: Array | None = None
         self._candidates: list[int] = []
 
@@ -190,17 +191,8 @@ class CollisionModel:
         gaps = np.array([d for _, d, _ in near])
         normals = np.array([result.normal for _, _, result in near])
         firsts = np.array([result.getNearestPoint1() for _, _, result in near])
-        seconds = firsts + gaps[:, None] * normals  # p2 - p1 = d n, apart or overlapping
-        joints: NDArray[np.intp] = self._pair_joints[pairs]
-        jacobian = pinocchio.computeJointJacobians(model, data, configuration)  # world frame
-        count = len(pairs)  # both points of every pair at once: the second's less the first's
-        both = self._point_rows(
-            np.concatenate((normals, normals)),
-            np.concatenate((seconds, firsts)),
-            np.concatenate((joints[:, 1], joints[:, 0])),
-            jacobian,
-        )
-        rows = both[:count] - both[count:]
+        jacobian = pinocchio.computeJointJacobians(model, data)  # world frame, at the placements
+        rows = _distance_rows(normals, firsts, jacobian) * self._pair_support[pairs]
         # inside the margin (a start there, an obstacle added on the arm) it is let out gently
         lower = np.minimum(-self.gain_per_s * (gaps - self.margin_m), RESTORE_M_S)
         names = tuple([self._limiters[k] for k in pairs])
@@ -210,31 +202,24 @@ class CollisionModel:
         count = len(self.body.model.joints)
         return Clearance(np.zeros((0, count)), np.zeros(0), (), np.zeros(0), nearest)
 
-    def _point_rows(
-        self, normals: Array, points: Array, joints: NDArray[np.intp], jacobian: Array
-    ) -> Array:
-        """n . (each point's velocity, fixed to its joint's body) per velocity entry (m, nv).
-        The joints' Jacobian in the world frame gives the velocity at the world's origin v0 and
-        the turn w, so v = v0 + w x p and n . v = n . v0 + (p x n) . w; only the joints that
-        carry the body count (its support; none for the base's joint 0)."""
-        p, n = points, normals
-        turning = np.stack(
-            (
-                p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1],
-                p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2],
-                p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0],
-            ),
-            axis=1,
-        )
-        rows: Array = (np.concatenate((n, turning), axis=1) @ jacobian) * self._support[joints]
-        return rows
-
     def _moved_far(self, configuration: Array) -> bool:
         """Whether a point of the arm may have moved SLACK_M / 2 since the last broad phase."""
         if self._checked_at is None or configuration.shape != self._checked_at.shape:
             return True
         travel = float(np.abs(configuration - self._checked_at) @ self._levers)
         return travel > SLACK_M / 2
+
+
+def _distance_rows(normals: Array, firsts: Array, jacobian: Array) -> Array:
+    """n . v per pair and velocity entry (m, nv), before its bodies' supports: each pair's
+    normal n and first point p1 (m, 3 each), and the joints' world Jacobian (the velocity v0 at
+    the world's origin and the turn w of each entry). A point p fixed to a body moves at
+    v0 + w x p, so n . v = n . v0 + (p x n) . w; the second point p2 = p1 + d n has the same
+    p x n, so one row serves both bodies, +1 where the second's joints move it, -1 the first's."""
+    (nx, ny, nz), (x, y, z) = normals.T, firsts.T
+    both = np.array([nx, ny, nz, y * nz - z * ny, z * nx - x * nz, x * ny - y * nx])  # n, p x n
+    rows: Array = both.T @ jacobian  # (np.cross costs three times this, on a few rows)
+    return rows
 
 
 def _transform(placement: pinocchio.SE3) -> coal.Transform3s:
