@@ -3,9 +3,14 @@ is (the commanded velocity integrated from where the tool was when the command c
 pull back onto it, so that the tool follows the line it was told to and not only its speed.
 
 The line's point moves on at the share of the command the reference follows, less the pull
-back: a slowed command (a singularity near) does not wind the line up. A new command starts its
-line where the tool is, and so does a command resumed after a halt (what braking moved the tool
-is not to be taken back). Only the linear rows: the PID profiles command no orientation.
+back: a slowed command (a singularity near) does not wind the line up. Where the tool is behind
+its point along the line (it lagged its reference: a restart after the simulator held the arm,
+a link that cut out), the point waits for it: only the pull across the line is kept, and the
+tool is never caught up faster than commanded (behind a 500 ms cut the tool had run at 1.07 to
+1.18 times its command, tests/stack/faults/test_hosts.py's "restored" phase; 1.000 since). A
+new command starts its line where the tool is, and so does a command resumed after a halt (what
+braking moved the tool is not to be taken back). Only the linear rows: the PID profiles command
+no orientation.
 """
 
 from __future__ import annotations
@@ -45,7 +50,13 @@ class ToolLine:
         else:
             (px, py, pz), (rx, ry, rz) = self._point, self._rate
             self._point = (px + rx * dt_s, py + ry * dt_s, pz + rz * dt_s)
-        gain, (px, py, pz) = self.gain_per_s, self._point
+        (px, py, pz), (ax, ay, az) = self._point, command.values
+        norm = ax * ax + ay * ay + az * az
+        ahead = ((px - x) * ax + (py - y) * ay + (pz - z) * az) / norm if norm > 0.0 else 0.0
+        if ahead > 0.0:  # the tool behind its point: the point waits, never caught up faster
+            px, py, pz = px - ahead * ax, py - ahead * ay, pz - ahead * az
+            self._point = (px, py, pz)
+        gain = self.gain_per_s
         self._correction = (gain * (px - x), gain * (py - y), gain * (pz - z))
         return self._correction
 
