@@ -31,11 +31,15 @@ def start_hosts(
 ) -> int | None:
     """Router, simulator, kinematics and controller on their hosts; the relay's pid if asked."""
     sim_link, ctl_link = net.links["sim"], net.links["ctl"]
+    # realtime: the router is the wire too (as the relay below): at normal priority beside three
+    # SCHED_FIFO processes on 2 cores it was starved long enough for the simulator to hold the arm
+    wire = ["chrt", "--fifo", "10"] if clock == "realtime" else []
     stack.start_command(
         "router",
         net.run_in(
             net.router,
-            velkin_command(
+            wire
+            + velkin_command(
                 "router",
                 "--listen",
                 f"tcp/{sim_link.router_address}:{PORT}",
