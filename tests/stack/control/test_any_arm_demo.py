@@ -68,7 +68,5 @@ def test_the_panda_demo_runs_the_arm_scenario_and_its_recording_reviews_alone(
     plotted = velkin("plot", str(out / "run.mcap"), "--output-dir", str(tmp_path / "plots"))
     assert plotted.returncode == 0, plotted.stderr[-3000:]
     assert len(list((tmp_path / "plots").glob("*.png"))) == len(summary["files"]["plots"])
-    # and re-run from the recording alone: the same computed-torque run, to the last bit
-    again = velkin("resim", str(out / "run.mcap"), "--output-dir", str(tmp_path / "resim"))
-    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
-    assert "largest difference: 0; identical" in again.stdout
+    # a Panda run under computed torque resims to the bit in tests/stack/safety/
+    # test_scene_stack.py and tests/stack/control/test_jerk_stack.py (a demo's: test_resim.py)
