@@ -113,9 +113,10 @@ def test_the_tool_and_the_joints_are_never_faster_than_commanded(
     runs: tuple[str, Run, Run],
 ) -> None:
     """Under jerk limits, from rest and through the reversal (the tool's target moves as the
-    tool does while the ramp shapes it). The acceleration limits' ramp from rest too; in their
-    reversal both laws take the turn's deviation back to the line (the computed-torque law:
-    tests/support/any_arm_figures.py), a few per cent faster for a moment (printed)."""
+    tool does while the ramp shapes it). The acceleration limits' ramp from rest too, and the
+    PID's reversal (its line waits for a tool behind it); in its reversal the computed-torque
+    law takes the turn's deviation back to the line (tests/support/any_arm_figures.py), a few
+    per cent faster for a moment (printed)."""
     robot, limited, free = runs
     body = RigidBody(RobotChoice(robot).model())
     for name, run in (("jerk-limited", limited), ("acceleration-limited", free)):
@@ -129,7 +130,7 @@ def test_the_tool_and_the_joints_are_never_faster_than_commanded(
         print(f"\n{robot}, {name}: the tool at most {shares[0]:.4f} x its command from rest, "
               f"{shares[1]:.4f} x through the reversal")  # fmt: skip
         assert shares[0] <= 1.01
-        if name == "jerk-limited":
+        if name == "jerk-limited" or robot == "rrbot":
             assert shares[1] <= 1.01
         jog = max(abs(s.velocity[-1]) for s in run.loop.states[run.segments[2]])
         assert jog <= 0.2 * 1.001
