@@ -1,7 +1,8 @@
 """What keeping clear costs: the controller's compute for one period (its core's update) on the
 Panda under computed torque, and the lockstep loop's steps per second in one process (the real
 simulator and controller core), with a five-obstacle scene (and the arm's own pairs, as --scene
-checks them) beside the same with no scene, in one run, alternating.
+checks them) beside the same with no scene: both loops live in one process, run 100 periods at a
+time in turn.
 
     python benchmarks/collision_cost.py [--robot panda] [--periods 3000] [--json]
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from contextlib import ExitStack
 from typing import Any
 
 import msgspec
@@ -33,6 +35,7 @@ from velkin.sim.physics import Physics
 from velkin.sim.simulator import Simulator
 
 WARM_UP = 300  # periods before the timing: the reference under way, the caches warm
+CHUNK = 100  # periods of one case before the other's
 
 
 def five_obstacles(model: RobotModel) -> list[Obstacle]:
@@ -50,56 +53,67 @@ def five_obstacles(model: RobotModel) -> list[Obstacle]:
     return msgspec.convert(document, type=Scene).obstacles
 
 
-def timed_run(model: RobotModel, obstacles: list[Obstacle] | None, periods: int) -> dict[str, Any]:
-    """core.update's time for each of `periods` periods, and the loop's steps per second."""
-    profile = choose_profile("auto", model)
-    with Physics(model) as physics, RigidBody(model) as body:
+class Case:
+    """One case's loop, live for the whole run: the real simulator (the obstacles in its physics)
+    and the controller's core (keeping clear of them), the tool commanded along y."""
+
+    def __init__(self, model: RobotModel, obstacles: list[Obstacle] | None, stack: ExitStack):
+        self.physics = stack.enter_context(Physics(model))
+        body = stack.enter_context(RigidBody(model))
         config = SimConfig(clock="lockstep", initial_q=home_position(model))
-        simulator = Simulator(physics, config, lambda _state: None)
-        core = build_core(profile, model, body)
+        self.simulator = Simulator(self.physics, config, lambda _state: None)
+        self.core = build_core(choose_profile("auto", model), model, body)
         if obstacles is not None:
-            physics.add_scene(obstacles)
-            core.collisions = CollisionModel(body, obstacles)
-        loop = Loop(simulator, core)
-        loop.command_tool(0.0, 0.05, 0.0)
-        times, binding = [], 0
-        started_loop = 0.0
-        for index in range(WARM_UP + periods):
-            if index == WARM_UP:
-                started_loop = time.perf_counter()
+            self.physics.add_scene(obstacles)
+            self.core.collisions = CollisionModel(body, obstacles)
+        Loop(self.simulator, self.core).command_tool(0.0, 0.05, 0.0)
+        self.times: list[float] = []
+        self.loop_s, self.binding = 0.0, 0
+
+    def run(self, periods: int, *, timed: bool = True) -> None:
+        """`periods` lockstep periods; core.update's time for each, and the loop's wall time."""
+        core, simulator = self.core, self.simulator
+        started_loop = time.perf_counter()
+        for _ in range(periods):
             state = simulator.state
             started = time.perf_counter()
             command, reference = core.update(state)
             elapsed = time.perf_counter() - started
             simulator.on_command(command)
-            if index >= WARM_UP:
-                times.append(elapsed)
+            if timed:
+                self.times.append(elapsed)
                 names = [] if reference is None else reference.limiters
-                binding += bool([n for n in names if n.startswith("collision:")])
-        steps_per_s = periods / (time.perf_counter() - started_loop)
-        contacts = 0 if physics.scene is None else physics.scene.contact_steps
-        pairs = 0 if core.collisions is None else core.collisions.pairs
-    return {"times": times, "steps_per_s": steps_per_s, "binding": binding,
-            "contacts": contacts, "pairs": pairs}  # fmt: skip
+                self.binding += bool([n for n in names if n.startswith("collision:")])
+        if timed:
+            self.loop_s += time.perf_counter() - started_loop
 
-
-def measure(robot: str, periods: int, rounds: int = 3) -> dict[str, Any]:
-    model = load_model(robot)
-    cases = {"no scene": None, "five obstacles and the arm's own pairs": five_obstacles(model)}
-    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in cases}
-    for _ in range(rounds):
-        for name, obstacles in cases.items():
-            runs[name].append(timed_run(model, obstacles, periods // rounds))
-    result: dict[str, Any] = {"robot": robot, "periods": periods, "cases": {}}
-    for name, parts in runs.items():
-        result["cases"][name] = {
-            "compute": latency_summary([t for part in parts for t in part["times"]]),
-            "steps_per_s": float(np.median([part["steps_per_s"] for part in parts])),
-            "periods_slowed_by_a_damper": sum(part["binding"] for part in parts),
-            "contact_steps": sum(part["contacts"] for part in parts),
-            "pairs": parts[0]["pairs"],
+    def figures(self) -> dict[str, Any]:
+        scene, collisions = self.physics.scene, self.core.collisions
+        return {
+            "compute": latency_summary(self.times),
+            "steps_per_s": len(self.times) / self.loop_s,
+            "periods_slowed_by_a_damper": self.binding,
+            "contact_steps": 0 if scene is None else scene.contact_steps,
+            "pairs": 0 if collisions is None else collisions.pairs,
         }
-    bare, scene = (result["cases"][name] for name in cases)
+
+
+def measure(robot: str, periods: int) -> dict[str, Any]:
+    """Both cases side by side in this process, CHUNK periods of one and then of the other,
+    so that each sees the machine as the other does (its speed varies from minute to minute)."""
+    model = load_model(robot)
+    obstacles = {"no scene": None, "five obstacles and the arm's own pairs": five_obstacles(model)}
+    with ExitStack() as stack:
+        cases = {name: Case(model, scene, stack) for name, scene in obstacles.items()}
+        for case in cases.values():
+            case.run(WARM_UP, timed=False)
+        for _ in range(max(1, periods // CHUNK)):
+            for case in cases.values():
+                case.run(CHUNK)
+        result: dict[str, Any] = {"robot": robot, "periods": periods, "cases": {}}
+        for name, case in cases.items():
+            result["cases"][name] = case.figures()
+    bare, scene = (result["cases"][name] for name in obstacles)
     result["compute_ratio"] = scene["compute"]["median_us"] / bare["compute"]["median_us"]
     result["compute_ratio_p99"] = scene["compute"]["p99_us"] / bare["compute"]["p99_us"]
     result["steps_ratio"] = scene["steps_per_s"] / bare["steps_per_s"]

@@ -96,7 +96,7 @@ def keep_clear(
     """The reference kept clear at q, moving on from `previous` (the last reference sent), and
     the nearest pair measured with its distance; `metric` gives the controlled rows of the
     tool's Jacobian in a tool mode, None in a joint mode (asked only where a damper binds)."""
-    clearance = collisions.clearance(q)
+    clearance = collisions.clearance(q, reference)  # none where the reference surely keeps
     if keeps_every_damper(reference, clearance):  # most periods: no bounds to work out
         return Cleared(reference, ()), clearance.nearest
     lower, upper, own_lower, own_upper = velocity_bounds(limits, q, previous, dt_s)

@@ -24,6 +24,7 @@ tool and test can use it.
 - collision.py: the arm's collision geometry, the obstacles, and each period's distance constraints.
 - collision_shapes.py: the shapes collisions are measured between: the arm's and the obstacles'.
 - collision_pairs.py: which link pairs are checked (as MoveIt's setup assistant, and an SRDF).
+- collision_reach.py: how far the geometry may have moved, how fast a pair may close (bounds).
 - clearance.py: a joint velocity made to keep every distance constraint (a QP).
 - dynamics.py: pybullet's client of the URDF (the simulator's) and its dynamics (the tests' check).
 """

@@ -12,9 +12,20 @@ gain = approach_m_s / (influence - margin), on every pair nearer than `influence
 margin, the pair parts at no more than RESTORE_M_S).
 
 The broad phase is a margin: the pairs within influence + SLACK_M are found (coal's collision
-test with that security margin, for every pair in one call) and only they are measured, until the
-joints have moved far enough for a point of the arm to have travelled SLACK_M / 2 (the bound: each
-joint's travel times its lever, the farthest any geometry reaches from its axis).
+test with that security margin, in one call, on the pairs whose bounding spheres are that near)
+and only they are measured, until the joints have moved far enough for a geometry to have
+travelled SLACK_M / 2 (collision_reach.py's bound: each joint's travel times the geometry's
+reach from it).
+
+Nor is every candidate measured every period. Given the joint velocity about to be sent, a period
+in which every candidate provably keeps its damper (its distance at the last measurement, less
+how far its bodies may have moved since, closes no faster than the velocity can close it: the
+same bounds) measures nothing and has no constraints, as none would have bound. At most
+REMEASURE_PERIODS such periods pass between measurements, so that the nearest pair reported is
+never older than that. A period whose velocity cannot be proven to keep them measures every
+candidate and is constrained as every period was before. (coal's distances depend in their last
+bits on the pair's earlier calls, which start from the last support points, so that a changed
+schedule of measurements may change a run in its last bits; the same inputs give the same run.)
 """
 
 from __future__ import annotations
@@ -22,15 +33,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import coal
 import numpy as np
 import pinocchio
 from numpy.typing import NDArray
 
 from velkin.robot.collision_pairs import LinkPair
+from velkin.robot.collision_reach import Reach, supports
 from velkin.robot.collision_shapes import (
     ArmGeometry,
     ObstacleLike,
+    fixed_overlaps,
     obstacle_geometry,
     obstacle_placement,
     world_from_base,
@@ -41,6 +53,9 @@ from velkin.robot.rigid_body import RigidBody
 Array = NDArray[np.float64]
 #: How much farther than the influence distance the broad phase looks (m).
 SLACK_M = 0.02
+#: The most periods in a row that may pass unmeasured, every pair proven to keep its damper
+#: (0.1 s at 1 kHz: how old the status's nearest pair may be).
+REMEASURE_PERIODS = 100
 #: The defaults: the distance kept, where the damper starts, its approach speed at the influence.
 DEFAULT_MARGIN_M = 0.01
 DEFAULT_INFLUENCE_M = 0.1
@@ -63,6 +78,7 @@ class Clearance:
     names: tuple[str, ...]  # `collision:A:B` per row
     distances: Array  # (k,) each row's pair's distance (m; < 0 overlapping)
     nearest: tuple[str, float] | None  # (`A:B`, its distance) of the nearest measured pair
+    measured: bool = True  # False: left unmeasured, every damper kept (nearest: as measured last)
 
 
 class CollisionModel:
@@ -99,15 +115,23 @@ class CollisionModel:
         for request in self.geometry_data.collisionRequests:
             request.security_margin = influence_m + SLACK_M
             request.enable_contact = False
-        self._levers = _levers(body, self.model)
         #: per pair, which velocity entries move its second body (+1) and its first (-1): its
         #: distance's rate is n . (v2 - v1), each point's velocity carried by its own joints
-        support = _supports(self.model)
+        support = supports(self.model)
         self._pair_support = np.array(
             [support[self._joint(b)] - support[self._joint(a)] for a, b in pairs]
         ).reshape(len(pairs), self.model.nv)
+        self._reach_of = Reach(self.model, self.geometry, pairs, self._pair_support, SLACK_M / 2)
+        self._firsts, self._seconds = self._reach_of.firsts, self._reach_of.seconds
+        # the broad phase's configuration (the chain's q), its candidates, each geometry's reach
         self._checked_at: Array | None = None
         self._candidates: list[int] = []
+        self._reach = np.zeros((0, len(body.model.joints)))
+        # the last measurement's configuration and its bounds (_keeps), its nearest
+        self._measured_at = np.zeros(len(body.model.joints))
+        self._bounds, self._limits = np.zeros((0, 2 * self._measured_at.size)), np.zeros(0)
+        self._steps = np.zeros(2 * self._measured_at.size)
+        self._unmeasured, self._quiet = 0, self._none(None, measured=False)
 
     def _pairs(self, obstacles: Sequence[ObstacleLike]) -> list[tuple[int, int]]:
         """The arm's geometry with the obstacles after it (self.geometry), and every pair checked:
@@ -135,20 +159,7 @@ class CollisionModel:
     def fixed_overlaps(self) -> list[str]:
         """The obstacles that overlap a link fixed to the base (`link:obstacle`): contact no
         motion can undo, so no pair checks it (a table through the arm's base column)."""
-        fixed = [g for g in range(self.links) if self._joint(g) == 0]
-        found = []
-        for link in fixed:
-            for obstacle in range(self.links, len(self.names)):
-                # placements in the world: joint 0's is the world's, and an obstacle's too
-                first = self.geometry.geometryObjects[link]
-                second = self.geometry.geometryObjects[obstacle]
-                distance = coal.distance(
-                    first.geometry, _transform(first.placement), second.geometry,
-                    _transform(second.placement), coal.DistanceRequest(), coal.DistanceResult(),
-                )  # fmt: skip
-                if distance <= 0.0:
-                    found.append(f"{self.names[link]}:{self.names[obstacle]}")
-        return found
+        return fixed_overlaps(self.geometry, self.links, self.names)
 
     def with_obstacles(self, obstacles: Sequence[ObstacleLike]) -> CollisionModel:
         """The same arm, margins and pairs of its own, among other obstacles (a changed scene:
@@ -163,51 +174,106 @@ class CollisionModel:
         """How many pairs are checked."""
         return len(self.pair_names)
 
-    def clearance(self, q: Sequence[float] | Array) -> Clearance:
-        """The constraints at configuration q (the chain's joint values)."""
-        configuration = self.body.configuration(np.asarray(q, dtype=np.float64))
-        model, data, geometry, gdata = self.model, self.data, self.geometry, self.geometry_data
-        if self._moved_far(configuration):
-            pinocchio.computeCollisions(model, data, geometry, gdata, configuration, False)
-            results = gdata.collisionResults
-            self._candidates = [k for k in range(len(results)) if results[k].isCollision()]
-            self._checked_at = configuration.copy()
+    def clearance(self, q: Sequence[float] | Array, qdot: Array | None = None) -> Clearance:
+        """The constraints at configuration q (the chain's joint values); given qdot, the joint
+        velocity about to be sent, none where every pair provably keeps its damper at it."""
+        q = np.array(q, dtype=np.float64)
+        if qdot is not None and self._unmeasured < REMEASURE_PERIODS and self._keeps(q, qdot):
+            self._unmeasured += 1
+            return self._quiet
+        if self._moved_far(q):
+            self._broad_phase(q)
         else:
-            pinocchio.forwardKinematics(model, data, configuration)
-            pinocchio.updateGeometryPlacements(model, data, geometry, gdata)
-        if not self._candidates:
-            return self._none(None)
-        near, nearest = [], None
-        for k in self._candidates:
-            result = pinocchio.computeDistance(geometry, gdata, k)
-            distance = float(result.min_distance)
-            if nearest is None or distance < nearest[1]:
-                nearest = (self.pair_names[k], distance)
-            if distance < self.influence_m:
-                near.append((k, distance, result))
-        if not near:
+            configuration = self.body.configuration(q)
+            pinocchio.forwardKinematics(self.model, self.data, configuration)
+            pinocchio.updateGeometryPlacements(
+                self.model, self.data, self.geometry, self.geometry_data
+            )
+        return self._measure(q, qdot)
+
+    def _broad_phase(self, q: Array) -> None:
+        """The candidates at q, and the reach of every geometry and candidate from there: only
+        the pairs whose bounding spheres are that near are tested by coal."""
+        model, data, geometry, gdata = self.model, self.data, self.geometry, self.geometry_data
+        pinocchio.forwardKinematics(model, data, self.body.configuration(q))
+        pinocchio.updateGeometryPlacements(model, data, geometry, gdata)
+        reach, pairs, spheres = self._reach_of.at(data)
+        tested = np.flatnonzero(spheres < self.influence_m + SLACK_M)
+        active = np.zeros((len(self.names), len(self.names)), dtype=bool)
+        active[self._firsts[tested], self._seconds[tested]] = True
+        active[self._seconds[tested], self._firsts[tested]] = True  # either triangle read
+        gdata.setActiveCollisionPairs(geometry, active, True)
+        pinocchio.computeCollisions(geometry, gdata, False)
+        results = gdata.collisionResults
+        self._candidates = [k for k in tested.tolist() if results[k].isCollision()]
+        self._checked_at = q
+        self._reach = self.body.chain_columns(reach[: self.links])
+        self._candidate_reach = self.body.chain_columns(pairs[self._candidates])
+        # [travel; gain travel + closing] = bounds @ [|q - q_measured|; |qdot|]
+        geometries, joints = self._reach.shape
+        self._bounds = np.block([
+            [self._reach, np.zeros((geometries, joints))],
+            [self.gain_per_s * self._candidate_reach, self._candidate_reach],
+        ])  # fmt: skip
+
+    def _keeps(self, q: Array, qdot: Array) -> bool:
+        """Whether, on the bounds from the last measurement, no geometry can have moved far
+        enough for the broad phase to be due and every candidate keeps its damper at qdot: its
+        distance then, less how far it may have moved, d, closes no faster than
+        gain (d - margin)."""
+        if self._checked_at is None or q.shape != self._measured_at.shape:
+            return False  # nothing measured yet
+        steps, joints = self._steps, q.size
+        np.subtract(q, self._measured_at, out=steps[:joints])
+        steps[joints:] = qdot
+        np.abs(steps, out=steps)
+        return bool((self._bounds @ steps <= self._limits).all())
+
+    def _measure(self, q: Array, qdot: Array | None) -> Clearance:
+        """Every candidate's distance at q (the placements updated), and the rows of those
+        within the influence distance unless qdot keeps every damper on the bounds from them."""
+        geometry, gdata = self.geometry, self.geometry_data
+        results = [pinocchio.computeDistance(geometry, gdata, k) for k in self._candidates]
+        gaps = np.array([result.min_distance for result in results])
+        nearest = None
+        if results:
+            at = int(np.argmin(gaps))
+            nearest = (self.pair_names[self._candidates[at]], float(gaps[at]))
+        self._remember(q, gaps, nearest)
+        near = np.flatnonzero(gaps < self.influence_m).tolist()
+        if not near or (qdot is not None and self._keeps(q, qdot)):
             return self._none(nearest)
-        pairs = [k for k, _, _ in near]
-        gaps = np.array([d for _, d, _ in near])
-        normals = np.array([result.normal for _, _, result in near])
-        firsts = np.array([result.getNearestPoint1() for _, _, result in near])
-        jacobian = pinocchio.computeJointJacobians(model, data)  # world frame, at the placements
+        pairs = [self._candidates[k] for k in near]
+        normals = np.array([results[k].normal for k in near])
+        firsts = np.array([results[k].getNearestPoint1() for k in near])
+        jacobian = pinocchio.computeJointJacobians(self.model, self.data)  # at the placements
         rows = _distance_rows(normals, firsts, jacobian) * self._pair_support[pairs]
         # inside the margin (a start there, an obstacle added on the arm) it is let out gently
-        lower = np.minimum(-self.gain_per_s * (gaps - self.margin_m), RESTORE_M_S)
+        distances = gaps[near]
+        lower = np.minimum(-self.gain_per_s * (distances - self.margin_m), RESTORE_M_S)
         names = tuple([self._limiters[k] for k in pairs])
-        return Clearance(self.body.chain_columns(rows), lower, names, gaps, nearest)
+        return Clearance(self.body.chain_columns(rows), lower, names, distances, nearest)
 
-    def _none(self, nearest: tuple[str, float] | None) -> Clearance:
+    def _remember(self, q: Array, gaps: Array, nearest: tuple[str, float] | None) -> None:
+        """A measurement at q: the bounds' limits from it, and its nearest pair."""
+        assert self._checked_at is not None  # a broad phase came first
+        travelled = self._reach @ np.abs(q - self._checked_at)
+        self._limits = np.concatenate(
+            (SLACK_M / 2 - travelled, self.gain_per_s * (gaps - self.margin_m))
+        )
+        self._measured_at, self._unmeasured = q, 0
+        self._quiet = self._none(nearest, measured=False)
+
+    def _none(self, nearest: tuple[str, float] | None, *, measured: bool = True) -> Clearance:
         count = len(self.body.model.joints)
-        return Clearance(np.zeros((0, count)), np.zeros(0), (), np.zeros(0), nearest)
+        return Clearance(np.zeros((0, count)), np.zeros(0), (), np.zeros(0), nearest, measured)
 
-    def _moved_far(self, configuration: Array) -> bool:
-        """Whether a point of the arm may have moved SLACK_M / 2 since the last broad phase."""
-        if self._checked_at is None or configuration.shape != self._checked_at.shape:
+    def _moved_far(self, q: Array) -> bool:
+        """Whether a geometry may have moved SLACK_M / 2 since the last broad phase."""
+        if self._checked_at is None or q.shape != self._checked_at.shape:
             return True
-        travel = float(np.abs(configuration - self._checked_at) @ self._levers)
-        return travel > SLACK_M / 2
+        travel = self._reach @ np.abs(q - self._checked_at)
+        return float(np.max(travel, initial=0.0)) > SLACK_M / 2
 
 
 def _distance_rows(normals: Array, firsts: Array, jacobian: Array) -> Array:
@@ -220,33 +286,3 @@ def _distance_rows(normals: Array, firsts: Array, jacobian: Array) -> Array:
     both = np.array([nx, ny, nz, y * nz - z * ny, z * nx - x * nz, x * ny - y * nx])  # n, p x n
     rows: Array = both.T @ jacobian  # (np.cross costs three times this, on a few rows)
     return rows
-
-
-def _transform(placement: pinocchio.SE3) -> coal.Transform3s:
-    return coal.Transform3s(placement.rotation, placement.translation)
-
-
-def _supports(model: pinocchio.Model) -> Array:
-    """(njoints, nv): 1 where a velocity entry moves the joint (its own, its ancestors')."""
-    support = np.zeros((model.njoints, model.nv))
-    for joint in range(1, model.njoints):
-        for carrier in model.supports[joint]:
-            if carrier > 0:
-                start = model.joints[carrier].idx_v
-                support[joint, start : start + model.joints[carrier].nv] = 1.0
-    return support
-
-
-def _levers(body: RigidBody, model: pinocchio.Model) -> Array:
-    """Per entry of Pinocchio's configuration: how far a unit of it may move a point of the arm
-    (m per rad: the arm's reach, twice the largest distance of any joint from the base, plus a
-    metre of geometry; 1 for a prismatic joint's metre)."""
-    data = model.createData()
-    pinocchio.forwardKinematics(model, data, pinocchio.neutral(model))
-    joints = [data.oMi[j].translation for j in range(1, model.njoints)]
-    reach = 2.0 * max([float(np.linalg.norm(t)) for t in joints], default=0.0) + 1.0
-    levers = np.full(model.nq, reach)
-    for joint in body.model.joints:
-        if joint.type == "prismatic" and model.existJointName(joint.name):
-            levers[model.joints[model.getJointId(joint.name)].idx_q] = 1.0
-    return levers

@@ -118,3 +118,25 @@ class ArmGeometry:
         home = body.configuration(np.array(home_position(body.model)))
         pairs = self_pairs(model, geometry, len(names), names, disabled=disabled, home=home)
         return cls(model, geometry, names, tuple(pairs))
+
+
+def fixed_overlaps(geometry: pinocchio.GeometryModel, links: int, names: list[str]) -> list[str]:
+    """`link:obstacle` for each obstacle (the geometries from `links` on) that overlaps a
+    geometry fixed to the base: placements in the world, joint 0's being the world's."""
+    objects = geometry.geometryObjects
+    fixed = [g for g in range(links) if int(objects[g].parentJoint) == 0]
+    found = []
+    for link in fixed:
+        for obstacle in range(links, len(names)):
+            first, second = objects[link], objects[obstacle]
+            distance = coal.distance(
+                first.geometry, _transform(first.placement), second.geometry,
+                _transform(second.placement), coal.DistanceRequest(), coal.DistanceResult(),
+            )  # fmt: skip
+            if distance <= 0.0:
+                found.append(f"{names[link]}:{names[obstacle]}")
+    return found
+
+
+def _transform(placement: pinocchio.SE3) -> coal.Transform3s:
+    return coal.Transform3s(placement.rotation, placement.translation)
