@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import threading
 import time
 
 import zenoh
@@ -36,16 +35,18 @@ def test_every_state_of_the_stream_is_answered_in_order_whatever_its_seq(
     session_pair: tuple[zenoh.Session, zenoh.Session], namespace: str
 ) -> None:
     """The stream is in order: a state is never dropped for its `seq` (a forged 2**62 once made
-    the controller drop every real state after it), and the same state twice is answered once."""
+    the controller drop every real state after it), and the same state twice is answered once.
+    What the loop answered is its own last reference after each state; the references heard
+    over Zenoh come in that order (the reference stream drops a sample rather than wait, so
+    under load some may not come)."""
     server, client = session_pair
-    answered: list[int] = []
-    heard = threading.Event()
+    heard: list[int] = []
 
     def on_reference(sample: zenoh.Sample) -> None:
-        answered.append(json.loads(sample.payload.to_bytes())["seq"])
-        heard.set()
+        heard.append(json.loads(sample.payload.to_bytes())["seq"])
 
     client.declare_subscriber(controller.REFERENCE.key_in(namespace), on_reference)
+    answered: list[int] = []
     with RigidBody() as dynamics:
         core = PidCore(
             velkin_profile(),
@@ -54,10 +55,16 @@ def test_every_state_of_the_stream_is_answered_in_order_whatever_its_seq(
         )
         loop = ControlLoop(server, namespace, core, ControllerConfig(velkin_profile()))
         assert wait_for_subscribers([loop.reference_publisher], 5.0) == 1
+        last = None
         for seq, stamp_ns in ((5, 2_000), (2**62, 2**62), (6, 2_500), (6, 2_500), (0, 9_000)):
             loop.handle(state(seq, stamp_ns))
+            if core.last_reference is not last:
+                last = core.last_reference
+                assert last is not None
+                answered.append(last.seq)
         deadline = time.monotonic() + 5.0
-        while len(answered) < 4 and time.monotonic() < deadline:
-            heard.wait(0.1)
-        time.sleep(0.2)  # anything more would have come by now
+        while heard[-1:] != [0] and time.monotonic() < deadline:
+            time.sleep(0.01)
     assert answered == [5, 2**62, 6, 0]
+    assert heard == [seq for seq in answered if seq in heard]
+    assert heard  # the references go out
