@@ -237,6 +237,8 @@ class ReferenceLimits(Message, kw_only=True):
     collision_margin_m: float | None = None  # None: no distances kept (no scene, no self)
     collision_influence_m: float | None = None
     self_collision: bool = False  # the arm's own pairs are kept apart too
+    #: link pairs of its own not checked, as told (an SRDF's, --no-collision-pair): [A, B] each
+    disabled_pairs: list[tuple[str, str]] = msgspec.field(default_factory=list)
 
 
 class GainsReply(Message, kw_only=True):
@@ -319,6 +321,16 @@ class PidTerms(Message, kw_only=True):
     feedforward: JointVector
 
 
+class NearestPair(Message, kw_only=True):
+    """The nearest pair the controller measured (--scene, --self-collision), what the Rerun view
+    and Foxglove draw: its witness points in the base link's frame."""
+
+    pair: str  # `A:B`: A a link of the arm, B a link or an obstacle
+    distance_m: float  # < 0: overlapping
+    first: Vector3  # the witness point on A, m
+    second: Vector3  # the witness point on B, m
+
+
 class ControllerReference(Message, kw_only=True):
     """Each control period: what the controller asked for and what it sent."""
 
@@ -348,6 +360,9 @@ class ControllerReference(Message, kw_only=True):
     #: the PID profiles: what the effort was made of (None where a position PD or the
     #: computed-torque law gave it): the tuning bench's view (velkin scenario step)
     terms: PidTerms | None = None
+    #: the nearest pair, as last measured (at most 100 periods before); None: no distances
+    #: kept, or no pair within the influence distance and its broad phase's slack
+    nearest: NearestPair | None = None
 
 
 JOINT_VELOCITY = Endpoint(

@@ -28,12 +28,14 @@ from velkin.robot.collision import (
     DEFAULT_INFLUENCE_M,
     DEFAULT_MARGIN_M,
     CollisionModel,
+    Nearest,
 )
-from velkin.robot.collision_pairs import srdf_disabled
+from velkin.robot.collision_pairs import LinkPair, srdf_disabled
 from velkin.robot.diffik import AXES
 from velkin.robot.joint_bounds import JointLimits, velocity_bounds
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import add_scene_argument
+from velkin.schemas.controller import NearestPair
 from velkin.schemas.scene import Scene, load_scene
 
 Array = NDArray[np.float64]
@@ -48,6 +50,7 @@ class CollisionSettings:
     scene: Scene | None = None  # the scene file's, read once (velkin.schemas.scene)
     self_collision: bool = False
     srdf: Path | None = None
+    disabled: tuple[LinkPair, ...] = ()  # --no-collision-pair's, besides the SRDF's
     margin_m: float = DEFAULT_MARGIN_M
     influence_m: float = DEFAULT_INFLUENCE_M
 
@@ -62,17 +65,24 @@ class CollisionSettings:
         if not self.active:
             return None
         obstacles = [] if self.scene is None else self.scene.obstacles
-        return warned(
-            CollisionModel(
-                body,
-                obstacles,
-                margin_m=self.margin_m,
-                influence_m=self.influence_m,
-                self_collision=self.self_collision or self.scene is not None,
-                disabled=[] if self.srdf is None else srdf_disabled(self.srdf),
-                package_path=package_path,
-            )
+        model = CollisionModel(
+            body,
+            obstacles,
+            margin_m=self.margin_m,
+            influence_m=self.influence_m,
+            self_collision=self.self_collision or self.scene is not None,
+            disabled=[*([] if self.srdf is None else srdf_disabled(self.srdf)), *self.disabled],
+            package_path=package_path,
         )
+        for pair in self.disabled:
+            unknown = [name for name in pair if name not in model.arm.names]
+            if unknown:
+                links = ", ".join(dict.fromkeys(model.arm.names))
+                raise ValueError(
+                    f"--no-collision-pair {pair[0]}:{pair[1]}: {unknown[0]!r} is not one of the "
+                    f"chain's links with collision geometry ({links})"
+                )
+        return warned(model)
 
 
 def warned(model: CollisionModel) -> CollisionModel:
@@ -92,7 +102,7 @@ def keep_clear(
     q: Array,
     dt_s: float,
     metric: Callable[[], Array | None],
-) -> tuple[Cleared, tuple[str, float] | None]:
+) -> tuple[Cleared, Nearest | None]:
     """The reference kept clear at q, moving on from `previous` (the last reference sent), and
     the nearest pair measured with its distance; `metric` gives the controlled rows of the
     tool's Jacobian in a tool mode, None in a joint mode (asked only where a damper binds)."""
@@ -104,6 +114,18 @@ def keep_clear(
     low = np.maximum(own_lower[0], own_lower[1])
     kept = cleared(reference, clearance, (lower, upper), (low, high), metric())
     return kept, clearance.nearest
+
+
+def nearest_message(nearest: Nearest | None) -> NearestPair | None:
+    """The references' account of the nearest pair measured."""
+    if nearest is None:
+        return None
+    return NearestPair(
+        pair=nearest.pair,
+        distance_m=nearest.distance,
+        first=list(nearest.first),
+        second=list(nearest.second),
+    )
 
 
 def tool_rows(command: Command, pose: Array, jacobian: Array, halted: str | None) -> Array | None:
@@ -136,6 +158,14 @@ def add_collision_arguments(parser: argparse.ArgumentParser) -> None:
         help="an SRDF whose <disable_collisions> pairs are not checked (MoveIt's)",
     )
     parser.add_argument(
+        "--no-collision-pair",
+        action="append",
+        type=link_pair,
+        default=[],
+        metavar="LINK:LINK",
+        help="a pair of the arm's links not checked, besides an SRDF's (repeat it for more)",
+    )
+    parser.add_argument(
         "--collision-margin",
         type=float,
         default=CollisionSettings.margin_m,
@@ -151,6 +181,14 @@ def add_collision_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def link_pair(text: str) -> LinkPair:
+    """`LINK:LINK` as a pair of link names (argparse's type: one line for anything else)."""
+    first, colon, second = text.partition(":")
+    if not colon or not first or not second or ":" in second:
+        raise argparse.ArgumentTypeError(f"{text!r} is not LINK:LINK (two link names)")
+    return first, second
+
+
 def collision_settings(args: argparse.Namespace) -> CollisionSettings:
     """The distances the flags ask to keep (a scene that cannot be used: one line now, before
     any session opens)."""
@@ -158,6 +196,7 @@ def collision_settings(args: argparse.Namespace) -> CollisionSettings:
         scene=None if args.scene is None else load_scene(args.scene),
         self_collision=args.self_collision,
         srdf=args.srdf,
+        disabled=tuple(args.no_collision_pair),
         margin_m=args.collision_margin,
         influence_m=args.collision_influence,
     )

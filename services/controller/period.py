@@ -40,12 +40,12 @@ from velkin.controller.drive import (
 from velkin.controller.gain_bounds import GainCheck
 from velkin.controller.gains import Gains, Vector, vector
 from velkin.controller.jerk_limits import JerkLimiter
-from velkin.controller.keep_clear import keep_clear
+from velkin.controller.keep_clear import keep_clear, nearest_message
 from velkin.controller.profiles import Profile
 from velkin.controller.schedule import Schedule, Submitted
 from velkin.controller.tool_goal import ToolGoal
 from velkin.robot.clearance import Cleared
-from velkin.robot.collision import COLLISION, CollisionModel
+from velkin.robot.collision import COLLISION, CollisionModel, Nearest
 from velkin.robot.joint_bounds import JointLimits
 from velkin.robot.model import RobotModel
 from velkin.robot.rigid_body import RigidBody
@@ -55,6 +55,7 @@ from velkin.schemas.controller import (
     ControllerReference,
     Frame,
     Mode,
+    NearestPair,
     PidTerms,
 )
 from velkin.schemas.sim import DriveCommand, EffortCommand, JointState
@@ -74,10 +75,11 @@ class CoreBase(ABC):
     _ramp_target: Sequence[float] | None = None
     _ramp_s = 0.0
     _ramping = False
-    #: the scene's distance constraints (velkin.robot.collision; None: no scene), and the
-    #: nearest pair the last update measured with its distance (m)
+    #: the scene's distance constraints (velkin.robot.collision; None: no scene), the nearest
+    #: pair as last measured, and the references' message of it
     collisions: CollisionModel | None = None
-    nearest_pair: tuple[str, float] | None = None
+    nearest_pair: Nearest | None = None
+    _nearest: NearestPair | None = None
     #: the reference's jerk limits (jerk_limits.py; None: its acceleration's limits alone)
     jerk: JerkLimiter | None = None
 
@@ -287,10 +289,12 @@ class CoreBase(ABC):
         metric of the mode (`metric` gives a tool mode's rows of the Jacobian, else None)."""
         if self.collisions is None:
             return Cleared(reference, ())
-        kept, self.nearest_pair = keep_clear(
+        kept, nearest = keep_clear(
             self.collisions, self.limits, reference,
             previous=self.velocity_reference(), q=q, dt_s=dt_s, metric=metric,
         )  # fmt: skip
+        if nearest is not self.nearest_pair:  # measured anew: its message made once
+            self.nearest_pair, self._nearest = nearest, nearest_message(nearest)
         return kept
 
     @abstractmethod
@@ -333,6 +337,7 @@ class CoreBase(ABC):
             limiters=limiters,
             halted_because=halted,
             terms=terms,
+            nearest=self._nearest,
         )
 
     @abstractmethod

@@ -77,6 +77,7 @@ def reference_limits(core: CoreBase) -> msg.ReferenceLimits:
         collision_margin_m=None if collisions is None else collisions.margin_m,
         collision_influence_m=None if collisions is None else collisions.influence_m,
         self_collision=collisions is not None and bool(collisions.arm.self_pairs),
+        disabled_pairs=[] if collisions is None else list(collisions.arm.disabled),
     )
 
 

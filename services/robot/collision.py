@@ -11,27 +11,23 @@ Jacobians, so that a velocity damper keeps it, d_dot >= -gain (d - margin) with
 gain = approach_m_s / (influence - margin), on every pair nearer than `influence` (inside the
 margin, the pair parts at no more than RESTORE_M_S).
 
-The broad phase is a margin: the pairs within influence + SLACK_M are found (coal's collision
-test with that security margin, in one call, on the pairs whose bounding spheres are that near)
-and only they are measured, until the joints have moved far enough for a geometry to have
-travelled SLACK_M / 2 (collision_reach.py's bound: each joint's travel times the geometry's
-reach from it).
+The broad phase is a margin: the pairs within influence + SLACK_M (coal's collision test with
+that security margin, in one call, on the pairs whose bounding spheres are that near) are the
+only ones measured, until a geometry may have travelled SLACK_M / 2 (collision_reach.py's bound).
 
-Nor is every candidate measured every period. Given the joint velocity about to be sent, a period
-in which every candidate provably keeps its damper (its distance at the last measurement, less
-how far its bodies may have moved since, closes no faster than the velocity can close it: the
-same bounds) measures nothing and has no constraints, as none would have bound. At most
-REMEASURE_PERIODS such periods pass between measurements, so that the nearest pair reported is
-never older than that. A period whose velocity cannot be proven to keep them measures every
-candidate and is constrained as every period was before. (coal's distances depend in their last
-bits on the pair's earlier calls, which start from the last support points, so that a changed
-schedule of measurements may change a run in its last bits; the same inputs give the same run.)
+A period in which every candidate provably keeps its damper at the velocity about to be sent (its
+distance when last measured, less how far it may have closed since, closes no faster than that
+velocity can close it: the same bounds) measures nothing: no damper would have bound. At most
+REMEASURE_PERIODS such periods pass between measurements, for the nearest pair reported. Other
+periods measure every candidate. (coal's distances depend in their last bits on the pair's
+earlier calls, so that another schedule of measurements may change a run in its last bits.)
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio
@@ -53,8 +49,7 @@ from velkin.robot.rigid_body import RigidBody
 Array = NDArray[np.float64]
 #: How much farther than the influence distance the broad phase looks (m).
 SLACK_M = 0.02
-#: The most periods in a row that may pass unmeasured, every pair proven to keep its damper
-#: (0.1 s at 1 kHz: how old the status's nearest pair may be).
+#: The most periods in a row left unmeasured (0.1 s at 1 kHz: the nearest pair's oldest).
 REMEASURE_PERIODS = 100
 #: The defaults: the distance kept, where the damper starts, its approach speed at the influence.
 DEFAULT_MARGIN_M = 0.01
@@ -68,6 +63,16 @@ RESTORE_M_S = 0.01
 COLLISION = "collision"
 
 
+class Nearest(NamedTuple):
+    """The nearest pair measured: `A:B`, its distance (m; < 0 overlapping), and its witness
+    points on A and on B in the base link's frame (m), what a view draws."""
+
+    pair: str
+    distance: float
+    first: tuple[float, float, float]
+    second: tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class Clearance:
     """One period's distance constraints, matrix @ qdot >= lower, one row per pair within the
@@ -77,7 +82,7 @@ class Clearance:
     lower: Array  # (k,)
     names: tuple[str, ...]  # `collision:A:B` per row
     distances: Array  # (k,) each row's pair's distance (m; < 0 overlapping)
-    nearest: tuple[str, float] | None  # (`A:B`, its distance) of the nearest measured pair
+    nearest: Nearest | None  # the nearest pair measured (its name and distance first)
     measured: bool = True  # False: left unmeasured, every damper kept (nearest: as measured last)
 
 
@@ -139,6 +144,7 @@ class CollisionModel:
         self.geometry = pinocchio.GeometryModel(self.arm.geometry)  # a copy: obstacles join it
         self.links = len(self.geometry.geometryObjects)  # the arm's geometries, then obstacles
         base_placement = world_from_base(self.body)
+        self._base_from_world = base_placement.inverse()
         for obstacle in obstacles:
             placement = base_placement * obstacle_placement(obstacle)
             shape = obstacle_geometry(obstacle)
@@ -238,7 +244,13 @@ class CollisionModel:
         nearest = None
         if results:
             at = int(np.argmin(gaps))
-            nearest = (self.pair_names[self._candidates[at]], float(gaps[at]))
+            to_base, result = self._base_from_world, results[at]
+            first = to_base.act(np.asarray(result.getNearestPoint1()))
+            second = to_base.act(np.asarray(result.getNearestPoint2()))
+            nearest = Nearest(
+                self.pair_names[self._candidates[at]], float(gaps[at]),
+                tuple(first.tolist()), tuple(second.tolist()),
+            )  # fmt: skip
         self._remember(q, gaps, nearest)
         near = np.flatnonzero(gaps < self.influence_m).tolist()
         if not near or (qdot is not None and self._keeps(q, qdot)):
@@ -254,7 +266,7 @@ class CollisionModel:
         names = tuple([self._limiters[k] for k in pairs])
         return Clearance(self.body.chain_columns(rows), lower, names, distances, nearest)
 
-    def _remember(self, q: Array, gaps: Array, nearest: tuple[str, float] | None) -> None:
+    def _remember(self, q: Array, gaps: Array, nearest: Nearest | None) -> None:
         """A measurement at q: the bounds' limits from it, and its nearest pair."""
         assert self._checked_at is not None  # a broad phase came first
         travelled = self._reach @ np.abs(q - self._checked_at)
@@ -264,7 +276,7 @@ class CollisionModel:
         self._measured_at, self._unmeasured = q, 0
         self._quiet = self._none(nearest, measured=False)
 
-    def _none(self, nearest: tuple[str, float] | None, *, measured: bool = True) -> Clearance:
+    def _none(self, nearest: Nearest | None, *, measured: bool = True) -> Clearance:
         count = len(self.body.model.joints)
         return Clearance(np.zeros((0, count)), np.zeros(0), (), np.zeros(0), nearest, measured)
 

@@ -94,13 +94,14 @@ def world_from_base(body: RigidBody) -> pinocchio.SE3:
 @dataclass(frozen=True)
 class ArmGeometry:
     """The arm's side of every pair, built once (a changed scene keeps it): the chain's model,
-    the arm's collision geometry alone, each geometry's link, and the pairs of its own links that
-    are checked."""
+    the arm's collision geometry alone, each geometry's link, the pairs of its own links that
+    are checked, and the link pairs it was told to leave out (an SRDF's, --no-collision-pair)."""
 
     model: pinocchio.Model
     geometry: pinocchio.GeometryModel
     names: tuple[str, ...]  # the link of each geometry, in order
     self_pairs: tuple[tuple[int, int], ...]
+    disabled: tuple[LinkPair, ...] = ()
 
     @classmethod
     def of(
@@ -117,7 +118,9 @@ class ArmGeometry:
             return cls(model, geometry, names, ())
         home = body.configuration(np.array(home_position(body.model)))
         pairs = self_pairs(model, geometry, len(names), names, disabled=disabled, home=home)
-        return cls(model, geometry, names, tuple(pairs))
+        known = set(names)  # an SRDF names links beyond the chain's too: those do nothing here
+        told = tuple(dict.fromkeys((a, b) for a, b in disabled if a in known and b in known))
+        return cls(model, geometry, names, tuple(pairs), told)
 
 
 def fixed_overlaps(geometry: pinocchio.GeometryModel, links: int, names: list[str]) -> list[str]:

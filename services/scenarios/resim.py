@@ -114,7 +114,10 @@ def recorded_limit_flags(metadata: dict[str, str]) -> tuple[str, ...]:
     if limits.collision_margin_m is not None and limits.collision_influence_m is not None:
         flags += ["--collision-margin", repr(limits.collision_margin_m)]
         flags += ["--collision-influence", repr(limits.collision_influence_m)]
-    return (*flags, *(["--self-collision"] if limits.self_collision else []))
+    flags += ["--self-collision"] if limits.self_collision else []
+    for first, second in limits.disabled_pairs:  # an SRDF's, as the recorded run was told
+        flags += ["--no-collision-pair", f"{first}:{second}"]
+    return tuple(flags)
 
 
 def _set_gains(session: zenoh.Session, namespace: str, wanted: dict[str, Any]) -> None:

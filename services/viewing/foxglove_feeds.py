@@ -1,6 +1,6 @@
 """What `velkin foxglove` shows: a channel per key under the namespace, fed from the Zenoh
-callback, and /tf, /robot_description, /commanded_twist and /scene (the obstacles) computed on a
-thread of their own."""
+callback, and /tf, /robot_description, /commanded_twist, /scene (the obstacles) and /nearest_pair
+(the segment between the nearest pair's witness points) computed on a thread of their own."""
 
 from __future__ import annotations
 
@@ -25,10 +25,17 @@ from velkin.recording.foxglove import (
     FoxgloveScene,
     scene_of_robot,
 )
-from velkin.recording.foxglove_scene import SCENE_TOPIC, scene_update
+from velkin.recording.foxglove_scene import (
+    NEAREST_PAIR_TOPIC,
+    SCENE_TOPIC,
+    nearest_update,
+    redraws,
+    scene_update,
+)
 from velkin.schemas import TOPICS, json_schema_text, schema_for_key, sim
 from velkin.schemas import foxglove as foxglove_schemas
 from velkin.schemas.base import Message, decode, is_json
+from velkin.schemas.controller import REFERENCE, ControllerReference, NearestPair
 from velkin.schemas.scene import SCENE, SCENE_NOW, Scene, SceneRequest
 from velkin.schemas.tool import TOOL, ToolState
 from velkin.transport.rpc import NoReply, RemoteError, call
@@ -72,6 +79,12 @@ class LiveChannels:
         self.scene_key = SCENE.key_in(namespace)
         #: the scenes published (NS/sim/scene), for /scene
         self.scenes: collections.deque[tuple[Scene, int]] = collections.deque(maxlen=16)
+        #: the nearest pair the references name, each time it is to be drawn again
+        self.reference_key = REFERENCE.key_in(namespace)
+        self.nearest: collections.deque[tuple[NearestPair | None, int]] = collections.deque(
+            maxlen=16
+        )
+        self._nearest: NearestPair | None = None
         self.undecodable = RateLimitedLog(log, "samples that do not decode: not shown")
         self.unshown = RateLimitedLog(log, f"more than {MAX_CHANNELS} keys: samples not shown")
         self._lock = threading.Lock()
@@ -116,6 +129,13 @@ class LiveChannels:
             self.tools.append((message, received_ns))
         elif key == self.scene_key and isinstance(message, Scene):
             self.scenes.append((message, received_ns))
+        elif (
+            key == self.reference_key
+            and isinstance(message, ControllerReference)
+            and redraws(self._nearest, message.nearest)
+        ):
+            self._nearest = message.nearest
+            self.nearest.append((message.nearest, received_ns))
 
 
 class TfFeed:
@@ -127,6 +147,7 @@ class TfFeed:
         self.description = foxglove_channel(ROBOT_DESCRIPTION_TOPIC, STRING, context)
         self.arrow = foxglove_channel(COMMANDED_TWIST_TOPIC, SCENE_UPDATE, context)
         self.obstacles = foxglove_channel(SCENE_TOPIC, SCENE_UPDATE, context)
+        self.nearest = foxglove_channel(NEAREST_PAIR_TOPIC, SCENE_UPDATE, context)
         self._scene: tuple[Scene, int] | None = None  # the last, for a new /scene subscriber
         self._rescene = threading.Event()
         self.scene: FoxgloveScene | None = None
@@ -197,6 +218,10 @@ class TfFeed:
             scene, received_ns = self._scene
             update = scene_update(scene, self.scene.model.base_link, received_ns)
             self.obstacles.log(update, log_time=time.time_ns())
+        changes = self.channels.nearest
+        for nearest, received_ns in [changes.popleft() for _ in range(len(changes))]:
+            update = nearest_update(nearest, self.scene.model.base_link, received_ns)
+            self.nearest.log(update, log_time=received_ns)
         tools = self.channels.tools
         for tool, received_ns in [tools.popleft() for _ in range(len(tools))]:
             if self.arrow.has_sinks():

@@ -23,6 +23,7 @@ from velkin.viewing import blueprint as plots
 from velkin.viewing.arm import ArmView
 from velkin.viewing.colours import actual_rgb, commanded_rgb, reference_rgb
 from velkin.viewing.recorded import Timed, on_the_timelines, reference_of_chain, state_of_chain
+from velkin.viewing.scene_view import NearestPairView
 
 log = logging.getLogger("velkin.viewer")
 
@@ -121,6 +122,7 @@ class RerunLogger:
     ) -> None:
         self.recording = recording
         self.arm = ArmView(model or load_robot(), package_path=package_path)
+        self.nearest = NearestPairView(recording, self.arm.model.base_link)
         self.joints = self.arm.model.joint_names
         self.tool_at: list[float] | None = None  # where the tool was at the last state
         self.sim_time_s: float | None = None  # the last state's, the sim_time of later calls
@@ -241,6 +243,7 @@ class RerunLogger:
             (plots.LIMITERS, _limiter_rows(references)),
         ):
             self._scalars(entity, times, rows)
+        self.nearest.log(references)
         last = references[-1]
         if self.tool_at is not None:
             self.recording.set_time("sim_time", duration=last.sim_time_s)

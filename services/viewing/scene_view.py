@@ -1,6 +1,8 @@
 """A scene's obstacles in the Rerun view: each a solid shape at its pose in the base link's frame,
 under `world/scene/<name>`, labelled with its name (what `collision:<link>:<name>` names), from
-the simulation time its scene took effect at.
+the simulation time its scene took effect at; and the nearest pair the controller measured, the
+segment between its witness points (`world/nearest_pair`, labelled with the pair and its
+distance), as the references say it.
 
 A mesh obstacle is drawn from its file where this process may read it (the viewer runs beside the
 simulator, and the scene file's checks kept the mesh inside its folder), else as nothing: the
@@ -13,11 +15,16 @@ from pathlib import Path
 
 import rerun as rr
 
+from velkin.recording.foxglove_scene import redraws
+from velkin.schemas.controller import ControllerReference, NearestPair
 from velkin.schemas.scene import Obstacle, Scene
 
 #: The obstacles' colour: a translucent grey, so that the arm shows through them.
 OBSTACLE_RGBA = (150, 150, 160, 140)
 SCENE_ENTITY = "world/scene"
+NEAREST_ENTITY = "world/nearest_pair"
+#: The nearest pair's segment: orange, as the limiters' warnings are.
+NEAREST_RGBA = (255, 140, 0, 255)
 
 
 class SceneView:
@@ -40,6 +47,37 @@ class SceneView:
             for drawing in _shape(obstacle):
                 recording.log(entity, drawing)
         self.drawn = names
+
+
+class NearestPairView:
+    """The nearest pair's segment, drawn again when a reference's has moved (redraws), cleared
+    when one says none (no pair near)."""
+
+    def __init__(self, recording: rr.RecordingStream, base_link: str) -> None:
+        self.recording, self.base_link = recording, base_link
+        self.drawn: NearestPair | None = None
+        self._framed = False
+
+    def log(self, references: list[ControllerReference]) -> None:
+        """The nearest pair of each of these references that is to be drawn again, at its
+        simulation time."""
+        for reference in references:
+            nearest = reference.nearest
+            if not redraws(self.drawn, nearest):
+                continue
+            self.recording.set_time("sim_time", duration=reference.sim_time_s)
+            if nearest is None:
+                self.recording.log(NEAREST_ENTITY, rr.Clear(recursive=False))
+            else:
+                if not self._framed:
+                    frame = rr.CoordinateFrame(self.base_link)
+                    self.recording.log(NEAREST_ENTITY, frame, static=True)
+                    self._framed = True
+                label = f"{nearest.pair} {nearest.distance_m * 1000.0:.1f} mm"
+                strip = rr.LineStrips3D([[nearest.first, nearest.second]], radii=0.003,
+                                        colors=[NEAREST_RGBA], labels=[label])  # fmt: skip
+                self.recording.log(NEAREST_ENTITY, strip)
+            self.drawn = nearest
 
 
 def _shape(obstacle: Obstacle) -> list[rr.AsComponents]:

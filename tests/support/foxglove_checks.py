@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from numpy.typing import NDArray
 
 from velkin.recording.foxglove import COMMANDED_TWIST_TOPIC, ROBOT_DESCRIPTION_TOPIC, TF_TOPIC
-from velkin.recording.foxglove_scene import SCENE_TOPIC
+from velkin.recording.foxglove_scene import NEAREST_PAIR_TOPIC, SCENE_TOPIC
 from velkin.recording.mcap_io import recorded_namespace
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.inverse_position import quaternion_matrix
@@ -22,7 +22,13 @@ from velkin.robot.model import RobotModel
 from velkin.schemas import foxglove as foxglove_schemas
 
 Array = NDArray[np.float64]
-FOXGLOVE_TOPICS = (TF_TOPIC, ROBOT_DESCRIPTION_TOPIC, COMMANDED_TWIST_TOPIC, SCENE_TOPIC)
+FOXGLOVE_TOPICS = (
+    TF_TOPIC,
+    ROBOT_DESCRIPTION_TOPIC,
+    COMMANDED_TWIST_TOPIC,
+    SCENE_TOPIC,
+    NEAREST_PAIR_TOPIC,
+)
 
 
 def validator(name: str) -> jsonschema.protocols.Validator:

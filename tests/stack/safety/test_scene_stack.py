@@ -7,7 +7,8 @@
 and the simulator, whose physics holds both as fixed bodies, reports no contact at any step. The
 scene is on the wire (NS/sim/scene): the recording keeps both versions, with `/scene` for
 Foxglove; the Rerun view, live and from the recording, draws them; and `velkin resim` of the
-recording runs it again, the change given at the same state, to the bit."""
+recording runs it again, the change given at the same state, to the bit, leaving out the pair of
+the arm's own links that the run's SRDF left out (`--srdf`)."""
 
 from __future__ import annotations
 
@@ -22,12 +23,13 @@ from scenes import table_document, written_scene
 from stacks import recorder_settled, run_velkin, start_configured_stack, stop_first
 
 from velkin.recording.compare import compare_recordings
-from velkin.recording.foxglove_scene import SCENE_TOPIC
+from velkin.recording.foxglove_scene import NEAREST_PAIR_TOPIC, SCENE_TOPIC
 from velkin.recording.mcap_io import load_run, topic_for_key
 from velkin.robot.collision import DEFAULT_MARGIN_M, CollisionModel
 from velkin.robot.rigid_body import RigidBody
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.collect import Collector
+from velkin.scenarios.resim import recorded_limit_flags
 from velkin.scenarios.sim_clock import SimClock
 from velkin.schemas import controller as control
 from velkin.schemas import sim
@@ -67,9 +69,15 @@ def test_the_arm_is_kept_clear_of_a_scene_and_of_its_change(tmp_path: Path) -> N
     choice = RobotChoice("panda")
     body = RigidBody(choice.model())
     document = table_document(body, 0.05)
+    srdf = tmp_path / "panda.srdf"  # one pair of the chain's, one of a link beyond it
+    srdf.write_text(
+        '<robot name="panda"><disable_collisions link1="panda_link2" link2="panda_link4"/>'
+        '<disable_collisions link1="panda_link1" link2="camera_mount"/></robot>'
+    )
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}", robot=choice, clock="lockstep",
         profile="auto", scene=written_scene(tmp_path / "table.json", document),
+        controller_arguments=("--srdf", str(srdf)),
         log_dir=tmp_path / "logs", record=tmp_path / "run.mcap", rrd=tmp_path / "live.rrd",
     )  # fmt: skip
     stack, config = start_configured_stack(config)
@@ -101,6 +109,18 @@ def test_the_arm_is_kept_clear_of_a_scene_and_of_its_change(tmp_path: Path) -> N
     assert at_rest.nearest_pair.endswith(":table")
     assert at_rest.nearest_distance_m == pytest.approx(DEFAULT_MARGIN_M, abs=0.001)
     assert [n for n in at_rest.limiters if n.startswith("collision:") and n.endswith(":table")]
+    # the references' nearest pair at rest: its witness points on the table's top (the base
+    # link's frame) and on the arm, as far apart as its distance (what the views draw)
+    resting = [r for r in collector.references if start + 0.8 <= r.sim_time_s < start + 1.0]
+    top = document_position(document)[2] + 0.02
+    for reference in resting:
+        nearest = reference.nearest
+        assert nearest is not None
+        assert nearest.pair.endswith(":table"), nearest
+        assert nearest.distance_m == pytest.approx(DEFAULT_MARGIN_M, abs=0.001)
+        assert nearest.second[2] == pytest.approx(top, abs=1e-6)
+        apart = float(np.linalg.norm(np.subtract(nearest.second, nearest.first)))
+        assert apart == pytest.approx(nearest.distance_m, abs=1e-6)
     # 2. along it at the command's speed, down still held off
     sliding = [s for s in collector.states if start + 1.3 <= s.sim_time_s < start + 1.5]
     speeds = [body.jacobian(np.array(s.position)) @ np.array(s.velocity) for s in sliding]
@@ -135,6 +155,12 @@ def check_recorded_scene(
     for update in updates:
         validator("foxglove.SceneUpdate").validate(update)  # Foxglove's own schema
     assert [e["id"] for e in updates[1]["entities"]] == ["obstacle/table", "obstacle/wall"]
+    segments = [m for _, _, m in foxglove_messages(tmp_path / "run.mcap", ns)[NEAREST_PAIR_TOPIC]]
+    assert segments  # each change of the nearest pair, its segment in the base link's frame
+    for update in segments:
+        validator("foxglove.SceneUpdate").validate(update)
+    assert segments[-1]["entities"][0]["frame_id"] == choice.model().base_link
+    assert len(segments[-1]["entities"][0]["lines"][0]["points"]) == 2
     table = updates[0]["entities"][0]
     assert table["frame_id"] == choice.model().base_link
     assert table["cubes"][0]["size"] == {"x": 0.5, "y": 0.6, "z": 0.04}
@@ -147,6 +173,9 @@ def check_recorded_scene(
         centre = column(batches["/world/scene/table"], "Boxes3D:centers")[0]
         assert centre == [pytest.approx(document_position(document))]
         assert column(batches["/world/scene/wall"], "Boxes3D:half_sizes")  # from its scene on
+        strips = column(batches["/world/nearest_pair"], "LineStrips3D:strips")
+        assert strips, rrd.name
+        assert all(len(strip[0]) == 2 for strip in strips if strip), rrd.name
     result = run_velkin("resim", str(tmp_path / "run.mcap"), "--output-dir", str(tmp_path / "re"),
                         timeout_s=240)  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
@@ -154,5 +183,8 @@ def check_recorded_scene(
     assert "sim/scene_change" in result.stdout  # the change, given again
     again = load_run(tmp_path / "re" / "run.mcap")
     assert [s.obstacles for s in again.scenes] == [s.obstacles for s in run.scenes]
+    for recording in (run, again):  # the SRDF's pair of the chain, left out in the resim too
+        flags = recorded_limit_flags(recording.metadata)
+        assert flags[-2:] == ("--no-collision-pair", "panda_link2:panda_link4")
     for difference in compare_recordings(tmp_path / "run.mcap", tmp_path / "re" / "run.mcap"):
         assert difference.largest == 0.0, difference

@@ -11,6 +11,7 @@ side (each mesh is its convex hull, which holds the mesh).
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import msgspec
@@ -18,6 +19,7 @@ import numpy as np
 import pybullet
 import pytest
 
+from velkin.controller.keep_clear import add_collision_arguments, collision_settings
 from velkin.robot.catalog import home_position, load_model
 from velkin.robot.clearance import keeps_every_damper
 from velkin.robot.collision import REMEASURE_PERIODS, CollisionModel
@@ -161,6 +163,27 @@ def test_a_period_left_unmeasured_keeps_every_damper(robot: str) -> None:
     assert np.mean(slow) >= 0.5
 
 
+def test_the_nearest_pairs_witness_points_are_in_the_base_links_frame() -> None:
+    """The points a view draws: on a ball put in the base link's frame of a chain whose base is
+    not the URDF's root (the Panda from its link 2), as far apart as the pair's distance."""
+    model = load_model("panda", base="panda_link2")
+    body = RigidBody(model)
+    q = np.array(home_position(model))
+    tool = body.tool_pose(q)[:3, 3]  # the base link's frame
+    centre = [float(tool[0]), float(tool[1]) + 0.12, float(tool[2])]  # clear of the arm
+    ball = msgspec.convert(
+        {"obstacles": [{"name": "ball", "sphere": 0.05, "position": centre}]}, type=Scene
+    ).obstacles
+    nearest = CollisionModel(body, ball, self_collision=False).clearance(q).nearest
+    assert nearest is not None
+    assert nearest.pair.endswith(":ball")
+    assert 0.0 < nearest.distance < 0.1
+    on_the_ball = float(np.linalg.norm(np.subtract(nearest.second, centre)))
+    assert on_the_ball == pytest.approx(0.05, abs=1e-6)
+    apart = float(np.linalg.norm(np.subtract(nearest.second, nearest.first)))
+    assert apart == pytest.approx(nearest.distance, abs=1e-6)
+
+
 def test_pairs_leave_out_adjacent_links_and_an_srdfs(tmp_path: Path) -> None:
     model = load_model("panda")
     body = RigidBody(model)
@@ -176,6 +199,38 @@ def test_pairs_leave_out_adjacent_links_and_an_srdfs(tmp_path: Path) -> None:
     disabled = srdf_disabled(srdf)
     fewer = set(CollisionModel(body, disabled=disabled).pair_names)
     assert fewer == pairs - {"panda_link2:panda_link4"}
+
+
+def test_pairs_left_out_by_a_flag_and_an_srdf_are_named_for_the_recording(tmp_path: Path) -> None:
+    """--no-collision-pair leaves a pair out besides an SRDF's; the arm's geometry names the pairs
+    it was told to leave out that are its own (what a recording keeps, velkin resim gives again as
+    flags); a pair that is not LINK:LINK, or names no link of the chain, is refused in one line."""
+    parser = argparse.ArgumentParser()
+    add_collision_arguments(parser)
+    srdf = tmp_path / "panda.srdf"
+    srdf.write_text(
+        '<robot name="panda"><disable_collisions link1="panda_link4" link2="panda_link2"/>'
+        '<disable_collisions link1="panda_link1" link2="camera_mount"/></robot>'
+    )
+    flags = [
+        "--self-collision",
+        "--srdf",
+        str(srdf),
+        "--no-collision-pair",
+        "panda_link1:panda_link5",
+    ]
+    body = RigidBody(load_model("panda"))
+    model = collision_settings(parser.parse_args(flags)).model(body)
+    assert model is not None
+    assert model.arm.disabled == (("panda_link4", "panda_link2"), ("panda_link1", "panda_link5"))
+    left = set(CollisionModel(body).pair_names) - set(model.pair_names)
+    assert left == {"panda_link2:panda_link4", "panda_link1:panda_link5"}
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--no-collision-pair", "panda_link1"])
+    typo = parser.parse_args(["--self-collision", "--no-collision-pair", "panda_link1:panda_lnk5"])
+    with pytest.raises(ValueError, match=r"'panda_lnk5' is not one of the chain's links") as error:
+        collision_settings(typo).model(body)
+    assert "\n" not in str(error.value)
 
 
 def test_a_bad_srdf_is_one_line(tmp_path: Path) -> None:
