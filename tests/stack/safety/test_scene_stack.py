@@ -5,6 +5,8 @@
 3. a wall put 1.5 cm before the moving hand (sim/scene_change) is kept clear of from the first
    state in the new scene: the reference answering that state already names it;
 and the simulator, whose physics holds both as fixed bodies, reports no contact at any step. The
+references carry the nearest pair with its witness points (on the table's top, at rest), which
+the live Foxglove face (`velkin foxglove`), the recording and both .rrd files draw. The
 scene is on the wire (NS/sim/scene): the recording keeps both versions, with `/scene` for
 Foxglove; the Rerun view, live and from the recording, draws them; and `velkin resim` of the
 recording runs it again, the change given at the same state, to the bit, leaving out the pair of
@@ -12,15 +14,18 @@ the arm's own links that the run's SRDF left out (`--srdf`)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import msgspec
 import numpy as np
 import pytest
 from foxglove_checks import foxglove_messages, validator
+from foxglove_client import SUBPROTOCOLS, FoxgloveClient, foxglove_server
 from rrd import column, entity_batches
 from scenes import table_document, written_scene
 from stacks import recorder_settled, run_velkin, start_configured_stack, stop_first
+from websockets.sync.client import connect
 
 from velkin.recording.compare import compare_recordings
 from velkin.recording.foxglove_scene import NEAREST_PAIR_TOPIC, SCENE_TOPIC
@@ -81,7 +86,15 @@ def test_the_arm_is_kept_clear_of_a_scene_and_of_its_change(tmp_path: Path) -> N
         log_dir=tmp_path / "logs", record=tmp_path / "run.mcap", rrd=tmp_path / "live.rrd",
     )  # fmt: skip
     stack, config = start_configured_stack(config)
-    with stack, open_session(config.options) as session:
+    with (
+        stack,
+        open_session(config.options) as session,
+        foxglove_server(config) as (url, _),
+        connect(url, subprotocols=SUBPROTOCOLS, max_queue=None, close_timeout=1) as socket,  # type: ignore[arg-type]
+    ):
+        face = FoxgloveClient(socket)  # the live Foxglove face, as Foxglove's 3D panel asks it
+        face.wait_for([NEAREST_PAIR_TOPIC], [], timeout_s=10)
+        segments_live = face.subscribe(NEAREST_PAIR_TOPIC)
         ns = config.namespace
         collector = Collector(session, ns)
         clock = SimClock(session, ns, collector)
@@ -90,6 +103,8 @@ def test_the_arm_is_kept_clear_of_a_scene_and_of_its_change(tmp_path: Path) -> N
         call(session, ns, control.END_EFFECTOR_VELOCITY, down)
         clock.advance_to(start + 1.0)  # the table was 0.4 s away
         at_rest = call(session, ns, control.STATUS, control.StatusRequest())
+        face.pump(1.0)
+        live = [json.loads(data) for _, data in face.received.data.get(segments_live, [])]
         along = control.EndEffectorVelocityCommand(vx=0, vy=0.1, vz=-0.1, wx=0, wy=0, wz=0)
         call(session, ns, control.END_EFFECTOR_VELOCITY, along)  # still pressed down
         clock.advance_to(start + 1.5)
@@ -121,6 +136,12 @@ def test_the_arm_is_kept_clear_of_a_scene_and_of_its_change(tmp_path: Path) -> N
         assert nearest.second[2] == pytest.approx(top, abs=1e-6)
         apart = float(np.linalg.norm(np.subtract(nearest.second, nearest.first)))
         assert apart == pytest.approx(nearest.distance_m, abs=1e-6)
+    assert live, "the live face's /nearest_pair"
+    for update in live:
+        validator("foxglove.SceneUpdate").validate(update)
+    drawn = live[-1]["entities"][0]  # at rest: the pair on the table, drawn in the base frame
+    assert drawn["frame_id"] == choice.model().base_link
+    assert {m["key"]: m["value"] for m in drawn["metadata"]}["pair"].endswith(":table")
     # 2. along it at the command's speed, down still held off
     sliding = [s for s in collector.states if start + 1.3 <= s.sim_time_s < start + 1.5]
     speeds = [body.jacobian(np.array(s.position)) @ np.array(s.velocity) for s in sliding]
