@@ -2,7 +2,8 @@
 compute), on the real simulator in one process, with the rigid-body model velkin uses (Pinocchio:
 velkin.robot.rigid_body) beside the engines it used before, in the same run: velkin's numpy chain
 kinematics for one configuration and pybullet's dynamics (a DIRECT client), behind the same
-interface.
+interface; and Pinocchio's with the period's SVD by np.linalg.svd, as before velkin.robot.svd
+called LAPACK's gufunc without numpy's wrapper (the Panda's tool rows, every period).
 
     python benchmarks/controller_compute.py [--robot panda] [--periods 3000] [--json]
 
@@ -17,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -25,6 +28,7 @@ from stats import latency_summary, latency_text, print_json, print_table
 
 from velkin.controller.laws import build_core
 from velkin.controller.profiles import choose_profile
+from velkin.robot import diffik
 from velkin.robot.catalog import home_position, load_model
 from velkin.robot.chain_kinematics import ChainKinematics
 from velkin.robot.dynamics import PybulletDynamics
@@ -81,13 +85,32 @@ def update_times(model: RobotModel, engine: Any, periods: int) -> list[float]:
         return times
 
 
+@contextmanager
+def numpy_svd(wanted: bool) -> Iterator[None]:
+    """The period's SVD by np.linalg.svd (numpy's checks and conversions around LAPACK), as
+    before velkin.robot.svd, where `wanted`."""
+    if not wanted:
+        yield
+        return
+    fast = vars(diffik)["full_svd"]  # the name diffik calls, put back after
+    setattr(diffik, "full_svd", np.linalg.svd)  # noqa: B010 (not an attribute diffik exports)
+    try:
+        yield
+    finally:
+        setattr(diffik, "full_svd", fast)  # noqa: B010
+
+
 def measure(robot: str, periods: int, rounds: int = 3) -> dict[str, Any]:
     model = load_model(robot)
-    engines = {"pinocchio": RigidBody(model), "numpy and pybullet": EnginesBefore(model)}
-    times: dict[str, list[float]] = {name: [] for name in engines}
+    body = RigidBody(model)
+    engines = {"pinocchio": body, "numpy and pybullet": EnginesBefore(model)}
+    cases = {**{name: (engine, False) for name, engine in engines.items()},
+             "pinocchio, np.linalg.svd": (body, True)}  # fmt: skip
+    times: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(rounds):
-        for name, engine in engines.items():
-            times[name] += update_times(model, engine, periods // rounds)
+        for name, (engine, numpy_wrapper) in cases.items():
+            with numpy_svd(numpy_wrapper):
+                times[name] += update_times(model, engine, periods // rounds)
     for engine in engines.values():
         engine.close()
     summaries = {name: latency_summary(values) for name, values in times.items()}

@@ -20,6 +20,7 @@ tool and test can use it.
 - scara_floats.py: rrbot's closed-form velocity kinematics at one configuration, on floats.
 - elementwise.py: the closed form's maths, for one configuration or a batch.
 - diffik.py: differential inverse kinematics, one period at a time (a QP).
+- svd.py: the singular value decomposition the period takes, without numpy's wrapper.
 - joint_bounds.py: how fast each joint may move over the next period.
 - collision.py: the arm's collision geometry, the obstacles, and each period's distance constraints.
 - collision_shapes.py: the shapes collisions are measured between: the arm's and the obstacles'.

@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from velkin.robot.elementwise import SINGULAR_MANIPULABILITY, Singular
 from velkin.robot.joint_bounds import ACTIVE_TOLERANCE, JointLimits, active_limits, velocity_bounds
+from velkin.robot.svd import full_svd
 
 Array = NDArray[np.float64]
 __all__ = [
@@ -173,7 +174,7 @@ def _invert(p: Problem, damping: float, threshold: float, *, null_space: bool) -
     if len(tuple(p.axes)) < len(AXES):
         rows = [AXES.index(a) for a in p.axes]
         jc, vc = jc[rows], vc[rows]
-    u, sigma, vt = np.linalg.svd(jc)  # full V: its last rows span the null space
+    u, sigma, vt = full_svd(jc)  # full V: its last rows span the null space
     sigma_min, tiny = float(sigma[-1]), RANK_TOLERANCE * max(float(sigma[0]), 1.0)
     rank = sigma.size if sigma_min > tiny else int(np.count_nonzero(sigma > tiny))
     kept, cap = sigma[:rank], 1.0
