@@ -1,26 +1,22 @@
 """How near the arm is to itself and to the world, and how fast each pair closes: the rows of the
 QP's distance constraints (velkin.robot.clearance), every control period.
 
-The shapes are collision_shapes.py's (the URDF's `<collision>` elements, convex hulls of meshes,
-and the scene's obstacles); the pairs collision_pairs.py's. Distances and witness points are
-coal's (GJK and EPA), through Pinocchio.
-
+The shapes are collision_shapes.py's (URDF `<collision>` elements, meshes' convex hulls, the
+obstacles), the pairs collision_pairs.py's, distances and witness points coal's (GJK and EPA).
 A pair's distance d closes at d_dot = n . (v2 - v1), n the unit normal from the first witness
-point to the second and v the witness points' velocities: linear in qdot through the joints'
-Jacobians, so that a velocity damper keeps it, d_dot >= -gain (d - margin) with
-gain = approach_m_s / (influence - margin), on every pair nearer than `influence` (inside the
-margin, the pair parts at no more than RESTORE_M_S).
+point to the second, v the points' velocities: linear in qdot, so that a velocity damper keeps
+it, d_dot >= -gain (d - margin), gain = approach_m_s / (influence - margin), on every pair nearer
+than `influence` (inside the margin, the pair parts at no more than RESTORE_M_S).
 
-The broad phase is a margin: the pairs within influence + SLACK_M (coal's collision test with
-that security margin, in one call, on the pairs whose bounding spheres are that near) are the
-only ones measured, until a geometry may have travelled SLACK_M / 2 (collision_reach.py's bound).
-
-A period in which every candidate provably keeps its damper at the velocity about to be sent (its
-distance when last measured, less how far it may have closed since, closes no faster than that
-velocity can close it: the same bounds) measures nothing: no damper would have bound. At most
-REMEASURE_PERIODS such periods pass between measurements, for the nearest pair reported. Other
-periods measure every candidate. (coal's distances depend in their last bits on the pair's
-earlier calls, so that another schedule of measurements may change a run in its last bits.)
+The broad phase: the pairs within influence + SLACK_M (coal's collision test with that security
+margin, on the pairs whose bounding spheres are that near) are the only ones measured, until a
+geometry may have travelled SLACK_M / 2 (collision_reach.py's bound). A candidate that provably
+keeps its damper at the velocity about to be sent (its distance when last measured, less how far
+it may have closed since, closes no faster than that velocity can close it) is not measured; a
+period measures every candidate only where measuring those it cannot prove does not prove them.
+The nearest pair is measured again at least every REMEASURE_PERIODS periods. (coal's distances
+depend in their last bits on the pair's earlier calls: another schedule of measurements may
+change a run in its last bits.)
 """
 
 from __future__ import annotations
@@ -29,12 +25,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio
 from numpy.typing import NDArray
 
 from velkin.robot.collision_pairs import LinkPair
-from velkin.robot.collision_reach import Reach, supports
+from velkin.robot.collision_reach import Proof, Reach, distance_rows, supports
 from velkin.robot.collision_shapes import (
     ArmGeometry,
     ObstacleLike,
@@ -132,11 +129,10 @@ class CollisionModel:
         self._checked_at: Array | None = None
         self._candidates: list[int] = []
         self._reach = np.zeros((0, len(body.model.joints)))
-        # the last measurement's configuration and its bounds (_keeps), its nearest
-        self._measured_at = np.zeros(len(body.model.joints))
-        self._bounds, self._limits = np.zeros((0, 2 * self._measured_at.size)), np.zeros(0)
-        self._steps = np.zeros(2 * self._measured_at.size)
+        # the bounds from the last measurement, and its nearest pair
+        self._proof = Proof(len(body.model.joints), self.gain_per_s, self.margin_m)
         self._unmeasured, self._quiet = 0, self._none(None, measured=False)
+        self._partial: dict[int, coal.DistanceResult] = {}  # this period's, by candidate
 
     def _pairs(self, obstacles: Sequence[ObstacleLike]) -> list[tuple[int, int]]:
         """The arm's geometry with the obstacles after it (self.geometry), and every pair checked:
@@ -183,98 +179,114 @@ class CollisionModel:
     def clearance(self, q: Sequence[float] | Array, qdot: Array | None = None) -> Clearance:
         """The constraints at configuration q (the chain's joint values); given qdot, the joint
         velocity about to be sent, none where every pair provably keeps its damper at it."""
-        q = np.array(q, dtype=np.float64)
-        if qdot is not None and self._unmeasured < REMEASURE_PERIODS and self._keeps(q, qdot):
-            self._unmeasured += 1
-            return self._quiet
+        q, self._partial = np.array(q, dtype=np.float64), {}
+        unproven = None if qdot is None else self._proof.unproven(q, qdot)
+        if unproven is not None and qdot is not None:
+            due = self._unmeasured >= REMEASURE_PERIODS  # the nearest pair, measured again
+            if (not unproven and not due) or self._proven_by(q, qdot, unproven, nearest=due):
+                self._unmeasured = 0 if due else self._unmeasured + 1
+                return self._quiet
         if self._moved_far(q):
             self._broad_phase(q)
-        else:
-            configuration = self.body.configuration(q)
-            pinocchio.forwardKinematics(self.model, self.data, configuration)
-            pinocchio.updateGeometryPlacements(
-                self.model, self.data, self.geometry, self.geometry_data
-            )
+        elif not self._partial:  # else placed, and a few pairs measured, already
+            self._place(q)
         return self._measure(q, qdot)
+
+    def _place(self, q: Array) -> None:
+        pinocchio.forwardKinematics(self.model, self.data, self.body.configuration(q))
+        pinocchio.updateGeometryPlacements(self.model, self.data, self.geometry, self.geometry_data)
+
+    def _proven_by(self, q: Array, qdot: Array, unproven: list[int], *, nearest: bool) -> bool:
+        """Whether measuring the candidates the bounds left unproven (their indices) proves every
+        damper kept at qdot, the others' distances bounded from the last measurement, all
+        bounded from q on: a period that measures a pair or two, not every one. With `nearest`,
+        the nearest pair is measured too: pairs in the order of their bounds, until the next
+        bound is no nearer than the nearest measured."""
+        self._place(q)
+        gaps, measured = self._proof.gaps_at(q), dict[int, float]()
+        order = [*unproven, *np.argsort(gaps).tolist()] if nearest else unproven
+        if nearest and not order:  # no candidate: no pair near
+            self._quiet = self._none(None, measured=False)
+        for index in order:
+            if index in measured:
+                continue
+            if index not in unproven and min(measured.values(), default=np.inf) <= gaps[index]:
+                break  # no pair left that may be nearer than the nearest measured
+            result = pinocchio.computeDistance(
+                self.geometry, self.geometry_data, self._candidates[index]
+            )
+            gaps[index] = measured[index] = float(result.min_distance)
+            self._partial[index] = result  # for a measurement of every candidate after
+            if nearest and gaps[index] <= min(measured.values()):
+                self._quiet = self._none(self._nearest_of(index, result), measured=False)
+        self._bound_from(q, gaps)
+        return self._proof.unproven(q, qdot) == []
 
     def _broad_phase(self, q: Array) -> None:
         """The candidates at q, and the reach of every geometry and candidate from there: only
         the pairs whose bounding spheres are that near are tested by coal."""
-        model, data, geometry, gdata = self.model, self.data, self.geometry, self.geometry_data
-        pinocchio.forwardKinematics(model, data, self.body.configuration(q))
-        pinocchio.updateGeometryPlacements(model, data, geometry, gdata)
-        reach, pairs, spheres = self._reach_of.at(data)
+        self._place(q)
+        reach, pairs, spheres = self._reach_of.at(self.data)
         tested = np.flatnonzero(spheres < self.influence_m + SLACK_M)
         active = np.zeros((len(self.names), len(self.names)), dtype=bool)
         active[self._firsts[tested], self._seconds[tested]] = True
         active[self._seconds[tested], self._firsts[tested]] = True  # either triangle read
-        gdata.setActiveCollisionPairs(geometry, active, True)
-        pinocchio.computeCollisions(geometry, gdata, False)
-        results = gdata.collisionResults
+        self.geometry_data.setActiveCollisionPairs(self.geometry, active, True)
+        pinocchio.computeCollisions(self.geometry, self.geometry_data, False)
+        results = self.geometry_data.collisionResults
         self._candidates = [k for k in tested.tolist() if results[k].isCollision()]
         self._checked_at = q
         self._reach = self.body.chain_columns(reach[: self.links])
-        self._candidate_reach = self.body.chain_columns(pairs[self._candidates])
-        # [travel; gain travel + closing] = bounds @ [|q - q_measured|; |qdot|]
-        geometries, joints = self._reach.shape
-        self._bounds = np.block([
-            [self._reach, np.zeros((geometries, joints))],
-            [self.gain_per_s * self._candidate_reach, self._candidate_reach],
-        ])  # fmt: skip
-
-    def _keeps(self, q: Array, qdot: Array) -> bool:
-        """Whether, on the bounds from the last measurement, no geometry can have moved far
-        enough for the broad phase to be due and every candidate keeps its damper at qdot: its
-        distance then, less how far it may have moved, d, closes no faster than
-        gain (d - margin)."""
-        if self._checked_at is None or q.shape != self._measured_at.shape:
-            return False  # nothing measured yet
-        steps, joints = self._steps, q.size
-        np.subtract(q, self._measured_at, out=steps[:joints])
-        steps[joints:] = qdot
-        np.abs(steps, out=steps)
-        return bool((self._bounds @ steps <= self._limits).all())
+        self._proof.reach(self._reach, self.body.chain_columns(pairs[self._candidates]))
 
     def _measure(self, q: Array, qdot: Array | None) -> Clearance:
         """Every candidate's distance at q (the placements updated), and the rows of those
         within the influence distance unless qdot keeps every damper on the bounds from them."""
         geometry, gdata = self.geometry, self.geometry_data
-        results = [pinocchio.computeDistance(geometry, gdata, k) for k in self._candidates]
+        done = self._partial
+        results = [
+            done[i] if i in done else pinocchio.computeDistance(geometry, gdata, k)
+            for i, k in enumerate(self._candidates)
+        ]
         gaps = np.array([result.min_distance for result in results])
         nearest = None
         if results:
             at = int(np.argmin(gaps))
-            to_base, result = self._base_from_world, results[at]
-            first = to_base.act(np.asarray(result.getNearestPoint1()))
-            second = to_base.act(np.asarray(result.getNearestPoint2()))
-            nearest = Nearest(
-                self.pair_names[self._candidates[at]], float(gaps[at]),
-                tuple(first.tolist()), tuple(second.tolist()),
-            )  # fmt: skip
+            nearest = self._nearest_of(at, results[at])
         self._remember(q, gaps, nearest)
         near = np.flatnonzero(gaps < self.influence_m).tolist()
-        if not near or (qdot is not None and self._keeps(q, qdot)):
+        if not near or (qdot is not None and self._proof.unproven(q, qdot) == []):
             return self._none(nearest)
         pairs = [self._candidates[k] for k in near]
         normals = np.array([results[k].normal for k in near])
         firsts = np.array([results[k].getNearestPoint1() for k in near])
         jacobian = pinocchio.computeJointJacobians(self.model, self.data)  # at the placements
-        rows = _distance_rows(normals, firsts, jacobian) * self._pair_support[pairs]
+        rows = distance_rows(normals, firsts, jacobian) * self._pair_support[pairs]
         # inside the margin (a start there, an obstacle added on the arm) it is let out gently
         distances = gaps[near]
         lower = np.minimum(-self.gain_per_s * (distances - self.margin_m), RESTORE_M_S)
         names = tuple([self._limiters[k] for k in pairs])
         return Clearance(self.body.chain_columns(rows), lower, names, distances, nearest)
 
-    def _remember(self, q: Array, gaps: Array, nearest: Nearest | None) -> None:
-        """A measurement at q: the bounds' limits from it, and its nearest pair."""
-        assert self._checked_at is not None  # a broad phase came first
-        travelled = self._reach @ np.abs(q - self._checked_at)
-        self._limits = np.concatenate(
-            (SLACK_M / 2 - travelled, self.gain_per_s * (gaps - self.margin_m))
+    def _nearest_of(self, index: int, result: coal.DistanceResult) -> Nearest:
+        """Candidate `index` as the nearest pair, from its distance's result."""
+        to_base = self._base_from_world
+        first = to_base.act(np.asarray(result.getNearestPoint1()))
+        second = to_base.act(np.asarray(result.getNearestPoint2()))
+        pair = self.pair_names[self._candidates[index]]
+        return Nearest(
+            pair, float(result.min_distance), tuple(first.tolist()), tuple(second.tolist())
         )
-        self._measured_at, self._unmeasured = q, 0
-        self._quiet = self._none(nearest, measured=False)
+
+    def _remember(self, q: Array, gaps: Array, nearest: Nearest | None) -> None:
+        """A measurement of every candidate at q: the bounds from it, and its nearest pair."""
+        self._bound_from(q, gaps)
+        self._unmeasured, self._quiet = 0, self._none(nearest, measured=False)
+
+    def _bound_from(self, q: Array, gaps: Array) -> None:
+        """The bounds' limits from q on, each candidate's distance there at least `gaps`."""
+        assert self._checked_at is not None  # a broad phase came first
+        self._proof.bound_from(q, gaps, SLACK_M / 2 - self._reach @ np.abs(q - self._checked_at))
 
     def _none(self, nearest: Nearest | None, *, measured: bool = True) -> Clearance:
         count = len(self.body.model.joints)
@@ -286,15 +298,3 @@ class CollisionModel:
             return True
         travel = self._reach @ np.abs(q - self._checked_at)
         return float(np.max(travel, initial=0.0)) > SLACK_M / 2
-
-
-def _distance_rows(normals: Array, firsts: Array, jacobian: Array) -> Array:
-    """n . v per pair and velocity entry (m, nv), before its bodies' supports: each pair's
-    normal n and first point p1 (m, 3 each), and the joints' world Jacobian (the velocity v0 at
-    the world's origin and the turn w of each entry). A point p fixed to a body moves at
-    v0 + w x p, so n . v = n . v0 + (p x n) . w; the second point p2 = p1 + d n has the same
-    p x n, so one row serves both bodies, +1 where the second's joints move it, -1 the first's."""
-    (nx, ny, nz), (x, y, z) = normals.T, firsts.T
-    both = np.array([nx, ny, nz, y * nz - z * ny, z * nx - x * nz, x * ny - y * nx])  # n, p x n
-    rows: Array = both.T @ jacobian  # (np.cross costs three times this, on a few rows)
-    return rows

@@ -1,5 +1,5 @@
-"""How far the arm's geometry may have moved since a configuration, and how fast a pair may close:
-the bounds that let velkin.robot.collision leave unmeasured a pair that cannot limit a period.
+"""How fast a pair of velkin.robot.collision closes: exactly, its distance's row (distance_rows),
+and at most, the bounds that let a pair that cannot limit a period go unmeasured (Reach).
 
 A joint's velocity moves a point at most at the point's distance from the joint's axis (per
 rad/s; a prismatic joint's, at 1 per m/s). A geometry's reach from a joint is that bound for all of
@@ -79,6 +79,57 @@ class Reach:
         return reach, pair, gaps
 
 
+class Proof:
+    """The bounds from the last measurement, and which candidates they prove keep their
+    dampers at a joint velocity: [travel; gain travel + closing] = matrix @ [|q - q_m|; |qdot|],
+    each geometry's travel within its slack, each candidate's gain times its distance's lower
+    bound (its distance at q_m less its travel), less the margin, no slower than its closing."""
+
+    def __init__(self, joints: int, gain_per_s: float, margin_m: float) -> None:
+        self.gain_per_s, self.margin_m, self.geometries = gain_per_s, margin_m, 0
+        self.matrix, self.limits = np.zeros((0, 2 * joints)), np.zeros(0)
+        self.measured_at: Array | None = None
+        self._candidates, self._steps = np.zeros((0, joints)), np.zeros(2 * joints)
+
+    def reach(self, geometries: Array, candidates: Array) -> None:
+        """A broad phase's reaches, (geometries, N) and (candidates, N), in the chain's columns."""
+        count, joints = geometries.shape
+        self.geometries, self._candidates = count, candidates
+        self.matrix = np.block([
+            [geometries, np.zeros((count, joints))],
+            [self.gain_per_s * candidates, candidates],
+        ])  # fmt: skip
+
+    def bound_from(self, q: Array, gaps: Array, slack_left: Array) -> None:
+        """Bounds from q on: each candidate's distance there at least `gaps`, each geometry
+        free to travel `slack_left` more before the broad phase is due."""
+        self.limits = np.concatenate((slack_left, self.gain_per_s * (gaps - self.margin_m)))
+        self.measured_at = q
+
+    def gaps_at(self, q: Array) -> Array:
+        """Each candidate's distance's lower bound at q."""
+        assert self.measured_at is not None
+        gaps: Array = self.limits[self.geometries :] / self.gain_per_s + self.margin_m
+        return gaps - self._candidates @ np.abs(q - self.measured_at)
+
+    def unproven(self, q: Array, qdot: Array) -> list[int] | None:
+        """The candidates (their indices) the bounds cannot prove keep their dampers at qdot;
+        None where none is bounded yet, or a geometry may have moved far enough for the broad
+        phase to be due."""
+        if self.measured_at is None or q.shape != self.measured_at.shape:
+            return None
+        steps, joints = self._steps, q.size
+        np.subtract(q, self.measured_at, out=steps[:joints])
+        steps[joints:] = qdot
+        np.abs(steps, out=steps)
+        kept = self.matrix @ steps <= self.limits
+        if kept.all():
+            return []
+        if not kept[: self.geometries].all():
+            return None
+        return np.flatnonzero(~kept[self.geometries :]).tolist()
+
+
 def supports(model: pinocchio.Model) -> Array:
     """(njoints, nv): 1 where a velocity entry moves the joint (its own, its ancestors')."""
     support = np.zeros((model.njoints, model.nv))
@@ -88,3 +139,15 @@ def supports(model: pinocchio.Model) -> Array:
                 start = model.joints[carrier].idx_v
                 support[joint, start : start + model.joints[carrier].nv] = 1.0
     return support
+
+
+def distance_rows(normals: Array, firsts: Array, jacobian: Array) -> Array:
+    """n . v per pair and velocity entry (m, nv), before its bodies' supports: each pair's
+    normal n and first point p1 (m, 3 each), and the joints' world Jacobian (the velocity v0 at
+    the world's origin and the turn w of each entry). A point p fixed to a body moves at
+    v0 + w x p, so n . v = n . v0 + (p x n) . w; the second point p2 = p1 + d n has the same
+    p x n, so one row serves both bodies, +1 where the second's joints move it, -1 the first's."""
+    (nx, ny, nz), (x, y, z) = normals.T, firsts.T
+    both = np.array([nx, ny, nz, y * nz - z * ny, z * nx - x * nz, x * ny - y * nx])  # n, p x n
+    rows: Array = both.T @ jacobian  # (np.cross costs three times this, on a few rows)
+    return rows

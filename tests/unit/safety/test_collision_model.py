@@ -130,35 +130,46 @@ def test_each_row_is_its_distances_rate(robot: str) -> None:
 def test_a_period_left_unmeasured_keeps_every_damper(robot: str) -> None:
     """Over a seeded random walk among the obstacles and the arm's own pairs (2,000 periods of
     1 ms, spells of slow and of fast joints, up to their limits), every period the bounds leave
-    unmeasured is one whose velocity keeps every damper as an exact measurement finds them, and
-    most of the slow periods are left unmeasured, never more than REMEASURE_PERIODS in a row."""
+    unmeasured is one whose velocity keeps every damper as an exact measurement finds them; most
+    of the slow periods are left unmeasured; and the nearest pair reported is measured again at
+    least every REMEASURE_PERIODS periods, each time the exact measurement's pair."""
     model = load_model(robot)
     body = RigidBody(model)
     bounded, exact = (CollisionModel(body, scene().obstacles) for _ in range(2))
     random = np.random.default_rng(11)
     q, limits = np.array(home_position(model)), np.array(model.velocity_limits)
     lower, upper = np.array(model.position_lower), np.array(model.position_upper)
-    qdot, spell, in_a_row = np.zeros(q.size), 0.05, 0
-    left, near_left, slow = 0, 0, []
+    qdot, spell, in_a_row, last_nearest = np.zeros(q.size), 0.05, 0, None
+    left, near_left, slow, refreshed = 0, 0, [], 0
     for period in range(2000):
         if period % 250 == 0:
             spell = [0.05, 0.3, 1.0][period // 250 % 3]  # of the joints' limits
         qdot = 0.95 * qdot + 0.05 * random.uniform(-1.0, 1.0, q.size) * limits * spell * 4
         qdot = np.clip(qdot, -limits, limits)
-        unmeasured = not bounded.clearance(q, qdot).measured
+        cleared = bounded.clearance(q, qdot)
+        unmeasured, measured = not cleared.measured, exact.clearance(q)
         if unmeasured:
-            measured = exact.clearance(q)
             assert keeps_every_damper(qdot, measured), (period, measured.names)
             left, near_left = left + 1, near_left + bool(measured.names)
-        in_a_row = in_a_row + 1 if unmeasured else 0
-        assert in_a_row <= REMEASURE_PERIODS
+        if cleared.nearest is not last_nearest:  # measured anew: the exact nearest pair
+            in_a_row, last_nearest, refreshed = 0, cleared.nearest, refreshed + unmeasured
+            assert (cleared.nearest is None) == (measured.nearest is None), period
+            if cleared.nearest is not None and measured.nearest is not None:
+                assert cleared.nearest.pair == measured.nearest.pair, period
+                # coal's GJK stops within its tolerance, wherever its last call left it
+                exact_distance = measured.nearest.distance
+                assert cleared.nearest.distance == pytest.approx(exact_distance, abs=1e-6)
+        in_a_row += 1
+        assert in_a_row <= REMEASURE_PERIODS + 1
         if spell == 0.05:
             slow.append(unmeasured)
         q = q + qdot * 0.001
         qdot = np.where((q < lower) | (q > upper), -qdot, qdot)
         q = np.clip(q, lower, upper)
-    print(f"{robot}: {left} of 2000 left unmeasured, {near_left} with a pair within influence, "
-          f"{np.mean(slow):.2f} of the slow periods")  # fmt: skip
+    print(
+        f"{robot}: {left} of 2000 left unmeasured, {near_left} with a pair within influence, "
+        f"{np.mean(slow):.2f} of the slow periods; the nearest measured alone {refreshed} times"
+    )
     assert near_left >= 200
     assert np.mean(slow) >= 0.5
 
