@@ -67,8 +67,8 @@ class Reach:
         shifts = np.array([placement.translation for placement in placements])
         centres = np.einsum("gij,gj->gi", turns, self.centres) + shifts[self.joints]
         origins = shifts[self.entry_joint]
-        apart = np.linalg.norm(centres[:, None, :] - origins[None, :, :], axis=2)
-        reach = np.where(self.prismatic, 1.0, apart + self.radii[:, None] + self.slack_m)
+        from_origin = np.linalg.norm(centres[:, None, :] - origins[None, :, :], axis=2)
+        reach = np.where(self.prismatic, 1.0, from_origin + self.radii[:, None] + self.slack_m)
         reach *= self.moves
         if not self.firsts.size:
             return reach, np.zeros((0, reach.shape[1])), np.zeros(0)
@@ -87,7 +87,7 @@ class Proof:
 
     def __init__(self, joints: int, gain_per_s: float, margin_m: float) -> None:
         self.gain_per_s, self.margin_m, self.geometries = gain_per_s, margin_m, 0
-        self.matrix, self.limits = np.zeros((0, 2 * joints)), np.zeros(0)
+        self.matrix, self.limits, self.gaps = np.zeros((0, 2 * joints)), np.zeros(0), np.zeros(0)
         self.measured_at: Array | None = None
         self._candidates, self._steps = np.zeros((0, joints)), np.zeros(2 * joints)
 
@@ -104,13 +104,13 @@ class Proof:
         """Bounds from q on: each candidate's distance there at least `gaps`, each geometry
         free to travel `slack_left` more before the broad phase is due."""
         self.limits = np.concatenate((slack_left, self.gain_per_s * (gaps - self.margin_m)))
-        self.measured_at = q
+        self.measured_at, self.gaps = q, gaps
 
     def gaps_at(self, q: Array) -> Array:
         """Each candidate's distance's lower bound at q."""
         assert self.measured_at is not None
-        gaps: Array = self.limits[self.geometries :] / self.gain_per_s + self.margin_m
-        return gaps - self._candidates @ np.abs(q - self.measured_at)
+        lower: Array = self.gaps - self._candidates @ np.abs(q - self.measured_at)
+        return lower
 
     def unproven(self, q: Array, qdot: Array) -> list[int] | None:
         """The candidates (their indices) the bounds cannot prove keep their dampers at qdot;
