@@ -1,7 +1,7 @@
 """The singular value decomposition the control period takes (velkin.robot.diffik's, every period
-of a tool command): np.linalg.svd's, by the LAPACK gufunc it wraps, called directly. numpy's
-checks and conversions around that call were a third of it on the Panda's 6 x 7 rows (5 of
-16 us); the result is the same to the bit.
+of a tool command): np.linalg.svd's, by the LAPACK gufunc it wraps, called directly, without
+numpy's checks and conversions around it (benchmarks/controller_compute.py prints the Panda's
+period both ways); the result is the same to the bit.
 """
 
 from __future__ import annotations
