@@ -139,12 +139,16 @@ def start_hosts(
     return relay_pid
 
 
-def drive(net: Topology, mode: str, *extra: str, timeout_s: float = 300) -> dict[str, Any]:
-    """Run the driver in the router's namespace and return its report."""
+def drive(
+    net: Topology, mode: str, *extra: str, timeout_s: float = 300, fifo: int | None = None
+) -> dict[str, Any]:
+    """Run the driver in the router's namespace (under SCHED_FIFO `fifo` if given) and return
+    its report."""
     result = subprocess.run(
         net.run_in(
             net.router,
             [
+                *(["chrt", "--fifo", str(fifo)] if fifo is not None else []),
                 sys.executable,
                 str(HERE / "netns_driver.py"),
                 mode,
@@ -229,7 +233,12 @@ def test_delay_loss_and_a_cut_link_never_let_the_arm_run_away(tmp_path: Path) ->
         ]
         plan_path = tmp_path / "plan.json"
         plan_path.write_text(json.dumps(plan))
-        report = drive(net, "faults", "--plan", str(plan_path))
+        # The operator is another machine: here it shares 2 cores with four SCHED_FIFO processes,
+        # and this kernel does not throttle them (sched_rt_runtime_us = its period). At normal
+        # priority it was starved for seconds in 2 runs of 3 in a slow spell: its 3 s phase took
+        # 7.4 s, its renewals lapsed and the tool stopped (RMS 29 mm/s); its `nft` cut came late.
+        # Below the wire (10) and the loop (20), above the recorder and the rest.
+        report = drive(net, "faults", "--plan", str(plan_path), fifo=5)
     phases = {p["name"]: p for p in report["phases"]}
     print("\n" + "\n".join(json.dumps(p) for p in report["phases"]))
     for phase in phases.values():
