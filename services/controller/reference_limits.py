@@ -171,13 +171,17 @@ def effort_limited(
     The efforts are affine in the acceleration, e(s) = e0 + s (e1 - e0) for the fraction s of
     the step, so each joint bounds s in closed form; the step keeps its direction. A joint over
     its ceiling with no acceleration at all (Coriolis at speed) bounds nothing: holding the step
-    back for it would freeze the whole reference, and a stop with it.
+    back for it would freeze the whole reference, and a stop with it. The efforts without the
+    step are worked out only where the whole step's exceed a ceiling (every period but a
+    budget-bound one is then one model call, not two).
     """
     change = [new - old for new, old in zip(reference, previous, strict=True)]
     if not any(change):
         return tuple(reference)
-    at_rest = budget.effort_for((0.0,) * len(change))
     full = budget.effort_for(tuple([c / dt_s for c in change]))
+    if all(abs(whole) <= ceiling for whole, ceiling in zip(full, budget.ceiling, strict=True)):
+        return tuple(reference)  # no joint bounds the step
+    at_rest = budget.effort_for((0.0,) * len(change))
     fraction = 1.0
     for base, whole, ceiling in zip(at_rest, full, budget.ceiling, strict=True):
         if abs(base) <= ceiling < abs(whole):  # so whole != base
