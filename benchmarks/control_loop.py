@@ -15,6 +15,9 @@ The bare pipeline beside them (benchmarks/bare_pipeline.py): the same three proc
 pattern (state, drive command) with no computation. A lockstep loop
 is serial, so its period is at least the bare pipeline's plus the work of one period (the floor's):
 the benchmark prints that bound beside the ratio.
+One CPU: the bare pipeline and rrbot's stack again (alone, then with recorder and viewer) with
+the loop's processes on one CPU (`velkin up --loop-cpu`, the last CPU this process may use;
+`taskset -c` for the bare pipeline's), each beside its unpinned run.
 Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
 status gives jitter (how late each period started) and missed periods (over one period late).
 """
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -95,11 +99,18 @@ def tool_command(session: zenoh.Session, namespace: str) -> control.EndEffectorV
 
 
 def run_stack(
-    clock: Clock, seconds: float, logs: Path, *, observed: bool = False, robot: str = "rrbot"
+    clock: Clock,
+    seconds: float,
+    logs: Path,
+    *,
+    observed: bool = False,
+    robot: str = "rrbot",
+    loop_cpu: int | None = None,
 ) -> dict[str, Any]:
-    """Start a stack (with a recorder and a viewer when observed), command the tool, measure for
-    `seconds`, and return what was seen."""
-    work = logs / f"{robot}-{clock}{'-observed' if observed else ''}"
+    """Start a stack (with a recorder and a viewer when observed; its loop on `loop_cpu` where
+    given), command the tool, measure for `seconds`, and return what was seen."""
+    pinned = "" if loop_cpu is None else f"-cpu{loop_cpu}"
+    work = logs / f"{robot}-{clock}{'-observed' if observed else ''}{pinned}"
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=RobotChoice(robot),
@@ -107,6 +118,7 @@ def run_stack(
         log_dir=work,
         record=work / "run.mcap" if observed else None,
         rrd=work / "run.rrd" if observed else None,
+        loop_cpu=loop_cpu,
     )
     with Stack(config.options, log_dir=config.log_dir) as stack:
         start_stack(config, stack)
@@ -148,22 +160,73 @@ def run_stack(
     }
 
 
-def run_bare(seconds: float, logs: Path) -> dict[str, Any]:
+def run_bare(seconds: float, logs: Path, cpu: int | None = None) -> dict[str, Any]:
     """The bare pipeline (benchmarks/bare_pipeline.py): the same processes' message pattern
-    behind a router, with no computation; steps per second counted the same way."""
+    behind a router, with no computation; steps per second counted the same way. Its three
+    processes on `cpu` alone where given (as `--loop-cpu` puts velkin's)."""
+    pinned = [] if cpu is None else ["taskset", "-c", str(cpu)]
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     options = ZenohOptions(namespace="bare", connect=(endpoint,))
     script = str(Path(__file__).with_name("bare_pipeline.py"))
-    with Stack(options, log_dir=logs / "bare") as stack:
+    with Stack(options, log_dir=logs / f"bare{'' if cpu is None else cpu}") as stack:
         stack.start_router(endpoint)
         for role in ("kinematics", "controller", "sim"):
-            stack.start_command(role, [sys.executable, script, role, *options.to_flags()])
+            command = [*pinned, sys.executable, script, role, *options.to_flags()]
+            stack.start_command(role, command)
         with open_session(options) as session:
             wait_for_services(session, "bare", ["kinematics", "controller", "sim"], timeout_s=30)
             counter = StateCounter(session, "bare")
             time.sleep(1.0)
             rates = counter.rates(max(1, round(seconds)))
     return {"windows_steps_per_s": rates, "median_steps_per_s": float(np.median(rates))}
+
+
+def pinned_runs(seconds: float, logs: Path) -> dict[str, Any] | None:
+    """The bare pipeline and rrbot's lockstep stack (alone, then observed) with their loop's
+    processes on one CPU (`velkin up --loop-cpu`: the last this process may use); None on a
+    machine with one."""
+    cpus = os.sched_getaffinity(0)
+    if len(cpus) < 2:
+        return None
+    cpu = max(cpus)
+    return {
+        "cpu": cpu,
+        "bare_pipeline": run_bare(seconds, logs, cpu),
+        "lockstep": run_stack("lockstep", seconds, logs, loop_cpu=cpu),
+        "lockstep_with_recorder_and_viewer": run_stack(
+            "lockstep", seconds, logs, observed=True, loop_cpu=cpu
+        ),
+    }
+
+
+def print_one_cpu(
+    one_cpu: dict[str, Any],
+    lockstep: dict[str, Any],
+    bare: dict[str, Any],
+    observed: dict[str, Any],
+) -> None:
+    alone, seen = one_cpu["lockstep"], one_cpu["lockstep_with_recorder_and_viewer"]
+    pinned_bare = one_cpu["bare_pipeline"]["median_steps_per_s"]
+
+    def beside(run: dict[str, Any], unpinned: dict[str, Any]) -> str:
+        rate = run["median_steps_per_s"]
+        return (
+            f"median {rate:.0f} steps/s, {rate / unpinned['median_steps_per_s']:.2f}x the "
+            f"same unpinned; / bare on one CPU {rate / pinned_bare:.3f}"
+        )
+
+    print_table(
+        f"Lockstep with the loop's processes on CPU {one_cpu['cpu']} (--loop-cpu), rrbot",
+        [
+            (
+                "bare pipeline on one CPU",
+                f"median {pinned_bare:.0f} steps/s, "
+                f"{pinned_bare / bare['median_steps_per_s']:.2f}x the bare unpinned",
+            ),
+            ("velkin on one CPU", beside(alone, lockstep)),
+            ("velkin on one CPU, with recorder and viewer", beside(seen, observed)),
+        ],
+    )
 
 
 def _baseline_text(machine: dict[str, Any]) -> str:
@@ -195,6 +258,7 @@ def main() -> int:
         lockstep = run_stack("lockstep", args.lockstep_s, Path(logs))
         arm = run_stack("lockstep", args.lockstep_s, Path(logs), robot=args.robot)
         observed = run_stack("lockstep", args.lockstep_s, Path(logs), observed=True)
+        one_cpu = pinned_runs(args.lockstep_s, Path(logs))
         realtime = observed_realtime = None
         if args.realtime_s > 0:
             realtime = run_stack("realtime", args.realtime_s, Path(logs))
@@ -205,6 +269,7 @@ def main() -> int:
         "lockstep": lockstep,
         f"lockstep_{args.robot}": arm,
         "lockstep_with_recorder_and_viewer": observed,
+        "loop_on_one_cpu": one_cpu,
         "realtime": realtime,
         "realtime_with_recorder_and_viewer": observed_realtime,
     }
@@ -244,6 +309,8 @@ def main() -> int:
             ),
         ],
     )
+    if one_cpu is not None:
+        print_one_cpu(one_cpu, lockstep, bare, observed)
     arm_rates = arm["windows_steps_per_s"]
     print_table(
         f"Lockstep across processes, {args.robot} beside rrbot (target: >= rrbot's)",

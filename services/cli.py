@@ -5,12 +5,16 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
+import logging
 import sys
 from collections.abc import Sequence
 from types import ModuleType
 
 from velkin import __version__
 from velkin.process import StartupError, die_with_parent, missing_extra
+from velkin.scheduling import add_cpus_argument, take_cpus
+
+log = logging.getLogger("velkin")
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs, so that
 #: a command whose optional dependency is missing says which extra to install (velkin.process).
@@ -64,6 +68,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "ps": ("velkin.stack.ps", "list what runs under a namespace: service, pid, host, uptime"),
     "down": ("velkin.stack.down", "stop a stack that `velkin up` runs under a namespace"),
 }
+#: The subcommands that run as processes of a stack, each of which takes --cpus.
+PROCESSES = ("router", "kinematics", "sim", "controller", "record", "view", "foxglove", "ros2")
 
 
 def load_command(parser: argparse.ArgumentParser, name: str, module_name: str) -> ModuleType:
@@ -100,6 +106,8 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         module.add_arguments(sub)
+        if name in PROCESSES:
+            add_cpus_argument(sub)
         sub.set_defaults(run=module.main, parser=sub)
     return parser
 
@@ -125,6 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         refuse_unknown(getattr(args, "parser", parser), unknown)
     try:
+        take_cpus(getattr(args, "cpus", None), log)  # before the command starts a thread
         return int(args.run(args))
     except KeyboardInterrupt:
         return 130

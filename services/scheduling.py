@@ -1,6 +1,7 @@
 """How a velkin process takes the CPU: an observer runs niced below the control loop
 (`--nice`), the loop's processes may run under SCHED_FIFO (`--rt-priority`), and so may a
-recorder on a machine with other real-time work, below the loop's priority."""
+recorder on a machine with other real-time work, below the loop's priority; any process may be
+kept to some CPUs (`--cpus`)."""
 
 from __future__ import annotations
 
@@ -79,3 +80,66 @@ def take_realtime_priority(priority: int, logger: logging.Logger) -> str | None:
         return why
     logger.info("under SCHED_FIFO at priority %d", priority)
     return None
+
+
+def cpu_text(cpus: frozenset[int] | set[int]) -> str:
+    """A CPU set as a list such as 0,2-3."""
+    spans: list[list[int]] = []
+    for cpu in sorted(cpus):
+        if spans and cpu == spans[-1][1] + 1:
+            spans[-1][1] = cpu
+        else:
+            spans.append([cpu, cpu])
+    return ",".join(str(a) if a == b else f"{a}-{b}" for a, b in spans)
+
+
+def cpu_list(text: str) -> frozenset[int]:
+    """argparse type of --cpus: a list such as 0, 0,2 or 1-3, each a CPU this process may run
+    on (os.sched_getaffinity)."""
+    cpus: set[int] = set()
+    allowed = os.sched_getaffinity(0)
+    for part in text.split(","):
+        first, dash, last = part.strip().partition("-")
+        try:
+            low, high = int(first), int(last) if dash else int(first)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a list of CPUs (such as 0, 0,2 or 1-3)"
+            ) from None
+        if not 0 <= low <= high <= max(allowed):
+            raise argparse.ArgumentTypeError(
+                f"{part.strip()!r}: this process may run on CPUs {cpu_text(allowed)} only"
+            )
+        cpus.update(range(low, high + 1))
+    if not cpus <= allowed:
+        raise argparse.ArgumentTypeError(
+            f"CPUs {cpu_text(cpus - allowed)} are not among the CPUs this process may run on "
+            f"({cpu_text(allowed)})"
+        )
+    return frozenset(cpus)
+
+
+def add_cpus_argument(parser: argparse.ArgumentParser) -> None:
+    """--cpus: the CPUs every thread of a process runs on (its CPU affinity)."""
+    parser.add_argument(
+        "--cpus",
+        type=cpu_list,
+        default=None,
+        metavar="LIST",
+        help="run every thread of this process, Zenoh's too, on these CPUs only (a list such "
+        "as 0, 0,2 or 1-3; `taskset -a`): a lockstep loop's simulator and controller on one "
+        "CPU hand each message over without waking another core (velkin up --loop-cpu; "
+        "docs/benchmarks.md). Default: wherever the OS schedules it",
+    )
+
+
+def take_cpus(cpus: frozenset[int] | None, logger: logging.Logger) -> None:
+    """Run every thread of this process, those up now and every one started later (a new thread
+    inherits its creator's affinity), on `cpus` (None: leave it as it is)."""
+    if cpus is None:
+        return
+    os.sched_setaffinity(0, cpus)
+    for task in os.listdir("/proc/self/task"):  # the threads already up (numpy's BLAS...)
+        with contextlib.suppress(ProcessLookupError):  # one that ended meanwhile
+            os.sched_setaffinity(int(task), cpus)
+    logger.info("on CPUs %s", cpu_text(cpus))

@@ -62,12 +62,8 @@ def position_limited(
     else:
         arrays = braking_speeds(limits, np.array(position, dtype=np.float64), lead_s)
         up, down = arrays[0].tolist(), arrays[1].tolist()
-    return tuple(
-        [
-            min(max(speed, -bottom), top)
-            for speed, top, bottom in zip(reference, up, down, strict=True)
-        ]
-    )
+    bounds = zip(reference, up, down, strict=True)
+    return tuple([min(max(speed, -bottom), top) for speed, top, bottom in bounds])
 
 
 def velocity_limited(reference: Sequence[float], limits: JointLimits) -> Vector:
@@ -171,9 +167,8 @@ def effort_limited(
     The efforts are affine in the acceleration, e(s) = e0 + s (e1 - e0) for the fraction s of
     the step, so each joint bounds s in closed form; the step keeps its direction. A joint over
     its ceiling with no acceleration at all (Coriolis at speed) bounds nothing: holding the step
-    back for it would freeze the whole reference, and a stop with it. The efforts without the
-    step are worked out only where the whole step's exceed a ceiling (every period but a
-    budget-bound one is then one model call, not two).
+    back for it would freeze the whole reference, and a stop with it. Within every ceiling at
+    the whole step (most periods), the efforts without it are never needed: one model call.
     """
     change = [new - old for new, old in zip(reference, previous, strict=True)]
     if not any(change):
@@ -181,8 +176,7 @@ def effort_limited(
     full = budget.effort_for(tuple([c / dt_s for c in change]))
     if all(abs(whole) <= ceiling for whole, ceiling in zip(full, budget.ceiling, strict=True)):
         return tuple(reference)  # no joint bounds the step
-    at_rest = budget.effort_for((0.0,) * len(change))
-    fraction = 1.0
+    at_rest, fraction = budget.effort_for((0.0,) * len(change)), 1.0
     for base, whole, ceiling in zip(at_rest, full, budget.ceiling, strict=True):
         if abs(base) <= ceiling < abs(whole):  # so whole != base
             bound = ceiling if whole > base else -ceiling

@@ -49,7 +49,7 @@ from velkin.schemas.scene import load_scene
 from velkin.schemas.sim import Clock
 from velkin.sim.config import add_clock_argument
 from velkin.stack.launch import Stack, free_loopback_port
-from velkin.stack.up import UpConfig, start_stack
+from velkin.stack.up import UpConfig, add_loop_cpu_argument, start_stack
 from velkin.transport.namespaces import robot_namespace
 from velkin.transport.rpc import call
 from velkin.transport.session import open_session
@@ -71,6 +71,7 @@ class DemoConfig:
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     part: int = 3  # of the original project: 1 kinematics, 2 joint positions, 3 velocities
     scene: Path | None = None  # obstacles the arm is kept clear of (docs/safety.md)
+    loop_cpu: int | None = None  # the one CPU simulator, kinematics and controller run on
 
 
 def channel_counts(recording: Path) -> dict[str, int]:
@@ -122,6 +123,7 @@ def _stack_config(config: DemoConfig) -> UpConfig:
         rrd=out / "run.rrd",
         spawn_viewer=config.spawn,
         scene=config.scene,
+        loop_cpu=config.loop_cpu,
     )
 
 
@@ -241,6 +243,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     add_max_run_argument(parser)
     add_scene_argument(parser, "the run's world: in the physics, kept clear of, drawn, recorded")
+    add_loop_cpu_argument(parser)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -258,6 +261,7 @@ def main(args: argparse.Namespace) -> int:
         scenario=ScenarioConfig(max_run_s=args.max_run_s),
         part=args.part,
         scene=args.scene,
+        loop_cpu=args.loop_cpu,
     )
     summary = run_demo(config, say=lambda text: print(f"velkin demo: {text}", flush=True))
     print(report(summary))

@@ -29,7 +29,7 @@ from velkin.robot.selection import (
     robot_choice,
 )
 from velkin.ros2.graph import check_domain_id, default_domain_id
-from velkin.scheduling import SUGGESTED_RT_PRIORITY, add_rt_priority_argument
+from velkin.scheduling import SUGGESTED_RT_PRIORITY, add_rt_priority_argument, cpu_list
 from velkin.schemas.base import DEFAULT_NAMESPACE
 from velkin.schemas.lifecycle import DOWN, DownReply, DownRequest
 from velkin.schemas.scene import load_scene
@@ -74,6 +74,7 @@ class UpConfig:
     until_s: float | None = SimConfig.until_s  # lockstep: where the simulator stands (sim/run)
     recorder_wait_s: float = SimConfig.recorder_wait_s  # lockstep: how long it waits for one
     rt_priority: int = 0  # the simulator's and controller's loop threads, SCHED_FIFO (0: off)
+    loop_cpu: int | None = None  # the one CPU simulator, kinematics and controller run on
     controller_arguments: tuple[str, ...] = ()  # more `velkin controller` flags
     scene: Path | None = None  # obstacles in the physics, kept clear of by the controller
     log_dir: Path | None = None
@@ -171,6 +172,7 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         realtime = config.clock == "realtime"
         rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority and realtime else []
         scene = [] if config.scene is None else ["--scene", str(config.scene.resolve())]
+        rt += [] if config.loop_cpu is None else ["--cpus", str(config.loop_cpu)]
         stack.start(
             "sim",
             "sim",
@@ -277,6 +279,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_rt_priority_argument(
         parser, default=SUGGESTED_RT_PRIORITY, what="the simulator, kinematics and controller"
     )
+    add_loop_cpu_argument(parser)
     add_scene_argument(parser, "the simulator's physics holds it, the controller keeps clear of it")
     parser.add_argument(
         "--controller-flags",
@@ -290,6 +293,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_user_arguments(parser)
     add_router_security_arguments(parser)
     add_observer_arguments(parser)
+
+
+def add_loop_cpu_argument(parser: argparse.ArgumentParser) -> None:
+    """--loop-cpu: the one CPU the loop's processes share."""
+    parser.add_argument(
+        "--loop-cpu",
+        type=one_cpu,
+        metavar="N",
+        help="run the simulator, kinematics and controller, every thread of each, on CPU N "
+        "(their --cpus): a lockstep loop is serial, so on one CPU it loses no parallelism and "
+        "each message is handed over without waking another core; observers keep the others "
+        "(docs/benchmarks.md: what it gives). Default: wherever the OS schedules them",
+    )
+
+
+def one_cpu(text: str) -> int:
+    """argparse type of --loop-cpu: one CPU this process may run on."""
+    cpus = cpu_list(text)
+    if len(cpus) != 1:
+        raise argparse.ArgumentTypeError(f"{text!r} names {len(cpus)} CPUs: give one")
+    return next(iter(cpus))
 
 
 def add_observer_arguments(parser: argparse.ArgumentParser) -> None:
@@ -387,6 +411,7 @@ def main(args: argparse.Namespace) -> int:
         until_s=args.until_s,
         recorder_wait_s=args.recorder_wait_s,
         rt_priority=args.rt_priority,
+        loop_cpu=args.loop_cpu,
         scene=args.scene,
         controller_arguments=tuple(args.controller_flags),
         log_dir=args.log_dir,

@@ -1,0 +1,106 @@
+"""`--cpus LIST` (every process of a stack) and `velkin up --loop-cpu N`: the CPUs a process's
+threads run on, parsed with one-line refusals and taken by every thread, those up at the time and
+those started after."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from stacks import ask, start_configured_stack
+
+from velkin.scheduling import cpu_list, cpu_text
+from velkin.stack.launch import free_loopback_port, velkin_command
+from velkin.stack.up import UpConfig, one_cpu
+from velkin.transport.session import open_session
+
+ALLOWED = os.sched_getaffinity(0)
+
+
+def test_a_cpu_list_reads_as_taskset_writes_it_and_names_what_it_refuses() -> None:
+    first = min(ALLOWED)
+    assert cpu_list(str(first)) == {first}
+    assert cpu_list(cpu_text(ALLOWED)) == ALLOWED
+    assert cpu_text(frozenset({0, 2, 3, 4, 7})) == "0,2-4,7"
+    with pytest.raises(argparse.ArgumentTypeError, match="not a list of CPUs"):
+        cpu_list("one")
+    with pytest.raises(argparse.ArgumentTypeError, match="may run on CPUs"):
+        cpu_list(str(max(ALLOWED) + 1))
+    with pytest.raises(argparse.ArgumentTypeError, match="may run on CPUs"):
+        cpu_list("3-1")
+    if len(ALLOWED) > 1:
+        with pytest.raises(argparse.ArgumentTypeError, match="give one"):
+            one_cpu(cpu_text(ALLOWED))
+
+
+def test_every_thread_takes_the_cpus_those_up_before_and_those_started_after() -> None:
+    cpu = max(ALLOWED)
+    script = (
+        "import json, logging, os, threading, time\n"
+        "from velkin.scheduling import take_cpus\n"
+        "stop = threading.Event()\n"
+        "before = threading.Thread(target=stop.wait); before.start()\n"
+        f"take_cpus(frozenset({{{cpu}}}), logging.getLogger())\n"
+        "after = threading.Thread(target=stop.wait); after.start()\n"
+        "tasks = os.listdir('/proc/self/task')\n"
+        "print(json.dumps([sorted(os.sched_getaffinity(int(t))) for t in tasks]))\n"
+        "stop.set()\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True
+    )
+    affinities = json.loads(result.stdout)
+    assert len(affinities) >= 3  # the main thread, one started before, one after
+    assert affinities == [[cpu]] * len(affinities)
+
+
+def test_a_bad_cpu_flag_is_refused_in_one_line_before_anything_starts() -> None:
+    result = subprocess.run(
+        velkin_command("up", "--loop-cpu", str(max(ALLOWED) + 1)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert "argument --loop-cpu" in result.stderr.splitlines()[-1]
+    assert "may run on CPUs" in result.stderr.splitlines()[-1]
+
+
+@pytest.mark.skipif(len(ALLOWED) < 2, reason="one CPU: nothing to keep the loop to")
+def test_up_keeps_the_loops_processes_to_its_cpu_and_the_loop_runs(tmp_path: Path) -> None:
+    cpu = max(ALLOWED)
+    config = UpConfig(
+        listen=f"tcp/127.0.0.1:{free_loopback_port()}",
+        clock="lockstep",
+        loop_cpu=cpu,
+        log_dir=tmp_path / "logs",
+    )
+    stack, config = start_configured_stack(config)
+    with stack, open_session(config.options) as session:
+        pids = {child.name: child.process.pid for child in stack.children}
+        for name in ("sim", "kinematics", "controller"):  # every thread, Zenoh's too
+            assert thread_affinities(pids[name]) == {(cpu,)}, name
+        assert thread_affinities(pids["router"]) == {tuple(sorted(ALLOWED))}
+        ok, first = ask(session, config.namespace, "sim/status", {})
+        assert ok
+        deadline = time.monotonic() + 30.0
+        while (
+            ask(session, config.namespace, "sim/status", {})[1]["periods"] < first["periods"] + 500
+        ):
+            assert time.monotonic() < deadline, "the loop on one CPU does not step"
+            time.sleep(0.01)  # between polls of its counter: the loop's CPU is the test's too
+
+
+def thread_affinities(pid: int) -> set[tuple[int, ...]]:
+    """The CPU sets a process's threads may run on, one entry per different set."""
+    return {
+        tuple(sorted(os.sched_getaffinity(int(task.name))))
+        for task in Path(f"/proc/{pid}/task").iterdir()
+    }
