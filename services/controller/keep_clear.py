@@ -31,6 +31,7 @@ from velkin.robot.collision import (
     Nearest,
 )
 from velkin.robot.collision_pairs import LinkPair, srdf_disabled
+from velkin.robot.collision_shapes import ArmGeometry, UnknownLink
 from velkin.robot.diffik import AXES
 from velkin.robot.joint_bounds import JointLimits, velocity_bounds
 from velkin.robot.rigid_body import RigidBody
@@ -65,23 +66,19 @@ class CollisionSettings:
         if not self.active:
             return None
         obstacles = [] if self.scene is None else self.scene.obstacles
+        try:  # a typo in a flag's pair is said before the arm's own pairs are sampled
+            arm = ArmGeometry.of(
+                body,
+                self_collision=self.self_collision or self.scene is not None,
+                disabled=[*([] if self.srdf is None else srdf_disabled(self.srdf)), *self.disabled],
+                package_path=package_path,
+                named=self.disabled,
+            )
+        except UnknownLink as error:
+            raise ValueError(f"--no-collision-pair {error}") from None
         model = CollisionModel(
-            body,
-            obstacles,
-            margin_m=self.margin_m,
-            influence_m=self.influence_m,
-            self_collision=self.self_collision or self.scene is not None,
-            disabled=[*([] if self.srdf is None else srdf_disabled(self.srdf)), *self.disabled],
-            package_path=package_path,
+            body, obstacles, margin_m=self.margin_m, influence_m=self.influence_m, arm=arm
         )
-        for pair in self.disabled:
-            unknown = [name for name in pair if name not in model.arm.names]
-            if unknown:
-                links = ", ".join(dict.fromkeys(model.arm.names))
-                raise ValueError(
-                    f"--no-collision-pair {pair[0]}:{pair[1]}: {unknown[0]!r} is not one of the "
-                    f"chain's links with collision geometry ({links})"
-                )
         return warned(model)
 
 

@@ -91,6 +91,10 @@ def world_from_base(body: RigidBody) -> pinocchio.SE3:
     return data.oMf[body.pin_model.getFrameId(body.model.base_link)].copy()
 
 
+class UnknownLink(ValueError):
+    """A link pair given by name that names no link of the chain with collision geometry."""
+
+
 @dataclass(frozen=True)
 class ArmGeometry:
     """The arm's side of every pair, built once (a changed scene keeps it): the chain's model,
@@ -111,9 +115,18 @@ class ArmGeometry:
         self_collision: bool,
         disabled: Sequence[LinkPair],
         package_path: PackagePath,
+        named: Sequence[LinkPair] = (),
     ) -> ArmGeometry:
+        """The arm's geometry; UnknownLink, before its own pairs are sampled, where a pair of
+        `named` (the pairs a user typed) names a link with no geometry on the chain."""
         model, geometry = chain_geometry(body, package_path)
         names = tuple([str(model.frames[g.parentFrame].name) for g in geometry.geometryObjects])
+        for pair in named:
+            if unknown := [name for name in pair if name not in names]:
+                raise UnknownLink(
+                    f"{pair[0]}:{pair[1]}: {unknown[0]!r} is not one of the chain's links with "
+                    f"collision geometry ({', '.join(dict.fromkeys(names))})"
+                )
         if not self_collision:
             return cls(model, geometry, names, ())
         home = body.configuration(np.array(home_position(body.model)))

@@ -212,7 +212,9 @@ def test_pairs_leave_out_adjacent_links_and_an_srdfs(tmp_path: Path) -> None:
     assert fewer == pairs - {"panda_link2:panda_link4"}
 
 
-def test_pairs_left_out_by_a_flag_and_an_srdf_are_named_for_the_recording(tmp_path: Path) -> None:
+def test_pairs_left_out_by_a_flag_and_an_srdf_are_named_for_the_recording(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """--no-collision-pair leaves a pair out besides an SRDF's; the arm's geometry names the pairs
     it was told to leave out that are its own (what a recording keeps, velkin resim gives again as
     flags); a pair that is not LINK:LINK, or names no link of the chain, is refused in one line."""
@@ -239,9 +241,14 @@ def test_pairs_left_out_by_a_flag_and_an_srdf_are_named_for_the_recording(tmp_pa
     with pytest.raises(SystemExit):
         parser.parse_args(["--no-collision-pair", "panda_link1"])
     typo = parser.parse_args(["--self-collision", "--no-collision-pair", "panda_link1:panda_lnk5"])
+    # said before the arm's own pairs are sampled
+    monkeypatch.setattr(
+        "velkin.robot.collision_shapes.self_pairs", lambda *_, **__: pytest.fail("sampled")
+    )
     with pytest.raises(ValueError, match=r"'panda_lnk5' is not one of the chain's links") as error:
         collision_settings(typo).model(body)
     assert "\n" not in str(error.value)
+    assert str(error.value).startswith("--no-collision-pair panda_link1:panda_lnk5: ")
 
 
 def test_a_bad_srdf_is_one_line(tmp_path: Path) -> None:
