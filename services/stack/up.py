@@ -303,8 +303,9 @@ def add_loop_cpu_argument(parser: argparse.ArgumentParser) -> None:
         metavar="N",
         help="run the simulator, kinematics and controller, every thread of each, on CPU N "
         "(their --cpus): a lockstep loop is serial, so on one CPU it loses no parallelism and "
-        "each message is handed over without waking another core; observers keep the others "
-        "(docs/benchmarks.md: what it gives). Default: wherever the OS schedules them",
+        "each message is handed over without waking another core; the other CPUs are left to "
+        "the observers and the rest (docs/benchmarks.md: what it gives). Default: wherever the "
+        "OS schedules them",
     )
 
 
