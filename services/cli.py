@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
-import logging
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -13,8 +12,6 @@ from types import ModuleType
 from velkin import __version__
 from velkin.process import StartupError, die_with_parent, missing_extra
 from velkin.scheduling import add_cpus_argument, take_cpus
-
-log = logging.getLogger("velkin")
 
 #: subcommand -> (module, one-line help). Modules load only when their subcommand runs, so that
 #: a command whose optional dependency is missing says which extra to install (velkin.process).
@@ -133,7 +130,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         refuse_unknown(getattr(args, "parser", parser), unknown)
     try:
-        take_cpus(getattr(args, "cpus", None), log)  # before the command starts a thread
+        take_cpus(getattr(args, "cpus", None))  # before the command starts a thread
         return int(args.run(args))
     except KeyboardInterrupt:
         return 130

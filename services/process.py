@@ -21,6 +21,8 @@ from pathlib import Path
 from types import FrameType
 from typing import NoReturn, Self, TypeVar
 
+from velkin.scheduling import log_cpus_taken
+
 
 def process_gone(pid: int) -> bool:
     """Whether process `pid` has ended on this machine (one that has exited but that its parent
@@ -102,7 +104,9 @@ def setup_logging(name: str) -> logging.Logger:
     )
     threading.excepthook = exit_when_a_thread_dies
     faulthandler.register(STACKS_SIGNAL, file=sys.stderr, all_threads=True)
-    return logging.getLogger(f"velkin.{name}")
+    logger = logging.getLogger(f"velkin.{name}")
+    log_cpus_taken(logger)
+    return logger
 
 
 def exit_when_a_thread_dies(hook: threading.ExceptHookArgs) -> None:

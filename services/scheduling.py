@@ -106,6 +106,8 @@ def cpu_list(text: str) -> frozenset[int]:
             raise argparse.ArgumentTypeError(
                 f"{text!r} is not a list of CPUs (such as 0, 0,2 or 1-3)"
             ) from None
+        if low > high:
+            raise argparse.ArgumentTypeError(f"{part.strip()!r}: a range runs from low to high")
         if not 0 <= low <= high <= max(allowed):
             raise argparse.ArgumentTypeError(
                 f"{part.strip()!r}: this process may run on CPUs {cpu_text(allowed)} only"
@@ -133,13 +135,30 @@ def add_cpus_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def take_cpus(cpus: frozenset[int] | None, logger: logging.Logger) -> None:
+#: The CPUs --cpus kept this process to (None: not kept), for its log once it is set up.
+_taken: list[frozenset[int]] = []
+
+
+def take_cpus(cpus: frozenset[int] | None) -> None:
     """Run every thread of this process, those up now and every one started later (a new thread
-    inherits its creator's affinity), on `cpus` (None: leave it as it is)."""
+    inherits its creator's affinity), on `cpus` (None: leave it as it is); ValueError, one
+    line, where the OS refuses."""
     if cpus is None:
         return
-    os.sched_setaffinity(0, cpus)
-    for task in os.listdir("/proc/self/task"):  # the threads already up (numpy's BLAS...)
-        with contextlib.suppress(ProcessLookupError):  # one that ended meanwhile
-            os.sched_setaffinity(int(task), cpus)
-    logger.info("on CPUs %s", cpu_text(cpus))
+    pinned: set[str] = set()
+    try:
+        os.sched_setaffinity(0, cpus)
+        while unpinned := set(os.listdir("/proc/self/task")) - pinned:  # one may start another
+            for task in unpinned:
+                with contextlib.suppress(ProcessLookupError):  # one that ended meanwhile
+                    os.sched_setaffinity(int(task), cpus)
+                pinned.add(task)
+    except OSError as error:
+        raise ValueError(f"--cpus {cpu_text(cpus)}: {error.strerror or error}") from None
+    _taken.append(cpus)
+
+
+def log_cpus_taken(logger: logging.Logger) -> None:
+    """Say in the log which CPUs --cpus kept this process to, if it did."""
+    if _taken:
+        logger.info("on CPUs %s (--cpus)", cpu_text(_taken[-1]))

@@ -65,6 +65,11 @@ class CollisionSettings:
         one line, for an SRDF or geometry that cannot be used."""
         if not self.active:
             return None
+        if not 0.0 <= self.margin_m < self.influence_m:  # said before any sampling, too
+            raise ValueError(
+                f"--collision-margin {self.margin_m} must be >= 0 and under "
+                f"--collision-influence {self.influence_m}"
+            )
         obstacles = [] if self.scene is None else self.scene.obstacles
         try:  # a typo in a flag's pair is said before the arm's own pairs are sampled
             arm = ArmGeometry.of(

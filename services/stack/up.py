@@ -304,8 +304,9 @@ def add_loop_cpu_argument(parser: argparse.ArgumentParser) -> None:
         help="run the simulator, kinematics and controller, every thread of each, on CPU N "
         "(their --cpus): a lockstep loop is serial, so on one CPU it loses no parallelism and "
         "each message is handed over without waking another core; the other CPUs are left to "
-        "the observers and the rest (docs/benchmarks.md: what it gives). Default: wherever the "
-        "OS schedules them",
+        "the observers and the rest (docs/benchmarks.md: what it gives). Measured on the "
+        "lockstep clock only: on the realtime clock their SCHED_FIFO threads would share the "
+        "CPU. Default: wherever the OS schedules them",
     )
 
 

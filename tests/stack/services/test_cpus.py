@@ -5,6 +5,7 @@ those started after."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -32,8 +33,8 @@ def test_a_cpu_list_reads_as_taskset_writes_it_and_names_what_it_refuses() -> No
         cpu_list("one")
     with pytest.raises(argparse.ArgumentTypeError, match="may run on CPUs"):
         cpu_list(str(max(ALLOWED) + 1))
-    with pytest.raises(argparse.ArgumentTypeError, match="may run on CPUs"):
-        cpu_list("3-1")
+    with pytest.raises(argparse.ArgumentTypeError, match="from low to high"):
+        cpu_list("1-0")
     if len(ALLOWED) > 1:
         with pytest.raises(argparse.ArgumentTypeError, match="give one"):
             one_cpu(cpu_text(ALLOWED))
@@ -42,11 +43,11 @@ def test_a_cpu_list_reads_as_taskset_writes_it_and_names_what_it_refuses() -> No
 def test_every_thread_takes_the_cpus_those_up_before_and_those_started_after() -> None:
     cpu = max(ALLOWED)
     script = (
-        "import json, logging, os, threading, time\n"
+        "import json, os, threading\n"
         "from velkin.scheduling import take_cpus\n"
         "stop = threading.Event()\n"
         "before = threading.Thread(target=stop.wait); before.start()\n"
-        f"take_cpus(frozenset({{{cpu}}}), logging.getLogger())\n"
+        f"take_cpus(frozenset({{{cpu}}}))\n"
         "after = threading.Thread(target=stop.wait); after.start()\n"
         "tasks = os.listdir('/proc/self/task')\n"
         "print(json.dumps([sorted(os.sched_getaffinity(int(t))) for t in tasks]))\n"
@@ -100,7 +101,8 @@ def test_up_keeps_the_loops_processes_to_its_cpu_and_the_loop_runs(tmp_path: Pat
 
 def thread_affinities(pid: int) -> set[tuple[int, ...]]:
     """The CPU sets a process's threads may run on, one entry per different set."""
-    return {
-        tuple(sorted(os.sched_getaffinity(int(task.name))))
-        for task in Path(f"/proc/{pid}/task").iterdir()
-    }
+    found = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+            found.add(tuple(sorted(os.sched_getaffinity(int(task.name)))))
+    return found
