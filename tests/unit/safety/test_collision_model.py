@@ -272,3 +272,17 @@ def test_an_obstacle_through_the_fixed_base_is_named() -> None:
         "link_base:table"
     ]
     assert CollisionModel(body, through[1:], self_collision=False).fixed_overlaps() == []
+
+
+def test_a_margin_not_under_the_influence_distance_is_refused_before_any_sampling(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    parser = argparse.ArgumentParser()
+    add_collision_arguments(parser)
+    flags = ["--self-collision", "--collision-margin", "0.2", "--collision-influence", "0.1"]
+    monkeypatch.setattr(
+        "velkin.robot.collision_shapes.self_pairs", lambda *_, **__: pytest.fail("sampled")
+    )
+    with pytest.raises(ValueError, match=r"^--collision-margin 0\.2 must be >= 0 and under") as e:
+        collision_settings(parser.parse_args(flags)).model(RigidBody(load_model("panda")))
+    assert "\n" not in str(e.value)
