@@ -135,7 +135,7 @@ def add_cpus_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-#: The CPUs --cpus kept this process to (None: not kept), for its log once it is set up.
+#: The CPUs --cpus kept this process to (empty: not kept), for its log once it is set up.
 _taken: list[frozenset[int]] = []
 
 

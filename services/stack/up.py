@@ -171,8 +171,9 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
         # (under SCHED_FIFO it would take them from everything at normal priority)
         realtime = config.clock == "realtime"
         rt = ["--rt-priority", str(config.rt_priority)] if config.rt_priority and realtime else []
+        cpus = [] if config.loop_cpu is None else ["--cpus", str(config.loop_cpu)]
+        loop = rt + cpus  # how the loop's processes take the CPU
         scene = [] if config.scene is None else ["--scene", str(config.scene.resolve())]
-        rt += [] if config.loop_cpu is None else ["--cpus", str(config.loop_cpu)]
         stack.start(
             "sim",
             "sim",
@@ -185,17 +186,17 @@ def start_stack(config: UpConfig, stack: Stack) -> None:
             "--recorder-wait-s",
             repr(config.recorder_wait_s),
             *robot,
-            *rt,
+            *loop,
             *scene,
         )
-        stack.start("kinematics", "kinematics", *robot, *rt)  # on the tool mode's path
+        stack.start("kinematics", "kinematics", *robot, *loop)  # on the tool mode's path
         stack.start(
             "controller",
             "controller",
             "--profile",
             config.profile,
             *robot,
-            *rt,
+            *loop,
             *scene,
             *config.controller_arguments,
         )
