@@ -84,6 +84,11 @@ def redraws(drawn: NearestPair | None, nearest: NearestPair | None) -> bool:
     return max(abs(a - b) for a, b in zip(*ends, strict=True)) >= REDRAW_M
 
 
+def nearest_label(nearest: NearestPair) -> str:
+    """How every view labels the nearest pair's segment: the pair and its distance in mm."""
+    return f"{nearest.pair} {nearest.distance_m * 1000.0:.1f} mm"
+
+
 def nearest_update(nearest: NearestPair | None, base_link: str, stamp_ns: int) -> bytes:
     """The SceneUpdate of the nearest pair's segment (None: every entity before deleted)."""
     deletions = [{"timestamp": timestamp(stamp_ns), "type": DELETE_ALL, "id": ""}]
@@ -108,7 +113,7 @@ def nearest_update(nearest: NearestPair | None, base_link: str, stamp_ns: int) -
         "font_size": 14,
         "scale_invariant": True,
         "color": NEAREST_COLOUR,
-        "text": f"{nearest.pair} {nearest.distance_m * 1000.0:.1f} mm",
+        "text": nearest_label(nearest),
     }
     entity: dict[str, Any] = {
         "timestamp": timestamp(stamp_ns),

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from velkin.recording.foxglove_scene import redraws
+from velkin.recording.foxglove_scene import nearest_label, redraws
 from velkin.schemas.controller import ControllerReference, NearestPair
 from velkin.schemas.scene import Obstacle, Scene
 
@@ -73,7 +73,7 @@ class NearestPairView:
                     frame = rr.CoordinateFrame(self.base_link)
                     self.recording.log(NEAREST_ENTITY, frame, static=True)
                     self._framed = True
-                label = f"{nearest.pair} {nearest.distance_m * 1000.0:.1f} mm"
+                label = nearest_label(nearest)
                 strip = rr.LineStrips3D([[nearest.first, nearest.second]], radii=0.003,
                                         colors=[NEAREST_RGBA], labels=[label])  # fmt: skip
                 self.recording.log(NEAREST_ENTITY, strip)
