@@ -22,9 +22,17 @@ Installed under velkin too, from folders of their own: velkin.schemas (schemas/,
 contract) and velkin.sim (sim/, the simulated arm).
 """
 
-from importlib.metadata import PackageNotFoundError, version
 
-try:
-    __version__ = version("velkin")
-except PackageNotFoundError:  # running from a source tree that was never installed
-    __version__ = "0+unknown"
+def __getattr__(name: str) -> str:
+    """`velkin.__version__`, read from the installed package's metadata when first asked for:
+    importlib.metadata costs every process 30-40 ms to import, and most never ask."""
+    if name != "__version__":
+        raise AttributeError(f"module 'velkin' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        found = version("velkin")
+    except PackageNotFoundError:  # running from a source tree that was never installed
+        found = "0+unknown"
+    globals()["__version__"] = found
+    return found

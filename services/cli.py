@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from types import ModuleType
 
-from velkin import __version__
+import velkin
 from velkin.process import StartupError, die_with_parent, missing_extra
 from velkin.scheduling import add_cpus_argument, take_cpus
 
@@ -80,6 +81,26 @@ def load_command(parser: argparse.ArgumentParser, name: str, module_name: str) -
         parser.exit(2, f"velkin {name}: {extra}\n")
 
 
+class VersionAction(argparse.Action):
+    """`velkin --version`: the version read only when asked (velkin.__version__)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, help: str) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object, **__: object) -> None:
+        print(f"velkin {velkin.__version__}")
+        parser.exit()
+
+
+def single_threaded_blas() -> None:
+    """OpenBLAS on one thread in every velkin process, unless OPENBLAS_NUM_THREADS (or
+    OMP_NUM_THREADS) says otherwise; set before numpy loads it. velkin's matrices are a few
+    joints wide, which OpenBLAS runs on one thread anyway, and starting its pool cost each
+    process 0.1-0.2 s of CPU (docs/architecture.md: how a process starts)."""
+    if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser; only the module of the subcommand being run is imported."""
     parser = argparse.ArgumentParser(
@@ -88,7 +109,7 @@ def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
         "(any serial arm from its URDF: --robot).",
         epilog="Run `velkin COMMAND --help` for the flags of each command.",
     )
-    parser.add_argument("--version", action="version", version=f"velkin {__version__}")
+    parser.add_argument("--version", action=VersionAction, help="show velkin's version and exit")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     chosen = next((word for word in argv if not word.startswith("-")), None)
     for name, (module_name, summary) in COMMANDS.items():
@@ -124,6 +145,7 @@ def refuse_unknown(parser: argparse.ArgumentParser, unknown: list[str]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
+    single_threaded_blas()  # before the command's module imports numpy
     words = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(words)
     args, unknown = parser.parse_known_args(words)

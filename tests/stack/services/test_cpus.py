@@ -106,3 +106,15 @@ def thread_affinities(pid: int) -> set[tuple[int, ...]]:
         with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
             found.add(tuple(sorted(os.sched_getaffinity(int(task.name)))))
     return found
+
+
+def test_the_command_sets_openblas_threads_before_anything_loads_numpy() -> None:
+    """velkin.cli.main sets OPENBLAS_NUM_THREADS before the command's module loads: the velkin
+    package and its command line load no numpy (OpenBLAS reads the variable once, at load)."""
+    probe = (
+        "import sys, velkin.cli; print(sorted({'numpy', 'importlib.metadata'} & set(sys.modules)))"
+    )
+    loaded = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+    )
+    assert loaded.stdout.strip() == "[]"

@@ -1,11 +1,14 @@
 """Every command's `--help` works and says what the command is (two flags of one command once
-shared a name, and its parser could not be built)."""
+shared a name, and its parser could not be built); `--version`; OpenBLAS's threads."""
 
 from __future__ import annotations
 
+import os
+from importlib.metadata import version
+
 import pytest
 
-from velkin.cli import COMMANDS, build_parser, main
+from velkin.cli import COMMANDS, build_parser, main, single_threaded_blas
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))
@@ -27,3 +30,28 @@ def test_a_mistyped_flag_is_refused_with_the_flag_it_is_closest_to(
     said = capsys.readouterr().err
     assert "usage: velkin up" in said, "the command's own usage, not the top level's"
     assert "unrecognized arguments: --clok (did you mean --clock?) lockstep" in said
+
+
+def test_version_is_read_when_asked_and_printed_on_stdout(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        main(["--version"])
+    assert stopped.value.code == 0
+    assert capsys.readouterr().out == f"velkin {version('velkin')}\n"
+
+
+def test_openblas_runs_on_one_thread_unless_the_environment_says_otherwise(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    single_threaded_blas()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
+    single_threaded_blas()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "4", "a user's choice is kept"
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS")
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    single_threaded_blas()
+    assert "OPENBLAS_NUM_THREADS" not in os.environ, "OpenBLAS reads OMP_NUM_THREADS too"
