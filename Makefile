@@ -16,15 +16,24 @@ CACHED := PYTHONDONTWRITEBYTECODE=
 
 .PHONY: demo test quick setup lint types pytest schemas foxglove-schemas bench clean
 
+# The package's files (what a strict editable install links into build/), one a line.
+PACKAGED := find services schemas sim -type f -not -path '*/__pycache__/*' | LC_ALL=C sort
+
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip setuptools wheel
 	$(QUIET) $(BIN)/python -m pip install --quiet -e '.[dev,foxglove,ros2]' --config-settings editable_mode=strict
+	$(PACKAGED) > $(VENV)/.linked
 	touch $@
 
-# A strict editable install links each module into build/; relinking picks up new modules.
+# A strict editable install links each file into build/: a file added or removed since the last
+# link is relinked (6 s), an edit is not (the links point at the files).
 setup: $(VENV)/.installed
-	$(QUIET) $(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e . --config-settings editable_mode=strict
+	@$(PACKAGED) > $(VENV)/.packaged
+	@cmp -s $(VENV)/.packaged $(VENV)/.linked || { \
+		echo "relinking the editable install (files added or removed)"; \
+		$(QUIET) $(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e . --config-settings editable_mode=strict \
+		&& mv $(VENV)/.packaged $(VENV)/.linked; }
 
 demo: setup
 	$(BIN)/velkin demo

@@ -96,7 +96,7 @@ def single_threaded_blas() -> None:
     """OpenBLAS on one thread in every velkin process, unless OPENBLAS_NUM_THREADS (or
     OMP_NUM_THREADS) says otherwise; set before numpy loads it. velkin's matrices are a few
     joints wide, which OpenBLAS runs on one thread anyway, and starting its pool cost each
-    process 0.1-0.2 s of CPU (docs/architecture.md: how a process starts)."""
+    process about 0.1 s of CPU (docs/architecture.md, benchmarks/process_start.py)."""
     if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
