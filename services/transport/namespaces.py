@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import re
-import time
 
 import zenoh
 
@@ -44,11 +43,7 @@ def follow_the_stack(
     stay as they are (and the client's wait says where stacks run)."""
     if options.namespace_given:
         return options
-    deadline = time.monotonic() + timeout_s
-    found = stack_namespaces(session, timeout_s=0.5)
-    while not found and time.monotonic() < deadline:  # a new session may not see them at once
-        time.sleep(0.1)
-        found = stack_namespaces(session, timeout_s=0.5)
+    found = stack_namespaces(session, within_s=timeout_s)  # a new session may not see them at once
     if len(found) != 1 or found[0] == options.namespace:
         return options
     log.info("no --namespace: following the stack under %s/", found[0])

@@ -197,24 +197,37 @@ class LiveSources:
 NO_STACK_AFTER_S = 3.0
 
 
-def stack_namespaces(session: zenoh.Session, *, timeout_s: float = 1.0) -> list[str]:
+#: How long a client that found nothing under its namespace asks where stacks run: asked once,
+#: the query found no stack beside a running one on a loaded machine (three test workers on 2
+#: cores, tests/stack/services/test_startup_errors.py).
+ELSEWHERE_S = 2.0
+
+
+def stack_namespaces(session: zenoh.Session, *, within_s: float = 0.0) -> list[str]:
     """The namespaces a velkin simulator runs under, as far as this session reaches, sorted (a
-    client without --namespace names them when nothing answers under its own)."""
-    with LIVELINESS:
-        replies = session.liveliness().get("**/alive/sim/**", timeout=timeout_s)
-    found = set()
-    for reply in replies:
-        if reply.ok is not None:
-            namespace, _, _ = str(reply.ok.key_expr).rpartition("/alive/sim/")
-            if namespace:
-                found.add(namespace)
-    return sorted(found)
+    client without --namespace names them when nothing answers under its own). Asked again
+    until one is found or `within_s` has passed: a new session, or a loaded router, may answer
+    with nothing at first."""
+    deadline = time.monotonic() + within_s
+    while True:
+        with LIVELINESS:
+            wait_s = max(0.5, deadline - time.monotonic())  # a slow answer may take the rest
+            replies = session.liveliness().get("**/alive/sim/**", timeout=wait_s)
+        found = set()
+        for reply in replies:
+            if reply.ok is not None:
+                namespace, _, _ = str(reply.ok.key_expr).rpartition("/alive/sim/")
+                if namespace:
+                    found.add(namespace)
+        if found or time.monotonic() >= deadline:
+            return sorted(found)
+        time.sleep(0.1)
 
 
 def stacks_elsewhere(session: zenoh.Session, namespace: str) -> str:
     """Where velkin stacks run, when none runs under `namespace` ("a stack runs under panda/:
     give --namespace panda ..."), else "": what a client that found nothing says."""
-    found = stack_namespaces(session)
+    found = stack_namespaces(session, within_s=ELSEWHERE_S)
     elsewhere = [n for n in found if n != namespace]
     if not elsewhere or namespace in found:
         return ""

@@ -59,7 +59,7 @@ def test_a_client_without_a_namespace_follows_the_one_stack_it_finds(
 
     def seen(*namespaces: str) -> None:  # a token reaches the client a moment after it is made
         deadline = time.monotonic() + 10.0
-        while stack_namespaces(client, timeout_s=0.5) != sorted(namespaces):
+        while stack_namespaces(client) != sorted(namespaces):
             assert time.monotonic() < deadline, f"the client sees {namespaces}"
             time.sleep(0.02)
 
