@@ -30,9 +30,8 @@ from velkin.controller.gains import Vector, vector
 from velkin.controller.jerk_limits import ramped_within
 from velkin.controller.keep_clear import tool_rows
 from velkin.controller.period import CoreBase
-from velkin.controller.profiles import Profile
+from velkin.controller.profiles import POSE_GAIN_PER_S, Profile
 from velkin.controller.tool_tracking import (
-    POSE_GAIN_PER_S,
     PoseTarget,
     followed_twist,
     frame_rotation,

@@ -10,11 +10,15 @@ from typing import Literal
 
 from velkin.controller.gains import Gains, Vector
 from velkin.controller.pid_law import position_pd_effort
-from velkin.controller.tool_tracking import POSE_GAIN_PER_S
 from velkin.robot.catalog import load_model
 from velkin.robot.model import RobotModel
 from velkin.schemas.base import LARGEST_NUMBER
 from velkin.schemas.sim import JointState
+
+#: 1/s: how fast a tool mode takes a pose error back (a 0.1 s time constant, well inside the
+#: loop's; velkin.controller.tool_tracking). Here, not there: `velkin up` reads the profiles
+#: without loading the controller's Pinocchio.
+POSE_GAIN_PER_S = 10.0
 
 Law = Literal["pid", "computed_torque"]
 #: Where a URDF sets no effort limit, the computed-torque law's saturation: the largest effort a

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from velkin.controller.tool_tracking import POSE_GAIN_PER_S, axis_angle_rotation
+from velkin.controller.profiles import POSE_GAIN_PER_S
+from velkin.controller.tool_tracking import axis_angle_rotation
 from velkin.robot.inverse_position import quaternion_matrix, rotation_vector
 
 Array = NDArray[np.float64]

@@ -2,7 +2,7 @@
 came, so that velocity errors do not add up to drift.
 
 Each period the target first moves on, at its rate, by the time since the last update; the
-twist asked of the QP is then the command plus the pose gain (POSE_GAIN_PER_S by default) times
+twist asked of the QP is then the command plus the pose gain (the profile's pose_gain_per_s) times
 the pose error (target - measured) on the rows the command controls; and the target's rate
 becomes what the QP could follow (scale times the command, less what the joints cannot give
 where there are more rows than joints), so that a slowed or unreachable command does not wind
@@ -25,8 +25,6 @@ from velkin.robot.diffik import OFF_DIRECTION, Solution
 from velkin.schemas.kinematics import TWIST_AXES
 
 Array = NDArray[np.float64]
-#: 1/s: how fast a pose error is taken back (a 0.1 s time constant, well inside the loop's).
-POSE_GAIN_PER_S = 10.0
 LINEAR, ANGULAR = TWIST_AXES[:3], TWIST_AXES[3:]
 _NONE = np.zeros(3)  # the error of a group that is not corrected (never written)
 

@@ -16,8 +16,7 @@ import pybullet
 from numpy.typing import NDArray
 
 from velkin.process import Closable
-from velkin.robot.model import RobotModel, load_robot
-from velkin.robot.rigid_body import GRAVITY_M_S2
+from velkin.robot.model import GRAVITY_M_S2, RobotModel, load_robot
 from velkin.robot.selection import loadable_urdf_file
 
 Array = NDArray[np.float64]

@@ -20,6 +20,11 @@ from velkin.robot.chain import LockedJoint, extract_chain
 from velkin.robot.joint import MOVABLE_TYPES, Joint, JointType, Matrix4
 from velkin.robot.urdf_checks import check_robot, read_urdf_file, read_xml
 
+#: Gravity along -z of the URDF's root (m/s^2): the simulator's (velkin.robot.dynamics) and the
+#: controller's model's (velkin.robot.rigid_body), kept here so that neither loads the other's
+#: engine (the simulator would load Pinocchio for it, 60 ms of each start).
+GRAVITY_M_S2 = 9.81
+
 
 def urdf_path() -> Path:
     """Path of velkin's own URDF (rrbot), the default robot."""

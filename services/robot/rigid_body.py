@@ -27,13 +27,11 @@ import pinocchio
 from numpy.typing import NDArray
 
 from velkin.process import Closable
-from velkin.robot.model import RobotModel, load_robot
+from velkin.robot.model import GRAVITY_M_S2, RobotModel, load_robot
 
 Array = NDArray[np.float64]
 #: one value per chain joint: a list (a message's) or an array
 Values = Sequence[float] | Array
-#: Gravity along the base's -z (m/s^2), as the simulator's (velkin.robot.dynamics).
-GRAVITY_M_S2 = 9.81
 
 
 class RigidBody(Closable):

@@ -9,8 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from velkin.controller.profiles import original_profile, velkin_profile
-from velkin.controller.tool_tracking import POSE_GAIN_PER_S
+from velkin.controller.profiles import POSE_GAIN_PER_S, original_profile, velkin_profile
 from velkin.robot.kinematics import default_kinematics
 from velkin.scenarios.local_loop import Loop, control_loop
 from velkin.scenarios.task3_figures import distance_from_line
