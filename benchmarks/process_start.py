@@ -27,8 +27,8 @@ from stats import print_json, print_table
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig, start_stack
 
-#: the processes of a stack, as `velkin up` and its observers start them
-COMMANDS = ("router", "sim", "kinematics", "controller", "record", "view")
+#: `velkin up`, and the processes of a stack as it and its observers start them
+COMMANDS = ("up", "router", "sim", "kinematics", "controller", "record", "view")
 #: OpenBLAS as numpy loads it when nothing says otherwise: a thread per CPU
 POOLED = str(len(os.sched_getaffinity(0)))
 
