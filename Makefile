@@ -16,7 +16,7 @@ CACHED := PYTHONDONTWRITEBYTECODE=
 
 .PHONY: demo test quick setup lint types pytest schemas foxglove-schemas bench clean
 
-# The package's files (what a strict editable install links into build/), one a line.
+# The package's files, one a line: a strict editable install links those it packages into build/.
 PACKAGED := find services schemas sim -type f -not -path '*/__pycache__/*' | LC_ALL=C sort
 
 $(VENV)/.installed: pyproject.toml
@@ -27,11 +27,11 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # A strict editable install links each file into build/: a file added or removed since the last
-# link is relinked (6 s), an edit is not (the links point at the files).
+# link, or build/ gone, is relinked (1-6 s); an edit is not (the links point at the files).
 setup: $(VENV)/.installed
 	@$(PACKAGED) > $(VENV)/.packaged
-	@cmp -s $(VENV)/.packaged $(VENV)/.linked || { \
-		echo "relinking the editable install (files added or removed)"; \
+	@{ cmp -s $(VENV)/.packaged $(VENV)/.linked && ls -d build/__editable__.velkin-*/velkin >/dev/null 2>&1; } || { \
+		echo "relinking the editable install (files added or removed, or build/ gone)"; \
 		$(QUIET) $(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e . --config-settings editable_mode=strict \
 		&& mv $(VENV)/.packaged $(VENV)/.linked; }
 

@@ -22,17 +22,22 @@ Installed under velkin too, from folders of their own: velkin.schemas (schemas/,
 contract) and velkin.sim (sim/, the simulated arm).
 """
 
+from typing import TYPE_CHECKING
 
-def __getattr__(name: str) -> str:
-    """`velkin.__version__`, read from the installed package's metadata when first asked for:
-    importlib.metadata costs every process 30-40 ms to import, and most never ask."""
-    if name != "__version__":
-        raise AttributeError(f"module 'velkin' has no attribute {name!r}")
-    from importlib.metadata import PackageNotFoundError, version
+if TYPE_CHECKING:  # to mypy a plain attribute: a module __getattr__ would type any name as str
+    __version__: str
+else:
 
-    try:
-        found = version("velkin")
-    except PackageNotFoundError:  # running from a source tree that was never installed
-        found = "0+unknown"
-    globals()["__version__"] = found
-    return found
+    def __getattr__(name: str) -> str:
+        """`velkin.__version__`, read from the installed package's metadata when first asked for:
+        importlib.metadata costs every process 30-40 ms to import, and most never ask."""
+        if name != "__version__":
+            raise AttributeError(f"module 'velkin' has no attribute {name!r}")
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            found = version("velkin")
+        except PackageNotFoundError:  # running from a source tree that was never installed
+            found = "0+unknown"
+        globals()["__version__"] = found
+        return found

@@ -92,12 +92,16 @@ class VersionAction(argparse.Action):
         parser.exit()
 
 
+#: What OpenBLAS reads for its thread count, in its order.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
 def single_threaded_blas() -> None:
-    """OpenBLAS on one thread in every velkin process, unless OPENBLAS_NUM_THREADS (or
-    OMP_NUM_THREADS) says otherwise; set before numpy loads it. velkin's matrices are a few
-    joints wide, which OpenBLAS runs on one thread anyway, and starting its pool cost each
-    process about 0.1 s of CPU (docs/architecture.md, benchmarks/process_start.py)."""
-    if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
+    """OpenBLAS on one thread in every velkin process, unless one of BLAS_THREAD_VARIABLES says
+    otherwise; set before numpy loads it. velkin's matrices are a few joints wide, which
+    OpenBLAS runs on one thread anyway, and starting its pool cost each process about 0.1 s of
+    CPU (docs/architecture.md, benchmarks/process_start.py)."""
+    if not any(name in os.environ for name in BLAS_THREAD_VARIABLES):
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 

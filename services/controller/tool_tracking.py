@@ -2,8 +2,9 @@
 came, so that velocity errors do not add up to drift.
 
 Each period the target first moves on, at its rate, by the time since the last update; the
-twist asked of the QP is then the command plus the pose gain (the profile's pose_gain_per_s) times
-the pose error (target - measured) on the rows the command controls; and the target's rate
+twist asked of the QP is then the command plus the pose gain (the profile's pose_gain_per_s;
+POSE_GAIN_PER_S for a pose goal) times the pose error (target - measured) on the rows the
+command controls; and the target's rate
 becomes what the QP could follow (scale times the command, less what the joints cannot give
 where there are more rows than joints), so that a slowed or unreachable command does not wind
 the target up.

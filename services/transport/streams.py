@@ -199,8 +199,9 @@ NO_STACK_AFTER_S = 3.0
 
 #: How long a client that found nothing under its namespace asks where stacks run: asked once,
 #: the query found no stack beside a running one on a loaded machine (three test workers on 2
-#: cores, tests/stack/services/test_startup_errors.py).
-ELSEWHERE_S = 2.0
+#: cores, tests/stack/services/test_startup_errors.py). Where no stack runs at all, the client's
+#: one line comes this much later.
+ELSEWHERE_S = 0.5
 
 
 def stack_namespaces(session: zenoh.Session, *, within_s: float = 0.0) -> list[str]:

@@ -8,7 +8,16 @@ from importlib.metadata import version
 
 import pytest
 
-from velkin.cli import COMMANDS, build_parser, main, single_threaded_blas
+from velkin.cli import BLAS_THREAD_VARIABLES, COMMANDS, build_parser, main, single_threaded_blas
+
+
+@pytest.fixture(autouse=True)
+def blas_variables_kept(monkeypatch: pytest.MonkeyPatch) -> None:
+    """main() sets OPENBLAS_NUM_THREADS: each test here starts without the variables and leaves
+    the worker's own (the processes it starts later must show what velkin sets itself)."""
+    for name in BLAS_THREAD_VARIABLES:
+        monkeypatch.setenv(name, "")  # recorded first, so that the undo puts back what was there
+        monkeypatch.delenv(name)
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))
@@ -44,14 +53,14 @@ def test_version_is_read_when_asked_and_printed_on_stdout(
 def test_openblas_runs_on_one_thread_unless_the_environment_says_otherwise(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
-        monkeypatch.delenv(name, raising=False)
     single_threaded_blas()
     assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
     single_threaded_blas()
     assert os.environ["OPENBLAS_NUM_THREADS"] == "4", "a user's choice is kept"
-    monkeypatch.delenv("OPENBLAS_NUM_THREADS")
-    monkeypatch.setenv("OMP_NUM_THREADS", "2")
-    single_threaded_blas()
-    assert "OPENBLAS_NUM_THREADS" not in os.environ, "OpenBLAS reads OMP_NUM_THREADS too"
+    for other in BLAS_THREAD_VARIABLES[1:]:
+        monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+        monkeypatch.setenv(other, "2")
+        single_threaded_blas()
+        assert "OPENBLAS_NUM_THREADS" not in os.environ, f"OpenBLAS reads {other} too"
+        monkeypatch.delenv(other)
