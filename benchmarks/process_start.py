@@ -22,8 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from stats import print_json, print_table
+from stats import latency_summary, print_json, print_table
 
+from velkin.cli import BLAS_THREAD_VARIABLES
 from velkin.stack.launch import Stack, free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig, start_stack
 
@@ -39,9 +40,7 @@ def children_cpu_s() -> float:
 
 
 def environment(pooled: bool) -> dict[str, str]:
-    env = {
-        k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
-    }
+    env = {k: v for k, v in os.environ.items() if k not in BLAS_THREAD_VARIABLES}
     return {**env, "OPENBLAS_NUM_THREADS": POOLED} if pooled else env
 
 
@@ -82,14 +81,9 @@ def stack_start(pooled: bool) -> tuple[float, float]:
         os.environ.update(saved)
 
 
-def summary(values: list[float]) -> dict[str, float]:
-    ordered = sorted(values)
-    p99 = ordered[min(len(ordered) - 1, round(0.99 * (len(ordered) - 1)))]
-    return {"median_s": ordered[len(ordered) // 2], "p99_s": p99}
-
-
 def text(values: dict[str, float]) -> str:
-    return f"median {values['median_s']:.2f} s, p99 {values['p99_s']:.2f} s"
+    """A latency_summary of seconds, in seconds."""
+    return f"median {values['median_us'] / 1e6:.2f} s, p99 {values['p99_us'] / 1e6:.2f} s"
 
 
 def main() -> int:
@@ -113,9 +107,9 @@ def main() -> int:
             ready[way].append(ready_s)
             stack_cpu[way].append(cpu_s)
     result: dict[str, Any] = {
-        "help_cpu": {c: {w: summary(v) for w, v in by.items()} for c, by in helps.items()},
-        "stack_ready": {w: summary(v) for w, v in ready.items()},
-        "stack_cpu": {w: summary(v) for w, v in stack_cpu.items()},
+        "help_cpu": {c: {w: latency_summary(v) for w, v in by.items()} for c, by in helps.items()},
+        "stack_ready": {w: latency_summary(v) for w, v in ready.items()},
+        "stack_cpu": {w: latency_summary(v) for w, v in stack_cpu.items()},
     }
     if args.json:
         print_json(result)
