@@ -20,7 +20,7 @@ import zenoh
 
 from velkin.schemas.base import decode
 from velkin.schemas.lifecycle import ProcessInfo, process_endpoint
-from velkin.transport.streams import alive_tokens, reply_source
+from velkin.transport.streams import alive_tokens, asked_until_found, reply_source
 
 log = logging.getLogger(__name__)
 
@@ -64,14 +64,12 @@ def other_tokens(
     stopped asking once its session was connected and two queries had found nothing started
     beside the first (tests/stack/faults/test_hardening.py, two test workers on 2 cores). Each
     query may take the rest of the window; one that ends at once is asked again."""
-    deadline = time.monotonic() + within_s
-    while True:
-        remaining = deadline - time.monotonic()
-        tokens = alive_tokens(session, namespace, service, timeout_s=max(0.1, remaining))
-        found = {source or "unknown" for _, source in tokens if source != own_session}
-        if found or time.monotonic() >= deadline:
-            return found
-        time.sleep(0.01)
+
+    def ask(wait_s: float) -> set[str]:
+        tokens = alive_tokens(session, namespace, service, timeout_s=wait_s)
+        return {source or "unknown" for _, source in tokens if source != own_session}
+
+    return asked_until_found(ask, within_s, least_wait_s=0.1, pause_s=0.01)
 
 
 def process_infos(session: zenoh.Session, key: str, *, timeout_s: float) -> dict[str, ProcessInfo]:

@@ -209,10 +209,9 @@ def stack_namespaces(session: zenoh.Session, *, within_s: float = 0.0) -> list[s
     client without --namespace names them when nothing answers under its own). Asked again
     until one is found or `within_s` has passed: a new session, or a loaded router, may answer
     with nothing at first."""
-    deadline = time.monotonic() + within_s
-    while True:
+
+    def ask(wait_s: float) -> set[str]:
         with LIVELINESS:
-            wait_s = max(0.5, deadline - time.monotonic())  # a slow answer may take the rest
             replies = session.liveliness().get("**/alive/sim/**", timeout=wait_s)
         found = set()
         for reply in replies:
@@ -220,9 +219,24 @@ def stack_namespaces(session: zenoh.Session, *, within_s: float = 0.0) -> list[s
                 namespace, _, _ = str(reply.ok.key_expr).rpartition("/alive/sim/")
                 if namespace:
                     found.add(namespace)
+        return found
+
+    return sorted(asked_until_found(ask, within_s, least_wait_s=0.5, pause_s=0.1))
+
+
+def asked_until_found(
+    ask: Callable[[float], set[str]], within_s: float, *, least_wait_s: float, pause_s: float
+) -> set[str]:
+    """`ask(wait_s)`, a liveliness query, again until it finds something or `within_s` has
+    passed: each query may take the rest of the window (at least least_wait_s), and one that
+    ends at once with nothing is asked again after pause_s. A new session, or a loaded router,
+    may answer with nothing at first."""
+    deadline = time.monotonic() + within_s
+    while True:
+        found = ask(max(least_wait_s, deadline - time.monotonic()))
         if found or time.monotonic() >= deadline:
-            return sorted(found)
-        time.sleep(0.1)
+            return found
+        time.sleep(pause_s)
 
 
 def stacks_elsewhere(session: zenoh.Session, namespace: str) -> str:
