@@ -32,11 +32,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from subprocess import PIPE
 from typing import Any
 
 import numpy as np
 import zenoh
 from stats import print_json, print_table
+from thread_counts import ThreadCounts, per_period
 
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.local_loop import control_loop
@@ -70,6 +72,7 @@ class StateCounter:
         self.subscriber = session.declare_subscriber(
             sim.JOINT_STATES.key_in(namespace), zenoh.handlers.FifoChannel(1_000_000)
         )
+        self.counted = 0
 
     def _take(self) -> int:
         count = 0
@@ -78,15 +81,33 @@ class StateCounter:
         return count
 
     def rates(self, windows: int, window_s: float = 1.0) -> list[float]:
+        """Steps per second in each window; `counted` is their states in all."""
         self._take()
-        rates = []
+        rates, self.counted = [], 0
         for _ in range(windows):
             started, count = time.monotonic(), 0
             while time.monotonic() - started < window_s:
                 time.sleep(0.05)
                 count += self._take()
             rates.append(count / (time.monotonic() - started))
+            self.counted += count
         return rates
+
+
+#: The loop's two processes, whose threads' CPU and wake-ups a period are counted.
+LOOP_PROCESSES = ("sim", "controller")
+
+
+def loop_counts(stack: Stack) -> dict[str, ThreadCounts]:
+    """The loop's processes' thread counts now (velkin's and the bare pipeline's alike)."""
+    pids = {child.name: child.process.pid for child in stack.children}
+    return {name: ThreadCounts.of(pids[name]) for name in LOOP_PROCESSES}
+
+
+def loop_costs(
+    before: dict[str, ThreadCounts], after: dict[str, ThreadCounts], periods: int
+) -> dict[str, dict[str, float]]:
+    return {name: per_period(before[name], after[name], periods) for name in LOOP_PROCESSES}
 
 
 def tool_command(session: zenoh.Session, namespace: str) -> control.EndEffectorVelocityCommand:
@@ -128,19 +149,20 @@ def run_stack(
             call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)
             time.sleep(1.0)
             before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
-            baseline = subprocess.Popen(
-                [
-                    sys.executable,
-                    str(Path(__file__).with_name("pacing_baseline.py")),
-                    "--seconds",
-                    str(seconds),
-                ],
-                stdout=subprocess.PIPE,
-            )
+            counts_before = loop_counts(stack)
+            # realtime: an empty loop paced the same way beside it (lockstep has no pace to keep,
+            # and the empty loop's wake-ups would only take CPU from the loop it is compared to)
+            baseline = None
+            if clock == "realtime":
+                pacing = [sys.executable, str(Path(__file__).with_name("pacing_baseline.py"))]
+                baseline = subprocess.Popen([*pacing, "--seconds", str(seconds)], stdout=PIPE)
             started = time.monotonic()
             rates = counter.rates(max(1, round(seconds)))
             elapsed = time.monotonic() - started
-            machine = json.loads(baseline.communicate(timeout=seconds + 30)[0])
+            machine = None
+            if baseline is not None:
+                machine = json.loads(baseline.communicate(timeout=seconds + 30)[0])
+            counts_after = loop_counts(stack)
             after = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
             status = call(session, config.namespace, control.STATUS, control.StatusRequest())
     periods = after.periods - before.periods
@@ -156,6 +178,7 @@ def run_stack(
         "holds": after.holds,
         "controller_halted_because": status.halted_because,
         "controller_compute_median_us": status.loop.compute_median_us,
+        "per_period": loop_costs(counts_before, counts_after, periods),
         "empty_loop_baseline": machine,
     }
 
@@ -177,8 +200,14 @@ def run_bare(seconds: float, logs: Path, cpu: int | None = None) -> dict[str, An
             wait_for_services(session, "bare", ["kinematics", "controller", "sim"], timeout_s=30)
             counter = StateCounter(session, "bare")
             time.sleep(1.0)
+            before = loop_counts(stack)
             rates = counter.rates(max(1, round(seconds)))
-    return {"windows_steps_per_s": rates, "median_steps_per_s": float(np.median(rates))}
+            after = loop_counts(stack)
+    return {
+        "windows_steps_per_s": rates,
+        "median_steps_per_s": float(np.median(rates)),
+        "per_period": loop_costs(before, after, counter.counted),
+    }
 
 
 def pinned_runs(seconds: float, logs: Path) -> dict[str, Any] | None:
@@ -226,6 +255,14 @@ def print_one_cpu(
             ("velkin on one CPU", beside(alone, lockstep)),
             ("velkin on one CPU, with recorder and viewer", beside(seen, observed)),
         ],
+    )
+
+
+def costs_text(run: dict[str, Any]) -> str:
+    """The loop's processes' CPU and context switches a period, as a table shows them."""
+    return ", ".join(
+        f"{name} {cost['cpu_us']:.0f} us {cost['switches']:.1f}"
+        for name, cost in run["per_period"].items()
     )
 
 
@@ -300,6 +337,10 @@ def main() -> int:
                 f"{bound:.0f} steps/s, velkin / bare at most "
                 f"{bound / bare['median_steps_per_s']:.3f} (a serial loop's period"
                 " is at least both)",
+            ),
+            (
+                "CPU and context switches a period",
+                f"velkin {costs_text(lockstep)}; bare {costs_text(bare)}",
             ),
             (
                 "with recorder and viewer attached",

@@ -105,6 +105,25 @@ def single_threaded_blas() -> None:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
+#: Zenoh's thread pools (ZENOH_RUNTIME, in RON) in every velkin process unless ZENOH_RUNTIME
+#: is set: all five (acc and net, which read the links; rx, which routes what they read; tx,
+#: which writes; app) handed over to one pool of one thread. With Zenoh's default, a pool each,
+#: a message in or out wakes several threads in turn (a lockstep period about five in each of
+#: the loop's processes, each wake-up a context switch); on one thread fewer, and a period costs
+#: each process less CPU (docs/architecture.md, benchmarks/zenoh_runtime.py). velkin's
+#: callbacks and queryables run on threads of their own, never on that one.
+ZENOH_RUNTIME = (
+    "(acc: (handover: app), net: (handover: app), rx: (handover: app), tx: (handover: app), "
+    "app: (worker_threads: 1))"
+)
+
+
+def one_zenoh_runtime() -> None:
+    """ZENOH_RUNTIME's pools in this process (and those it starts) unless the variable is set;
+    set before the process opens its first session, when Zenoh reads it."""
+    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
+
+
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser; only the module of the subcommand being run is imported."""
     parser = argparse.ArgumentParser(
@@ -150,6 +169,7 @@ def refuse_unknown(parser: argparse.ArgumentParser, unknown: list[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
     single_threaded_blas()  # before the command's module imports numpy
+    one_zenoh_runtime()  # before the command opens a session
     words = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(words)
     args, unknown = parser.parse_known_args(words)

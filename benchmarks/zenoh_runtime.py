@@ -1,0 +1,127 @@
+"""Zenoh's thread pools in velkin's processes (velkin.cli.ZENOH_RUNTIME) beside Zenoh's own
+default, in the same run: rrbot's lockstep stack and the bare pipeline, rounds alternating.
+
+    python benchmarks/zenoh_runtime.py [--rounds 4] [--seconds 5] [--observed] [--json]
+
+Each round runs the bare pipeline and `velkin up --clock lockstep` (tool commanded at 0.05 m/s,
+as benchmarks/control_loop.py), once with ZENOH_RUNTIME="()" (Zenoh's default: a pool per
+stage) and once without it (velkin's processes then set velkin.cli.ZENOH_RUNTIME). Printed per
+way: the steps per second (the median of each run's 1 s windows, then the median and the lowest
+over the rounds), and the simulator's and controller's CPU and context switches a period, all
+their threads summed (benchmarks/thread_counts.py). --observed adds the stack with a recorder
+and a viewer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from control_loop import LOOP_PROCESSES, run_bare, run_stack
+from stats import print_json, print_table
+
+from velkin.cli import ZENOH_RUNTIME
+
+#: ZENOH_RUNTIME for Zenoh's own default pools (an empty RON map: every pool as Zenoh has it).
+ZENOH_DEFAULT = "()"
+WAYS = ("zenoh_default", "velkin")
+
+
+def under(pools: str, run: Callable[[Path], dict[str, Any]], work: Path) -> dict[str, Any]:
+    """Run with the processes started under `pools` (ZENOH_RUNTIME, which they inherit)."""
+    os.environ["ZENOH_RUNTIME"] = pools
+    try:
+        return run(work)
+    finally:
+        os.environ.pop("ZENOH_RUNTIME", None)
+
+
+def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The rounds of one way: steps per second and each loop process's costs a period."""
+    rates = [run["median_steps_per_s"] for run in runs]
+    costs = {
+        name: {
+            key: float(np.median([run["per_period"][name][key] for run in runs]))
+            for key in ("cpu_us", "switches")
+        }
+        for name in LOOP_PROCESSES
+    }
+    return {
+        "rounds_steps_per_s": rates,
+        "median_steps_per_s": float(np.median(rates)),
+        "lowest_steps_per_s": float(min(rates)),
+        "per_period": costs,
+    }
+
+
+def text(result: dict[str, Any]) -> str:
+    costs = ", ".join(
+        f"{name} {cost['cpu_us']:.0f} us {cost['switches']:.1f} switches"
+        for name, cost in result["per_period"].items()
+    )
+    return (
+        f"median {result['median_steps_per_s']:.0f} steps/s (lowest "
+        f"{result['lowest_steps_per_s']:.0f}); a period: {costs}"
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--rounds", type=int, default=4, help="rounds, alternating (default: 4)")
+    parser.add_argument("--seconds", type=float, default=5.0, help="a run (default: 5)")
+    parser.add_argument("--observed", action="store_true", help="also with recorder and viewer")
+    parser.add_argument(
+        "--runtime",
+        default=ZENOH_RUNTIME,
+        metavar="RON",
+        help="the pools to compare with Zenoh's default (default: velkin.cli.ZENOH_RUNTIME)",
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+    args = parser.parse_args()
+    pools = {"zenoh_default": ZENOH_DEFAULT, "velkin": args.runtime}
+    loops: dict[str, Callable[[Path], dict[str, Any]]] = {
+        "bare_pipeline": lambda logs: run_bare(args.seconds, logs),
+        "lockstep": lambda logs: run_stack("lockstep", args.seconds, logs),
+    }
+    if args.observed:
+        loops["lockstep_with_recorder_and_viewer"] = lambda logs: run_stack(
+            "lockstep", args.seconds, logs, observed=True
+        )
+    runs: dict[str, dict[str, list[dict[str, Any]]]] = {
+        loop: {way: [] for way in WAYS} for loop in loops
+    }
+    with tempfile.TemporaryDirectory() as logs:
+        for round_ in range(args.rounds):
+            for loop, run in loops.items():
+                for way in WAYS if round_ % 2 == 0 else reversed(WAYS):
+                    work = Path(logs) / f"{round_}-{way}"
+                    runs[loop][way].append(under(pools[way], run, work))
+            print(f"round {round_ + 1} of {args.rounds} done", file=sys.stderr)
+    result = {loop: {way: summary(runs[loop][way]) for way in WAYS} for loop in loops}
+    if args.json:
+        print_json(result)
+        return 0
+    for loop, ways in result.items():
+        default, velkin = ways["zenoh_default"], ways["velkin"]
+        ratio = velkin["median_steps_per_s"] / default["median_steps_per_s"]
+        print_table(
+            f"{loop.replace('_', ' ')}, rrbot, {args.rounds} rounds of {args.seconds:.0f} s",
+            [
+                ("Zenoh's default pools", text(default)),
+                (f"ZENOH_RUNTIME={args.runtime}", text(velkin)),
+                ("those / Zenoh's default", f"{ratio:.2f}x the steps per second"),
+            ],
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
