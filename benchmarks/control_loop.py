@@ -12,14 +12,17 @@ The floor beside it is the same simulator and controller in one process, without
 Any arm: the same lockstep stack on --robot (default panda, computed-torque law, all six tool
 rows held) beside rrbot's in the same run (target: at least rrbot's steps/s).
 The bare pipeline beside them (benchmarks/bare_pipeline.py): the same three processes' message
-pattern (state, drive command) with no computation. A lockstep loop
-is serial, so its period is at least the bare pipeline's plus the work of one period (the floor's):
-the benchmark prints that bound beside the ratio.
+pattern (state, drive command) with no computation. For both, the simulator's and controller's
+CPU and context switches a period, all their threads summed (benchmarks/thread_counts.py). A
+lockstep loop is serial, so its period is at least the bare pipeline's plus the work of one
+period (the floor's): the benchmark prints that bound beside the ratio.
 One CPU: the bare pipeline and rrbot's stack again (alone, then with recorder and viewer) with
 the loop's processes on one CPU (`velkin up --loop-cpu`, the last CPU this process may use;
 `taskset -c` for the bare pipeline's), each beside its unpinned run.
 Realtime: `velkin up --clock realtime`, the same command, for --realtime-s; the simulator's own
 status gives jitter (how late each period started) and missed periods (over one period late).
+The empty paced loop runs beside realtime runs only: beside a lockstep one it took CPU from the
+loop it was not compared with.
 """
 
 from __future__ import annotations
