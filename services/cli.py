@@ -106,15 +106,16 @@ def single_threaded_blas() -> None:
 
 
 #: Zenoh's thread pools (ZENOH_RUNTIME, in RON) in every velkin process unless ZENOH_RUNTIME
-#: is set: all five (acc and net, which read the links; rx, which routes what they read; tx,
-#: which writes; app) handed over to one pool of one thread. With Zenoh's default, a pool each,
-#: a message in or out wakes several threads in turn (a lockstep period about five in each of
-#: the loop's processes, each wake-up a context switch); on one thread fewer, and a period costs
-#: each process less CPU (docs/architecture.md, benchmarks/zenoh_runtime.py). velkin's
-#: callbacks and queryables run on threads of their own, never on that one.
+#: is set: acc and net (which read the links) and app handed over to rx (which routes what they
+#: read), on one thread; tx (which writes) on its own, as Zenoh has it. With Zenoh's default, a
+#: pool each and two threads for rx, a sample read woke three threads in turn (the link's
+#: reader and both of rx's): a lockstep period woke about five threads in each of the loop's
+#: processes, three and a half on these pools. All five on one thread woke fewer still alone,
+#: but more with a recorder and a viewer attached, and ran slower then: the one thread both
+#: read and wrote every observer's link (docs/architecture.md, benchmarks/zenoh_runtime.py).
+#: velkin's callbacks and queryables run on threads of their own, never on Zenoh's.
 ZENOH_RUNTIME = (
-    "(acc: (handover: app), net: (handover: app), rx: (handover: app), tx: (handover: app), "
-    "app: (worker_threads: 1))"
+    "(acc: (handover: rx), net: (handover: rx), app: (handover: rx), rx: (worker_threads: 1))"
 )
 
 

@@ -122,15 +122,15 @@ def test_the_command_sets_openblas_threads_before_anything_loads_numpy() -> None
 
 @pytest.mark.parametrize(
     ("runtime", "pools"),
-    [(None, {"app"}), ("()", {"acc", "app", "net", "rx", "tx"})],
+    [(None, {"rx"}), ("()", {"acc", "app", "net", "rx"})],
     ids=["velkin's pools", "a user's ZENOH_RUNTIME"],
 )
-def test_a_velkin_process_runs_zenoh_on_one_thread_unless_told_otherwise(
+def test_a_velkin_process_runs_zenohs_pools_as_velkin_cli_says_unless_told_otherwise(
     runtime: str | None, pools: set[str], tmp_path: Path
 ) -> None:
-    """velkin.cli.ZENOH_RUNTIME: every Zenoh pool handed over to app's, unless ZENOH_RUNTIME
-    says otherwise ("()": Zenoh's own default, a pool each). A router that a client has reached
-    has a thread of each pool up."""
+    """velkin.cli.ZENOH_RUNTIME: acc, net and app handed over to rx, tx on its own (a thread
+    once it writes), unless ZENOH_RUNTIME says otherwise ("()": Zenoh's own default, a pool
+    each). A router that a client has reached has each pool it reads and routes with up."""
     endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
     environment = {key: value for key, value in os.environ.items() if key != "ZENOH_RUNTIME"}
     if runtime is not None:
@@ -146,7 +146,7 @@ def test_a_velkin_process_runs_zenoh_on_one_thread_unless_told_otherwise(
             for task in os.listdir(f"/proc/{router.pid}/task")
         }
         zenoh_pools = {name.split("-")[0] for name in names if name[-1].isdigit() and "-" in name}
-        assert zenoh_pools == pools, sorted(names)
+        assert zenoh_pools - {"tx"} == pools, sorted(names)
     finally:
         router.terminate()
         router.wait(timeout=30)
