@@ -10,7 +10,6 @@ benchmarks/control_loop.py.
   and tool streams go out only to observers, and there are none here;
 - kinematics: up, with the inverse velocity queryable, but asked nothing (as in velkin's stack).
 Each declares NS/alive/<role> when ready; the sim starts once the controller's token is up.
-Zenoh's threads are velkin's (velkin.cli.one_zenoh_runtime), unless ZENOH_RUNTIME says otherwise.
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ from typing import Any
 
 import zenoh
 
-from velkin.cli import one_zenoh_runtime
 from velkin.process import stop_event_on_signals
 from velkin.schemas.base import alive_key, alive_pattern, encode
 from velkin.schemas.sim import DriveCommand, JointState
@@ -108,7 +106,6 @@ def main() -> None:
     parser.add_argument("role", choices=sorted(ROLES))
     add_zenoh_arguments(parser)
     args = parser.parse_args()
-    one_zenoh_runtime()  # Zenoh's threads as in velkin's processes (velkin.cli)
     options = zenoh_options(args)
     stop = stop_event_on_signals()
     with open_session(options) as session:

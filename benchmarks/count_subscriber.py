@@ -6,7 +6,6 @@ It declares NS/alive/counter when subscribed, drains a FIFO channel (the least a
 do; the recorder hands each sample to a byte-bounded queue in a callback), and
 prints one JSON line when it has counted N samples (or after --timeout-s): count and seconds
 from the first sample to the last.
-Its Zenoh threads are velkin's processes' (velkin.cli.one_zenoh_runtime).
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ import time
 
 import zenoh
 
-from velkin.cli import one_zenoh_runtime
 from velkin.schemas.base import alive_key
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
 
@@ -29,7 +27,6 @@ def main() -> None:
     parser.add_argument("--timeout-s", type=float, default=120.0)
     add_zenoh_arguments(parser)
     args = parser.parse_args()
-    one_zenoh_runtime()  # Zenoh's threads as in velkin's processes (velkin.cli)
     options = zenoh_options(args)
     with open_session(options) as session:
         subscriber = session.declare_subscriber(args.key, zenoh.handlers.FifoChannel(2_000_000))

@@ -3,7 +3,6 @@
     python benchmarks/echo_queryable.py --connect tcp/127.0.0.1:7447 [--namespace NS]
 
 It answers on NS/echo/echo and declares NS/alive/echo when ready, like a velkin service.
-Its Zenoh threads are velkin's processes' (velkin.cli.one_zenoh_runtime).
 """
 
 from __future__ import annotations
@@ -12,7 +11,6 @@ import argparse
 
 import zenoh
 
-from velkin.cli import one_zenoh_runtime
 from velkin.process import stop_event_on_signals
 from velkin.schemas.base import alive_key
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
@@ -21,7 +19,6 @@ from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_op
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     add_zenoh_arguments(parser)
-    one_zenoh_runtime()  # Zenoh's threads as in velkin's processes (velkin.cli)
     options = zenoh_options(parser.parse_args())
     stop = stop_event_on_signals()
     with open_session(options) as session:

@@ -15,8 +15,7 @@ time (user and system, every thread's) per sample, beside the same process idle 
   receive time (what the recorder's subscriber does);
 - fifo drained: a FIFO channel drained by a Python thread every 5 ms (the viewer's way).
 
-The put's time is that of the sending thread (median and p99). Both processes run Zenoh's
-threads as velkin's do (velkin.cli.one_zenoh_runtime), unless ZENOH_RUNTIME says otherwise.
+The put's time is that of the sending thread (median and p99).
 """
 
 from __future__ import annotations
@@ -34,7 +33,6 @@ from typing import Any
 import zenoh
 from stats import latency_summary, latency_text, print_json, print_table
 
-from velkin.cli import one_zenoh_runtime
 from velkin.stack.launch import free_loopback_port
 from velkin.transport.streams import has_subscriber
 
@@ -152,7 +150,6 @@ def main() -> int:
     parser.add_argument("--subscribe", choices=MODES, help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    one_zenoh_runtime()  # Zenoh's threads as in velkin's processes (velkin.cli)
     if args.subscribe:
         subscribe(args.endpoint, args.subscribe)
         return 0

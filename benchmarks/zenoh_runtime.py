@@ -1,15 +1,16 @@
-"""Zenoh's thread pools in velkin's processes (velkin.cli.ZENOH_RUNTIME) beside Zenoh's own
+"""Zenoh's thread pools (ZENOH_RUNTIME) for velkin's processes: other pools beside Zenoh's own
 default, in the same run: rrbot's lockstep stack and the bare pipeline, rounds alternating.
 
-    python benchmarks/zenoh_runtime.py [--rounds 4] [--seconds 5] [--observed] [--json]
+    python benchmarks/zenoh_runtime.py [--runtime RON] [--rounds 4] [--seconds 5] [--observed]
 
 Each round runs the bare pipeline and `velkin up --clock lockstep` (tool commanded at 0.05 m/s,
-as benchmarks/control_loop.py), once with ZENOH_RUNTIME="()" (Zenoh's default: a pool per
-stage) and once without it (velkin's processes then set velkin.cli.ZENOH_RUNTIME). Printed per
-way: the steps per second (the median of each run's 1 s windows, then the median and the lowest
-over the rounds), and the simulator's and controller's CPU and context switches a period, all
-their threads summed (benchmarks/thread_counts.py). --observed adds the stack with a recorder
-and a viewer.
+as benchmarks/control_loop.py), once with ZENOH_RUNTIME="()" (Zenoh's default, which velkin
+keeps: acc, net, tx and app a thread each, rx two) and once with --runtime (default: all five
+pools handed over to one thread); every process of the stack inherits it. Printed per way: the
+steps per second (the median of each run's 1 s windows, then the median and the lowest over the
+rounds), and the simulator's and controller's CPU and context switches a period, all their
+threads summed (benchmarks/thread_counts.py). --observed adds the stack with a recorder and a
+viewer.
 """
 
 from __future__ import annotations
@@ -26,11 +27,14 @@ import numpy as np
 from control_loop import LOOP_PROCESSES, run_bare, run_stack
 from stats import print_json, print_table
 
-from velkin.cli import ZENOH_RUNTIME
-
 #: ZENOH_RUNTIME for Zenoh's own default pools (an empty RON map: every pool as Zenoh has it).
 ZENOH_DEFAULT = "()"
-WAYS = ("zenoh_default", "velkin")
+#: --runtime's default: every pool handed over to app's, of one thread.
+ALL_ON_ONE_THREAD = (
+    "(acc: (handover: app), net: (handover: app), rx: (handover: app), tx: (handover: app), "
+    "app: (worker_threads: 1))"
+)
+WAYS = ("zenoh_default", "tried")
 
 
 def under(pools: str, run: Callable[[Path], dict[str, Any]], work: Path) -> dict[str, Any]:
@@ -80,13 +84,13 @@ def main() -> int:
     parser.add_argument("--observed", action="store_true", help="also with recorder and viewer")
     parser.add_argument(
         "--runtime",
-        default=ZENOH_RUNTIME,
+        default=ALL_ON_ONE_THREAD,
         metavar="RON",
-        help="the pools to compare with Zenoh's default (default: velkin.cli.ZENOH_RUNTIME)",
+        help="the pools to compare with Zenoh's default (default: all five on one thread)",
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args()
-    pools = {"zenoh_default": ZENOH_DEFAULT, "velkin": args.runtime}
+    pools = {"zenoh_default": ZENOH_DEFAULT, "tried": args.runtime}
     loops: dict[str, Callable[[Path], dict[str, Any]]] = {
         "bare_pipeline": lambda logs: run_bare(args.seconds, logs),
         "lockstep": lambda logs: run_stack("lockstep", args.seconds, logs),
@@ -110,13 +114,13 @@ def main() -> int:
         print_json(result)
         return 0
     for loop, ways in result.items():
-        default, velkin = ways["zenoh_default"], ways["velkin"]
-        ratio = velkin["median_steps_per_s"] / default["median_steps_per_s"]
+        default, tried = ways["zenoh_default"], ways["tried"]
+        ratio = tried["median_steps_per_s"] / default["median_steps_per_s"]
         print_table(
             f"{loop.replace('_', ' ')}, rrbot, {args.rounds} rounds of {args.seconds:.0f} s",
             [
                 ("Zenoh's default pools", text(default)),
-                (f"ZENOH_RUNTIME={args.runtime}", text(velkin)),
+                (f"ZENOH_RUNTIME={args.runtime}", text(tried)),
                 ("those / Zenoh's default", f"{ratio:.2f}x the steps per second"),
             ],
         )

@@ -105,26 +105,6 @@ def single_threaded_blas() -> None:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
-#: Zenoh's thread pools (ZENOH_RUNTIME, in RON) in every velkin process unless ZENOH_RUNTIME
-#: is set: acc and net (which read the links) and app handed over to rx (which routes what they
-#: read), on one thread; tx (which writes) on its own, as Zenoh has it. With Zenoh's default, a
-#: pool each and two threads for rx, a sample read woke three threads in turn (the link's
-#: reader and both of rx's): a lockstep period woke about five threads in each of the loop's
-#: processes, three and a half on these pools. All five on one thread woke fewer still alone,
-#: but more with a recorder and a viewer attached, and ran slower then: the one thread both
-#: read and wrote every observer's link (docs/architecture.md, benchmarks/zenoh_runtime.py).
-#: velkin's callbacks and queryables run on threads of their own, never on Zenoh's.
-ZENOH_RUNTIME = (
-    "(acc: (handover: rx), net: (handover: rx), app: (handover: rx), rx: (worker_threads: 1))"
-)
-
-
-def one_zenoh_runtime() -> None:
-    """ZENOH_RUNTIME's pools in this process (and those it starts) unless the variable is set;
-    set before the process opens its first session, when Zenoh reads it."""
-    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
-
-
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser; only the module of the subcommand being run is imported."""
     parser = argparse.ArgumentParser(
@@ -170,7 +150,6 @@ def refuse_unknown(parser: argparse.ArgumentParser, unknown: list[str]) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
     single_threaded_blas()  # before the command's module imports numpy
-    one_zenoh_runtime()  # before the command opens a session
     words = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(words)
     args, unknown = parser.parse_known_args(words)

@@ -17,7 +17,7 @@ import pytest
 from stacks import ask, start_configured_stack
 
 from velkin.scheduling import cpu_list, cpu_text
-from velkin.stack.launch import free_loopback_port, velkin_command, wait_for_router
+from velkin.stack.launch import free_loopback_port, velkin_command
 from velkin.stack.up import UpConfig, one_cpu
 from velkin.transport.session import open_session
 
@@ -118,35 +118,3 @@ def test_the_command_sets_openblas_threads_before_anything_loads_numpy() -> None
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True
     )
     assert loaded.stdout.strip() == "[]"
-
-
-@pytest.mark.parametrize(
-    ("runtime", "pools"),
-    [(None, {"rx"}), ("()", {"acc", "app", "net", "rx"})],
-    ids=["velkin's pools", "a user's ZENOH_RUNTIME"],
-)
-def test_a_velkin_process_runs_zenohs_pools_as_velkin_cli_says_unless_told_otherwise(
-    runtime: str | None, pools: set[str], tmp_path: Path
-) -> None:
-    """velkin.cli.ZENOH_RUNTIME: acc, net and app handed over to rx, tx on its own (a thread
-    once it writes), unless ZENOH_RUNTIME says otherwise ("()": Zenoh's own default, a pool
-    each). A router that a client has reached has each pool it reads and routes with up."""
-    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
-    environment = {key: value for key, value in os.environ.items() if key != "ZENOH_RUNTIME"}
-    if runtime is not None:
-        environment["ZENOH_RUNTIME"] = runtime
-    with (tmp_path / "router.log").open("wb") as log:
-        router = subprocess.Popen(
-            velkin_command("router", "--listen", endpoint), stdout=log, stderr=log, env=environment
-        )
-    try:
-        wait_for_router(endpoint, timeout_s=30)
-        names = {
-            (Path(f"/proc/{router.pid}/task") / task / "comm").read_text().strip()
-            for task in os.listdir(f"/proc/{router.pid}/task")
-        }
-        zenoh_pools = {name.split("-")[0] for name in names if name[-1].isdigit() and "-" in name}
-        assert zenoh_pools - {"tx"} == pools, sorted(names)
-    finally:
-        router.terminate()
-        router.wait(timeout=30)

@@ -1,5 +1,5 @@
 """Every command's `--help` works and says what the command is (two flags of one command once
-shared a name, and its parser could not be built); `--version`; OpenBLAS's and Zenoh's threads."""
+shared a name, and its parser could not be built); `--version`; OpenBLAS's threads."""
 
 from __future__ import annotations
 
@@ -8,23 +8,14 @@ from importlib.metadata import version
 
 import pytest
 
-from velkin.cli import (
-    BLAS_THREAD_VARIABLES,
-    COMMANDS,
-    ZENOH_RUNTIME,
-    build_parser,
-    main,
-    one_zenoh_runtime,
-    single_threaded_blas,
-)
+from velkin.cli import BLAS_THREAD_VARIABLES, COMMANDS, build_parser, main, single_threaded_blas
 
 
 @pytest.fixture(autouse=True)
 def blas_variables_kept(monkeypatch: pytest.MonkeyPatch) -> None:
-    """main() sets OPENBLAS_NUM_THREADS and ZENOH_RUNTIME: each test here starts without the
-    variables and leaves the worker's own (the processes it starts later must show what velkin
-    sets itself)."""
-    for name in (*BLAS_THREAD_VARIABLES, "ZENOH_RUNTIME"):
+    """main() sets OPENBLAS_NUM_THREADS: each test here starts without the variables and leaves
+    the worker's own (the processes it starts later must show what velkin sets itself)."""
+    for name in BLAS_THREAD_VARIABLES:
         monkeypatch.setenv(name, "")  # recorded first, so that the undo puts back what was there
         monkeypatch.delenv(name)
 
@@ -73,13 +64,3 @@ def test_openblas_runs_on_one_thread_unless_the_environment_says_otherwise(
         single_threaded_blas()
         assert "OPENBLAS_NUM_THREADS" not in os.environ, f"OpenBLAS reads {other} too"
         monkeypatch.delenv(other)
-
-
-def test_zenoh_runs_on_velkins_pools_unless_the_environment_says_otherwise(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    one_zenoh_runtime()
-    assert os.environ["ZENOH_RUNTIME"] == ZENOH_RUNTIME
-    monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 4))")
-    one_zenoh_runtime()
-    assert os.environ["ZENOH_RUNTIME"] == "(rx: (worker_threads: 4))", "a user's choice is kept"
