@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import os
 import shutil
 import subprocess
 import sys
@@ -31,6 +30,7 @@ import time
 from pathlib import Path
 
 import zenoh
+from thread_counts import label, threads_of
 
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller as control
@@ -76,27 +76,9 @@ def record(
     )
 
 
-def cpu_seconds(pid: int) -> float:
-    """A process's user and system CPU time so far, every thread's."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def thread_seconds(pid: int) -> dict[str, float]:
-    """Each thread's user and system CPU time so far, by thread: "python <tid>" for Python's own
-    threads (the main one, a loop, a callback's), Zenoh's runtime threads by their names (tx-0,
-    rx-0, net-0, acc-0, ...)."""
-    times: dict[str, float] = {}
-    for tid in os.listdir(f"/proc/{pid}/task"):
-        try:
-            text = Path(f"/proc/{pid}/task/{tid}/stat").read_text()
-        except OSError:  # the thread ended meanwhile
-            continue
-        name = text[text.index("(") + 1 : text.rindex(")")]
-        fields = text.rsplit(")", 1)[1].split()
-        label = f"python {tid}" if name in ("python", "velkin") else name
-        times[label] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    return times
+    """Each thread's user and system CPU time so far, by its label (thread_counts.label)."""
+    return {label(tid, thread.name): thread.cpu_s for tid, thread in threads_of(pid).items()}
 
 
 def cpu_per_period(

@@ -2,6 +2,7 @@
 default, in the same run: rrbot's lockstep stack and the bare pipeline, rounds alternating.
 
     python benchmarks/zenoh_runtime.py [--runtime RON] [--rounds 4] [--seconds 5] [--observed]
+        [--json]
 
 Each round runs the bare pipeline and `velkin up --clock lockstep` (tool commanded at 0.05 m/s,
 as benchmarks/control_loop.py), once with ZENOH_RUNTIME="()" (Zenoh's default, which velkin
@@ -9,8 +10,9 @@ keeps: acc, net, tx and app a thread each, rx two) and once with --runtime (defa
 pools handed over to one thread); every process of the stack inherits it. Printed per way: the
 steps per second (the median of each run's 1 s windows, then the median and the lowest over the
 rounds), and the simulator's and controller's CPU and context switches a period, all their
-threads summed (benchmarks/thread_counts.py). --observed adds the stack with a recorder and a
-viewer.
+threads summed (benchmarks/thread_counts.py), the median over the rounds. --observed adds the
+stack with a recorder and a viewer. This process's own session (it counts the states) is opened
+in the first run, under Zenoh's default, and keeps it.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from control_loop import LOOP_PROCESSES, run_bare, run_stack
+from loop_runs import LOOP_PROCESSES, costs_text, run_bare, run_stack
 from stats import print_json, print_table
 
 #: ZENOH_RUNTIME for Zenoh's own default pools (an empty RON map: every pool as Zenoh has it).
@@ -38,12 +40,17 @@ WAYS = ("zenoh_default", "tried")
 
 
 def under(pools: str, run: Callable[[Path], dict[str, Any]], work: Path) -> dict[str, Any]:
-    """Run with the processes started under `pools` (ZENOH_RUNTIME, which they inherit)."""
+    """Run with the processes started under `pools` (ZENOH_RUNTIME, which they inherit); the
+    variable as it was afterwards."""
+    was = os.environ.get("ZENOH_RUNTIME")
     os.environ["ZENOH_RUNTIME"] = pools
     try:
         return run(work)
     finally:
-        os.environ.pop("ZENOH_RUNTIME", None)
+        if was is None:
+            os.environ.pop("ZENOH_RUNTIME", None)
+        else:
+            os.environ["ZENOH_RUNTIME"] = was
 
 
 def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -65,13 +72,9 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def text(result: dict[str, Any]) -> str:
-    costs = ", ".join(
-        f"{name} {cost['cpu_us']:.0f} us {cost['switches']:.1f} switches"
-        for name, cost in result["per_period"].items()
-    )
     return (
         f"median {result['median_steps_per_s']:.0f} steps/s (lowest "
-        f"{result['lowest_steps_per_s']:.0f}); a period: {costs}"
+        f"{result['lowest_steps_per_s']:.0f}); a period: {costs_text(result)}"
     )
 
 
@@ -117,11 +120,11 @@ def main() -> int:
         default, tried = ways["zenoh_default"], ways["tried"]
         ratio = tried["median_steps_per_s"] / default["median_steps_per_s"]
         print_table(
-            f"{loop.replace('_', ' ')}, rrbot, {args.rounds} rounds of {args.seconds:.0f} s",
+            f"rrbot, {loop.replace('_', ' ')}, {args.rounds} rounds of {args.seconds:.0f} s",
             [
                 ("Zenoh's default pools", text(default)),
                 (f"ZENOH_RUNTIME={args.runtime}", text(tried)),
-                ("those / Zenoh's default", f"{ratio:.2f}x the steps per second"),
+                ("tried / Zenoh's default", f"{ratio:.2f}x the steps per second"),
             ],
         )
     return 0
