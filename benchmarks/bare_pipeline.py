@@ -10,6 +10,7 @@ benchmarks/control_loop.py.
   and tool streams go out only to observers, and there are none here;
 - kinematics: up, with the inverse velocity queryable, but asked nothing (as in velkin's stack).
 Each declares NS/alive/<role> when ready; the sim starts once the controller's token is up.
+Each runs Zenoh's threads as velkin's process of its role does (velkin.cli.zenoh_pools).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 
 import zenoh
 
+from velkin.cli import zenoh_pools
 from velkin.process import stop_event_on_signals
 from velkin.schemas.base import alive_key, alive_pattern, encode
 from velkin.schemas.sim import DriveCommand, JointState
@@ -106,6 +108,7 @@ def main() -> None:
     parser.add_argument("role", choices=sorted(ROLES))
     add_zenoh_arguments(parser)
     args = parser.parse_args()
+    zenoh_pools(args.role)  # Zenoh's threads as in velkin's process of the same role
     options = zenoh_options(args)
     stop = stop_event_on_signals()
     with open_session(options) as session:

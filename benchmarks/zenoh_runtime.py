@@ -1,18 +1,19 @@
-"""Zenoh's thread pools (ZENOH_RUNTIME) for velkin's processes: other pools beside Zenoh's own
-default, in the same run: rrbot's lockstep stack and the bare pipeline, rounds alternating.
+"""Zenoh's thread pools (ZENOH_RUNTIME): velkin's choice, or other pools, beside Zenoh's own
+default in the same run: rrbot's lockstep stack and the bare pipeline, rounds alternating.
 
     python benchmarks/zenoh_runtime.py [--runtime RON] [--rounds 4] [--seconds 5] [--observed]
         [--json]
 
 Each round runs the bare pipeline and `velkin up --clock lockstep` (tool commanded at 0.05 m/s,
-as benchmarks/control_loop.py), once with ZENOH_RUNTIME="()" (Zenoh's default, which velkin
-keeps: acc, net, tx and app a thread each, rx two) and once with --runtime (default: all five
-pools handed over to one thread); every process of the stack inherits it. Printed per way: the
-steps per second (the median of each run's 1 s windows, then the median and the lowest over the
-rounds), and the simulator's and controller's CPU and context switches a period, all their
-threads summed (benchmarks/thread_counts.py), the median over the rounds. --observed adds the
-stack with a recorder and a viewer. This process's own session (it counts the states) is opened
-in the first run, under Zenoh's default, and keeps it.
+as benchmarks/control_loop.py) twice: with ZENOH_RUNTIME="()" in every process (Zenoh's default:
+acc, net, tx and app a thread each, rx two), and tried: without ZENOH_RUNTIME, velkin's choice
+(velkin.cli.LOOP_ZENOH_RUNTIME in the simulator, controller and kinematics service, and in the
+bare pipeline's processes of those roles; Zenoh's default in the others), or with --runtime in
+every process. Printed per way: the steps per second (the median of each run's 1 s windows,
+then the median and the lowest over the rounds), and the simulator's and controller's CPU and
+context switches a period, all their threads summed (benchmarks/thread_counts.py), the median
+over the rounds. --observed adds the stack with a recorder and a viewer. This process's own
+session (it counts the states) is opened in the first run, under Zenoh's default, and keeps it.
 """
 
 from __future__ import annotations
@@ -31,19 +32,17 @@ from stats import print_json, print_table
 
 #: ZENOH_RUNTIME for Zenoh's own default pools (an empty RON map: every pool as Zenoh has it).
 ZENOH_DEFAULT = "()"
-#: --runtime's default: every pool handed over to app's, of one thread.
-ALL_ON_ONE_THREAD = (
-    "(acc: (handover: app), net: (handover: app), rx: (handover: app), tx: (handover: app), "
-    "app: (worker_threads: 1))"
-)
 WAYS = ("zenoh_default", "tried")
 
 
-def under(pools: str, run: Callable[[Path], dict[str, Any]], work: Path) -> dict[str, Any]:
-    """Run with the processes started under `pools` (ZENOH_RUNTIME, which they inherit); the
-    variable as it was afterwards."""
+def under(pools: str | None, run: Callable[[Path], dict[str, Any]], work: Path) -> dict[str, Any]:
+    """Run with the processes started under `pools` (ZENOH_RUNTIME, which they inherit; None:
+    unset, velkin's choice); the variable as it was afterwards."""
     was = os.environ.get("ZENOH_RUNTIME")
-    os.environ["ZENOH_RUNTIME"] = pools
+    if pools is None:
+        os.environ.pop("ZENOH_RUNTIME", None)
+    else:
+        os.environ["ZENOH_RUNTIME"] = pools
     try:
         return run(work)
     finally:
@@ -87,13 +86,13 @@ def main() -> int:
     parser.add_argument("--observed", action="store_true", help="also with recorder and viewer")
     parser.add_argument(
         "--runtime",
-        default=ALL_ON_ONE_THREAD,
         metavar="RON",
-        help="the pools to compare with Zenoh's default (default: all five on one thread)",
+        help="pools for every process, to compare with Zenoh's default (default: none, "
+        "velkin's choice: velkin.cli.LOOP_ZENOH_RUNTIME in the loop's processes)",
     )
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args()
-    pools = {"zenoh_default": ZENOH_DEFAULT, "tried": args.runtime}
+    pools: dict[str, str | None] = {"zenoh_default": ZENOH_DEFAULT, "tried": args.runtime}
     loops: dict[str, Callable[[Path], dict[str, Any]]] = {
         "bare_pipeline": lambda logs: run_bare(args.seconds, logs),
         "lockstep": lambda logs: run_stack("lockstep", args.seconds, logs),
@@ -123,7 +122,10 @@ def main() -> int:
             f"rrbot, {loop.replace('_', ' ')}, {args.rounds} rounds of {args.seconds:.0f} s",
             [
                 ("Zenoh's default pools", text(default)),
-                (f"ZENOH_RUNTIME={args.runtime}", text(tried)),
+                (
+                    "velkin's choice" if args.runtime is None else f"ZENOH_RUNTIME={args.runtime}",
+                    text(tried),
+                ),
                 ("tried / Zenoh's default", f"{ratio:.2f}x the steps per second"),
             ],
         )

@@ -105,6 +105,28 @@ def single_threaded_blas() -> None:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
+#: The commands whose processes carry the loop's messages each period.
+LOOP_COMMANDS = ("sim", "controller", "kinematics")
+#: Zenoh's thread pools (ZENOH_RUNTIME, in RON) in the loop's processes unless ZENOH_RUNTIME is
+#: set: all five handed over to one pool of one thread. By Zenoh's default (acc, net, tx and app
+#: a thread each, rx two), a sample read wakes the link's reader (acc or net) and both of rx's
+#: threads, and a write wakes tx: five wake-ups a lockstep period in each loop process, against
+#: three and a half on one thread (docs/architecture.md, benchmarks/zenoh_runtime.py). The
+#: observers keep Zenoh's default: with theirs on one thread too, the loop beside them ran
+#: slower. velkin's callbacks and queryables run on threads of their own, never on Zenoh's.
+LOOP_ZENOH_RUNTIME = (
+    "(acc: (handover: app), net: (handover: app), rx: (handover: app), tx: (handover: app), "
+    "app: (worker_threads: 1))"
+)
+
+
+def zenoh_pools(command: str) -> None:
+    """LOOP_ZENOH_RUNTIME in a loop process, unless ZENOH_RUNTIME is set; before the command
+    opens its first session (Zenoh reads the variable then)."""
+    if command in LOOP_COMMANDS:
+        os.environ.setdefault("ZENOH_RUNTIME", LOOP_ZENOH_RUNTIME)
+
+
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The parser; only the module of the subcommand being run is imported."""
     parser = argparse.ArgumentParser(
@@ -156,6 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         refuse_unknown(getattr(args, "parser", parser), unknown)
     try:
+        zenoh_pools(args.command)  # before the command opens a session
         take_cpus(getattr(args, "cpus", None))  # before the command starts a thread
         return int(args.run(args))
     except KeyboardInterrupt:

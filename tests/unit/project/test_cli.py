@@ -1,5 +1,5 @@
 """Every command's `--help` works and says what the command is (two flags of one command once
-shared a name, and its parser could not be built); `--version`; OpenBLAS's threads."""
+shared a name, and its parser could not be built); `--version`; OpenBLAS's and Zenoh's threads."""
 
 from __future__ import annotations
 
@@ -8,14 +8,24 @@ from importlib.metadata import version
 
 import pytest
 
-from velkin.cli import BLAS_THREAD_VARIABLES, COMMANDS, build_parser, main, single_threaded_blas
+from velkin.cli import (
+    BLAS_THREAD_VARIABLES,
+    COMMANDS,
+    LOOP_COMMANDS,
+    LOOP_ZENOH_RUNTIME,
+    build_parser,
+    main,
+    single_threaded_blas,
+    zenoh_pools,
+)
 
 
 @pytest.fixture(autouse=True)
 def blas_variables_kept(monkeypatch: pytest.MonkeyPatch) -> None:
-    """main() sets OPENBLAS_NUM_THREADS: each test here starts without the variables and leaves
-    the worker's own (the processes it starts later must show what velkin sets itself)."""
-    for name in BLAS_THREAD_VARIABLES:
+    """main() sets OPENBLAS_NUM_THREADS (and ZENOH_RUNTIME in a loop process): each test here
+    starts without the variables and leaves the worker's own (the processes it starts later must
+    show what velkin sets itself)."""
+    for name in (*BLAS_THREAD_VARIABLES, "ZENOH_RUNTIME"):
         monkeypatch.setenv(name, "")  # recorded first, so that the undo puts back what was there
         monkeypatch.delenv(name)
 
@@ -64,3 +74,16 @@ def test_openblas_runs_on_one_thread_unless_the_environment_says_otherwise(
         single_threaded_blas()
         assert "OPENBLAS_NUM_THREADS" not in os.environ, f"OpenBLAS reads {other} too"
         monkeypatch.delenv(other)
+
+
+def test_the_loops_processes_run_zenoh_on_one_thread_unless_the_environment_says_otherwise(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    for command in COMMANDS:
+        monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
+        zenoh_pools(command)
+        expected = LOOP_ZENOH_RUNTIME if command in LOOP_COMMANDS else None
+        assert os.environ.get("ZENOH_RUNTIME") == expected, command
+    monkeypatch.setenv("ZENOH_RUNTIME", "()")
+    zenoh_pools("sim")
+    assert os.environ["ZENOH_RUNTIME"] == "()", "a user's choice is kept"
