@@ -2,8 +2,7 @@
 
     python benchmarks/echo_queryable.py --connect tcp/127.0.0.1:7447 [--namespace NS]
 
-It answers on NS/echo/echo and declares NS/alive/echo when ready, like a velkin service, and
-runs Zenoh's threads as the kinematics service does (velkin.cli.zenoh_pools).
+It answers on NS/echo/echo and declares NS/alive/echo when ready, like a velkin service.
 """
 
 from __future__ import annotations
@@ -12,7 +11,6 @@ import argparse
 
 import zenoh
 
-from velkin.cli import zenoh_pools
 from velkin.process import stop_event_on_signals
 from velkin.schemas.base import alive_key
 from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_options
@@ -21,7 +19,6 @@ from velkin.transport.session import add_zenoh_arguments, open_session, zenoh_op
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     add_zenoh_arguments(parser)
-    zenoh_pools("kinematics")  # Zenoh's threads as the service's (velkin.cli)
     options = zenoh_options(parser.parse_args())
     stop = stop_event_on_signals()
     with open_session(options) as session:

@@ -7,13 +7,14 @@ default in the same run: rrbot's lockstep stack and the bare pipeline, rounds al
 Each round runs the bare pipeline and `velkin up --clock lockstep` (tool commanded at 0.05 m/s,
 as benchmarks/control_loop.py) twice: with ZENOH_RUNTIME="()" in every process (Zenoh's default:
 acc, net, tx and app a thread each, rx two), and tried: without ZENOH_RUNTIME, velkin's choice
-(velkin.cli.LOOP_ZENOH_RUNTIME in the simulator, controller and kinematics service, and in the
-bare pipeline's processes of those roles; Zenoh's default in the others), or with --runtime in
+(velkin.cli.LOOP_ZENOH_RUNTIME in the simulator and the controller, and in the bare pipeline's
+processes of those roles; Zenoh's default in the others), or with --runtime in
 every process. Printed per way: the steps per second (the median of each run's 1 s windows,
 then the median and the lowest over the rounds), and the simulator's and controller's CPU and
 context switches a period, all their threads summed (benchmarks/thread_counts.py), the median
 over the rounds. --observed adds the stack with a recorder and a viewer. This process's own
-session (it counts the states) is opened in the first run, under Zenoh's default, and keeps it.
+Zenoh runtime (its sessions count the states) starts in the first run, under Zenoh's default,
+and keeps it.
 """
 
 from __future__ import annotations

@@ -105,15 +105,17 @@ def single_threaded_blas() -> None:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
-#: The commands whose processes carry the loop's messages each period.
-LOOP_COMMANDS = ("sim", "controller", "kinematics")
+#: The control loop's processes, which every period passes through: simulator and controller.
+LOOP_COMMANDS = ("sim", "controller")
 #: Zenoh's thread pools (ZENOH_RUNTIME, in RON) in the loop's processes unless ZENOH_RUNTIME is
 #: set: all five handed over to one pool of one thread. By Zenoh's default (acc, net, tx and app
-#: a thread each, rx two), a sample read wakes the link's reader (acc or net) and both of rx's
-#: threads, and a write wakes tx: five wake-ups a lockstep period in each loop process, against
-#: three and a half on one thread (docs/architecture.md, benchmarks/zenoh_runtime.py). The
-#: observers keep Zenoh's default: with theirs on one thread too, the loop beside them ran
-#: slower. velkin's callbacks and queryables run on threads of their own, never on Zenoh's.
+#: a thread each, rx two) a sample in woke the thread of the pool holding its link (acc or net)
+#: and both of rx's, and one out woke tx: five wake-ups a lockstep period in each loop process,
+#: against three and a half on one thread (docs/architecture.md, benchmarks/zenoh_runtime.py).
+#: The other processes keep Zenoh's default: with every process on one thread (the observers'
+#: and the router's too), the loop beside a recorder and a viewer ran slower. velkin's callbacks
+#: and queryables run on threads of their own, fed through bounded channels: one that falls 256
+#: samples behind stalls the process's one Zenoh thread until it catches up.
 LOOP_ZENOH_RUNTIME = (
     "(acc: (handover: app), net: (handover: app), rx: (handover: app), tx: (handover: app), "
     "app: (worker_threads: 1))"

@@ -121,27 +121,28 @@ def test_the_command_sets_openblas_threads_before_anything_loads_numpy() -> None
 
 
 def test_the_loops_processes_run_zenoh_on_one_thread_the_others_on_zenohs_pools(
-    tmp_path: Path,
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """velkin.cli.LOOP_ZENOH_RUNTIME: the simulator's, controller's and kinematics service's
-    Zenoh pools all handed over to app's; the router (and the observers) keep Zenoh's own, a
-    pool each."""
+    """velkin.cli.LOOP_ZENOH_RUNTIME: the simulator's and the controller's Zenoh pools all handed
+    over to app's; the kinematics service and the router keep Zenoh's own, a pool each."""
+    monkeypatch.delenv("ZENOH_RUNTIME", raising=False)  # velkin's choice, not the runner's
     config = UpConfig(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}", clock="lockstep", log_dir=tmp_path / "logs"
     )
     stack, config = start_configured_stack(config)
     with stack:
         pids = {child.name: child.process.pid for child in stack.children}
-        for name in ("sim", "controller", "kinematics"):
+        for name in ("sim", "controller"):
             assert zenoh_pools_of(pids[name]) == {"app"}, name
-        assert {"acc", "net", "rx"} <= zenoh_pools_of(pids["router"])
+        for name in ("kinematics", "router"):
+            assert {"acc", "net", "rx"} <= zenoh_pools_of(pids[name]), name
 
 
 def zenoh_pools_of(pid: int) -> set[str]:
     """The Zenoh pools a process's threads belong to, from their names (rx-0, app-1, ...)."""
     names = set()
     for task in Path(f"/proc/{pid}/task").iterdir():
-        with contextlib.suppress(FileNotFoundError):  # a thread that ended meanwhile
+        with contextlib.suppress(OSError):  # a thread that ended meanwhile
             names.add((task / "comm").read_text().strip())
     pools = {"acc", "app", "net", "rx", "tx"}
     return {name.split("-")[0] for name in names} & pools

@@ -21,7 +21,7 @@ from velkin.cli import (
 
 
 @pytest.fixture(autouse=True)
-def blas_variables_kept(monkeypatch: pytest.MonkeyPatch) -> None:
+def thread_variables_kept(monkeypatch: pytest.MonkeyPatch) -> None:
     """main() sets OPENBLAS_NUM_THREADS (and ZENOH_RUNTIME in a loop process): each test here
     starts without the variables and leaves the worker's own (the processes it starts later must
     show what velkin sets itself)."""
