@@ -18,6 +18,7 @@ import numpy as np
 import zenoh
 from thread_counts import ThreadTimes, per_period, threads_of
 
+from velkin.cli import LOOP_COMMANDS
 from velkin.robot.selection import RobotChoice
 from velkin.scenarios.local_loop import control_loop
 from velkin.schemas import controller as control
@@ -72,22 +73,19 @@ class StateCounter:
         return rates
 
 
-#: The loop's two processes, whose threads' CPU and wake-ups a period are counted.
-LOOP_PROCESSES = ("sim", "controller")
-
-
 Threads = dict[str, dict[int, ThreadTimes]]
 
 
 def loop_threads(stack: Stack) -> Threads:
-    """The loop's processes' threads now (velkin's and the bare pipeline's alike)."""
+    """The loop's processes' threads now (velkin's and the bare pipeline's alike: children named
+    as the commands)."""
     pids = {child.name: child.process.pid for child in stack.children}
-    return {name: threads_of(pids[name]) for name in LOOP_PROCESSES}
+    return {name: threads_of(pids[name]) for name in LOOP_COMMANDS}
 
 
 def loop_costs(before: Threads, after: Threads, periods: int) -> dict[str, dict[str, float]]:
     """Each loop process's CPU and context switches a period between two reads."""
-    return {name: per_period(before[name], after[name], periods) for name in LOOP_PROCESSES}
+    return {name: per_period(before[name], after[name], periods) for name in LOOP_COMMANDS}
 
 
 def tool_command(session: zenoh.Session, namespace: str) -> control.EndEffectorVelocityCommand:

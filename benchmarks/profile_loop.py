@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 import zenoh
-from thread_counts import label, threads_of
+from thread_counts import label, spent, threads_of
 
 from velkin.robot.selection import RobotChoice
 from velkin.schemas import controller as control
@@ -76,11 +76,6 @@ def record(
     )
 
 
-def thread_seconds(pid: int) -> dict[str, float]:
-    """Each thread's user and system CPU time so far, by its label (thread_counts.label)."""
-    return {label(tid, thread.name): thread.cpu_s for tid, thread in threads_of(pid).items()}
-
-
 def cpu_per_period(
     session: zenoh.Session, namespace: str, pids: dict[str, int], window_s: float
 ) -> tuple[float, dict[str, float], dict[str, dict[str, float]]]:
@@ -90,19 +85,19 @@ def cpu_per_period(
     counter = session.declare_subscriber(
         JOINT_STATES.key_in(namespace), lambda _sample: steps.__setitem__(0, steps[0] + 1)
     )
-    before = {name: thread_seconds(pid) for name, pid in pids.items()}
+    before = {name: threads_of(pid) for name, pid in pids.items()}
     first, started = steps[0], time.monotonic()
     time.sleep(window_s)
-    after = {name: thread_seconds(pid) for name, pid in pids.items()}
+    after = {name: threads_of(pid) for name, pid in pids.items()}
     counted, elapsed = steps[0] - first, time.monotonic() - started
     counter.undeclare()  # type: ignore[no-untyped-call]
-    threads = {
-        name: {
-            thread: 1e6 * (spent - before[name].get(thread, 0.0)) / max(counted, 1)
-            for thread, spent in sorted(after[name].items(), key=lambda item: -item[1])
+    threads = {}
+    for name in pids:
+        used = spent(before[name], after[name]).items()
+        threads[name] = {
+            label(tid, thread.name): 1e6 * thread.cpu_s / max(counted, 1)
+            for tid, thread in sorted(used, key=lambda item: -item[1].cpu_s)
         }
-        for name in pids
-    }
     per_step = {name: sum(times.values()) for name, times in threads.items()}
     return counted / elapsed, per_step, threads
 

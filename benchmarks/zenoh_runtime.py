@@ -26,10 +26,13 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+from unittest.mock import patch
 
 import numpy as np
-from loop_runs import LOOP_PROCESSES, costs_text, run_bare, run_stack
+from loop_runs import costs_text, run_bare, run_stack
 from stats import print_json, print_table
+
+from velkin.cli import LOOP_COMMANDS
 
 #: ZENOH_RUNTIME for Zenoh's own default pools (an empty RON map: every pool as Zenoh has it).
 ZENOH_DEFAULT = "()"
@@ -38,19 +41,12 @@ WAYS = ("zenoh_default", "tried")
 
 def under(pools: str | None, run: Callable[[Path], dict[str, Any]], work: Path) -> dict[str, Any]:
     """Run with the processes started under `pools` (ZENOH_RUNTIME, which they inherit; None:
-    unset, velkin's choice); the variable as it was afterwards."""
-    was = os.environ.get("ZENOH_RUNTIME")
-    if pools is None:
+    unset, velkin's choice); the environment as it was afterwards."""
+    with patch.dict(os.environ):
         os.environ.pop("ZENOH_RUNTIME", None)
-    else:
-        os.environ["ZENOH_RUNTIME"] = pools
-    try:
+        if pools is not None:
+            os.environ["ZENOH_RUNTIME"] = pools
         return run(work)
-    finally:
-        if was is None:
-            os.environ.pop("ZENOH_RUNTIME", None)
-        else:
-            os.environ["ZENOH_RUNTIME"] = was
 
 
 def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -61,7 +57,7 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
             key: float(np.median([run["per_period"][name][key] for run in runs]))
             for key in ("cpu_us", "switches")
         }
-        for name in LOOP_PROCESSES
+        for name in LOOP_COMMANDS
     }
     return {
         "rounds_steps_per_s": rates,
