@@ -8,6 +8,7 @@ import io
 import json
 from typing import Any
 
+import fastjsonschema
 import msgspec
 import numpy as np
 import pytest
@@ -44,6 +45,23 @@ def test_tf_puts_every_arms_tool_where_the_kinematics_do(robot: str) -> None:
     assert sorted(children) == sorted(links), "every link of the URDF, once"
     assert messages[3]["transforms"][0]["timestamp"] == {"sec": 1_000_000_000, "nsec": 3}
 
+
+
+def test_the_schema_check_refuses_what_foxglove_would_not_read() -> None:
+    """The compiled check is not vacuous: a rotation that is not a number, or a transform
+    without its child frame, is refused with the field named."""
+    model = load_model("rrbot")
+    scene = FoxgloveScene(model, model.urdf_text)
+    good = json.loads(scene.frame_transforms(configurations(model, 1), [1])[0])
+    frames = validator("foxglove.FrameTransforms")
+    frames.validate(good)
+    bad = json.loads(json.dumps(good))
+    bad["transforms"][0]["rotation"]["x"] = "0"
+    with pytest.raises(fastjsonschema.JsonSchemaException, match=r"rotation\.x must be number"):
+        frames.validate(bad)
+    del good["transforms"][0]["child_frame_id"]
+    with pytest.raises(fastjsonschema.JsonSchemaException, match="child_frame_id"):
+        frames.validate(good)
 
 def test_held_joints_sit_where_velkin_holds_them() -> None:
     """The panda's fingers are off the chain: their transforms are those at the held position,
