@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
+import msgspec
+
 from velkin.recording.mcap_io import read_messages, recorded_namespace, topic_for_key
 from velkin.recording.mcap_reader import MAX_DECODED_BYTES
 from velkin.schemas import controller, sim
@@ -56,19 +58,33 @@ class StreamDifference:
         return self.messages_a + self.messages_b - 2 * self.matched
 
 
-def _stream(path: Path, key: str) -> dict[int, dict[str, Any]]:
-    """One stream's messages by seq, decoded as JSON, wall-clock stamps dropped."""
-    topic = topic_for_key(f"{recorded_namespace(path)}/{key}")
-    found: dict[int, dict[str, Any]] = {}
+def _streams(path: Path) -> dict[str, dict[int, dict[str, Any]]]:
+    """The compared streams' messages by seq, decoded as JSON (msgspec: velkin wrote them),
+    wall-clock stamps dropped, by key below the namespace, in one pass over the file."""
+    namespace = recorded_namespace(path)
+    key_of = {topic_for_key(f"{namespace}/{key}"): key for key in COMPARED}
+    found: dict[str, dict[int, dict[str, Any]]] = {key: {} for key in COMPARED}
     for message in read_messages(path):
-        if message.topic == topic and len(message.data) <= MAX_DECODED_BYTES:
+        key = key_of.get(message.topic)
+        if key is not None and len(message.data) <= MAX_DECODED_BYTES:
             try:
-                body = json.loads(message.data)
+                body = _decoded(message.data)
             except (ValueError, RecursionError):
                 continue  # not a message of this stream: only one recording holds it
             if isinstance(body, dict) and isinstance(body.get("seq"), int):
-                found[body["seq"]] = {k: v for k, v in body.items() if k not in WALL_CLOCK_FIELDS}
+                for field in WALL_CLOCK_FIELDS:
+                    body.pop(field, None)
+                found[key][body["seq"]] = body
     return found
+
+
+def _decoded(data: bytes) -> Any:
+    """A message's JSON: msgspec's decoder (about 4x json's), and json's for what msgspec
+    refuses and json reads (NaN and Infinity, which velkin never writes)."""
+    try:
+        return msgspec.json.decode(data)
+    except msgspec.DecodeError:
+        return json.loads(data)
 
 
 def _leaves(value: Any, path: str = "") -> Iterator[tuple[str, Any]]:
@@ -89,6 +105,8 @@ def _number(value: Any) -> bool:
 
 def _pair_difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, str, bool]:
     """The largest numeric difference of two messages, where, and whether they differ at all."""
+    if a == b:  # every leaf equal (a NaN never is: such a pair goes the long way)
+        return 0.0, "", False
     leaves_b = dict(_leaves(b))
     largest, where, differs = 0.0, "", set(dict(_leaves(a))) != set(leaves_b)
     for path, value in _leaves(a):
@@ -103,9 +121,10 @@ def _pair_difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, str, 
     return largest, where, differs
 
 
-def compare_stream(a: Path, b: Path, key: str) -> StreamDifference:
-    """How stream `key` of recording b differs from a's."""
-    first, second = _stream(a, key), _stream(b, key)
+def compare_stream(
+    key: str, first: dict[int, dict[str, Any]], second: dict[int, dict[str, Any]]
+) -> StreamDifference:
+    """How stream `key` of recording b (`second`, its messages by seq) differs from a's."""
     largest, largest_at, differing, first_seq = 0.0, "", 0, None
     for seq in sorted(set(first) & set(second)):
         gap, where, differs = _pair_difference(first[seq], second[seq])
@@ -122,7 +141,8 @@ def compare_stream(a: Path, b: Path, key: str) -> StreamDifference:
 
 def compare_recordings(a: Path, b: Path) -> list[StreamDifference]:
     """Each compared stream that either recording holds."""
-    differences = [compare_stream(a, b, key) for key in COMPARED]
+    first, second = _streams(a), _streams(b)
+    differences = [compare_stream(key, first[key], second[key]) for key in COMPARED]
     return [d for d in differences if d.messages_a or d.messages_b]
 
 

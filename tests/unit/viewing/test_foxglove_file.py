@@ -46,7 +46,6 @@ def test_tf_puts_every_arms_tool_where_the_kinematics_do(robot: str) -> None:
     assert messages[3]["transforms"][0]["timestamp"] == {"sec": 1_000_000_000, "nsec": 3}
 
 
-
 def test_the_schema_check_refuses_what_foxglove_would_not_read() -> None:
     """The compiled check is not vacuous: a rotation that is not a number, or a transform
     without its child frame, is refused with the field named."""
@@ -62,6 +61,7 @@ def test_the_schema_check_refuses_what_foxglove_would_not_read() -> None:
     del good["transforms"][0]["child_frame_id"]
     with pytest.raises(fastjsonschema.JsonSchemaException, match="child_frame_id"):
         frames.validate(good)
+
 
 def test_held_joints_sit_where_velkin_holds_them() -> None:
     """The panda's fingers are off the chain: their transforms are those at the held position,
