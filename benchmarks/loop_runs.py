@@ -77,15 +77,25 @@ Threads = dict[str, dict[int, ThreadTimes]]
 
 
 def loop_threads(stack: Stack) -> Threads:
-    """The loop's processes' threads now (velkin's and the bare pipeline's alike: children named
-    as the commands)."""
-    pids = {child.name: child.process.pid for child in stack.children}
-    return {name: threads_of(pids[name]) for name in LOOP_COMMANDS}
+    """Every process's threads now, by the child's name (velkin's and the bare pipeline's
+    alike: the loop's processes are named as their commands, velkin.cli.LOOP_COMMANDS)."""
+    alive = [child for child in stack.children if child.process.poll() is None]
+    return {child.name: threads_of(child.process.pid) for child in alive}
 
 
 def loop_costs(before: Threads, after: Threads, periods: int) -> dict[str, dict[str, float]]:
     """Each loop process's CPU and context switches a period between two reads."""
     return {name: per_period(before[name], after[name], periods) for name in LOOP_COMMANDS}
+
+
+def every_cost(before: Threads, after: Threads, periods: int) -> dict[str, float]:
+    """Each process's CPU microseconds a period between two reads (the router, the
+    observers and the loop's alike; on 2 cores the sum is what the loop competes with)."""
+    return {
+        name: per_period(before[name], after[name], periods)["cpu_us"]
+        for name in after
+        if name in before
+    }
 
 
 def tool_command(session: zenoh.Session, namespace: str) -> control.EndEffectorVelocityCommand:
@@ -105,12 +115,14 @@ def run_stack(
     observed: bool = False,
     robot: str = "rrbot",
     loop_cpu: int | None = None,
+    configured: type[UpConfig] = UpConfig,
 ) -> dict[str, Any]:
     """Start a stack (with a recorder and a viewer when observed; its loop on `loop_cpu` where
-    given), command the tool, measure for `seconds`, and return what was seen."""
+    given; `configured` a variant of UpConfig to compare), command the tool, measure for
+    `seconds`, and return what was seen."""
     pinned = "" if loop_cpu is None else f"-cpu{loop_cpu}"
     work = logs / f"{robot}-{clock}{'-observed' if observed else ''}{pinned}"
-    config = UpConfig(
+    config = configured(
         listen=f"tcp/127.0.0.1:{free_loopback_port()}",
         robot=RobotChoice(robot),
         clock=clock,
@@ -158,6 +170,7 @@ def run_stack(
         "controller_halted_because": status.halted_because,
         "controller_compute_median_us": status.loop.compute_median_us,
         "per_period": loop_costs(counts_before, counts_after, periods),
+        "every_process_cpu_us": every_cost(counts_before, counts_after, periods),
         "empty_loop_baseline": machine,
     }
 
