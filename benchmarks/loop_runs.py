@@ -6,6 +6,7 @@ processes' CPU and context switches a period (benchmarks/thread_counts.py)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -77,10 +78,14 @@ Threads = dict[str, dict[int, ThreadTimes]]
 
 
 def loop_threads(stack: Stack) -> Threads:
-    """Every process's threads now, by the child's name (velkin's and the bare pipeline's
-    alike: the loop's processes are named as their commands, velkin.cli.LOOP_COMMANDS)."""
-    alive = [child for child in stack.children if child.process.poll() is None]
-    return {child.name: threads_of(child.process.pid) for child in alive}
+    """Each child process's threads now (not its own children's), by the child's name
+    (velkin's and the bare pipeline's alike: the loop's processes are named as their commands,
+    velkin.cli.LOOP_COMMANDS); one that has ended is left out."""
+    threads = {}
+    for child in stack.children:
+        with contextlib.suppress(FileNotFoundError):  # it ended, or ends as it is read
+            threads[child.name] = threads_of(child.process.pid)
+    return threads
 
 
 def loop_costs(before: Threads, after: Threads, periods: int) -> dict[str, dict[str, float]]:
@@ -89,8 +94,9 @@ def loop_costs(before: Threads, after: Threads, periods: int) -> dict[str, dict[
 
 
 def every_cost(before: Threads, after: Threads, periods: int) -> dict[str, float]:
-    """Each process's CPU microseconds a period between two reads (the router, the
-    observers and the loop's alike; on 2 cores the sum is what the loop competes with)."""
+    """Each child process's CPU microseconds a period between two reads, of those alive at
+    both (the router, the observers and the loop's alike; on 2 cores the sum is what the loop
+    competes with)."""
     return {
         name: per_period(before[name], after[name], periods)["cpu_us"]
         for name in after

@@ -8,9 +8,10 @@ Each round runs `velkin up --clock lockstep` with a recorder and a viewer (the t
 the simulator and the controller hold a link to each observer and send each sample once per
 link, from the loop's own threads; as clients, they send it once to the router, which sends it
 on. Printed per way: the steps per second (the median of each run's 1 s windows, then the median
-and the lowest over the rounds), and the median over the rounds of each process's CPU a period,
-every thread's (benchmarks/thread_counts.py), with their sum: on 2 cores what any process spends
-is the loop's to lose.
+and the lowest over the rounds), the median over the rounds of each process's CPU a period,
+every thread's (benchmarks/thread_counts.py), and the median of each run's sum over its
+processes: on 2 cores what any process spends is the loop's to lose. A process that ended
+during a run is left out of that run's figures (counted as 0 in the medians).
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@ simulator and the controller's references, each message matched with the other r
 the same seq (the state it is of, or answers), wall-clock stamps left out.
 
 Every number of a matched pair is compared (nested fields too: `position[1]`, `qd_ref[0]`), and
-every other value (a mode, the limiters) must be equal. Two lockstep runs of the same inputs on
+every other value (a mode, the limiters) must be equal. A value equal in both, a NaN or an
+infinity at the same field included, is no difference. Two lockstep runs of the same inputs on
 the same code differ by 0 (tests/stack/control/test_resim.py).
 """
 
@@ -105,20 +106,32 @@ def _number(value: Any) -> bool:
 
 def _pair_difference(a: dict[str, Any], b: dict[str, Any]) -> tuple[float, str, bool]:
     """The largest numeric difference of two messages, where, and whether they differ at all."""
-    if a == b:  # every leaf equal (a NaN never is: such a pair goes the long way)
+    if a == b:  # every leaf equal (json's one NaN object is equal to itself here too)
         return 0.0, "", False
     leaves_b = dict(_leaves(b))
     largest, where, differs = 0.0, "", set(dict(_leaves(a))) != set(leaves_b)
     for path, value in _leaves(a):
         other = leaves_b.get(path)
         if _number(value) and _number(other):
-            gap = abs(float(value) - float(cast(float, other)))
+            gap = _gap(value, cast(float, other))
             if gap > largest or (math.isnan(gap) and not math.isnan(largest)):
                 largest, where = gap, path
             differs = differs or gap != 0.0
         elif value != other:
             differs = True
     return largest, where, differs
+
+
+def _gap(value: float, other: float) -> float:
+    """|value - other|: 0 for equal values (a NaN or an infinity at both sides too), NaN for a
+    NaN against a number, inf for an integer too large for a float that differs."""
+    if value == other:
+        return 0.0
+    try:
+        first, second = float(value), float(other)
+    except OverflowError:  # an integer beyond a float's range
+        return math.inf
+    return 0.0 if math.isnan(first) and math.isnan(second) else abs(first - second)
 
 
 def compare_stream(

@@ -39,7 +39,8 @@ FOXGLOVE_TOPICS = (
 class SchemaCheck:
     """One of Foxglove's published JSON Schemas, compiled (fastjsonschema: a message checked in
     about 45 µs, where jsonschema's validator took about 1 ms, the suite's recordings holding
-    thousands)."""
+    thousands). Stricter than jsonschema's Draft 2020-12 in one keyword: it holds a string of
+    `contentEncoding: base64` to be base64, where 2020-12 takes it as an annotation."""
 
     name: str
     check: Callable[[object], object]

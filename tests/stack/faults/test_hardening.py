@@ -253,7 +253,7 @@ def test_a_message_over_the_size_limit_is_refused_by_the_transport(
     ns = up.namespace
     child = next(c for c in stack.children if c.name == "kinematics")
     rss_before = resident_mb(child.process.pid)
-    # about 24 MB of valid JSON, {"q": [[0.1,0.2,0.3], ...]}, joined (json.dumps took 3.9 s)
+    # about 24 MB of valid JSON, {"q": [[0.1, 0.2, 0.3], ...]}, joined (json.dumps took 3.9 s)
     big = b'{"q": [' + b",".join([b"[0.1, 0.2, 0.3]"] * 1_500_000) + b"]}"
     replies = list(session.get(kinematics.JACOBIAN.key_in(ns), payload=big, timeout=5.0))
     assert [r for r in replies if r.ok is not None] == []

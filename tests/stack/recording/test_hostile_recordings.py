@@ -8,6 +8,7 @@ that 0600."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import stat
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from hostile_mcap import Case, cases, channel, chunk, mcap, message, schema
+from hostile_mcap import STATE, Case, cases, channel, chunk, mcap, message, schema, valid
 from peak_rss import peak_kib, wrapped
 
 from velkin.recording.compare import compare_recordings
@@ -46,8 +47,12 @@ ALL_CASES = cases(SEED, RANDOM_CASES)
 
 
 def _readers(path: Path, out: Path) -> None:
-    """Every reader of recordings, in process."""
+    """Every reader of recordings, in process (the comparison also against a valid file whose
+    joint state differs, so that a matched pair is walked field by field)."""
     out.mkdir()
+    other = out / "other.mcap"
+    moved = {**STATE, "position": [0.5, -1e308, 10**400], "name": None}
+    other.write_bytes(valid(["/rrbot/sim/joint_states"], [json.dumps(moved).encode()]))
     for reader in (
         lambda: export_csv(path, out / "csv"),
         lambda: load_run(path),
@@ -57,6 +62,7 @@ def _readers(path: Path, out: Path) -> None:
         lambda: recorded_inputs(recording(path), 0.001),
         lambda: recorded_choice(run_metadata(path), None).model(),
         lambda: compare_recordings(path, path),
+        lambda: compare_recordings(path, other),
         lambda: recover(path, out / "fixed.mcap"),
     ):
         refusal = None

@@ -1,7 +1,7 @@
 """`velkin resim`'s comparison of two recordings (velkin.recording.compare), on small MCAP files
 written here: a number that differs is found with its seq and field, a NaN differs from a
-number, a message one file lacks is missing rather than different, and wall-clock stamps are
-left out."""
+number and not from a NaN, an integer beyond a float's range is compared, a message one file
+lacks is missing rather than different, and wall-clock stamps are left out."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ NS = "ns"
 
 
 def state(seq: int, position: list[float], stamp_ns: int = 0) -> bytes:
-    """A joint state as velkin writes it (NaN as JSON's NaN literal, which msgspec refuses)."""
+    """A joint state, by json (a NaN as JSON's NaN literal, which velkin never writes and msgspec
+    refuses: the comparison reads it with json)."""
     return json.dumps(
         {"seq": seq, "stamp_ns": stamp_ns, "sim_time_s": seq * 1e-3, "position": position}
     ).encode()
@@ -59,4 +60,22 @@ def test_a_difference_is_found_where_it_is_and_stamps_are_left_out(tmp_path: Pat
     assert not states.identical
     assert (references.differing, references.largest) == (1, 0.0), "a mode, not a number"
     same = compare_recordings(a, a)
+    assert len(same) == 2
     assert all(d.identical and d.largest == 0.0 for d in same)
+
+
+def test_nan_at_the_same_field_is_no_difference_and_huge_integers_compare(tmp_path: Path) -> None:
+    huge = 10**400  # beyond a float: its difference is infinite, its equality none
+    a = recording(tmp_path / "a.mcap", [state(0, [math.nan, 1.0]), state(1, [huge, 1.0])], [])
+    b = recording(
+        tmp_path / "b.mcap",
+        [state(0, [math.nan, 1.0], stamp_ns=5), state(1, [huge + 1, 1.0])],
+        [],
+    )
+    (states,) = compare_recordings(a, b)
+    assert (states.matched, states.differing, states.first_differing_seq) == (2, 1, 1)
+    assert (states.largest, states.largest_at) == (math.inf, "seq 1 position[0]")
+    (again,) = compare_recordings(
+        a, recording(tmp_path / "c.mcap", [state(0, [math.nan, 1.0])], [])
+    )
+    assert again.differing == 0, "NaN against NaN: the same"
