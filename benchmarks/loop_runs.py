@@ -77,7 +77,7 @@ class StateCounter:
 Threads = dict[str, dict[int, ThreadTimes]]
 
 
-def loop_threads(stack: Stack) -> Threads:
+def child_threads(stack: Stack) -> Threads:
     """Each child process's threads now (not its own children's), by the child's name
     (velkin's and the bare pipeline's alike: the loop's processes are named as their commands,
     velkin.cli.LOOP_COMMANDS); one that has ended is left out."""
@@ -145,7 +145,7 @@ def run_stack(
             call(session, config.namespace, control.END_EFFECTOR_VELOCITY, command)
             time.sleep(1.0)
             before = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
-            counts_before = loop_threads(stack)
+            counts_before = child_threads(stack)
             # realtime: an empty loop paced the same way beside it (a lockstep loop keeps no
             # pace, is not compared with one, and would only lose CPU to it)
             baseline = None
@@ -159,7 +159,7 @@ def run_stack(
             machine = None
             if baseline is not None:
                 machine = json.loads(baseline.communicate(timeout=seconds + 30)[0])
-            counts_after = loop_threads(stack)
+            counts_after = child_threads(stack)
             after = call(session, config.namespace, sim.STATUS, sim.SimStatusRequest())
             status = call(session, config.namespace, control.STATUS, control.StatusRequest())
     periods = after.periods - before.periods
@@ -198,9 +198,9 @@ def run_bare(seconds: float, logs: Path, cpu: int | None = None) -> dict[str, An
             wait_for_services(session, "bare", ["kinematics", "controller", "sim"], timeout_s=30)
             counter = StateCounter(session, "bare")
             time.sleep(1.0)
-            before = loop_threads(stack)
+            before = child_threads(stack)
             rates = counter.rates(max(1, round(seconds)))
-            after = loop_threads(stack)
+            after = child_threads(stack)
     return {
         "windows_steps_per_s": rates,
         "median_steps_per_s": float(np.median(rates)),
@@ -224,6 +224,30 @@ def pinned_runs(seconds: float, logs: Path) -> dict[str, Any] | None:
             "lockstep", seconds, logs, observed=True, loop_cpu=cpu
         ),
     }
+
+
+def in_order(ways: tuple[str, ...], round_: int) -> tuple[str, ...]:
+    """The order a round runs its ways in: as given, then reversed, alternating, so that no way
+    always runs first (a quarter hour's drift falls on both)."""
+    return ways if round_ % 2 == 0 else ways[::-1]
+
+
+def rounds_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The steps per second of a way's rounds: each run's median, their median and lowest."""
+    rates = [run["median_steps_per_s"] for run in runs]
+    return {
+        "rounds_steps_per_s": rates,
+        "median_steps_per_s": float(np.median(rates)),
+        "lowest_steps_per_s": float(min(rates)),
+    }
+
+
+def rounds_text(result: dict[str, Any]) -> str:
+    """rounds_summary as a table shows it."""
+    return (
+        f"median {result['median_steps_per_s']:.0f} steps/s "
+        f"(lowest {result['lowest_steps_per_s']:.0f})"
+    )
 
 
 def costs_text(run: dict[str, Any]) -> str:

@@ -24,28 +24,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from loop_runs import run_stack
+from loop_runs import in_order, rounds_summary, rounds_text, run_stack
 from stats import print_json, print_table
 
 from velkin.stack.up import UpConfig
 from velkin.transport.session import ZenohOptions
 
 WAYS = ("peers", "clients")
-#: The processes `velkin up` starts that watch the loop's streams (UpConfig.observers).
-OBSERVERS = ("recorder", "viewer", "foxglove")
 
 
 class ClientObservers(UpConfig):
-    """`velkin up` with its observers joining as clients of the router (listening nowhere)."""
+    """`velkin up` with its observers (UpConfig.observers) joining as clients of the router
+    (listening nowhere)."""
 
     def options_of(self, name: str) -> ZenohOptions:
         options = super().options_of(name)
-        return replace(options, mode="client", listen=()) if name in OBSERVERS else options
+        observers = {observer for observer, _ in self.observers}
+        return replace(options, mode="client", listen=()) if name in observers else options
 
 
 def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The rounds of one way: steps per second, and each process's CPU a period."""
-    rates = [run["median_steps_per_s"] for run in runs]
     names = sorted({name for run in runs for name in run["every_process_cpu_us"]})
     cpu = {
         name: float(np.median([run["every_process_cpu_us"].get(name, 0.0) for run in runs]))
@@ -53,9 +52,7 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
     totals = [sum(run["every_process_cpu_us"].values()) for run in runs]
     return {
-        "rounds_steps_per_s": rates,
-        "median_steps_per_s": float(np.median(rates)),
-        "lowest_steps_per_s": float(min(rates)),
+        **rounds_summary(runs),
         "cpu_us_a_period": cpu,
         "total_cpu_us_a_period": float(np.median(totals)),
     }
@@ -63,11 +60,8 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def text(result: dict[str, Any]) -> str:
     spread = ", ".join(f"{name} {us:.0f}" for name, us in result["cpu_us_a_period"].items())
-    return (
-        f"median {result['median_steps_per_s']:.0f} steps/s (lowest "
-        f"{result['lowest_steps_per_s']:.0f}); CPU a period {result['total_cpu_us_a_period']:.0f}"
-        f" us: {spread}"
-    )
+    total = result["total_cpu_us_a_period"]
+    return f"{rounds_text(result)}; CPU a period {total:.0f} us: {spread}"
 
 
 def main() -> int:
@@ -83,7 +77,7 @@ def main() -> int:
     runs: dict[str, list[dict[str, Any]]] = {way: [] for way in WAYS}
     with tempfile.TemporaryDirectory() as logs:
         for round_ in range(args.rounds):
-            for way in WAYS if round_ % 2 == 0 else reversed(WAYS):
+            for way in in_order(WAYS, round_):
                 work = Path(logs) / f"{round_}-{way}"
                 runs[way].append(
                     run_stack(

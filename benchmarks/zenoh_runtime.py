@@ -29,7 +29,7 @@ from typing import Any
 from unittest.mock import patch
 
 import numpy as np
-from loop_runs import costs_text, run_bare, run_stack
+from loop_runs import costs_text, in_order, rounds_summary, rounds_text, run_bare, run_stack
 from stats import print_json, print_table
 
 from velkin.cli import LOOP_COMMANDS
@@ -51,7 +51,6 @@ def under(pools: str | None, run: Callable[[Path], dict[str, Any]], work: Path) 
 
 def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The rounds of one way: steps per second and each loop process's costs a period."""
-    rates = [run["median_steps_per_s"] for run in runs]
     costs = {
         name: {
             key: float(np.median([run["per_period"][name][key] for run in runs]))
@@ -59,19 +58,11 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
         }
         for name in LOOP_COMMANDS
     }
-    return {
-        "rounds_steps_per_s": rates,
-        "median_steps_per_s": float(np.median(rates)),
-        "lowest_steps_per_s": float(min(rates)),
-        "per_period": costs,
-    }
+    return {**rounds_summary(runs), "per_period": costs}
 
 
 def text(result: dict[str, Any]) -> str:
-    return (
-        f"median {result['median_steps_per_s']:.0f} steps/s (lowest "
-        f"{result['lowest_steps_per_s']:.0f}); a period: {costs_text(result)}"
-    )
+    return f"{rounds_text(result)}; a period: {costs_text(result)}"
 
 
 def main() -> int:
@@ -104,7 +95,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as logs:
         for round_ in range(args.rounds):
             for loop, run in loops.items():
-                for way in WAYS if round_ % 2 == 0 else reversed(WAYS):
+                for way in in_order(WAYS, round_):
                     work = Path(logs) / f"{round_}-{way}"
                     runs[loop][way].append(under(pools[way], run, work))
             print(f"round {round_ + 1} of {args.rounds} done", file=sys.stderr)
